@@ -1,0 +1,65 @@
+"""Constructor and reset-option validation shared by every env (single and vector)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def positive_float(owner: str, name: str, value: Any) -> float:
+    """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """Return ``value`` as a float64 array of ``shape`` with finite entries, or raise ``ValueError``."""
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}") from None
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+    return arr
+
+
+def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
+    """Broadcast ``action_scale`` (a scalar or one value per action component) to shape ``(m,)``."""
+    arr = finite_array(owner, "action_scale", value)
+    if arr.ndim == 0:
+        arr = np.full(action_dim, float(arr))
+    if arr.shape != (action_dim,):
+        raise ValueError(
+            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {value!r}"
+        )
+    if np.any(arr <= 0.0):
+        raise ValueError(f"{owner}: action_scale entries must be > 0, got {value!r}")
+    return arr
+
+
+def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
+    """Return ``value`` as an int >= ``minimum``, or raise ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def reset_options(owner: str, options: Any) -> Any:
+    """Return the ``initial_state`` option (or None); reject unknown option keys."""
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ValueError(f"{owner}: reset options must be a dict, got {options!r}")
+    unknown = set(options) - {"initial_state"}
+    if unknown:
+        raise ValueError(f"{owner}: unknown reset option(s) {sorted(unknown)}; the only option is 'initial_state'")
+    return options.get("initial_state")

@@ -1,0 +1,254 @@
+"""The machinery shared by the four environments.
+
+An environment is a :class:`FiniteTimeEnv` subclass that supplies its physics as
+a handful of small methods written against an arithmetic back end ``ops``
+(:mod:`fts_gym.systems._ops`): Python floats for :class:`FiniteTimeEnv` itself,
+NumPy arrays for the native vector env (:mod:`fts_gym.envs.vector`). The sampled-data
+transition, the reward, the info values and all validation live here, once.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fts_gym.envs._validation import action_scale_vector, positive_float, reset_options
+from fts_gym.systems import SCALAR
+
+INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
+
+
+class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Base class of the fts_gym environments (see each subclass for its spec).
+
+    Subclasses set ``state_dim``, ``action_dim``, ``error_scale`` and implement
+    ``_advance``, ``_observe``, ``_error_norm``, ``_violation``, ``_collision``,
+    ``_sample_initial_state`` and ``_check_initial_state``. Every method that
+    takes ``ops`` works on a list of state components that are either Python
+    floats or equal-length float64 arrays.
+
+    Reward (all envs)::
+
+        r = -dt * (e / error_scale + e / (e + goal_tolerance) + effort_weight * ||a||^2
+                   + violation_weight * cost) - collision_penalty * collision
+
+    with ``e`` = ``error_norm`` after the step and ``a`` the clipped normalized
+    action. The first term pulls from far away, the second (bounded, slope
+    ``1/goal_tolerance`` at 0) rewards settling inside the tolerance, which is
+    what ``time_to_goal`` measures. Both only reshape the same task.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    state_dim: int
+    action_dim: int
+    error_scale: float = 1.0
+    effort_weight: float = 0.01
+    violation_weight: float = 1.0
+    collision_penalty: float = 10.0
+
+    def __init__(
+        self,
+        dt: float,
+        action_scale: float | Sequence[float],
+        goal_tolerance: float,
+        render_mode: str | None,
+    ) -> None:
+        name = type(self).__name__
+        self.dt = positive_float(name, "dt", dt)
+        self.action_scale = action_scale_vector(name, action_scale, self.action_dim)
+        self.goal_tolerance = positive_float(name, "goal_tolerance", goal_tolerance)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._scale = tuple(float(s) for s in self.action_scale)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float64)
+        self._state: list[float] = [0.0] * self.state_dim
+        self._step_index = 0
+        self._renderer: Any = None
+        self._trail: list[np.ndarray] = []
+        self.metadata = dict(self.metadata, render_fps=max(1, round(1.0 / self.dt)))
+
+    # ------------------------------------------------------------------ physics hooks
+    obs_dim: int
+
+    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+        """Exact zero-order-hold step of the physical state over ``dt``."""
+        raise NotImplementedError
+
+    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
+        """Observation components (relative coordinates)."""
+        raise NotImplementedError
+
+    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
+        """Distance to the goal or reference."""
+        raise NotImplementedError
+
+    def _violation(self, state: list[Any], ops: Any) -> Any:
+        """Whether a safety constraint is violated (``cost`` = 1)."""
+        return False if ops is SCALAR else np.zeros(np.shape(state[0]), dtype=bool)
+
+    def _collision(self, state: list[Any], ops: Any) -> Any:
+        """Whether the episode ends by collision."""
+        return False if ops is SCALAR else np.zeros(np.shape(state[0]), dtype=bool)
+
+    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        raise NotImplementedError
+
+    def _check_initial_state(self, state: np.ndarray) -> None:
+        """Raise ``ValueError`` if ``state`` may not start an episode (shape is checked already)."""
+
+    def _new_episode(self, rng: np.random.Generator) -> None:
+        """Per-episode randomization of task parameters (ObstacleReaching's goal and obstacle)."""
+
+    # ------------------------------------------------------------------ shared transition
+    def _transition(self, state: list[Any], step_index: Any, action: list[Any], ops: Any) -> tuple[Any, ...]:
+        """One sampled-data step on back end ``ops``.
+
+        Returns ``(next_state, t_next, u, saturated, error, success, cost, reward, terminated)``.
+        """
+        clipped = [ops.clip(a, -1.0, 1.0) for a in action]
+        saturated = ops.any_true(*[c != a for c, a in zip(clipped, action)])
+        u = [c * s for c, s in zip(clipped, self._scale)]
+        dt = self.dt
+        next_state = self._advance(state, step_index * dt, u, ops)
+        t_next = (step_index + 1) * dt
+        error = self._error_norm(next_state, t_next, ops)
+        violation = self._violation(next_state, ops)
+        collision = self._collision(next_state, ops)
+        cost = ops.where(violation, 1.0, 0.0)
+        effort = clipped[0] * clipped[0]
+        for c in clipped[1:]:
+            effort = effort + c * c
+        reward = -dt * (
+            error / self.error_scale
+            + error / (error + self.goal_tolerance)
+            + self.effort_weight * effort
+            + self.violation_weight * cost
+        ) - self.collision_penalty * ops.where(collision, 1.0, 0.0)
+        return next_state, t_next, u, saturated, error, error <= self.goal_tolerance, cost, reward, collision
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        initial = reset_options(type(self).__name__, options)
+        self._new_episode(self.np_random)
+        if initial is None:
+            state = self._sample_initial_state(self.np_random)
+        else:
+            state = self.validate_initial_state(initial)
+        self._state = [float(v) for v in state]
+        self._step_index = 0
+        self._trail = []
+        error = self._error_norm(self._state, 0.0, SCALAR)
+        info = {
+            "t": 0.0,
+            "state": np.array(self._state),
+            "error_norm": float(error),
+            "is_success": bool(error <= self.goal_tolerance),
+            "cost": float(self._violation(self._state, SCALAR)),
+            "action_physical": np.zeros(self.action_dim),
+            "saturated": False,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return np.array(self._observe(self._state, 0.0, SCALAR)), info
+
+    def validate_initial_state(self, initial_state: Any) -> np.ndarray:
+        """Check a user-given physical initial state; return it as float64.
+
+        Raises
+        ------
+        ValueError
+            Wrong shape, non-finite entries, or a state that may not start an episode.
+        """
+        name = type(self).__name__
+        try:
+            state = np.array(initial_state, dtype=np.float64).reshape(-1) if np.ndim(initial_state) <= 1 else None
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: initial_state must be an array of {self.state_dim} numbers, got {initial_state!r}") from None
+        if state is None or state.shape != (self.state_dim,):
+            raise ValueError(
+                f"{name}: initial_state must have shape ({self.state_dim},) ({self.state_doc}), got {initial_state!r}"
+            )
+        if not np.all(np.isfinite(state)):
+            raise ValueError(f"{name}: initial_state must be finite, got {initial_state!r}")
+        self._check_initial_state(state)
+        return state
+
+    state_doc: str = "the physical state"
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if isinstance(action, np.ndarray) and action.shape == (self.action_dim,):
+            values = action.tolist()
+        else:
+            values = self._coerce_action(action)
+        for v in values:
+            if not math.isfinite(v):
+                raise ValueError(f"{type(self).__name__}: action must be finite, got {action!r}")
+        k = self._step_index
+        state, t, u, saturated, error, success, cost, reward, collision = self._transition(self._state, k, values, SCALAR)
+        self._state = state
+        self._step_index = k + 1
+        info = {
+            "t": t,
+            "state": np.array(state),
+            "error_norm": error,
+            "is_success": success,
+            "cost": cost,
+            "action_physical": np.array(u),
+            "saturated": saturated,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return np.array(self._observe(state, t, SCALAR)), reward, collision, False, info
+
+    def _coerce_action(self, action: Any) -> list[float]:
+        try:
+            arr = np.asarray(action, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"{type(self).__name__}: action must be {self.action_dim} numbers, got {action!r}") from None
+        if arr.shape != (self.action_dim,):
+            raise ValueError(f"{type(self).__name__}: action must have shape ({self.action_dim},), got {action!r}")
+        return arr.tolist()
+
+    @property
+    def t(self) -> float:
+        """Time since reset in seconds."""
+        return self._step_index * self.dt
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the physical state."""
+        return np.array(self._state)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                f"You are calling render method without specifying any render mode. "
+                f'You can specify the render_mode at initialization, e.g. gym.make("{self.spec.id if self.spec else type(self).__name__}", render_mode="rgb_array")'
+            )
+            return None
+        from fts_gym.envs.rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        self._trail.append(self._trail_point())
+        return self._renderer.draw(self._scene())
+
+    def _trail_point(self) -> np.ndarray:
+        return np.array(self._state[:2])
+
+    def _scene(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,207 @@
+"""NIntegrator and LinearSystem: linear plants stepped by the exact matrix exponential (paper section "finite time stability of LTI systems")."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from fts_gym.envs._validation import dimension, finite_array, positive_float
+from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
+
+DEFAULT_A = np.array([[0.0, 1.0], [2.0, -1.0]])
+DEFAULT_B = np.array([[1.0, 0.0], [0.5, 1.0]])
+
+
+class _LinearPlantEnv(FiniteTimeEnv):
+    """Shared physics of the two linear envs: ``x' = A x + B u`` toward a constant ``target``."""
+
+    state_doc = "the state x"
+
+    def _build(self, A: np.ndarray, B: np.ndarray, target: np.ndarray, dt: float) -> None:
+        self.state_dim, self.action_dim = B.shape
+        self.obs_dim = self.state_dim
+        self._zoh = LinearZOH(A, B, positive_float(type(self).__name__, "dt", dt))
+        self._target_c = [float(v) for v in target]
+
+    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+        return self._zoh.step(state, u)
+
+    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
+        return [x - r for x, r in zip(state, self._target_c)]
+
+    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
+        return norm(self._observe(state, t, ops), ops)
+
+    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(-self.start_spread, self.start_spread, size=self.state_dim)
+
+    def _scene(self) -> dict[str, Any]:
+        target = np.array(self._target_c)
+        return {
+            "vehicle": np.array(self._state[:2]),
+            "heading": None,
+            "goal": target[:2],
+            "path": None,
+            "trail": np.array(self._trail),
+            "obstacle": None,
+            "text": f"t={self.t:5.2f}s  |x-x_d|={self._error_norm(self._state, 0.0, SCALAR):.3f}",
+        }
+
+
+class NIntegratorEnv(_LinearPlantEnv):
+    r"""Steer a controllable canonical-form system to ``x_d = [5, 0, ..., 0]``.
+
+    ## Description
+    Paper eq. ``lin-sys`` / ``n-int``: :math:`\dot x_i = x_{i+1}` for ``i < n`` and
+    :math:`\dot x_n = \sum_i a_i x_i + u`, with scalar input ``u``. The default
+    ``a = 0`` is a chain of ``n = 4`` integrators; the target is the paper's
+    :math:`x^d = [5, 0, 0, 0]`. The state is advanced by the exact
+    zero-order-hold solution, from the matrix exponential of the augmented
+    system computed once at construction.
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``; ``u = clip(a, -1, 1) * action_scale`` (default 20).
+
+    ## Observation Space
+    ``Box(-inf, inf, (n,), float64)``: the error ``x - x_d`` (state units).
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x - x_d||`` and
+    ``error_scale = 5``; no safety constraint.
+
+    ## Starting State
+    ``U([-start_spread, start_spread]^n)`` with ``start_spread = 1``; or
+    ``reset(options={"initial_state": x})``.
+
+    ## Episode End
+    Never terminates; truncated after ``max_episode_steps`` (300 steps = 15 s).
+
+    ## Arguments
+    ``gym.make("fts_gym/NIntegrator-v0", n=4, a=None, target=None, dt=0.05,
+    action_scale=20.0, goal_tolerance=0.05, start_spread=1.0, render_mode=None)``;
+    ``a`` has ``n`` entries, ``target`` is ``x_d`` (any vector; the paper's
+    controller needs ``x_d = [x_1^d, 0, ..., 0]`` when ``a != 0``).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(
+        self,
+        n: int = 4,
+        a: Sequence[float] | None = None,
+        target: Sequence[float] | None = None,
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] = 20.0,
+        goal_tolerance: float = 0.05,
+        start_spread: float = 1.0,
+        render_mode: str | None = None,
+    ) -> None:
+        name = type(self).__name__
+        n = dimension(name, "n", n, 1)
+        self.a = finite_array(name, "a", np.zeros(n) if a is None else a, (n,))
+        default_target = np.zeros(n)
+        default_target[0] = 5.0
+        self.target = finite_array(name, "target", default_target if target is None else target, (n,))
+        self.start_spread = positive_float(name, "start_spread", start_spread)
+        A, B = canonical_form(self.a)
+        self._build(A, B, self.target, dt)
+        super().__init__(dt, action_scale, goal_tolerance, render_mode)
+
+
+class LinearSystemEnv(_LinearPlantEnv):
+    r"""Stabilize ``x' = A x + B u`` with square, full-rank ``B`` at the origin.
+
+    ## Description
+    The multi-input plant of Theorem ``FTS Lin Sys``. The default plant is the
+    unstable saddle
+
+    .. math:: A = \begin{bmatrix} 0 & 1 \\ 2 & -1 \end{bmatrix},\quad
+              B = \begin{bmatrix} 1 & 0 \\ 0.5 & 1 \end{bmatrix}
+
+    (eigenvalues of ``A``: 1 and -2). Any square ``A`` with a square, full-rank ``B``
+    may be given; ``random_system_seed=s`` instead draws ``A`` with standard normal
+    entries and ``B = Q diag(d)`` (``Q`` random orthogonal, ``d ~ U(0.5, 2)``,
+    so full rank, hence controllable) of size ``n`` from ``numpy.random.default_rng(s)``.
+    The exact zero-order-hold step is computed once, at construction.
+
+    ## Action Space
+    ``Box(-1, 1, (n,), float32)``; ``u = clip(a, -1, 1) * action_scale`` (default 10).
+
+    ## Observation Space
+    ``Box(-inf, inf, (n,), float64)``: the state ``x`` (the target is the origin).
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x||``, ``error_scale = 1``.
+
+    ## Starting State
+    ``U([-start_spread, start_spread]^n)`` with ``start_spread = 2``; or
+    ``reset(options={"initial_state": x})``.
+
+    ## Episode End
+    Never terminates; truncated after ``max_episode_steps`` (100 steps = 5 s).
+
+    ## Arguments
+    ``gym.make("fts_gym/LinearSystem-v0", A=None, B=None, random_system_seed=None, n=2,
+    dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None)``
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(
+        self,
+        A: Any = None,
+        B: Any = None,
+        random_system_seed: int | None = None,
+        n: int = 2,
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] = 10.0,
+        goal_tolerance: float = 0.05,
+        start_spread: float = 2.0,
+        render_mode: str | None = None,
+    ) -> None:
+        name = type(self).__name__
+        n = dimension(name, "n", n, 1)
+        if random_system_seed is not None:
+            if A is not None or B is not None:
+                raise ValueError(f"{name}: give either A and B or random_system_seed, not both")
+            if isinstance(random_system_seed, bool) or not isinstance(random_system_seed, (int, np.integer)):
+                raise ValueError(f"{name}: random_system_seed must be an integer, got {random_system_seed!r}")
+            A, B = random_controllable_pair(n, int(random_system_seed))
+        A = finite_array(name, "A", DEFAULT_A if A is None else A)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"{name}: A must be a square matrix, got shape {A.shape}: {A.tolist()}")
+        B = finite_array(name, "B", DEFAULT_B if B is None else B)
+        if B.shape != A.shape:
+            raise ValueError(f"{name}: B must be square with the shape of A {A.shape}, got shape {B.shape}")
+        if np.linalg.matrix_rank(B) < B.shape[0]:
+            raise ValueError(f"{name}: B must be full rank (Theorem FTS Lin Sys needs B invertible), got singular B={B.tolist()}")
+        self.A, self.B = A, B
+        self.start_spread = positive_float(name, "start_spread", start_spread)
+        self._build(A, B, np.zeros(A.shape[0]), dt)
+        super().__init__(dt, action_scale, goal_tolerance, render_mode)
+
+
+def random_controllable_pair(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Draw ``A`` (standard normal) and a well-conditioned, full-rank ``B`` of size ``n``.
+
+    Parameters
+    ----------
+    n : int
+        State dimension.
+    seed : int
+        Seed of ``numpy.random.default_rng``.
+
+    Returns
+    -------
+    A, B : ndarray, shape (n, n)
+    """
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n))
+    q, r = np.linalg.qr(rng.normal(size=(n, n)))
+    q = q * np.sign(np.diag(r))
+    B = q @ np.diag(rng.uniform(0.5, 2.0, size=n))
+    return A, B

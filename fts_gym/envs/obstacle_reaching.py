@@ -1,0 +1,201 @@
+"""ObstacleReaching: reach a goal around a circular obstacle (paper section "Obstacle Avoidance Using Barrier Function Based Controller")."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from fts_gym.envs._validation import dimension, finite_array, positive_float
+from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.systems import SCALAR, norm, single_integrator_step
+
+
+class ObstacleReachingEnv(FiniteTimeEnv):
+    r"""Drive a single integrator to a goal while keeping a safe distance from an obstacle.
+
+    ## Description
+    Single integrator :math:`\dot x = u`, :math:`x, u \in \mathbb R^n` (eq. ``sin int``),
+    goal :math:`\tau = [10, 20]`, a spherical obstacle at :math:`o = [4, 6]` of radius
+    1, a required margin of 1, so the safe distance is :math:`d_c = 2`, as in the
+    paper's simulation. The straight line from the default start region to the
+    goal passes within ``d_c`` of the obstacle: a policy must go around it. With
+    ``randomize_layout=True`` the goal and obstacle are redrawn every episode,
+    keeping the paper's assumption :math:`\|o - \tau\| > 2 d_c`.
+
+    ## Action Space
+    ``Box(-1, 1, (n,), float32)``; velocity ``u = clip(a, -1, 1) * action_scale`` (m/s,
+    default scale 5.0 per component).
+
+    ## Observation Space
+    ``Box(-inf, inf, (2n,), float64)``:
+
+    | Num      | Observation                  | Unit |
+    |----------|------------------------------|------|
+    | 0..n-1   | offset to goal ``x - tau``   | m    |
+    | n..2n-1  | offset to obstacle ``x - o`` | m    |
+
+    The barrier-function controller (eqs. ``BF eq``, ``u consens``) needs exactly
+    these two offsets and the safe distance, so a randomized layout is fully observed.
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x - tau||``,
+    ``error_scale = 10``, ``cost = 1`` on a step that ends with
+    ``||x - o|| < safe_distance`` (weight 1 per second) and a penalty of 10 on collision.
+
+    ## Starting State
+    Uniform in the ball of radius ``start_radius`` (2) about ``start_center`` (the origin),
+    redrawn while it lies within ``safe_distance`` of the obstacle or within
+    ``ray_clearance`` (0.5) of the ray that continues from the obstacle away from the goal.
+    On that ray the barrier's gradient has a saddle (Lemma ``BF NZ``): a start
+    exactly on it converges to the saddle instead of the goal, and starts near it
+    are slow. ``reset(options={"initial_state": x})`` may start anywhere outside
+    the obstacle itself, on the ray included.
+
+    ## Episode End
+    Terminates on collision (``||x - o|| < obstacle_radius``); truncated after
+    ``max_episode_steps`` (300 steps = 15 s). Reaching the goal does not end the episode.
+
+    ## Arguments
+    ``gym.make("fts_gym/ObstacleReaching-v0", n=2, goal=[10, 20], obstacle=[4, 6],
+    obstacle_radius=1.0, safe_distance=2.0, dt=0.05, action_scale=5.0,
+    goal_tolerance=0.05, randomize_layout=False, start_center=None, start_radius=2.0,
+    ray_clearance=0.5, render_mode=None)``
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    action_dim: int
+    error_scale = 10.0
+    state_doc = "the position x"
+
+    def __init__(
+        self,
+        n: int = 2,
+        goal: Sequence[float] | None = None,
+        obstacle: Sequence[float] | None = None,
+        obstacle_radius: float = 1.0,
+        safe_distance: float = 2.0,
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] = 5.0,
+        goal_tolerance: float = 0.05,
+        randomize_layout: bool = False,
+        start_center: Sequence[float] | None = None,
+        start_radius: float = 2.0,
+        ray_clearance: float = 0.5,
+        render_mode: str | None = None,
+    ) -> None:
+        name = type(self).__name__
+        n = dimension(name, "n", n, 2)
+        self.state_dim = self.action_dim = n
+        self.obs_dim = 2 * n
+        self.goal = finite_array(name, "goal", _pad([10.0, 20.0], n) if goal is None else goal, (n,))
+        self.obstacle = finite_array(name, "obstacle", _pad([4.0, 6.0], n) if obstacle is None else obstacle, (n,))
+        self.obstacle_radius = positive_float(name, "obstacle_radius", obstacle_radius)
+        self.safe_distance = positive_float(name, "safe_distance", safe_distance)
+        if self.safe_distance < self.obstacle_radius:
+            raise ValueError(
+                f"{name}: safe_distance ({safe_distance!r}) must be at least obstacle_radius ({obstacle_radius!r})"
+            )
+        if not isinstance(randomize_layout, (bool, np.bool_)):
+            raise ValueError(f"{name}: randomize_layout must be True or False, got {randomize_layout!r}")
+        self.randomize_layout = bool(randomize_layout)
+        self.start_center = finite_array(name, "start_center", np.zeros(n) if start_center is None else start_center, (n,))
+        self.start_radius = positive_float(name, "start_radius", start_radius)
+        self.ray_clearance = float(finite_array(name, "ray_clearance", ray_clearance, ()))
+        if self.ray_clearance < 0:
+            raise ValueError(f"{name}: ray_clearance must be >= 0, got {ray_clearance!r}")
+        self._check_layout(self.goal, self.obstacle)
+        if not self.randomize_layout and np.linalg.norm(self.start_center - self.obstacle) <= self.safe_distance:
+            raise ValueError(f"{name}: start_center {start_center!r} lies within safe_distance of the obstacle")
+        self._set_layout(self.goal, self.obstacle)
+        super().__init__(dt, action_scale, goal_tolerance, render_mode)
+
+    def _check_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
+        gap = float(np.linalg.norm(obstacle - goal))
+        if gap <= 2.0 * self.safe_distance:
+            raise ValueError(
+                f"{type(self).__name__}: the paper assumes ||obstacle - goal|| > 2 * safe_distance = "
+                f"{2 * self.safe_distance}; got goal={goal.tolist()}, obstacle={obstacle.tolist()} ({gap:.3f} apart)"
+            )
+
+    def _set_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
+        self.goal, self.obstacle = np.array(goal, dtype=np.float64), np.array(obstacle, dtype=np.float64)
+        # Components read by the physics hooks: floats here, arrays in the vector env.
+        self._goal_c: list[Any] = [float(v) for v in self.goal]
+        self._obstacle_c: list[Any] = [float(v) for v in self.obstacle]
+
+    # ------------------------------------------------------------------ physics hooks
+    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+        return single_integrator_step(state, u, self.dt)
+
+    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
+        return [x - g for x, g in zip(state, self._goal_c)] + [x - o for x, o in zip(state, self._obstacle_c)]
+
+    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
+        return norm([x - g for x, g in zip(state, self._goal_c)], ops)
+
+    def _obstacle_distance(self, state: list[Any], ops: Any) -> Any:
+        return norm([x - o for x, o in zip(state, self._obstacle_c)], ops)
+
+    def _violation(self, state: list[Any], ops: Any) -> Any:
+        return self._obstacle_distance(state, ops) < self.safe_distance
+
+    def _collision(self, state: list[Any], ops: Any) -> Any:
+        return self._obstacle_distance(state, ops) < self.obstacle_radius
+
+    # ------------------------------------------------------------------ episodes
+    def _new_episode(self, rng: np.random.Generator) -> None:
+        if not self.randomize_layout:
+            return
+        n = self.state_dim
+        while True:
+            goal = self.start_center + _pad([10.0, 20.0], n) + rng.uniform(-5.0, 5.0, size=n)
+            along = self.start_center + rng.uniform(0.25, 0.6) * (goal - self.start_center)
+            obstacle = along + rng.uniform(-1.5, 1.5, size=n)
+            clear_of_start = np.linalg.norm(obstacle - self.start_center) > self.safe_distance + self.start_radius
+            if clear_of_start and np.linalg.norm(obstacle - goal) > 2.0 * self.safe_distance:
+                break
+        self._set_layout(goal, obstacle)
+
+    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        n = self.state_dim
+        while True:
+            direction = rng.normal(size=n)
+            direction /= np.linalg.norm(direction)
+            x = self.start_center + direction * self.start_radius * rng.uniform() ** (1.0 / n)
+            if np.linalg.norm(x - self.obstacle) > self.safe_distance and self.distance_to_saddle_ray(x) >= self.ray_clearance:
+                return x
+
+    def distance_to_saddle_ray(self, x: np.ndarray) -> float:
+        """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
+        axis = (self.obstacle - self.goal) / np.linalg.norm(self.obstacle - self.goal)
+        rel = np.asarray(x, dtype=np.float64) - self.obstacle
+        along = max(0.0, float(rel @ axis))
+        return float(np.linalg.norm(rel - along * axis))
+
+    def _check_initial_state(self, state: np.ndarray) -> None:
+        distance = float(np.linalg.norm(state - self.obstacle))
+        if distance <= self.obstacle_radius:
+            raise ValueError(
+                f"{type(self).__name__}: initial_state {state.tolist()} is inside the obstacle "
+                f"(distance {distance:.3f} <= obstacle_radius {self.obstacle_radius})"
+            )
+
+    def _scene(self) -> dict[str, Any]:
+        return {
+            "vehicle": np.array(self._state[:2]),
+            "heading": None,
+            "goal": self.goal[:2].copy(),
+            "path": None,
+            "trail": np.array(self._trail),
+            "obstacle": (self.obstacle[:2].copy(), self.obstacle_radius, self.safe_distance),
+            "text": f"t={self.t:5.2f}s  |x-tau|={self._error_norm(self._state, 0.0, SCALAR):.3f}",
+        }
+
+
+def _pad(values: list[float], n: int) -> np.ndarray:
+    out = np.zeros(n)
+    out[: len(values)] = values
+    return out

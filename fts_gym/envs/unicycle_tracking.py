@@ -1,0 +1,122 @@
+"""UnicycleTracking: follow a reference trajectory with a unicycle (paper section "Example: Trajectory Tracking")."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from fts_gym.envs._validation import positive_float
+from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.systems import SCALAR, Reference, make_reference, unicycle_step
+
+
+class UnicycleTrackingEnv(FiniteTimeEnv):
+    r"""Track a planar reference ``r_g(t)`` with unicycle kinematics.
+
+    ## Description
+    The vehicle follows eq. ``uni-sys`` of Garg & Panagou,
+    :math:`\dot x = u\cos\theta,\ \dot y = u\sin\theta,\ \dot\theta = \omega`,
+    and must drive its position error :math:`r_e = r - r_g(t)` to zero and keep it
+    there. The default reference is the paper's :math:`r_g(t) = [t, \cos t]`;
+    ``"circle"``, ``"figure_eight"``, ``"line"`` and any callable
+    ``t -> (r, r_dot, r_ddot)`` are also accepted. The inputs are held over each
+    control period ``dt`` and the state advances along the exact arc.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``; the physical input is ``clip(a, -1, 1) * action_scale``.
+
+    | Num | Action                     | Unit  | Default scale |
+    |-----|----------------------------|-------|---------------|
+    | 0   | linear speed ``u``         | m/s   | 5.0           |
+    | 1   | angular velocity ``omega`` | rad/s | 5.0           |
+
+    ## Observation Space
+    ``Box(-inf, inf, (8,), float64)``:
+
+    | Num | Observation                         | Unit   |
+    |-----|-------------------------------------|--------|
+    | 0-1 | position error ``r - r_g(t)``       | m      |
+    | 2-3 | ``cos theta``, ``sin theta``        | -      |
+    | 4-5 | reference velocity ``r_g_dot(t)``   | m/s    |
+    | 6-7 | reference acceleration ``r_g_ddot`` | m/s^2  |
+
+    This is exactly what the vector-field controller (eqs. ``F-traj``,
+    ``path-u``, ``path-w``) needs, including the exact derivative of the field's angle.
+
+    ## Physical state
+    ``(x, y, theta)`` (``theta`` not wrapped), in ``info["state"]``.
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`: ``e = ||r - r_g(t)||``,
+    ``error_scale = 1``. No safety constraint (``cost`` is always 0).
+
+    ## Starting State
+    Position ``r_g(0) + U([-2, 2]^2)``, heading ``U(-pi, pi)``, from ``self.np_random``.
+    ``reset(options={"initial_state": [x, y, theta]})`` starts from a given state.
+
+    ## Episode End
+    Never terminates (settling is measured: reach and stay); truncated after
+    ``max_episode_steps`` (200 steps = 10 s at the default ``dt``).
+
+    ## Arguments
+    ``gym.make("fts_gym/UnicycleTracking-v0", reference="sinusoid", dt=0.05,
+    action_scale=5.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None)``
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    state_dim = 3
+    action_dim = 2
+    obs_dim = 8
+    error_scale = 1.0
+    state_doc = "x, y, theta"
+
+    def __init__(
+        self,
+        reference: "str | Reference | Any" = "sinusoid",
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] = 5.0,
+        goal_tolerance: float = 0.05,
+        start_spread: float = 2.0,
+        render_mode: str | None = None,
+    ) -> None:
+        self.reference = make_reference(reference)
+        self.start_spread = positive_float(type(self).__name__, "start_spread", start_spread)
+        super().__init__(dt, action_scale, goal_tolerance, render_mode)
+
+    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+        return list(unicycle_step(state[0], state[1], state[2], u[0], u[1], self.dt, ops))
+
+    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
+        rx, ry, vx, vy, ax, ay = self.reference.components(t, ops)
+        theta = state[2]
+        return [state[0] - rx, state[1] - ry, ops.cos(theta), ops.sin(theta), vx, vy, ax, ay]
+
+    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
+        rx, ry = self.reference.components(t, ops)[:2]
+        ex, ey = state[0] - rx, state[1] - ry
+        return ops.sqrt(ex * ex + ey * ey)
+
+    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        r0 = self.reference(0.0)[0]
+        offset = rng.uniform(-self.start_spread, self.start_spread, size=2)
+        heading = rng.uniform(-math.pi, math.pi)
+        return np.array([r0[0] + offset[0], r0[1] + offset[1], heading])
+
+    def _scene(self) -> dict[str, Any]:
+        t = self.t
+        r = self.reference(t)[0]
+        past = np.array([self.reference(s)[0] for s in np.linspace(max(0.0, t - 6.0), t + 2.0, 80)])
+        return {
+            "vehicle": np.array(self._state[:2]),
+            "heading": self._state[2],
+            "goal": r,
+            "path": past,
+            "trail": np.array(self._trail),
+            "obstacle": None,
+            "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, t, SCALAR):.3f}",
+        }
+

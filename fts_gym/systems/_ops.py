@@ -1,0 +1,110 @@
+"""Two arithmetic back ends for the one implementation of each system's physics.
+
+Every physics function in :mod:`fts_gym.systems` is written once, against a
+small namespace ``ops`` of elementwise operations. Components of a state are
+passed separately (structure of arrays): Python floats for a single env, 1-D
+float64 arrays of length ``num_envs`` for a vector env.
+
+* :data:`SCALAR` works on Python floats with :mod:`math`; a single env step costs
+  a few microseconds because no NumPy array is created on the hot path.
+* :data:`ARRAY` works on NumPy arrays; a vector env steps thousands of systems
+  with one ufunc call per operation.
+
+Only operations that are correctly rounded (``+ - * /``, ``sqrt``) or that were
+checked to agree bitwise between :mod:`math` and NumPy (``sin``, ``cos``) are
+offered, so that a vector env and a loop of single envs produce identical bits.
+``pow``, ``exp`` and ``log`` are deliberately absent: NumPy's SIMD versions
+differ from libm in the last ulp on some CPUs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+class ScalarOps:
+    """Elementwise operations on Python floats."""
+
+    name = "scalar"
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    sqrt = staticmethod(math.sqrt)
+
+    @staticmethod
+    def sinc(z: float) -> float:
+        """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
+        return 1.0 if z == 0.0 else math.sin(z) / z
+
+    @staticmethod
+    def clip(v: float, low: float, high: float) -> float:
+        return low if v < low else (high if v > high else v)
+
+    @staticmethod
+    def where(cond: bool, a: Any, b: Any) -> Any:
+        return a if cond else b
+
+    @staticmethod
+    def any_true(*conds: bool) -> bool:
+        return any(conds)
+
+    @staticmethod
+    def maximum(a: float, b: float) -> float:
+        return a if a >= b else b
+
+
+class ArrayOps:
+    """Elementwise operations on NumPy float64 arrays of equal shape."""
+
+    name = "array"
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    sqrt = staticmethod(np.sqrt)
+
+    @staticmethod
+    def sinc(z: np.ndarray) -> np.ndarray:
+        """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
+        safe = np.where(z == 0.0, 1.0, z)
+        return np.where(z == 0.0, 1.0, np.sin(safe) / safe)
+
+    @staticmethod
+    def clip(v: np.ndarray, low: float, high: float) -> np.ndarray:
+        return np.minimum(np.maximum(v, low), high)
+
+    @staticmethod
+    def where(cond: np.ndarray, a: Any, b: Any) -> np.ndarray:
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def any_true(*conds: np.ndarray) -> np.ndarray:
+        out = conds[0]
+        for c in conds[1:]:
+            out = out | c
+        return out
+
+    @staticmethod
+    def maximum(a: np.ndarray, b: Any) -> np.ndarray:
+        return np.maximum(a, b)
+
+
+SCALAR = ScalarOps()
+ARRAY = ArrayOps()
+
+
+def squared_norm(components: "list[Any] | tuple[Any, ...]") -> Any:
+    """Sum of squares of the components, accumulated left to right.
+
+    A fixed order (not ``np.sum``, whose pairwise summation depends on the array
+    layout) keeps single and vector envs bitwise identical.
+    """
+    total = components[0] * components[0]
+    for c in components[1:]:
+        total = total + c * c
+    return total
+
+
+def norm(components: "list[Any] | tuple[Any, ...]", ops: Any) -> Any:
+    """Euclidean norm of a vector given by its components."""
+    return ops.sqrt(squared_norm(components))

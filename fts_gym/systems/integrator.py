@@ -1,0 +1,23 @@
+"""Single integrator ``x' = u`` (paper eq. ``sin int``) and its exact step."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+
+def single_integrator_step(position: Sequence[Any], velocity: Sequence[Any], dt: float) -> list[Any]:
+    """Exact zero-order-hold step of eq. ``sin int``: ``x+ = x + dt * u``.
+
+    Parameters
+    ----------
+    position, velocity : sequence of float or ndarray
+        Components of ``x`` and of the held input ``u``.
+    dt : float
+        Control period in seconds.
+
+    Returns
+    -------
+    list
+        Components of ``x`` after ``dt``.
+    """
+    return [p + dt * v for p, v in zip(position, velocity)]
