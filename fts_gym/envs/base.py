@@ -25,9 +25,9 @@ INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical"
 class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Base class of the fts_gym environments (see each subclass for its spec).
 
-    Subclasses set ``state_dim``, ``action_dim``, ``error_scale`` and implement
-    ``_advance``, ``_observe``, ``_error_norm``, ``_violation``, ``_collision``,
-    ``_sample_initial_state`` and ``_check_initial_state``. Every method that
+    Subclasses set ``state_dim``, ``action_dim``, ``obs_dim``, ``error_scale`` and
+    implement ``_advance``, ``_measure``, ``_sample_initial_state`` and
+    ``_check_initial_state``. Every method that
     takes ``ops`` works on a list of state components that are either Python
     floats or equal-length float64 arrays.
 
@@ -66,6 +66,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self._scale = tuple(float(s) for s in self.action_scale)
+        self._action_shape = (self.action_dim,)
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float64)
         self._state: list[float] = [0.0] * self.state_dim
@@ -81,21 +82,25 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Exact zero-order-hold step of the physical state over ``dt``."""
         raise NotImplementedError
 
+    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        """Everything read off a state at time ``t``, in one pass.
+
+        Returns ``(observation components, error_norm, violation, collision)``:
+        the observation in relative coordinates, the distance to the goal or
+        reference, whether a safety constraint is violated (``cost`` = 1), and
+        whether the episode ends by collision. One hook, so that quantities
+        shared by these (the reference at ``t``, the obstacle distance) are
+        computed once per step.
+        """
+        raise NotImplementedError
+
     def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
         """Observation components (relative coordinates)."""
-        raise NotImplementedError
+        return self._measure(state, t, ops)[0]
 
     def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
         """Distance to the goal or reference."""
-        raise NotImplementedError
-
-    def _violation(self, state: list[Any], ops: Any) -> Any:
-        """Whether a safety constraint is violated (``cost`` = 1)."""
-        return False if ops is SCALAR else np.zeros(np.shape(state[0]), dtype=bool)
-
-    def _collision(self, state: list[Any], ops: Any) -> Any:
-        """Whether the episode ends by collision."""
-        return False if ops is SCALAR else np.zeros(np.shape(state[0]), dtype=bool)
+        return self._measure(state, t, ops)[1]
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
@@ -108,20 +113,19 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ shared transition
     def _transition(self, state: list[Any], step_index: Any, action: list[Any], ops: Any) -> tuple[Any, ...]:
-        """One sampled-data step on back end ``ops``.
+        """One sampled-data step on back end ``ops`` (the single and the vector env both call this).
 
-        Returns ``(next_state, t_next, u, saturated, error, success, cost, reward, terminated)``.
+        Returns ``(next_state, observation, t_next, u, saturated, error, success,
+        cost, reward, terminated)``; each is a Python scalar/list for
+        :data:`~fts_gym.systems.SCALAR` and arrays for :data:`~fts_gym.systems.ARRAY`.
         """
-        clipped = [ops.clip(a, -1.0, 1.0) for a in action]
-        saturated = ops.any_true(*[c != a for c, a in zip(clipped, action)])
+        clipped, saturated = ops.clip_unit(action)
         u = [c * s for c, s in zip(clipped, self._scale)]
         dt = self.dt
         next_state = self._advance(state, step_index * dt, u, ops)
         t_next = (step_index + 1) * dt
-        error = self._error_norm(next_state, t_next, ops)
-        violation = self._violation(next_state, ops)
-        collision = self._collision(next_state, ops)
-        cost = ops.where(violation, 1.0, 0.0)
+        obs, error, violation, collision = self._measure(next_state, t_next, ops)
+        cost = ops.indicator(violation)
         effort = clipped[0] * clipped[0]
         for c in clipped[1:]:
             effort = effort + c * c
@@ -130,8 +134,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             + error / (error + self.goal_tolerance)
             + self.effort_weight * effort
             + self.violation_weight * cost
-        ) - self.collision_penalty * ops.where(collision, 1.0, 0.0)
-        return next_state, t_next, u, saturated, error, error <= self.goal_tolerance, cost, reward, collision
+        ) - self.collision_penalty * ops.indicator(collision)
+        return next_state, obs, t_next, u, saturated, error, error <= self.goal_tolerance, cost, reward, collision
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -145,19 +149,19 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state = [float(v) for v in state]
         self._step_index = 0
         self._trail = []
-        error = self._error_norm(self._state, 0.0, SCALAR)
+        obs, error, violation, _ = self._measure(self._state, 0.0, SCALAR)
         info = {
             "t": 0.0,
             "state": np.array(self._state),
             "error_norm": float(error),
             "is_success": bool(error <= self.goal_tolerance),
-            "cost": float(self._violation(self._state, SCALAR)),
+            "cost": 1.0 if violation else 0.0,
             "action_physical": np.zeros(self.action_dim),
             "saturated": False,
         }
         if self.render_mode == "human":
             self.render()
-        return np.array(self._observe(self._state, 0.0, SCALAR)), info
+        return np.array(obs), info
 
     def validate_initial_state(self, initial_state: Any) -> np.ndarray:
         """Check a user-given physical initial state; return it as float64.
@@ -184,15 +188,17 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     state_doc: str = "the physical state"
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if isinstance(action, np.ndarray) and action.shape == (self.action_dim,):
+        if type(action) is np.ndarray and action.shape == self._action_shape:
             values = action.tolist()
         else:
             values = self._coerce_action(action)
-        for v in values:
-            if not math.isfinite(v):
+        if not math.isfinite(sum(values)):  # one check on the hot path; the sum of finite values overflows only past 1e308
+            if not all(math.isfinite(v) for v in values):
                 raise ValueError(f"{type(self).__name__}: action must be finite, got {action!r}")
         k = self._step_index
-        state, t, u, saturated, error, success, cost, reward, collision = self._transition(self._state, k, values, SCALAR)
+        state, obs, t, u, saturated, error, success, cost, reward, collision = self._transition(
+            self._state, k, values, SCALAR
+        )
         self._state = state
         self._step_index = k + 1
         info = {
@@ -206,7 +212,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         if self.render_mode == "human":
             self.render()
-        return np.array(self._observe(state, t, SCALAR)), reward, collision, False, info
+        return np.array(obs), reward, collision, False, info
 
     def _coerce_action(self, action: Any) -> list[float]:
         try:

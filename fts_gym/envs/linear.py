@@ -28,11 +28,11 @@ class _LinearPlantEnv(FiniteTimeEnv):
     def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
         return self._zoh.step(state, u)
 
-    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
-        return [x - r for x, r in zip(state, self._target_c)]
-
-    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
-        return norm(self._observe(state, t, ops), ops)
+    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        error = [x - r for x, r in zip(state, self._target_c)]
+        distance = norm(error, ops)
+        no = distance != distance  # never true for finite states: no safety constraint here
+        return error, distance, no, no
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(-self.start_spread, self.start_spread, size=self.state_dim)
@@ -87,6 +87,8 @@ class NIntegratorEnv(_LinearPlantEnv):
     ## Version History
     * v0: initial version.
     """
+
+    error_scale = 5.0
 
     def __init__(
         self,

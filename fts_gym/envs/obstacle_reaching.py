@@ -8,7 +8,7 @@ import numpy as np
 
 from fts_gym.envs._validation import dimension, finite_array, positive_float
 from fts_gym.envs.base import FiniteTimeEnv
-from fts_gym.systems import SCALAR, norm, single_integrator_step
+from fts_gym.systems import SCALAR, single_integrator_step, squared_norm
 
 
 class ObstacleReachingEnv(FiniteTimeEnv):
@@ -130,20 +130,11 @@ class ObstacleReachingEnv(FiniteTimeEnv):
     def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
         return single_integrator_step(state, u, self.dt)
 
-    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
-        return [x - g for x, g in zip(state, self._goal_c)] + [x - o for x, o in zip(state, self._obstacle_c)]
-
-    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
-        return norm([x - g for x, g in zip(state, self._goal_c)], ops)
-
-    def _obstacle_distance(self, state: list[Any], ops: Any) -> Any:
-        return norm([x - o for x, o in zip(state, self._obstacle_c)], ops)
-
-    def _violation(self, state: list[Any], ops: Any) -> Any:
-        return self._obstacle_distance(state, ops) < self.safe_distance
-
-    def _collision(self, state: list[Any], ops: Any) -> Any:
-        return self._obstacle_distance(state, ops) < self.obstacle_radius
+    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        to_goal = [x - g for x, g in zip(state, self._goal_c)]
+        to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
+        clearance = ops.sqrt(squared_norm(to_obstacle))
+        return to_goal + to_obstacle, ops.sqrt(squared_norm(to_goal)), clearance < self.safe_distance, clearance < self.obstacle_radius
 
     # ------------------------------------------------------------------ episodes
     def _new_episode(self, rng: np.random.Generator) -> None:

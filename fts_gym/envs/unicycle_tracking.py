@@ -88,17 +88,14 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 
     def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
-        return list(unicycle_step(state[0], state[1], state[2], u[0], u[1], self.dt, ops))
+        return unicycle_step(state[0], state[1], state[2], u[0], u[1], self.dt, ops)
 
-    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
+    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         rx, ry, vx, vy, ax, ay = self.reference.components(t, ops)
-        theta = state[2]
-        return [state[0] - rx, state[1] - ry, ops.cos(theta), ops.sin(theta), vx, vy, ax, ay]
-
-    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
-        rx, ry = self.reference.components(t, ops)[:2]
-        ex, ey = state[0] - rx, state[1] - ry
-        return ops.sqrt(ex * ex + ey * ey)
+        ex, ey, theta = state[0] - rx, state[1] - ry, state[2]
+        obs = [ex, ey, ops.cos(theta), ops.sin(theta), vx, vy, ax, ay]
+        no = ex != ex  # never true for finite states: there is no safety constraint here
+        return obs, ops.sqrt(ex * ex + ey * ey), no, no
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         r0 = self.reference(0.0)[0]

@@ -47,6 +47,16 @@ class ScalarOps:
         return a if cond else b
 
     @staticmethod
+    def clip_unit(values: list[float]) -> tuple[list[float], bool]:
+        """Clip each value to [-1, 1]; also return whether clipping changed any."""
+        clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
+        return clipped, clipped != values
+
+    @staticmethod
+    def indicator(cond: bool) -> float:
+        return 1.0 if cond else 0.0
+
+    @staticmethod
     def any_true(*conds: bool) -> bool:
         return any(conds)
 
@@ -78,6 +88,19 @@ class ArrayOps:
         return np.where(cond, a, b)
 
     @staticmethod
+    def clip_unit(values: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+        """Clip each component to [-1, 1]; also return where clipping changed any."""
+        clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
+        changed = clipped[0] != values[0]
+        for c, v in zip(clipped[1:], values[1:]):
+            changed = changed | (c != v)
+        return clipped, changed
+
+    @staticmethod
+    def indicator(cond: np.ndarray) -> np.ndarray:
+        return cond.astype(np.float64)
+
+    @staticmethod
     def any_true(*conds: np.ndarray) -> np.ndarray:
         out = conds[0]
         for c in conds[1:]:
@@ -99,6 +122,8 @@ def squared_norm(components: "list[Any] | tuple[Any, ...]") -> Any:
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
     layout) keeps single and vector envs bitwise identical.
     """
+    if len(components) == 2:  # the common planar case, unrolled: same order, same bits
+        return components[0] * components[0] + components[1] * components[1]
     total = components[0] * components[0]
     for c in components[1:]:
         total = total + c * c

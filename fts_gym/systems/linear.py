@@ -67,10 +67,13 @@ def canonical_form(a: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
 class LinearZOH:
     """Exact sampled-data step of a linear system, batch-aware.
 
-    The matrix exponential is computed once, at construction. The step is the
-    matrix-vector product written as a fixed-order sum over columns, so that a
-    batch of states and a single state give bitwise-identical results (BLAS
-    kernels choose their summation order by problem size).
+    The matrix exponential is computed once, at construction. The step
+    ``Ad x + Bd u`` is compiled once into straight-line Python (the entries of
+    ``Ad`` and ``Bd`` as float constants, exact zeros left out), which serves
+    both back ends: for Python floats it costs one function call instead of
+    nested loops, and for arrays it is one ufunc per nonzero entry. A fixed
+    summation order (rather than BLAS, which picks its order by problem size)
+    makes a batch of states and a single state give bitwise-identical results.
 
     Parameters
     ----------
@@ -82,10 +85,7 @@ class LinearZOH:
 
     def __init__(self, A: np.ndarray, B: np.ndarray, dt: float) -> None:
         self.Ad, self.Bd = zoh_discretize(A, B, dt)
-        # Python floats: the scalar back end multiplies floats, the array back end
-        # multiplies a float by an array; both are the same IEEE operation.
-        self._ad_rows = tuple(tuple(float(v) for v in row) for row in self.Ad)
-        self._bd_rows = tuple(tuple(float(v) for v in row) for row in self.Bd)
+        self._step = _compile_affine_map(self.Ad, self.Bd)
 
     def step(self, state: Sequence[Any], control: Sequence[Any]) -> list[Any]:
         """Return the components of ``Ad x + Bd u``.
@@ -95,12 +95,23 @@ class LinearZOH:
         state : sequence of float or ndarray, length n
         control : sequence of float or ndarray, length m
         """
-        out = []
-        for ad_row, bd_row in zip(self._ad_rows, self._bd_rows):
-            acc = ad_row[0] * state[0]
-            for coeff, xj in zip(ad_row[1:], state[1:]):
-                acc = acc + coeff * xj
-            for coeff, uk in zip(bd_row, control):
-                acc = acc + coeff * uk
-            out.append(acc)
-        return out
+        return self._step(state, control)
+
+
+def _compile_affine_map(Ad: np.ndarray, Bd: np.ndarray) -> Any:
+    """Build ``f(x, u) -> [sum_j Ad[i, j] x_j + sum_k Bd[i, k] u_k for i]`` as straight-line code.
+
+    Terms with an exactly zero coefficient are dropped: they add ``0 * v``,
+    which changes nothing for finite ``v``. ``repr`` of a float round-trips
+    exactly, so the compiled constants are the matrix entries bit for bit.
+    """
+    n, m = Bd.shape
+    rows = []
+    for i in range(n):
+        terms = [f"{float(Ad[i, j])!r} * x[{j}]" for j in range(n) if Ad[i, j] != 0.0]
+        terms += [f"{float(Bd[i, k])!r} * u[{k}]" for k in range(m) if Bd[i, k] != 0.0]
+        rows.append(" + ".join(terms) if terms else "0.0 * x[0]")
+    source = "def affine_map(x, u):\n    return [" + ", ".join(rows) + "]\n"
+    namespace: dict[str, Any] = {}
+    exec(compile(source, "<fts_gym.systems.linear affine map>", "exec"), namespace)  # noqa: S102 - generated from floats only
+    return namespace["affine_map"]

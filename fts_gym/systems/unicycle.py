@@ -7,7 +7,7 @@ from typing import Any
 
 def unicycle_step(
     x: Any, y: Any, theta: Any, u: Any, omega: Any, dt: float, ops: Any
-) -> tuple[Any, Any, Any]:
+) -> list[Any]:
     r"""Advance the unicycle exactly over one period with ``(u, omega)`` held.
 
     Integrating :math:`\dot x = u\cos\theta,\ \dot y = u\sin\theta,\ \dot\theta = \omega`
@@ -34,15 +34,11 @@ def unicycle_step(
 
     Returns
     -------
-    tuple
-        ``(x, y, theta)`` after ``dt``.
+    list
+        ``[x, y, theta]`` after ``dt``.
     """
     half_turn = 0.5 * omega * dt
     chord = u * dt * ops.sinc(half_turn)
     mid_heading = theta + half_turn
-    return (
-        x + chord * ops.cos(mid_heading),
-        y + chord * ops.sin(mid_heading),
-        theta + omega * dt,
-    )
+    return [x + chord * ops.cos(mid_heading), y + chord * ops.sin(mid_heading), theta + omega * dt]
 
