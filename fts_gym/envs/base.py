@@ -141,27 +141,44 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         initial = reset_options(type(self).__name__, options)
-        self._new_episode(self.np_random)
-        if initial is None:
-            state = self._sample_initial_state(self.np_random)
-        else:
-            state = self.validate_initial_state(initial)
-        self._state = [float(v) for v in state]
+        self._state, obs, info = self._start_episode(self.np_random, initial)
         self._step_index = 0
         self._trail = []
-        obs, error, violation, _ = self._measure(self._state, 0.0, SCALAR)
+        if self.render_mode == "human":
+            self.render()
+        return np.array(obs), info
+
+    def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
+        """Draw (or validate) an episode's start: ``(state components, observation components, info)``.
+
+        The vector env resets each of its sub-envs with this same routine and
+        that sub-env's generator, so both front ends draw identical episodes.
+        """
+        self._new_episode(rng)
+        if initial_state is None:
+            start = self._sample_initial_state(rng)
+        else:
+            start = self.validate_initial_state(initial_state)
+        state = [float(v) for v in start]
+        obs, error, violation, _ = self._measure(state, 0.0, SCALAR)
         info = {
             "t": 0.0,
-            "state": np.array(self._state),
-            "error_norm": float(error),
-            "is_success": bool(error <= self.goal_tolerance),
+            "state": np.array(state),
+            "error_norm": error,
+            "is_success": error <= self.goal_tolerance,
             "cost": 1.0 if violation else 0.0,
             "action_physical": np.zeros(self.action_dim),
             "saturated": False,
         }
-        if self.render_mode == "human":
-            self.render()
-        return np.array(obs), info
+        return state, obs, info
+
+    def _episode_parameters(self) -> dict[str, list[float]]:
+        """Task parameters redrawn per episode, as component lists (attribute name -> values).
+
+        Empty unless the env randomizes its task; the vector env keeps one value
+        per sub-env for each.
+        """
+        return {}
 
     def validate_initial_state(self, initial_state: Any) -> np.ndarray:
         """Check a user-given physical initial state; return it as float64.

@@ -150,6 +150,11 @@ class ObstacleReachingEnv(FiniteTimeEnv):
                 break
         self._set_layout(goal, obstacle)
 
+    def _episode_parameters(self) -> dict[str, list[float]]:
+        if not self.randomize_layout:
+            return {}
+        return {"_goal_c": list(self._goal_c), "_obstacle_c": list(self._obstacle_c)}
+
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         n = self.state_dim
         while True:

@@ -1,0 +1,274 @@
+"""Native NumPy vector envs: one batched implementation per env, on the single env's own physics.
+
+``gym.make_vec("fts_gym/NIntegrator-v0", num_envs=4096)`` returns a
+:class:`FiniteTimeVectorEnv`. It holds two instances of the single env class:
+
+* a *batch model*, whose hooks (``_advance``, ``_measure``) and shared
+  ``_transition`` run on the :data:`~fts_gym.systems.ARRAY` back end, one ufunc
+  per operation over all sub-envs;
+* a *sampler*, which resets one sub-env at a time with that sub-env's own
+  generator through the single env's ``_start_episode``.
+
+So physics, reward, info, validation and initial-state distributions have one
+implementation. Sub-env ``i`` reset with ``seed`` uses ``seed + i``, exactly as
+:class:`gymnasium.vector.SyncVectorEnv`, and elementwise float64 arithmetic in a
+fixed order makes the two bitwise identical.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv
+from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
+from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
+from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
+from fts_gym.systems import ARRAY
+
+
+class FiniteTimeVectorEnv(VectorEnv):
+    """Batched front end of a :class:`~fts_gym.envs.base.FiniteTimeEnv` subclass.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-environments.
+    max_episode_steps : int, optional
+        Truncation length (``gym.make_vec`` passes the registered value).
+    autoreset_mode : AutoresetMode or str
+        ``NEXT_STEP`` (default), ``SAME_STEP`` (the done sub-env is reset in the same
+        step; ``info["final_obs"]`` and ``info["final_info"]`` hold its last step) or
+        ``DISABLED`` (reset with ``options={"reset_mask": mask}``).
+    render_mode : None
+        Rendering is offered by the single env only.
+    **kwargs
+        The single env's constructor arguments, validated by it.
+
+    Notes
+    -----
+    ``reset(options={"initial_state": x})`` takes one state for every sub-env
+    (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
+    Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
+    """
+
+    env_class: ClassVar[type[FiniteTimeEnv]]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        name = f"{type(self).__name__}"
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"{name}: num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+        ):
+            raise ValueError(f"{name}: max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        except ValueError:
+            raise ValueError(f"{name}: autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from None
+        if render_mode is not None:
+            raise ValueError(f"{name}: rendering is offered by the single env only; got render_mode={render_mode!r}")
+        self.render_mode = None
+        self.metadata = dict(self.metadata, autoreset_mode=self.autoreset_mode)
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self._batch = self.env_class(**kwargs)
+        self._sampler = self.env_class(**kwargs)
+        self.single_action_space = self._batch.action_space
+        self.single_observation_space = self._batch.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        n = self.num_envs
+        self._state = [np.zeros(n) for _ in range(self._batch.state_dim)]
+        self._step_index = np.zeros(n, dtype=np.int64)
+        self._done = np.zeros(n, dtype=bool)
+        self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
+        self._params: dict[str, list[np.ndarray]] = {}
+        self._started = False
+
+    @property
+    def unwrapped_model(self) -> FiniteTimeEnv:
+        """The single env instance holding the task parameters (``dt``, ``action_scale``, ...)."""
+        return self._sampler
+
+    def __getattr__(self, name: str) -> Any:
+        # Task parameters (dt, action_scale, goal_tolerance, goal, A, ...) read like the single env's.
+        sampler = self.__dict__.get("_sampler")
+        if name.startswith("_") or sampler is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(sampler, name)
+
+    # ------------------------------------------------------------------ resets
+    def _reset_one(self, i: int, initial_state: Any) -> tuple[list[float], dict[str, Any]]:
+        state, obs, info = self._sampler._start_episode(self._rngs[i], initial_state)
+        for component, value in zip(self._state, state):
+            component[i] = value
+        self._step_index[i] = 0
+        for key, values in self._sampler._episode_parameters().items():
+            if key not in self._params:
+                self._params[key] = [np.full(self.num_envs, v) for v in values]
+                setattr(self._batch, key, self._params[key])
+            for column, v in zip(self._params[key], values):
+                column[i] = v
+        return obs, info
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        name = type(self).__name__
+        options = dict(options or {})
+        if not isinstance(options, dict):
+            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
+        mask = options.pop("reset_mask", None)
+        initial = options.pop("initial_state", None)
+        if options:
+            raise ValueError(f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'")
+        n = self.num_envs
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
+        if seed is not None:
+            seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"{name}: seed must be an int or a list of {n} ints, got {seed!r}")
+            for i in np.flatnonzero(mask):
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+        per_env = self._split_initial_state(initial)
+        obs = np.zeros((n, self._batch.obs_dim)) if not self._started else self._observations.copy()
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            obs_i, info_i = self._reset_one(int(i), per_env[i])
+            obs[i] = obs_i
+            self._store_info(infos, info_i, int(i))
+        self._done[mask] = False
+        self._started = True
+        self._observations = obs
+        return obs.copy(), infos
+
+    def _split_initial_state(self, initial: Any) -> list[Any]:
+        n, d = self.num_envs, self._batch.state_dim
+        if initial is None:
+            return [None] * n
+        arr = np.asarray(initial, dtype=np.float64)
+        if arr.shape == (d,):
+            return [arr] * n
+        if arr.shape == (n, d):
+            return list(arr)
+        raise ValueError(
+            f"{type(self).__name__}: initial_state must have shape ({d},) or ({n}, {d}), got shape {arr.shape}: {initial!r}"
+        )
+
+    def _store_info(self, infos: dict[str, Any], info: dict[str, Any], i: int) -> None:
+        """Write one sub-env's info into the batched info dict (Gymnasium's ``_key`` mask convention)."""
+        n = self.num_envs
+        for key, value in info.items():
+            if key not in infos:
+                arr = np.asarray(value)
+                infos[key] = np.zeros((n,) + arr.shape, dtype=arr.dtype)
+                infos["_" + key] = np.zeros(n, dtype=bool)
+            infos[key][i] = value
+            infos["_" + key][i] = True
+
+    # ------------------------------------------------------------------ steps
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        name = type(self).__name__
+        if not self._started:
+            raise RuntimeError(f"{name}: call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, self._batch.action_dim):
+            raise ValueError(f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+            raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
+        if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
+            raise RuntimeError(f"{name}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}")
+        state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
+            self._state, self._step_index, [a[:, j] for j in range(a.shape[1])], ARRAY
+        )
+        self._state = state
+        self._step_index = self._step_index + 1
+        truncated = (
+            self._step_index >= self.max_episode_steps if self.max_episode_steps is not None else np.zeros(self.num_envs, dtype=bool)
+        )
+        obs = np.stack(obs_c, axis=1)
+        mask = np.ones(self.num_envs, dtype=bool)
+        infos: dict[str, Any] = {
+            "t": t,
+            "state": np.stack(state, axis=1),
+            "error_norm": error,
+            "is_success": success,
+            "cost": cost,
+            "action_physical": np.stack(u, axis=1),
+            "saturated": saturated,
+        }
+        for key in INFO_KEYS:
+            infos["_" + key] = mask
+        reward = np.asarray(reward, dtype=np.float64)
+        terminated = np.asarray(terminated, dtype=bool)
+
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._done.any():
+            # Sub-envs that ended last step are reset now instead of stepped.
+            for i in np.flatnonzero(self._done):
+                obs_i, info_i = self._reset_one(int(i), None)
+                obs[i] = obs_i
+                for key, value in info_i.items():
+                    infos[key][i] = value
+            reward[self._done] = 0.0
+            terminated[self._done] = False
+            truncated[self._done] = False
+        done = terminated | truncated
+        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            final_info: dict[str, Any] = {}
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i].copy()
+                self._store_info(final_info, {key: infos[key][i] for key in INFO_KEYS}, int(i))
+                obs_i, info_i = self._reset_one(int(i), None)
+                obs[i] = obs_i
+                for key, value in info_i.items():
+                    infos[key][i] = value
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+        self._done = done
+        self._observations = obs
+        return obs, reward, terminated, truncated, infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._sampler.close()
+
+
+class UnicycleTrackingVectorEnv(FiniteTimeVectorEnv):
+    """Vector version of :class:`~fts_gym.envs.UnicycleTrackingEnv` (same kwargs)."""
+
+    env_class = UnicycleTrackingEnv
+
+
+class ObstacleReachingVectorEnv(FiniteTimeVectorEnv):
+    """Vector version of :class:`~fts_gym.envs.ObstacleReachingEnv` (same kwargs)."""
+
+    env_class = ObstacleReachingEnv
+
+
+class NIntegratorVectorEnv(FiniteTimeVectorEnv):
+    """Vector version of :class:`~fts_gym.envs.NIntegratorEnv` (same kwargs)."""
+
+    env_class = NIntegratorEnv
+
+
+class LinearSystemVectorEnv(FiniteTimeVectorEnv):
+    """Vector version of :class:`~fts_gym.envs.LinearSystemEnv` (same kwargs)."""
+
+    env_class = LinearSystemEnv
