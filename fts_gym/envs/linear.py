@@ -170,8 +170,12 @@ class LinearSystemEnv(_LinearPlantEnv):
         if random_system_seed is not None:
             if A is not None or B is not None:
                 raise ValueError(f"{name}: give either A and B or random_system_seed, not both")
-            if isinstance(random_system_seed, bool) or not isinstance(random_system_seed, (int, np.integer)):
-                raise ValueError(f"{name}: random_system_seed must be an integer, got {random_system_seed!r}")
+            if (
+                isinstance(random_system_seed, bool)
+                or not isinstance(random_system_seed, (int, np.integer))
+                or random_system_seed < 0
+            ):
+                raise ValueError(f"{name}: random_system_seed must be an integer >= 0, got {random_system_seed!r}")
             A, B = random_controllable_pair(n, int(random_system_seed))
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:

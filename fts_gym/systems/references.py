@@ -143,7 +143,7 @@ class CallableReference(Reference):
 
     def __init__(self, fn: ReferenceFn, speed_bound: float | None = None) -> None:
         if not callable(fn):
-            raise TypeError(f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}")
+            raise ValueError(f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}")
         self.fn = fn
         self.speed_bound = speed_bound
         self._evaluate(0.0)

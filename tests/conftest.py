@@ -1,0 +1,56 @@
+"""Shared test configuration: headless rendering, single-threaded torch, hypothesis profile."""
+
+from __future__ import annotations
+
+import os
+
+# Headless machines (CI, containers) have no display: pygame's dummy video driver
+# lets render_mode="human" open a window that is never shown.
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import gymnasium as gym  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+import fts_gym  # noqa: E402,F401  (registers the envs)
+
+try:  # the shared 2-core machine: never let torch spawn a thread per core
+    import torch
+
+    torch.set_num_threads(1)
+except ImportError:  # pragma: no cover - torch is part of the test extra
+    pass
+
+# Deterministic, bounded property tests: no deadline (shared CPU), derandomized
+# so a CI failure reproduces locally with the same examples.
+settings.register_profile(
+    "fts_gym",
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fts_gym"))
+
+
+@pytest.fixture(params=fts_gym.ENV_IDS)
+def env_id(request: pytest.FixtureRequest) -> str:
+    """Each registered env id in turn."""
+    return request.param
+
+
+@pytest.fixture
+def make_env():
+    """Factory ``make_env(env_id, **kwargs)`` that closes every env it made."""
+    made: list[gym.Env] = []
+
+    def _make(env_id: str, **kwargs) -> gym.Env:
+        env = gym.make(env_id, **kwargs)
+        made.append(env)
+        return env
+
+    yield _make
+    for env in made:
+        env.close()
+
