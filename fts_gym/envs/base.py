@@ -78,12 +78,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     # ------------------------------------------------------------------ physics hooks
     obs_dim: int
 
-    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
-        """Exact zero-order-hold step of the physical state over ``dt``."""
+    def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
+        """Exact zero-order-hold step of the physical state over ``[k dt, (k + 1) dt]``."""
         raise NotImplementedError
 
-    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
-        """Everything read off a state at time ``t``, in one pass.
+    def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        """Everything read off a state at step ``k`` (time ``k dt``), in one pass.
 
         Returns ``(observation components, error_norm, violation, collision)``:
         the observation in relative coordinates, the distance to the goal or
@@ -94,13 +94,13 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         raise NotImplementedError
 
-    def _observe(self, state: list[Any], t: Any, ops: Any) -> list[Any]:
-        """Observation components (relative coordinates)."""
-        return self._measure(state, t, ops)[0]
+    def _observe(self, state: list[Any], k: Any, ops: Any) -> list[Any]:
+        """Observation components (relative coordinates) at step ``k``."""
+        return self._measure(state, k, ops)[0]
 
-    def _error_norm(self, state: list[Any], t: Any, ops: Any) -> Any:
-        """Distance to the goal or reference."""
-        return self._measure(state, t, ops)[1]
+    def _error_norm(self, state: list[Any], k: Any, ops: Any) -> Any:
+        """Distance to the goal or reference at step ``k``."""
+        return self._measure(state, k, ops)[1]
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
@@ -122,9 +122,10 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         clipped, saturated = ops.clip_unit(action)
         u = [c * s for c, s in zip(clipped, self._scale)]
         dt = self.dt
-        next_state = self._advance(state, step_index * dt, u, ops)
-        t_next = (step_index + 1) * dt
-        obs, error, violation, collision = self._measure(next_state, t_next, ops)
+        next_state = self._advance(state, step_index, u, ops)
+        k_next = step_index + 1
+        t_next = k_next * dt
+        obs, error, violation, collision = self._measure(next_state, k_next, ops)
         cost = ops.indicator(violation)
         effort = clipped[0] * clipped[0]
         for c in clipped[1:]:
@@ -149,28 +150,46 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(obs), info
 
     def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
-        """Draw (or validate) an episode's start: ``(state components, observation components, info)``.
+        """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
+        state = self._draw_start(rng, initial_state)
+        obs, error, violation, _ = self._measure(state, 0, SCALAR)
+        return state, obs, self._reset_info(state, error, violation, SCALAR)
 
-        The vector env resets each of its sub-envs with this same routine and
-        that sub-env's generator, so both front ends draw identical episodes.
+    def _draw_start(self, rng: np.random.Generator, initial_state: Any) -> list[float]:
+        """Redraw the episode's task parameters and its initial state (or validate the given one).
+
+        The vector env resets each sub-env with this same routine and that
+        sub-env's generator, so both front ends draw identical episodes.
         """
         self._new_episode(rng)
         if initial_state is None:
             start = self._sample_initial_state(rng)
         else:
             start = self.validate_initial_state(initial_state)
-        state = [float(v) for v in start]
-        obs, error, violation, _ = self._measure(state, 0.0, SCALAR)
-        info = {
-            "t": 0.0,
-            "state": np.array(state),
+        return [float(v) for v in start]
+
+    def _reset_info(self, state: Any, error: Any, violation: Any, ops: Any) -> dict[str, Any]:
+        """The info of a reset, for one state (``SCALAR``) or rows of states (``ARRAY``)."""
+        if ops is SCALAR:
+            return {
+                "t": 0.0,
+                "state": np.array(state),
+                "error_norm": error,
+                "is_success": error <= self.goal_tolerance,
+                "cost": 1.0 if violation else 0.0,
+                "action_physical": np.zeros(self.action_dim),
+                "saturated": False,
+            }
+        rows = len(error)
+        return {
+            "t": np.zeros(rows),
+            "state": state,
             "error_norm": error,
             "is_success": error <= self.goal_tolerance,
-            "cost": 1.0 if violation else 0.0,
-            "action_physical": np.zeros(self.action_dim),
-            "saturated": False,
+            "cost": ops.indicator(violation),
+            "action_physical": np.zeros((rows, self.action_dim)),
+            "saturated": np.zeros(rows, dtype=bool),
         }
-        return state, obs, info
 
     def _episode_parameters(self) -> dict[str, list[float]]:
         """Task parameters redrawn per episode, as component lists (attribute name -> values).

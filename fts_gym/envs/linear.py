@@ -25,10 +25,10 @@ class _LinearPlantEnv(FiniteTimeEnv):
         self._zoh = LinearZOH(A, B, positive_float(type(self).__name__, "dt", dt))
         self._target_c = [float(v) for v in target]
 
-    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+    def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return self._zoh.step(state, u)
 
-    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+    def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         error = [x - r for x, r in zip(state, self._target_c)]
         distance = norm(error, ops)
         no = distance != distance  # never true for finite states: no safety constraint here
@@ -46,7 +46,7 @@ class _LinearPlantEnv(FiniteTimeEnv):
             "path": None,
             "trail": np.array(self._trail),
             "obstacle": None,
-            "text": f"t={self.t:5.2f}s  |x-x_d|={self._error_norm(self._state, 0.0, SCALAR):.3f}",
+            "text": f"t={self.t:5.2f}s  |x-x_d|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 
 

@@ -127,10 +127,10 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         self._obstacle_c: list[Any] = [float(v) for v in self.obstacle]
 
     # ------------------------------------------------------------------ physics hooks
-    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+    def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return single_integrator_step(state, u, self.dt)
 
-    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+    def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         to_goal = [x - g for x, g in zip(state, self._goal_c)]
         to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
         clearance = ops.sqrt(squared_norm(to_obstacle))
@@ -187,7 +187,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             "path": None,
             "trail": np.array(self._trail),
             "obstacle": (self.obstacle[:2].copy(), self.obstacle_radius, self.safe_distance),
-            "text": f"t={self.t:5.2f}s  |x-tau|={self._error_norm(self._state, 0.0, SCALAR):.3f}",
+            "text": f"t={self.t:5.2f}s  |x-tau|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from fts_gym.envs._validation import positive_float
 from fts_gym.envs.base import FiniteTimeEnv
-from fts_gym.systems import SCALAR, Reference, make_reference, unicycle_step
+from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
 
 
 class UnicycleTrackingEnv(FiniteTimeEnv):
@@ -84,14 +84,40 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         render_mode: str | None = None,
     ) -> None:
         self.reference = make_reference(reference)
+        self._reference_rows: list[tuple[float, ...]] = []
+        self._reference_columns: list[np.ndarray] = [np.zeros(0) for _ in range(6)]
         self.start_spread = positive_float(type(self).__name__, "start_spread", start_spread)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 
-    def _advance(self, state: list[Any], t: Any, u: list[Any], ops: Any) -> list[Any]:
+    def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return unicycle_step(state[0], state[1], state[2], u[0], u[1], self.dt, ops)
 
-    def _measure(self, state: list[Any], t: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
-        rx, ry, vx, vy, ax, ay = self.reference.components(t, ops)
+    def _reference_at(self, k: Any, ops: Any) -> tuple[Any, ...]:
+        """``(rx, ry, vx, vy, ax, ay)`` at the control instants ``t = k dt``, tabulated.
+
+        The reference is only ever needed at ``t_k = k dt``, so it is evaluated
+        once per instant (in blocks, as far as episodes reach) and looked up
+        afterwards: a list index for one env, a gather for a vector env. The
+        table holds exactly the values a direct evaluation gives.
+        """
+        if ops is SCALAR:
+            if k >= len(self._reference_rows):
+                self._extend_reference_table(k)
+            return self._reference_rows[k]
+        if k.max(initial=0) >= len(self._reference_rows):
+            self._extend_reference_table(int(k.max()))
+        return tuple(column[k] for column in self._reference_columns)
+
+    def _extend_reference_table(self, k: int) -> None:
+        old = len(self._reference_rows)
+        new = max(2 * old, k + 1, 256)
+        times = np.arange(old, new) * self.dt
+        block = [np.broadcast_to(np.asarray(c, dtype=np.float64), times.shape) for c in self.reference.components(times, ARRAY)]
+        self._reference_columns = [np.concatenate([col, b]) for col, b in zip(self._reference_columns, block)]
+        self._reference_rows = list(zip(*[col.tolist() for col in self._reference_columns]))
+
+    def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        rx, ry, vx, vy, ax, ay = self._reference_at(k, ops)
         ex, ey, theta = state[0] - rx, state[1] - ry, state[2]
         obs = [ex, ey, ops.cos(theta), ops.sin(theta), vx, vy, ax, ay]
         no = ex != ex  # never true for finite states: there is no safety constraint here
@@ -114,6 +140,6 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
             "path": past,
             "trail": np.array(self._trail),
             "obstacle": None,
-            "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, t, SCALAR):.3f}",
+            "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 

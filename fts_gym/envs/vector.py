@@ -17,6 +17,7 @@ fixed order makes the two bitwise identical.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, ClassVar
 
 import numpy as np
@@ -111,18 +112,35 @@ class FiniteTimeVectorEnv(VectorEnv):
         return getattr(sampler, name)
 
     # ------------------------------------------------------------------ resets
-    def _reset_one(self, i: int, initial_state: Any) -> tuple[list[float], dict[str, Any]]:
-        state, obs, info = self._sampler._start_episode(self._rngs[i], initial_state)
-        for component, value in zip(self._state, state):
-            component[i] = value
-        self._step_index[i] = 0
-        for key, values in self._sampler._episode_parameters().items():
-            if key not in self._params:
-                self._params[key] = [np.full(self.num_envs, v) for v in values]
-                setattr(self._batch, key, self._params[key])
-            for column, v in zip(self._params[key], values):
-                column[i] = v
-        return obs, info
+    def _reset_many(self, indices: np.ndarray, initial_states: list[Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the sub-envs ``indices``: observation rows and info rows for them.
+
+        Each start is drawn by the single env's ``_draw_start`` with the
+        sub-env's own generator (so the draws equal a single env's); the
+        observations and infos of all of them are then computed at once.
+        """
+        starts, params = [], []
+        for i in indices:
+            starts.append(self._sampler._draw_start(self._rngs[i], initial_states[i]))
+            params.append(self._sampler._episode_parameters())
+        rows = np.array(starts).reshape(len(indices), self._batch.state_dim)
+        columns = [rows[:, j] for j in range(rows.shape[1])]
+        for component, column in zip(self._state, columns):
+            component[indices] = column
+        self._step_index[indices] = 0
+        model = self._batch
+        if params and params[0]:
+            model = copy.copy(self._batch)
+            for key in params[0]:
+                values = np.array([p[key] for p in params])
+                if key not in self._params:
+                    self._params[key] = [np.zeros(self.num_envs) for _ in range(values.shape[1])]
+                    setattr(self._batch, key, self._params[key])
+                for full, column in zip(self._params[key], values.T):
+                    full[indices] = column
+                setattr(model, key, list(values.T))
+        obs_c, error, violation, _ = model._measure(columns, np.zeros(len(indices), dtype=np.int64), ARRAY)
+        return np.array(obs_c).T, self._batch._reset_info(rows, error, violation, ARRAY)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         name = type(self).__name__
@@ -148,11 +166,14 @@ class FiniteTimeVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
         per_env = self._split_initial_state(initial)
         obs = np.zeros((n, self._batch.obs_dim)) if not self._started else self._observations.copy()
+        indices = np.flatnonzero(mask)
+        obs_rows, info_rows = self._reset_many(indices, per_env)
+        obs[indices] = obs_rows
         infos: dict[str, Any] = {}
-        for i in np.flatnonzero(mask):
-            obs_i, info_i = self._reset_one(int(i), per_env[i])
-            obs[i] = obs_i
-            self._store_info(infos, info_i, int(i))
+        for key, value in info_rows.items():
+            infos[key] = np.zeros((n,) + value.shape[1:], dtype=value.dtype)
+            infos[key][indices] = value
+            infos["_" + key] = mask.copy()
         self._done[mask] = False
         self._started = True
         self._observations = obs
@@ -203,15 +224,15 @@ class FiniteTimeVectorEnv(VectorEnv):
         truncated = (
             self._step_index >= self.max_episode_steps if self.max_episode_steps is not None else np.zeros(self.num_envs, dtype=bool)
         )
-        obs = np.stack(obs_c, axis=1)
+        obs = np.array(obs_c).T  # (num_envs, obs_dim) in Fortran order: one copy instead of a strided stack
         mask = np.ones(self.num_envs, dtype=bool)
         infos: dict[str, Any] = {
             "t": t,
-            "state": np.stack(state, axis=1),
+            "state": np.array(state).T,
             "error_norm": error,
             "is_success": success,
             "cost": cost,
-            "action_physical": np.stack(u, axis=1),
+            "action_physical": np.array(u).T,
             "saturated": saturated,
         }
         for key in INFO_KEYS:
@@ -221,11 +242,7 @@ class FiniteTimeVectorEnv(VectorEnv):
 
         if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._done.any():
             # Sub-envs that ended last step are reset now instead of stepped.
-            for i in np.flatnonzero(self._done):
-                obs_i, info_i = self._reset_one(int(i), None)
-                obs[i] = obs_i
-                for key, value in info_i.items():
-                    infos[key][i] = value
+            self._write_resets(np.flatnonzero(self._done), obs, infos)
             reward[self._done] = 0.0
             terminated[self._done] = False
             truncated[self._done] = False
@@ -233,18 +250,23 @@ class FiniteTimeVectorEnv(VectorEnv):
         if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             final_info: dict[str, Any] = {}
-            for i in np.flatnonzero(done):
+            ended = np.flatnonzero(done)
+            for i in ended:
                 final_obs[i] = obs[i].copy()
                 self._store_info(final_info, {key: infos[key][i] for key in INFO_KEYS}, int(i))
-                obs_i, info_i = self._reset_one(int(i), None)
-                obs[i] = obs_i
-                for key, value in info_i.items():
-                    infos[key][i] = value
+            self._write_resets(ended, obs, infos)
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._done = done
         self._observations = obs
         return obs, reward, terminated, truncated, infos
+
+    def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
+        """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
+        obs_rows, info_rows = self._reset_many(indices, [None] * self.num_envs)
+        obs[indices] = obs_rows
+        for key, value in info_rows.items():
+            infos[key][indices] = value
 
     def close_extras(self, **kwargs: Any) -> None:
         self._sampler.close()
