@@ -103,7 +103,249 @@ def _run_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS: list[Callable[[Any], None]] = [_add_envs, _add_rollout]
+# ---------------------------------------------------------------------- baseline
+def _add_baseline(sub: Any) -> None:
+    p = sub.add_parser(
+        "baseline",
+        help="evaluate the paper's expert controller on an env (or all) and write episodes.csv + summary.json",
+        description=(
+            "Run the analytic expert (fts_gym.make_expert) for N seeded episodes, print a table of the metrics "
+            "(median [95%% bootstrap CI]) and write episodes.csv and summary.json. Episode i is reset with seed S+i, "
+            "so any policy evaluated with the same seed sees the same initial states."
+        ),
+    )
+    p.add_argument("env_id", nargs="?", default="all", help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (default)")
+    p.add_argument("--episodes", default="100", metavar="N", help="episodes per env (default 100)")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of episode 0 (default 0)")
+    p.add_argument("--env-kwargs", default=None, metavar="JSON", help='env constructor arguments, e.g. \'{"dt": 0.02}\' (single env only)')
+    p.add_argument("--gains", default=None, metavar="JSON", help='expert gains for make_expert, e.g. \'{"alpha": 0.8}\' (single env only)')
+    p.add_argument("--horizon", default=None, metavar="SECONDS", help="episode length in seconds (default: the registry's step count)")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output directory: DIR for one env (default baselines/results/<short id>), DIR/<short id> for all (default baselines/results)",
+    )
+    p.set_defaults(func=_run_baseline)
+
+
+def _int_option(name: str, text: str, minimum: int | None) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise UsageError(f"{name} expects a whole number, got {text!r}") from None
+    if minimum is not None and value < minimum:
+        raise UsageError(f"{name} must be >= {minimum}, got {value}")
+    return value
+
+
+def _resolve_env_ids(text: str) -> list[str]:
+    from fts_gym import ENV_IDS
+
+    if text == "all":
+        return list(ENV_IDS)
+    if text not in ENV_IDS and f"fts_gym/{text}" in ENV_IDS:
+        text = f"fts_gym/{text}"
+    return [check_env_id(text)]
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    import math
+    from pathlib import Path
+
+    from fts_gym.evaluation import format_table, run_baseline, short_name
+
+    env_ids = _resolve_env_ids(args.env_id)
+    episodes = _int_option("--episodes", args.episodes, 1)
+    seed = _int_option("--seed", args.seed, None)
+    env_kwargs = parse_json_object(args.env_kwargs, "--env-kwargs") if args.env_kwargs is not None else None
+    gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
+    if len(env_ids) > 1 and (env_kwargs or gains):
+        raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
+    horizon = None
+    if args.horizon is not None:
+        try:
+            horizon = float(args.horizon)
+        except ValueError:
+            raise UsageError(f"--horizon expects a number of seconds, got {args.horizon!r}") from None
+        if not (math.isfinite(horizon) and horizon > 0):
+            raise UsageError(f"--horizon must be > 0, got {args.horizon!r}")
+    if len(env_ids) == 1:
+        dirs = [Path(args.out) if args.out else Path("baselines/results") / short_name(env_ids[0])]
+    else:
+        root = Path(args.out or "baselines/results")
+        dirs = [root / short_name(e) for e in env_ids]
+    bar = _progress_bar(len(env_ids) * episodes)
+    summaries = {}
+    try:
+        for env_id, out in zip(env_ids, dirs):
+            if bar is not None:
+                bar.set_description(short_name(env_id))
+            _, summary = run_baseline(
+                env_id, out, episodes, seed=seed, env_kwargs=env_kwargs, gains=gains, horizon=horizon,
+                progress=(lambda _r: bar.update(1)) if bar is not None else None,
+            )
+            summaries[short_name(env_id)] = summary
+    finally:
+        if bar is not None:
+            bar.close()
+    print(format_table(summaries), end="")
+    for out in dirs:
+        print(f"wrote {out / 'episodes.csv'} and {out / 'summary.json'}")
+    return 0
+
+
+def _progress_bar(total: int) -> Any:
+    """A tqdm bar on stderr when it is a terminal, or for long runs (>= 1000 episodes); None without tqdm."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    tty = sys.stderr.isatty()
+    if not tty and total < 1000:
+        return None
+    return tqdm(total=total, unit="ep", file=sys.stderr, mininterval=0.2 if tty else 10.0, leave=False)
+
+
+# ---------------------------------------------------------------------- figures
+def _add_figures(sub: Any) -> None:
+    p = sub.add_parser(
+        "figures",
+        help="draw the paper's five simulation figures, settling time vs bound, and a control-period sweep (PNG)",
+        description=(
+            "Reproduce the figures of the paper's Simulations section with the expert controllers, plus one figure "
+            "per env of measured settling time against the theoretical bound and a control-period (dt) sweep. "
+            "Needs matplotlib (extra 'plot')."
+        ),
+    )
+    p.add_argument("--out", default="baselines/figures", metavar="DIR", help="output directory (default baselines/figures)")
+    p.add_argument("--episodes", default="64", metavar="N", help="initial states per env for the bound and sweep figures (default 64)")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of the sampled initial states (default 0)")
+    p.add_argument(
+        "--only",
+        default="all",
+        choices=["all", "paper", "bounds", "sweep"],
+        help="draw only one group of figures (default all)",
+    )
+    p.set_defaults(func=_run_figures)
+
+
+def _run_figures(args: argparse.Namespace) -> int:
+    episodes = _int_option("--episodes", args.episodes, 1)
+    seed = _int_option("--seed", args.seed, None)
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise UsageError('matplotlib is not installed, run `pip install "fts_gym[plot]"`')
+    from fts_gym import plots
+
+    paths = plots.make_figures(args.out, which=args.only, n_episodes=episodes, seed=seed)
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
+# ---------------------------------------------------------------------- train
+def _add_train(sub: Any) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train PPO on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
+        description=(
+            "Train stable-baselines3 PPO on ENV_ID with the hyperparameters of train/hyperparams/ppo.yml (rl-zoo3 format). "
+            "The run goes to OUT/<env>/seed_<S>: model.zip beside vecnormalize.pkl, periodic checkpoints, the learning curve. "
+            "Every file is written atomically; --resume continues from the newest complete checkpoint after a kill. "
+            "Needs the 'train' extra."
+        ),
+    )
+    p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
+    p.add_argument("--algo", default="ppo", help="algorithm (only ppo is configured)")
+    p.add_argument("--timesteps", default=None, metavar="N", help="total env steps (default: n_timesteps of the yml), rounded up to whole rollouts")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of PPO and the training envs (default 0)")
+    p.add_argument("--out", default="train/models", metavar="DIR", help="parent directory of the run (default train/models)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its newest complete checkpoint")
+    p.add_argument("--quick", action="store_true", help="small budget (20k steps) for smoke tests")
+    p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
+    p.add_argument("--checkpoint-every", default=None, metavar="N", help="env steps between checkpoints (default: about 10 per run)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_train)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    (env_id,) = _resolve_env_ids(args.env_id)
+    if args.algo != "ppo":
+        raise UsageError(f"unknown --algo {args.algo!r}; only 'ppo' is configured")
+    timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
+    seed = _int_option("--seed", args.seed, None)
+    every = None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+    from fts_gym.training.train import stderr_log, train
+
+    result = train(
+        env_id, algo=args.algo, timesteps=timesteps, seed=seed, out=args.out, resume=args.resume, quick=args.quick,
+        hyperparams_path=args.hyperparams, checkpoint_every=every, progress_bar=not args.no_progress and sys.stderr.isatty(),
+        log=stderr_log,
+    )
+    print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path} (VecNormalize: {result.vecnormalize_path})")
+    return 0
+
+
+# ---------------------------------------------------------------------- compare
+def _add_compare(sub: Any) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="train PPO over several seeds and compare it with the expert on the same initial states",
+        description=(
+            "For each env: train (or reuse) PPO for each seed, evaluate the expert and every PPO seed on the same seeded "
+            "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
+            "Jobs run in parallel over --jobs local processes. Needs the 'train' and 'plot' extras."
+        ),
+    )
+    p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)")
+    p.add_argument("--seeds", default=None, metavar="LIST", help="comma-separated PPO training seeds (default 0,1,2,3,4; 0,1 with --quick)")
+    p.add_argument("--episodes", default=None, metavar="N", help="evaluation episodes per policy (default 100; 10 with --quick)")
+    p.add_argument("--timesteps", default=None, metavar="N", help="training steps per run (default: each env's n_timesteps)")
+    p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
+    p.add_argument("--out", default="train/results", metavar="DIR", help="results directory (default train/results)")
+    p.add_argument("--models", default="train/models", metavar="DIR", help="trained runs, reused when budget and hyperparameters match (default train/models)")
+    p.add_argument("--quick", action="store_true", help="small budget (20k steps, 2 seeds, 10 episodes) for smoke tests")
+    p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
+    p.set_defaults(func=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    envs: list[str] = []
+    for text in args.envs:
+        for name in text.split(","):
+            if name:
+                envs += [e for e in _resolve_env_ids(name) if e not in envs]
+    seeds = None
+    if args.seeds is not None:
+        seeds = [_int_option("--seeds", s.strip(), 0) for s in args.seeds.split(",") if s.strip()]
+        if not seeds:
+            raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {args.seeds!r}")
+    episodes = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
+    timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
+    jobs = _int_option("--jobs", args.jobs, 1)
+    from pathlib import Path
+
+    from fts_gym.training.compare import compare
+    from fts_gym.training.train import stderr_log
+
+    result = compare(
+        envs, seeds=seeds, episodes=episodes, timesteps=timesteps, jobs=jobs, out=args.out, models=args.models,
+        quick=args.quick, hyperparams_path=args.hyperparams, command="fts-gym " + " ".join(sys.argv[1:]), log=stderr_log,
+    )
+    for env_id, per_policy in result["summaries"].items():
+        cells = []
+        for name in ("expert", "ppo"):
+            if name in per_policy:
+                s = per_policy[name]
+                cells.append(f"{name} success {100 * s['success_rate']:.0f}% time to goal {s['metrics']['time_to_goal']['median']:.3g} s")
+        print(f"{env_id:32s} " + "; ".join(cells))
+    print(f"wrote {Path(args.out) / 'comparison.md'} ({result['wall_time'] / 60:.1f} min)")
+    return 0
+
+
+COMMANDS: list[Callable[[Any], None]] = [_add_envs, _add_rollout, _add_baseline, _add_figures, _add_train, _add_compare]
 
 
 def build_parser() -> argparse.ArgumentParser:
