@@ -1,0 +1,50 @@
+"""The paper's finite-time controllers as expert policies (SB3 ``PolicyPredictor`` protocol).
+
+One class per theorem of Garg & Panagou:
+
+* :class:`TrackingExpert` - Theorem ``PathUni`` (eqs. ``F-traj``, ``path-u``, ``path-w``), UnicycleTracking;
+* :class:`BarrierExpert` - Theorem ``BF FTS`` (eqs. ``BF eq``, ``u consens``), ObstacleReaching;
+* :class:`LinearSystemExpert` - Theorem ``FTS Lin Sys`` (eq. ``u-FTS``), LinearSystem;
+* :class:`CanonicalFormExpert` - Theorem ``LT FTS`` (eqs. ``xid exp``, ``LTI FTC``), NIntegrator.
+
+:func:`make_expert` builds the one for an env with the env's parameters bound.
+"""
+
+from fts_gym.controllers.barrier import BarrierExpert, barrier_gradient, barrier_value, saddle_point
+from fts_gym.controllers.base import Expert, GainError
+from fts_gym.controllers.canonical import (
+    CanonicalFormExpert,
+    canonical_gain_lower_bound,
+    canonical_lyapunov,
+    corrected_gain_rule,
+    paper_gain_rule,
+    path_coupling_constant,
+    series_sig_power,
+)
+from fts_gym.controllers.factory import DEFAULT_GAINS, GAIN_NAMES, make_expert
+from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, lyapunov_matrix
+from fts_gym.controllers.tracking import TrackingExpert, wrap_angle
+
+__all__ = [
+    "Expert",
+    "GainError",
+    "TrackingExpert",
+    "BarrierExpert",
+    "LinearSystemExpert",
+    "CanonicalFormExpert",
+    "make_expert",
+    "DEFAULT_GAINS",
+    "GAIN_NAMES",
+    "lqr_gain",
+    "lyapunov_matrix",
+    "barrier_value",
+    "barrier_gradient",
+    "saddle_point",
+    "series_sig_power",
+    "canonical_lyapunov",
+    "canonical_gain_lower_bound",
+    "paper_gain_rule",
+    "corrected_gain_rule",
+    "path_coupling_constant",
+    "wrap_angle",
+]

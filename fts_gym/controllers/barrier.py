@@ -1,0 +1,178 @@
+r"""Barrier-function controller for reaching a goal around an obstacle (Theorem ``BF FTS``).
+
+Single integrator :math:`\dot x = u` (eq. ``sin int``), goal :math:`\tau`, obstacle
+:math:`o`, safe distance :math:`d_c`. The barrier function (eq. ``BF eq``) and the
+control law (eq. ``u consens``):
+
+.. math::
+    B(x) = \frac{\|x-\tau\|^2}{\|x-o\| - d_c + 1/\epsilon},\qquad
+    u = -k_1 \nabla B\,\|\nabla B\|^{\alpha-1},
+
+with the analytic gradient from the proof of Lemma ``BF NZ``
+(:math:`x_o = \|x-o\| - d_c + 1/\epsilon`):
+
+.. math::
+    \nabla B = \frac{2(x-\tau)}{x_o} - \frac{\|x-\tau\|^2}{x_o^2}\frac{x-o}{\|x-o\|}.
+
+Singular points (deliberate rules)
+----------------------------------
+* :math:`\nabla B = 0` (the goal, and the saddle
+  :math:`\tau + 2\frac{\|o-\tau\| + d_c - 1/\epsilon}{\|o-\tau\|}(o-\tau)` of Lemma
+  ``BF NZ``): :math:`u = 0`, the continuous extension of
+  :math:`\nabla B\|\nabla B\|^{\alpha-1}` (its norm is :math:`\|\nabla B\|^\alpha \to 0`).
+  The saddle is an equilibrium of the closed loop: a start exactly on the ray
+  beyond the obstacle stays on it and stops at the saddle (:func:`saddle_point`).
+* :math:`x_o \le 0`, i.e. :math:`\|x-o\| \le d_c - 1/\epsilon`, already inside the
+  unsafe disc, where :math:`B` has a pole and changes sign: the denominator is
+  floored at :math:`x_o \ge 1/(2\epsilon)` (``denominator_floor``). The
+  formula above is continuous in :math:`x_o`, so the gradient stays continuous; the
+  floored "gradient" is dominated by the repulsive term and points out of the
+  obstacle, i.e. the controller escapes at full speed. The floor is never active in
+  the safe set :math:`\|x-o\| \ge d_c` (there :math:`x_o \ge 1/\epsilon`).
+* :math:`x = o`: the direction :math:`(x-o)/\|x-o\|` is replaced by
+  :math:`(\tau-o)/\|\tau-o\|` (escape toward the goal).
+
+Settling time
+-------------
+The proof's constant :math:`c` of Lemma ``BF grad`` (a minimum of
+:math:`\|\nabla B\|/\|x-\tau\|` over a compact domain) has no closed form, so
+:meth:`BarrierExpert.settling_time_bound` returns ``None``.
+
+Sampled-data caveats
+--------------------
+Along the continuous flow :math:`B` decreases, so
+:math:`x_o \ge \|x-\tau\|^2 / B(x_0)`: from the default start region the path
+stays far outside :math:`d_c`, and :math:`\epsilon` hardly matters. Held over ``dt``
+and clipped per component by the env (which changes the direction of large
+inputs), :math:`B` need not decrease; see the tests for the measured clearance.
+Near the goal the input has slope :math:`\propto\|x-\tau\|^{\alpha-1}`: the error
+chatters at a scale :math:`\sim (k_1 dt\, g^\alpha/2)^{1/(1-\alpha)}` with
+:math:`g = 2/(\|o-\tau\| - d_c + 1/\epsilon)`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fts_gym.controllers.base import Expert, check_action_scale, check_alpha, check_positive, safe_norm, vector_power
+
+
+def barrier_value(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> np.ndarray:
+    r"""Barrier function :math:`B` of eq. ``BF eq`` for a batch.
+
+    Parameters
+    ----------
+    to_goal, to_obstacle : ndarray, shape (N, n)
+        :math:`x - \tau` and :math:`x - o`.
+    safe_distance : float
+        :math:`d_c`.
+    epsilon : float
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        :math:`B(x)` (negative or infinite inside :math:`d_c - 1/\epsilon`, where it has a pole).
+    """
+    d_o = safe_norm(to_obstacle)[0]
+    with np.errstate(divide="ignore"):
+        return np.einsum("ij,ij->i", to_goal, to_goal) / (d_o - safe_distance + 1.0 / epsilon)
+
+
+def barrier_gradient(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> np.ndarray:
+    r"""Analytic :math:`\nabla B` (proof of Lemma ``BF NZ``) with the rules of the module docstring.
+
+    Parameters
+    ----------
+    to_goal, to_obstacle : ndarray, shape (N, n)
+        :math:`x - \tau` and :math:`x - o`.
+    safe_distance : float
+    epsilon : float
+
+    Returns
+    -------
+    ndarray, shape (N, n)
+    """
+    d_o, n_hat = safe_norm(to_obstacle)
+    at_obstacle = d_o == 0.0
+    if np.any(at_obstacle):
+        toward_goal = safe_norm(to_obstacle - to_goal)[1]  # tau - o
+        n_hat = np.where(at_obstacle[:, None], toward_goal, n_hat)
+    x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    sq = np.einsum("ij,ij->i", to_goal, to_goal)
+    return 2.0 * to_goal / x_o[:, None] - (sq / (x_o * x_o))[:, None] * n_hat
+
+
+def saddle_point(goal: Any, obstacle: Any, safe_distance: float, epsilon: float) -> np.ndarray:
+    r"""The saddle of :math:`B` of Lemma ``BF NZ``: :math:`\tau + 2\frac{\|o-\tau\| + d_c - 1/\epsilon}{\|o-\tau\|}(o-\tau)`."""
+    tau = np.asarray(goal, dtype=np.float64)
+    o_tau = np.asarray(obstacle, dtype=np.float64) - tau
+    c = float(np.linalg.norm(o_tau))
+    return tau + 2.0 * (c + safe_distance - 1.0 / epsilon) / c * o_tau
+
+
+class BarrierExpert(Expert):
+    r"""Theorem ``BF FTS``: :math:`u = -k_1\nabla B\|\nabla B\|^{\alpha-1}` (eqs. ``BF eq``, ``u consens``).
+
+    Parameters
+    ----------
+    safe_distance : float
+        :math:`d_c` (the env's ``safe_distance``).
+    k1 : float
+        Gain :math:`k_1 > 0`.
+    alpha : float
+        :math:`0 < \alpha < 1`.
+    epsilon : float
+        :math:`\epsilon \gg 1`; must exceed :math:`1/d_c` so that the floor
+        :math:`1/(2\epsilon)` lies inside the unsafe disc.
+    action_scale : float or array_like, shape (n,)
+    n : int
+        Dimension of the position.
+
+    Observation: ``[x - tau (n), x - o (n)]`` (the ObstacleReaching env's).
+    """
+
+    def __init__(
+        self,
+        safe_distance: float,
+        k1: float = 1.0,
+        alpha: float = 0.5,
+        epsilon: float = 1e4,
+        action_scale: Any = 1.0,
+        n: int = 2,
+    ) -> None:
+        name = type(self).__name__
+        self.safe_distance = check_positive(name, "safe_distance", safe_distance)
+        self.k1 = check_positive(name, "k1", k1)
+        self.alpha = check_alpha(name, alpha)
+        self.epsilon = check_positive(name, "epsilon", epsilon)
+        if self.epsilon * self.safe_distance <= 1.0:
+            raise ValueError(f"{name}: epsilon must exceed 1 / safe_distance = {1.0 / self.safe_distance:g} (epsilon >> 1), got {epsilon!r}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"{name}: n must be an integer >= 1, got {n!r}")
+        self.n = int(n)
+        self.obs_dim = 2 * self.n
+        self.action_scale = check_action_scale(name, action_scale, self.n)
+
+    def gains(self) -> dict[str, Any]:
+        return {"k1": self.k1, "alpha": self.alpha, "epsilon": self.epsilon}
+
+    def _split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return obs[:, : self.n], obs[:, self.n :]
+
+    def barrier(self, observation: Any) -> "float | np.ndarray":
+        """:math:`B(x)` of eq. ``BF eq`` at ``observation``."""
+        obs, single = self._as_batch(observation)
+        B = barrier_value(*self._split(obs), self.safe_distance, self.epsilon)
+        return float(B[0]) if single else B
+
+    def gradient(self, observation: Any) -> np.ndarray:
+        r""":math:`\nabla B` at ``observation`` (with the rules of the module docstring)."""
+        obs, single = self._as_batch(observation)
+        g = barrier_gradient(*self._split(obs), self.safe_distance, self.epsilon)
+        return g[0] if single else g
+
+    def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        g = barrier_gradient(*self._split(obs), self.safe_distance, self.epsilon)
+        return -self.k1 * vector_power(g, self.alpha)[0]  # eq. u consens

@@ -1,0 +1,390 @@
+r"""Finite-time controller for linear systems in controllable canonical form (Theorem ``LT FTS``).
+
+The plant is eq. ``lin-sys`` / ``n-int``: :math:`\dot x_i = x_{i+1}` for
+:math:`i < n`, :math:`\dot x_n = \sum_i a_i x_i + u`. The desired state is
+:math:`x^d = [x_1^d, 0, \dots, 0]` with :math:`x_1^d` constant. The paper's
+backstepping recursion (eq. ``xid exp``)
+
+.. math::
+    x_{i+1}^d = -k_i\,\mathrm{sig}(x_i - x_i^d)^\alpha + \dot x_i^d, \qquad i = 1..n-1,
+
+with :math:`\mathrm{sig}(s)^\alpha = \mathrm{sign}(s)|s|^\alpha`, and the control law (eq. ``LTI FTC``)
+
+.. math::
+    u = \dot x_n^d - \sum_i a_i x_i - k_n\,\mathrm{sig}(x_n - x_n^d)^\alpha .
+
+Exact time derivatives (Taylor mode)
+------------------------------------
+Every :math:`\dot x_i^d` is a total time derivative along the closed loop. It is
+computed *exactly* by propagating truncated Taylor series in :math:`t` (Taylor-mode
+automatic differentiation), never by finite differences. Along the chain the
+series of :math:`x_j` is known from the state itself to order :math:`n-j`
+(:math:`x_j^{(k)} = x_{j+k}`), so :math:`e_1 = x_1 - x_1^d` is known to order
+:math:`n-1`, :math:`x_2^d` to order :math:`n-1`, :math:`e_2` to order
+:math:`n-2`, ..., :math:`x_n^d` to order 1; the input :math:`u` never enters.
+The fractional power of a series :math:`w = \mathrm{sig}(s)^\alpha` follows from
+:math:`s\,\dot w = \alpha\,\dot s\, w` (valid for both signs of :math:`s_0`):
+
+.. math::
+    w_0 = \mathrm{sig}(s_0)^\alpha,\qquad
+    w_k = \frac{1}{k\,s_0}\sum_{j=1}^{k}\big((\alpha+1)j - k\big)\, s_j\, w_{k-j},
+
+with normalized coefficients :math:`s_k = s^{(k)}/k!` (:func:`series_sig_power`).
+
+Singular points (deliberate rule)
+---------------------------------
+At :math:`s_0 = 0` the exact derivatives of :math:`\mathrm{sig}(s)^\alpha` are
+infinite whenever :math:`\dot s \ne 0` (slope :math:`\alpha|s|^{\alpha-1}`).
+The paper's claim that the controller stays bounded (its last paragraph) only
+holds along motions with :math:`\dot e_i = -k_i \mathrm{sig}(e_i)^\alpha`; it does
+not hold when an error component crosses zero with a nonzero rate. The rule here:
+where :math:`|s_0| \le` ``singular_threshold`` (default ``1e-12``, absolute, in the
+state's units) all higher coefficients :math:`w_k, k \ge 1` are set to 0, i.e. the
+derivative of the fractional power is taken to be the one of the settled motion
+:math:`s \equiv 0`. Above the threshold the exact (possibly very large)
+derivatives are used; they are finite, and the env's ``action_scale`` saturates
+them. The outputs are finite for every finite input of moderate size (tested up
+to ``|x| = 1e6``); for astronomically large states the physical input may
+overflow to ``+-inf``, which :meth:`~fts_gym.controllers.base.Expert.predict`
+clips to ``+-1``.
+
+Settling-time bound (and a slip in the paper's proof)
+-----------------------------------------------------
+With the virtual errors :math:`e_i = x_i - x_i^d(x)` and
+:math:`V = \frac12\|e\|^2` the proof obtains
+:math:`\dot V = \sum_{i<n} e_i e_{i+1} - \sum_i k_i |e_i|^{1+\alpha}`. The paper
+bounds :math:`\sum_{i<n} e_i e_{i+1} \le V`; that holds for :math:`n \le 2` only.
+The sharp bound is the largest eigenvalue of the path-graph quadratic form,
+:math:`\sum_{i<n} e_i e_{i+1} \le \cos(\pi/(n+1))\|e\|^2 = \lambda V` with
+:math:`\lambda = 2\cos(\pi/(n+1))` (``lambda = 1`` for ``n = 2``, ``sqrt 2`` for
+``n = 3``, ``1.618`` for ``n = 4``). With :math:`\|e\|_{1+\alpha} \ge \|e\|_2`,
+:math:`\dot V \le \lambda V - c V^\beta`, :math:`c = \min_i k_i\, 2^\beta`,
+:math:`\beta = (1+\alpha)/2`. For :math:`w = V^{1-\beta}`,
+:math:`\dot w \le (1-\beta)(\lambda w - c)`, so when :math:`\lambda w_0 < c`
+
+.. math:: T \le -\frac{\ln(1 - \lambda w_0 / c)}{\lambda (1-\beta)},
+
+and no bound follows otherwise (:meth:`CanonicalFormExpert.settling_time_bound`
+returns ``None``). The paper's region :math:`V^{1-\alpha} < c` and gain rule
+:math:`k_i > V(x(0))^{1-\alpha}/2^\beta` use the exponent :math:`1-\alpha` where
+the comparison lemma gives :math:`1-\beta`, and miss :math:`\lambda`; both rules
+are offered (:func:`paper_gain_rule`, :func:`corrected_gain_rule`). Note that
+:math:`V(x(0))` depends on the gains through :math:`x_i^d`, so the rules are
+implicit in ``k``: :func:`canonical_gain_lower_bound` solves them for a uniform gain.
+
+Sampled-data caveat
+-------------------
+The bound is for the continuous-time closed loop. With the input held over
+``dt`` the virtual errors never vanish exactly; near the goal the higher
+derivatives :math:`\propto |e_i|^{\alpha - k}` become large and the input
+chatters (see the module tests and the project report for measured numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
+
+#: Default threshold of the singular-point rule (see the module docstring).
+SINGULAR_THRESHOLD = 1e-12
+
+
+def series_sig_power(s: list[np.ndarray], alpha: float, threshold: float = SINGULAR_THRESHOLD) -> list[np.ndarray]:
+    r"""Truncated Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` from the series of ``s``.
+
+    Parameters
+    ----------
+    s : list of ndarray
+        Normalized Taylor coefficients ``s_k = s^(k)(0) / k!``, ``k = 0..m``, each of shape ``(N,)``.
+    alpha : float
+        Exponent in (0, 1).
+    threshold : float
+        Where ``|s_0| <= threshold`` the coefficients of order >= 1 are set to 0
+        (the singular-point rule of the module docstring).
+
+    Returns
+    -------
+    list of ndarray
+        Coefficients ``w_0..w_m`` of ``w = sign(s)|s|^alpha``, by the recurrence
+        :math:`w_k = \frac{1}{k s_0}\sum_{j=1}^k ((\alpha+1) j - k) s_j w_{k-j}`.
+    """
+    s0 = s[0]
+    w = [np.sign(s0) * np.abs(s0) ** alpha]
+    if len(s) == 1:
+        return w
+    regular = np.abs(s0) > threshold
+    inv_s0 = np.where(regular, 1.0 / np.where(regular, s0, 1.0), 0.0)
+    for k in range(1, len(s)):
+        acc = ((alpha + 1.0) - k) * s[1] * w[k - 1]
+        for j in range(2, k + 1):
+            acc = acc + ((alpha + 1.0) * j - k) * s[j] * w[k - j]
+        w.append(acc * (inv_s0 / k))
+    return w
+
+
+def virtual_errors(error: np.ndarray, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD) -> tuple[np.ndarray, np.ndarray]:
+    r"""Virtual errors :math:`e_i = x_i - x_i^d` and :math:`\dot x_n^d` of eq. ``xid exp``.
+
+    Parameters
+    ----------
+    error : ndarray, shape (N, n)
+        ``x - x^d`` with ``x^d = [x_1^d, 0, ..., 0]``: the first entry is
+        ``x_1 - x_1^d``, the others are the states ``x_2..x_n`` themselves.
+    k : ndarray, shape (n,)
+        Gains ``k_1..k_n`` (``k_n`` is not used here).
+    alpha : float
+    threshold : float
+        Singular-point threshold of :func:`series_sig_power`.
+
+    Returns
+    -------
+    e : ndarray, shape (N, n)
+        Virtual errors ``e_1..e_n``.
+    xnd_dot : ndarray, shape (N,)
+        Exact :math:`\dot x_n^d` along the dynamics.
+    """
+    N, n = error.shape
+    # Taylor series (normalized coefficients) of x_j, j >= 2: x_j^(k) = x_{j+k}.
+    inv_fact = [1.0 / math.factorial(q) for q in range(n)]
+    # e_1 = x_1 - x_1^d, known to order n-1.
+    e_series = [error[:, q] * inv_fact[q] for q in range(n)]
+    zero = np.zeros(N)
+    xd_series: list[np.ndarray] = [zero] * (n + 1)  # x_1^d is constant: all derivatives 0
+    e_out = [e_series[0]]
+    for i in range(1, n):  # 0-based i: build x_{i+1}^d from e_i (1-based names)
+        m = n - i  # e_i is known to order m; so is x_{i+1}^d; x_i^d is known to order m + 1
+        w = series_sig_power(e_series, alpha, threshold)
+        # x_{i+1}^d = -k_i sig(e_i)^alpha + d/dt x_i^d, with (d/dt c)_q = (q + 1) c_{q+1}
+        xd_series = [-k[i - 1] * w[q] + (q + 1) * xd_series[q + 1] for q in range(m + 1)]
+        # e_{i+1} = x_{i+1} - x_{i+1}^d, known to order m - 1
+        e_series = [error[:, i + q] * inv_fact[q] - xd_series[q] for q in range(m)]
+        e_out.append(e_series[0])
+    xnd_dot = xd_series[1] if n > 1 else np.zeros(N)
+    return np.stack(e_out, axis=1), xnd_dot
+
+
+def path_coupling_constant(n: int) -> float:
+    r"""Sharp constant :math:`\lambda = 2\cos(\pi/(n+1))` of :math:`\sum_{i<n} e_i e_{i+1} \le \lambda V`, :math:`V = \|e\|^2/2`.
+
+    It is twice the largest eigenvalue of the ``n x n`` tridiagonal matrix with
+    ``1/2`` off the diagonal (the path graph's adjacency matrix over 2). The
+    paper uses 1, which is right for ``n <= 2`` only (``n = 1``: the sum is empty, 0).
+    """
+    return 0.0 if n == 1 else 2.0 * math.cos(math.pi / (n + 1))
+
+
+def paper_gain_rule(V0: "float | np.ndarray", alpha: float) -> "float | np.ndarray":
+    r"""The paper's gain rule of Theorem ``LT FTS``: :math:`k_i > V(x(0))^{1-\alpha} / 2^\beta`."""
+    beta = 0.5 * (1.0 + alpha)
+    return np.asarray(V0, dtype=np.float64) ** (1.0 - alpha) / 2.0**beta
+
+
+def corrected_gain_rule(V0: "float | np.ndarray", alpha: float, n: int) -> "float | np.ndarray":
+    r"""Corrected gain rule: :math:`k_i > \lambda V(x(0))^{1-\beta} / 2^\beta`, :math:`\lambda = 2\cos(\pi/(n+1))`.
+
+    It makes :math:`\lambda V_0^{1-\beta} < c = \min_i k_i 2^\beta`, the condition
+    under which :math:`\dot V \le \lambda V - c V^\beta` yields finite-time
+    convergence from ``V0`` (see the module docstring).
+    """
+    beta = 0.5 * (1.0 + alpha)
+    return path_coupling_constant(n) * np.asarray(V0, dtype=np.float64) ** (1.0 - beta) / 2.0**beta
+
+
+def canonical_lyapunov(error: Any, k: Any, alpha: float, threshold: float = SINGULAR_THRESHOLD) -> np.ndarray:
+    r"""The proof's Lyapunov function :math:`V = \frac12 \sum_i (x_i - x_i^d(x))^2` (virtual errors).
+
+    Parameters
+    ----------
+    error : array_like, shape (n,) or (N, n)
+        ``x - x^d`` (the NIntegrator observation).
+    k : float or array_like, shape (n,)
+    alpha : float
+
+    Returns
+    -------
+    ndarray, shape () or (N,)
+    """
+    e = np.asarray(error, dtype=np.float64)
+    batch = np.atleast_2d(e)
+    kv = np.broadcast_to(np.asarray(k, dtype=np.float64), (batch.shape[1],))
+    virt, _ = virtual_errors(batch, kv, alpha, threshold)
+    V = 0.5 * np.einsum("ij,ij->i", virt, virt)
+    return V[0] if e.ndim == 1 else V
+
+
+def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected", tol: float = 1e-9) -> float:
+    r"""Smallest uniform gain ``k`` (all ``k_i = k``) that satisfies a gain rule from ``error``.
+
+    The rules compare ``k`` with a function of :math:`V(x(0))`, and :math:`V` itself
+    depends on ``k`` through the virtual errors. Solves ``k = rule(V(x(0); k))``
+    by bisection: for :math:`\alpha > (n-1)/n` the right-hand side grows
+    sublinearly in ``k`` (:math:`e_i \sim k^{i-1}`, so
+    :math:`V^{1-\beta} \sim k^{(n-1)(1-\alpha)}`), so a root exists; every ``k``
+    above it satisfies the rule as well when the right-hand side stays below ``k``
+    (checked on a grid up to 1e6 ``k``).
+
+    Parameters
+    ----------
+    error : array_like, shape (n,)
+        Initial ``x - x^d``.
+    alpha : float
+        In ((n-1)/n, 1).
+    rule : {"corrected", "paper"}
+        :func:`corrected_gain_rule` or :func:`paper_gain_rule`.
+    tol : float
+        Relative tolerance of the bisection.
+
+    Returns
+    -------
+    float
+        The least ``k`` with ``k >= rule(V(x(0); k))`` (0 at the goal).
+    """
+    e = np.asarray(error, dtype=np.float64).reshape(-1)
+    n = e.shape[0]
+    alpha = check_canonical_alpha("canonical_gain_lower_bound", alpha, n)
+    if rule == "corrected":
+        def rhs(k: float) -> float:
+            return float(corrected_gain_rule(canonical_lyapunov(e, k, alpha), alpha, n))
+    elif rule == "paper":
+        def rhs(k: float) -> float:
+            return float(paper_gain_rule(canonical_lyapunov(e, k, alpha), alpha))
+    else:
+        raise ValueError(f"canonical_gain_lower_bound: rule must be 'corrected' or 'paper', got {rule!r}")
+    if rhs(1e-300) == 0.0 and not np.any(e):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while rhs(hi) > hi:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e300:
+            raise GainError(f"canonical_gain_lower_bound: no uniform gain satisfies the {rule} rule from {e.tolist()}")
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        if rhs(mid) > mid:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def check_canonical_alpha(owner: str, alpha: Any, n: int) -> float:
+    """Return ``alpha`` if ``(n-1)/n < alpha < 1`` (Theorem ``LT FTS``), else raise :class:`GainError`."""
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError):
+        raise GainError(f"{owner}: alpha must be a number in ({n - 1}/{n}, 1), got {alpha!r}") from None
+    if not ((n - 1) / n < a < 1.0):
+        raise GainError(f"{owner}: Theorem LT FTS needs (n-1)/n = {(n - 1) / n:.6g} < alpha < 1 for n = {n}, got alpha={alpha!r}")
+    return a
+
+
+class CanonicalFormExpert(Expert):
+    r"""Theorem ``LT FTS``: finite-time control of a canonical-form system (eqs. ``xid exp``, ``LTI FTC``).
+
+    :math:`u = \dot x_n^d - \sum_i a_i x_i - k_n\,\mathrm{sig}(x_n - x_n^d)^\alpha`
+    with the virtual references :math:`x_{i+1}^d` of eq. ``xid exp`` and their exact
+    time derivatives (Taylor mode; see the module docstring for the singular-point
+    rule, the settling-time bound and the paper's slip in its proof).
+
+    Parameters
+    ----------
+    a : array_like, shape (n,)
+        Last-row coefficients of eq. ``lin-sys`` (the env's ``a``).
+    target : array_like, shape (n,)
+        Desired state :math:`x^d = [x_1^d, 0, ..., 0]` (the env's ``target``).
+    k : float or array_like, shape (n,)
+        Gains :math:`k_1..k_n > 0`.
+    alpha : float
+        :math:`(n-1)/n < \alpha < 1`.
+    action_scale : float or array_like, shape (1,)
+        Physical input per unit normalized action.
+    singular_threshold : float
+        See the module docstring (default ``1e-12``).
+
+    Observation: ``x - x^d``, shape ``(n,)`` (the NIntegrator env's).
+    """
+
+    def __init__(
+        self,
+        a: Any,
+        target: Any,
+        k: Any = 1.0,
+        alpha: float = 0.9,
+        action_scale: Any = 1.0,
+        singular_threshold: float = SINGULAR_THRESHOLD,
+    ) -> None:
+        name = type(self).__name__
+        a_arr = np.array(a, dtype=np.float64).reshape(-1)
+        n = a_arr.shape[0]
+        if n < 1 or not np.all(np.isfinite(a_arr)):
+            raise ValueError(f"{name}: a must be n >= 1 finite numbers, got {a!r}")
+        tgt = np.array(target, dtype=np.float64).reshape(-1)
+        if tgt.shape != (n,) or not np.all(np.isfinite(tgt)):
+            raise ValueError(f"{name}: target must be {n} finite numbers, got {target!r}")
+        if np.any(tgt[1:] != 0.0):
+            raise ValueError(
+                f"{name}: Theorem LT FTS steers to x^d = [x_1^d, 0, ..., 0] (the only equilibria of the chain), got target={tgt.tolist()}"
+            )
+        k_arr = np.array(k, dtype=np.float64)
+        if k_arr.ndim == 0:
+            k_arr = np.full(n, float(k_arr))
+        if k_arr.shape != (n,) or not np.all(np.isfinite(k_arr)) or np.any(k_arr <= 0.0):
+            raise GainError(f"{name}: k must be a positive number or {n} positive numbers (k_1..k_n > 0), got {k!r}")
+        self.n = self.obs_dim = n
+        self.a = a_arr
+        self.target = tgt
+        self.k = k_arr
+        self.alpha = check_canonical_alpha(name, alpha, n)
+        self.beta = 0.5 * (1.0 + self.alpha)
+        self.singular_threshold = check_positive(name, "singular_threshold", singular_threshold)
+        self.action_scale = check_action_scale(name, action_scale, 1)
+        self._a_col = a_arr[:, None]
+        self._target_col = tgt
+
+    def gains(self) -> dict[str, Any]:
+        return {"k": self.k.tolist(), "alpha": self.alpha}
+
+    def virtual_errors(self, observation: Any) -> np.ndarray:
+        """Virtual errors :math:`e_i = x_i - x_i^d(x)` of eq. ``xid exp`` at ``observation``."""
+        obs, single = self._as_batch(observation)
+        e, _ = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
+        return e[0] if single else e
+
+    def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
+        en = e[:, -1]
+        drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
+        # eq. LTI FTC
+        u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
+        return u[:, None]
+
+    def lyapunov(self, observation: Any) -> "float | np.ndarray":
+        """The proof's :math:`V = \\frac12\\|e\\|^2` over the virtual errors."""
+        obs, single = self._as_batch(observation)
+        V = canonical_lyapunov(obs, self.k, self.alpha, self.singular_threshold)
+        return float(V[0]) if single else V
+
+    def settling_time_bound(self, observation: Any) -> "float | None | np.ndarray":
+        r"""Corrected bound :math:`T \le -\ln(1 - \lambda V_0^{1-\beta}/c) / (\lambda(1-\beta))`.
+
+        :math:`c = \min_i k_i 2^\beta`, :math:`\lambda = 2\cos(\pi/(n+1))`; for
+        ``n = 1`` (no coupling) it is Theorem ``FTS Bhat``'s
+        :math:`V_0^{1-\beta}/(c(1-\beta))`. ``None`` (``nan`` in a batch) where
+        :math:`\lambda V_0^{1-\beta} \ge c`: the proof then gives no bound. Bounds the
+        time for the continuous-time closed loop to reach :math:`x^d` exactly.
+        """
+        obs, single = self._as_batch(observation)
+        V0 = canonical_lyapunov(obs, self.k, self.alpha, self.singular_threshold)
+        c = float(np.min(self.k)) * 2.0**self.beta
+        lam = path_coupling_constant(self.n)
+        w0 = V0 ** (1.0 - self.beta)
+        if lam == 0.0:
+            bounds = w0 / (c * (1.0 - self.beta))
+        else:
+            ratio = lam * w0 / c
+            with np.errstate(invalid="ignore", divide="ignore"):
+                bounds = np.where(ratio < 1.0, -np.log1p(-np.minimum(ratio, 1.0)) / (lam * (1.0 - self.beta)), np.nan)
+        return self._bounds_out(bounds, single)

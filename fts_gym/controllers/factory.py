@@ -1,0 +1,130 @@
+"""``make_expert``: the paper's controller for an fts_gym environment, with the env's parameters bound.
+
+Default gains (chosen by closed-loop runs over seeded default resets of the
+registered envs at their frozen defaults ``dt = 0.05`` and ``action_scale``; the
+numbers are in ``tests/test_closed_loop.py`` and the project report):
+
+* UnicycleTracking: ``k = 2, alpha = 0.7, k_omega = 5``. ``alpha = 0.5`` keeps
+  :math:`\\omega` saturated near the reference (the exact :math:`\\dot\\varphi_p`
+  grows like :math:`\\|r_e\\|^{\\alpha - 1}` times the heading mismatch); ``0.7``
+  settles every start within about 2.4 s and keeps the error near 5e-4.
+* ObstacleReaching: ``k1 = 10, alpha = 0.7, epsilon = 1e4``. The gradient flow
+  of ``B`` makes a wide detour (its denominator rewards distance from the
+  obstacle), so ``k1 = 2`` does not arrive within 15 s; ``k1 = 10`` arrives
+  within about 11 s. ``epsilon`` has no measurable effect from the default starts
+  (the flow keeps far from ``d_c``); 1e3, 1e4, 1e6 give identical runs.
+* NIntegrator (n = 4): ``k = 2, alpha = 0.95``. The input bound of 20 makes larger
+  gains unstable (k = 3 diverges from saturation), and alpha near ``(n-1)/n``
+  excites the singular derivatives: the sampled loop then leaves the goal again
+  (alpha = 0.85: limit cycle of amplitude ~0.1-0.4). ``alpha = 0.95`` settles
+  within about 6.6 s and stays at ~1e-10.
+* LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from fts_gym.controllers.barrier import BarrierExpert
+from fts_gym.controllers.base import Expert
+from fts_gym.controllers.canonical import CanonicalFormExpert
+from fts_gym.controllers.lti import LinearSystemExpert
+from fts_gym.controllers.tracking import TrackingExpert
+
+#: Default gains per env class name.
+DEFAULT_GAINS: dict[str, dict[str, Any]] = {
+    "UnicycleTrackingEnv": {"k": 2.0, "alpha": 0.7, "k_omega": 5.0},
+    "ObstacleReachingEnv": {"k1": 10.0, "alpha": 0.7, "epsilon": 1e4},
+    "NIntegratorEnv": {"k": 2.0, "alpha": 0.95},
+    "LinearSystemEnv": {"K1": None, "alpha": 0.5},
+}
+#: Gain names accepted by :func:`make_expert` per env class name (the paper's notation).
+GAIN_NAMES: dict[str, tuple[str, ...]] = {name: tuple(g) for name, g in DEFAULT_GAINS.items()}
+
+
+def _base_env(env: Any) -> Any:
+    """The single :class:`~fts_gym.envs.base.FiniteTimeEnv` holding the task parameters."""
+    base = getattr(env, "unwrapped", env)
+    model = getattr(base, "unwrapped_model", None)  # fts_gym's native vector env
+    if model is not None:
+        return model
+    subenvs = getattr(base, "envs", None)  # SyncVectorEnv, SB3 DummyVecEnv
+    if subenvs:
+        return getattr(subenvs[0], "unwrapped", subenvs[0])
+    return base
+
+
+def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **gains: Any) -> Expert:
+    """Return the paper's controller for an fts_gym env, with the env's parameters bound.
+
+    Parameters
+    ----------
+    env_or_id : gymnasium.Env, vector env, or str
+        An fts_gym env (wrapped or not; a Gymnasium or SB3 vector env of one too),
+        or a registered id such as ``"fts_gym/NIntegrator-v0"``; an id is built
+        with ``gymnasium.make(env_or_id, **env_kwargs)`` to read its parameters.
+    env_kwargs : dict, optional
+        Constructor arguments for an id (e.g. ``{"n": 3}``); not allowed with an env.
+    **gains
+        The controller's gains in the paper's notation, overriding the defaults of
+        :data:`DEFAULT_GAINS`: tracking ``k, alpha, k_omega``; obstacle ``k1, alpha,
+        epsilon``; linear system ``K1, alpha``; n-integrator ``k`` (scalar or length
+        ``n``), ``alpha``.
+
+    Returns
+    -------
+    Expert
+        :class:`TrackingExpert`, :class:`BarrierExpert`, :class:`LinearSystemExpert`
+        or :class:`CanonicalFormExpert`, with ``action_scale`` (and ``safe_distance``,
+        ``n``, ``a``, ``target``, ``A``, ``B``, the reference's ``speed_bound``) taken from the env.
+
+    Raises
+    ------
+    ValueError
+        Unknown gain name (the message lists the allowed ones), ``env_kwargs`` with an
+        env object, or an env that is not an fts_gym env.
+    GainError
+        A gain outside its theorem's range.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, fts_gym
+    >>> expert = fts_gym.make_expert("fts_gym/NIntegrator-v0", env_kwargs={"n": 3}, k=2.0, alpha=0.9)
+    >>> env = gym.make("fts_gym/LinearSystem-v0")
+    >>> action, _ = fts_gym.make_expert(env).predict(env.reset(seed=0)[0])
+    """
+    if isinstance(env_or_id, str):
+        env = gym.make(env_or_id, **(env_kwargs or {}))
+        try:
+            return _expert_for(_base_env(env), gains)
+        finally:
+            env.close()
+    if env_kwargs is not None:
+        raise ValueError("make_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs")
+    return _expert_for(_base_env(env_or_id), gains)
+
+
+def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
+    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
+
+    for cls in (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv):
+        if isinstance(env, cls):
+            name = cls.__name__
+            break
+    else:
+        raise ValueError(f"make_expert: expected an fts_gym env or env id, got {env!r}")
+    unknown = sorted(set(gains) - set(GAIN_NAMES[name]))
+    if unknown:
+        raise ValueError(f"make_expert: unknown gain(s) {unknown} for {name}; allowed: {list(GAIN_NAMES[name])}")
+    g = {**DEFAULT_GAINS[name], **gains}
+    scale = np.array(env.action_scale, dtype=np.float64)
+    if name == "UnicycleTrackingEnv":
+        return TrackingExpert(action_scale=scale, speed_bound=env.reference.speed_bound, **g)
+    if name == "ObstacleReachingEnv":
+        return BarrierExpert(env.safe_distance, action_scale=scale, n=env.state_dim, **g)
+    if name == "NIntegratorEnv":
+        return CanonicalFormExpert(env.a, env.target, action_scale=scale, **g)
+    return LinearSystemExpert(env.A, env.B, action_scale=scale, **g)
