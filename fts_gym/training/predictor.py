@@ -1,0 +1,83 @@
+"""A trained PPO model as a policy that takes raw env observations, like the experts."""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class NormalizedPredictor:
+    """SB3's ``PolicyPredictor`` protocol over a model trained behind ``VecNormalize``.
+
+    ``predict`` normalizes the raw observation with the saved running statistics
+    (``(obs - mean) / sqrt(var + eps)``, clipped to ``clip_obs``, exactly
+    :meth:`VecNormalize.normalize_obs`) and passes it to ``model.predict``. The
+    statistics are frozen: evaluation does not update them.
+
+    Parameters
+    ----------
+    model : stable_baselines3.PPO
+        The trained model.
+    vecnormalize : VecNormalize or None
+        The statistics saved beside the model (``None`` if training did not normalize).
+    name : str
+        Label used in result tables.
+    """
+
+    def __init__(self, model: Any, vecnormalize: Any | None, name: str = "ppo") -> None:
+        self.model = model
+        self.vecnormalize = vecnormalize
+        if vecnormalize is not None:
+            vecnormalize.training = False
+        self.name = name
+
+    def normalize(self, observation: Any) -> np.ndarray:
+        """Raw observation(s) -> the model's input."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if self.vecnormalize is None or not self.vecnormalize.norm_obs:
+            return obs
+        return self.vecnormalize.normalize_obs(obs)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Action(s) in ``[-1, 1]^m`` for raw observation(s), single ``(n,)`` or batched ``(k, n)``."""
+        action, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
+        return action, None
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        return self.predict(observation)[0]
+
+    def __repr__(self) -> str:
+        return f"NormalizedPredictor({self.name!r})"
+
+
+def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> NormalizedPredictor:
+    """Load the final model of a run directory (``model.zip`` + ``vecnormalize.pkl``).
+
+    Raises
+    ------
+    ValueError
+        The directory holds no finished model.
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    path = Path(run_dir)
+    if not (path / "model.zip").is_file():
+        raise ValueError(f"no trained model in {str(path)!r} (expected model.zip; run `fts-gym train` first)")
+    model = PPO.load(str(path / "model.zip"), device="cpu")
+    vecnorm = None
+    if (path / "vecnormalize.pkl").is_file():
+        with open(path / "vecnormalize.pkl", "rb") as fh:
+            vecnorm = pickle.load(fh)
+    return NormalizedPredictor(model, vecnorm, name or f"ppo[{path.name}]")
