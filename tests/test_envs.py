@@ -517,15 +517,17 @@ def test_user_callable_reference(make_env) -> None:
         r, v, a = spiral(k * u.dt)
         np.testing.assert_allclose(obs, [*(info["state"][:2] - r), *np.cos(info["state"][2:]), *np.sin(info["state"][2:]), *v, *a], atol=1e-14)
     # A user callable that fails later in the episode is reported, not silently propagated.
+    # The reference is tabulated at the control instants k*dt ahead of use, so the
+    # failure surfaces as soon as its instant is tabulated (here: at reset), naming t.
     def breaks_later(t: float):
         value = math.nan if t > 0.07 else 0.0
         return [value, 0.0], [0.0, 0.0], [0.0, 0.0]
 
     env = make_env("fts_gym/UnicycleTracking-v0", reference=breaks_later)
-    env.reset(seed=0)
-    env.step(np.zeros(2, dtype=np.float32))
-    with pytest.raises(ValueError, match="non-finite"):
-        env.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"non-finite values at t=0\.1"):
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(np.zeros(2, dtype=np.float32))
 
 
 # ---------------------------------------------------------------------- exactness against solve_ivp

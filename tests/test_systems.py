@@ -82,11 +82,20 @@ def _arc(x: float, y: float, th: float, u: float, w: float, dt: float) -> tuple[
     )
 
 
+def _uni(x, y, th, u, w, dt, ops=SCALAR):
+    """The step from a heading given as an angle (its cosine and sine computed here)."""
+    c, s = (math.cos(th), math.sin(th)) if ops is SCALAR else (np.cos(th), np.sin(th))
+    return unicycle_step(x, y, th, c, s, u, w, dt, ops)
+
+
 @given(finite, finite, st.floats(-20.0, 20.0), st.floats(-10.0, 10.0), st.floats(-100.0, 100.0), periods)
 def test_unicycle_step_matches_the_arc_formula(x, y, th, u, w, dt) -> None:
     assume(abs(w * dt) > 1e-3)  # the textbook form cancels catastrophically as w -> 0
-    got = unicycle_step(x, y, th, u, w, dt, SCALAR)
+    got = _uni(x, y, th, u, w, dt)
     expected = _arc(x, y, th, u, w, dt)
+    # The carried cosine and sine are those of the new heading.
+    np.testing.assert_allclose(got[3:], [math.cos(got[2]), math.sin(got[2])], rtol=0, atol=1e-14 * (1 + abs(got[2])))
+    got = got[:3]
     # The closed form loses about eps * |u / w| to cancellation; the step itself does not.
     tol = 1e-14 * (1.0 + abs(x) + abs(y)) + 1e-13 * abs(u / w) * (1.0 + abs(th))
     np.testing.assert_allclose(got, expected, rtol=0, atol=tol + 1e-13)
@@ -95,7 +104,7 @@ def test_unicycle_step_matches_the_arc_formula(x, y, th, u, w, dt) -> None:
 
 @given(finite, finite, st.floats(-20.0, 20.0), st.floats(-10.0, 10.0), periods)
 def test_unicycle_step_without_turning_is_a_straight_line(x, y, th, u, dt) -> None:
-    got = unicycle_step(x, y, th, u, 0.0, dt, SCALAR)
+    got = _uni(x, y, th, u, 0.0, dt)[:3]
     np.testing.assert_allclose(got, [x + u * dt * math.cos(th), y + u * dt * math.sin(th), th], rtol=0, atol=1e-14)
     assert got[2] == th
 
@@ -103,17 +112,17 @@ def test_unicycle_step_without_turning_is_a_straight_line(x, y, th, u, dt) -> No
 @given(finite, finite, st.floats(-20.0, 20.0), st.floats(-10.0, 10.0), st.floats(-1e-6, 1e-6), periods)
 def test_unicycle_step_is_continuous_as_omega_vanishes(x, y, th, u, w, dt) -> None:
     """No cancellation at tiny omega: the step stays within O(u w dt^2) of the straight line."""
-    got = unicycle_step(x, y, th, u, w, dt, SCALAR)
-    straight = unicycle_step(x, y, th, u, 0.0, dt, SCALAR)
+    got = _uni(x, y, th, u, w, dt)
+    straight = _uni(x, y, th, u, 0.0, dt)
     assert math.dist(got[:2], straight[:2]) <= abs(u * w) * dt * dt + 1e-14 * (1 + abs(x) + abs(y))
 
 
 @given(finite, finite, st.floats(-20.0, 20.0), st.floats(-10.0, 10.0), st.floats(-50.0, 50.0), periods)
 def test_unicycle_steps_compose(x, y, th, u, w, dt) -> None:
     """An exact flow: two half steps with the same input equal one full step."""
-    half = unicycle_step(x, y, th, u, w, dt / 2, SCALAR)
+    half = _uni(x, y, th, u, w, dt / 2)
     twice = unicycle_step(*half, u, w, dt / 2, SCALAR)
-    once = unicycle_step(x, y, th, u, w, dt, SCALAR)
+    once = _uni(x, y, th, u, w, dt)
     np.testing.assert_allclose(twice, once, rtol=0, atol=1e-12 * (1 + abs(x) + abs(y) + abs(th)))
 
 
@@ -123,9 +132,10 @@ def test_unicycle_back_ends_agree_bitwise(seed: int) -> None:
     x, y, th, u = rng.uniform(-10, 10, size=(4, 16))
     w = rng.uniform(-50, 50, size=16)
     w[:3] = 0.0  # include the straight-line branch of sinc
-    batch = unicycle_step(x, y, th, u, w, 0.05, ARRAY)
+    c, s = np.cos(th), np.sin(th)
+    batch = unicycle_step(x, y, th, c, s, u, w, 0.05, ARRAY)
     for i in range(16):
-        single = unicycle_step(float(x[i]), float(y[i]), float(th[i]), float(u[i]), float(w[i]), 0.05, SCALAR)
+        single = unicycle_step(float(x[i]), float(y[i]), float(th[i]), float(c[i]), float(s[i]), float(u[i]), float(w[i]), 0.05, SCALAR)
         assert [float(c[i]) for c in batch] == single
 
 

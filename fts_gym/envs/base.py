@@ -45,6 +45,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
     state_dim: int
+    #: Extra internal state components after the physical ones (carried, not reported).
+    hidden_dim: int = 0
     action_dim: int
     error_scale: float = 1.0
     effort_weight: float = 0.01
@@ -69,7 +71,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._action_shape = (self.action_dim,)
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float64)
-        self._state: list[float] = [0.0] * self.state_dim
+        self._state: list[float] = [0.0] * (self.state_dim + self.hidden_dim)
         self._step_index = 0
         self._renderer: Any = None
         self._trail: list[np.ndarray] = []
@@ -88,7 +90,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         Returns ``(observation components, error_norm, violation, collision)``:
         the observation in relative coordinates, the distance to the goal or
         reference, whether a safety constraint is violated (``cost`` = 1), and
-        whether the episode ends by collision. One hook, so that quantities
+        whether the episode ends by collision (both ``None`` for an env without
+        a safety constraint). One hook, so that quantities
         shared by these (the reference at ``t``, the obstacle distance) are
         computed once per step.
         """
@@ -126,16 +129,16 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         k_next = step_index + 1
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
-        cost = ops.indicator(violation)
         effort = clipped[0] * clipped[0]
         for c in clipped[1:]:
             effort = effort + c * c
-        reward = -dt * (
-            error / self.error_scale
-            + error / (error + self.goal_tolerance)
-            + self.effort_weight * effort
-            + self.violation_weight * cost
-        ) - self.collision_penalty * ops.indicator(collision)
+        tracking_penalty = error / self.error_scale + error / (error + self.goal_tolerance) + self.effort_weight * effort
+        if violation is None:  # no safety constraint: cost 0, never terminates
+            cost, collision = ops.zeros_like(error), ops.false_like(error)
+            reward = -dt * tracking_penalty
+        else:
+            cost = ops.indicator(violation)
+            reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * ops.indicator(collision)
         return next_state, obs, t_next, u, saturated, error, error <= self.goal_tolerance, cost, reward, collision
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -155,6 +158,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
         return state, obs, self._reset_info(state, error, violation, SCALAR)
 
+
     def _draw_start(self, rng: np.random.Generator, initial_state: Any) -> list[float]:
         """Redraw the episode's task parameters and its initial state (or validate the given one).
 
@@ -166,27 +170,31 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             start = self._sample_initial_state(rng)
         else:
             start = self.validate_initial_state(initial_state)
-        return [float(v) for v in start]
+        return self._augment(start.tolist())
+
+    def _augment(self, start: list[float]) -> list[float]:
+        """Internal state from a physical start (appends the ``hidden_dim`` carried components)."""
+        return start
 
     def _reset_info(self, state: Any, error: Any, violation: Any, ops: Any) -> dict[str, Any]:
         """The info of a reset, for one state (``SCALAR``) or rows of states (``ARRAY``)."""
         if ops is SCALAR:
             return {
                 "t": 0.0,
-                "state": np.array(state),
+                "state": np.array(state[: self.state_dim]),
                 "error_norm": error,
                 "is_success": error <= self.goal_tolerance,
-                "cost": 1.0 if violation else 0.0,
+                "cost": 1.0 if violation else 0.0,  # None (no constraint) counts as 0
                 "action_physical": np.zeros(self.action_dim),
                 "saturated": False,
             }
         rows = len(error)
         return {
             "t": np.zeros(rows),
-            "state": state,
+            "state": state[:, : self.state_dim],
             "error_norm": error,
             "is_success": error <= self.goal_tolerance,
-            "cost": ops.indicator(violation),
+            "cost": np.zeros(rows) if violation is None else ops.indicator(violation),
             "action_physical": np.zeros((rows, self.action_dim)),
             "saturated": np.zeros(rows, dtype=bool),
         }
@@ -239,7 +247,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._step_index = k + 1
         info = {
             "t": t,
-            "state": np.array(state),
+            "state": np.array(state[: self.state_dim] if self.hidden_dim else state),
             "error_norm": error,
             "is_success": success,
             "cost": cost,
@@ -267,7 +275,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def state(self) -> np.ndarray:
         """A copy of the physical state."""
-        return np.array(self._state)
+        return np.array(self._state[: self.state_dim])
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:

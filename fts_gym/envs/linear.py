@@ -31,8 +31,7 @@ class _LinearPlantEnv(FiniteTimeEnv):
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         error = [x - r for x, r in zip(state, self._target_c)]
         distance = norm(error, ops)
-        no = distance != distance  # never true for finite states: no safety constraint here
-        return error, distance, no, no
+        return error, distance, None, None  # no safety constraint
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(-self.start_spread, self.start_spread, size=self.state_dim)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import numpy as np
@@ -157,19 +158,23 @@ class ObstacleReachingEnv(FiniteTimeEnv):
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
         n = self.state_dim
+        center, obstacle = self.start_center.tolist(), self._obstacle_c
         while True:
-            direction = rng.normal(size=n)
-            direction /= np.linalg.norm(direction)
-            x = self.start_center + direction * self.start_radius * rng.uniform() ** (1.0 / n)
-            if np.linalg.norm(x - self.obstacle) > self.safe_distance and self.distance_to_saddle_ray(x) >= self.ray_clearance:
-                return x
+            direction = rng.normal(size=n).tolist()
+            radius = self.start_radius * rng.uniform() ** (1.0 / n)
+            scale = radius / math.sqrt(sum(d * d for d in direction))
+            x = [c + d * scale for c, d in zip(center, direction)]
+            clearance = math.sqrt(sum((xi - oi) ** 2 for xi, oi in zip(x, obstacle)))
+            if clearance > self.safe_distance and self.distance_to_saddle_ray(x) >= self.ray_clearance:
+                return np.array(x)
 
-    def distance_to_saddle_ray(self, x: np.ndarray) -> float:
+    def distance_to_saddle_ray(self, x: Sequence[float]) -> float:
         """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
-        axis = (self.obstacle - self.goal) / np.linalg.norm(self.obstacle - self.goal)
-        rel = np.asarray(x, dtype=np.float64) - self.obstacle
-        along = max(0.0, float(rel @ axis))
-        return float(np.linalg.norm(rel - along * axis))
+        axis = [o - g for o, g in zip(self._obstacle_c, self._goal_c)]
+        length = math.sqrt(sum(a * a for a in axis))
+        rel = [float(xi) - o for xi, o in zip(x, self._obstacle_c)]
+        along = max(0.0, sum(r * a for r, a in zip(rel, axis)) / length)
+        return math.sqrt(sum((r - along * a / length) ** 2 for r, a in zip(rel, axis)))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

@@ -53,7 +53,8 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
     ``error_scale = 1``. No safety constraint (``cost`` is always 0).
 
     ## Starting State
-    Position ``r_g(0) + U([-2, 2]^2)``, heading ``U(-pi, pi)``, from ``self.np_random``.
+    Position ``r_g(0) + U([-2, 2]^2)``, heading ``U(-pi, pi)``, from ``self.np_random``
+    (``start_spread`` sets the 2).
     ``reset(options={"initial_state": [x, y, theta]})`` starts from a given state.
 
     ## Episode End
@@ -69,6 +70,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
     """
 
     state_dim = 3
+    hidden_dim = 2  # cos(theta), sin(theta), carried by the exact step
     action_dim = 2
     obs_dim = 8
     error_scale = 1.0
@@ -87,10 +89,14 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self._reference_rows: list[tuple[float, ...]] = []
         self._reference_columns: list[np.ndarray] = [np.zeros(0) for _ in range(6)]
         self.start_spread = positive_float(type(self).__name__, "start_spread", start_spread)
+        self._start_half_widths = np.array([self.start_spread, self.start_spread, math.pi])
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
-        return unicycle_step(state[0], state[1], state[2], u[0], u[1], self.dt, ops)
+        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self.dt, ops)
+
+    def _augment(self, start: list[float]) -> list[float]:
+        return start + [math.cos(start[2]), math.sin(start[2])]
 
     def _reference_at(self, k: Any, ops: Any) -> tuple[Any, ...]:
         """``(rx, ry, vx, vy, ax, ay)`` at the control instants ``t = k dt``, tabulated.
@@ -118,16 +124,14 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         rx, ry, vx, vy, ax, ay = self._reference_at(k, ops)
-        ex, ey, theta = state[0] - rx, state[1] - ry, state[2]
-        obs = [ex, ey, ops.cos(theta), ops.sin(theta), vx, vy, ax, ay]
-        no = ex != ex  # never true for finite states: there is no safety constraint here
-        return obs, ops.sqrt(ex * ex + ey * ey), no, no
+        ex, ey = state[0] - rx, state[1] - ry
+        obs = [ex, ey, state[3], state[4], vx, vy, ax, ay]
+        return obs, ops.sqrt(ex * ex + ey * ey), None, None  # no safety constraint
 
     def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
-        r0 = self.reference(0.0)[0]
-        offset = rng.uniform(-self.start_spread, self.start_spread, size=2)
-        heading = rng.uniform(-math.pi, math.pi)
-        return np.array([r0[0] + offset[0], r0[1] + offset[1], heading])
+        rx, ry = self._reference_at(0, SCALAR)[:2]
+        dx, dy, heading = (rng.uniform(-1.0, 1.0, size=3) * self._start_half_widths).tolist()
+        return np.array([rx + dx, ry + dy, heading])
 
     def _scene(self) -> dict[str, Any]:
         t = self.t

@@ -92,7 +92,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
-        self._state = [np.zeros(n) for _ in range(self._batch.state_dim)]
+        self._state = [np.zeros(n) for _ in range(self._batch.state_dim + self._batch.hidden_dim)]
         self._step_index = np.zeros(n, dtype=np.int64)
         self._done = np.zeros(n, dtype=bool)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
@@ -123,7 +123,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         for i in indices:
             starts.append(self._sampler._draw_start(self._rngs[i], initial_states[i]))
             params.append(self._sampler._episode_parameters())
-        rows = np.array(starts).reshape(len(indices), self._batch.state_dim)
+        rows = np.array(starts).reshape(len(indices), self._batch.state_dim + self._batch.hidden_dim)
         columns = [rows[:, j] for j in range(rows.shape[1])]
         for component, column in zip(self._state, columns):
             component[indices] = column
@@ -216,8 +216,9 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
         if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
             raise RuntimeError(f"{name}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}")
+        columns = np.ascontiguousarray(a.T)  # one pass: float64, one contiguous row per action component
         state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
-            self._state, self._step_index, [a[:, j] for j in range(a.shape[1])], ARRAY
+            self._state, self._step_index, list(columns), ARRAY
         )
         self._state = state
         self._step_index = self._step_index + 1
@@ -228,7 +229,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         mask = np.ones(self.num_envs, dtype=bool)
         infos: dict[str, Any] = {
             "t": t,
-            "state": np.array(state).T,
+            "state": np.array(state[: self._batch.state_dim]).T,
             "error_norm": error,
             "is_success": success,
             "cost": cost,

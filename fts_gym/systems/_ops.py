@@ -13,6 +13,8 @@ float64 arrays of length ``num_envs`` for a vector env.
 Only operations that are correctly rounded (``+ - * /``, ``sqrt``) or that were
 checked to agree bitwise between :mod:`math` and NumPy (``sin``, ``cos``) are
 offered, so that a vector env and a loop of single envs produce identical bits.
+``cos_given_sin`` is ``sqrt((1 - s)(1 + s))`` for ``|z| < pi/4`` (where it is
+accurate to an ulp or two, and ten times cheaper than ``cos`` on arrays).
 ``pow``, ``exp`` and ``log`` are deliberately absent: NumPy's SIMD versions
 differ from libm in the last ulp on some CPUs.
 """
@@ -23,6 +25,9 @@ import math
 from typing import Any
 
 import numpy as np
+
+
+QUARTER_TURN = math.pi / 4
 
 
 class ScalarOps:
@@ -37,6 +42,18 @@ class ScalarOps:
     def sinc(z: float) -> float:
         """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
         return 1.0 if z == 0.0 else math.sin(z) / z
+
+    @staticmethod
+    def sinc_given_sin(z: float, sin_z: float) -> float:
+        """``sin(z) / z`` from a known ``sin(z)``, with the limit 1 at 0."""
+        return 1.0 if z == 0.0 else sin_z / z
+
+    @staticmethod
+    def cos_given_sin(z: float, sin_z: float) -> float:
+        """``cos(z)`` from ``sin(z)`` where that is accurate (``|z| < pi/4``), else ``cos(z)``."""
+        if -QUARTER_TURN < z < QUARTER_TURN:
+            return math.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        return math.cos(z)
 
     @staticmethod
     def clip(v: float, low: float, high: float) -> float:
@@ -55,6 +72,14 @@ class ScalarOps:
     @staticmethod
     def indicator(cond: bool) -> float:
         return 1.0 if cond else 0.0
+
+    @staticmethod
+    def zeros_like(v: float) -> float:
+        return 0.0
+
+    @staticmethod
+    def false_like(v: float) -> bool:
+        return False
 
     @staticmethod
     def any_true(*conds: bool) -> bool:
@@ -76,8 +101,24 @@ class ArrayOps:
     @staticmethod
     def sinc(z: np.ndarray) -> np.ndarray:
         """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
-        safe = np.where(z == 0.0, 1.0, z)
-        return np.where(z == 0.0, 1.0, np.sin(safe) / safe)
+        return ArrayOps.sinc_given_sin(z, np.sin(z))
+
+    @staticmethod
+    def sinc_given_sin(z: np.ndarray, sin_z: np.ndarray) -> np.ndarray:
+        """``sin(z) / z`` from a known ``sin(z)``, with the limit 1 at 0."""
+        zero = z == 0.0
+        if zero.any():
+            return np.where(zero, 1.0, sin_z / np.where(zero, 1.0, z))
+        return sin_z / z
+
+    @staticmethod
+    def cos_given_sin(z: np.ndarray, sin_z: np.ndarray) -> np.ndarray:
+        """``cos(z)`` from ``sin(z)`` where that is accurate (``|z| < pi/4``), else ``cos(z)``."""
+        out = np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        wide = ~((z > -QUARTER_TURN) & (z < QUARTER_TURN))
+        if wide.any():
+            out[wide] = np.cos(z[wide])
+        return out
 
     @staticmethod
     def clip(v: np.ndarray, low: float, high: float) -> np.ndarray:
@@ -99,6 +140,14 @@ class ArrayOps:
     @staticmethod
     def indicator(cond: np.ndarray) -> np.ndarray:
         return cond.astype(np.float64)
+
+    @staticmethod
+    def zeros_like(v: np.ndarray) -> np.ndarray:
+        return np.zeros(v.shape)
+
+    @staticmethod
+    def false_like(v: np.ndarray) -> np.ndarray:
+        return np.zeros(v.shape, dtype=bool)
 
     @staticmethod
     def any_true(*conds: np.ndarray) -> np.ndarray:

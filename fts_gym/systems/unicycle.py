@@ -6,7 +6,7 @@ from typing import Any
 
 
 def unicycle_step(
-    x: Any, y: Any, theta: Any, u: Any, omega: Any, dt: float, ops: Any
+    x: Any, y: Any, theta: Any, cos_theta: Any, sin_theta: Any, u: Any, omega: Any, dt: float, ops: Any
 ) -> list[Any]:
     r"""Advance the unicycle exactly over one period with ``(u, omega)`` held.
 
@@ -14,17 +14,21 @@ def unicycle_step(
     (eq. ``uni-sys``) with constant inputs gives the circular arc
 
     .. math::
-        x^+ = x + u\,dt\,\mathrm{sinc}(\omega dt/2)\cos(\theta + \omega dt/2),\\
-        y^+ = y + u\,dt\,\mathrm{sinc}(\omega dt/2)\sin(\theta + \omega dt/2),\quad
-        \theta^+ = \theta + \omega dt,
+        x^+ = x + u\,dt\,\mathrm{sinc}(h)\cos(\theta + h),\quad
+        y^+ = y + u\,dt\,\mathrm{sinc}(h)\sin(\theta + h),\quad
+        \theta^+ = \theta + 2h,\qquad h = \omega\,dt/2,
 
-    which is the usual ``u/omega (sin(theta+omega dt) - sin theta)`` form written
+    which is the usual ``u/omega (sin(theta + omega dt) - sin theta)`` form written
     without the cancellation at ``omega -> 0`` (sinc(0) = 1 gives the straight line).
+    The heading's cosine and sine are carried along and rotated by ``h`` twice
+    (angle addition), so a step costs one sine instead of five trigonometric calls.
 
     Parameters
     ----------
     x, y, theta : float or ndarray
         Position and heading (rad, not wrapped).
+    cos_theta, sin_theta : float or ndarray
+        ``cos(theta)`` and ``sin(theta)``.
     u, omega : float or ndarray
         Linear speed and angular velocity, held over the period.
     dt : float
@@ -35,10 +39,18 @@ def unicycle_step(
     Returns
     -------
     list
-        ``[x, y, theta]`` after ``dt``.
+        ``[x, y, theta, cos(theta), sin(theta)]`` after ``dt``.
     """
     half_turn = 0.5 * omega * dt
-    chord = u * dt * ops.sinc(half_turn)
-    mid_heading = theta + half_turn
-    return [x + chord * ops.cos(mid_heading), y + chord * ops.sin(mid_heading), theta + omega * dt]
-
+    sin_h = ops.sin(half_turn)
+    cos_h = ops.cos_given_sin(half_turn, sin_h)
+    cos_mid = cos_theta * cos_h - sin_theta * sin_h
+    sin_mid = sin_theta * cos_h + cos_theta * sin_h
+    chord = u * dt * ops.sinc_given_sin(half_turn, sin_h)
+    return [
+        x + chord * cos_mid,
+        y + chord * sin_mid,
+        theta + omega * dt,
+        cos_mid * cos_h - sin_mid * sin_h,
+        sin_mid * cos_h + cos_mid * sin_h,
+    ]

@@ -1,0 +1,305 @@
+"""Throughput benchmark: every figure is a ratio against a reference measured in the same run.
+
+Run with ``fts-gym bench``. Candidates and references are measured in
+alternating rounds (reference, candidate, reference, candidate, ...), and the
+ratio reported is the median of the per-round ratios, so background load on
+the machine affects both sides alike. Nothing here is a test: the numbers are
+printed and written as JSON, never asserted.
+
+Measured:
+
+* ``single``: seconds per wrapped ``gym.make`` step of each env over Gymnasium's
+  ``Pendulum-v1`` (target <= 0.5).
+* ``vector``: env-steps per second of each native vector env over Gymnasium's
+  ``CartPoleVectorEnv`` (target >= 1.0 at N = 4096) and over a
+  ``SyncVectorEnv`` of the same env (target >= 20).
+* ``expert``: observations per second of each expert's batched ``predict`` at
+  N = 4096 (target >= 1e6), and its speed-up over a per-observation loop.
+* ``ppo``: SB3 PPO frames per second on :class:`fts_gym.sb3.VecEnvAdapter`
+  over PPO on ``make_vec_env`` (a ``DummyVecEnv`` of single envs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+import fts_gym
+
+
+@dataclass
+class Comparison:
+    """One candidate against one reference, from interleaved rounds."""
+
+    group: str
+    candidate: str
+    reference: str
+    size: int
+    unit: str
+    candidate_rate: float
+    reference_rate: float
+    ratio: float
+    ratio_min: float
+    ratio_max: float
+    target: str
+    rounds: int
+
+
+@dataclass
+class BenchReport:
+    """All comparisons of one run, with the machine they ran on."""
+
+    machine: dict[str, Any]
+    comparisons: list[Comparison] = field(default_factory=list)
+
+    def to_json(self) -> str:
+        return json.dumps({"machine": self.machine, "comparisons": [asdict(c) for c in self.comparisons]}, indent=2)
+
+    def table(self) -> str:
+        """A Markdown table of the comparisons."""
+        lines = [
+            "| group | candidate | reference | N | candidate | reference | ratio (min-max) | target |",
+            "|---|---|---|---:|---:|---:|---:|---|",
+        ]
+        for c in self.comparisons:
+            lines.append(
+                f"| {c.group} | {c.candidate} | {c.reference} | {c.size} | {_fmt(c.candidate_rate)} {c.unit} | "
+                f"{_fmt(c.reference_rate)} {c.unit} | {c.ratio:.3g} ({c.ratio_min:.3g}-{c.ratio_max:.3g}) | {c.target} |"
+            )
+        return "\n".join(lines)
+
+
+def _fmt(x: float) -> str:
+    if x >= 1e6:
+        return f"{x / 1e6:.2f}M"
+    if x >= 1e3:
+        return f"{x / 1e3:.1f}k"
+    if x < 1e-3:
+        return f"{x * 1e6:.2f}u"
+    return f"{x:.3g}"
+
+
+def machine_info() -> dict[str, Any]:
+    """Python, NumPy and CPU facts for the report."""
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "gymnasium": gym.__version__,
+        "fts_gym": fts_gym.__version__,
+        "cpu_count": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "platform": platform.platform(),
+    }
+
+
+def interleave(
+    candidate: Callable[[], float], reference: Callable[[], float], rounds: int, higher_is_better: bool
+) -> tuple[float, float, float, float, float]:
+    """Alternate ``reference()`` and ``candidate()`` (each returns a rate or a time) ``rounds`` times.
+
+    Returns
+    -------
+    tuple
+        Median candidate value, median reference value, and the median, min and
+        max of the per-round ratios ``candidate / reference``.
+    """
+    cand, ref, ratios = [], [], []
+    for _ in range(rounds):
+        r = reference()
+        c = candidate()
+        cand.append(c)
+        ref.append(r)
+        ratios.append(c / r)
+    return statistics.median(cand), statistics.median(ref), statistics.median(ratios), min(ratios), max(ratios)
+
+
+def _time_steps(step: Callable[[], Any], n: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step()
+    return time.perf_counter() - t0
+
+
+# ---------------------------------------------------------------------- single env
+def _single_step_timer(env_id: str, n_steps: int, seed: int = 0) -> Callable[[], float]:
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.2, 1.2, size=(1024,) + env.action_space.shape).astype(env.action_space.dtype)
+    state = {"i": 0}
+
+    def step() -> None:
+        i = state["i"] = (state["i"] + 1) & 1023
+        _, _, terminated, truncated, _ = env.step(actions[i])
+        if terminated or truncated:
+            env.reset()
+
+    for _ in range(100):
+        step()
+    return lambda: _time_steps(step, n_steps) / n_steps
+
+
+def bench_single(env_ids: Sequence[str], rounds: int, n_steps: int) -> list[Comparison]:
+    """Seconds per wrapped single-env step against Pendulum-v1."""
+    out = []
+    for env_id in env_ids:
+        cand = _single_step_timer(env_id, n_steps)
+        ref = _single_step_timer("Pendulum-v1", n_steps)
+        c, r, ratio, lo, hi = interleave(cand, ref, rounds, higher_is_better=False)
+        out.append(Comparison("single", env_id, "Pendulum-v1", 1, "s/step", c, r, ratio, lo, hi, "<= 0.5", rounds))
+    return out
+
+
+# ---------------------------------------------------------------------- vector env
+def _vector_rate(make: Callable[[], Any], action_fn: Callable[[Any, np.random.Generator], np.ndarray], n_steps: int) -> Callable[[], float]:
+    env = make()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = [action_fn(env, rng) for _ in range(16)]
+    state = {"i": 0}
+
+    def step() -> None:
+        state["i"] = (state["i"] + 1) & 15
+        env.step(actions[state["i"]])
+
+    for _ in range(5):
+        step()
+    return lambda: env.num_envs * n_steps / _time_steps(step, n_steps)
+
+
+def _box_actions(env: Any, rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(-1.2, 1.2, size=env.action_space.shape).astype(np.float32)
+
+
+def _discrete_actions(env: Any, rng: np.random.Generator) -> np.ndarray:
+    return rng.integers(0, 2, size=env.num_envs)
+
+
+def bench_vector(env_ids: Sequence[str], sizes: Sequence[int], rounds: int, steps_per_round: int, sync_sizes: Sequence[int]) -> list[Comparison]:
+    """Env-steps per second of the native vector envs against CartPoleVectorEnv and SyncVectorEnv."""
+    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    out = []
+    for n in sizes:
+        # Whole episodes per round, so that autoresets weigh in as they do in training.
+        steps = steps_per_round if n >= 64 else steps_per_round * 4
+        for env_id in env_ids:
+            native = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
+            cartpole = _vector_rate(lambda: CartPoleVectorEnv(num_envs=n), _discrete_actions, steps)
+            c, r, ratio, lo, hi = interleave(native, cartpole, rounds, higher_is_better=True)
+            out.append(Comparison("vector", env_id, "CartPoleVectorEnv", n, "steps/s", c, r, ratio, lo, hi, ">= 1.0 at N=4096", rounds))
+            if n in sync_sizes:
+                sync_steps = max(5, steps // 20)
+                native_short = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
+                sync = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), _box_actions, sync_steps)
+                c, r, ratio, lo, hi = interleave(native_short, sync, max(2, rounds // 2), higher_is_better=True)
+                out.append(Comparison("vector", env_id, f"SyncVectorEnv({env_id.split('/')[-1]})", n, "steps/s", c, r, ratio, lo, hi, ">= 20", max(2, rounds // 2)))
+    return out
+
+
+# ---------------------------------------------------------------------- experts
+def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Comparison]:
+    """Batched expert ``predict`` throughput, against a per-observation loop of the same expert."""
+    out = []
+    for env_id in env_ids:
+        venv = gym.make_vec(env_id, num_envs=n_obs, vectorization_mode="vector_entry_point")
+        obs, _ = venv.reset(seed=0)
+        expert = fts_gym.make_expert(gym.make(env_id))
+        obs = np.ascontiguousarray(obs)
+        loop_obs = obs[: max(1, n_obs // 64)]
+
+        def batched() -> float:
+            reps = 20
+            return reps * len(obs) / _time_steps(lambda: expert.predict(obs, deterministic=True), reps)
+
+        def looped() -> float:
+            def run() -> None:
+                for row in loop_obs:
+                    expert.predict(row, deterministic=True)
+
+            return len(loop_obs) / _time_steps(run, 1)
+
+        c, r, ratio, lo, hi = interleave(batched, looped, rounds, higher_is_better=True)
+        out.append(Comparison("expert", f"{env_id} expert batched", "same expert, one obs per call", n_obs, "obs/s", c, r, ratio, lo, hi, ">= 1e6 obs/s", rounds))
+    return out
+
+
+# ---------------------------------------------------------------------- PPO
+def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) -> list[Comparison]:
+    """SB3 PPO frames per second on the native adapter against make_vec_env."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from fts_gym.sb3 import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    out = []
+    for env_id in env_ids:
+
+        def fps(make: Callable[[], Any]) -> Callable[[], float]:
+            def run() -> float:
+                model = PPO("MlpPolicy", make(), n_steps=max(16, timesteps // n_envs // 2), batch_size=64, n_epochs=1, seed=0, device="cpu")
+                t0 = time.perf_counter()
+                model.learn(timesteps)
+                return model.num_timesteps / (time.perf_counter() - t0)
+
+            return run
+
+        adapter = fps(lambda: make_sb3_vec_env(env_id, n_envs=n_envs, seed=0))
+        dummy = fps(lambda: make_vec_env(env_id, n_envs=n_envs, seed=0))
+        c, r, ratio, lo, hi = interleave(adapter, dummy, rounds, higher_is_better=True)
+        out.append(Comparison("ppo", f"PPO on VecEnvAdapter({env_id.split('/')[-1]})", "PPO on make_vec_env", n_envs, "frames/s", c, r, ratio, lo, hi, "report", rounds))
+    return out
+
+
+@dataclass
+class BenchArgs:
+    """Arguments of ``fts-gym bench``."""
+
+    groups: tuple[str, ...] = ("single", "vector", "expert", "ppo")
+    """which parts to run"""
+    envs: tuple[str, ...] = fts_gym.ENV_IDS
+    """env ids to measure"""
+    sizes: tuple[int, ...] = (1, 64, 1024, 4096)
+    """numbers of sub-envs for the vector comparison"""
+    sync_sizes: tuple[int, ...] = (64, 4096)
+    """sizes at which the native vector env is also compared with SyncVectorEnv"""
+    rounds: int = 7
+    """interleaved rounds per comparison (the median ratio is reported)"""
+    single_steps: int = 20000
+    """single-env steps per round"""
+    vector_steps: int = 300
+    """vector steps per round (at least one registered episode length; 4x that at N < 64)"""
+    expert_batch: int = 4096
+    """observations per batched predict call"""
+    ppo_envs: int = 16
+    """sub-envs for the PPO comparison"""
+    ppo_timesteps: int = 8192
+    """PPO timesteps per round"""
+
+
+def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchReport:
+    """Run the selected benchmark groups and return the report."""
+    report = BenchReport(machine_info())
+    if "single" in args.groups:
+        log("single-env step vs Pendulum-v1 ...")
+        report.comparisons += bench_single(args.envs, args.rounds, args.single_steps)
+    if "vector" in args.groups:
+        log("native vector envs vs CartPoleVectorEnv and SyncVectorEnv ...")
+        report.comparisons += bench_vector(args.envs, args.sizes, args.rounds, args.vector_steps, args.sync_sizes)
+    if "expert" in args.groups:
+        log("batched experts ...")
+        report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)
+    if "ppo" in args.groups:
+        log("PPO frames per second ...")
+        report.comparisons += bench_ppo(args.envs, args.ppo_envs, args.ppo_timesteps, max(2, args.rounds // 3))
+    return report
