@@ -604,6 +604,18 @@ def test_one_step_equals_solve_ivp(env_id: str, kwargs: dict, x0: list, action: 
     np.testing.assert_allclose(info["state"], expected, rtol=0, atol=1e-8)
 
 
+def test_unicycle_heading_stays_consistent_over_a_long_episode(make_env) -> None:
+    """The observed (cos, sin) of the heading do not drift from the heading over many fast turns."""
+    env = make_env("fts_gym/UnicycleTracking-v0", action_scale=[5.0, 50.0], max_episode_steps=5000)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5000):
+        obs, *_, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+    theta = info["state"][2]
+    assert obs[2] ** 2 + obs[3] ** 2 == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(obs[2:4], [math.cos(theta), math.sin(theta)], rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("env_id", sorted(SPEC))
 def test_several_steps_equal_solve_ivp_with_an_implicit_solver(env_id: str, make_env) -> None:
     """A held input switching every period, integrated period by period with Radau."""
