@@ -289,6 +289,20 @@ def _run_train(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- compare
+def _compare_command(args: argparse.Namespace) -> str:
+    """The ``fts-gym compare`` command line that reproduces ``args`` (recorded in comparison.md)."""
+    parts = ["fts-gym compare"]
+    if args.envs != ["all"]:
+        parts.append("--envs " + " ".join(args.envs))
+    for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
+        value = getattr(args, flag)
+        if value is not None and not (flag == "jobs" and value == "1") and not (flag in ("out", "models") and value in ("train/results", "train/models")):
+            parts.append(f"--{flag} {value}")
+    if args.quick:
+        parts.append("--quick")
+    return " ".join(parts)
+
+
 def _add_compare(sub: Any) -> None:
     p = sub.add_parser(
         "compare",
@@ -332,7 +346,7 @@ def _run_compare(args: argparse.Namespace) -> int:
 
     result = compare(
         envs, seeds=seeds, episodes=episodes, timesteps=timesteps, jobs=jobs, out=args.out, models=args.models,
-        quick=args.quick, hyperparams_path=args.hyperparams, command="fts-gym " + " ".join(sys.argv[1:]), log=stderr_log,
+        quick=args.quick, hyperparams_path=args.hyperparams, command=_compare_command(args), log=stderr_log,
     )
     for env_id, per_policy in result["summaries"].items():
         cells = []
@@ -345,7 +359,55 @@ def _run_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS: list[Callable[[Any], None]] = [_add_envs, _add_rollout, _add_baseline, _add_figures, _add_train, _add_compare]
+# ---------------------------------------------------------------------- bench
+def _add_bench(sub: Any) -> None:
+    from fts_gym.bench import BenchArgs
+
+    defaults = BenchArgs()
+    p = sub.add_parser(
+        "bench",
+        help="throughput benchmark: ratios against Pendulum-v1, CartPoleVectorEnv, SyncVectorEnv and make_vec_env",
+        description="Measure env, vector-env, expert and PPO throughput against references in the same run "
+        "(interleaved rounds, median ratio); print a table and write it as JSON.",
+    )
+    p.add_argument("--groups", default=",".join(defaults.groups), help="comma-separated subset of single,vector,expert,ppo")
+    p.add_argument("--envs", default=",".join(defaults.envs), help="comma-separated env ids")
+    p.add_argument("--sizes", default=",".join(map(str, defaults.sizes)), help="comma-separated vector sizes N")
+    p.add_argument("--rounds", type=positive_int, default=defaults.rounds, help="interleaved rounds per comparison")
+    p.add_argument("--quick", action="store_true", help="3 rounds, fewer steps, N up to 1024 (a smoke run, not for reporting)")
+    p.add_argument("--out", default="bench.json", help="JSON file to write")
+    p.set_defaults(func=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from fts_gym.bench import BenchArgs, run_bench
+    from fts_gym.training._io import atomic_write_text
+
+    groups = tuple(g for g in args.groups.split(",") if g)
+    unknown = set(groups) - {"single", "vector", "expert", "ppo"}
+    if unknown:
+        raise UsageError(f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, ppo")
+    envs = tuple(check_env_id(e) for e in args.envs.split(",") if e)
+    try:
+        sizes = tuple(int(v) for v in args.sizes.split(",") if v)
+    except ValueError:
+        raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise UsageError(f"--sizes must be integers >= 1, got {args.sizes!r}")
+    bench_args = BenchArgs(groups=groups, envs=envs, sizes=sizes, rounds=args.rounds)
+    if args.quick:
+        bench_args = BenchArgs(
+            groups=groups, envs=envs, sizes=tuple(n for n in sizes if n <= 1024) or (64,), sync_sizes=(64,), rounds=3,
+            single_steps=2000, vector_steps=100, expert_batch=1024, ppo_envs=4, ppo_timesteps=512,
+        )
+    report = run_bench(bench_args, log=lambda m: print(m, file=sys.stderr))
+    print(report.table())
+    atomic_write_text(args.out, report.to_json())
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+COMMANDS: list[Callable[[Any], None]] = [_add_envs, _add_rollout, _add_baseline, _add_figures, _add_train, _add_compare, _add_bench]
 
 
 def build_parser() -> argparse.ArgumentParser:
