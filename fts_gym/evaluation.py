@@ -45,7 +45,11 @@ and of each of the ``K`` steps), ``e_k`` the ``info["error_norm"]`` values,
     ``sum_k ||u_k||^2 dt``, the integral of the squared physical input under the
     zero-order hold.
 ``saturation``
-    Fraction of steps whose action had an entry outside ``[-1, 1]`` (``info["saturated"]``).
+    Fraction of steps whose input is at its limit: some action entry outside
+    ``[-1, 1]`` (``info["saturated"]``) or exactly ``+-1``. Policies that clip
+    before the env does (the experts' ``predict``, SB3's ``predict`` for Box
+    actions) hand the env in-range actions, so ``info["saturated"]`` alone
+    would miss their saturation.
 ``chattering``
     Total variation of the physical input per second,
     ``sum_{k>=1} ||u_k - u_{k-1}|| / t_K``.
@@ -372,7 +376,7 @@ def run_episode(
         inputs.append(np.array(info["action_physical"], dtype=np.float64))
         rewards.append(float(reward))
         cost += float(info["cost"])
-        saturated += bool(info["saturated"])
+        saturated += bool(info["saturated"]) or bool(np.any(np.abs(action) >= 1.0))
         if keep_trajectory:
             actions.append(np.array(action, dtype=np.float64))
             observations.append(np.array(obs))

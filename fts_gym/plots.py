@@ -120,14 +120,14 @@ def fig_tracking(out_dir: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 4.2))
     fine = np.linspace(0.0, tr.t[-1], 400)
     desired = np.array([env.reference(t)[0] for t in fine])
-    ax.plot(desired[:, 0], desired[:, 1], "k--", lw=1.5, label=r"desired $r_g(t) = [t, \cos t]$")
-    ax.plot(tr.state[:, 0], tr.state[:, 1], color="tab:blue", lw=2, label=r"actual $r(t)$")
+    ax.plot(tr.state[:, 0], tr.state[:, 1], color="tab:blue", lw=3, alpha=0.8, label=r"actual $r(t)$")
+    ax.plot(desired[:, 0], desired[:, 1], "k--", lw=1.3, label=r"desired $r_g(t) = [t, \cos t]$")
     ax.plot(*tr.state[0, :2], "o", color="tab:blue", label="start")
+    ax.plot(*desired[0], "s", color="k", label=r"$r_g(0)$")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal")
     ax.set_title("Actual and desired trajectories")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, fontsize=8)
     ax.grid(alpha=0.3)
     paths.append(_save(fig, out_dir / PAPER_FIGURES[1]))
     return paths
@@ -220,7 +220,7 @@ def settling_bound_figure(env_id: str, out_dir: str | Path, n_episodes: int = 64
     ax.scatter(bound[settled], ttg[settled], s=18, color=ENV_COLORS.get(env_id, "tab:blue"), label=f"settled ({settled.sum()})")
     if never.any():
         ax.scatter(bound[never], np.full(never.sum(), horizon), marker="x", color="k", label=f"not settled within {horizon:g} s ({never.sum()})")
-    ax.axhline(horizon, color="0.6", lw=0.8, ls=":")
+    ax.axhline(horizon, color="0.6", lw=0.8, ls=":", label=f"episode end ({horizon:g} s)")
     above = int(np.sum(ttg[settled] > bound[settled]))
     ax.set_xlabel("theoretical settling-time bound at x(0) [s]")
     ax.set_ylabel("measured time_to_goal [s]")
@@ -311,7 +311,7 @@ def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_epi
     a_chat.set_yscale("log")
     for ax in axes.flat:
         ax.set_xscale("log")
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("control period dt [s] (same horizon in seconds)")
     a_succ.legend(fontsize=8)

@@ -297,3 +297,31 @@ def test_every_env_evaluates_with_a_zero_policy(env_id: str, make_env) -> None:
     assert ep.effort == 0.0 and ep.saturation == 0.0 and ep.chattering == 0.0
     assert math.isfinite(ep.final_error) and len(ep.initial_state) == env.unwrapped.state_dim
     assert math.isnan(ep.min_clearance) == (env_id != OBSTACLE)
+
+
+# ---------------------------------------------------------------------- with the experts
+@pytest.mark.parametrize("dt", [0.05, 0.01])
+def test_linear_expert_time_to_goal_matches_the_closed_form(dt: float, make_env) -> None:
+    """LinearSystem expert, A = 0, B = I, K1 = -lam I: x' = -lam x - x ||x||^(alpha-1) (K2 = -B^-1).
+
+    The radial dynamics r' = -lam r - r^alpha reach the tolerance at the closed form
+    T(r0 -> tol); the sampled loop must settle within two control periods of it.
+    """
+    lam, alpha, tol = 2.0, 0.5, 0.05
+    env = make_env(LINEAR, A=np.zeros((2, 2)), B=np.eye(2), action_scale=1000.0, dt=dt, max_episode_steps=int(round(3.0 / dt)))
+    expert = fts_gym.make_expert(env, K1=-lam * np.eye(2), alpha=alpha)
+    for ep in evaluate(expert, env, 6, seed=0):
+        T = ftc_closed_form_time(float(np.linalg.norm(ep.initial_state)), tol, lam, alpha)
+        assert ep.success and ep.saturation == 0.0
+        assert abs(ep.time_to_goal - T) <= 2 * dt, (dt, ep.time_to_goal, T)
+        assert ep.time_to_goal <= ep.settling_time_bound  # the expert's Lyapunov bound holds here
+
+
+def test_experts_and_a_callable_see_the_same_initial_states(env_id: str, make_env) -> None:
+    env = make_env(env_id)
+    m = env.action_space.shape[0]
+    expert_eps = evaluate(fts_gym.make_expert(env), env, 3, seed=21)
+    zero_eps = evaluate(lambda o: np.zeros(m), env, 3, seed=21)
+    assert [e.initial_state for e in expert_eps] == [e.initial_state for e in zero_eps]
+    assert all(e.success for e in expert_eps)  # the experts settle from their envs' default starts
+    assert not any(e.success for e in zero_eps)

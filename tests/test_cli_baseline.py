@@ -1,0 +1,124 @@
+"""Tests of ``fts-gym baseline`` and ``fts-gym figures``."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from fts_gym import cli
+from fts_gym.evaluation import CSV_COLUMNS, METRICS
+
+LINEAR = "fts_gym/LinearSystem-v0"
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["baseline", "fts_gym/Nope-v0"], "unknown env id 'fts_gym/Nope-v0'"),
+        (["baseline", LINEAR, "--env-kwargs", "{dt: 0.1"], "--env-kwargs is not valid JSON"),
+        (["baseline", LINEAR, "--env-kwargs", "[1, 2]"], "--env-kwargs must be a JSON object"),
+        (["baseline", LINEAR, "--gains", "{'k': 1}"], "--gains is not valid JSON"),
+        (["baseline", LINEAR, "--episodes", "-3"], "--episodes must be >= 1, got -3"),
+        (["baseline", LINEAR, "--episodes", "0"], "--episodes must be >= 1, got 0"),
+        (["baseline", LINEAR, "--episodes", "many"], "--episodes expects a whole number, got 'many'"),
+        (["baseline", LINEAR, "--seed", "1.5"], "--seed expects a whole number, got '1.5'"),
+        (["baseline", LINEAR, "--horizon", "-1"], "--horizon must be > 0"),
+        (["baseline", LINEAR, "--env-kwargs", '{"dt": -0.1}'], "dt must be a finite number > 0, got -0.1"),
+        (["baseline", LINEAR, "--env-kwargs", '{"speed": 3}'], "speed"),
+        (["baseline", "all", "--gains", '{"alpha": 0.5}'], "apply to one env"),
+        (["baseline", LINEAR, "--gains", '{"lambda": 2}'], "lambda"),
+        (["baseline", LINEAR, "--gains", '{"alpha": 1.5}'], "alpha"),
+        (["figures", "--episodes", "-1"], "--episodes must be >= 1, got -1"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, argv: list[str], message: str) -> None:
+    code, out, err = run(capsys, *argv, *(["--out", str(tmp_path)] if argv[0] == "baseline" else []))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert message in lines[0] and "Traceback" not in err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_unknown_env_id_in_a_real_process_has_no_traceback(tmp_path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "fts_gym", "baseline", "Nope-v0", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "unknown env id" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_help_of_both_subcommands(capsys) -> None:
+    for name in ("baseline", "figures"):
+        with pytest.raises(SystemExit) as exc:
+            cli.main([name, "--help"])
+        assert exc.value.code == 0
+        assert "--out" in capsys.readouterr().out
+
+
+def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
+    code, out, err = run(capsys, "baseline", "LinearSystem-v0", "--episodes", "3", "--seed", "7", "--out", str(tmp_path))
+    assert code == 0, err
+    with open(tmp_path / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3 and tuple(rows[0]) == CSV_COLUMNS
+    assert [int(r["seed"]) for r in rows] == [7, 8, 9]
+    assert all(r["success"] == "1" and math.isfinite(float(r["settling_time_bound"])) for r in rows)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n_episodes"] == 3 and summary["success_rate"] == 1.0
+    assert set(summary["metrics"]) == set(METRICS)
+    assert summary["metadata"]["env_id"] == LINEAR and summary["metadata"]["seed"] == 7
+    assert "LinearSystemExpert" in summary["metadata"]["policy"]
+    assert "LinearSystem-v0" in out.splitlines()[0] and "time_to_goal" in out and "summary.json" in out
+
+
+def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
+    code, _, err = run(
+        capsys, "baseline", LINEAR, "--episodes", "2", "--out", str(tmp_path),
+        "--env-kwargs", '{"dt": 0.02}', "--gains", '{"alpha": 0.8}', "--horizon", "2",
+    )
+    assert code == 0, err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["metadata"]["env_kwargs"] == {"dt": 0.02} and summary["metadata"]["gains"] == {"alpha": 0.8}
+    assert "alpha=0.8" in summary["metadata"]["policy"]
+    with open(tmp_path / "episodes.csv", newline="") as fh:
+        assert {int(r["steps"]) for r in csv.DictReader(fh)} == {100}  # 2 s at dt = 0.02
+
+
+def test_baseline_all_writes_one_directory_per_env(capsys, tmp_path) -> None:
+    code, out, err = run(capsys, "baseline", "all", "--episodes", "1", "--out", str(tmp_path))
+    assert code == 0, err
+    import fts_gym
+
+    for env_id in fts_gym.ENV_IDS:
+        short = env_id.split("/")[1]
+        assert (tmp_path / short / "episodes.csv").is_file() and (tmp_path / short / "summary.json").is_file()
+        assert short in out.splitlines()[0]
+
+
+def test_figures_command_writes_every_png(capsys, tmp_path) -> None:
+    from fts_gym.plots import PAPER_FIGURES
+
+    code, out, err = run(capsys, "figures", "--episodes", "2", "--out", str(tmp_path))
+    assert code == 0, err
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert set(PAPER_FIGURES) <= set(names)
+    assert "dt_sweep.png" in names
+    assert {"settling_vs_bound_LinearSystem-v0.png", "settling_vs_bound_NIntegrator-v0.png"} <= set(names)
+    for name in names:
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert out.count("wrote ") == len(names)
