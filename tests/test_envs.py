@@ -9,7 +9,6 @@ are written here, independently of :mod:`fts_gym.systems`).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import warnings
 
@@ -37,8 +36,6 @@ EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0
 #: Warnings Gymnasium's checker is entitled to give: relative coordinates are unbounded.
 ALLOWED_CHECKER_WARNINGS = ("observation space minimum value is -infinity", "observation space maximum value is infinity")
 
-RENDERING_MISSING = importlib.util.find_spec("fts_gym.envs.rendering") is None
-
 
 def test_env_ids_are_registered_with_their_episode_lengths() -> None:
     assert set(fts_gym.ENV_IDS) == set(SPEC)
@@ -63,12 +60,6 @@ def test_gymnasium_env_checker(env_id: str, make_env) -> None:
     _gym_check(make_env(env_id))
 
 
-@pytest.mark.xfail(
-    RENDERING_MISSING,
-    reason="render_mode 'human'/'rgb_array' are declared but fts_gym.envs.rendering is not written yet (issue 4)",
-    raises=ModuleNotFoundError,
-    strict=True,
-)
 def test_gymnasium_env_checker_including_render_modes(env_id: str, make_env) -> None:
     _gym_check(make_env(env_id), skip_render_check=False)
 
