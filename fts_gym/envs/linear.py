@@ -179,6 +179,8 @@ class LinearSystemEnv(_LinearPlantEnv):
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise ValueError(f"{name}: A must be a square matrix, got shape {A.shape}: {A.tolist()}")
+        if B is None and A.shape != DEFAULT_B.shape:
+            raise ValueError(f"{name}: A has shape {A.shape}, so B (default {DEFAULT_B.shape}) must be given too, with shape {A.shape}")
         B = finite_array(name, "B", DEFAULT_B if B is None else B)
         if B.shape != A.shape:
             raise ValueError(f"{name}: B must be square with the shape of A {A.shape}, got shape {B.shape}")
