@@ -1,0 +1,217 @@
+"""The experts in closed loop with the registered envs (sampled data, dt = 0.05, the envs' input bounds).
+
+Settling times use the benchmark's own metric, :func:`fts_gym.evaluation.settling_time`
+(reach ``goal_tolerance`` and stay until the episode ends; the reset sample counts).
+Where the paper's continuous-time claims fail in the sampled-data loop the tests
+say so with ``xfail(strict=True)`` and the measured numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import fts_gym
+from fts_gym.evaluation import settling_time
+
+
+def rollout(env: gym.Env, expert: Any, initial_state: Any, steps: int | None = None) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    """Single-env episode from ``initial_state``; returns sample times, errors (reset included) and the infos."""
+    obs, info = env.reset(options={"initial_state": initial_state})
+    infos = [info]
+    steps = steps or env.spec.max_episode_steps
+    for _ in range(steps):
+        action, _ = expert.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    t = np.array([i["t"] for i in infos])
+    return t, np.array([i["error_norm"] for i in infos]), infos
+
+
+def vector_rollout(env_id: str, n: int, seed: int = 0, gains: dict | None = None, **env_kwargs: Any) -> dict[str, np.ndarray]:
+    """``n`` seeded default resets (sub-env ``i`` has seed ``seed + i``, as a single env reset with it) over one episode."""
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
+    try:
+        expert = fts_gym.make_expert(venv, **(gains or {}))
+        model = venv.unwrapped.unwrapped_model
+        obs, info = venv.reset(seed=seed)
+        obs0 = obs.copy()
+        errors, costs, states = [info["error_norm"].copy()], [], [info["state"].copy()]
+        terminated_any = np.zeros(n, dtype=bool)
+        for _ in range(venv.unwrapped.max_episode_steps):
+            action, _ = expert.predict(obs)
+            obs, _, terminated, _, info = venv.step(action)
+            errors.append(info["error_norm"].copy())
+            costs.append(info["cost"].copy())
+            states.append(info["state"].copy())
+            terminated_any |= terminated
+        errors_arr = np.array(errors)
+        t = np.arange(len(errors)) * model.dt
+        settle = np.array([settling_time(t, errors_arr[:, i], model.goal_tolerance) for i in range(n)])
+        bound = expert.settling_time_bound(obs0)
+        return {
+            "settle": settle,
+            "bound": np.asarray(bound, dtype=np.float64),
+            "cost": np.array(costs).sum(axis=0),
+            "terminated": terminated_any,
+            "states": np.array(states),
+            "final_error": errors_arr[-1],
+        }
+    finally:
+        venv.close()
+
+
+# ---------------------------------------------------------------------- the paper's scenarios
+def test_tracking_sinusoid_from_origin_settles_to_1e_2_within_6_s(make_env) -> None:
+    env = make_env("fts_gym/UnicycleTracking-v0")
+    t, e, _ = rollout(env, fts_gym.make_expert(env), [0.0, 0.0, 0.0])
+    assert t[-1] == pytest.approx(10.0)
+    T = settling_time(t, e, 1e-2)
+    assert T < 6.0, T  # measured: 1.85 s
+    assert e[t >= T].max() <= 1e-2
+
+
+def test_obstacle_from_origin_reaches_goal_with_zero_cost(make_env) -> None:
+    env = make_env("fts_gym/ObstacleReaching-v0")
+    u = env.unwrapped
+    t, e, infos = rollout(env, fts_gym.make_expert(env), [0.0, 0.0])
+    assert t[-1] == pytest.approx(15.0)  # no collision termination
+    assert sum(i["cost"] for i in infos) == 0.0
+    clearance = min(np.linalg.norm(i["state"] - u.obstacle) for i in infos)
+    assert clearance >= u.safe_distance, clearance  # measured: 7.56 (the barrier's flow detours widely)
+    assert not math.isnan(settling_time(t, e, u.goal_tolerance))  # measured: 9.85 s
+    assert e[-1] <= u.goal_tolerance
+
+
+def test_nintegrator_from_origin_settles_at_paper_target(make_env) -> None:
+    env = make_env("fts_gym/NIntegrator-v0")
+    t, e, infos = rollout(env, fts_gym.make_expert(env), np.zeros(4))
+    T = settling_time(t, e, env.unwrapped.goal_tolerance)
+    assert T < 10.0, T  # measured: 6.2 s
+    np.testing.assert_allclose(infos[-1]["state"], [5.0, 0.0, 0.0, 0.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("dt,slack", [(0.05, 2 * 0.05), (0.001, None)])
+def test_linear_system_reaches_tolerance_at_closed_form_time(make_env, dt: float, slack: float | None) -> None:
+    """A = 0, B = I, K1 = -lambda I: r' = -lambda r - r^alpha, T(r) = ln(1 + lambda r^(1-alpha)) / ((1-alpha) lambda)."""
+    lam, alpha = 1.5, 0.5
+
+    def T(r: float) -> float:
+        return math.log(1.0 + lam * r ** (1 - alpha)) / ((1 - alpha) * lam)
+
+    for x0 in ([2.0, 0.0], [1.5, -1.0], [3.0, 4.0]):
+        env = make_env("fts_gym/LinearSystem-v0", A=np.zeros((2, 2)), B=np.eye(2), dt=dt, action_scale=1e3, max_episode_steps=round(5 / dt))
+        expert = fts_gym.make_expert(env, K1=-lam * np.eye(2), alpha=alpha)
+        tol = env.unwrapped.goal_tolerance
+        t, e, infos = rollout(env, expert, x0)
+        assert not any(i["saturated"] for i in infos)
+        assert np.all(np.abs(np.array([i["action_physical"] for i in infos])) < 1e3)
+        r0 = float(np.linalg.norm(x0))
+        hit = t[np.argmax(e <= tol)]
+        expected = T(r0) - T(tol)
+        assert abs(hit - expected) <= (slack if slack is not None else 0.01 * expected), (x0, hit, expected)
+        # the proof's bound, r0^(1-alpha)/(1-alpha) here (P = I/(2 lambda)), dominates the exact time to 0
+        bound = expert.settling_time_bound(np.array(x0))
+        assert bound == pytest.approx(r0 ** (1 - alpha) / (1 - alpha), rel=1e-12)
+        assert T(r0) <= bound
+
+
+# ---------------------------------------------------------------------- defaults from every default start
+N_STARTS = 200
+
+
+@pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
+def test_default_gains_settle_from_every_default_start(env_id: str) -> None:
+    """200 seeded default resets: every episode settles (and stays) and, where the paper gives one, within the bound."""
+    r = vector_rollout(env_id, N_STARTS, seed=1000)
+    settle = r["settle"]
+    assert not np.any(np.isnan(settle)), f"{np.isnan(settle).sum()} episodes did not settle"
+    assert not r["terminated"].any() and r["cost"].sum() == 0.0
+    if env_id == "fts_gym/ObstacleReaching-v0":
+        model = gym.make(env_id).unwrapped
+        clearance = np.linalg.norm(r["states"] - model.obstacle, axis=2).min()
+        assert clearance >= model.safe_distance, clearance
+        assert np.all(np.isnan(r["bound"]))  # Lemma BF grad's constant has no closed form
+    else:
+        assert np.all(np.isfinite(r["bound"]))
+        assert np.all(settle <= r["bound"]), (settle - r["bound"]).max()
+
+
+def test_randomized_obstacle_layouts_are_safe_and_reached() -> None:
+    r = vector_rollout("fts_gym/ObstacleReaching-v0", 100, seed=0, randomize_layout=True)
+    assert r["cost"].sum() == 0.0 and not r["terminated"].any()
+    assert not np.any(np.isnan(r["settle"])), np.isnan(r["settle"]).sum()
+
+
+# ---------------------------------------------------------------------- where the paper's claims fail in sampled data
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="saturation: LinearSystem with start_spread=30 (|u| demanded >> action_scale 10) leaves 129 of 300 "
+    "episodes diverging (|x| = 4.6e7 .. 1.1e10 after 20 s: the saddle's unstable mode wins), although the proof's "
+    "bound is finite for all",
+)
+def test_lti_bound_under_saturation() -> None:
+    r = vector_rollout("fts_gym/LinearSystem-v0", 300, start_spread=30.0, max_episode_steps=400)
+    assert np.all(np.isfinite(r["bound"]))
+    assert not np.any(np.isnan(r["settle"])), f"{np.isnan(r['settle']).sum()} of 300 unsettled"
+    assert np.all(r["settle"] <= r["bound"])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="chattering with a large period: UnicycleTracking at dt=0.2 exceeds the bound in 300 of 300 episodes "
+    "(10 never settle within 20 s; worst excess 16.7 s): omega's -k_omega sig(theta_e)^alpha and the exact phi_p_dot "
+    "overshoot when held for 0.2 s",
+)
+def test_tracking_bound_with_large_dt() -> None:
+    r = vector_rollout("fts_gym/UnicycleTracking-v0", 300, dt=0.2, max_episode_steps=100)
+    exceed = ~(r["settle"] <= r["bound"])
+    assert not exceed.any(), f"{exceed.sum()} of 300 exceed, {np.isnan(r['settle']).sum()} unsettled, worst {np.nanmax(r['settle'] - r['bound']):.2f} s"
+
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="saturation: UnicycleTracking with k=3, alpha=0.6, k_omega=8 saturates omega; the measured settling time "
+    "exceeds the bound in 2 of 1000 episodes (by up to 0.16 s)",
+)
+def test_tracking_bound_with_saturating_gains() -> None:
+    r = vector_rollout("fts_gym/UnicycleTracking-v0", 1000, gains={"k": 3.0, "alpha": 0.6, "k_omega": 8.0})
+    exceed = ~(r["settle"] <= r["bound"])
+    assert not exceed.any(), f"{exceed.sum()} of 1000 exceed, worst {np.nanmax(r['settle'] - r['bound']):.3f} s"
+
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="sampled-data limit cycle: NIntegrator (n=4) with alpha=0.85 (inside (3/4, 1)) reaches ~1e-7 and then "
+    "leaves the goal again; 11 of 200 default starts end the 15 s episode outside the 0.05 tolerance",
+)
+def test_nintegrator_alpha_near_lower_limit_stays_at_goal() -> None:
+    r = vector_rollout("fts_gym/NIntegrator-v0", 200, gains={"k": 1.0, "alpha": 0.85})
+    assert not np.any(np.isnan(r["settle"])), f"{np.isnan(r['settle']).sum()} of 200 unsettled, final errors up to {r['final_error'].max():.3f}"
+
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="saturation: NIntegrator with start_spread=3 needs |u| >> 20; 7 of 300 episodes diverge (errors 2e4 .. 7e4 "
+    "after 30 s) and 9 exceed the corrected bound",
+)
+def test_nintegrator_bound_under_saturation() -> None:
+    r = vector_rollout("fts_gym/NIntegrator-v0", 300, start_spread=3.0, max_episode_steps=600)
+    ok = np.isfinite(r["bound"])
+    exceed = ~(r["settle"][ok] <= r["bound"][ok])
+    assert not exceed.any(), f"{np.isnan(r['settle']).sum()} of 300 unsettled, {exceed.sum()} exceed the bound"
+
