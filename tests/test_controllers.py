@@ -435,7 +435,7 @@ CANONICAL = {
 def test_canonical_finite_everywhere(n: int, data: st.DataObject) -> None:
     coord_small = st.one_of(
         st.just(0.0),
-        st.floats(-1e3, 1e3, allow_nan=False),
+        st.floats(-1e6, 1e6, allow_nan=False),
         st.floats(-1e-300, 1e-300, allow_nan=False),
         st.sampled_from([1e-12, -1e-12, 2e-12, 1e-9, 5e-324]),
     )
@@ -460,3 +460,17 @@ def test_evaluate_policy_runs_for_every_env(env_id: str, make_env) -> None:
     expert = make_expert(env)
     rewards, lengths = evaluate_policy(expert, env, n_eval_episodes=2, warn=False, return_episode_rewards=True)
     assert lengths == [20, 20] and all(np.isfinite(rewards))
+
+
+def test_extreme_magnitudes_stay_finite() -> None:
+    """Tracking and LTI: finite physical inputs up to 1e308; barrier up to 1e300 (factored gradient, scaled norms)."""
+    rng = np.random.default_rng(7)
+    with np.errstate(over="ignore"):
+        for p in (1e-300, 1e-100, 1e100, 1e200, 1e300):
+            X = rng.normal(size=(500, 8)) * p * np.where(rng.random((500, 8)) < 0.2, 0.0, 1.0)
+            th = rng.uniform(-math.pi, math.pi, 500)
+            X[:, 2], X[:, 3] = np.cos(th), np.sin(th)
+            assert np.all(np.isfinite(TRACKER.physical_action(np.clip(X, -1e308, 1e308))))
+            assert np.all(np.isfinite(LTI.physical_action(X[:, :2])))
+            assert np.all(np.isfinite(BARRIER.physical_action(X[:, 4:8])))
+            assert np.all(np.isfinite(BARRIER.predict(X[:, 4:8])[0]))

@@ -80,8 +80,28 @@ def barrier_value(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: f
         return np.einsum("ij,ij->i", to_goal, to_goal) / (d_o - safe_distance + 1.0 / epsilon)
 
 
+def _gradient_parts(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(rho, w)`` with :math:`\nabla B = \rho\, w`, :math:`\rho = \|x-\tau\|/x_o`, :math:`w = 2\hat e - \rho\hat n`.
+
+    :math:`\hat e = (x-\tau)/\|x-\tau\|`, :math:`\hat n = (x-o)/\|x-o\|`; the factored form
+    avoids squaring :math:`\|x-\tau\|`, so it neither overflows nor underflows.
+    """
+    d_o, n_hat = safe_norm(to_obstacle)
+    at_obstacle = d_o == 0.0
+    if np.any(at_obstacle):
+        toward_goal = safe_norm(to_obstacle - to_goal)[1]  # tau - o
+        n_hat = np.where(at_obstacle[:, None], toward_goal, n_hat)
+    x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    a, e_hat = safe_norm(to_goal)
+    rho = a / x_o
+    return rho, 2.0 * e_hat - rho[:, None] * n_hat
+
+
 def barrier_gradient(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> np.ndarray:
     r"""Analytic :math:`\nabla B` (proof of Lemma ``BF NZ``) with the rules of the module docstring.
+
+    :math:`\nabla B = 2(x-\tau)/x_o - \|x-\tau\|^2/x_o^2\,(x-o)/\|x-o\| = \rho\,(2\hat e - \rho\hat n)`
+    with :math:`\rho = \|x-\tau\|/x_o`.
 
     Parameters
     ----------
@@ -94,14 +114,8 @@ def barrier_gradient(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance
     -------
     ndarray, shape (N, n)
     """
-    d_o, n_hat = safe_norm(to_obstacle)
-    at_obstacle = d_o == 0.0
-    if np.any(at_obstacle):
-        toward_goal = safe_norm(to_obstacle - to_goal)[1]  # tau - o
-        n_hat = np.where(at_obstacle[:, None], toward_goal, n_hat)
-    x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
-    sq = np.einsum("ij,ij->i", to_goal, to_goal)
-    return 2.0 * to_goal / x_o[:, None] - (sq / (x_o * x_o))[:, None] * n_hat
+    rho, w = _gradient_parts(to_goal, to_obstacle, safe_distance, epsilon)
+    return rho[:, None] * w
 
 
 def saddle_point(goal: Any, obstacle: Any, safe_distance: float, epsilon: float) -> np.ndarray:
@@ -174,5 +188,7 @@ class BarrierExpert(Expert):
         return g[0] if single else g
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        g = barrier_gradient(*self._split(obs), self.safe_distance, self.epsilon)
-        return -self.k1 * vector_power(g, self.alpha)[0]  # eq. u consens
+        # eq. u consens: -k1 grad ||grad||^(alpha-1) = -k1 w_hat (rho ||w||)^alpha, grad = rho w
+        rho, w = _gradient_parts(*self._split(obs), self.safe_distance, self.epsilon)
+        w_pow, _, _ = vector_power(w, self.alpha)
+        return (-self.k1 * rho**self.alpha)[:, None] * w_pow

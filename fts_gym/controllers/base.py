@@ -13,6 +13,12 @@ input: ``vector_power`` works with the direction ``x / ||x||`` and the magnitude
 large components underflow or overflow), and returns ``0`` at ``x = 0``, which is
 the continuous extension since ``||x||^alpha -> 0``. Their *derivatives* have
 infinite slope at 0; each controller documents how it treats them.
+
+Range: the tracking and LTI experts return finite physical inputs for every
+finite observation (checked for entries up to 1e308), the barrier expert up to
+about 1e300; the canonical-form expert's Taylor coefficients are degree-``n``
+polynomials of the state, so its range shrinks with ``n`` (see
+:mod:`fts_gym.controllers.canonical`). :meth:`Expert.predict` clips ``+-inf`` to ``+-1``.
 """
 
 from __future__ import annotations

@@ -43,10 +43,12 @@ state's units) all higher coefficients :math:`w_k, k \ge 1` are set to 0, i.e. t
 derivative of the fractional power is taken to be the one of the settled motion
 :math:`s \equiv 0`. Above the threshold the exact (possibly very large)
 derivatives are used; they are finite, and the env's ``action_scale`` saturates
-them. The outputs are finite for every finite input of moderate size (tested up
-to ``|x| = 1e6``); for astronomically large states the physical input may
-overflow to ``+-inf``, which :meth:`~fts_gym.controllers.base.Expert.predict`
-clips to ``+-1``.
+them. The Taylor coefficients are polynomials of degree up to ``n`` in the state,
+so the physical input is finite while those products stay in the float range:
+measured, for random states with entries up to ``10^p``, the physical input first
+overflows at ``p = 100`` for ``n = 4`` (``p = 40`` for ``n = 6``, 182 for ``n = 2``)
+and the clipped action first becomes NaN at ``p = 108`` (``n = 4``). The property
+tests cover ``|x| <= 1e6`` with exact and subnormal zeros.
 
 Settling-time bound (and a slip in the paper's proof)
 -----------------------------------------------------
