@@ -15,8 +15,8 @@ the continuous extension since ``||x||^alpha -> 0``. Their *derivatives* have
 infinite slope at 0; each controller documents how it treats them.
 
 Range: the tracking and LTI experts return finite physical inputs for every
-finite observation (checked for entries up to 1e308), the barrier expert up to
-about 1e300; the canonical-form expert's Taylor coefficients are degree-``n``
+finite observation (checked for entries up to 1e300), the barrier expert up to
+1e200 (beyond, its true input can exceed the float range and overflows to +-inf); the canonical-form expert's Taylor coefficients are degree-``n``
 polynomials of the state, so its range shrinks with ``n`` (see
 :mod:`fts_gym.controllers.canonical`). :meth:`Expert.predict` clips ``+-inf`` to ``+-1``.
 """
