@@ -287,7 +287,10 @@ def dt_sweep(
 
 
 def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_episodes: int = 32, seed: int = 0) -> Path:
-    """Four panels against ``dt``: success rate, median settling time, median residual error, median chattering."""
+    """Four panels against ``dt``: success rate, median settling time, median residual error, median chattering.
+
+    The numbers behind the figure go to ``dt_sweep.json`` next to it.
+    """
     plt = _pyplot()
     data = dt_sweep(dts, n_episodes, seed)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), sharex=True)
@@ -301,7 +304,7 @@ def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_epi
         a_ttg.errorbar(dt, ttg, yerr=[ttg - ci[:, 0], ci[:, 1] - ttg], capsize=3, **kw)
         a_res.plot(dt, [r["residual_error"] for r in rows], **kw)
         a_chat.plot(dt, [max(r["chattering"], 1e-12) for r in rows], **kw)
-    a_res.axhline(0.05, color="k", ls="--", lw=1, label="goal_tolerance 0.05")
+    tol_line = a_res.axhline(0.05, color="k", ls="--", lw=1, label="goal_tolerance 0.05")
     a_succ.set_ylabel("success rate [%] (settled, no collision)")
     a_succ.set_ylim(-5, 105)
     a_ttg.set_ylabel("median time_to_goal [s] (settled episodes)")
@@ -309,15 +312,23 @@ def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_epi
     a_res.set_yscale("log")
     a_chat.set_ylabel("median chattering [input TV per s]")
     a_chat.set_yscale("log")
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
+    a_chat.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    a_chat.yaxis.set_major_formatter(ScalarFormatter())
+    a_chat.yaxis.set_minor_formatter(NullFormatter())
     for ax in axes.flat:
         ax.set_xscale("log")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("control period dt [s] (same horizon in seconds)")
     a_succ.legend(fontsize=8)
-    a_res.legend(fontsize=8)
+    a_res.legend(handles=[tol_line], fontsize=8, loc="upper left")
     fig.suptitle(f"Experts under sampling: {n_episodes} paired initial states per point (seed {seed})")
     fig.tight_layout()
+    from fts_gym.evaluation import write_summary_json
+
+    write_summary_json(Path(out_dir) / "dt_sweep.json", {"n_episodes": n_episodes, "seed": seed, "results": data})
     return _save(fig, Path(out_dir) / "dt_sweep.png")
 
 

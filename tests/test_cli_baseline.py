@@ -117,6 +117,12 @@ def test_figures_command_writes_every_png(capsys, tmp_path) -> None:
     names = sorted(p.name for p in tmp_path.glob("*.png"))
     assert set(PAPER_FIGURES) <= set(names)
     assert "dt_sweep.png" in names
+    sweep = json.loads((tmp_path / "dt_sweep.json").read_text())
+    import fts_gym
+
+    assert set(sweep["results"]) == set(fts_gym.ENV_IDS)
+    assert [row["dt"] for row in sweep["results"][LINEAR]] == [0.01, 0.02, 0.05, 0.1, 0.2]
+    assert all(row["horizon"] == pytest.approx(5.0) for row in sweep["results"][LINEAR])  # same seconds at every dt
     assert {"settling_vs_bound_LinearSystem-v0.png", "settling_vs_bound_NIntegrator-v0.png"} <= set(names)
     for name in names:
         data = (tmp_path / name).read_bytes()
