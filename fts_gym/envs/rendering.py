@@ -167,11 +167,11 @@ class Renderer:
         if len(trail) >= 2:
             pg.draw.lines(surf, TRAIL, False, [self.to_screen(p) for p in trail], 2)
         goal = scene.get("goal")
-        if goal is not None:
+        g = None
+        if goal is not None:  # the cross under the vehicle, the ring over it (visible while tracking)
             g = self.to_screen(goal)
-            pg.draw.circle(surf, GOAL, g, 9, 3)
-            pg.draw.line(surf, GOAL, (g[0] - 12, g[1]), (g[0] + 12, g[1]), 2)
-            pg.draw.line(surf, GOAL, (g[0], g[1] - 12), (g[0], g[1] + 12), 2)
+            pg.draw.line(surf, GOAL, (g[0] - 18, g[1]), (g[0] + 18, g[1]), 2)
+            pg.draw.line(surf, GOAL, (g[0], g[1] - 18), (g[0], g[1] + 18), 2)
         vehicle = scene.get("vehicle")
         if vehicle is not None:
             v = self.to_screen(vehicle)
@@ -179,15 +179,17 @@ class Renderer:
             heading = scene.get("heading")
             if heading is not None and np.isfinite(heading):
                 d = np.array([np.cos(heading), -np.sin(heading)])
-                tip = (v[0] + d[0] * 24, v[1] + d[1] * 24)
+                tip = (v[0] + d[0] * 32, v[1] + d[1] * 32)
                 n = np.array([-d[1], d[0]])
-                base = (v[0] + d[0] * 12, v[1] + d[1] * 12)
+                base = (v[0] + d[0] * 20, v[1] + d[1] * 20)
                 pg.draw.line(surf, HEADING, v, tip, 4)
                 pg.draw.polygon(
                     surf,
                     HEADING,
                     [tip, (base[0] + n[0] * 7, base[1] + n[1] * 7), (base[0] - n[0] * 7, base[1] - n[1] * 7)],
                 )
+        if g is not None:
+            pg.draw.circle(surf, GOAL, g, 14, 3)
         text = scene.get("text")
         if text:
             surf.blit(self._font.render(str(text), True, TEXT), (8, 8))
