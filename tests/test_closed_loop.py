@@ -34,8 +34,9 @@ def rollout(env: gym.Env, expert: Any, initial_state: Any, steps: int | None = N
     return t, np.array([i["error_norm"] for i in infos]), infos
 
 
-def vector_rollout(env_id: str, n: int, seed: int = 0, gains: dict | None = None, **env_kwargs: Any) -> dict[str, np.ndarray]:
+def vector_rollout(env_id: str, num_envs: int, seed: int = 0, gains: dict | None = None, **env_kwargs: Any) -> dict[str, np.ndarray]:
     """``n`` seeded default resets (sub-env ``i`` has seed ``seed + i``, as a single env reset with it) over one episode."""
+    n = num_envs
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
     try:
         expert = fts_gym.make_expert(venv, **(gains or {}))

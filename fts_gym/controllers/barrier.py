@@ -44,10 +44,12 @@ Along the continuous flow :math:`B` decreases, so
 :math:`x_o \ge \|x-\tau\|^2 / B(x_0)`: from the default start region the path
 stays far outside :math:`d_c`, and :math:`\epsilon` hardly matters. Held over ``dt``
 and clipped per component by the env (which changes the direction of large
-inputs), :math:`B` need not decrease; see the tests for the measured clearance.
-Near the goal the input has slope :math:`\propto\|x-\tau\|^{\alpha-1}`: the error
-chatters at a scale :math:`\sim (k_1 dt\, g^\alpha/2)^{1/(1-\alpha)}` with
-:math:`g = 2/(\|o-\tau\| - d_c + 1/\epsilon)`.
+inputs; the defaults saturate in ~57 % of the steps, on the far part of the path),
+:math:`B` need not decrease; measured over 1000 default starts the closest approach
+was still 5.24 (``d_c = 2``) with zero cost steps. Near the goal the input has slope
+:math:`\propto\|x-\tau\|^{\alpha-1}`: the error chatters at a scale
+:math:`\sim (k_1 dt\, g^\alpha/2)^{1/(1-\alpha)}`, :math:`g = 2/(\|o-\tau\| - d_c + 1/\epsilon)`
+(measured 9.5e-3 for ``k1 = 10, alpha = 0.5``, as predicted; 1.2e-4 for the default ``alpha = 0.7``).
 """
 
 from __future__ import annotations

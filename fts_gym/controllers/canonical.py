@@ -74,12 +74,17 @@ are offered (:func:`paper_gain_rule`, :func:`corrected_gain_rule`). Note that
 :math:`V(x(0))` depends on the gains through :math:`x_i^d`, so the rules are
 implicit in ``k``: :func:`canonical_gain_lower_bound` solves them for a uniform gain.
 
-Sampled-data caveat
--------------------
+Sampled-data caveats
+--------------------
 The bound is for the continuous-time closed loop. With the input held over
 ``dt`` the virtual errors never vanish exactly; near the goal the higher
-derivatives :math:`\propto |e_i|^{\alpha - k}` become large and the input
-chatters (see the module tests and the project report for measured numbers).
+derivatives :math:`\propto |e_i|^{\alpha - k}` become large, and the origin of the
+sampled loop is not stable for every admissible ``alpha``: measured on the 4-state
+env (``dt = 0.05``, input bound 20), ``k = 1, alpha = 0.85`` reaches ~1e-7 and then
+leaves the goal on a limit cycle (11 of 200 starts end outside the 0.05
+tolerance), while ``alpha = 0.95`` stays at ~1e-10. Saturation destabilizes the
+chain: ``k = 3`` diverges from the default starts, and the defaults diverge in 7 of
+300 starts from ``start_spread = 3``.
 """
 
 from __future__ import annotations

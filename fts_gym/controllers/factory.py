@@ -1,24 +1,30 @@
-"""``make_expert``: the paper's controller for an fts_gym environment, with the env's parameters bound.
+r"""``make_expert``: the paper's controller for an fts_gym environment, with the env's parameters bound.
 
-Default gains (chosen by closed-loop runs over seeded default resets of the
-registered envs at their frozen defaults ``dt = 0.05`` and ``action_scale``; the
-numbers are in ``tests/test_closed_loop.py`` and the project report):
+Default gains, chosen by closed-loop runs over seeded default resets of the
+registered envs at their frozen defaults (``dt = 0.05``, the envs' ``action_scale``
+and episode lengths). Measured over 1000 seeded starts each (sub-env ``i`` reset
+with seed ``i``; ``tests/test_closed_loop.py`` repeats it for 200 starts):
 
-* UnicycleTracking: ``k = 2, alpha = 0.7, k_omega = 5``. ``alpha = 0.5`` keeps
-  :math:`\\omega` saturated near the reference (the exact :math:`\\dot\\varphi_p`
-  grows like :math:`\\|r_e\\|^{\\alpha - 1}` times the heading mismatch); ``0.7``
-  settles every start within about 2.4 s and keeps the error near 5e-4.
-* ObstacleReaching: ``k1 = 10, alpha = 0.7, epsilon = 1e4``. The gradient flow
-  of ``B`` makes a wide detour (its denominator rewards distance from the
-  obstacle), so ``k1 = 2`` does not arrive within 15 s; ``k1 = 10`` arrives
-  within about 11 s. ``epsilon`` has no measurable effect from the default starts
-  (the flow keeps far from ``d_c``); 1e3, 1e4, 1e6 give identical runs.
-* NIntegrator (n = 4): ``k = 2, alpha = 0.95``. The input bound of 20 makes larger
-  gains unstable (k = 3 diverges from saturation), and alpha near ``(n-1)/n``
-  excites the singular derivatives: the sampled loop then leaves the goal again
-  (alpha = 0.85: limit cycle of amplitude ~0.1-0.4). ``alpha = 0.95`` settles
-  within about 6.6 s and stays at ~1e-10.
-* LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``.
+* UnicycleTracking: ``k = 2, alpha = 0.7, k_omega = 5``. All 1000 settle (0.05, and
+  stay) within 2.35 s, final error <= 4.9e-4, measured time <= 0.51 x the bound.
+  ``alpha = 0.5`` keeps :math:`\omega` saturated in 30-40 % of the last 50 steps (the exact
+  :math:`\dot\varphi_p` grows like :math:`\|r_e\|^{\alpha-1}` times the heading mismatch);
+  ``k = 3, k_omega = 8`` saturates more and breaks the bound in 2 of 1000 starts.
+* ObstacleReaching: ``k1 = 10, alpha = 0.7, epsilon = 1e4``. All settle within
+  10.8 s with zero cost steps; the closest approach to the obstacle is 5.24 (``d_c = 2``).
+  The gradient flow of ``B`` makes a wide detour (its denominator rewards distance
+  from the obstacle), so ``k1 = 2`` does not arrive within the 15 s episode.
+  ``epsilon`` has no measurable effect from the default starts (1e3, 1e4, 1e6 give
+  identical runs): along the flow :math:`x_o \ge \|x-\tau\|^2/B(x_0)` keeps far from ``d_c``.
+* NIntegrator (n = 4): ``k = 2, alpha = 0.95``. All settle within 6.6 s and stay at
+  ~1e-10 (checked to 120 s); measured time <= 0.39 x the corrected bound. The input
+  bound of 20 makes larger gains unstable (``k = 3`` diverges from saturation) and
+  ``alpha`` near ``(n-1)/n`` excites the singular derivatives so that the sampled
+  loop leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end outside
+  the tolerance, limit cycle up to 0.6). For chains longer than 10 the default
+  ``alpha`` is ``1 - 1/(2n)``, to stay inside Theorem LT FTS's ``((n-1)/n, 1)``.
+* LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``. All settle within
+  1.15 s, never saturated, measured time <= 0.29 x the bound.
 """
 
 from __future__ import annotations
@@ -126,5 +132,7 @@ def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
     if name == "ObstacleReachingEnv":
         return BarrierExpert(env.safe_distance, action_scale=scale, n=env.state_dim, **g)
     if name == "NIntegratorEnv":
+        if "alpha" not in gains:  # keep the default inside ((n-1)/n, 1) for long chains
+            g["alpha"] = max(g["alpha"], 1.0 - 0.5 / env.state_dim)
         return CanonicalFormExpert(env.a, env.target, action_scale=scale, **g)
     return LinearSystemExpert(env.A, env.B, action_scale=scale, **g)

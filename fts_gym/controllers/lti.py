@@ -24,9 +24,13 @@ Theorem ``FTS Bhat`` then gives :math:`T \le V_0^{1-\beta}/(c(1-\beta))`
 Singular point: :math:`x = 0` gives :math:`u = 0` (continuous extension of
 :math:`x\|x\|^{\alpha-1}`, see :func:`~fts_gym.controllers.base.vector_power`).
 
-Sampled-data caveat: the term :math:`-B^{-1}x\|x\|^{\alpha-1}` has infinite gain at
-0, so the held input makes the state chatter at a scale
-:math:`\sim (dt\,\|\cdot\|/2)^{1/(1-\alpha)}` around the origin instead of stopping.
+Sampled-data caveats: the term :math:`-B^{-1}x\|x\|^{\alpha-1}` has infinite gain
+at 0, so the held input makes the state chatter around the origin instead of
+stopping (default env and gains: residual error <= 7.2e-4). With ``A = 0, B = I,
+K1 = -lambda I`` the tolerance is reached within two periods of the closed-form
+time at ``dt = 0.05`` (measured about one period early) and within 0.1 % at ``dt = 0.001``. Saturation breaks the
+theorem: from ``start_spread = 30`` (input bound 10) 129 of 300 starts diverge on
+the default saddle plant although the bound is finite for all.
 """
 
 from __future__ import annotations

@@ -61,7 +61,11 @@ With the inputs held over ``dt`` the fractional terms have infinite gain at 0:
 the position error chatters at a scale :math:`\sim (k\,dt/2)^{1/(1-\alpha)}` and the
 heading error at :math:`\sim (k_\omega dt/2)^{1/(1-\alpha)}`. Saturation of
 :math:`u` or :math:`\omega` (``action_scale``) breaks the proof's identity
-:math:`u = \|F_p\|`; the bound may then fail (measured numbers in the tests).
+:math:`u = \|F_p\|`. Measured (``tests/test_closed_loop.py``, default env,
+seeded starts): with the default gains the settling time never exceeded the
+bound (1000 starts, at most 0.51 of it); at ``dt = 0.2`` it exceeded the bound in
+300 of 300 starts (10 never settled within 20 s); with ``k = 3, alpha = 0.6,
+k_omega = 8`` (:math:`\omega` saturating) in 2 of 1000 starts, by up to 0.16 s.
 """
 
 from __future__ import annotations
