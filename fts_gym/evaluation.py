@@ -489,7 +489,9 @@ def evaluate(
     env_kwargs : mapping, optional
         Constructor arguments when ``env`` is an id.
     deterministic : bool
-        Passed to ``predict``.
+        Passed to ``predict``. With ``False`` the actions come from the policy's
+        own random generator, which ``evaluate`` does not seed (seed it yourself,
+        e.g. ``model.set_random_seed``); the initial states are paired either way.
     keep_trajectories : bool
         Keep each episode's samples in ``result.trajectory``.
     initial_states : sequence, optional
