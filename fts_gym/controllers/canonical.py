@@ -90,7 +90,7 @@ chain: ``k = 3`` diverges from the default starts, and the defaults diverge in 7
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -53,7 +53,9 @@ After :math:`T_\theta` the heading equals :math:`\varphi_p`, so :math:`\dot r_e 
 :meth:`TrackingExpert.settling_time_bound` returns :math:`T_\theta + T_r`, a bound on the
 time at which the *continuous-time* closed loop reaches :math:`r_e = 0` (and stays),
 or ``None`` when the reference has no ``speed_bound``. It is conservative (the
-:math:`e^{k T_\theta}` factor).
+:math:`e^{k T_\theta}` factor). Like the proof it assumes that :math:`\varphi_p` stays defined
+(:math:`F_p \ne 0` along the motion) and that neither input saturates; where
+:math:`F_p \to 0` the exact :math:`\dot\varphi_p` is unbounded.
 
 Sampled-data caveats
 --------------------
