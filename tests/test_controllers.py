@@ -329,6 +329,15 @@ def test_make_expert_accepts_vector_envs() -> None:
         assert isinstance(make_expert(sync), TrackingExpert)
     finally:
         sync.close()
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
+
+    dummy = VecMonitor(DummyVecEnv([lambda: gym.make("fts_gym/ObstacleReaching-v0", safe_distance=1.5)]))
+    try:
+        assert make_expert(dummy).safe_distance == 1.5
+        with pytest.raises(ValueError, match="normalizes observations"):
+            make_expert(VecNormalize(dummy))
+    finally:
+        dummy.close()
 
 
 def test_make_expert_errors(make_env) -> None:

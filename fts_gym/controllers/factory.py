@@ -52,7 +52,19 @@ GAIN_NAMES: dict[str, tuple[str, ...]] = {name: tuple(g) for name, g in DEFAULT_
 
 
 def _base_env(env: Any) -> Any:
-    """The single :class:`~fts_gym.envs.base.FiniteTimeEnv` holding the task parameters."""
+    """The single :class:`~fts_gym.envs.base.FiniteTimeEnv` holding the task parameters.
+
+    Unwraps Gymnasium wrappers, fts_gym's native vector env (``unwrapped_model``),
+    Gymnasium's ``SyncVectorEnv``/SB3's ``DummyVecEnv`` (``envs[0]``), SB3
+    ``VecEnvWrapper`` chains (``venv``) and :class:`fts_gym.sb3.VecEnvAdapter` (``vector_env``).
+    """
+    for _ in range(32):
+        if getattr(env, "norm_obs", False):  # SB3 VecNormalize: the expert needs raw observations
+            raise ValueError(f"make_expert: {type(env).__name__} normalizes observations; the paper's controllers need the raw ones")
+        inner = getattr(env, "venv", None) or getattr(env, "vector_env", None)
+        if inner is None:
+            break
+        env = inner
     base = getattr(env, "unwrapped", env)
     model = getattr(base, "unwrapped_model", None)  # fts_gym's native vector env
     if model is not None:
