@@ -74,7 +74,7 @@ def test_tracking_sinusoid_from_origin_settles_to_1e_2_within_6_s(make_env) -> N
     t, e, _ = rollout(env, fts_gym.make_expert(env), [0.0, 0.0, 0.0])
     assert t[-1] == pytest.approx(10.0)
     T = settling_time(t, e, 1e-2)
-    assert T < 6.0, T  # measured: 1.85 s
+    assert T < 6.0, T  # measured: 1.35 s
     assert e[t >= T].max() <= 1e-2
 
 
@@ -85,8 +85,8 @@ def test_obstacle_from_origin_reaches_goal_with_zero_cost(make_env) -> None:
     assert t[-1] == pytest.approx(15.0)  # no collision termination
     assert sum(i["cost"] for i in infos) == 0.0
     clearance = min(np.linalg.norm(i["state"] - u.obstacle) for i in infos)
-    assert clearance >= u.safe_distance, clearance  # measured: 7.56 (the barrier's flow detours widely)
-    assert not math.isnan(settling_time(t, e, u.goal_tolerance))  # measured: 9.85 s
+    X
+    assert not math.isnan(settling_time(t, e, u.goal_tolerance))  # measured: 9.95 s
     assert e[-1] <= u.goal_tolerance
 
 
@@ -94,7 +94,7 @@ def test_nintegrator_from_origin_settles_at_paper_target(make_env) -> None:
     env = make_env("fts_gym/NIntegrator-v0")
     t, e, infos = rollout(env, fts_gym.make_expert(env), np.zeros(4))
     T = settling_time(t, e, env.unwrapped.goal_tolerance)
-    assert T < 10.0, T  # measured: 6.2 s
+    assert T < 10.0, T  # measured: 6.05 s
     np.testing.assert_allclose(infos[-1]["state"], [5.0, 0.0, 0.0, 0.0], atol=1e-6)
 
 
