@@ -85,7 +85,7 @@ def test_obstacle_from_origin_reaches_goal_with_zero_cost(make_env) -> None:
     assert t[-1] == pytest.approx(15.0)  # no collision termination
     assert sum(i["cost"] for i in infos) == 0.0
     clearance = min(np.linalg.norm(i["state"] - u.obstacle) for i in infos)
-    X
+    assert clearance > u.safe_distance  # measured: 7.21 (never inside d_c)
     assert not math.isnan(settling_time(t, e, u.goal_tolerance))  # measured: 9.95 s
     assert e[-1] <= u.goal_tolerance
 
