@@ -105,7 +105,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Distance to the goal or reference at step ``k``."""
         return self._measure(state, k, ops)[1]
 
-    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Initial physical states from the documented distribution, one row per generator.
+
+        Written for a batch (each row drawn from its own generator, the rest
+        vectorized); a single env calls it with one generator.
+        """
         raise NotImplementedError
 
     def _check_initial_state(self, state: np.ndarray) -> None:
@@ -113,6 +118,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _new_episode(self, rng: np.random.Generator) -> None:
         """Per-episode randomization of task parameters (ObstacleReaching's goal and obstacle)."""
+
+    #: Whether ``_new_episode`` redraws task parameters (then starts are drawn one episode at a time).
+    randomizes_task: bool = False
 
     # ------------------------------------------------------------------ shared transition
     def _transition(self, state: list[Any], step_index: Any, action: list[Any], ops: Any) -> tuple[Any, ...]:
@@ -154,27 +162,41 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
-        state = self._draw_start(rng, initial_state)
+        state = self._draw_starts([rng], [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
         return state, obs, self._reset_info(state, error, violation, SCALAR)
 
+    def _draw_starts(
+        self, rngs: Sequence[np.random.Generator], initial_states: Sequence[Any]
+    ) -> tuple[np.ndarray, list[dict[str, list[float]]]]:
+        """Redraw task parameters and initial states for a batch of episodes.
 
-    def _draw_start(self, rng: np.random.Generator, initial_state: Any) -> list[float]:
-        """Redraw the episode's task parameters and its initial state (or validate the given one).
-
-        The vector env resets each sub-env with this same routine and that
-        sub-env's generator, so both front ends draw identical episodes.
+        Returns the internal start states, one row per generator (given
+        ``initial_states`` are validated, ``None`` entries are sampled), and each
+        episode's task parameters (:meth:`_episode_parameters`). The single env
+        calls this with one generator and the vector env with one per sub-env
+        being reset, so both front ends draw identical episodes.
         """
-        self._new_episode(rng)
-        if initial_state is None:
-            start = self._sample_initial_state(rng)
+        k = len(rngs)
+        starts = np.empty((k, self.state_dim))
+        params: list[dict[str, list[float]]] = []
+        if self.randomizes_task:
+            for i, (rng, given) in enumerate(zip(rngs, initial_states)):
+                self._new_episode(rng)
+                starts[i] = self._sample_initial_states([rng])[0] if given is None else self.validate_initial_state(given)
+                params.append(self._episode_parameters())
         else:
-            start = self.validate_initial_state(initial_state)
-        return self._augment(start.tolist())
+            sampled = [i for i, given in enumerate(initial_states) if given is None]
+            if sampled:
+                starts[sampled] = self._sample_initial_states([rngs[i] for i in sampled])
+            for i, given in enumerate(initial_states):
+                if given is not None:
+                    starts[i] = self.validate_initial_state(given)
+        return self._augment(starts), params
 
-    def _augment(self, start: list[float]) -> list[float]:
-        """Internal state from a physical start (appends the ``hidden_dim`` carried components)."""
-        return start
+    def _augment(self, starts: np.ndarray) -> np.ndarray:
+        """Internal states from physical starts (rows; appends the ``hidden_dim`` carried components)."""
+        return starts
 
     def _reset_info(self, state: Any, error: Any, violation: Any, ops: Any) -> dict[str, Any]:
         """The info of a reset, for one state (``SCALAR``) or rows of states (``ARRAY``)."""

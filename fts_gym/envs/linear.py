@@ -33,8 +33,10 @@ class _LinearPlantEnv(FiniteTimeEnv):
         distance = norm(error, ops)
         return error, distance, None, None  # no safety constraint
 
-    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
-        return rng.uniform(-self.start_spread, self.start_spread, size=self.state_dim)
+    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        # U(-s, s) as s (2 U(0, 1) - 1): Generator.random is the cheapest draw, which matters at autoreset.
+        unit = np.array([rng.random(self.state_dim) for rng in rngs])
+        return self.start_spread * (2.0 * unit - 1.0)
 
     def _scene(self) -> dict[str, Any]:
         target = np.array(self._target_c)

@@ -138,6 +138,10 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         return to_goal + to_obstacle, ops.sqrt(squared_norm(to_goal)), clearance < self.safe_distance, clearance < self.obstacle_radius
 
     # ------------------------------------------------------------------ episodes
+    @property
+    def randomizes_task(self) -> bool:  # type: ignore[override]
+        return self.randomize_layout
+
     def _new_episode(self, rng: np.random.Generator) -> None:
         if not self.randomize_layout:
             return
@@ -156,25 +160,36 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             return {}
         return {"_goal_c": list(self._goal_c), "_obstacle_c": list(self._obstacle_c)}
 
-    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        # Rejection sampling, vectorized over the batch: every pending start draws
+        # (direction, radius) from its own generator, in the same order as alone.
         n = self.state_dim
-        center, obstacle = self.start_center.tolist(), self._obstacle_c
-        while True:
-            direction = rng.normal(size=n).tolist()
-            radius = self.start_radius * rng.uniform() ** (1.0 / n)
-            scale = radius / math.sqrt(sum(d * d for d in direction))
-            x = [c + d * scale for c, d in zip(center, direction)]
-            clearance = math.sqrt(sum((xi - oi) ** 2 for xi, oi in zip(x, obstacle)))
-            if clearance > self.safe_distance and self.distance_to_saddle_ray(x) >= self.ray_clearance:
-                return np.array(x)
+        out = np.empty((len(rngs), n))
+        pending = np.arange(len(rngs))
+        while pending.size:
+            direction = np.array([rngs[i].normal(size=n) for i in pending])
+            fraction = np.array([rngs[i].random() for i in pending])
+            radius = self.start_radius * fraction ** (1.0 / n)
+            x = self.start_center + direction * (radius / np.sqrt(squared_norm(list(direction.T))))[:, None]
+            clearance = np.sqrt(squared_norm(list((x - self.obstacle).T)))
+            accepted = (clearance > self.safe_distance) & (self._saddle_ray_distances(x) >= self.ray_clearance)
+            out[pending[accepted]] = x[accepted]
+            pending = pending[~accepted]
+        return out
 
     def distance_to_saddle_ray(self, x: Sequence[float]) -> float:
         """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
-        axis = [o - g for o, g in zip(self._obstacle_c, self._goal_c)]
-        length = math.sqrt(sum(a * a for a in axis))
-        rel = [float(xi) - o for xi, o in zip(x, self._obstacle_c)]
-        along = max(0.0, sum(r * a for r, a in zip(rel, axis)) / length)
-        return math.sqrt(sum((r - along * a / length) ** 2 for r, a in zip(rel, axis)))
+        return float(self._saddle_ray_distances(np.asarray(x, dtype=np.float64)[None, :])[0])
+
+    def _saddle_ray_distances(self, points: np.ndarray) -> np.ndarray:
+        axis = self.obstacle - self.goal
+        axis = axis / np.sqrt(squared_norm(list(axis)))
+        rel = points - self.obstacle
+        along = rel[:, 0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
+        for j in range(1, rel.shape[1]):
+            along = along + rel[:, j] * axis[j]
+        along = np.maximum(0.0, along)
+        return np.sqrt(squared_norm(list((rel - along[:, None] * axis).T)))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

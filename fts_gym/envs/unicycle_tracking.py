@@ -95,8 +95,9 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self.dt, ops)
 
-    def _augment(self, start: list[float]) -> list[float]:
-        return start + [math.cos(start[2]), math.sin(start[2])]
+    def _augment(self, starts: np.ndarray) -> np.ndarray:
+        heading = starts[:, 2]
+        return np.column_stack([starts, np.cos(heading), np.sin(heading)])
 
     def _reference_at(self, k: Any, ops: Any) -> tuple[Any, ...]:
         """``(rx, ry, vx, vy, ax, ay)`` at the control instants ``t = k dt``, tabulated.
@@ -128,10 +129,13 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         obs = [ex, ey, state[3], state[4], vx, vy, ax, ay]
         return obs, ops.sqrt(ex * ex + ey * ey), None, None  # no safety constraint
 
-    def _sample_initial_state(self, rng: np.random.Generator) -> np.ndarray:
+    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
         rx, ry = self._reference_at(0, SCALAR)[:2]
-        dx, dy, heading = (rng.uniform(-1.0, 1.0, size=3) * self._start_half_widths).tolist()
-        return np.array([rx + dx, ry + dy, heading])
+        # U(-w, w) as w (2 U(0, 1) - 1): Generator.random is the cheapest draw, which matters at autoreset.
+        starts = (2.0 * np.array([rng.random(3) for rng in rngs]) - 1.0) * self._start_half_widths
+        starts[:, 0] += rx
+        starts[:, 1] += ry
+        return starts
 
     def _scene(self) -> dict[str, Any]:
         t = self.t

@@ -115,15 +115,11 @@ class FiniteTimeVectorEnv(VectorEnv):
     def _reset_many(self, indices: np.ndarray, initial_states: list[Any]) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the sub-envs ``indices``: observation rows and info rows for them.
 
-        Each start is drawn by the single env's ``_draw_start`` with the
-        sub-env's own generator (so the draws equal a single env's); the
-        observations and infos of all of them are then computed at once.
+        The starts are drawn by the single env's ``_draw_starts``, each from the
+        sub-env's own generator (so the draws equal a single env's); their
+        observations and infos are then computed at once.
         """
-        starts, params = [], []
-        for i in indices:
-            starts.append(self._sampler._draw_start(self._rngs[i], initial_states[i]))
-            params.append(self._sampler._episode_parameters())
-        rows = np.array(starts).reshape(len(indices), self._batch.state_dim + self._batch.hidden_dim)
+        rows, params = self._sampler._draw_starts([self._rngs[i] for i in indices], [initial_states[i] for i in indices])
         columns = [rows[:, j] for j in range(rows.shape[1])]
         for component, column in zip(self._state, columns):
             component[indices] = column
@@ -208,17 +204,18 @@ class FiniteTimeVectorEnv(VectorEnv):
         name = type(self).__name__
         if not self._started:
             raise RuntimeError(f"{name}: call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.asarray(actions)
         if a.shape != (self.num_envs, self._batch.action_dim):
             raise ValueError(f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}")
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        # One copy: float64, one contiguous row per action component.
+        columns = np.array(a.T, dtype=np.float64, order="C")
+        if not np.isfinite(columns).all():
+            bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
             raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
         if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
             raise RuntimeError(f"{name}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}")
-        columns = np.ascontiguousarray(a.T)  # one pass: float64, one contiguous row per action component
         state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
-            self._state, self._step_index, list(columns), ARRAY
+            self._state, self._step_index, columns, ARRAY
         )
         self._state = state
         self._step_index = self._step_index + 1

@@ -129,8 +129,15 @@ class ArrayOps:
         return np.where(cond, a, b)
 
     @staticmethod
-    def clip_unit(values: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
-        """Clip each component to [-1, 1]; also return where clipping changed any."""
+    def clip_unit(values: "list[np.ndarray] | np.ndarray") -> tuple[Any, np.ndarray]:
+        """Clip each component to [-1, 1]; also return where clipping changed any.
+
+        ``values`` may be a list of rows or one 2-D array (a row per component),
+        which takes three ufunc calls in all instead of three per component.
+        """
+        if isinstance(values, np.ndarray):
+            block = np.minimum(np.maximum(values, -1.0), 1.0)
+            return block, (block != values).any(axis=0)
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
