@@ -110,7 +110,7 @@ def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path: Path, mo
 
 # ---------------------------------------------------------------------- train, checkpoints, predictor
 def test_train_writes_model_statistics_checkpoints_and_curve(tmp_path: Path) -> None:
-    result = train("fts_gym/LinearSystem-v0", timesteps=300, seed=1, out=tmp_path, hyperparams=TINY, checkpoint_every=128)
+    result = train("fts_gym/LinearSystem-v0", timesteps=300, seed=1, out=tmp_path, hyperparams=dict(TINY, normalize=True), checkpoint_every=128)
     run = run_dir_for(tmp_path, "fts_gym/LinearSystem-v0", 1)
     assert result.run_dir == run
     assert result.total_timesteps == result.num_timesteps == 320  # rounded up to whole rollouts of 64
@@ -141,11 +141,19 @@ def test_predictor_normalizes_raw_observations_with_saved_statistics(tmp_path: P
     assert state is None and action.shape == (2,)
     np.testing.assert_allclose(action, expected)
     batch, _ = predictor.predict(np.stack([obs, obs]))
-    np.testing.assert_allclose(batch, np.stack([expected, expected]), rtol=1e-6)
+    np.testing.assert_allclose(batch, np.stack([expected, expected]), atol=1e-6)  # float32 batched vs single
     unnormalized, _ = predictor.model.predict(obs, deterministic=True)
     assert not np.allclose(action, unnormalized)
     assert np.all(np.abs(action) <= 1.0)
     env.close()
+
+
+def test_run_without_normalization_has_no_statistics_and_predicts_from_raw_obs(tmp_path: Path) -> None:
+    result = train("fts_gym/LinearSystem-v0", timesteps=64, out=tmp_path, hyperparams=dict(TINY, normalize=False))
+    assert not result.vecnormalize_path.exists()
+    predictor = load_predictor(result.run_dir)
+    obs = np.array([0.5, -1.5])
+    np.testing.assert_allclose(predictor.predict(obs)[0], predictor.model.predict(obs, deterministic=True)[0])
 
 
 def test_predictor_without_statistics_passes_observations_through() -> None:
@@ -173,10 +181,11 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
 
     yml = tiny_yml(tmp_path)
     total = 64 * 60  # a multiple of the 64-step rollout
-    cmd = [sys.executable, "-m", "fts_gym", "train", "LinearSystem-v0", "--timesteps", str(total), "--out", str(tmp_path / "runs"),
+    cmd = [sys.executable, "-m", "fts_gym", "train", "ObstacleReaching-v0", "--timesteps", str(total), "--out", str(tmp_path / "runs"),
            "--hyperparams", str(yml), "--checkpoint-every", "256", "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    run = run_dir_for(tmp_path / "runs", "fts_gym/LinearSystem-v0", 0)
+    run = run_dir_for(tmp_path / "runs", "fts_gym/ObstacleReaching-v0", 0)
+    assert interpret(load_hyperparams_file(yml)["fts_gym/ObstacleReaching-v0"]).normalize is not None
     try:
         _wait_for_checkpoint(run, proc)
     finally:

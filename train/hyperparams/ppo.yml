@@ -2,12 +2,14 @@
 # Used by `fts-gym train` / `fts-gym compare`, and by rl-zoo3 itself:
 #   python -m rl_zoo3.train --algo ppo --env fts_gym/LinearSystem-v0 --gym-packages fts_gym \
 #       --conf-file train/hyperparams/ppo.yml
-# How these values were tuned: train/README.md. The task (goal_tolerance, episode length,
-# action limits, initial states) is each env's default; only PPO's side is tuned here.
+# The task (goal_tolerance, episode length, action limits, initial states) is each env's
+# default; only PPO's side is tuned here. How these values were found: train/README.md.
 
+# Tracking needs precise feed-forward from the reference's velocity and acceleration in the
+# observation: a wider network and a smaller initial exploration noise than the defaults.
 fts_gym/UnicycleTracking-v0:
   n_envs: 8
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_steps: 256
@@ -18,8 +20,9 @@ fts_gym/UnicycleTracking-v0:
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   clip_range: 0.2
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.5)"
 
+# Offsets of up to ~25 m: observation normalization matters here.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 3e5
@@ -35,13 +38,16 @@ fts_gym/ObstacleReaching-v0:
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
+# Unstable open loop: early episodes diverge to |x| ~ 1e4, which would swamp running
+# observation statistics, so observations are not normalized (they are O(1) once PPO
+# stabilizes the chain); rewards are.
 fts_gym/NIntegrator-v0:
-  n_envs: 8
-  n_timesteps: !!float 3e5
+  n_envs: 16
+  n_timesteps: !!float 6e5
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=False, norm_reward=True)"
-  n_steps: 256
-  batch_size: 256
+  n_steps: 512
+  batch_size: 512
   n_epochs: 10
   gamma: 0.995
   gae_lambda: 0.95
@@ -50,11 +56,12 @@ fts_gym/NIntegrator-v0:
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
+# Unstable saddle: the same reason for raw observations; raw rewards learn fastest.
 fts_gym/LinearSystem-v0:
   n_envs: 8
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=False, norm_reward=True)"
+  normalize: false
   n_steps: 256
   batch_size: 256
   n_epochs: 10
