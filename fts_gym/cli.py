@@ -263,7 +263,7 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--seed", default="0", metavar="S", help="seed of PPO and the training envs (default 0)")
     p.add_argument("--out", default="train/models", metavar="DIR", help="parent directory of the run (default train/models)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its newest complete checkpoint")
-    p.add_argument("--quick", action="store_true", help="small budget (20k steps) for smoke tests")
+    p.add_argument("--quick", action="store_true", help="small budget (60k steps) for smoke tests")
     p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
     p.add_argument("--checkpoint-every", default=None, metavar="N", help="env steps between checkpoints (default: about 10 per run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -320,7 +320,7 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
     p.add_argument("--out", default="train/results", metavar="DIR", help="results directory (default train/results)")
     p.add_argument("--models", default="train/models", metavar="DIR", help="trained runs, reused when budget and hyperparameters match (default train/models)")
-    p.add_argument("--quick", action="store_true", help="small budget (20k steps, 2 seeds, 10 episodes) for smoke tests")
+    p.add_argument("--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests")
     p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
     p.set_defaults(func=_run_compare)
 

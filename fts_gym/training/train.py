@@ -44,7 +44,7 @@ from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 
 ALGOS = ("ppo",)
 #: Budget of ``--quick`` (env steps per run, rounded up to whole rollouts).
-QUICK_TIMESTEPS = 20_000
+QUICK_TIMESTEPS = 60_000
 #: Checkpoints per run when no interval is given.
 DEFAULT_CHECKPOINTS = 10
 CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")
