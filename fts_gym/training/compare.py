@@ -391,7 +391,7 @@ def comparison_markdown(
         row("violation rate (episodes with cost > 0)", violation_rate)
         row("min clearance (distance to obstacle - d_c)", lambda c: _cell(per_policy[c], "min_clearance"))
         row("collisions", collisions)
-        row("effort (integral of ||u||^2 dt)", lambda c: _cell(per_policy[c], "effort"))
+        row("effort (integral of squared input over time)", lambda c: _cell(per_policy[c], "effort"))
         row("chattering (TV of u per s)", lambda c: _cell(per_policy[c], "chattering"))
         row("saturation (fraction of steps)", lambda c: _cell(per_policy[c], "saturation"))
         row("final error", lambda c: _cell(per_policy[c], "final_error"))
