@@ -171,3 +171,19 @@ def test_sb3_adapter_maps_final_obs_and_truncation() -> None:
     assert all(info["TimeLimit.truncated"] for info in infos)
     assert np.array_equal(infos[0]["terminal_observation"], expected_obs)
     assert not np.array_equal(obs[0], expected_obs)  # the reset observation replaced it
+
+
+# ---------------------------------------------------------------------- batched experts
+@pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
+def test_batched_expert_equals_per_observation_predict(env_id: str) -> None:
+    """predict on a batch (array operations) gives each row's per-observation result."""
+    venv = gym.make_vec(env_id, num_envs=64, vectorization_mode="vector_entry_point")
+    expert = fts_gym.make_expert(gym.make(env_id))
+    obs, _ = venv.reset(seed=0)
+    for _ in range(30):  # visit states along the closed loop, not only initial ones
+        obs, *_ = venv.step(expert.predict(obs)[0])
+    batch_actions, _ = expert.predict(obs)
+    batch_physical = expert.physical_action(obs)
+    for i, row in enumerate(obs):
+        np.testing.assert_array_equal(batch_actions[i], expert.predict(row)[0])
+        np.testing.assert_allclose(batch_physical[i], expert.physical_action(row), rtol=1e-13, atol=0)
