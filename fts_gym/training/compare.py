@@ -422,7 +422,9 @@ def comparison_markdown(
             lines.append("")
     lines += [
         "Plots: `time_to_goal.png` (distributions over the paired episodes), `learning_curves.png` "
-        "(mean return and success of the training episodes of each PPO seed, with the expert's level as a dashed line).",
+        "(mean return and end-of-episode success of the training episodes of each PPO seed, i.e. of the stochastic "
+        "policy while it learns, with the expert's deterministic level as a dashed line; the tables above are for the "
+        "deterministic policies).",
         "",
     ]
     return "\n".join(lines)
@@ -471,12 +473,14 @@ def write_plots(runs: Sequence[PolicyRun], out: Path) -> list[Path]:
             axes[0][j].axhline(np.mean([ep.episode_return for ep in expert.episodes]), color="k", ls="--", lw=1.2, label="expert")
             axes[1][j].axhline(np.mean([ep.success for ep in expert.episodes]), color="k", ls="--", lw=1.2)
         axes[0][j].set_title(env_id.split("/")[-1], fontsize=9)
-        axes[0][j].set_ylabel("episode return (mean of last 100)")
-        axes[1][j].set_ylabel("success at episode end")
+        axes[0][j].set_yscale("symlog", linthresh=10.0)  # early divergent episodes reach -1e3 and below
+        axes[0][j].set_ylabel("training episode return\n(mean of last 100, symlog)", fontsize=8)
+        axes[1][j].set_ylabel("training episodes inside the\ntolerance at their end", fontsize=8)
         axes[1][j].set_xlabel("env steps")
         axes[1][j].set_ylim(-0.05, 1.05)
         for ax in axes[:, j]:
             ax.grid(alpha=0.3)
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         axes[0][j].legend(fontsize=7)
     fig.tight_layout()
     files.append(_save_figure(fig, out / "learning_curves.png"))

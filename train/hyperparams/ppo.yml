@@ -38,14 +38,18 @@ fts_gym/ObstacleReaching-v0:
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
-# Unstable open loop: early episodes diverge to |x| ~ 1e4, which would swamp running
-# observation statistics, so observations are not normalized (they are O(1) once PPO
-# stabilizes the chain); rewards are.
+# Unstable open loop: early episodes diverge to |x| ~ 1e4 (the initial velocities alone carry
+# x_1 hundreds of units away in 15 s). Running statistics of the observations or the returns
+# are then dominated by that phase for the rest of training, so neither is normalized: with
+# normalized rewards PPO learned to stop the chain but never to move it to the target (error
+# stuck at ~4-5, 0% success up to 1e6 steps); with raw rewards it settles. How long PPO takes to
+# leave the divergent phase varies by seed (0.25e6 to >0.8e6 steps), hence the larger budget,
+# and the smaller initial noise (log_std_init=-1.5) shortens that phase.
 fts_gym/NIntegrator-v0:
   n_envs: 16
-  n_timesteps: !!float 6e5
+  n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=False, norm_reward=True)"
+  normalize: false
   n_steps: 512
   batch_size: 512
   n_epochs: 10
@@ -54,9 +58,9 @@ fts_gym/NIntegrator-v0:
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   clip_range: 0.2
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
 
-# Unstable saddle: the same reason for raw observations; raw rewards learn fastest.
+# Unstable saddle: the same reason for raw observations and rewards.
 fts_gym/LinearSystem-v0:
   n_envs: 8
   n_timesteps: !!float 1.5e5
