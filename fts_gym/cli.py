@@ -284,7 +284,8 @@ def _run_train(args: argparse.Namespace) -> int:
         hyperparams_path=args.hyperparams, checkpoint_every=every, progress_bar=not args.no_progress and sys.stderr.isatty(),
         log=stderr_log,
     )
-    print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path} (VecNormalize: {result.vecnormalize_path})")
+    stats = f" (VecNormalize: {result.vecnormalize_path})" if result.vecnormalize_path.is_file() else " (no normalization)"
+    print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path}{stats}")
     return 0
 
 
