@@ -142,7 +142,10 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             effort = effort + c * c
         tracking_penalty = error / self.error_scale + error / (error + self.goal_tolerance) + self.effort_weight * effort
         if violation is None:  # no safety constraint: cost 0, never terminates
-            cost, collision = ops.zeros_like(error), ops.false_like(error)
+            if ops is SCALAR:
+                cost, collision = 0.0, False
+            else:
+                cost, collision = ops.zeros_like(error), ops.false_like(error)
             reward = -dt * tracking_penalty
         else:
             cost = ops.indicator(violation)

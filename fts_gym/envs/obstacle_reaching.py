@@ -132,6 +132,13 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         return single_integrator_step(state, u, self.dt)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        if self.state_dim == 2:
+            # The default planar case unrolled (half the cost of the loops below on
+            # one env): the same operations in the same order, so the same bits.
+            (x0, x1), (g0, g1), (o0, o1) = state, self._goal_c, self._obstacle_c
+            a0, a1, b0, b1 = x0 - g0, x1 - g1, x0 - o0, x1 - o1
+            clearance = ops.sqrt(b0 * b0 + b1 * b1)
+            return [a0, a1, b0, b1], ops.sqrt(a0 * a0 + a1 * a1), clearance < self.safe_distance, clearance < self.obstacle_radius
         to_goal = [x - g for x, g in zip(state, self._goal_c)]
         to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
         clearance = ops.sqrt(squared_norm(to_obstacle))
