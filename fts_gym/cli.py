@@ -267,6 +267,7 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
     p.add_argument("--checkpoint-every", default=None, metavar="N", help="env steps between checkpoints (default: about 10 per run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--vector", action="store_true", help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env")
     p.set_defaults(func=_run_train)
 
 
@@ -282,7 +283,7 @@ def _run_train(args: argparse.Namespace) -> int:
     result = train(
         env_id, algo=args.algo, timesteps=timesteps, seed=seed, out=args.out, resume=args.resume, quick=args.quick,
         hyperparams_path=args.hyperparams, checkpoint_every=every, progress_bar=not args.no_progress and sys.stderr.isatty(),
-        log=stderr_log,
+        log=stderr_log, vector=args.vector,
     )
     stats = f" (VecNormalize: {result.vecnormalize_path})" if result.vecnormalize_path.is_file() else " (no normalization)"
     print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path}{stats}")

@@ -187,3 +187,22 @@ def test_batched_expert_equals_per_observation_predict(env_id: str) -> None:
     for i, row in enumerate(obs):
         np.testing.assert_array_equal(batch_actions[i], expert.predict(row)[0])
         np.testing.assert_allclose(batch_physical[i], expert.physical_action(row), rtol=1e-13, atol=0)
+
+
+def test_train_vector_runs_ppo_on_the_native_env_and_resumes(tmp_path) -> None:
+    """`fts-gym train --vector`: PPO + VecNormalize on the adapter; a resumed run keeps the native env."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    from fts_gym.cli import main
+    from fts_gym.training.train import train
+
+    first = train("fts_gym/ObstacleReaching-v0", timesteps=2048, out=tmp_path, vector=True, hyperparams={"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1}, checkpoint_every=512)
+    assert first.num_timesteps == 2048
+    config = json.loads((first.run_dir / "config.json").read_text())
+    assert config["vector"] is True and first.vecnormalize_path is not None and first.vecnormalize_path.is_file()
+    # Resuming (here: extending the budget) keeps the native env without being told again.
+    more = train("fts_gym/ObstacleReaching-v0", timesteps=3072, out=tmp_path, resume=True)
+    assert more.num_timesteps == 3072
+    assert json.loads((more.run_dir / "config.json").read_text())["vector"] is True
+    assert main(["train", "LinearSystem-v0", "--vector", "--timesteps", "300", "--out", str(tmp_path), "--no-progress"]) == 0

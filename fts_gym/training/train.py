@@ -252,7 +252,14 @@ def _make_callback(
 
 
 # ---------------------------------------------------------------------- train
-def _make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any] | None) -> Any:
+def _make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any] | None, vector: bool = False) -> Any:
+    """SB3 training envs: ``make_vec_env`` of single envs, or the native vector env through the adapter."""
+    if vector:
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from fts_gym.sb3 import make_sb3_vec_env
+
+        return VecMonitor(make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, **(env_kwargs or {})))
     from stable_baselines3.common.env_util import make_vec_env
 
     return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
@@ -273,6 +280,7 @@ def train(
     progress_bar: bool = False,
     env_kwargs: dict[str, Any] | None = None,
     log: Callable[[str], None] | None = None,
+    vector: bool = False,
 ) -> TrainResult:
     """Train (or resume training) PPO on ``env_id`` and save the model beside its VecNormalize statistics.
 
@@ -307,6 +315,10 @@ def train(
         Keyword arguments for ``gym.make`` (the task's defaults otherwise).
     log : callable, optional
         Receives one-line progress messages.
+    vector : bool
+        Train on the native vector env (:mod:`fts_gym.sb3` adapter, with
+        ``VecMonitor``) instead of ``make_vec_env`` of single envs. The same
+        physics and seeds per sub-env; a resumed run keeps its choice.
 
     Returns
     -------
@@ -354,7 +366,9 @@ def train(
     total = round_to_rollouts(int(requested), hp.rollout_size)
     every = checkpoint_every or max(hp.rollout_size, round_to_rollouts(total // DEFAULT_CHECKPOINTS, hp.rollout_size))
 
-    base_state = {"env_id": env_id, "algo": algo, "seed": seed, "total_timesteps": total, "env_kwargs": env_kwargs or {}}
+    if start is not None:
+        vector = bool(start.state.get("vector", vector))
+    base_state = {"env_id": env_id, "algo": algo, "seed": seed, "total_timesteps": total, "env_kwargs": env_kwargs or {}, "vector": vector}
     if start is not None and start.num_timesteps >= total:
         if final_model(run_dir) is None or final_model(run_dir).num_timesteps != start.num_timesteps:  # type: ignore[union-attr]
             _finish(run_dir, start, base_state)
@@ -368,7 +382,7 @@ def train(
     if start is None:
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_json(run_dir / "config.json", dict(base_state, hyperparams=raw, total_timesteps=total))
-        venv = _make_env(env_id, hp.n_envs, seed, env_kwargs)
+        venv = _make_env(env_id, hp.n_envs, seed, env_kwargs, vector)
         if hp.normalize is not None:
             venv = VecNormalize(venv, **hp.normalize)
         model = PPO(env=venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **hp.algo_kwargs)
@@ -377,7 +391,7 @@ def train(
         say(f"{env_id} seed {seed}: training for {total} steps ({hp.n_envs} envs) into {run_dir}")
     else:
         # Fresh env seeds on resume (the checkpoint's step count makes them reproducible).
-        venv = _make_env(env_id, hp.n_envs, seed + start.num_timesteps, start.state.get("env_kwargs") or env_kwargs)
+        venv = _make_env(env_id, hp.n_envs, seed + start.num_timesteps, start.state.get("env_kwargs") or env_kwargs, vector)
         if start.vecnormalize_path.is_file():
             venv = VecNormalize.load(str(start.vecnormalize_path), venv)
             venv.training = True
