@@ -383,7 +383,7 @@ def _add_bench(sub: Any) -> None:
 
 def _run_bench(args: argparse.Namespace) -> int:
     from fts_gym.bench import BenchArgs, run_bench
-    from fts_gym.training._io import atomic_write_text
+    from fts_gym._io import atomic_write_text
 
     groups = tuple(g for g in args.groups.split(",") if g)
     unknown = set(groups) - {"single", "vector", "expert", "ppo"}

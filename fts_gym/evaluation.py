@@ -72,15 +72,17 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
+
+from fts_gym._io import atomic_write_text
 
 #: Per-episode metric names, in CSV column order (after ``episode`` and ``seed``).
 METRICS: tuple[str, ...] = (
@@ -675,35 +677,17 @@ def summarize(
 
 
 # ---------------------------------------------------------------------- files
-def _atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None]) -> Path:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            write(fh)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
-
-
 def write_episodes_csv(path: str | os.PathLike[str], episodes: Iterable[EpisodeResult]) -> Path:
     """Write one row per episode with :data:`CSV_COLUMNS` (atomically: temp file + ``os.replace``).
 
     NaN is written as ``nan``; booleans as 0/1; ``initial_state`` as a JSON list.
     """
-    rows = [ep.as_row() for ep in episodes]
-
-    def write(fh: Any) -> None:
-        writer = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
-
-    return _atomic_write(path, write)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
+    writer.writeheader()
+    for ep in episodes:
+        writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in ep.as_row().items()})
+    return atomic_write_text(path, buffer.getvalue())
 
 
 def read_episodes_csv(path: str | os.PathLike[str]) -> list[EpisodeResult]:
@@ -748,7 +732,7 @@ def _json_safe(value: Any) -> Any:
 def write_summary_json(path: str | os.PathLike[str], summary: Mapping[str, Any]) -> Path:
     """Write ``summary`` as indented JSON (NaN and inf as ``null``), atomically."""
     text = json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n"
-    return _atomic_write(path, lambda fh: fh.write(text))
+    return atomic_write_text(path, text)
 
 
 # ---------------------------------------------------------------------- baseline runs

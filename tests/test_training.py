@@ -20,7 +20,7 @@ pytest.importorskip("stable_baselines3")
 
 import fts_gym
 from fts_gym import cli
-from fts_gym.training import _io
+from fts_gym import _io
 from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner, make_runner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor

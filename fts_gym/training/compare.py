@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fts_gym.training._io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym.training.jobs import make_runner
 from fts_gym.training.train import QUICK_TIMESTEPS, final_model, newest_checkpoint, round_to_rollouts, run_dir_for, train
 

@@ -39,7 +39,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from fts_gym.training._io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir
+from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 
 ALGOS = ("ppo",)
