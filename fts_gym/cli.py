@@ -298,7 +298,8 @@ def _compare_command(args: argparse.Namespace) -> str:
         parts.append("--envs " + " ".join(args.envs))
     for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
         value = getattr(args, flag)
-        if value is not None and not (flag == "jobs" and value == "1") and not (flag in ("out", "models") and value in ("train/results", "train/models")):
+        defaults = ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
+        if value is not None and not (flag == "jobs" and value == "1") and not (flag in ("out", "models") and value in defaults):
             parts.append(f"--{flag} {value}")
     if args.quick:
         parts.append("--quick")
@@ -320,8 +321,8 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--episodes", default=None, metavar="N", help="evaluation episodes per policy (default 100; 10 with --quick)")
     p.add_argument("--timesteps", default=None, metavar="N", help="training steps per run (default: each env's n_timesteps)")
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
-    p.add_argument("--out", default="train/results", metavar="DIR", help="results directory (default train/results)")
-    p.add_argument("--models", default="train/models", metavar="DIR", help="trained runs, reused when budget and hyperparameters match (default train/models)")
+    p.add_argument("--out", default=None, metavar="DIR", help="results directory (default train/results; runs/quick/results with --quick, so a smoke run never overwrites the committed results)")
+    p.add_argument("--models", default=None, metavar="DIR", help="trained runs, reused when budget and hyperparameters match (default train/models; runs/quick/models with --quick)")
     p.add_argument("--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests")
     p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
     p.set_defaults(func=_run_compare)
@@ -341,6 +342,10 @@ def _run_compare(args: argparse.Namespace) -> int:
     episodes = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     jobs = _int_option("--jobs", args.jobs, 1)
+    if args.out is None:
+        args.out = "runs/quick/results" if args.quick else "train/results"
+    if args.models is None:
+        args.models = "runs/quick/models" if args.quick else "train/models"
     from pathlib import Path
 
     from fts_gym.training.compare import compare
