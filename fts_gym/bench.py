@@ -197,11 +197,11 @@ def bench_vector(env_ids: Sequence[str], sizes: Sequence[int], rounds: int, step
             c, r, ratio, lo, hi = interleave(native, cartpole, rounds, higher_is_better=True)
             out.append(Comparison("vector", env_id, "CartPoleVectorEnv", n, "steps/s", c, r, ratio, lo, hi, ">= 1.0 at N=4096", rounds))
             if n in sync_sizes:
-                sync_steps = max(5, steps // 20)
-                native_short = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
-                sync = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), _box_actions, sync_steps)
-                c, r, ratio, lo, hi = interleave(native_short, sync, max(2, rounds // 2), higher_is_better=True)
-                out.append(Comparison("vector", env_id, f"SyncVectorEnv({env_id.split('/')[-1]})", n, "steps/s", c, r, ratio, lo, hi, ">= 20", max(2, rounds // 2)))
+                # The same steps per round on both sides, so both include the same autoresets.
+                native_again = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
+                sync = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), _box_actions, steps)
+                c, r, ratio, lo, hi = interleave(native_again, sync, max(2, rounds // 4), higher_is_better=True)
+                out.append(Comparison("vector", env_id, f"SyncVectorEnv({env_id.split('/')[-1]})", n, "steps/s", c, r, ratio, lo, hi, ">= 20", max(2, rounds // 4)))
     return out
 
 

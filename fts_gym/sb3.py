@@ -56,8 +56,12 @@ class VecEnvAdapter(VecEnv):
 
     def reset(self) -> np.ndarray:
         seeds = [s for s in self._seeds] if any(s is not None for s in self._seeds) else None
-        obs, infos = self.vector_env.reset(seed=seeds)
+        options = self._options[0] if self._options else {}
+        if not all(o.keys() == options.keys() and all(np.array_equal(o[k], options[k]) for k in o) for o in self._options[1:]):
+            raise ValueError("VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)")
+        obs, infos = self.vector_env.reset(seed=seeds, options=options or None)
         self._reset_seeds()
+        self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return np.ascontiguousarray(obs)
 
@@ -100,8 +104,13 @@ class VecEnvAdapter(VecEnv):
         raise AttributeError(f"VecEnvAdapter: sub-envs of a native vector env share their parameters; cannot set {attr_name!r} per env")
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
-        method = getattr(self.vector_env, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        """Call ``method_name`` once on the shared task model (not the batch) and repeat its result per index.
+
+        The sub-envs of a native vector env have no objects of their own: a
+        method that would change one sub-env cannot be offered per index.
+        """
+        result = getattr(self.vector_env.unwrapped_model, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._indices(indices)]

@@ -242,3 +242,14 @@ def test_empty_options_are_fine(env_id: str, make_env) -> None:
     a = env.reset(seed=5, options={})[1]["state"]
     b = env.reset(seed=5, options=None)[1]["state"]
     np.testing.assert_array_equal(a, b)
+
+
+def test_linear_system_n_must_match_the_plant() -> None:
+    """n sizes only a random plant; with the default or a given A it must agree (it used to be ignored)."""
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"n=3 does not match the plant \(2 states\)"):
+        gym.make("fts_gym/LinearSystem-v0", n=3)
+    with pytest.raises(ValueError, match=r"n=2 does not match the plant \(3 states\)"):
+        gym.make("fts_gym/LinearSystem-v0", A=np.eye(3), B=np.eye(3), n=2)
+    assert gym.make("fts_gym/LinearSystem-v0", random_system_seed=4, n=3).unwrapped.A.shape == (3, 3)

@@ -206,3 +206,30 @@ def test_train_vector_runs_ppo_on_the_native_env_and_resumes(tmp_path) -> None:
     assert more.num_timesteps == 3072
     assert json.loads((more.run_dir / "config.json").read_text())["vector"] is True
     assert main(["train", "LinearSystem-v0", "--vector", "--timesteps", "300", "--out", str(tmp_path), "--no-progress"]) == 0
+
+
+def test_sb3_adapter_passes_reset_options_and_returns_copies() -> None:
+    pytest.importorskip("stable_baselines3")
+    from fts_gym.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("fts_gym/LinearSystem-v0", n_envs=2, seed=0)
+    venv.set_options({"initial_state": [[1.0, 0.0], [0.0, -1.0]]})
+    assert np.array_equal(venv.reset(), [[1.0, 0.0], [0.0, -1.0]])
+    assert venv.reset().tolist() != [[1.0, 0.0], [0.0, -1.0]]  # options apply to one reset, as in SB3
+    assert venv.env_method("_error_norm", [3.0, 4.0], 0, fts_gym.systems.SCALAR) == [5.0, 5.0]
+
+
+def test_vector_step_returns_an_array_it_does_not_keep() -> None:
+    venv = gym.make_vec("fts_gym/LinearSystem-v0", num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=1)
+    venv.reset(seed=0, options={"initial_state": [[1.0, 1.0], [2.0, 2.0]]})
+    obs, *_ , info = venv.step(np.zeros((2, 2), dtype=np.float32))
+    kept = obs.copy()
+    obs[:] = 99.0
+    info["_t"][0] = False
+    assert info["_state"][0]  # masks are separate arrays
+    again, _ = venv.reset(options={"reset_mask": np.array([False, True])})
+    assert np.array_equal(again[0], kept[0])  # the caller's edit did not leak into the env
+    with pytest.raises(ValueError, match="reset options must be a dict"):
+        venv.reset(options=5)
+    with pytest.raises(ValueError, match="initial_state must be numbers"):
+        venv.reset(seed=1, options={"initial_state": [[1.0], [2.0, 3.0]]})

@@ -147,7 +147,7 @@ class LinearSystemEnv(_LinearPlantEnv):
     Never terminates; truncated after ``max_episode_steps`` (100 steps = 5 s).
 
     ## Arguments
-    ``gym.make("fts_gym/LinearSystem-v0", A=None, B=None, random_system_seed=None, n=2,
+    ``gym.make("fts_gym/LinearSystem-v0", A=None, B=None, random_system_seed=None, n=None,
     dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None)``
 
     ## Version History
@@ -159,7 +159,7 @@ class LinearSystemEnv(_LinearPlantEnv):
         A: Any = None,
         B: Any = None,
         random_system_seed: int | None = None,
-        n: int = 2,
+        n: int | None = None,
         dt: float = 0.05,
         action_scale: float | Sequence[float] = 10.0,
         goal_tolerance: float = 0.05,
@@ -167,7 +167,8 @@ class LinearSystemEnv(_LinearPlantEnv):
         render_mode: str | None = None,
     ) -> None:
         name = type(self).__name__
-        n = dimension(name, "n", n, 1)
+        requested_n = None if n is None else dimension(name, "n", n, 1)
+        n = 2 if requested_n is None else requested_n
         if random_system_seed is not None:
             if A is not None or B is not None:
                 raise ValueError(f"{name}: give either A and B or random_system_seed, not both")
@@ -181,6 +182,11 @@ class LinearSystemEnv(_LinearPlantEnv):
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise ValueError(f"{name}: A must be a square matrix, got shape {A.shape}: {A.tolist()}")
+        if requested_n is not None and requested_n != A.shape[0]:
+            raise ValueError(
+                f"{name}: n={requested_n} does not match the plant ({A.shape[0]} states); n sets the size only "
+                "with random_system_seed (A and B give their own size, the default plant has 2 states)"
+            )
         if B is None and A.shape != DEFAULT_B.shape:
             raise ValueError(f"{name}: A has shape {A.shape}, so B (default {DEFAULT_B.shape}) must be given too, with shape {A.shape}")
         B = finite_array(name, "B", DEFAULT_B if B is None else B)

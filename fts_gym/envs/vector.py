@@ -140,9 +140,9 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         name = type(self).__name__
-        options = dict(options or {})
-        if not isinstance(options, dict):
+        if options is not None and not isinstance(options, dict):
             raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
+        options = dict(options or {})
         mask = options.pop("reset_mask", None)
         initial = options.pop("initial_state", None)
         if options:
@@ -154,13 +154,13 @@ class FiniteTimeVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_:
                 raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
+        per_env = self._split_initial_state(initial)  # before reseeding: a rejected call changes nothing
         if seed is not None:
             seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
             if len(seeds) != n:
                 raise ValueError(f"{name}: seed must be an int or a list of {n} ints, got {seed!r}")
             for i in np.flatnonzero(mask):
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-        per_env = self._split_initial_state(initial)
         obs = np.zeros((n, self._batch.obs_dim)) if not self._started else self._observations.copy()
         indices = np.flatnonzero(mask)
         obs_rows, info_rows = self._reset_many(indices, per_env)
@@ -179,7 +179,10 @@ class FiniteTimeVectorEnv(VectorEnv):
         n, d = self.num_envs, self._batch.state_dim
         if initial is None:
             return [None] * n
-        arr = np.asarray(initial, dtype=np.float64)
+        try:
+            arr = np.asarray(initial, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{type(self).__name__}: initial_state must be numbers of shape ({d},) or ({n}, {d}), got {initial!r}") from None
         if arr.shape == (d,):
             return [arr] * n
         if arr.shape == (n, d):
@@ -234,7 +237,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             "saturated": saturated,
         }
         for key in INFO_KEYS:
-            infos["_" + key] = mask
+            infos["_" + key] = mask.copy()
         reward = np.asarray(reward, dtype=np.float64)
         terminated = np.asarray(terminated, dtype=bool)
 
@@ -257,7 +260,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._done = done
         self._observations = obs
-        return obs, reward, terminated, truncated, infos
+        return obs.copy(), reward, terminated, truncated, infos
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
