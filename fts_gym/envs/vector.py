@@ -260,7 +260,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._done = done
         self._observations = obs
-        return obs.copy(), reward, terminated, truncated, infos
+        return obs.copy(order="K"), reward, terminated, truncated, infos  # "K": keep the layout, a plain memcpy
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
