@@ -124,6 +124,8 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         self.goal, self.obstacle = np.array(goal, dtype=np.float64), np.array(obstacle, dtype=np.float64)
         # Components read by the physics hooks: floats here, arrays in the vector env.
         self._goal_c: list[Any] = [float(v) for v in self.goal]
+        axis = self.obstacle - self.goal
+        self._ray_axis = axis / np.sqrt(squared_norm(list(axis)))  # direction of the saddle ray (Lemma BF NZ)
         self._obstacle_c: list[Any] = [float(v) for v in self.obstacle]
 
     # ------------------------------------------------------------------ physics hooks
@@ -178,7 +180,9 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             radius = self.start_radius * fraction ** (1.0 / n)
             x = self.start_center + direction * (radius / np.sqrt(squared_norm(list(direction.T))))[:, None]
             clearance = np.sqrt(squared_norm(list((x - self.obstacle).T)))
-            accepted = (clearance > self.safe_distance) & (self._saddle_ray_distances(x) >= self.ray_clearance)
+            accepted = clearance > self.safe_distance
+            if self.ray_clearance > 0.0:
+                accepted &= self._saddle_ray_distances(x) >= self.ray_clearance
             out[pending[accepted]] = x[accepted]
             pending = pending[~accepted]
         return out
@@ -188,8 +192,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         return float(self._saddle_ray_distances(np.asarray(x, dtype=np.float64)[None, :])[0])
 
     def _saddle_ray_distances(self, points: np.ndarray) -> np.ndarray:
-        axis = self.obstacle - self.goal
-        axis = axis / np.sqrt(squared_norm(list(axis)))
+        axis = self._ray_axis
         rel = points - self.obstacle
         along = rel[:, 0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
         for j in range(1, rel.shape[1]):
