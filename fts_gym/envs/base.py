@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from fts_gym.envs._validation import action_scale_vector, positive_float, reset_options
-from fts_gym.systems import SCALAR
+from fts_gym.systems import SCALAR, squared_norm
 
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
 
@@ -67,6 +67,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
+        self._render_human = render_mode == "human"
         self._scale = tuple(float(s) for s in self.action_scale)
         self._action_shape = (self.action_dim,)
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
@@ -137,9 +138,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         k_next = step_index + 1
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
-        effort = clipped[0] * clipped[0]
-        for c in clipped[1:]:
-            effort = effort + c * c
+        effort = squared_norm(clipped)
         tracking_penalty = error / self.error_scale + error / (error + self.goal_tolerance) + self.effort_weight * effort
         if violation is None:  # no safety constraint: cost 0, never terminates
             if ops is SCALAR:
@@ -279,7 +278,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             "action_physical": np.array(u),
             "saturated": saturated,
         }
-        if self.render_mode == "human":
+        if self._render_human:
             self.render()
         return np.array(obs), reward, collision, False, info
 
