@@ -98,10 +98,6 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         raise NotImplementedError
 
-    def _observe(self, state: list[Any], k: Any, ops: Any) -> list[Any]:
-        """Observation components (relative coordinates) at step ``k``."""
-        return self._measure(state, k, ops)[0]
-
     def _error_norm(self, state: list[Any], k: Any, ops: Any) -> Any:
         """Distance to the goal or reference at step ``k``."""
         return self._measure(state, k, ops)[1]

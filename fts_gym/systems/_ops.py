@@ -56,14 +56,6 @@ class ScalarOps:
         return math.cos(z)
 
     @staticmethod
-    def clip(v: float, low: float, high: float) -> float:
-        return low if v < low else (high if v > high else v)
-
-    @staticmethod
-    def where(cond: bool, a: Any, b: Any) -> Any:
-        return a if cond else b
-
-    @staticmethod
     def clip_unit(values: list[float]) -> tuple[list[float], bool]:
         """Clip each value to [-1, 1]; also return whether clipping changed any."""
         clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
@@ -80,14 +72,6 @@ class ScalarOps:
     @staticmethod
     def false_like(v: float) -> bool:
         return False
-
-    @staticmethod
-    def any_true(*conds: bool) -> bool:
-        return any(conds)
-
-    @staticmethod
-    def maximum(a: float, b: float) -> float:
-        return a if a >= b else b
 
 
 class ArrayOps:
@@ -121,14 +105,6 @@ class ArrayOps:
         return out
 
     @staticmethod
-    def clip(v: np.ndarray, low: float, high: float) -> np.ndarray:
-        return np.minimum(np.maximum(v, low), high)
-
-    @staticmethod
-    def where(cond: np.ndarray, a: Any, b: Any) -> np.ndarray:
-        return np.where(cond, a, b)
-
-    @staticmethod
     def clip_unit(values: "list[np.ndarray] | np.ndarray") -> tuple[Any, np.ndarray]:
         """Clip each component to [-1, 1]; also return where clipping changed any.
 
@@ -155,17 +131,6 @@ class ArrayOps:
     @staticmethod
     def false_like(v: np.ndarray) -> np.ndarray:
         return np.zeros(v.shape, dtype=bool)
-
-    @staticmethod
-    def any_true(*conds: np.ndarray) -> np.ndarray:
-        out = conds[0]
-        for c in conds[1:]:
-            out = out | c
-        return out
-
-    @staticmethod
-    def maximum(a: np.ndarray, b: Any) -> np.ndarray:
-        return np.maximum(a, b)
 
 
 SCALAR = ScalarOps()
