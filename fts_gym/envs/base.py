@@ -123,9 +123,13 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     def _transition(self, state: list[Any], step_index: Any, action: list[Any], ops: Any) -> tuple[Any, ...]:
         """One sampled-data step on back end ``ops`` (the single and the vector env both call this).
 
-        Returns ``(next_state, observation, t_next, u, saturated, error, success,
-        cost, reward, terminated)``; each is a Python scalar/list for
-        :data:`~fts_gym.systems.SCALAR` and arrays for :data:`~fts_gym.systems.ARRAY`.
+        ``step_index`` is an int, or for :data:`~fts_gym.systems.ARRAY` an int
+        array when the sub-envs are at different steps. Returns ``(next_state,
+        observation, t_next, u, saturated, error, success, cost, reward,
+        terminated)``; each is a Python scalar/list for
+        :data:`~fts_gym.systems.SCALAR` and arrays for :data:`~fts_gym.systems.ARRAY`
+        (``t_next`` is a float, and observation components that do not depend on
+        the state may be floats, when ``step_index`` is an int).
         """
         clipped, saturated = ops.clip_unit(action)
         u = [c * s for c, s in zip(clipped, self._scale)]

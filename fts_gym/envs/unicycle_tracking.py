@@ -10,6 +10,7 @@ import numpy as np
 from fts_gym.envs._validation import positive_float
 from fts_gym.envs.base import FiniteTimeEnv
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
+from fts_gym.systems._ops import QUARTER_TURN
 
 
 class UnicycleTrackingEnv(FiniteTimeEnv):
@@ -91,9 +92,11 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self.start_spread = positive_float(type(self).__name__, "start_spread", start_spread)
         self._start_half_widths = np.array([self.start_spread, self.start_spread, math.pi])
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        # |omega| <= action_scale[1] after clipping bounds the half-turn of every step.
+        self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
-        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self.dt, ops)
+        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self.dt, ops, self._small_turn)
 
     def _augment(self, starts: np.ndarray) -> np.ndarray:
         heading = starts[:, 2]
@@ -104,10 +107,12 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
 
         The reference is only ever needed at ``t_k = k dt``, so it is evaluated
         once per instant (in blocks, as far as episodes reach) and looked up
-        afterwards: a list index for one env, a gather for a vector env. The
-        table holds exactly the values a direct evaluation gives.
+        afterwards: a list index for one env or for a vector env whose sub-envs
+        are all at step ``k`` (an ``int``), a gather for one whose sub-envs are
+        at different steps (an int array). The table holds exactly the values a
+        direct evaluation gives.
         """
-        if ops is SCALAR:
+        if ops is SCALAR or isinstance(k, int):
             if k >= len(self._reference_rows):
                 self._extend_reference_table(k)
             return self._reference_rows[k]

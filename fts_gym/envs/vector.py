@@ -93,7 +93,11 @@ class FiniteTimeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
         self._state = [np.zeros(n) for _ in range(self._batch.state_dim + self._batch.hidden_dim)]
-        self._step_index = np.zeros(n, dtype=np.int64)
+        # Steps since each sub-env's reset: one int while all sub-envs are in step
+        # (they start together and, unless one terminates, end together), else an
+        # int array. The int lets time-dependent hooks (the tracking reference)
+        # look a value up once instead of gathering it per sub-env.
+        self._step_index: int | np.ndarray = 0
         self._done = np.zeros(n, dtype=bool)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
         self._params: dict[str, list[np.ndarray]] = {}
@@ -123,7 +127,12 @@ class FiniteTimeVectorEnv(VectorEnv):
         columns = [rows[:, j] for j in range(rows.shape[1])]
         for component, column in zip(self._state, columns):
             component[indices] = column
-        self._step_index[indices] = 0
+        if len(indices) == self.num_envs:
+            self._step_index = 0
+        else:
+            if isinstance(self._step_index, int):
+                self._step_index = np.full(self.num_envs, self._step_index, dtype=np.int64)
+            self._step_index[indices] = 0
         model = self._batch
         if params and params[0]:
             model = copy.copy(self._batch)
@@ -135,8 +144,8 @@ class FiniteTimeVectorEnv(VectorEnv):
                 for full, column in zip(self._params[key], values.T):
                     full[indices] = column
                 setattr(model, key, list(values.T))
-        obs_c, error, violation, _ = model._measure(columns, np.zeros(len(indices), dtype=np.int64), ARRAY)
-        return np.array(obs_c).T, self._batch._reset_info(rows, error, violation, ARRAY)
+        obs_c, error, violation, _ = model._measure(columns, 0, ARRAY)
+        return _rows(obs_c, len(indices)), self._batch._reset_info(rows, error, violation, ARRAY)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         name = type(self).__name__
@@ -161,7 +170,10 @@ class FiniteTimeVectorEnv(VectorEnv):
                 raise ValueError(f"{name}: seed must be an int or a list of {n} ints, got {seed!r}")
             for i in np.flatnonzero(mask):
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-        obs = np.zeros((n, self._batch.obs_dim)) if not self._started else self._observations.copy()
+        if self._started:  # sub-envs not reset keep their observation, a function of their state
+            obs = _rows(self._batch._measure(self._state, self._step_index, ARRAY)[0], n)
+        else:
+            obs = np.zeros((n, self._batch.obs_dim))
         indices = np.flatnonzero(mask)
         obs_rows, info_rows = self._reset_many(indices, per_env)
         obs[indices] = obs_rows
@@ -172,8 +184,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             infos["_" + key] = mask.copy()
         self._done[mask] = False
         self._started = True
-        self._observations = obs
-        return obs.copy(), infos
+        return obs, infos
 
     def _split_initial_state(self, initial: Any) -> list[Any]:
         n, d = self.num_envs, self._batch.state_dim
@@ -217,18 +228,22 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
         if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
             raise RuntimeError(f"{name}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}")
+        n = self.num_envs
         state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
             self._state, self._step_index, columns, ARRAY
         )
         self._state = state
         self._step_index = self._step_index + 1
-        truncated = (
-            self._step_index >= self.max_episode_steps if self.max_episode_steps is not None else np.zeros(self.num_envs, dtype=bool)
-        )
-        obs = np.array(obs_c).T  # (num_envs, obs_dim) in Fortran order: one copy instead of a strided stack
-        mask = np.ones(self.num_envs, dtype=bool)
+        if self.max_episode_steps is None:
+            truncated = np.zeros(n, dtype=bool)
+        elif isinstance(self._step_index, int):
+            truncated = np.full(n, self._step_index >= self.max_episode_steps)
+        else:
+            truncated = self._step_index >= self.max_episode_steps
+        obs = _rows(obs_c, n)
+        mask = np.ones(n, dtype=bool)
         infos: dict[str, Any] = {
-            "t": t,
+            "t": np.full(n, t) if isinstance(t, float) else t,
             "state": np.array(state[: self._batch.state_dim]).T,
             "error_norm": error,
             "is_success": success,
@@ -259,8 +274,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._done = done
-        self._observations = obs
-        return obs.copy(order="K"), reward, terminated, truncated, infos  # "K": keep the layout, a plain memcpy
+        return obs, reward, terminated, truncated, infos
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
@@ -271,6 +285,18 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._sampler.close()
+
+
+def _rows(components: list[Any], rows: int) -> np.ndarray:
+    """Observation components (arrays, or floats shared by all rows) as a ``(rows, len(components))`` array.
+
+    Filled column by column into a fresh block and returned in Fortran order:
+    one write per component, no strided stack, and the caller owns the result.
+    """
+    block = np.empty((len(components), rows))
+    for j, component in enumerate(components):
+        block[j] = component
+    return block.T
 
 
 class UnicycleTrackingVectorEnv(FiniteTimeVectorEnv):

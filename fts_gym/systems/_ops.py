@@ -56,6 +56,11 @@ class ScalarOps:
         return math.cos(z)
 
     @staticmethod
+    def cos_given_small_sin(sin_z: float) -> float:
+        """``cos(z)`` from ``sin(z)`` for a ``z`` known in advance to satisfy ``|z| < pi/4``."""
+        return math.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+
+    @staticmethod
     def clip_unit(values: list[float]) -> tuple[list[float], bool]:
         """Clip each value to [-1, 1]; also return whether clipping changed any."""
         clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
@@ -103,6 +108,11 @@ class ArrayOps:
         if wide.any():
             out[wide] = np.cos(z[wide])
         return out
+
+    @staticmethod
+    def cos_given_small_sin(sin_z: np.ndarray) -> np.ndarray:
+        """``cos(z)`` from ``sin(z)`` for ``z`` known in advance to satisfy ``|z| < pi/4`` (no range test)."""
+        return np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
     def clip_unit(values: "list[np.ndarray] | np.ndarray") -> tuple[Any, np.ndarray]:

@@ -6,7 +6,8 @@ from typing import Any
 
 
 def unicycle_step(
-    x: Any, y: Any, theta: Any, cos_theta: Any, sin_theta: Any, u: Any, omega: Any, dt: float, ops: Any
+    x: Any, y: Any, theta: Any, cos_theta: Any, sin_theta: Any, u: Any, omega: Any, dt: float, ops: Any,
+    small_turn: bool = False,
 ) -> list[Any]:
     r"""Advance the unicycle exactly over one period with ``(u, omega)`` held.
 
@@ -35,22 +36,26 @@ def unicycle_step(
         Control period in seconds.
     ops : ScalarOps or ArrayOps
         Arithmetic back end.
+    small_turn : bool
+        The caller guarantees ``|omega| dt < pi/2`` (an input bound does), so the
+        half-turn's cosine is taken from its sine without a range test.
 
     Returns
     -------
     list
         ``[x, y, theta, cos(theta), sin(theta)]`` after ``dt``.
     """
-    half_turn = 0.5 * omega * dt
+    turn = omega * dt
+    half_turn = 0.5 * turn  # exact (a power of two), so equal to (0.5 omega) dt
     sin_h = ops.sin(half_turn)
-    cos_h = ops.cos_given_sin(half_turn, sin_h)
+    cos_h = ops.cos_given_small_sin(sin_h) if small_turn else ops.cos_given_sin(half_turn, sin_h)
     cos_mid = cos_theta * cos_h - sin_theta * sin_h
     sin_mid = sin_theta * cos_h + cos_theta * sin_h
     chord = u * dt * ops.sinc_given_sin(half_turn, sin_h)
     return [
         x + chord * cos_mid,
         y + chord * sin_mid,
-        theta + omega * dt,
+        theta + turn,
         cos_mid * cos_h - sin_mid * sin_h,
         sin_mid * cos_h + cos_mid * sin_h,
     ]
