@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import action_scale_vector, positive_float, reset_options
 from fts_gym.systems import SCALAR, squared_norm
 
@@ -102,11 +103,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Distance to the goal or reference at step ``k``."""
         return self._measure(state, k, ops)[1]
 
-    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """Initial physical states from the documented distribution, one row per generator.
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
+        """Initial physical states from the documented distribution, one row per stream.
 
-        Written for a batch (each row drawn from its own generator, the rest
-        vectorized); a single env calls it with one generator.
+        Written for a batch (each row drawn from its own stream, the rest
+        vectorized); a single env calls it with one stream, its ``np_random``.
         """
         raise NotImplementedError
 
@@ -164,36 +165,42 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
-        state = self._draw_starts([rng], [initial_state])[0][0].tolist()
+        state = self._draw_starts(RandomBatch.of(rng), [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
         return state, obs, self._reset_info(state, error, violation, SCALAR)
 
     def _draw_starts(
-        self, rngs: Sequence[np.random.Generator], initial_states: Sequence[Any]
+        self, streams: RandomBatch, initial_states: Sequence[Any] | None
     ) -> tuple[np.ndarray, list[dict[str, list[float]]]]:
         """Redraw task parameters and initial states for a batch of episodes.
 
-        Returns the internal start states, one row per generator (given
-        ``initial_states`` are validated, ``None`` entries are sampled), and each
-        episode's task parameters (:meth:`_episode_parameters`). The single env
-        calls this with one generator and the vector env with one per sub-env
-        being reset, so both front ends draw identical episodes.
+        Returns the internal start states, one row per stream (given
+        ``initial_states`` are validated, ``None`` entries are sampled; ``None``
+        alone samples every row), and each episode's task parameters
+        (:meth:`_episode_parameters`). The single env calls this with one
+        stream and the vector env with one per sub-env being reset, so both
+        front ends draw identical episodes.
         """
-        k = len(rngs)
-        starts = np.empty((k, self.state_dim))
+        k = len(streams)
+        if initial_states is None:
+            initial_states = [None] * k
         params: list[dict[str, list[float]]] = []
         if self.randomizes_task:
-            for i, (rng, given) in enumerate(zip(rngs, initial_states)):
+            starts = np.empty((k, self.state_dim))
+            for i, (rng, given) in enumerate(zip(streams.generators(), initial_states)):
                 self._new_episode(rng)
-                starts[i] = self._sample_initial_states([rng])[0] if given is None else self.validate_initial_state(given)
+                starts[i] = self._sample_initial_states(streams.subset([i]))[0] if given is None else self.validate_initial_state(given)
                 params.append(self._episode_parameters())
-        else:
-            sampled = [i for i, given in enumerate(initial_states) if given is None]
-            if sampled:
-                starts[sampled] = self._sample_initial_states([rngs[i] for i in sampled])
-            for i, given in enumerate(initial_states):
-                if given is not None:
-                    starts[i] = self.validate_initial_state(given)
+            return self._augment(starts), params
+        sampled = [i for i, given in enumerate(initial_states) if given is None]
+        if len(sampled) == k:
+            return self._augment(self._sample_initial_states(streams)), params
+        starts = np.empty((k, self.state_dim))
+        if sampled:
+            starts[sampled] = self._sample_initial_states(streams.subset(sampled))
+        for i, given in enumerate(initial_states):
+            if given is not None:
+                starts[i] = self.validate_initial_state(given)
         return self._augment(starts), params
 
     def _augment(self, starts: np.ndarray) -> np.ndarray:

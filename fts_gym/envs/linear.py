@@ -6,6 +6,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import dimension, finite_array, positive_float
 from fts_gym.envs.base import FiniteTimeEnv
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
@@ -33,9 +34,9 @@ class _LinearPlantEnv(FiniteTimeEnv):
         distance = norm(error, ops)
         return error, distance, None, None  # no safety constraint
 
-    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        # U(-s, s) as s (2 U(0, 1) - 1): Generator.random is the cheapest draw, which matters at autoreset.
-        unit = np.array([rng.random(self.state_dim) for rng in rngs])
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
+        # U(-s, s) as s (2 U(0, 1) - 1): Generator.random is the draw a vector env batches.
+        unit = streams.uniform(self.state_dim)
         return self.start_spread * (2.0 * unit - 1.0)
 
     def _scene(self) -> dict[str, Any]:

@@ -6,6 +6,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import dimension, finite_array, positive_float
 from fts_gym.envs.base import FiniteTimeEnv
 from fts_gym.systems import SCALAR, single_integrator_step, squared_norm
@@ -168,10 +169,11 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             return {}
         return {"_goal_c": list(self._goal_c), "_obstacle_c": list(self._obstacle_c)}
 
-    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
         # Rejection sampling, vectorized over the batch: every pending start draws
         # (direction, radius) from its own generator, in the same order as alone.
         n = self.state_dim
+        rngs = streams.generators()
         out = np.empty((len(rngs), n))
         pending = np.arange(len(rngs))
         while pending.size:

@@ -7,6 +7,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import positive_float
 from fts_gym.envs.base import FiniteTimeEnv
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
@@ -134,10 +135,10 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         obs = [ex, ey, state[3], state[4], vx, vy, ax, ay]
         return obs, ops.sqrt(ex * ex + ey * ey), None, None  # no safety constraint
 
-    def _sample_initial_states(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
         rx, ry = self._reference_at(0, SCALAR)[:2]
-        # U(-w, w) as w (2 U(0, 1) - 1): Generator.random is the cheapest draw, which matters at autoreset.
-        starts = (2.0 * np.array([rng.random(3) for rng in rngs]) - 1.0) * self._start_half_widths
+        # U(-w, w) as w (2 U(0, 1) - 1): Generator.random is the draw a vector env batches.
+        starts = (2.0 * streams.uniform(3) - 1.0) * self._start_half_widths
         starts[:, 0] += rx
         starts[:, 1] += ry
         return starts

@@ -6,8 +6,10 @@
 * a *batch model*, whose hooks (``_advance``, ``_measure``) and shared
   ``_transition`` run on the :data:`~fts_gym.systems.ARRAY` back end, one ufunc
   per operation over all sub-envs;
-* a *sampler*, which resets one sub-env at a time with that sub-env's own
-  generator through the single env's ``_start_episode``.
+* a *sampler*, whose ``_draw_starts`` draws the starts of the sub-envs being
+  reset, each from that sub-env's own PCG64 stream
+  (:class:`~fts_gym.envs._streams.Streams`: the same draws as a single env's
+  ``np_random``, computed for many sub-envs at once).
 
 So physics, reward, info, validation and initial-state distributions have one
 implementation. Sub-env ``i`` reset with ``seed`` uses ``seed + i``, exactly as
@@ -25,6 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from fts_gym.envs._streams import RandomBatch, Streams
 from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
@@ -99,7 +102,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         # look a value up once instead of gathering it per sub-env.
         self._step_index: int | np.ndarray = 0
         self._done = np.zeros(n, dtype=bool)
-        self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
+        self._streams = Streams([seeding.np_random(None)[0] for _ in range(n)])
         self._params: dict[str, list[np.ndarray]] = {}
         self._started = False
 
@@ -116,14 +119,15 @@ class FiniteTimeVectorEnv(VectorEnv):
         return getattr(sampler, name)
 
     # ------------------------------------------------------------------ resets
-    def _reset_many(self, indices: np.ndarray, initial_states: list[Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    def _reset_many(self, indices: np.ndarray, initial_states: list[Any] | None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the sub-envs ``indices``: observation rows and info rows for them.
 
         The starts are drawn by the single env's ``_draw_starts``, each from the
-        sub-env's own generator (so the draws equal a single env's); their
+        sub-env's own stream (so the draws equal a single env's); their
         observations and infos are then computed at once.
         """
-        rows, params = self._sampler._draw_starts([self._rngs[i] for i in indices], [initial_states[i] for i in indices])
+        given = None if initial_states is None else [initial_states[i] for i in indices]
+        rows, params = self._sampler._draw_starts(RandomBatch(self._streams, indices), given)
         columns = [rows[:, j] for j in range(rows.shape[1])]
         for component, column in zip(self._state, columns):
             component[indices] = column
@@ -169,7 +173,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             if len(seeds) != n:
                 raise ValueError(f"{name}: seed must be an int or a list of {n} ints, got {seed!r}")
             for i in np.flatnonzero(mask):
-                self._rngs[i] = seeding.np_random(seeds[i])[0]
+                self._streams.reseed(i, seeding.np_random(seeds[i])[0])
         if self._started:  # sub-envs not reset keep their observation, a function of their state
             obs = _rows(self._batch._measure(self._state, self._step_index, ARRAY)[0], n)
         else:
@@ -186,10 +190,11 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._started = True
         return obs, infos
 
-    def _split_initial_state(self, initial: Any) -> list[Any]:
+    def _split_initial_state(self, initial: Any) -> list[Any] | None:
+        """One given start per sub-env, or ``None`` when every start is sampled."""
         n, d = self.num_envs, self._batch.state_dim
         if initial is None:
-            return [None] * n
+            return None
         try:
             arr = np.asarray(initial, dtype=np.float64)
         except (TypeError, ValueError):
@@ -278,7 +283,7 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
-        obs_rows, info_rows = self._reset_many(indices, [None] * self.num_envs)
+        obs_rows, info_rows = self._reset_many(indices, None)
         obs[indices] = obs_rows
         for key, value in info_rows.items():
             infos[key][indices] = value

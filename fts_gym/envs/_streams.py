@@ -1,0 +1,174 @@
+"""Per-sub-env random streams that a vector env can draw from in one batch.
+
+A vector env must draw sub-env ``i``'s episodes from the same stream as a
+single env seeded alike (``seed + i``): NumPy's PCG64 behind Gymnasium's
+``np_random``. Calling thousands of separate generators costs about half a
+microsecond each, which dominated a vector env whose sub-envs all reset
+together. :class:`Streams` keeps every sub-env's PCG64 state in ``uint64``
+arrays as well, and advances many of them at once with array arithmetic,
+reproducing ``Generator.random`` bit for bit. Small batches, and draws of
+any other distribution, go through the sub-env's own ``Generator``; a
+stream's state moves between the two representations only when the path
+changes.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+_MASK64 = (1 << 64) - 1
+# PCG64's 128-bit LCG multiplier (numpy/random/src/pcg64/pcg64.h), as 64-bit halves
+# and the 32-bit halves of its low word (for the high word of a 64 x 64 product).
+_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_MULT_HI = np.uint64(_MULT >> 64)
+_MULT_LO = np.uint64(_MULT & _MASK64)
+_MULT_LO_HI32 = np.uint64((_MULT & _MASK64) >> 32)
+_MULT_LO_LO32 = np.uint64(_MULT & 0xFFFFFFFF)
+_LOW32 = np.uint64(0xFFFFFFFF)
+_U32, _U11, _U58, _U64 = np.uint64(32), np.uint64(11), np.uint64(58), np.uint64(64)
+_DOUBLE_UNIT = 1.0 / 9007199254740992.0  # 2**-53, as in numpy's next_double
+
+#: Batches at least this large are drawn with array arithmetic; smaller ones call each Generator.
+ARRAY_DRAW_MIN = 32
+
+
+def _mulhi_by_mult_lo(a: np.ndarray) -> np.ndarray:
+    """High 64 bits of ``a * _MULT_LO`` (a 64 x 64 -> 128-bit product) from 32-bit limbs."""
+    a_lo, a_hi = a & _LOW32, a >> _U32
+    p00, p01 = a_lo * _MULT_LO_LO32, a_lo * _MULT_LO_HI32
+    p10, p11 = a_hi * _MULT_LO_LO32, a_hi * _MULT_LO_HI32
+    middle = (p00 >> _U32) + (p01 & _LOW32) + (p10 & _LOW32)
+    return p11 + (p01 >> _U32) + (p10 >> _U32) + (middle >> _U32)
+
+
+def pcg64_next_uint64(state_hi: np.ndarray, state_lo: np.ndarray, inc_hi: np.ndarray, inc_lo: np.ndarray) -> tuple[np.ndarray, ...]:
+    """One PCG64 (XSL-RR 128/64) step of many streams at once.
+
+    ``state = state * MULT + inc (mod 2**128)``, then the output is
+    ``rotr64(hi ^ lo, hi >> 58)`` of the new state, as ``pcg64_random_r`` does.
+
+    Returns
+    -------
+    tuple of ndarray
+        The outputs (``uint64``) and the new state's high and low words.
+    """
+    with np.errstate(over="ignore"):
+        product_lo = state_lo * _MULT_LO
+        product_hi = state_hi * _MULT_LO + state_lo * _MULT_HI + _mulhi_by_mult_lo(state_lo)
+        new_lo = product_lo + inc_lo
+        new_hi = product_hi + inc_hi + (new_lo < product_lo).astype(np.uint64)
+    xored = new_hi ^ new_lo
+    rotation = new_hi >> _U58
+    output = (xored >> rotation) | (xored << ((_U64 - rotation) & np.uint64(63)))
+    return output, new_hi, new_lo
+
+
+class Streams:
+    """The random streams of ``n`` sub-envs: one ``numpy.random.Generator`` (PCG64) each.
+
+    Parameters
+    ----------
+    generators : sequence of numpy.random.Generator
+        One PCG64 generator per sub-env (``gymnasium.utils.seeding.np_random``).
+    """
+
+    def __init__(self, generators: Sequence[np.random.Generator]) -> None:
+        n = len(generators)
+        self._generators = list(generators)
+        self._hi = np.zeros(n, dtype=np.uint64)
+        self._lo = np.zeros(n, dtype=np.uint64)
+        self._inc_hi = np.zeros(n, dtype=np.uint64)
+        self._inc_lo = np.zeros(n, dtype=np.uint64)
+        # Where each stream's current state lives: its Generator (False) or the arrays (True).
+        self._in_arrays = np.zeros(n, dtype=bool)
+        for g in self._generators:
+            _check_pcg64(g)
+
+    def __len__(self) -> int:
+        return len(self._generators)
+
+    def reseed(self, i: int, generator: np.random.Generator) -> None:
+        """Replace sub-env ``i``'s stream."""
+        _check_pcg64(generator)
+        self._generators[i] = generator
+        self._in_arrays[i] = False
+
+    def generators(self, indices: Sequence[int] | np.ndarray) -> list[np.random.Generator]:
+        """The Generators of ``indices``, current (for draws other than :meth:`uniform`)."""
+        indices = np.asarray(indices, dtype=np.intp)
+        moved = indices[self._in_arrays[indices]]
+        for i in moved.tolist():
+            bit_generator = self._generators[i].bit_generator
+            state = bit_generator.state
+            state["state"] = {
+                "state": (int(self._hi[i]) << 64) | int(self._lo[i]),
+                "inc": (int(self._inc_hi[i]) << 64) | int(self._inc_lo[i]),
+            }
+            bit_generator.state = state  # keeps has_uint32 / uinteger, which next_double does not touch
+        self._in_arrays[moved] = False
+        return [self._generators[i] for i in indices.tolist()]
+
+    def uniform(self, indices: Sequence[int] | np.ndarray, count: int) -> np.ndarray:
+        """``count`` draws of ``Generator.random()`` from each stream in ``indices``, shape ``(len(indices), count)``.
+
+        Bitwise equal to ``[g.random(count) for g in generators]``; large batches
+        are computed with array arithmetic.
+        """
+        indices = np.asarray(indices, dtype=np.intp)
+        if len(indices) < ARRAY_DRAW_MIN:
+            out = np.empty((len(indices), count))
+            for g, row in zip(self.generators(indices), out):
+                g.random(out=row)
+            return out
+        fresh = indices[~self._in_arrays[indices]]
+        for i in fresh.tolist():
+            state = self._generators[i].bit_generator.state["state"]
+            self._hi[i], self._lo[i] = state["state"] >> 64, state["state"] & _MASK64
+            self._inc_hi[i], self._inc_lo[i] = state["inc"] >> 64, state["inc"] & _MASK64
+        self._in_arrays[fresh] = True
+        hi, lo, inc_hi, inc_lo = self._hi[indices], self._lo[indices], self._inc_hi[indices], self._inc_lo[indices]
+        out = np.empty((count, len(indices)))
+        for j in range(count):
+            raw, hi, lo = pcg64_next_uint64(hi, lo, inc_hi, inc_lo)
+            out[j] = (raw >> _U11).astype(np.float64) * _DOUBLE_UNIT
+        self._hi[indices], self._lo[indices] = hi, lo
+        return out.T
+
+
+def _check_pcg64(generator: np.random.Generator) -> None:
+    if not isinstance(generator, np.random.Generator) or not isinstance(generator.bit_generator, np.random.PCG64):
+        raise TypeError(f"Streams: expected numpy Generators on PCG64 (gymnasium's np_random), got {generator!r}")
+
+
+class RandomBatch:
+    """The streams of the episodes being started: what an initial-state sampler draws from.
+
+    Row ``r`` draws from stream ``indices[r]`` of ``streams``. A single env passes
+    :meth:`of` its ``np_random``; a vector env the sub-envs it resets.
+    """
+
+    def __init__(self, streams: Streams, indices: np.ndarray) -> None:
+        self._streams = streams
+        self._indices = np.asarray(indices, dtype=np.intp)
+
+    @classmethod
+    def of(cls, generator: np.random.Generator) -> "RandomBatch":
+        """One episode drawn from ``generator``."""
+        return cls(Streams([generator]), np.zeros(1, dtype=np.intp))
+
+    def __len__(self) -> int:
+        return len(self._indices)
+
+    def uniform(self, count: int) -> np.ndarray:
+        """``Generator.random(count)`` of every row, shape ``(len(self), count)``."""
+        return self._streams.uniform(self._indices, count)
+
+    def generators(self) -> list[np.random.Generator]:
+        """Every row's Generator, for draws of other distributions."""
+        return self._streams.generators(self._indices)
+
+    def subset(self, rows: Sequence[int] | np.ndarray) -> "RandomBatch":
+        """The rows ``rows`` only (e.g. the rejected draws of a rejection sampler)."""
+        return RandomBatch(self._streams, self._indices[np.asarray(rows, dtype=np.intp)])
