@@ -177,30 +177,35 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         out = np.empty((len(rngs), n))
         pending = np.arange(len(rngs))
         while pending.size:
-            direction = np.array([rngs[i].normal(size=n) for i in pending])
-            fraction = np.array([rngs[i].random() for i in pending])
-            radius = self.start_radius * fraction ** (1.0 / n)
+            draws = np.empty((pending.size, n + 1))
+            for i, row in zip(pending.tolist(), draws):
+                # standard_normal into the row is normal(size=n) without the copy (0 + 1 z = z,
+                # up to the sign of a zero, which the start below does not see).
+                rngs[i].standard_normal(out=row[:n])
+                row[n] = rngs[i].random()
+            direction = draws[:, :n]
+            radius = self.start_radius * draws[:, n] ** (1.0 / n)
             x = self.start_center + direction * (radius / np.sqrt(squared_norm(list(direction.T))))[:, None]
-            clearance = np.sqrt(squared_norm(list((x - self.obstacle).T)))
-            accepted = clearance > self.safe_distance
+            offset = x - self.obstacle
+            accepted = np.sqrt(squared_norm(list(offset.T))) > self.safe_distance
             if self.ray_clearance > 0.0:
-                accepted &= self._saddle_ray_distances(x) >= self.ray_clearance
+                accepted &= self._saddle_ray_distances(offset) >= self.ray_clearance
             out[pending[accepted]] = x[accepted]
             pending = pending[~accepted]
         return out
 
     def distance_to_saddle_ray(self, x: Sequence[float]) -> float:
         """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
-        return float(self._saddle_ray_distances(np.asarray(x, dtype=np.float64)[None, :])[0])
+        return float(self._saddle_ray_distances(np.asarray(x, dtype=np.float64)[None, :] - self.obstacle)[0])
 
-    def _saddle_ray_distances(self, points: np.ndarray) -> np.ndarray:
+    def _saddle_ray_distances(self, offsets: np.ndarray) -> np.ndarray:
+        """Distances to the saddle ray of points given by their offsets ``x - o`` (rows)."""
         axis = self._ray_axis
-        rel = points - self.obstacle
-        along = rel[:, 0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
-        for j in range(1, rel.shape[1]):
-            along = along + rel[:, j] * axis[j]
+        along = offsets[:, 0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
+        for j in range(1, offsets.shape[1]):
+            along = along + offsets[:, j] * axis[j]
         along = np.maximum(0.0, along)
-        return np.sqrt(squared_norm(list((rel - along[:, None] * axis).T)))
+        return np.sqrt(squared_norm(list((offsets - along[:, None] * axis).T)))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

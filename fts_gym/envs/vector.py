@@ -227,7 +227,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         if a.shape != (self.num_envs, self._batch.action_dim):
             raise ValueError(f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}")
         # One copy: float64, one contiguous row per action component.
-        columns = np.array(a.T, dtype=np.float64, order="C")
+        columns = a.T.astype(np.float64, order="C")
         if not np.isfinite(columns).all():
             bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
             raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")

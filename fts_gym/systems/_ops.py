@@ -122,7 +122,7 @@ class ArrayOps:
         which takes three ufunc calls in all instead of three per component.
         """
         if isinstance(values, np.ndarray):
-            block = np.minimum(np.maximum(values, -1.0), 1.0)
+            block = np.clip(values, -1.0, 1.0)  # one pass; the same values as minimum(maximum(.))
             return block, (block != values).any(axis=0)
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
