@@ -31,7 +31,7 @@ _U32, _U11, _U58, _U64 = np.uint64(32), np.uint64(11), np.uint64(58), np.uint64(
 _DOUBLE_UNIT = 1.0 / 9007199254740992.0  # 2**-53, as in numpy's next_double
 
 #: Batches at least this large are drawn with array arithmetic; smaller ones call each Generator.
-ARRAY_DRAW_MIN = 32
+ARRAY_DRAW_MIN = 128
 
 
 def _mulhi_by_mult_lo(a: np.ndarray) -> np.ndarray:

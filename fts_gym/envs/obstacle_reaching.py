@@ -9,7 +9,7 @@ import numpy as np
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import dimension, finite_array, positive_float
 from fts_gym.envs.base import FiniteTimeEnv
-from fts_gym.systems import SCALAR, single_integrator_step, squared_norm
+from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
 
 
 class ObstacleReachingEnv(FiniteTimeEnv):
@@ -103,6 +103,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             raise ValueError(f"{name}: randomize_layout must be True or False, got {randomize_layout!r}")
         self.randomize_layout = bool(randomize_layout)
         self.start_center = finite_array(name, "start_center", np.zeros(n) if start_center is None else start_center, (n,))
+        self._start_center_c = self.start_center.tolist()
         self.start_radius = positive_float(name, "start_radius", start_radius)
         self.ray_clearance = float(finite_array(name, "ray_clearance", ray_clearance, ()))
         if self.ray_clearance < 0:
@@ -126,7 +127,8 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         # Components read by the physics hooks: floats here, arrays in the vector env.
         self._goal_c: list[Any] = [float(v) for v in self.goal]
         axis = self.obstacle - self.goal
-        self._ray_axis = axis / np.sqrt(squared_norm(list(axis)))  # direction of the saddle ray (Lemma BF NZ)
+        # Direction of the saddle ray (Lemma BF NZ), as components for the start sampler.
+        self._ray_axis_c = (axis / np.sqrt(squared_norm(list(axis)))).tolist()
         self._obstacle_c: list[Any] = [float(v) for v in self.obstacle]
 
     # ------------------------------------------------------------------ physics hooks
@@ -169,43 +171,71 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             return {}
         return {"_goal_c": list(self._goal_c), "_obstacle_c": list(self._obstacle_c)}
 
+    #: Rejection rounds with at least this many pending starts run on arrays; smaller
+    #: remainders (most retries) are drawn one start at a time in Python floats.
+    _ARRAY_ROUND_MIN = 8
+
     def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
-        # Rejection sampling, vectorized over the batch: every pending start draws
-        # (direction, radius) from its own generator, in the same order as alone.
+        # Rejection sampling: every pending start draws (direction, radius) from its
+        # own generator, in the same order as alone, until accepted. Both back ends
+        # run the same attempt (_start_attempt) with the same bits, so which one a
+        # start takes depends only on speed. Only for n = 2 is the radius's root a
+        # square root; other roots need NumPy's power, whose SIMD result need not
+        # match libm's pow, so they stay on arrays.
         n = self.state_dim
         rngs = streams.generators()
         out = np.empty((len(rngs), n))
         pending = np.arange(len(rngs))
-        while pending.size:
+        array_round_min = self._ARRAY_ROUND_MIN if n == 2 else 1
+        while pending.size >= array_round_min:
             draws = np.empty((pending.size, n + 1))
             for i, row in zip(pending.tolist(), draws):
                 # standard_normal into the row is normal(size=n) without the copy (0 + 1 z = z,
-                # up to the sign of a zero, which the start below does not see).
+                # up to the sign of a zero, which the start does not see).
                 rngs[i].standard_normal(out=row[:n])
                 row[n] = rngs[i].random()
-            direction = draws[:, :n]
-            radius = self.start_radius * draws[:, n] ** (1.0 / n)
-            x = self.start_center + direction * (radius / np.sqrt(squared_norm(list(direction.T))))[:, None]
-            offset = x - self.obstacle
-            accepted = np.sqrt(squared_norm(list(offset.T))) > self.safe_distance
-            if self.ray_clearance > 0.0:
-                accepted &= self._saddle_ray_distances(offset) >= self.ray_clearance
-            out[pending[accepted]] = x[accepted]
+            x, accepted = self._start_attempt(list(draws[:, :n].T), draws[:, n], ARRAY)
+            out[pending[accepted]] = np.array(x).T[accepted]
             pending = pending[~accepted]
+        for i in pending.tolist():
+            rng = rngs[i]
+            while True:
+                direction = rng.standard_normal(n).tolist()
+                x, accepted = self._start_attempt(direction, rng.random(), SCALAR)
+                if accepted:
+                    out[i] = x
+                    break
         return out
+
+    def _start_attempt(self, direction: list[Any], fraction: Any, ops: Any) -> tuple[list[Any], Any]:
+        """One attempt of the start sampler: a point uniform in the start ball, and whether it may start.
+
+        ``direction`` (standard normal components) and ``fraction`` (uniform in
+        [0, 1)) are the attempt's draws: floats (``SCALAR``) or arrays (``ARRAY``).
+        """
+        n = self.state_dim
+        root = ops.sqrt(fraction) if n == 2 else fraction ** (1.0 / n)  # NumPy's array ** 0.5 is sqrt
+        scale = self.start_radius * root / ops.sqrt(squared_norm(direction))
+        x = [c + d * scale for c, d in zip(self._start_center_c, direction)]
+        offset = [xi - o for xi, o in zip(x, self._obstacle_c)]
+        accepted = ops.sqrt(squared_norm(offset)) > self.safe_distance
+        if self.ray_clearance > 0.0:
+            accepted = accepted & (self._saddle_ray_distance(offset, ops) >= self.ray_clearance)
+        return x, accepted
 
     def distance_to_saddle_ray(self, x: Sequence[float]) -> float:
         """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
-        return float(self._saddle_ray_distances(np.asarray(x, dtype=np.float64)[None, :] - self.obstacle)[0])
+        offset = [float(v) - o for v, o in zip(np.asarray(x, dtype=np.float64).reshape(-1), self._obstacle_c)]
+        return float(self._saddle_ray_distance(offset, SCALAR))
 
-    def _saddle_ray_distances(self, offsets: np.ndarray) -> np.ndarray:
-        """Distances to the saddle ray of points given by their offsets ``x - o`` (rows)."""
-        axis = self._ray_axis
-        along = offsets[:, 0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
-        for j in range(1, offsets.shape[1]):
-            along = along + offsets[:, j] * axis[j]
-        along = np.maximum(0.0, along)
-        return np.sqrt(squared_norm(list((offsets - along[:, None] * axis).T)))
+    def _saddle_ray_distance(self, offset: list[Any], ops: Any) -> Any:
+        """Distance to the saddle ray of a point given by its offset components ``x - o``."""
+        axis = self._ray_axis_c
+        along = offset[0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
+        for o, a in zip(offset[1:], axis[1:]):
+            along = along + o * a
+        along = ops.positive_part(along)
+        return ops.sqrt(squared_norm([o - along * a for o, a in zip(offset, axis)]))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

@@ -34,6 +34,8 @@ from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
 from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
 from fts_gym.systems import ARRAY
 
+_MASK_KEYS = tuple("_" + key for key in INFO_KEYS)
+
 
 class FiniteTimeVectorEnv(VectorEnv):
     """Batched front end of a :class:`~fts_gym.envs.base.FiniteTimeEnv` subclass.
@@ -102,6 +104,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         # look a value up once instead of gathering it per sub-env.
         self._step_index: int | np.ndarray = 0
         self._done = np.zeros(n, dtype=bool)
+        self._any_done = False
         self._streams = Streams([seeding.np_random(None)[0] for _ in range(n)])
         self._params: dict[str, list[np.ndarray]] = {}
         self._started = False
@@ -187,6 +190,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             infos[key][indices] = value
             infos["_" + key] = mask.copy()
         self._done[mask] = False
+        self._any_done = bool(self._done.any())
         self._started = True
         return obs, infos
 
@@ -220,35 +224,37 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ steps
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        name = type(self).__name__
         if not self._started:
-            raise RuntimeError(f"{name}: call reset() before step()")
+            raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
         a = np.asarray(actions)
-        if a.shape != (self.num_envs, self._batch.action_dim):
-            raise ValueError(f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}")
+        n = self.num_envs
+        if a.shape != (n, self._batch.action_dim):
+            raise ValueError(f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}")
         # One copy: float64, one contiguous row per action component.
         columns = a.T.astype(np.float64, order="C")
         if not np.isfinite(columns).all():
             bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
-            raise ValueError(f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
-        if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
-            raise RuntimeError(f"{name}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}")
-        n = self.num_envs
+            raise ValueError(f"{type(self).__name__}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
+        if self.autoreset_mode is AutoresetMode.DISABLED and self._any_done:
+            raise RuntimeError(
+                f"{type(self).__name__}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}"
+            )
         state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
             self._state, self._step_index, columns, ARRAY
         )
         self._state = state
-        self._step_index = self._step_index + 1
-        if self.max_episode_steps is None:
-            truncated = np.zeros(n, dtype=bool)
-        elif isinstance(self._step_index, int):
-            truncated = np.full(n, self._step_index >= self.max_episode_steps)
+        k = self._step_index = self._step_index + 1
+        limit = self.max_episode_steps
+        if isinstance(k, int):  # every sub-env at step k: one comparison, one time
+            truncated = np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
+            times = np.empty(n)
+            times.fill(t)
         else:
-            truncated = self._step_index >= self.max_episode_steps
+            truncated = k >= limit if limit is not None else np.zeros(n, dtype=bool)
+            times = t
         obs = _rows(obs_c, n)
-        mask = np.ones(n, dtype=bool)
         infos: dict[str, Any] = {
-            "t": np.full(n, t) if isinstance(t, float) else t,
+            "t": times,
             "state": np.array(state[: self._batch.state_dim]).T,
             "error_norm": error,
             "is_success": success,
@@ -256,20 +262,22 @@ class FiniteTimeVectorEnv(VectorEnv):
             "action_physical": np.array(u).T,
             "saturated": saturated,
         }
-        for key in INFO_KEYS:
-            infos["_" + key] = mask.copy()
+        mask = np.ones(n, dtype=bool)
+        for key in _MASK_KEYS:
+            infos[key] = mask.copy()
         reward = np.asarray(reward, dtype=np.float64)
         terminated = np.asarray(terminated, dtype=bool)
 
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._done.any():
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._any_done:
             # Sub-envs that ended last step are reset now instead of stepped.
             self._write_resets(np.flatnonzero(self._done), obs, infos)
             reward[self._done] = 0.0
             terminated[self._done] = False
             truncated[self._done] = False
         done = terminated | truncated
-        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
-            final_obs = np.full(self.num_envs, None, dtype=object)
+        any_done = bool(done.any())
+        if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:
+            final_obs = np.full(n, None, dtype=object)
             final_info: dict[str, Any] = {}
             ended = np.flatnonzero(done)
             for i in ended:
@@ -278,7 +286,7 @@ class FiniteTimeVectorEnv(VectorEnv):
             self._write_resets(ended, obs, infos)
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
-        self._done = done
+        self._done, self._any_done = done, any_done
         return obs, reward, terminated, truncated, infos
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:

@@ -67,6 +67,11 @@ class ScalarOps:
         return clipped, clipped != values
 
     @staticmethod
+    def positive_part(v: float) -> float:
+        """``max(0, v)`` as ``np.maximum(0.0, v)`` computes it (``-0.0`` gives ``0.0``, NaN stays NaN)."""
+        return 0.0 if 0.0 >= v else v
+
+    @staticmethod
     def indicator(cond: bool) -> float:
         return 1.0 if cond else 0.0
 
@@ -122,13 +127,18 @@ class ArrayOps:
         which takes three ufunc calls in all instead of three per component.
         """
         if isinstance(values, np.ndarray):
-            block = np.clip(values, -1.0, 1.0)  # one pass; the same values as minimum(maximum(.))
+            block = values.clip(-1.0, 1.0)  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
             return block, (block != values).any(axis=0)
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
             changed = changed | (c != v)
         return clipped, changed
+
+    @staticmethod
+    def positive_part(v: np.ndarray) -> np.ndarray:
+        """``max(0, v)`` elementwise."""
+        return np.maximum(0.0, v)
 
     @staticmethod
     def indicator(cond: np.ndarray) -> np.ndarray:
