@@ -51,8 +51,20 @@ def test_random_batch_subset_and_single_generator() -> None:
     assert RandomBatch.of(g).generators() == [g]
 
 
-def test_streams_reject_other_bit_generators() -> None:
-    with pytest.raises(TypeError, match="PCG64"):
-        Streams([np.random.Generator(np.random.MT19937(0))])
-    with pytest.raises(TypeError, match="PCG64"):
-        Streams(_generators(range(2))).reseed(0, "not a generator")  # type: ignore[arg-type]
+def test_other_bit_generators_are_called_directly() -> None:
+    """A user-set np_random need not be PCG64: such streams are drawn from their Generator, never on arrays."""
+    n = ARRAY_DRAW_MIN + 1
+    streams = Streams([np.random.Generator(np.random.MT19937(s)) for s in range(n)])
+    reference = [np.random.Generator(np.random.MT19937(s)) for s in range(n)]
+    assert np.array_equal(streams.uniform(np.arange(n), 2), np.array([g.random(2) for g in reference]))
+    with pytest.raises(TypeError, match="Generator"):
+        streams.reseed(0, "not a generator")  # type: ignore[arg-type]
+
+
+def test_single_env_accepts_a_non_pcg64_np_random() -> None:
+    import gymnasium as gym
+
+    env = gym.make("fts_gym/UnicycleTracking-v0")
+    env.unwrapped.np_random = np.random.Generator(np.random.MT19937(3))
+    obs, _ = env.reset()
+    assert np.isfinite(obs).all()

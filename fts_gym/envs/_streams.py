@@ -71,27 +71,23 @@ class Streams:
     Parameters
     ----------
     generators : sequence of numpy.random.Generator
-        One PCG64 generator per sub-env (``gymnasium.utils.seeding.np_random``).
+        One generator per sub-env (``gymnasium.utils.seeding.np_random``: PCG64,
+        the bit generator drawn on arrays; others are always called directly).
     """
 
     def __init__(self, generators: Sequence[np.random.Generator]) -> None:
-        n = len(generators)
         self._generators = list(generators)
-        self._hi = np.zeros(n, dtype=np.uint64)
-        self._lo = np.zeros(n, dtype=np.uint64)
-        self._inc_hi = np.zeros(n, dtype=np.uint64)
-        self._inc_lo = np.zeros(n, dtype=np.uint64)
         # Where each stream's current state lives: its Generator (False) or the arrays (True).
-        self._in_arrays = np.zeros(n, dtype=bool)
-        for g in self._generators:
-            _check_pcg64(g)
+        self._in_arrays = np.zeros(len(self._generators), dtype=bool)
+        self._words: tuple[np.ndarray, ...] | None = None  # state hi, state lo, inc hi, inc lo; made on first use
 
     def __len__(self) -> int:
         return len(self._generators)
 
     def reseed(self, i: int, generator: np.random.Generator) -> None:
         """Replace sub-env ``i``'s stream."""
-        _check_pcg64(generator)
+        if not isinstance(generator, np.random.Generator):
+            raise TypeError(f"Streams: expected a numpy Generator, got {generator!r}")
         self._generators[i] = generator
         self._in_arrays[i] = False
 
@@ -99,13 +95,12 @@ class Streams:
         """The Generators of ``indices``, current (for draws other than :meth:`uniform`)."""
         indices = np.asarray(indices, dtype=np.intp)
         moved = indices[self._in_arrays[indices]]
+        if moved.size:
+            hi, lo, inc_hi, inc_lo = self._words  # type: ignore[misc]
         for i in moved.tolist():
             bit_generator = self._generators[i].bit_generator
             state = bit_generator.state
-            state["state"] = {
-                "state": (int(self._hi[i]) << 64) | int(self._lo[i]),
-                "inc": (int(self._inc_hi[i]) << 64) | int(self._inc_lo[i]),
-            }
+            state["state"] = {"state": (int(hi[i]) << 64) | int(lo[i]), "inc": (int(inc_hi[i]) << 64) | int(inc_lo[i])}
             bit_generator.state = state  # keeps has_uint32 / uinteger, which next_double does not touch
         self._in_arrays[moved] = False
         return [self._generators[i] for i in indices.tolist()]
@@ -117,29 +112,32 @@ class Streams:
         are computed with array arithmetic.
         """
         indices = np.asarray(indices, dtype=np.intp)
-        if len(indices) < ARRAY_DRAW_MIN:
+        fresh = indices[~self._in_arrays[indices]]
+        if len(indices) < ARRAY_DRAW_MIN or not all(_is_pcg64(self._generators[i]) for i in fresh.tolist()):
             out = np.empty((len(indices), count))
             for g, row in zip(self.generators(indices), out):
                 g.random(out=row)
             return out
-        fresh = indices[~self._in_arrays[indices]]
+        if self._words is None:
+            self._words = tuple(np.zeros(len(self._generators), dtype=np.uint64) for _ in range(4))
+        hi_all, lo_all, inc_hi_all, inc_lo_all = self._words
         for i in fresh.tolist():
             state = self._generators[i].bit_generator.state["state"]
-            self._hi[i], self._lo[i] = state["state"] >> 64, state["state"] & _MASK64
-            self._inc_hi[i], self._inc_lo[i] = state["inc"] >> 64, state["inc"] & _MASK64
+            hi_all[i], lo_all[i] = state["state"] >> 64, state["state"] & _MASK64
+            inc_hi_all[i], inc_lo_all[i] = state["inc"] >> 64, state["inc"] & _MASK64
         self._in_arrays[fresh] = True
-        hi, lo, inc_hi, inc_lo = self._hi[indices], self._lo[indices], self._inc_hi[indices], self._inc_lo[indices]
+        hi, lo, inc_hi, inc_lo = hi_all[indices], lo_all[indices], inc_hi_all[indices], inc_lo_all[indices]
         out = np.empty((count, len(indices)))
         for j in range(count):
             raw, hi, lo = pcg64_next_uint64(hi, lo, inc_hi, inc_lo)
             out[j] = (raw >> _U11).astype(np.float64) * _DOUBLE_UNIT
-        self._hi[indices], self._lo[indices] = hi, lo
+        hi_all[indices], lo_all[indices] = hi, lo
         return out.T
 
 
-def _check_pcg64(generator: np.random.Generator) -> None:
-    if not isinstance(generator, np.random.Generator) or not isinstance(generator.bit_generator, np.random.PCG64):
-        raise TypeError(f"Streams: expected numpy Generators on PCG64 (gymnasium's np_random), got {generator!r}")
+def _is_pcg64(generator: np.random.Generator) -> bool:
+    # Only PCG64 (Gymnasium's np_random) has an array version; any other generator is called directly.
+    return type(generator.bit_generator) is np.random.PCG64
 
 
 class RandomBatch:

@@ -10,7 +10,7 @@ transition, the reward, the info values and all validation live here, once.
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, Sequence
+from typing import Any, Callable, ClassVar, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -121,8 +121,14 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     randomizes_task: bool = False
 
     # ------------------------------------------------------------------ shared transition
-    def _transition(self, state: list[Any], step_index: Any, action: list[Any], ops: Any) -> tuple[Any, ...]:
+    def _transition(
+        self, state: list[Any], step_index: Any, action: list[Any], ops: Any, splice: Callable[..., tuple[Any, Any]] | None = None
+    ) -> tuple[Any, ...]:
         """One sampled-data step on back end ``ops`` (the single and the vector env both call this).
+
+        ``splice(next_state, k_next) -> (next_state, k_next)``, if given, runs
+        between the physics and the measurement: the vector env uses it to
+        restart sub-envs in the same pass.
 
         ``step_index`` is an int, or for :data:`~fts_gym.systems.ARRAY` an int
         array when the sub-envs are at different steps. Returns ``(next_state,
@@ -137,6 +143,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         dt = self.dt
         next_state = self._advance(state, step_index, u, ops)
         k_next = step_index + 1
+        if splice is not None:
+            next_state, k_next = splice(next_state, k_next)
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
         effort = squared_norm(clipped)

@@ -105,6 +105,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._step_index: int | np.ndarray = 0
         self._done = np.zeros(n, dtype=bool)
         self._any_done = False
+        self._ended = np.zeros(0, dtype=np.intp)  # sub-envs restarted by the current step (NEXT_STEP)
+        self._spliced_step_index: int | np.ndarray = 0
         self._streams = Streams([seeding.np_random(None)[0] for _ in range(n)])
         self._params: dict[str, list[np.ndarray]] = {}
         self._started = False
@@ -122,37 +124,63 @@ class FiniteTimeVectorEnv(VectorEnv):
         return getattr(sampler, name)
 
     # ------------------------------------------------------------------ resets
-    def _reset_many(self, indices: np.ndarray, initial_states: list[Any] | None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the sub-envs ``indices``: observation rows and info rows for them.
+    def _place_starts(self, indices: np.ndarray, initial_states: list[Any] | None, components: list[np.ndarray]) -> list[dict[str, list[float]]]:
+        """Draw the starts of sub-envs ``indices`` and write them into the state ``components``.
 
         The starts are drawn by the single env's ``_draw_starts``, each from the
-        sub-env's own stream (so the draws equal a single env's); their
-        observations and infos are then computed at once.
+        sub-env's own stream (so the draws equal a single env's). Per-episode task
+        parameters (a randomized layout) are written into the batch model's
+        per-sub-env arrays; their values for these sub-envs are returned.
         """
         given = None if initial_states is None else [initial_states[i] for i in indices]
         rows, params = self._sampler._draw_starts(RandomBatch(self._streams, indices), given)
-        columns = [rows[:, j] for j in range(rows.shape[1])]
-        for component, column in zip(self._state, columns):
-            component[indices] = column
+        for j, component in enumerate(components):
+            component[indices] = rows[:, j]
+        for key in params[0] if params else ():
+            values = np.array([p[key] for p in params])
+            if key not in self._params:
+                self._params[key] = [np.zeros(self.num_envs) for _ in range(values.shape[1])]
+                setattr(self._batch, key, self._params[key])
+            for full, column in zip(self._params[key], values.T):
+                full[indices] = column
+        return params
+
+    def _restarted_step_index(self, step_index: int | np.ndarray, indices: np.ndarray) -> int | np.ndarray:
+        """``step_index`` with the sub-envs ``indices`` back at 0 (an int again when all are)."""
         if len(indices) == self.num_envs:
-            self._step_index = 0
-        else:
-            if isinstance(self._step_index, int):
-                self._step_index = np.full(self.num_envs, self._step_index, dtype=np.int64)
-            self._step_index[indices] = 0
+            return 0
+        if isinstance(step_index, int):
+            step_index = np.full(self.num_envs, step_index, dtype=np.int64)
+        step_index[indices] = 0
+        return step_index
+
+    def _reset_many(self, indices: np.ndarray, initial_states: list[Any] | None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the sub-envs ``indices``: observation rows and info rows for them, measured at once."""
+        params = self._place_starts(indices, initial_states, self._state)
+        self._step_index = self._restarted_step_index(self._step_index, indices)
         model = self._batch
-        if params and params[0]:
+        if params and params[0]:  # measure with these sub-envs' own layouts
             model = copy.copy(self._batch)
             for key in params[0]:
-                values = np.array([p[key] for p in params])
-                if key not in self._params:
-                    self._params[key] = [np.zeros(self.num_envs) for _ in range(values.shape[1])]
-                    setattr(self._batch, key, self._params[key])
-                for full, column in zip(self._params[key], values.T):
-                    full[indices] = column
-                setattr(model, key, list(values.T))
+                setattr(model, key, [full[indices] for full in self._params[key]])
+        columns = [component[indices] for component in self._state]
         obs_c, error, violation, _ = model._measure(columns, 0, ARRAY)
+        rows = np.array(columns[: self._batch.state_dim]).T
         return _rows(obs_c, len(indices)), self._batch._reset_info(rows, error, violation, ARRAY)
+
+    def _splice_restarts(self, next_state: list[np.ndarray], k_next: int | np.ndarray) -> tuple[list[np.ndarray], int | np.ndarray]:
+        """NEXT_STEP autoreset inside a step: sub-envs that ended last step restart here.
+
+        Called by ``_transition`` between the physics and the measurement: the
+        ended sub-envs' rows of the advanced state are replaced by fresh starts
+        at step 0, so one measurement serves stepped and restarted sub-envs
+        (a restart's observation, error and cost are the measured start's, as a
+        single env's reset computes them).
+        """
+        ended = self._ended = np.flatnonzero(self._done)
+        self._place_starts(ended, None, next_state)
+        self._spliced_step_index = self._restarted_step_index(k_next, ended)
+        return next_state, self._spliced_step_index
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         name = type(self).__name__
@@ -239,11 +267,13 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise RuntimeError(
                 f"{type(self).__name__}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}"
             )
+        # NEXT_STEP: sub-envs that ended last step restart instead of stepping, spliced into this step.
+        restarting = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._any_done
         state, obs_c, t, u, saturated, error, success, cost, reward, terminated = self._batch._transition(
-            self._state, self._step_index, columns, ARRAY
+            self._state, self._step_index, columns, ARRAY, self._splice_restarts if restarting else None
         )
         self._state = state
-        k = self._step_index = self._step_index + 1
+        k = self._step_index = self._spliced_step_index if restarting else self._step_index + 1
         limit = self.max_episode_steps
         if isinstance(k, int):  # every sub-env at step k: one comparison, one time
             truncated = np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
@@ -268,12 +298,12 @@ class FiniteTimeVectorEnv(VectorEnv):
         reward = np.asarray(reward, dtype=np.float64)
         terminated = np.asarray(terminated, dtype=bool)
 
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._any_done:
-            # Sub-envs that ended last step are reset now instead of stepped.
-            self._write_resets(np.flatnonzero(self._done), obs, infos)
-            reward[self._done] = 0.0
-            terminated[self._done] = False
-            truncated[self._done] = False
+        if restarting:  # a restart's step: reward 0, not done, no action applied (as a single env's reset)
+            ended = self._ended
+            reward[ended] = 0.0
+            terminated[ended] = False
+            infos["action_physical"][ended] = 0.0
+            infos["saturated"][ended] = False
         done = terminated | truncated
         any_done = bool(done.any())
         if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:
