@@ -173,15 +173,15 @@ class ObstacleReachingEnv(FiniteTimeEnv):
 
     #: Rejection rounds with at least this many pending starts run on arrays; smaller
     #: remainders (most retries) are drawn one start at a time in Python floats.
-    _ARRAY_ROUND_MIN = 8
+    _ARRAY_ROUND_MIN = 24
 
     def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
         # Rejection sampling: every pending start draws (direction, radius) from its
         # own generator, in the same order as alone, until accepted. Both back ends
         # run the same attempt (_start_attempt) with the same bits, so which one a
         # start takes depends only on speed. Only for n = 2 is the radius's root a
-        # square root; other roots need NumPy's power, whose SIMD result need not
-        # match libm's pow, so they stay on arrays.
+        # square root (NumPy's array ** 0.5 is sqrt); other roots need NumPy's
+        # power, whose SIMD result need not match libm's pow, so they stay on arrays.
         n = self.state_dim
         rngs = streams.generators()
         out = np.empty((len(rngs), n))
@@ -214,7 +214,20 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         [0, 1)) are the attempt's draws: floats (``SCALAR``) or arrays (``ARRAY``).
         """
         n = self.state_dim
-        root = ops.sqrt(fraction) if n == 2 else fraction ** (1.0 / n)  # NumPy's array ** 0.5 is sqrt
+        if n == 2:
+            # The default planar case unrolled (about half the cost in floats, where
+            # most retries run): the same operations in the same order, so the same bits.
+            (d0, d1), (c0, c1), (o0, o1), (a0, a1) = direction, self._start_center_c, self._obstacle_c, self._ray_axis_c
+            scale = self.start_radius * ops.sqrt(fraction) / ops.sqrt(d0 * d0 + d1 * d1)
+            x0, x1 = c0 + d0 * scale, c1 + d1 * scale
+            b0, b1 = x0 - o0, x1 - o1
+            accepted = ops.sqrt(b0 * b0 + b1 * b1) > self.safe_distance
+            if self.ray_clearance > 0.0:
+                along = ops.positive_part(b0 * a0 + b1 * a1)
+                r0, r1 = b0 - along * a0, b1 - along * a1
+                accepted = accepted & (ops.sqrt(r0 * r0 + r1 * r1) >= self.ray_clearance)
+            return [x0, x1], accepted
+        root = fraction ** (1.0 / n)
         scale = self.start_radius * root / ops.sqrt(squared_norm(direction))
         x = [c + d * scale for c, d in zip(self._start_center_c, direction)]
         offset = [xi - o for xi, o in zip(x, self._obstacle_c)]
