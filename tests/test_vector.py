@@ -100,6 +100,19 @@ def test_reset_options_per_env_and_broadcast() -> None:
         obstacle.reset(options={"initial_state": [[0.0, 0.0], [4.2, 6.1]]})
 
 
+def test_rejected_reset_changes_nothing() -> None:
+    """A bad initial state is reported before anything is reseeded, drawn or written."""
+    a = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    b = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    a.reset(seed=1)
+    b.reset(seed=1)
+    with pytest.raises(ValueError, match="inside the obstacle"):
+        a.reset(seed=9, options={"initial_state": [[0.0, 0.0], [0.5, 0.5], [4.2, 6.1]]})
+    actions = np.full((3, 2), 0.3, dtype=np.float32)
+    assert np.array_equal(a.step(actions)[0], b.step(actions)[0])
+    assert np.array_equal(a.reset()[0], b.reset()[0])  # the streams were not reseeded either
+
+
 def test_vector_env_validates_like_the_single_env() -> None:
     with pytest.raises(ValueError, match="dt"):
         gym.make_vec("fts_gym/NIntegrator-v0", num_envs=2, vectorization_mode="vector_entry_point", dt=-1.0)

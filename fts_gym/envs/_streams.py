@@ -109,7 +109,8 @@ class Streams:
         """``count`` draws of ``Generator.random()`` from each stream in ``indices``, shape ``(len(indices), count)``.
 
         Bitwise equal to ``[g.random(count) for g in generators]``; large batches
-        are computed with array arithmetic.
+        are computed with array arithmetic. ``indices`` must be distinct (one row
+        per stream: a stream's draws follow each other within its row).
         """
         indices = np.asarray(indices, dtype=np.intp)
         fresh = indices[~self._in_arrays[indices]]

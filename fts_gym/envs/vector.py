@@ -199,6 +199,9 @@ class FiniteTimeVectorEnv(VectorEnv):
             if mask.shape != (n,) or mask.dtype != np.bool_:
                 raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
         per_env = self._split_initial_state(initial)  # before reseeding: a rejected call changes nothing
+        if per_env is not None and not self._sampler.randomizes_task:  # (a randomized layout is drawn first)
+            for i in np.flatnonzero(mask):
+                self._sampler.validate_initial_state(per_env[i])
         if seed is not None:
             seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
             if len(seeds) != n:
