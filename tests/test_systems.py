@@ -290,3 +290,22 @@ def test_callable_reference_on_both_back_ends() -> None:
 def test_callable_reference_is_checked(fn, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         CallableReference(fn)
+
+
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: Circle(radius=0.0), r"Circle: radius must be a finite positive number, got 0\.0"),
+        (lambda: Circle(rate=math.nan), "Circle: rate must be a finite number, got nan"),
+        (lambda: Circle(center=(0.0,)), r"Circle: center must be two finite numbers, got \(0\.0,\)"),
+        (lambda: Circle(center=("a", 1.0)), "Circle: center must be a finite number, got 'a'"),
+        (lambda: FigureEight(size=-1.0), "FigureEight: size must be a finite positive number, got -1.0"),
+        (lambda: FigureEight(rate=True), "FigureEight: rate must be a finite number, got True"),
+        (lambda: StraightLine(velocity=(1.0, math.inf)), "StraightLine: velocity must be a finite number, got inf"),
+        (lambda: StraightLine(origin=3.0), "StraightLine: origin must be two finite numbers, got 3.0"),
+        (lambda: CallableReference(lambda t: ([0, 0], [0, 0], [0, 0]), speed_bound=-1.0), "speed_bound must be >= 0 or None, got -1.0"),
+    ],
+)
+def test_built_in_reference_arguments_are_checked(build, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        build()

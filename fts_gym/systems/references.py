@@ -17,6 +17,26 @@ import numpy as np
 ReferenceFn = Callable[[float], "tuple[Any, Any, Any]"]
 
 
+def _finite(owner: str, name: str, value: Any, positive: bool = False) -> float:
+    """``value`` as a finite float (and > 0 if ``positive``), else a ``ValueError`` quoting it."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(value, bool) or not math.isfinite(number) or (positive and number <= 0.0):
+        raise ValueError(f"{owner}: {name} must be a finite{' positive' if positive else ''} number, got {value!r}")
+    return number
+
+
+def _point(owner: str, name: str, value: Any) -> tuple[float, float]:
+    """``value`` as a pair of finite floats, else a ``ValueError`` quoting it."""
+    try:
+        x, y = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be two finite numbers, got {value!r}") from None
+    return _finite(owner, name, x), _finite(owner, name, y)
+
+
 class Reference:
     """Base class: a twice-differentiable planar trajectory.
 
@@ -60,8 +80,8 @@ class Circle(Reference):
     name = "circle"
 
     def __init__(self, radius: float = 2.0, rate: float = 0.5, center: tuple[float, float] = (0.0, 0.0)) -> None:
-        self.radius, self.rate = float(radius), float(rate)
-        self.center = (float(center[0]), float(center[1]))
+        self.radius, self.rate = _finite("Circle", "radius", radius, positive=True), _finite("Circle", "rate", rate)
+        self.center = _point("Circle", "center", center)
         self.speed_bound = abs(self.radius * self.rate)
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
@@ -86,7 +106,7 @@ class FigureEight(Reference):
     name = "figure_eight"
 
     def __init__(self, size: float = 2.0, rate: float = 0.5) -> None:
-        self.size, self.rate = float(size), float(rate)
+        self.size, self.rate = _finite("FigureEight", "size", size, positive=True), _finite("FigureEight", "rate", rate)
         self.speed_bound = abs(self.size * self.rate) * math.sqrt(2.0)
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
@@ -112,8 +132,8 @@ class StraightLine(Reference):
     name = "line"
 
     def __init__(self, velocity: tuple[float, float] = (1.0, 0.5), origin: tuple[float, float] = (0.0, 0.0)) -> None:
-        self.velocity = (float(velocity[0]), float(velocity[1]))
-        self.origin = (float(origin[0]), float(origin[1]))
+        self.velocity = _point("StraightLine", "velocity", velocity)
+        self.origin = _point("StraightLine", "origin", origin)
         self.speed_bound = math.hypot(*self.velocity)
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
@@ -145,7 +165,9 @@ class CallableReference(Reference):
         if not callable(fn):
             raise ValueError(f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}")
         self.fn = fn
-        self.speed_bound = speed_bound
+        if speed_bound is not None and _finite("CallableReference", "speed_bound", speed_bound) < 0.0:
+            raise ValueError(f"CallableReference: speed_bound must be >= 0 or None, got {speed_bound!r}")
+        self.speed_bound = None if speed_bound is None else float(speed_bound)
         self._evaluate(0.0)
 
     def _evaluate(self, t: float) -> tuple[float, float, float, float, float, float]:
