@@ -619,3 +619,30 @@ def test_several_steps_equal_solve_ivp_with_an_implicit_solver(env_id: str, make
         *_, info = env.step(action)
         x = _solve(_continuous_rhs(env_id, env, info["action_physical"]), x, env.unwrapped.dt, method="Radau")
         np.testing.assert_allclose(info["state"], x, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    "env_id, name, value",
+    [
+        ("fts_gym/UnicycleTracking-v0", "dt", 0.1),
+        ("fts_gym/UnicycleTracking-v0", "reference", "circle"),
+        ("fts_gym/ObstacleReaching-v0", "safe_distance", 3.0),
+        ("fts_gym/ObstacleReaching-v0", "goal", [1.0, 2.0]),
+        ("fts_gym/NIntegrator-v0", "target", [0.0, 0.0, 0.0, 0.0]),
+        ("fts_gym/LinearSystem-v0", "A", [[0.0, 1.0], [0.0, 0.0]]),
+        ("fts_gym/LinearSystem-v0", "action_scale", 3.0),
+    ],
+)
+def test_task_parameters_are_fixed_at_construction(env_id: str, name: str, value: object) -> None:
+    """The physics is built from them, so a later change must fail loudly, not be silently ignored."""
+    env = gym.make(env_id).unwrapped
+    before = np.copy(getattr(env, name)) if isinstance(getattr(env, name), np.ndarray) else getattr(env, name)
+    with pytest.raises(AttributeError, match=f"{name} is fixed at construction.*make a new env with {name}="):
+        setattr(env, name, value)
+    current = getattr(env, name)
+    if isinstance(current, np.ndarray):
+        assert np.array_equal(current, before)
+        with pytest.raises(ValueError, match="read-only"):
+            current[...] = 0.0
+    else:
+        assert current is before or current == before

@@ -247,3 +247,34 @@ def test_vector_step_returns_an_array_it_does_not_keep() -> None:
         venv.reset(options=5)
     with pytest.raises(ValueError, match="initial_state must be numbers"):
         venv.reset(seed=1, options={"initial_state": [[1.0], [2.0, 3.0]]})
+
+
+def test_vector_task_parameters_read_like_the_single_env_and_are_fixed() -> None:
+    venv = gym.make_vec("fts_gym/NIntegrator-v0", num_envs=3, vectorization_mode="vector_entry_point", dt=0.1)
+    assert venv.dt == 0.1 and np.array_equal(venv.target, gym.make("fts_gym/NIntegrator-v0").unwrapped.target)
+    with pytest.raises(AttributeError, match="dt is fixed at construction"):
+        venv.dt = 0.2
+    assert venv.dt == 0.1
+
+
+def test_randomized_layout_reads_one_row_per_sub_env() -> None:
+    """With the layout redrawn per episode, goal and obstacle are each sub-env's own (as its single env has them)."""
+    n = 4
+    venv = gym.make_vec(
+        "fts_gym/ObstacleReaching-v0", num_envs=n, vectorization_mode="vector_entry_point",
+        randomize_layout=True, max_episode_steps=3, autoreset_mode=AutoresetMode.SAME_STEP,
+    )
+    singles = [gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True, max_episode_steps=3) for _ in range(n)]
+    venv.reset(seed=5)
+    for i, env in enumerate(singles):
+        env.reset(seed=5 + i)
+    actions = np.zeros((n, 2), dtype=np.float32)
+    for step in range(7):  # through two autoresets, which redraw the layouts
+        assert venv.goal.shape == (n, 2) and venv.obstacle.shape == (n, 2)
+        assert np.array_equal(venv.goal, np.array([e.unwrapped.goal for e in singles]))
+        assert np.array_equal(venv.obstacle, np.array([e.unwrapped.obstacle for e in singles]))
+        venv.step(actions)
+        for env in singles:
+            _, _, terminated, truncated, _ = env.step(actions[0])
+            if terminated or truncated:
+                env.reset()

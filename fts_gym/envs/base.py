@@ -23,6 +23,40 @@ from fts_gym.systems import SCALAR, squared_norm
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
 
 
+class TaskParameter:
+    """A task parameter: set once by the constructor, read-only afterwards.
+
+    The physics is built from the parameters at construction (float copies of
+    the layout, the matrix exponential, the tabulated reference), so rebinding
+    one later would silently not apply; it raises ``AttributeError`` instead, and
+    arrays are stored read-only. The descriptor has no ``__get__``: reading one
+    is a plain instance-attribute read, free on the hot path.
+    """
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __set__(self, env: Any, value: Any) -> None:
+        if self.name in env.__dict__:
+            raise AttributeError(
+                f"{type(env).__name__}.{self.name} is fixed at construction (the physics is built from it); "
+                f"make a new env with {self.name}={value!r} instead"
+            )
+        env.__dict__[self.name] = _frozen(value)
+
+    @staticmethod
+    def redraw(env: Any, name: str, value: Any) -> None:
+        """Replace a parameter from inside the env (a per-episode randomized layout)."""
+        env.__dict__[name] = _frozen(value)
+
+
+def _frozen(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        value = value.copy()
+        value.flags.writeable = False
+    return value
+
+
 class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Base class of the fts_gym environments (see each subclass for its spec).
 
@@ -44,6 +78,10 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    dt = TaskParameter()
+    action_scale = TaskParameter()
+    goal_tolerance = TaskParameter()
 
     state_dim: int
     #: Extra internal state components after the physical ones (carried, not reported).
@@ -119,6 +157,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     #: Whether ``_new_episode`` redraws task parameters (then starts are drawn one episode at a time).
     randomizes_task: bool = False
+    #: Public task parameters redrawn per episode -> the key of their components in ``_episode_parameters``.
+    episode_parameter_names: ClassVar[dict[str, str]] = {}
 
     # ------------------------------------------------------------------ shared transition
     def _transition(

@@ -8,7 +8,7 @@ import numpy as np
 
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import dimension, finite_array, positive_float
-from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
 
 DEFAULT_A = np.array([[0.0, 1.0], [2.0, -1.0]])
@@ -19,6 +19,7 @@ class _LinearPlantEnv(FiniteTimeEnv):
     """Shared physics of the two linear envs: ``x' = A x + B u`` toward a constant ``target``."""
 
     state_doc = "the state x"
+    start_spread = TaskParameter()
 
     def _build(self, A: np.ndarray, B: np.ndarray, target: np.ndarray, dt: float) -> None:
         self.state_dim, self.action_dim = B.shape
@@ -90,6 +91,8 @@ class NIntegratorEnv(_LinearPlantEnv):
     * v0: initial version.
     """
 
+    a = TaskParameter()
+    target = TaskParameter()
     error_scale = 5.0
 
     def __init__(
@@ -154,6 +157,9 @@ class LinearSystemEnv(_LinearPlantEnv):
     ## Version History
     * v0: initial version.
     """
+
+    A = TaskParameter()
+    B = TaskParameter()
 
     def __init__(
         self,

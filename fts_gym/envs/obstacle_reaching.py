@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import dimension, finite_array, positive_float
-from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
 
 
@@ -67,6 +67,17 @@ class ObstacleReachingEnv(FiniteTimeEnv):
     * v0: initial version.
     """
 
+    goal = TaskParameter()
+    obstacle = TaskParameter()
+    obstacle_radius = TaskParameter()
+    safe_distance = TaskParameter()
+    randomize_layout = TaskParameter()
+    start_center = TaskParameter()
+    start_radius = TaskParameter()
+    ray_clearance = TaskParameter()
+
+    episode_parameter_names: ClassVar[dict[str, str]] = {"goal": "_goal_c", "obstacle": "_obstacle_c"}
+
     action_dim: int
     error_scale = 10.0
     state_doc = "the position x"
@@ -123,7 +134,8 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             )
 
     def _set_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
-        self.goal, self.obstacle = np.array(goal, dtype=np.float64), np.array(obstacle, dtype=np.float64)
+        TaskParameter.redraw(self, "goal", np.array(goal, dtype=np.float64))
+        TaskParameter.redraw(self, "obstacle", np.array(obstacle, dtype=np.float64))
         # Components read by the physics hooks: floats here, arrays in the vector env.
         self._goal_c: list[Any] = [float(v) for v in self.goal]
         axis = self.obstacle - self.goal

@@ -9,7 +9,7 @@ import numpy as np
 
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._validation import positive_float
-from fts_gym.envs.base import FiniteTimeEnv
+from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
 from fts_gym.systems._ops import QUARTER_TURN
 
@@ -70,6 +70,9 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
     ## Version History
     * v0: initial version.
     """
+
+    reference = TaskParameter()
+    start_spread = TaskParameter()
 
     state_dim = 3
     hidden_dim = 2  # cos(theta), sin(theta), carried by the exact step

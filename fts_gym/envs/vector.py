@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fts_gym.envs._streams import RandomBatch, Streams
-from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv
+from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
 from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
@@ -60,9 +60,23 @@ class FiniteTimeVectorEnv(VectorEnv):
     ``reset(options={"initial_state": x})`` takes one state for every sub-env
     (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
     Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
+
+    Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on
+    the single env and are fixed at construction. Those redrawn every episode
+    (ObstacleReaching's ``goal`` and ``obstacle`` with ``randomize_layout=True``)
+    read as one row per sub-env, shape ``(num_envs, n)``, once the env is reset.
     """
 
     env_class: ClassVar[type[FiniteTimeEnv]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "env_class" in cls.__dict__:
+            for name in dir(cls.env_class):
+                if isinstance(getattr(cls.env_class, name, None), TaskParameter):
+                    view = _TaskParameterView()
+                    view.__set_name__(cls, name)
+                    setattr(cls, name, view)
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
@@ -117,11 +131,19 @@ class FiniteTimeVectorEnv(VectorEnv):
         return self._sampler
 
     def __getattr__(self, name: str) -> Any:
-        # Task parameters (dt, action_scale, goal_tolerance, goal, A, ...) read like the single env's.
+        # Other public attributes of the single env (obs_dim, reference(t), ...) read like the single env's.
         sampler = self.__dict__.get("_sampler")
         if name.startswith("_") or sampler is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         return getattr(sampler, name)
+
+    def _task_parameter(self, name: str) -> Any:
+        per_episode = self.env_class.episode_parameter_names.get(name)
+        if per_episode in self._params:
+            rows = np.array(self._params[per_episode]).T
+            rows.flags.writeable = False
+            return rows
+        return getattr(self._sampler, name)
 
     # ------------------------------------------------------------------ resets
     def _place_starts(self, indices: np.ndarray, initial_states: list[Any] | None, components: list[np.ndarray]) -> list[dict[str, list[float]]]:
@@ -331,6 +353,24 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._sampler.close()
+
+
+class _TaskParameterView:
+    """A task parameter on the vector env: read from the single env, not settable."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, venv: Any, owner: type | None = None) -> Any:
+        if venv is None:
+            return self
+        return venv._task_parameter(self.name)
+
+    def __set__(self, venv: Any, value: Any) -> None:
+        raise AttributeError(
+            f"{type(venv).__name__}.{self.name} is fixed at construction (the physics is built from it); "
+            f"make a new env with {self.name}={value!r} instead"
+        )
 
 
 def _rows(components: list[Any], rows: int) -> np.ndarray:
