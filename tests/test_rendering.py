@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 
 import gymnasium as gym
@@ -87,7 +86,6 @@ def test_missing_pygame_names_the_render_extra(monkeypatch) -> None:
         Renderer("rgb_array", 10)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
 def test_record_video_writes_an_mp4(tmp_path) -> None:
     from gymnasium.wrappers import RecordVideo
 
