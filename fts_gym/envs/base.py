@@ -29,25 +29,34 @@ class TaskParameter:
     The physics is built from the parameters at construction (float copies of
     the layout, the matrix exponential, the tabulated reference), so rebinding
     one later would silently not apply; it raises ``AttributeError`` instead, and
-    arrays are stored read-only. The descriptor has no ``__get__``: reading one
-    is a plain instance-attribute read, free on the hot path.
+    arrays are stored read-only. The value lives in the attribute ``_<name>``,
+    which the hot path reads directly (a plain attribute read; the public name
+    goes through this descriptor).
     """
 
     def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
+        self.name, self.slot = name, "_" + name
+
+    def __get__(self, env: Any, owner: type | None = None) -> Any:
+        if env is None:
+            return self
+        try:
+            return getattr(env, self.slot)
+        except AttributeError:
+            raise AttributeError(f"{type(env).__name__!r} object has no attribute {self.name!r} (not set yet)") from None
 
     def __set__(self, env: Any, value: Any) -> None:
-        if self.name in env.__dict__:
+        if hasattr(env, self.slot):
             raise AttributeError(
                 f"{type(env).__name__}.{self.name} is fixed at construction (the physics is built from it); "
                 f"make a new env with {self.name}={value!r} instead"
             )
-        env.__dict__[self.name] = _frozen(value)
+        object.__setattr__(env, self.slot, _frozen(value))
 
     @staticmethod
     def redraw(env: Any, name: str, value: Any) -> None:
         """Replace a parameter from inside the env (a per-episode randomized layout)."""
-        env.__dict__[name] = _frozen(value)
+        object.__setattr__(env, "_" + name, _frozen(value))
 
 
 def _frozen(value: Any) -> Any:
@@ -180,7 +189,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         clipped, saturated = ops.clip_unit(action)
         u = [c * s for c, s in zip(clipped, self._scale)]
-        dt = self.dt
+        dt = self._dt
         next_state = self._advance(state, step_index, u, ops)
         k_next = step_index + 1
         if splice is not None:
@@ -188,7 +197,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
         effort = squared_norm(clipped)
-        tracking_penalty = error / self.error_scale + error / (error + self.goal_tolerance) + self.effort_weight * effort
+        tracking_penalty = error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
         if violation is None:  # no safety constraint: cost 0, never terminates
             if ops is SCALAR:
                 cost, collision = 0.0, False
@@ -198,7 +207,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             cost = ops.indicator(violation)
             reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * ops.indicator(collision)
-        return next_state, obs, t_next, u, saturated, error, error <= self.goal_tolerance, cost, reward, collision
+        return next_state, obs, t_next, u, saturated, error, error <= self._goal_tolerance, cost, reward, collision
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:

@@ -145,7 +145,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
 
     # ------------------------------------------------------------------ physics hooks
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
-        return single_integrator_step(state, u, self.dt)
+        return single_integrator_step(state, u, self._dt)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         if self.state_dim == 2:
@@ -154,11 +154,11 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             (x0, x1), (g0, g1), (o0, o1) = state, self._goal_c, self._obstacle_c
             a0, a1, b0, b1 = x0 - g0, x1 - g1, x0 - o0, x1 - o1
             clearance = ops.sqrt(b0 * b0 + b1 * b1)
-            return [a0, a1, b0, b1], ops.sqrt(a0 * a0 + a1 * a1), clearance < self.safe_distance, clearance < self.obstacle_radius
+            return [a0, a1, b0, b1], ops.sqrt(a0 * a0 + a1 * a1), clearance < self._safe_distance, clearance < self._obstacle_radius
         to_goal = [x - g for x, g in zip(state, self._goal_c)]
         to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
         clearance = ops.sqrt(squared_norm(to_obstacle))
-        return to_goal + to_obstacle, ops.sqrt(squared_norm(to_goal)), clearance < self.safe_distance, clearance < self.obstacle_radius
+        return to_goal + to_obstacle, ops.sqrt(squared_norm(to_goal)), clearance < self._safe_distance, clearance < self._obstacle_radius
 
     # ------------------------------------------------------------------ episodes
     @property
@@ -230,22 +230,22 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             # The default planar case unrolled (about half the cost in floats, where
             # most retries run): the same operations in the same order, so the same bits.
             (d0, d1), (c0, c1), (o0, o1), (a0, a1) = direction, self._start_center_c, self._obstacle_c, self._ray_axis_c
-            scale = self.start_radius * ops.sqrt(fraction) / ops.sqrt(d0 * d0 + d1 * d1)
+            scale = self._start_radius * ops.sqrt(fraction) / ops.sqrt(d0 * d0 + d1 * d1)
             x0, x1 = c0 + d0 * scale, c1 + d1 * scale
             b0, b1 = x0 - o0, x1 - o1
-            accepted = ops.sqrt(b0 * b0 + b1 * b1) > self.safe_distance
-            if self.ray_clearance > 0.0:
+            accepted = ops.sqrt(b0 * b0 + b1 * b1) > self._safe_distance
+            if self._ray_clearance > 0.0:
                 along = ops.positive_part(b0 * a0 + b1 * a1)
                 r0, r1 = b0 - along * a0, b1 - along * a1
-                accepted = accepted & (ops.sqrt(r0 * r0 + r1 * r1) >= self.ray_clearance)
+                accepted = accepted & (ops.sqrt(r0 * r0 + r1 * r1) >= self._ray_clearance)
             return [x0, x1], accepted
         root = fraction ** (1.0 / n)
-        scale = self.start_radius * root / ops.sqrt(squared_norm(direction))
+        scale = self._start_radius * root / ops.sqrt(squared_norm(direction))
         x = [c + d * scale for c, d in zip(self._start_center_c, direction)]
         offset = [xi - o for xi, o in zip(x, self._obstacle_c)]
-        accepted = ops.sqrt(squared_norm(offset)) > self.safe_distance
-        if self.ray_clearance > 0.0:
-            accepted = accepted & (self._saddle_ray_distance(offset, ops) >= self.ray_clearance)
+        accepted = ops.sqrt(squared_norm(offset)) > self._safe_distance
+        if self._ray_clearance > 0.0:
+            accepted = accepted & (self._saddle_ray_distance(offset, ops) >= self._ray_clearance)
         return x, accepted
 
     def distance_to_saddle_ray(self, x: Sequence[float]) -> float:

@@ -100,7 +100,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
-        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self.dt, ops, self._small_turn)
+        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self._dt, ops, self._small_turn)
 
     def _augment(self, starts: np.ndarray) -> np.ndarray:
         heading = starts[:, 2]

@@ -132,10 +132,10 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def __getattr__(self, name: str) -> Any:
         # Other public attributes of the single env (obs_dim, reference(t), ...) read like the single env's.
-        sampler = self.__dict__.get("_sampler")
-        if name.startswith("_") or sampler is None:
+        # (Not self.__dict__: touching it would slow every attribute read of this instance.)
+        if name.startswith("_"):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return getattr(sampler, name)
+        return getattr(self._sampler, name)
 
     def _task_parameter(self, name: str) -> Any:
         per_episode = self.env_class.episode_parameter_names.get(name)
