@@ -68,6 +68,7 @@ class FiniteTimeVectorEnv(VectorEnv):
     """
 
     env_class: ClassVar[type[FiniteTimeEnv]]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -77,7 +78,6 @@ class FiniteTimeVectorEnv(VectorEnv):
                     view = _TaskParameterView()
                     view.__set_name__(cls, name)
                     setattr(cls, name, view)
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
         self,
