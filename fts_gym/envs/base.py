@@ -187,8 +187,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         (``t_next`` is a float, and observation components that do not depend on
         the state may be floats, when ``step_index`` is an int).
         """
-        clipped, saturated = ops.clip_unit(action)
-        u = [c * s for c, s in zip(clipped, self._scale)]
+        clipped, u, saturated = ops.clip_scale(action, self._scale)
         dt = self._dt
         next_state = self._advance(state, step_index, u, ops)
         k_next = step_index + 1
@@ -205,8 +204,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
                 cost, collision = ops.zeros_like(error), ops.false_like(error)
             reward = -dt * tracking_penalty
         else:
-            cost = ops.indicator(violation)
-            reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * ops.indicator(collision)
+            if ops is SCALAR:  # inline indicators: this runs once per single-env step
+                cost, hit = (1.0 if violation else 0.0), (1.0 if collision else 0.0)
+            else:
+                cost, hit = ops.indicator(violation), ops.indicator(collision)
+            reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
         return next_state, obs, t_next, u, saturated, error, error <= self._goal_tolerance, cost, reward, collision
 
     # ------------------------------------------------------------------ Gymnasium API

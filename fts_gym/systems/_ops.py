@@ -61,10 +61,22 @@ class ScalarOps:
         return math.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
-    def clip_unit(values: list[float]) -> tuple[list[float], bool]:
-        """Clip each value to [-1, 1]; also return whether clipping changed any."""
+    def clip_scale(values: list[float], scale: tuple[float, ...]) -> tuple[list[float], list[float], bool]:
+        """Clip each value to [-1, 1] and multiply by its scale: ``(clipped, scaled, whether clipping changed any)``.
+
+        One and two components (every default env) are unrolled: this runs once per single-env step.
+        """
+        if len(values) == 2:
+            a, b = values
+            ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+            cb = -1.0 if b < -1.0 else (1.0 if b > 1.0 else b)
+            return [ca, cb], [ca * scale[0], cb * scale[1]], ca != a or cb != b
+        if len(values) == 1:
+            a = values[0]
+            ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+            return [ca], [ca * scale[0]], ca != a
         clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
-        return clipped, clipped != values
+        return clipped, [c * s for c, s in zip(clipped, scale)], clipped != values
 
     @staticmethod
     def positive_part(v: float) -> float:
@@ -120,20 +132,20 @@ class ArrayOps:
         return np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
-    def clip_unit(values: "list[np.ndarray] | np.ndarray") -> tuple[Any, np.ndarray]:
-        """Clip each component to [-1, 1]; also return where clipping changed any.
+    def clip_scale(values: "list[np.ndarray] | np.ndarray", scale: tuple[float, ...]) -> tuple[Any, list[np.ndarray], np.ndarray]:
+        """Clip each component to [-1, 1] and multiply by its scale: ``(clipped, scaled, where clipping changed any)``.
 
         ``values`` may be a list of rows or one 2-D array (a row per component),
-        which takes three ufunc calls in all instead of three per component.
+        which clips and compares in one ufunc call each instead of one per component.
         """
         if isinstance(values, np.ndarray):
             block = values.clip(-1.0, 1.0)  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
-            return block, (block != values).any(axis=0)
+            return block, [c * s for c, s in zip(block, scale)], (block != values).any(axis=0)
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
             changed = changed | (c != v)
-        return clipped, changed
+        return clipped, [c * s for c, s in zip(clipped, scale)], changed
 
     @staticmethod
     def positive_part(v: np.ndarray) -> np.ndarray:

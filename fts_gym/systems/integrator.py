@@ -20,4 +20,6 @@ def single_integrator_step(position: Sequence[Any], velocity: Sequence[Any], dt:
     list
         Components of ``x`` after ``dt``.
     """
+    if len(position) == 2:  # the planar default unrolled: the same operations, once per single-env step
+        return [position[0] + dt * velocity[0], position[1] + dt * velocity[1]]
     return [p + dt * v for p, v in zip(position, velocity)]
