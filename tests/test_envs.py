@@ -646,3 +646,21 @@ def test_task_parameters_are_fixed_at_construction(env_id: str, name: str, value
             current[...] = 0.0
     else:
         assert current is before or current == before
+
+
+def test_rejected_reset_with_a_randomized_layout_changes_nothing() -> None:
+    """The layout is drawn before a given start can be checked against it; a rejection undoes the draw and the reseed."""
+    env = gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True).unwrapped
+    twin = gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True).unwrapped
+    env.reset(seed=4)
+    twin.reset(seed=4)
+    goal, obstacle = env.goal.copy(), env.obstacle.copy()
+    probe = gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True).unwrapped
+    probe.reset(seed=11)  # the layout that seed 11 draws: its obstacle centre is an invalid start for it
+    with pytest.raises(ValueError, match="inside the obstacle"):
+        env.reset(seed=11, options={"initial_state": probe.obstacle})
+    assert not np.array_equal(probe.obstacle, obstacle)
+    assert np.array_equal(env.goal, goal) and np.array_equal(env.obstacle, obstacle)
+    action = np.array([0.2, 0.1], dtype=np.float32)
+    assert np.array_equal(env.step(action)[0], twin.step(action)[0])  # the episode goes on in its own layout
+    assert np.array_equal(env.reset()[0], twin.reset()[0])  # and the generator was not reseeded

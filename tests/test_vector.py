@@ -278,3 +278,40 @@ def test_randomized_layout_reads_one_row_per_sub_env() -> None:
             _, _, terminated, truncated, _ = env.step(actions[0])
             if terminated or truncated:
                 env.reset()
+
+
+def test_seed_list_with_none_keeps_those_streams_like_sync() -> None:
+    native, sync = _pair("fts_gym/LinearSystem-v0", 4, AutoresetMode.NEXT_STEP, {}, 5)
+    native.reset(seed=1)
+    sync.reset(seed=1)
+    a, b = native.reset(seed=[None, 5, None, 6]), sync.reset(seed=[None, 5, None, 6])
+    assert np.array_equal(a[0], b[0])
+    _assert_infos_equal(a[1], b[1], "reset")
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"randomize_layout": True}])
+def test_rejected_seeds_and_starts_change_no_stream(kwargs: dict) -> None:
+    """Bad seeds, or a start inside a (randomized) obstacle, fail before any sub-env is reseeded or drawn from."""
+    a = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    b = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    a.reset(seed=1)
+    b.reset(seed=1)
+    with pytest.raises(Exception, match="Seed must be"):
+        a.reset(seed=[1, 2, -3])
+    # The obstacle centre that sub-env 2 draws with seed 9 + 2 (the fixed one without a randomized layout).
+    inside = gym.make("fts_gym/ObstacleReaching-v0", **kwargs).unwrapped
+    inside.reset(seed=11)
+    inside = inside.obstacle
+    with pytest.raises(ValueError, match="inside the obstacle"):
+        a.reset(seed=9, options={"initial_state": np.array([[0.0, 0.0], [0.5, 0.5], inside])})
+    assert np.array_equal(a.reset()[0], b.reset()[0])
+    with pytest.raises(ValueError, match="at least one True"):
+        a.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
+
+
+def test_first_reset_must_reset_every_sub_env() -> None:
+    venv = gym.make_vec("fts_gym/NIntegrator-v0", num_envs=3, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.DISABLED)
+    with pytest.raises(ValueError, match="first reset must reset every sub-env"):
+        venv.reset(options={"reset_mask": np.array([True, False, True])})
+    venv.reset(seed=0)
+    venv.reset(options={"reset_mask": np.array([True, False, True])})  # later partial resets are fine

@@ -91,6 +91,20 @@ class Streams:
         self._generators[i] = generator
         self._in_arrays[i] = False
 
+    def snapshot(self, indices: Sequence[int] | np.ndarray) -> tuple[np.ndarray, list[np.random.Generator], list[dict]]:
+        """The current state of the streams ``indices``, for :meth:`restore` (a reset that may fail)."""
+        indices = np.asarray(indices, dtype=np.intp)
+        generators = self.generators(indices)
+        return indices, generators, [g.bit_generator.state for g in generators]
+
+    def restore(self, snapshot: tuple[np.ndarray, list[np.random.Generator], list[dict]]) -> None:
+        """Put the streams back as :meth:`snapshot` found them."""
+        indices, generators, states = snapshot
+        for i, g, state in zip(indices.tolist(), generators, states):
+            g.bit_generator.state = state
+            self._generators[i] = g
+        self._in_arrays[indices] = False
+
     def generators(self, indices: Sequence[int] | np.ndarray) -> list[np.random.Generator]:
         """The Generators of ``indices``, current (for draws other than :meth:`uniform`)."""
         indices = np.asarray(indices, dtype=np.intp)

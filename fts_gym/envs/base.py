@@ -213,14 +213,48 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
         initial = reset_options(type(self).__name__, options)
-        self._state, obs, info = self._start_episode(self.np_random, initial)
+        # A rejected reset changes nothing: a given start is checked before reseeding, or,
+        # when the episode's task is drawn first (a randomized layout), undone after.
+        undo = None
+        if initial is not None:
+            if self.randomizes_task:
+                undo = self._reset_undo()
+            else:
+                self.validate_initial_state(initial)
+        super().reset(seed=seed)
+        try:
+            self._state, obs, info = self._start_episode(self.np_random, initial)
+        except ValueError:
+            if undo is not None:
+                undo()
+            raise
         self._step_index = 0
         self._trail = []
         if self.render_mode == "human":
             self.render()
         return np.array(obs), info
+
+    def _reset_undo(self) -> Callable[[], None]:
+        """A function that puts the generator and the per-episode task back as they are now."""
+        rng, seed = self._np_random, self._np_random_seed
+        rng_state = None if rng is None else rng.bit_generator.state
+        task = self._episode_task()
+
+        def undo() -> None:
+            self._np_random, self._np_random_seed = rng, seed
+            if rng is not None:
+                rng.bit_generator.state = rng_state
+            self._restore_episode_task(task)
+
+        return undo
+
+    def _episode_task(self) -> Any:
+        """The per-episode task parameters, for :meth:`_restore_episode_task` (``None`` if the task is fixed)."""
+        return None
+
+    def _restore_episode_task(self, task: Any) -> None:
+        """Put back the per-episode task parameters saved by :meth:`_episode_task`."""
 
     def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""

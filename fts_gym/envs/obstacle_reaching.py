@@ -178,6 +178,12 @@ class ObstacleReachingEnv(FiniteTimeEnv):
                 break
         self._set_layout(goal, obstacle)
 
+    def _episode_task(self) -> Any:
+        return (self.goal.copy(), self.obstacle.copy())
+
+    def _restore_episode_task(self, task: Any) -> None:
+        self._set_layout(*task)
+
     def _episode_parameters(self) -> dict[str, list[float]]:
         if not self.randomize_layout:
             return {}

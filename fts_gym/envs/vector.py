@@ -220,22 +220,31 @@ class FiniteTimeVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_:
                 raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
-        per_env = self._split_initial_state(initial)  # before reseeding: a rejected call changes nothing
-        if per_env is not None and not self._sampler.randomizes_task:  # (a randomized layout is drawn first)
-            for i in np.flatnonzero(mask):
+            if not mask.any():
+                raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
+            if not self._started and not mask.all():
+                raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
+        indices = np.flatnonzero(mask)
+        # Everything that can be rejected is checked before anything changes.
+        per_env = self._split_initial_state(initial)
+        if per_env is not None and not self._sampler.randomizes_task:
+            for i in indices:
                 self._sampler.validate_initial_state(per_env[i])
-        if seed is not None:
-            seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"{name}: seed must be an int or a list of {n} ints, got {seed!r}")
-            for i in np.flatnonzero(mask):
-                self._streams.reseed(i, seeding.np_random(seeds[i])[0])
+        reseeded = self._generators_for_seed(seed, indices)
+        # A randomized layout is drawn before a given start can be checked against it: keep the streams to undo.
+        undo = self._streams.snapshot(indices) if per_env is not None and self._sampler.randomizes_task else None
+        for i, generator in reseeded.items():
+            self._streams.reseed(i, generator)
         if self._started:  # sub-envs not reset keep their observation, a function of their state
             obs = _rows(self._batch._measure(self._state, self._step_index, ARRAY)[0], n)
         else:
             obs = np.zeros((n, self._batch.obs_dim))
-        indices = np.flatnonzero(mask)
-        obs_rows, info_rows = self._reset_many(indices, per_env)
+        try:
+            obs_rows, info_rows = self._reset_many(indices, per_env)
+        except ValueError:
+            if undo is not None:
+                self._streams.restore(undo)
+            raise
         obs[indices] = obs_rows
         infos: dict[str, Any] = {}
         for key, value in info_rows.items():
@@ -246,6 +255,24 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._any_done = bool(self._done.any())
         self._started = True
         return obs, infos
+
+    def _generators_for_seed(self, seed: Any, indices: np.ndarray) -> dict[int, np.random.Generator]:
+        """The new generators of the sub-envs ``indices`` that ``seed`` reseeds (as each single env's ``reset(seed=...)``).
+
+        ``seed`` is an int (sub-env ``i`` gets ``seed + i``), a list of ints or
+        ``None`` per sub-env (``None`` keeps that sub-env's stream, as a single
+        env's ``reset(seed=None)`` does), or ``None``.
+        """
+        n = self.num_envs
+        if seed is None:
+            return {}
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds: list[Any] = [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple)) and len(seed) == n:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"{type(self).__name__}: seed must be an int or a list of {n} ints (or None), got {seed!r}")
+        return {int(i): seeding.np_random(seeds[i])[0] for i in indices if seeds[i] is not None}
 
     def _split_initial_state(self, initial: Any) -> list[Any] | None:
         """One given start per sub-env, or ``None`` when every start is sampled."""
