@@ -664,3 +664,21 @@ def test_rejected_reset_with_a_randomized_layout_changes_nothing() -> None:
     action = np.array([0.2, 0.1], dtype=np.float32)
     assert np.array_equal(env.step(action)[0], twin.step(action)[0])  # the episode goes on in its own layout
     assert np.array_equal(env.reset()[0], twin.reset()[0])  # and the generator was not reseeded
+
+
+@pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
+def test_envs_pickle_and_continue_identically(env_id: str) -> None:
+    import pickle
+
+    env = gym.make(env_id)
+    env.reset(seed=2)
+    clone = pickle.loads(pickle.dumps(env))
+    action = np.full(env.action_space.shape, 0.4, dtype=np.float32)
+    for _ in range(3):
+        a, b = env.step(action), clone.step(action)
+        assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=2)
+    vclone = pickle.loads(pickle.dumps(venv))
+    actions = np.full(venv.action_space.shape, 0.4, dtype=np.float32)
+    assert np.array_equal(venv.step(actions)[0], vclone.step(actions)[0])

@@ -87,6 +87,14 @@ class LinearZOH:
         self.Ad, self.Bd = zoh_discretize(A, B, dt)
         self._step = _compile_affine_map(self.Ad, self.Bd)
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled step is a function made by exec, which pickle cannot store; it is rebuilt on load.
+        return {"Ad": self.Ad, "Bd": self.Bd}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.Ad, self.Bd = state["Ad"], state["Bd"]
+        self._step = _compile_affine_map(self.Ad, self.Bd)
+
     def step(self, state: Sequence[Any], control: Sequence[Any]) -> list[Any]:
         """Return the components of ``Ad x + Bd u``.
 
