@@ -81,9 +81,6 @@ class Streams:
         self._in_arrays = np.zeros(len(self._generators), dtype=bool)
         self._words: tuple[np.ndarray, ...] | None = None  # state hi, state lo, inc hi, inc lo; made on first use
 
-    def __len__(self) -> int:
-        return len(self._generators)
-
     def reseed(self, i: int, generator: np.random.Generator) -> None:
         """Replace sub-env ``i``'s stream."""
         if not isinstance(generator, np.random.Generator):
