@@ -315,3 +315,16 @@ def test_first_reset_must_reset_every_sub_env() -> None:
         venv.reset(options={"reset_mask": np.array([True, False, True])})
     venv.reset(seed=0)
     venv.reset(options={"reset_mask": np.array([True, False, True])})  # later partial resets are fine
+
+
+def test_vector_state_and_time_are_per_sub_env() -> None:
+    native, sync = _pair("fts_gym/ObstacleReaching-v0", 3, AutoresetMode.NEXT_STEP, {}, 50)
+    native.reset(seed=0)
+    sync.reset(seed=0)
+    assert native.t.tolist() == [0.0, 0.0, 0.0]
+    actions = np.full((3, 2), 0.2, dtype=np.float32)
+    for _ in range(4):
+        native.step(actions)
+        sync.step(actions)
+    assert np.array_equal(native.state, np.array([e.unwrapped.state for e in sync.envs]))
+    assert np.array_equal(native.t, np.array([e.unwrapped.t for e in sync.envs]))

@@ -60,6 +60,9 @@ class FiniteTimeVectorEnv(VectorEnv):
     ``reset(options={"initial_state": x})`` takes one state for every sub-env
     (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
     Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
+    Observations are fresh ``(num_envs, obs_dim)`` arrays in Fortran order (one
+    write per component); ``np.ascontiguousarray`` gives C order where a
+    consumer needs it.
 
     Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on
     the single env and are fixed at construction. Those redrawn every episode
@@ -129,6 +132,16 @@ class FiniteTimeVectorEnv(VectorEnv):
     def unwrapped_model(self) -> FiniteTimeEnv:
         """The single env instance holding the task parameters (``dt``, ``action_scale``, ...)."""
         return self._sampler
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of every sub-env's physical state, shape ``(num_envs, state_dim)``."""
+        return np.array(self._state[: self._batch.state_dim]).T.copy()
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time since each sub-env's reset in seconds, shape ``(num_envs,)``."""
+        return np.broadcast_to(self._step_index, (self.num_envs,)) * self._sampler.dt
 
     def __getattr__(self, name: str) -> Any:
         # Other public attributes of the single env (obs_dim, reference(t), ...) read like the single env's.
