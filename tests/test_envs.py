@@ -682,3 +682,9 @@ def test_envs_pickle_and_continue_identically(env_id: str) -> None:
     vclone = pickle.loads(pickle.dumps(venv))
     actions = np.full(venv.action_space.shape, 0.4, dtype=np.float32)
     assert np.array_equal(venv.step(actions)[0], vclone.step(actions)[0])
+
+
+@pytest.mark.parametrize("kwargs", [{"dt": True}, {"goal_tolerance": True}, {"action_scale": True}])
+def test_bools_are_not_numbers_for_env_arguments(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be .*got True"):
+        gym.make("fts_gym/NIntegrator-v0", **kwargs)

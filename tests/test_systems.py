@@ -295,14 +295,14 @@ def test_callable_reference_is_checked(fn, match: str) -> None:
 @pytest.mark.parametrize(
     "build, match",
     [
-        (lambda: Circle(radius=0.0), r"Circle: radius must be a finite positive number, got 0\.0"),
-        (lambda: Circle(rate=math.nan), "Circle: rate must be a finite number, got nan"),
-        (lambda: Circle(center=(0.0,)), r"Circle: center must be two finite numbers, got \(0\.0,\)"),
-        (lambda: Circle(center=("a", 1.0)), "Circle: center must be a finite number, got 'a'"),
-        (lambda: FigureEight(size=-1.0), "FigureEight: size must be a finite positive number, got -1.0"),
-        (lambda: FigureEight(rate=True), "FigureEight: rate must be a finite number, got True"),
-        (lambda: StraightLine(velocity=(1.0, math.inf)), "StraightLine: velocity must be a finite number, got inf"),
-        (lambda: StraightLine(origin=3.0), "StraightLine: origin must be two finite numbers, got 3.0"),
+        (lambda: Circle(radius=0.0), r"Circle: radius must be a finite number > 0, got 0\.0"),
+        (lambda: Circle(rate=math.nan), "Circle: rate must be finite, got nan"),
+        (lambda: Circle(center=(0.0,)), r"Circle: center must have shape \(2,\), got shape \(1,\): \(0\.0,\)"),
+        (lambda: Circle(center=("a", 1.0)), r"Circle: center must be an array of numbers, got \('a', 1\.0\)"),
+        (lambda: FigureEight(size=-1.0), "FigureEight: size must be a finite number > 0, got -1.0"),
+        (lambda: FigureEight(rate=True), "FigureEight: rate must be a number or an array of numbers, got True"),
+        (lambda: StraightLine(velocity=(1.0, math.inf)), r"StraightLine: velocity must be finite, got \(1\.0, inf\)"),
+        (lambda: StraightLine(origin=3.0), r"StraightLine: origin must have shape \(2,\), got shape \(\): 3\.0"),
         (lambda: CallableReference(lambda t: ([0, 0], [0, 0], [0, 0]), speed_bound=-1.0), "speed_bound must be >= 0 or None, got -1.0"),
     ],
 )

@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from fts_gym.envs._streams import RandomBatch
-from fts_gym.envs._validation import action_scale_vector, positive_float, reset_options
+from fts_gym._validation import action_scale_vector, positive_float, reset_options
 from fts_gym.systems import SCALAR, squared_norm
 
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")

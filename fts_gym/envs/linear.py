@@ -7,7 +7,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fts_gym.envs._streams import RandomBatch
-from fts_gym.envs._validation import dimension, finite_array, positive_float
+from fts_gym._validation import dimension, finite_array, positive_float
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
 

@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fts_gym.envs._streams import RandomBatch
-from fts_gym.envs._validation import positive_float
+from fts_gym._validation import positive_float
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
 from fts_gym.systems._ops import QUARTER_TURN

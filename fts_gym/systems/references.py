@@ -14,27 +14,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fts_gym._validation import finite_array, positive_float
+
 ReferenceFn = Callable[[float], "tuple[Any, Any, Any]"]
 
 
-def _finite(owner: str, name: str, value: Any, positive: bool = False) -> float:
-    """``value`` as a finite float (and > 0 if ``positive``), else a ``ValueError`` quoting it."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = math.nan
-    if isinstance(value, bool) or not math.isfinite(number) or (positive and number <= 0.0):
-        raise ValueError(f"{owner}: {name} must be a finite{' positive' if positive else ''} number, got {value!r}")
-    return number
-
-
 def _point(owner: str, name: str, value: Any) -> tuple[float, float]:
-    """``value`` as a pair of finite floats, else a ``ValueError`` quoting it."""
-    try:
-        x, y = value
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be two finite numbers, got {value!r}") from None
-    return _finite(owner, name, x), _finite(owner, name, y)
+    x, y = finite_array(owner, name, value, (2,)).tolist()
+    return x, y
 
 
 class Reference:
@@ -80,7 +67,7 @@ class Circle(Reference):
     name = "circle"
 
     def __init__(self, radius: float = 2.0, rate: float = 0.5, center: tuple[float, float] = (0.0, 0.0)) -> None:
-        self.radius, self.rate = _finite("Circle", "radius", radius, positive=True), _finite("Circle", "rate", rate)
+        self.radius, self.rate = positive_float("Circle", "radius", radius), float(finite_array("Circle", "rate", rate, ()))
         self.center = _point("Circle", "center", center)
         self.speed_bound = abs(self.radius * self.rate)
 
@@ -106,7 +93,7 @@ class FigureEight(Reference):
     name = "figure_eight"
 
     def __init__(self, size: float = 2.0, rate: float = 0.5) -> None:
-        self.size, self.rate = _finite("FigureEight", "size", size, positive=True), _finite("FigureEight", "rate", rate)
+        self.size, self.rate = positive_float("FigureEight", "size", size), float(finite_array("FigureEight", "rate", rate, ()))
         self.speed_bound = abs(self.size * self.rate) * math.sqrt(2.0)
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
@@ -165,7 +152,7 @@ class CallableReference(Reference):
         if not callable(fn):
             raise ValueError(f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}")
         self.fn = fn
-        if speed_bound is not None and _finite("CallableReference", "speed_bound", speed_bound) < 0.0:
+        if speed_bound is not None and float(finite_array("CallableReference", "speed_bound", speed_bound, ())) < 0.0:
             raise ValueError(f"CallableReference: speed_bound must be >= 0 or None, got {speed_bound!r}")
         self.speed_bound = None if speed_bound is None else float(speed_bound)
         self._evaluate(0.0)

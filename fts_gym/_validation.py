@@ -1,4 +1,4 @@
-"""Constructor and reset-option validation shared by every env (single and vector)."""
+"""Argument validation shared by the envs (single and vector) and the reference trajectories."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 def positive_float(owner: str, name: str, value: Any) -> float:
     """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it."""
     try:
-        v = float(value)
+        v = float(value) if not isinstance(value, bool) else math.nan
     except (TypeError, ValueError):
         raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}") from None
     if not math.isfinite(v) or v <= 0.0:
@@ -21,6 +21,8 @@ def positive_float(owner: str, name: str, value: Any) -> float:
 
 def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """Return ``value`` as a float64 array of ``shape`` with finite entries, or raise ``ValueError``."""
+    if isinstance(value, bool):
+        raise ValueError(f"{owner}: {name} must be a number or an array of numbers, got {value!r}")
     try:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
