@@ -63,5 +63,7 @@ def reset_options(owner: str, options: Any) -> Any:
         raise ValueError(f"{owner}: reset options must be a dict, got {options!r}")
     unknown = set(options) - {"initial_state"}
     if unknown:
-        raise ValueError(f"{owner}: unknown reset option(s) {sorted(unknown)}; the only option is 'initial_state'")
+        raise ValueError(
+            f"{owner}: unknown reset option(s) {sorted(unknown)}; the only option is 'initial_state'"
+        )
     return options.get("initial_state")

@@ -19,8 +19,8 @@ is a small frozen dataclass that carries the evidence it was decided on.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -220,7 +220,9 @@ def sufficient_condition(
     if not np.all(ok):
         bad = float(x[~ok][0])
         value = float(_evaluate(h, np.array([bad]))[0])
-        return SufficientConditionResult(False, None, None, domain, f"x h(x) < 0 fails at x = {bad!r} (h = {value!r})")
+        return SufficientConditionResult(
+            False, None, None, domain, f"x h(x) < 0 fails at x = {bad!r} (h = {value!r})"
+        )
     n_geo, half = len(geo), len(x) // 2
     p_inf = max(
         _limit_exponent(geo, margin[:n_geo], per_decade),
@@ -275,7 +277,9 @@ class SettlingTimeResult:
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(20)
 
 
-def settling_time(h: ScalarField, p: float, y_min: float = 1e-300, rate_ratio: float = 0.9) -> SettlingTimeResult:
+def settling_time(
+    h: ScalarField, p: float, y_min: float = 1e-300, rate_ratio: float = 0.9
+) -> SettlingTimeResult:
     r"""Haimo's settling-time function :math:`T(p) = \int_p^0 dy/h(y)`, with divergence reported as ``inf``.
 
     Substituting :math:`y = p e^{-s}`,
@@ -315,7 +319,9 @@ def settling_time(h: ScalarField, p: float, y_min: float = 1e-300, rate_ratio: f
         return SettlingTimeResult(p, 0.0, True, 0.0, 0.0, math.inf)
     S = math.ceil(math.log(abs(p) / y_min))
     if S < 40:
-        raise ValueError(f"settling_time: |p| = {abs(p)!r} is too close to y_min = {y_min!r} to judge the tail")
+        raise ValueError(
+            f"settling_time: |p| = {abs(p)!r} is too close to y_min = {y_min!r} to judge the tail"
+        )
     s = (np.arange(S)[:, None] + 0.5 * (_GL_NODES[None, :] + 1.0)).ravel()
     y = p * np.exp(-s)
     hy = _evaluate(h, y)
@@ -324,7 +330,13 @@ def settling_time(h: ScalarField, p: float, y_min: float = 1e-300, rate_ratio: f
     if not np.all(np.isfinite(f)) or np.any(f <= 0.0):
         bad = y[~(np.isfinite(f) & (f > 0.0))][0]
         return SettlingTimeResult(
-            p, math.inf, False, math.inf, 0.0, 0.0, f"y h(y) < 0 fails at y = {bad!r}: the origin is not reached from p"
+            p,
+            math.inf,
+            False,
+            math.inf,
+            0.0,
+            0.0,
+            f"y h(y) < 0 fails at y = {bad!r}: the origin is not reached from p",
         )
     pieces = (f.reshape(S, -1) * (0.5 * _GL_WEIGHTS)).sum(axis=1)
     partial = float(pieces.sum())

@@ -26,8 +26,9 @@ import os
 import platform
 import statistics
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -61,7 +62,9 @@ class BenchReport:
     comparisons: list[Comparison] = field(default_factory=list)
 
     def to_json(self) -> str:
-        return json.dumps({"machine": self.machine, "comparisons": [asdict(c) for c in self.comparisons]}, indent=2)
+        return json.dumps(
+            {"machine": self.machine, "comparisons": [asdict(c) for c in self.comparisons]}, indent=2
+        )
 
     def table(self) -> str:
         """A Markdown table of the comparisons."""
@@ -118,7 +121,13 @@ def interleave(
         cand.append(c)
         ref.append(r)
         ratios.append(c / r)
-    return statistics.median(cand), statistics.median(ref), statistics.median(ratios), min(ratios), max(ratios)
+    return (
+        statistics.median(cand),
+        statistics.median(ref),
+        statistics.median(ratios),
+        min(ratios),
+        max(ratios),
+    )
 
 
 def _time_steps(step: Callable[[], Any], n: int) -> float:
@@ -154,12 +163,16 @@ def bench_single(env_ids: Sequence[str], rounds: int, n_steps: int) -> list[Comp
         cand = _single_step_timer(env_id, n_steps)
         ref = _single_step_timer("Pendulum-v1", n_steps)
         c, r, ratio, lo, hi = interleave(cand, ref, rounds, higher_is_better=False)
-        out.append(Comparison("single", env_id, "Pendulum-v1", 1, "s/step", c, r, ratio, lo, hi, "<= 0.5", rounds))
+        out.append(
+            Comparison("single", env_id, "Pendulum-v1", 1, "s/step", c, r, ratio, lo, hi, "<= 0.5", rounds)
+        )
     return out
 
 
 # ---------------------------------------------------------------------- vector env
-def _vector_rate(make: Callable[[], Any], action_fn: Callable[[Any, np.random.Generator], np.ndarray], n_steps: int) -> Callable[[], float]:
+def _vector_rate(
+    make: Callable[[], Any], action_fn: Callable[[Any, np.random.Generator], np.ndarray], n_steps: int
+) -> Callable[[], float]:
     env = make()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -183,7 +196,9 @@ def _discrete_actions(env: Any, rng: np.random.Generator) -> np.ndarray:
     return rng.integers(0, 2, size=env.num_envs)
 
 
-def bench_vector(env_ids: Sequence[str], sizes: Sequence[int], rounds: int, steps_per_round: int, sync_sizes: Sequence[int]) -> list[Comparison]:
+def bench_vector(
+    env_ids: Sequence[str], sizes: Sequence[int], rounds: int, steps_per_round: int, sync_sizes: Sequence[int]
+) -> list[Comparison]:
     """Env-steps per second of the native vector envs against CartPoleVectorEnv and SyncVectorEnv."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -192,16 +207,58 @@ def bench_vector(env_ids: Sequence[str], sizes: Sequence[int], rounds: int, step
         # Whole episodes per round, so that autoresets weigh in as they do in training.
         steps = steps_per_round if n >= 64 else steps_per_round * 4
         for env_id in env_ids:
-            native = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
+            native = _vector_rate(
+                lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"),
+                _box_actions,
+                steps,
+            )
             cartpole = _vector_rate(lambda: CartPoleVectorEnv(num_envs=n), _discrete_actions, steps)
             c, r, ratio, lo, hi = interleave(native, cartpole, rounds, higher_is_better=True)
-            out.append(Comparison("vector", env_id, "CartPoleVectorEnv", n, "steps/s", c, r, ratio, lo, hi, ">= 1.0 at N=4096", rounds))
+            out.append(
+                Comparison(
+                    "vector",
+                    env_id,
+                    "CartPoleVectorEnv",
+                    n,
+                    "steps/s",
+                    c,
+                    r,
+                    ratio,
+                    lo,
+                    hi,
+                    ">= 1.0 at N=4096",
+                    rounds,
+                )
+            )
             if n in sync_sizes:
                 # The same steps per round on both sides, so both include the same autoresets.
-                native_again = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"), _box_actions, steps)
-                sync = _vector_rate(lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), _box_actions, steps)
-                c, r, ratio, lo, hi = interleave(native_again, sync, max(2, rounds // 4), higher_is_better=True)
-                out.append(Comparison("vector", env_id, f"SyncVectorEnv({env_id.split('/')[-1]})", n, "steps/s", c, r, ratio, lo, hi, ">= 20", max(2, rounds // 4)))
+                native_again = _vector_rate(
+                    lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point"),
+                    _box_actions,
+                    steps,
+                )
+                sync = _vector_rate(
+                    lambda: gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), _box_actions, steps
+                )
+                c, r, ratio, lo, hi = interleave(
+                    native_again, sync, max(2, rounds // 4), higher_is_better=True
+                )
+                out.append(
+                    Comparison(
+                        "vector",
+                        env_id,
+                        f"SyncVectorEnv({env_id.split('/')[-1]})",
+                        n,
+                        "steps/s",
+                        c,
+                        r,
+                        ratio,
+                        lo,
+                        hi,
+                        ">= 20",
+                        max(2, rounds // 4),
+                    )
+                )
     return out
 
 
@@ -228,7 +285,22 @@ def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Compa
             return len(loop_obs) / _time_steps(run, 1)
 
         c, r, ratio, lo, hi = interleave(batched, looped, rounds, higher_is_better=True)
-        out.append(Comparison("expert", f"{env_id} expert batched", "same expert, one obs per call", n_obs, "obs/s", c, r, ratio, lo, hi, ">= 1e6 obs/s", rounds))
+        out.append(
+            Comparison(
+                "expert",
+                f"{env_id} expert batched",
+                "same expert, one obs per call",
+                n_obs,
+                "obs/s",
+                c,
+                r,
+                ratio,
+                lo,
+                hi,
+                ">= 1e6 obs/s",
+                rounds,
+            )
+        )
     return out
 
 
@@ -247,7 +319,15 @@ def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) 
 
         def fps(make: Callable[[], Any]) -> Callable[[], float]:
             def run() -> float:
-                model = PPO("MlpPolicy", make(), n_steps=max(16, timesteps // n_envs // 2), batch_size=64, n_epochs=1, seed=0, device="cpu")
+                model = PPO(
+                    "MlpPolicy",
+                    make(),
+                    n_steps=max(16, timesteps // n_envs // 2),
+                    batch_size=64,
+                    n_epochs=1,
+                    seed=0,
+                    device="cpu",
+                )
                 t0 = time.perf_counter()
                 model.learn(timesteps)
                 return model.num_timesteps / (time.perf_counter() - t0)
@@ -257,7 +337,22 @@ def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) 
         adapter = fps(lambda: make_sb3_vec_env(env_id, n_envs=n_envs, seed=0))
         dummy = fps(lambda: make_vec_env(env_id, n_envs=n_envs, seed=0))
         c, r, ratio, lo, hi = interleave(adapter, dummy, rounds, higher_is_better=True)
-        out.append(Comparison("ppo", f"PPO on VecEnvAdapter({env_id.split('/')[-1]})", "PPO on make_vec_env", n_envs, "frames/s", c, r, ratio, lo, hi, "report", rounds))
+        out.append(
+            Comparison(
+                "ppo",
+                f"PPO on VecEnvAdapter({env_id.split('/')[-1]})",
+                "PPO on make_vec_env",
+                n_envs,
+                "frames/s",
+                c,
+                r,
+                ratio,
+                lo,
+                hi,
+                "report",
+                rounds,
+            )
+        )
     return out
 
 
@@ -295,11 +390,15 @@ def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchRepor
         report.comparisons += bench_single(args.envs, args.rounds, args.single_steps)
     if "vector" in args.groups:
         log("native vector envs vs CartPoleVectorEnv and SyncVectorEnv ...")
-        report.comparisons += bench_vector(args.envs, args.sizes, args.rounds, args.vector_steps, args.sync_sizes)
+        report.comparisons += bench_vector(
+            args.envs, args.sizes, args.rounds, args.vector_steps, args.sync_sizes
+        )
     if "expert" in args.groups:
         log("batched experts ...")
         report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)
     if "ppo" in args.groups:
         log("PPO frames per second ...")
-        report.comparisons += bench_ppo(args.envs, args.ppo_envs, args.ppo_timesteps, max(2, args.rounds // 3))
+        report.comparisons += bench_ppo(
+            args.envs, args.ppo_envs, args.ppo_timesteps, max(2, args.rounds // 3)
+        )
     return report

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 
 class UsageError(Exception):
@@ -59,7 +60,11 @@ def positive_int(text: str) -> int:
 
 # ---------------------------------------------------------------------- envs
 def _add_envs(sub: Any) -> None:
-    p = sub.add_parser("envs", help="list the registered environment ids", description="List the registered fts_gym environment ids, one per line.")
+    p = sub.add_parser(
+        "envs",
+        help="list the registered environment ids",
+        description="List the registered fts_gym environment ids, one per line.",
+    )
     p.set_defaults(func=_run_envs)
 
 
@@ -93,12 +98,14 @@ def _run_rollout(args: argparse.Namespace) -> int:
         env.reset(seed=args.seed)
         env.action_space.seed(args.seed)
         total, steps, info = 0.0, 0, {}
-        for steps in range(1, args.steps + 1):
+        for steps in range(1, args.steps + 1):  # noqa: B007 (read after the loop)
             _, reward, terminated, truncated, info = env.step(env.action_space.sample())
             total += reward
             if terminated or truncated:
                 break
-        print(f"{env_id:32s} steps={steps:4d} return={total:9.3f} final error_norm={info['error_norm']:.3f} t={info['t']:.2f}s")
+        print(
+            f"{env_id:32s} steps={steps:4d} return={total:9.3f} final error_norm={info['error_norm']:.3f} t={info['t']:.2f}s"
+        )
         env.close()
     return 0
 
@@ -114,12 +121,32 @@ def _add_baseline(sub: Any) -> None:
             "so any policy evaluated with the same seed sees the same initial states."
         ),
     )
-    p.add_argument("env_id", nargs="?", default="all", help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (default)")
+    p.add_argument(
+        "env_id",
+        nargs="?",
+        default="all",
+        help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (default)",
+    )
     p.add_argument("--episodes", default="100", metavar="N", help="episodes per env (default 100)")
     p.add_argument("--seed", default="0", metavar="S", help="seed of episode 0 (default 0)")
-    p.add_argument("--env-kwargs", default=None, metavar="JSON", help='env constructor arguments, e.g. \'{"dt": 0.02}\' (single env only)')
-    p.add_argument("--gains", default=None, metavar="JSON", help='expert gains for make_expert, e.g. \'{"alpha": 0.8}\' (single env only)')
-    p.add_argument("--horizon", default=None, metavar="SECONDS", help="episode length in seconds (default: the registry's step count)")
+    p.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="env constructor arguments, e.g. '{\"dt\": 0.02}' (single env only)",
+    )
+    p.add_argument(
+        "--gains",
+        default=None,
+        metavar="JSON",
+        help="expert gains for make_expert, e.g. '{\"alpha\": 0.8}' (single env only)",
+    )
+    p.add_argument(
+        "--horizon",
+        default=None,
+        metavar="SECONDS",
+        help="episode length in seconds (default: the registry's step count)",
+    )
     p.add_argument(
         "--out",
         default=None,
@@ -182,7 +209,13 @@ def _run_baseline(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.set_description(short_name(env_id))
             _, summary = run_baseline(
-                env_id, out, episodes, seed=seed, env_kwargs=env_kwargs, gains=gains, horizon=horizon,
+                env_id,
+                out,
+                episodes,
+                seed=seed,
+                env_kwargs=env_kwargs,
+                gains=gains,
+                horizon=horizon,
                 progress=(lambda _r: bar.update(1)) if bar is not None else None,
             )
             summaries[short_name(env_id)] = summary
@@ -218,8 +251,18 @@ def _add_figures(sub: Any) -> None:
             "Needs matplotlib (extra 'plot')."
         ),
     )
-    p.add_argument("--out", default="baselines/figures", metavar="DIR", help="output directory (default baselines/figures)")
-    p.add_argument("--episodes", default="64", metavar="N", help="initial states per env for the bound and sweep figures (default 64)")
+    p.add_argument(
+        "--out",
+        default="baselines/figures",
+        metavar="DIR",
+        help="output directory (default baselines/figures)",
+    )
+    p.add_argument(
+        "--episodes",
+        default="64",
+        metavar="N",
+        help="initial states per env for the bound and sweep figures (default 64)",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="seed of the sampled initial states (default 0)")
     p.add_argument(
         "--only",
@@ -259,15 +302,43 @@ def _add_train(sub: Any) -> None:
     )
     p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
     p.add_argument("--algo", default="ppo", help="algorithm (only ppo is configured)")
-    p.add_argument("--timesteps", default=None, metavar="N", help="total env steps (default: n_timesteps of the yml), rounded up to whole rollouts")
+    p.add_argument(
+        "--timesteps",
+        default=None,
+        metavar="N",
+        help="total env steps (default: n_timesteps of the yml), rounded up to whole rollouts",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="seed of PPO and the training envs (default 0)")
-    p.add_argument("--out", default="train/models", metavar="DIR", help="parent directory of the run (default train/models)")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its newest complete checkpoint")
+    p.add_argument(
+        "--out",
+        default="train/models",
+        metavar="DIR",
+        help="parent directory of the run (default train/models)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run from its newest complete checkpoint",
+    )
     p.add_argument("--quick", action="store_true", help="small budget (60k steps) for smoke tests")
-    p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
-    p.add_argument("--checkpoint-every", default=None, metavar="N", help="env steps between checkpoints (default: about 10 per run)")
+    p.add_argument(
+        "--hyperparams",
+        default=None,
+        metavar="YML",
+        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        default=None,
+        metavar="N",
+        help="env steps between checkpoints (default: about 10 per run)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--vector", action="store_true", help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env")
+    p.add_argument(
+        "--vector",
+        action="store_true",
+        help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
+    )
     p.set_defaults(func=_run_train)
 
 
@@ -277,15 +348,30 @@ def _run_train(args: argparse.Namespace) -> int:
         raise UsageError(f"unknown --algo {args.algo!r}; only 'ppo' is configured")
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     seed = _int_option("--seed", args.seed, None)
-    every = None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+    every = (
+        None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+    )
     from fts_gym.training.train import stderr_log, train
 
     result = train(
-        env_id, algo=args.algo, timesteps=timesteps, seed=seed, out=args.out, resume=args.resume, quick=args.quick,
-        hyperparams_path=args.hyperparams, checkpoint_every=every, progress_bar=not args.no_progress and sys.stderr.isatty(),
-        log=stderr_log, vector=args.vector,
+        env_id,
+        algo=args.algo,
+        timesteps=timesteps,
+        seed=seed,
+        out=args.out,
+        resume=args.resume,
+        quick=args.quick,
+        hyperparams_path=args.hyperparams,
+        checkpoint_every=every,
+        progress_bar=not args.no_progress and sys.stderr.isatty(),
+        log=stderr_log,
+        vector=args.vector,
     )
-    stats = f" (VecNormalize: {result.vecnormalize_path})" if result.vecnormalize_path.is_file() else " (no normalization)"
+    stats = (
+        f" (VecNormalize: {result.vecnormalize_path})"
+        if result.vecnormalize_path.is_file()
+        else " (no normalization)"
+    )
     print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path}{stats}")
     return 0
 
@@ -298,8 +384,14 @@ def _compare_command(args: argparse.Namespace) -> str:
         parts.append("--envs " + " ".join(args.envs))
     for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
         value = getattr(args, flag)
-        defaults = ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
-        if value is not None and not (flag == "jobs" and value == "1") and not (flag in ("out", "models") and value in defaults):
+        defaults = (
+            ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
+        )
+        if (
+            value is not None
+            and not (flag == "jobs" and value == "1")
+            and not (flag in ("out", "models") and value in defaults)
+        ):
             parts.append(f"--{flag} {value}")
     if args.quick:
         parts.append("--quick")
@@ -316,15 +408,49 @@ def _add_compare(sub: Any) -> None:
             "Jobs run in parallel over --jobs local processes. Needs the 'train' and 'plot' extras."
         ),
     )
-    p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)")
-    p.add_argument("--seeds", default=None, metavar="LIST", help="comma-separated PPO training seeds (default 0,1,2,3,4; 0,1 with --quick)")
-    p.add_argument("--episodes", default=None, metavar="N", help="evaluation episodes per policy (default 100; 10 with --quick)")
-    p.add_argument("--timesteps", default=None, metavar="N", help="training steps per run (default: each env's n_timesteps)")
+    p.add_argument(
+        "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
+    )
+    p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="LIST",
+        help="comma-separated PPO training seeds (default 0,1,2,3,4; 0,1 with --quick)",
+    )
+    p.add_argument(
+        "--episodes",
+        default=None,
+        metavar="N",
+        help="evaluation episodes per policy (default 100; 10 with --quick)",
+    )
+    p.add_argument(
+        "--timesteps",
+        default=None,
+        metavar="N",
+        help="training steps per run (default: each env's n_timesteps)",
+    )
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
-    p.add_argument("--out", default=None, metavar="DIR", help="results directory (default train/results; runs/quick/results with --quick, so a smoke run never overwrites the committed results)")
-    p.add_argument("--models", default=None, metavar="DIR", help="trained runs, reused when budget and hyperparameters match (default train/models; runs/quick/models with --quick)")
-    p.add_argument("--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests")
-    p.add_argument("--hyperparams", default=None, metavar="YML", help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="results directory (default train/results; runs/quick/results with --quick, so a smoke run never overwrites the committed results)",
+    )
+    p.add_argument(
+        "--models",
+        default=None,
+        metavar="DIR",
+        help="trained runs, reused when budget and hyperparameters match (default train/models; runs/quick/models with --quick)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests"
+    )
+    p.add_argument(
+        "--hyperparams",
+        default=None,
+        metavar="YML",
+        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+    )
     p.set_defaults(func=_run_compare)
 
 
@@ -352,15 +478,26 @@ def _run_compare(args: argparse.Namespace) -> int:
     from fts_gym.training.train import stderr_log
 
     result = compare(
-        envs, seeds=seeds, episodes=episodes, timesteps=timesteps, jobs=jobs, out=args.out, models=args.models,
-        quick=args.quick, hyperparams_path=args.hyperparams, command=_compare_command(args), log=stderr_log,
+        envs,
+        seeds=seeds,
+        episodes=episodes,
+        timesteps=timesteps,
+        jobs=jobs,
+        out=args.out,
+        models=args.models,
+        quick=args.quick,
+        hyperparams_path=args.hyperparams,
+        command=_compare_command(args),
+        log=stderr_log,
     )
     for env_id, per_policy in result["summaries"].items():
         cells = []
         for name in ("expert", "ppo"):
             if name in per_policy:
                 s = per_policy[name]
-                cells.append(f"{name} success {100 * s['success_rate']:.0f}% time to goal {s['metrics']['time_to_goal']['median']:.3g} s")
+                cells.append(
+                    f"{name} success {100 * s['success_rate']:.0f}% time to goal {s['metrics']['time_to_goal']['median']:.3g} s"
+                )
         print(f"{env_id:32s} " + "; ".join(cells))
     print(f"wrote {Path(args.out) / 'comparison.md'} ({result['wall_time'] / 60:.1f} min)")
     return 0
@@ -377,18 +514,30 @@ def _add_bench(sub: Any) -> None:
         description="Measure env, vector-env, expert and PPO throughput against references in the same run "
         "(interleaved rounds, median ratio); print a table and write it as JSON.",
     )
-    p.add_argument("--groups", default=",".join(defaults.groups), help="comma-separated subset of single,vector,expert,ppo")
+    p.add_argument(
+        "--groups",
+        default=",".join(defaults.groups),
+        help="comma-separated subset of single,vector,expert,ppo",
+    )
     p.add_argument("--envs", default=",".join(defaults.envs), help="comma-separated env ids")
-    p.add_argument("--sizes", default=",".join(map(str, defaults.sizes)), help="comma-separated vector sizes N")
-    p.add_argument("--rounds", type=positive_int, default=defaults.rounds, help="interleaved rounds per comparison")
-    p.add_argument("--quick", action="store_true", help="3 rounds, fewer steps, N up to 1024 (a smoke run, not for reporting)")
+    p.add_argument(
+        "--sizes", default=",".join(map(str, defaults.sizes)), help="comma-separated vector sizes N"
+    )
+    p.add_argument(
+        "--rounds", type=positive_int, default=defaults.rounds, help="interleaved rounds per comparison"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="3 rounds, fewer steps, N up to 1024 (a smoke run, not for reporting)",
+    )
     p.add_argument("--out", default="bench.json", help="JSON file to write")
     p.set_defaults(func=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from fts_gym.bench import BenchArgs, run_bench
     from fts_gym._io import atomic_write_text
+    from fts_gym.bench import BenchArgs, run_bench
 
     groups = tuple(g for g in args.groups.split(",") if g)
     unknown = set(groups) - {"single", "vector", "expert", "ppo"}
@@ -404,8 +553,16 @@ def _run_bench(args: argparse.Namespace) -> int:
     bench_args = BenchArgs(groups=groups, envs=envs, sizes=sizes, rounds=args.rounds)
     if args.quick:
         bench_args = BenchArgs(
-            groups=groups, envs=envs, sizes=tuple(n for n in sizes if n <= 1024) or (64,), sync_sizes=(64,), rounds=3,
-            single_steps=2000, vector_steps=100, expert_batch=1024, ppo_envs=4, ppo_timesteps=512,
+            groups=groups,
+            envs=envs,
+            sizes=tuple(n for n in sizes if n <= 1024) or (64,),
+            sync_sizes=(64,),
+            rounds=3,
+            single_steps=2000,
+            vector_steps=100,
+            expert_batch=1024,
+            ppo_envs=4,
+            ppo_timesteps=512,
         )
     report = run_bench(bench_args, log=lambda m: print(m, file=sys.stderr))
     print(report.table())
@@ -414,7 +571,15 @@ def _run_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS: list[Callable[[Any], None]] = [_add_envs, _add_rollout, _add_baseline, _add_figures, _add_train, _add_compare, _add_bench]
+COMMANDS: list[Callable[[Any], None]] = [
+    _add_envs,
+    _add_rollout,
+    _add_baseline,
+    _add_figures,
+    _add_train,
+    _add_compare,
+    _add_bench,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -76,9 +76,10 @@ import io
 import json
 import math
 import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -161,7 +162,9 @@ def as_predictor(policy: Any) -> Any:
         return policy
     if callable(policy):
         return CallablePolicy(policy)
-    raise TypeError(f"policy must have a predict(obs, ...) method (PolicyPredictor) or be a callable obs -> action, got {policy!r}")
+    raise TypeError(
+        f"policy must have a predict(obs, ...) method (PolicyPredictor) or be a callable obs -> action, got {policy!r}"
+    )
 
 
 # ---------------------------------------------------------------------- results
@@ -262,7 +265,9 @@ def settling_time(t: Sequence[float], error: Sequence[float], tolerance: float) 
     e = np.asarray(error, dtype=np.float64)
     times = np.asarray(t, dtype=np.float64)
     if e.shape != times.shape or e.ndim != 1 or e.size == 0:
-        raise ValueError(f"t and error must be 1-D of the same nonzero length, got shapes {times.shape} and {e.shape}")
+        raise ValueError(
+            f"t and error must be 1-D of the same nonzero length, got shapes {times.shape} and {e.shape}"
+        )
     inside = e <= tolerance  # NaN errors count as outside
     if not inside[-1]:
         return math.nan
@@ -352,7 +357,12 @@ def run_episode(
     tolerance = float(base.goal_tolerance)
     dt = float(base.dt)
     bound = _bound(policy, obs)
-    ts, errors, states, observations = [float(info["t"])], [float(info["error_norm"])], [np.array(info["state"])], [np.array(obs)]
+    ts, errors, states, observations = (
+        [float(info["t"])],
+        [float(info["error_norm"])],
+        [np.array(info["state"])],
+        [np.array(obs)],
+    )
     clearances = [_clearance(base, info["state"])]
     actions: list[np.ndarray] = []
     inputs: list[np.ndarray] = []
@@ -368,7 +378,9 @@ def run_episode(
         first = False
         action = np.asarray(action)
         if action.size != int(np.prod(shape)):
-            raise ValueError(f"policy {policy!r} returned an action of shape {action.shape}; the env expects {shape}")
+            raise ValueError(
+                f"policy {policy!r} returned an action of shape {action.shape}; the env expects {shape}"
+            )
         action = action.reshape(shape)
         obs, reward, terminated, truncated, info = env.step(action)
         ts.append(float(info["t"]))
@@ -512,8 +524,15 @@ def evaluate(
         if n_episodes is None:
             n_episodes = len(initial_states)
         elif n_episodes != len(initial_states):
-            raise ValueError(f"n_episodes ({n_episodes}) must equal len(initial_states) ({len(initial_states)})")
-    if n_episodes is None or isinstance(n_episodes, bool) or not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
+            raise ValueError(
+                f"n_episodes ({n_episodes}) must equal len(initial_states) ({len(initial_states)})"
+            )
+    if (
+        n_episodes is None
+        or isinstance(n_episodes, bool)
+        or not isinstance(n_episodes, (int, np.integer))
+        or n_episodes < 1
+    ):
         raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"seed must be an integer, got {seed!r}")
@@ -663,7 +682,14 @@ def summarize(
                 max=float(np.max(finite)),
             )
         else:
-            entry.update(median=math.nan, median_ci=[math.nan, math.nan], mean=math.nan, mean_ci=[math.nan, math.nan], min=math.nan, max=math.nan)
+            entry.update(
+                median=math.nan,
+                median_ci=[math.nan, math.nan],
+                mean=math.nan,
+                mean_ci=[math.nan, math.nan],
+                min=math.nan,
+                max=math.nan,
+            )
         metrics[name] = entry
     return {
         "n_episodes": len(episodes),
@@ -847,7 +873,10 @@ def format_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
             cells.append(cell)
         rows.append([f"{name} ({unit})" if unit else name, *cells])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
+    lines = [
+        "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+        for r in rows
+    ]
     lines.insert(1, "-" * len(lines[0]))
     return "\n".join(lines) + "\nmedian [95% bootstrap CI]; '-' = not defined for this env/policy\n"
 

@@ -31,12 +31,20 @@ start at :data:`TRACKING_START` (an offset of 2 m in each coordinate from
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from fts_gym.evaluation import EpisodeResult, default_horizon, evaluate, make_expert_env, run_episode, short_name
+from fts_gym.evaluation import (
+    EpisodeResult,
+    default_horizon,
+    evaluate,
+    make_expert_env,
+    run_episode,
+    short_name,
+)
 
 TRACKING = "fts_gym/UnicycleTracking-v0"
 OBSTACLE = "fts_gym/ObstacleReaching-v0"
@@ -81,7 +89,9 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def expert_rollout(env_id: str, initial_state: Sequence[float], env_kwargs: dict[str, Any] | None = None) -> tuple[EpisodeResult, Any]:
+def expert_rollout(
+    env_id: str, initial_state: Sequence[float], env_kwargs: dict[str, Any] | None = None
+) -> tuple[EpisodeResult, Any]:
     """One expert episode from ``initial_state`` with its trajectory; returns ``(result, unwrapped env)``."""
     env, expert = make_expert_env(env_id, env_kwargs)
     try:
@@ -93,7 +103,9 @@ def expert_rollout(env_id: str, initial_state: Sequence[float], env_kwargs: dict
 
 def _settle_line(ax: Any, ep: EpisodeResult) -> None:
     if math.isfinite(ep.time_to_goal):
-        ax.axvline(ep.time_to_goal, color="0.4", ls=":", lw=1.2, label=f"settled at t = {ep.time_to_goal:.2f} s")
+        ax.axvline(
+            ep.time_to_goal, color="0.4", ls=":", lw=1.2, label=f"settled at t = {ep.time_to_goal:.2f} s"
+        )
 
 
 # ---------------------------------------------------------------------- the paper's five figures
@@ -152,16 +164,43 @@ def fig_obstacle(out_dir: Path) -> list[Path]:
     paths = [_save(fig, out_dir / PAPER_FIGURES[2])]
 
     fig, ax = plt.subplots(figsize=(5.5, 7))
-    ax.add_patch(plt.Circle(obstacle, env.obstacle_radius, color="tab:red", alpha=0.8, label=f"obstacle (radius {env.obstacle_radius:g})"))
-    ax.add_patch(plt.Circle(obstacle, env.safe_distance, fill=False, ls="--", color="tab:orange", lw=1.5, label=f"safe distance $d_c = {env.safe_distance:g}$"))
+    ax.add_patch(
+        plt.Circle(
+            obstacle,
+            env.obstacle_radius,
+            color="tab:red",
+            alpha=0.8,
+            label=f"obstacle (radius {env.obstacle_radius:g})",
+        )
+    )
+    ax.add_patch(
+        plt.Circle(
+            obstacle,
+            env.safe_distance,
+            fill=False,
+            ls="--",
+            color="tab:orange",
+            lw=1.5,
+            label=f"safe distance $d_c = {env.safe_distance:g}$",
+        )
+    )
     ax.plot(tr.state[:, 0], tr.state[:, 1], color="tab:blue", lw=2, label="vehicle path")
     ax.plot(*tr.state[0], "o", color="tab:blue", label="start")
     ax.plot(*goal, "*", color="tab:green", ms=16, label=r"goal $\tau$")
-    ax.plot([tr.state[0, 0], goal[0]], [tr.state[0, 1], goal[1]], color="0.6", lw=0.8, ls=":", label="straight line")
+    ax.plot(
+        [tr.state[0, 0], goal[0]],
+        [tr.state[0, 1], goal[1]],
+        color="0.6",
+        lw=0.8,
+        ls=":",
+        label="straight line",
+    )
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"Vehicle path around the obstacle\n(min clearance ||x-o|| - d_c = {ep.min_clearance:.3f} m)")
+    ax.set_title(
+        f"Vehicle path around the obstacle\n(min clearance ||x-o|| - d_c = {ep.min_clearance:.3f} m)"
+    )
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
     paths.append(_save(fig, out_dir / PAPER_FIGURES[3]))
@@ -193,7 +232,9 @@ def paper_figures(out_dir: str | Path) -> list[Path]:
 
 
 # ---------------------------------------------------------------------- settling time vs bound
-def settling_bound_figure(env_id: str, out_dir: str | Path, n_episodes: int = 64, seed: int = 0) -> Path | None:
+def settling_bound_figure(
+    env_id: str, out_dir: str | Path, n_episodes: int = 64, seed: int = 0
+) -> Path | None:
     """Scatter of measured ``time_to_goal`` against the expert's ``settling_time_bound`` over seeded initial states.
 
     Returns None (no figure) when the expert has no bound for any of the states.
@@ -215,11 +256,26 @@ def settling_bound_figure(env_id: str, out_dir: str | Path, n_episodes: int = 64
     settled = has & np.isfinite(ttg)
     never = has & ~np.isfinite(ttg)
     fig, ax = plt.subplots(figsize=(5.5, 5))
-    top = max(float(np.nanmax(bound[has])), float(np.nanmax(ttg)) if np.isfinite(ttg).any() else 0.0, horizon) * 1.05
+    top = (
+        max(float(np.nanmax(bound[has])), float(np.nanmax(ttg)) if np.isfinite(ttg).any() else 0.0, horizon)
+        * 1.05
+    )
     ax.plot([0, top], [0, top], "k--", lw=1, label="measured = bound")
-    ax.scatter(bound[settled], ttg[settled], s=18, color=ENV_COLORS.get(env_id, "tab:blue"), label=f"settled ({settled.sum()})")
+    ax.scatter(
+        bound[settled],
+        ttg[settled],
+        s=18,
+        color=ENV_COLORS.get(env_id, "tab:blue"),
+        label=f"settled ({settled.sum()})",
+    )
     if never.any():
-        ax.scatter(bound[never], np.full(never.sum(), horizon), marker="x", color="k", label=f"not settled within {horizon:g} s ({never.sum()})")
+        ax.scatter(
+            bound[never],
+            np.full(never.sum(), horizon),
+            marker="x",
+            color="k",
+            label=f"not settled within {horizon:g} s ({never.sum()})",
+        )
     ax.axhline(horizon, color="0.6", lw=0.8, ls=":", label=f"episode end ({horizon:g} s)")
     above = int(np.sum(ttg[settled] > bound[settled]))
     ax.set_xlabel("theoretical settling-time bound at x(0) [s]")
@@ -246,7 +302,10 @@ def settling_bound_figures(out_dir: str | Path, n_episodes: int = 64, seed: int 
 
 # ---------------------------------------------------------------------- control-period sweep
 def dt_sweep(
-    dts: Sequence[float] = SWEEP_DTS, n_episodes: int = 32, seed: int = 0, env_ids: Sequence[str] | None = None
+    dts: Sequence[float] = SWEEP_DTS,
+    n_episodes: int = 32,
+    seed: int = 0,
+    env_ids: Sequence[str] | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
     """Evaluate each expert at each control period with the default horizon in seconds.
 
@@ -286,7 +345,9 @@ def dt_sweep(
     return out
 
 
-def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_episodes: int = 32, seed: int = 0) -> Path:
+def dt_sweep_figure(
+    out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_episodes: int = 32, seed: int = 0
+) -> Path:
     """Four panels against ``dt``: success rate, median settling time, median residual error, median chattering.
 
     The numbers behind the figure go to ``dt_sweep.json`` next to it.
@@ -328,12 +389,16 @@ def dt_sweep_figure(out_dir: str | Path, dts: Sequence[float] = SWEEP_DTS, n_epi
     fig.tight_layout()
     from fts_gym.evaluation import write_summary_json
 
-    write_summary_json(Path(out_dir) / "dt_sweep.json", {"n_episodes": n_episodes, "seed": seed, "results": data})
+    write_summary_json(
+        Path(out_dir) / "dt_sweep.json", {"n_episodes": n_episodes, "seed": seed, "results": data}
+    )
     return _save(fig, Path(out_dir) / "dt_sweep.png")
 
 
 # ---------------------------------------------------------------------- everything
-def make_figures(out_dir: str | Path = "baselines/figures", which: str = "all", n_episodes: int = 64, seed: int = 0) -> list[Path]:
+def make_figures(
+    out_dir: str | Path = "baselines/figures", which: str = "all", n_episodes: int = 64, seed: int = 0
+) -> list[Path]:
     """Draw the figure groups ``"paper"``, ``"bounds"``, ``"sweep"`` (or ``"all"``) into ``out_dir``.
 
     ``n_episodes`` is the number of seeded initial states per env of the bound

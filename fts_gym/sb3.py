@@ -13,7 +13,8 @@ the ``train`` extra and is never imported by ``import fts_gym``.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -44,7 +45,9 @@ class VecEnvAdapter(VecEnv):
     def __init__(self, vector_env: FiniteTimeVectorEnv) -> None:
         base = getattr(vector_env, "unwrapped", vector_env)
         if not isinstance(base, FiniteTimeVectorEnv):
-            raise TypeError(f"VecEnvAdapter needs an fts_gym native vector env (gym.make_vec(id, vectorization_mode='vector_entry_point')), got {vector_env!r}")
+            raise TypeError(
+                f"VecEnvAdapter needs an fts_gym native vector env (gym.make_vec(id, vectorization_mode='vector_entry_point')), got {vector_env!r}"
+            )
         if base.autoreset_mode is not AutoresetMode.SAME_STEP:
             raise ValueError(
                 f"VecEnvAdapter needs autoreset_mode=AutoresetMode.SAME_STEP, got {base.autoreset_mode}; "
@@ -57,8 +60,13 @@ class VecEnvAdapter(VecEnv):
     def reset(self) -> np.ndarray:
         seeds = [s for s in self._seeds] if any(s is not None for s in self._seeds) else None
         options = self._options[0] if self._options else {}
-        if not all(o.keys() == options.keys() and all(np.array_equal(o[k], options[k]) for k in o) for o in self._options[1:]):
-            raise ValueError("VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)")
+        if not all(
+            o.keys() == options.keys() and all(np.array_equal(o[k], options[k]) for k in o)
+            for o in self._options[1:]
+        ):
+            raise ValueError(
+                "VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)"
+            )
         obs, infos = self.vector_env.reset(seed=seeds, options=options or None)
         self._reset_seeds()
         self._reset_options()
@@ -101,9 +109,13 @@ class VecEnvAdapter(VecEnv):
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(f"VecEnvAdapter: sub-envs of a native vector env share their parameters; cannot set {attr_name!r} per env")
+        raise AttributeError(
+            f"VecEnvAdapter: sub-envs of a native vector env share their parameters; cannot set {attr_name!r} per env"
+        )
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         """Call ``method_name`` once on the shared task model (not the batch) and repeat its result per index.
 
         The sub-envs of a native vector env have no objects of their own: a
@@ -133,7 +145,13 @@ def make_sb3_vec_env(env_id: str, n_envs: int, seed: int | None = None, **env_kw
     **env_kwargs
         Constructor arguments of the env (and ``max_episode_steps``).
     """
-    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
+    venv = gym.make_vec(
+        env_id,
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        **env_kwargs,
+    )
     adapter = VecEnvAdapter(venv)
     if seed is not None:
         adapter.seed(seed)

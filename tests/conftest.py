@@ -53,4 +53,3 @@ def make_env():
     yield _make
     for env in made:
         env.close()
-

@@ -74,7 +74,11 @@ def test_paper_counterexample_satisfies_nc_but_is_not_finite_time(x0: float) -> 
 
 
 def test_lipschitz_fields_fail_nc_and_nsc_and_diverge() -> None:
-    for h in (lambda x: -np.asarray(x), lambda x: -3 * np.asarray(x) + np.asarray(x) ** 3, lambda x: -np.sin(x)):
+    for h in (
+        lambda x: -np.asarray(x),
+        lambda x: -3 * np.asarray(x) + np.asarray(x) ** 3,
+        lambda x: -np.sin(x),
+    ):
         assert not necessary_condition(h).holds
         assert not sufficient_condition(h).found
         r = settling_time(h, 0.5)

@@ -54,7 +54,9 @@ def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, argv: list[str], m
 def test_unknown_env_id_in_a_real_process_has_no_traceback(tmp_path) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "fts_gym", "baseline", "Nope-v0", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "unknown env id" in proc.stderr
@@ -70,7 +72,9 @@ def test_help_of_both_subcommands(capsys) -> None:
 
 
 def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
-    code, out, err = run(capsys, "baseline", "LinearSystem-v0", "--episodes", "3", "--seed", "7", "--out", str(tmp_path))
+    code, out, err = run(
+        capsys, "baseline", "LinearSystem-v0", "--episodes", "3", "--seed", "7", "--out", str(tmp_path)
+    )
     assert code == 0, err
     with open(tmp_path / "episodes.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -87,12 +91,25 @@ def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
 
 def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
     code, _, err = run(
-        capsys, "baseline", LINEAR, "--episodes", "2", "--out", str(tmp_path),
-        "--env-kwargs", '{"dt": 0.02}', "--gains", '{"alpha": 0.8}', "--horizon", "2",
+        capsys,
+        "baseline",
+        LINEAR,
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path),
+        "--env-kwargs",
+        '{"dt": 0.02}',
+        "--gains",
+        '{"alpha": 0.8}',
+        "--horizon",
+        "2",
     )
     assert code == 0, err
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["metadata"]["env_kwargs"] == {"dt": 0.02} and summary["metadata"]["gains"] == {"alpha": 0.8}
+    assert summary["metadata"]["env_kwargs"] == {"dt": 0.02} and summary["metadata"]["gains"] == {
+        "alpha": 0.8
+    }
     assert "alpha=0.8" in summary["metadata"]["policy"]
     with open(tmp_path / "episodes.csv", newline="") as fh:
         assert {int(r["steps"]) for r in csv.DictReader(fh)} == {100}  # 2 s at dt = 0.02
@@ -122,7 +139,9 @@ def test_figures_command_writes_every_png(capsys, tmp_path) -> None:
 
     assert set(sweep["results"]) == set(fts_gym.ENV_IDS)
     assert [row["dt"] for row in sweep["results"][LINEAR]] == [0.01, 0.02, 0.05, 0.1, 0.2]
-    assert all(row["horizon"] == pytest.approx(5.0) for row in sweep["results"][LINEAR])  # same seconds at every dt
+    assert all(
+        row["horizon"] == pytest.approx(5.0) for row in sweep["results"][LINEAR]
+    )  # same seconds at every dt
     assert {"settling_vs_bound_LinearSystem-v0.png", "settling_vs_bound_NIntegrator-v0.png"} <= set(names)
     for name in names:
         data = (tmp_path / name).read_bytes()

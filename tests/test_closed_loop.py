@@ -19,7 +19,9 @@ import fts_gym
 from fts_gym.evaluation import settling_time
 
 
-def rollout(env: gym.Env, expert: Any, initial_state: Any, steps: int | None = None) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+def rollout(
+    env: gym.Env, expert: Any, initial_state: Any, steps: int | None = None
+) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """Single-env episode from ``initial_state``; returns sample times, errors (reset included) and the infos."""
     obs, info = env.reset(options={"initial_state": initial_state})
     infos = [info]
@@ -34,7 +36,9 @@ def rollout(env: gym.Env, expert: Any, initial_state: Any, steps: int | None = N
     return t, np.array([i["error_norm"] for i in infos]), infos
 
 
-def vector_rollout(env_id: str, num_envs: int, seed: int = 0, gains: dict | None = None, **env_kwargs: Any) -> dict[str, np.ndarray]:
+def vector_rollout(
+    env_id: str, num_envs: int, seed: int = 0, gains: dict | None = None, **env_kwargs: Any
+) -> dict[str, np.ndarray]:
     """``n`` seeded default resets (sub-env ``i`` has seed ``seed + i``, as a single env reset with it) over one episode."""
     n = num_envs
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
@@ -99,7 +103,9 @@ def test_nintegrator_from_origin_settles_at_paper_target(make_env) -> None:
 
 
 @pytest.mark.parametrize("dt,slack", [(0.05, 2 * 0.05), (0.001, None)])
-def test_linear_system_reaches_tolerance_at_closed_form_time(make_env, dt: float, slack: float | None) -> None:
+def test_linear_system_reaches_tolerance_at_closed_form_time(
+    make_env, dt: float, slack: float | None
+) -> None:
     """A = 0, B = I, K1 = -lambda I: r' = -lambda r - r^alpha, T(r) = ln(1 + lambda r^(1-alpha)) / ((1-alpha) lambda)."""
     lam, alpha = 1.5, 0.5
 
@@ -107,7 +113,14 @@ def test_linear_system_reaches_tolerance_at_closed_form_time(make_env, dt: float
         return math.log(1.0 + lam * r ** (1 - alpha)) / ((1 - alpha) * lam)
 
     for x0 in ([2.0, 0.0], [1.5, -1.0], [3.0, 4.0]):
-        env = make_env("fts_gym/LinearSystem-v0", A=np.zeros((2, 2)), B=np.eye(2), dt=dt, action_scale=1e3, max_episode_steps=round(5 / dt))
+        env = make_env(
+            "fts_gym/LinearSystem-v0",
+            A=np.zeros((2, 2)),
+            B=np.eye(2),
+            dt=dt,
+            action_scale=1e3,
+            max_episode_steps=round(5 / dt),
+        )
         expert = fts_gym.make_expert(env, K1=-lam * np.eye(2), alpha=alpha)
         tol = env.unwrapped.goal_tolerance
         t, e, infos = rollout(env, expert, x0)
@@ -175,8 +188,9 @@ def test_lti_bound_under_saturation() -> None:
 def test_tracking_bound_with_large_dt() -> None:
     r = vector_rollout("fts_gym/UnicycleTracking-v0", 300, dt=0.2, max_episode_steps=100)
     exceed = ~(r["settle"] <= r["bound"])
-    assert not exceed.any(), f"{exceed.sum()} of 300 exceed, {np.isnan(r['settle']).sum()} unsettled, worst {np.nanmax(r['settle'] - r['bound']):.2f} s"
-
+    assert not exceed.any(), (
+        f"{exceed.sum()} of 300 exceed, {np.isnan(r['settle']).sum()} unsettled, worst {np.nanmax(r['settle'] - r['bound']):.2f} s"
+    )
 
 
 @pytest.mark.xfail(
@@ -188,8 +202,9 @@ def test_tracking_bound_with_large_dt() -> None:
 def test_tracking_bound_with_saturating_gains() -> None:
     r = vector_rollout("fts_gym/UnicycleTracking-v0", 1000, gains={"k": 3.0, "alpha": 0.6, "k_omega": 8.0})
     exceed = ~(r["settle"] <= r["bound"])
-    assert not exceed.any(), f"{exceed.sum()} of 1000 exceed, worst {np.nanmax(r['settle'] - r['bound']):.3f} s"
-
+    assert not exceed.any(), (
+        f"{exceed.sum()} of 1000 exceed, worst {np.nanmax(r['settle'] - r['bound']):.3f} s"
+    )
 
 
 @pytest.mark.xfail(
@@ -200,8 +215,9 @@ def test_tracking_bound_with_saturating_gains() -> None:
 )
 def test_nintegrator_alpha_near_lower_limit_stays_at_goal() -> None:
     r = vector_rollout("fts_gym/NIntegrator-v0", 200, gains={"k": 1.0, "alpha": 0.85})
-    assert not np.any(np.isnan(r["settle"])), f"{np.isnan(r['settle']).sum()} of 200 unsettled, final errors up to {r['final_error'].max():.3f}"
-
+    assert not np.any(np.isnan(r["settle"])), (
+        f"{np.isnan(r['settle']).sum()} of 200 unsettled, final errors up to {r['final_error'].max():.3f}"
+    )
 
 
 @pytest.mark.xfail(
@@ -214,5 +230,6 @@ def test_nintegrator_bound_under_saturation() -> None:
     r = vector_rollout("fts_gym/NIntegrator-v0", 300, start_spread=3.0, max_episode_steps=600)
     ok = np.isfinite(r["bound"])
     exceed = ~(r["settle"][ok] <= r["bound"][ok])
-    assert not exceed.any(), f"{np.isnan(r['settle']).sum()} of 300 unsettled, {exceed.sum()} exceed the bound"
-
+    assert not exceed.any(), (
+        f"{np.isnan(r['settle']).sum()} of 300 unsettled, {exceed.sum()} exceed the bound"
+    )

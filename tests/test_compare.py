@@ -31,8 +31,23 @@ def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
         entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
     yml = root / "tiny.yml"
     yml.write_text(yaml.safe_dump(data))
-    argv = ["compare", "--seeds", ",".join(map(str, SEEDS)), "--episodes", str(EPISODES), "--timesteps", "256",
-            "--jobs", "2", "--out", str(root / "results"), "--models", str(root / "models"), "--hyperparams", str(yml)]
+    argv = [
+        "compare",
+        "--seeds",
+        ",".join(map(str, SEEDS)),
+        "--episodes",
+        str(EPISODES),
+        "--timesteps",
+        "256",
+        "--jobs",
+        "2",
+        "--out",
+        str(root / "results"),
+        "--models",
+        str(root / "models"),
+        "--hyperparams",
+        str(yml),
+    ]
     assert cli.main(argv) == 0
     return root, {"argv": argv}
 
@@ -69,7 +84,15 @@ def test_markdown_has_a_side_by_side_table_per_env(smoke: tuple[Path, dict]) -> 
     for env_id in fts_gym.ENV_IDS:
         section = md.split(f"## {env_id}")[1].split("\n## ")[0]
         assert "| metric | Expert | PPO (2 seeds) |" in section
-        for label in ("success rate", "time to goal", "violation rate", "min clearance", "collisions", "effort", "chattering"):
+        for label in (
+            "success rate",
+            "time to goal",
+            "violation rate",
+            "min clearance",
+            "collisions",
+            "effort",
+            "chattering",
+        ):
             assert label in section, (env_id, label)
         assert "PPO / expert" in section
     summary = json.loads((root / "results" / "comparison.json").read_text())
@@ -99,12 +122,41 @@ def test_second_run_reuses_the_trained_models(smoke: tuple[Path, dict]) -> None:
 
 def _episode(i: int, ttg: float, state: list[float]) -> EpisodeResult:
     nan = float("nan")
-    return EpisodeResult(i, 100 + i, ttg, np.isfinite(ttg), -1.0, 0.0, nan, False, 1.0, 0.0, 0.0, 0.01, 0.01, nan, 10, 0.5, state)
+    return EpisodeResult(
+        i,
+        100 + i,
+        ttg,
+        np.isfinite(ttg),
+        -1.0,
+        0.0,
+        nan,
+        False,
+        1.0,
+        0.0,
+        0.0,
+        0.01,
+        0.01,
+        nan,
+        10,
+        0.5,
+        state,
+    )
 
 
 def test_paired_ratio_uses_only_pairs_with_the_same_initial_state_that_both_settled() -> None:
-    expert = PolicyRun("e", "expert", "expert", [_episode(0, 2.0, [0.0]), _episode(1, 1.0, [1.0]), _episode(2, float("nan"), [2.0])])
-    ppo = PolicyRun("e", "ppo_seed0", "ppo", [_episode(0, 1.0, [0.0]), _episode(1, 3.0, [9.0]), _episode(2, 1.0, [2.0])], 0)
+    expert = PolicyRun(
+        "e",
+        "expert",
+        "expert",
+        [_episode(0, 2.0, [0.0]), _episode(1, 1.0, [1.0]), _episode(2, float("nan"), [2.0])],
+    )
+    ppo = PolicyRun(
+        "e",
+        "ppo_seed0",
+        "ppo",
+        [_episode(0, 1.0, [0.0]), _episode(1, 3.0, [9.0]), _episode(2, 1.0, [2.0])],
+        0,
+    )
     assert paired_time_ratio([ppo], expert) == [0.5]
 
 

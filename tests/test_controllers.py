@@ -65,7 +65,9 @@ def hand_tracking(obs: list[float], k: float, alpha: float, k_omega: float) -> t
     return u, -k_omega * sig(d, alpha) + phi_dot, phi_dot
 
 
-def hand_barrier(x_tau: list[float], x_o: list[float], d_c: float, eps: float, k1: float, alpha: float) -> list[float]:
+def hand_barrier(
+    x_tau: list[float], x_o: list[float], d_c: float, eps: float, k1: float, alpha: float
+) -> list[float]:
     """Eq. u consens with the gradient of eq. BF eq (proof of Lemma BF NZ)."""
     sq = sum(v * v for v in x_tau)
     dist = math.sqrt(sum(v * v for v in x_o))
@@ -127,7 +129,11 @@ def test_tracking_matches_hand_computation() -> None:
         obs = [*rng.normal(0, 2, 2), math.cos(th), math.sin(th), *rng.normal(0, 2, 4)]
         u, omega, phi_dot = hand_tracking(obs, k, alpha, kw)
         got = ex.physical_action(obs)
-        assert close(got[0], u) and close(got[1], omega, atol=1e-12 * (1 + abs(phi_dot))), (obs, got, (u, omega))
+        assert close(got[0], u) and close(got[1], omega, atol=1e-12 * (1 + abs(phi_dot))), (
+            obs,
+            got,
+            (u, omega),
+        )
         assert close(ex.field(obs)[2], phi_dot)
 
 
@@ -282,7 +288,9 @@ def test_predict_single_and_batch_shapes_dtype_and_clipping() -> None:
     np.testing.assert_array_equal(ex(batch[3]), actions[3])
 
 
-@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 5)), np.zeros((1, 1, 4)), "abc", [np.nan, 0, 0, 0]])
+@pytest.mark.parametrize(
+    "bad", [np.zeros(3), np.zeros((2, 5)), np.zeros((1, 1, 4)), "abc", [np.nan, 0, 0, 0]]
+)
 def test_predict_rejects_bad_observations(bad: object) -> None:
     ex = make_expert("fts_gym/ObstacleReaching-v0")
     with pytest.raises(ValueError, match="observation"):
@@ -297,7 +305,12 @@ def test_make_expert_binds_env_parameters(make_env) -> None:
     np.testing.assert_array_equal(ex.target, [2.0, 0, 0])
     np.testing.assert_array_equal(ex.action_scale, [7.0])
     np.testing.assert_array_equal(ex.k, [1.0, 2.0, 3.0])
-    by_id = make_expert("fts_gym/NIntegrator-v0", env_kwargs={"n": 3, "a": [0.5, -1.0, 0.2], "target": [2.0, 0, 0], "action_scale": 7.0}, k=[1.0, 2.0, 3.0], alpha=0.9)
+    by_id = make_expert(
+        "fts_gym/NIntegrator-v0",
+        env_kwargs={"n": 3, "a": [0.5, -1.0, 0.2], "target": [2.0, 0, 0], "action_scale": 7.0},
+        k=[1.0, 2.0, 3.0],
+        alpha=0.9,
+    )
     obs = np.random.default_rng(0).normal(size=(5, 3))
     np.testing.assert_array_equal(by_id.physical_action(obs), ex.physical_action(obs))
 
@@ -313,7 +326,14 @@ def test_make_expert_binds_env_parameters(make_env) -> None:
 
     track = make_env("fts_gym/UnicycleTracking-v0", reference="circle")
     assert make_expert(track).speed_bound == track.unwrapped.reference.speed_bound
-    assert make_expert(make_env("fts_gym/UnicycleTracking-v0", reference=lambda t: (np.zeros(2), np.zeros(2), np.zeros(2)))).settling_time_bound(np.r_[1.0, 0, 1, 0, 0, 0, 0, 0]) is None
+    assert (
+        make_expert(
+            make_env(
+                "fts_gym/UnicycleTracking-v0", reference=lambda t: (np.zeros(2), np.zeros(2), np.zeros(2))
+            )
+        ).settling_time_bound(np.r_[1.0, 0, 1, 0, 0, 0, 0, 0])
+        is None
+    )
 
 
 def test_make_expert_accepts_vector_envs() -> None:
@@ -383,7 +403,11 @@ TRACKER = TrackingExpert(k=2.0, alpha=0.7, k_omega=5.0, action_scale=5.0, speed_
 TRACKER_LOW_ALPHA = TrackingExpert(k=2.0, alpha=0.05, k_omega=5.0, action_scale=5.0)
 
 
-@given(re=arrays(np.float64, 2, elements=coord), theta=st.floats(-100, 100), ref=arrays(np.float64, 4, elements=coord))
+@given(
+    re=arrays(np.float64, 2, elements=coord),
+    theta=st.floats(-100, 100),
+    ref=arrays(np.float64, 4, elements=coord),
+)
 def test_tracking_finite_everywhere(re: np.ndarray, theta: float, ref: np.ndarray) -> None:
     obs = np.r_[re, math.cos(theta), math.sin(theta), ref]
     for ex in (TRACKER, TRACKER_LOW_ALPHA):
@@ -401,7 +425,10 @@ def test_tracking_singular_points() -> None:
     assert close(u, float(np.linalg.norm(v)))
     heading = math.atan2(v[1], v[0])
     assert close(ex.field(obs)[2], (v[0] * 0.2 - v[1] * 0.3) / (v @ v))
-    assert close(omega, -5.0 * sig(math.remainder(0.0 - heading, 2 * math.pi), 0.7) + (v[0] * 0.2 - v[1] * 0.3) / (v @ v))
+    assert close(
+        omega,
+        -5.0 * sig(math.remainder(0.0 - heading, 2 * math.pi), 0.7) + (v[0] * 0.2 - v[1] * 0.3) / (v @ v),
+    )
     # F_p = 0 (field cancels the reference velocity): stop and do not turn
     r_e = (np.linalg.norm(v) / 2.0) ** (1 / 0.7) * v / np.linalg.norm(v)
     u, omega = ex.physical_action(np.r_[r_e, 0.0, 1.0, v, 5.0, 5.0])
@@ -422,7 +449,9 @@ def test_barrier_finite_everywhere(x_tau: np.ndarray, x_o: np.ndarray) -> None:
 
 
 LTI = LinearSystemExpert([[0.0, 1.0], [2.0, -1.0]], [[1.0, 0.0], [0.5, 1.0]], alpha=0.5, action_scale=10.0)
-LTI_LOW_ALPHA = LinearSystemExpert([[0.0, 1.0], [2.0, -1.0]], [[1.0, 0.0], [0.5, 1.0]], alpha=0.01, action_scale=10.0)
+LTI_LOW_ALPHA = LinearSystemExpert(
+    [[0.0, 1.0], [2.0, -1.0]], [[1.0, 0.0], [0.5, 1.0]], alpha=0.01, action_scale=10.0
+)
 
 
 @given(x=arrays(np.float64, 2, elements=coord))
@@ -435,7 +464,9 @@ def test_lti_finite_everywhere(x: np.ndarray) -> None:
 
 
 CANONICAL = {
-    n: CanonicalFormExpert(np.linspace(-1, 1, n), [5.0] + [0.0] * (n - 1), k=2.0, alpha=(n - 0.5) / n, action_scale=20.0)
+    n: CanonicalFormExpert(
+        np.linspace(-1, 1, n), [5.0] + [0.0] * (n - 1), k=2.0, alpha=(n - 0.5) / n, action_scale=20.0
+    )
     for n in (1, 2, 4, 6)
 }
 
@@ -454,7 +485,9 @@ def test_canonical_finite_everywhere(n: int, data: st.DataObject) -> None:
 
 def test_canonical_finite_at_goal_and_exact_zeros() -> None:
     for n, ex in CANONICAL.items():
-        assert np.all(ex.physical_action(np.zeros(n)) == -ex.a[0] * 5.0)  # holds x_1 = 5 against the drift a_1 x_1
+        assert np.all(
+            ex.physical_action(np.zeros(n)) == -ex.a[0] * 5.0
+        )  # holds x_1 = 5 against the drift a_1 x_1
         for i in range(n):
             e = np.ones(n)
             e[i] = 0.0
@@ -467,7 +500,9 @@ def test_evaluate_policy_runs_for_every_env(env_id: str, make_env) -> None:
 
     env = make_env(env_id, max_episode_steps=20)
     expert = make_expert(env)
-    rewards, lengths = evaluate_policy(expert, env, n_eval_episodes=2, warn=False, return_episode_rewards=True)
+    rewards, lengths = evaluate_policy(
+        expert, env, n_eval_episodes=2, warn=False, return_episode_rewards=True
+    )
     assert lengths == [20, 20] and all(np.isfinite(rewards))
 
 

@@ -22,7 +22,9 @@ from fts_gym.controllers import (
 sympy = pytest.importorskip("sympy")
 
 
-def symbolic_control(err: np.ndarray, a: np.ndarray, x1d: float, k: np.ndarray, alpha: float) -> tuple[float, list[float]]:
+def symbolic_control(
+    err: np.ndarray, a: np.ndarray, x1d: float, k: np.ndarray, alpha: float
+) -> tuple[float, list[float]]:
     """u of eq. LTI FTC with every d/dt x_i^d obtained by sympy differentiation along x_j' = x_{j+1}.
 
     The sign of each virtual error is fixed from its numerical value at the point
@@ -89,7 +91,11 @@ def test_series_power_matches_symbolic_series() -> None:
 
 def test_series_power_singular_rule() -> None:
     """|s_0| <= threshold: higher coefficients are 0 (deliberate rule); just above it they are the exact ones."""
-    s = [np.array([0.0, 1e-13, -1e-12, 2e-12]), np.array([1.0, 1.0, 1.0, 1.0]), np.array([0.5, 0.5, 0.5, 0.5])]
+    s = [
+        np.array([0.0, 1e-13, -1e-12, 2e-12]),
+        np.array([1.0, 1.0, 1.0, 1.0]),
+        np.array([0.5, 0.5, 0.5, 0.5]),
+    ]
     w = series_sig_power(s, 0.9, threshold=1e-12)
     np.testing.assert_array_equal(w[1][:3], 0.0)
     np.testing.assert_array_equal(w[2][:3], 0.0)
@@ -207,9 +213,14 @@ def test_gain_rules() -> None:
     alpha, n = 0.9, 4
     beta = 0.95
     assert paper_gain_rule(16.0, alpha) == pytest.approx(16.0**0.1 / 2**beta)
-    assert corrected_gain_rule(16.0, alpha, n) == pytest.approx(2 * math.cos(math.pi / 5) * 16.0**0.05 / 2**beta)
+    assert corrected_gain_rule(16.0, alpha, n) == pytest.approx(
+        2 * math.cos(math.pi / 5) * 16.0**0.05 / 2**beta
+    )
     err = np.array([-5.0, 0.3, -0.2, 0.1])
-    for rule, fn in (("corrected", lambda V: corrected_gain_rule(V, alpha, n)), ("paper", lambda V: paper_gain_rule(V, alpha))):
+    for rule, fn in (
+        ("corrected", lambda V: corrected_gain_rule(V, alpha, n)),
+        ("paper", lambda V: paper_gain_rule(V, alpha)),
+    ):
         k = canonical_gain_lower_bound(err, alpha, rule=rule)
         assert fn(canonical_lyapunov(err, k, alpha)) == pytest.approx(k, rel=1e-6)
         assert fn(canonical_lyapunov(err, 0.99 * k, alpha)) > 0.99 * k  # a smaller gain violates the rule

@@ -34,7 +34,10 @@ SPEC = {
 EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0
 
 #: Warnings Gymnasium's checker is entitled to give: relative coordinates are unbounded.
-ALLOWED_CHECKER_WARNINGS = ("observation space minimum value is -infinity", "observation space maximum value is infinity")
+ALLOWED_CHECKER_WARNINGS = (
+    "observation space minimum value is -infinity",
+    "observation space maximum value is infinity",
+)
 
 
 def test_env_ids_are_registered_with_their_episode_lengths() -> None:
@@ -247,7 +250,9 @@ def _check_info(env_id: str, env: gym.Env, obs: np.ndarray, info: dict, t: float
     assert info["error_norm"] == pytest.approx(_expected_error_norm(env_id, env, obs), rel=1e-12, abs=1e-12)
     assert type(info["is_success"]) is bool and info["is_success"] is (info["error_norm"] <= u.goal_tolerance)
     assert type(info["cost"]) is float and info["cost"] in (0.0, 1.0)
-    assert isinstance(info["action_physical"], np.ndarray) and info["action_physical"].shape == (SPEC[env_id][1],)
+    assert isinstance(info["action_physical"], np.ndarray) and info["action_physical"].shape == (
+        SPEC[env_id][1],
+    )
     assert type(info["saturated"]) is bool
     np.testing.assert_allclose(obs, _expected_obs(env_id, env, info["state"], t), rtol=0, atol=1e-12)
 
@@ -283,7 +288,9 @@ def test_reward_follows_the_documented_formula(env_id: str, make_env) -> None:
         _, reward, terminated, _, info = env.step(action)
         a = np.clip(action.astype(np.float64), -1, 1)
         e = info["error_norm"]
-        expected = -dt * (e / error_scale + e / (e + tol) + EFFORT_WEIGHT * float(a @ a) + VIOLATION_WEIGHT * info["cost"])
+        expected = -dt * (
+            e / error_scale + e / (e + tol) + EFFORT_WEIGHT * float(a @ a) + VIOLATION_WEIGHT * info["cost"]
+        )
         expected -= COLLISION_PENALTY * float(terminated)
         assert reward == pytest.approx(expected, rel=1e-12, abs=1e-15)
         if terminated:
@@ -364,8 +371,12 @@ def test_tracking_initial_states_respect_the_documented_distribution(make_env) -
         assert abs(x - r0[0]) <= 2.0 and abs(y - r0[1]) <= 2.0 and -math.pi <= theta <= math.pi
 
 
-@pytest.mark.parametrize("env_id, spread", [("fts_gym/NIntegrator-v0", 1.0), ("fts_gym/LinearSystem-v0", 2.0)])
-def test_linear_initial_states_respect_the_documented_distribution(make_env, env_id: str, spread: float) -> None:
+@pytest.mark.parametrize(
+    "env_id, spread", [("fts_gym/NIntegrator-v0", 1.0), ("fts_gym/LinearSystem-v0", 2.0)]
+)
+def test_linear_initial_states_respect_the_documented_distribution(
+    make_env, env_id: str, spread: float
+) -> None:
     u = make_env(env_id).unwrapped
     states = np.array([u.reset(seed=s)[1]["state"] for s in range(40)])
     assert np.all(np.abs(states) <= spread) and np.max(np.abs(states)) > 0.8 * spread
@@ -381,14 +392,16 @@ def test_cost_inside_safe_distance_and_termination_inside_obstacle(make_env) -> 
     assert info["cost"] == 0.0
     # Distances after each step (exact single-integrator steps of length dt).
     distances = [d_c + 0.5 * dt - k * dt for k in range(1, 100)]
-    for k, distance in enumerate(distances, start=1):
+    for k, distance in enumerate(distances, start=1):  # noqa: B007 (k is read after the loop)
         _, reward, terminated, _, info = env.step(down.astype(np.float32))
         assert np.linalg.norm(info["state"] - o) == pytest.approx(distance, abs=1e-12)
         assert info["cost"] == (1.0 if distance < d_c else 0.0)
         assert terminated is (distance < radius)
         if terminated:
             e = info["error_norm"]
-            expected = -dt * (e / 10.0 + e / (e + 0.05) + EFFORT_WEIGHT + VIOLATION_WEIGHT) - COLLISION_PENALTY
+            expected = (
+                -dt * (e / 10.0 + e / (e + 0.05) + EFFORT_WEIGHT + VIOLATION_WEIGHT) - COLLISION_PENALTY
+            )
             assert reward == pytest.approx(expected, rel=1e-12)
             break
     assert terminated and k == 1 + int((d_c - radius) / dt)
@@ -410,7 +423,9 @@ def test_obstacle_in_three_dimensions(make_env) -> None:
     _gym_check(env)
     obs, info = env.reset(seed=0)
     assert info["state"].shape == (3,)
-    np.testing.assert_allclose(obs, np.concatenate([info["state"] - u.goal, info["state"] - u.obstacle]), atol=1e-15)
+    np.testing.assert_allclose(
+        obs, np.concatenate([info["state"] - u.goal, info["state"] - u.obstacle]), atol=1e-15
+    )
     # Collision in the third dimension counts too.
     _, info = env.reset(options={"initial_state": u.obstacle + [0.0, 0.0, 1.05]})
     assert info["cost"] == 1.0
@@ -426,7 +441,9 @@ def test_randomized_layout_keeps_the_papers_assumption(make_env) -> None:
         obs, info = env.reset(seed=seed)
         assert np.linalg.norm(u.obstacle - u.goal) > 2.0 * u.safe_distance
         assert np.linalg.norm(info["state"] - u.obstacle) > u.safe_distance
-        np.testing.assert_allclose(obs, np.concatenate([info["state"] - u.goal, info["state"] - u.obstacle]), atol=1e-15)
+        np.testing.assert_allclose(
+            obs, np.concatenate([info["state"] - u.goal, info["state"] - u.obstacle]), atol=1e-15
+        )
         layouts.add((tuple(u.goal), tuple(u.obstacle)))
     assert len(layouts) == 60  # redrawn every episode
     # The reward, error and collision use the current episode's layout; the same
@@ -506,7 +523,12 @@ def test_user_callable_reference(make_env) -> None:
     for k in range(1, 4):
         obs, *_, info = env.step(np.array([0.5, 0.5], dtype=np.float32))
         r, v, a = spiral(k * u.dt)
-        np.testing.assert_allclose(obs, [*(info["state"][:2] - r), *np.cos(info["state"][2:]), *np.sin(info["state"][2:]), *v, *a], atol=1e-14)
+        np.testing.assert_allclose(
+            obs,
+            [*(info["state"][:2] - r), *np.cos(info["state"][2:]), *np.sin(info["state"][2:]), *v, *a],
+            atol=1e-14,
+        )
+
     # A user callable that fails later in the episode is reported, not silently propagated.
     # The reference is tabulated at the control instants k*dt ahead of use, so the
     # failure surfaces as soon as its instant is tabulated (here: at reset), naming t.
@@ -569,7 +591,12 @@ EXACTNESS_CASES = [
     # (env_id, kwargs, initial_state, normalized action)
     ("fts_gym/UnicycleTracking-v0", {}, [0.3, -1.2, 2.5], [0.8, -0.6]),
     ("fts_gym/UnicycleTracking-v0", {}, [1.0, 2.0, -0.4], [1.0, 0.0]),  # omega = 0: straight line
-    ("fts_gym/UnicycleTracking-v0", {"action_scale": [5.0, 200.0]}, [0.0, 0.0, 0.1], [0.9, 1.0]),  # large omega
+    (
+        "fts_gym/UnicycleTracking-v0",
+        {"action_scale": [5.0, 200.0]},
+        [0.0, 0.0, 0.1],
+        [0.9, 1.0],
+    ),  # large omega
     ("fts_gym/UnicycleTracking-v0", {"action_scale": [5.0, 200.0]}, [-2.0, 1.0, 7.0], [-0.7, -0.83]),
     ("fts_gym/ObstacleReaching-v0", {}, [-1.0, 0.5], [0.7, -1.0]),
     ("fts_gym/ObstacleReaching-v0", {"n": 3}, [0.5, -1.0, 2.0], [0.1, 0.9, -0.4]),
@@ -577,13 +604,20 @@ EXACTNESS_CASES = [
     ("fts_gym/NIntegrator-v0", {"a": [-1.0, -2.0, -1.0, 0.5]}, [0.5, -0.3, 0.2, 0.1], [-0.9]),
     ("fts_gym/NIntegrator-v0", {"n": 3, "a": [2.0, 0.0, -3.0]}, [1.0, -1.0, 0.5], [0.25]),
     ("fts_gym/LinearSystem-v0", {}, [1.5, -0.7], [0.4, -0.9]),
-    ("fts_gym/LinearSystem-v0", {"random_system_seed": 3, "n": 4}, [0.2, -0.4, 1.0, 0.6], [0.5, -0.2, 0.1, 0.9]),
+    (
+        "fts_gym/LinearSystem-v0",
+        {"random_system_seed": 3, "n": 4},
+        [0.2, -0.4, 1.0, 0.6],
+        [0.5, -0.2, 0.1, 0.9],
+    ),
 ]
 
 
 @pytest.mark.parametrize("dt", [0.01, 0.05, 0.2])
 @pytest.mark.parametrize("env_id, kwargs, x0, action", EXACTNESS_CASES)
-def test_one_step_equals_solve_ivp(env_id: str, kwargs: dict, x0: list, action: list, dt: float, make_env) -> None:
+def test_one_step_equals_solve_ivp(
+    env_id: str, kwargs: dict, x0: list, action: list, dt: float, make_env
+) -> None:
     env = make_env(env_id, dt=dt, **kwargs)
     x0 = np.asarray(x0, dtype=np.float64)
     action = np.asarray(action, dtype=np.float32)

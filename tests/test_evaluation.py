@@ -47,7 +47,9 @@ def test_settling_time_definition() -> None:
     t = [0.0, 1.0, 2.0, 3.0, 4.0]
     assert settling_time(t, [0.01, 0.01, 0.01, 0.01, 0.01], 0.05) == 0.0  # t=0 counts
     assert settling_time(t, [1.0, 0.5, 0.04, 0.03, 0.02], 0.05) == 2.0
-    assert settling_time(t, [1.0, 0.04, 0.2, 0.03, 0.05], 0.05) == 3.0  # left and came back: the last entry counts
+    assert (
+        settling_time(t, [1.0, 0.04, 0.2, 0.03, 0.05], 0.05) == 3.0
+    )  # left and came back: the last entry counts
     assert math.isnan(settling_time(t, [1.0, 0.01, 0.01, 0.01, 0.06], 0.05))  # leaves at the end
     assert math.isnan(settling_time(t, [1.0, 0.01, 0.01, 0.01, math.nan], 0.05))
     assert math.isnan(settling_time(t, [1.0] * 5, 0.05))
@@ -112,7 +114,9 @@ def test_obstacle_metrics_cost_clearance_and_collision() -> None:
     assert still.cost == still.steps == 300  # every step ends inside the safe distance
     assert not still.collision and not still.success and math.isnan(still.time_to_goal)
     # Drive into the obstacle: collision terminates the episode.
-    [crash] = evaluate(lambda obs: -np.clip(obs[2:], -1, 1), OBSTACLE, 1, initial_states=[o + np.array([3.0, 0.0])])
+    [crash] = evaluate(
+        lambda obs: -np.clip(obs[2:], -1, 1), OBSTACLE, 1, initial_states=[o + np.array([3.0, 0.0])]
+    )
     assert crash.collision and not crash.success
     assert crash.steps < 300
     assert crash.min_clearance < 1.0 - d_c  # ended inside the obstacle radius
@@ -238,9 +242,14 @@ def test_summarize_counts_nans_and_brackets_the_median() -> None:
     assert ttg["median_ci"][0] <= ttg["median"] <= ttg["median_ci"][1]
     assert ttg["mean_ci"][0] <= ttg["mean"] <= ttg["mean_ci"][1]
     assert s["success_rate"] == pytest.approx(np.mean([e.success for e in eps]))
-    assert s["metrics"]["min_clearance"]["n_nan"] == 16 and math.isnan(s["metrics"]["min_clearance"]["median"])
+    assert s["metrics"]["min_clearance"]["n_nan"] == 16 and math.isnan(
+        s["metrics"]["min_clearance"]["median"]
+    )
     assert summarize(eps, n_boot=500, seed=1) == s  # seeded: reproducible
-    assert summarize(eps, n_boot=500, seed=2)["metrics"]["effort"]["mean_ci"] != s["metrics"]["effort"]["mean_ci"]
+    assert (
+        summarize(eps, n_boot=500, seed=2)["metrics"]["effort"]["mean_ci"]
+        != s["metrics"]["effort"]["mean_ci"]
+    )
     assert set(s["metrics"]) == set(METRICS)
 
 
@@ -274,8 +283,13 @@ def test_csv_and_json_round_trip(tmp_path) -> None:
     jpath = write_summary_json(tmp_path / "out" / "summary.json", s)
     loaded = json.loads(jpath.read_text())  # strict JSON: NaN written as null
     assert loaded["metrics"]["time_to_goal"]["median"] is None
-    assert loaded["metrics"]["min_clearance"]["median"] == pytest.approx(s["metrics"]["min_clearance"]["median"])
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["episodes.csv", "summary.json"]  # no temp files left
+    assert loaded["metrics"]["min_clearance"]["median"] == pytest.approx(
+        s["metrics"]["min_clearance"]["median"]
+    )
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "episodes.csv",
+        "summary.json",
+    ]  # no temp files left
 
 
 def test_format_table_shows_every_summary_and_metric() -> None:
@@ -308,7 +322,14 @@ def test_linear_expert_time_to_goal_matches_the_closed_form(dt: float, make_env)
     T(r0 -> tol); the sampled loop must settle within two control periods of it.
     """
     lam, alpha, tol = 2.0, 0.5, 0.05
-    env = make_env(LINEAR, A=np.zeros((2, 2)), B=np.eye(2), action_scale=1000.0, dt=dt, max_episode_steps=int(round(3.0 / dt)))
+    env = make_env(
+        LINEAR,
+        A=np.zeros((2, 2)),
+        B=np.eye(2),
+        action_scale=1000.0,
+        dt=dt,
+        max_episode_steps=int(round(3.0 / dt)),
+    )
     expert = fts_gym.make_expert(env, K1=-lam * np.eye(2), alpha=alpha)
     for ep in evaluate(expert, env, 6, seed=0):
         T = ftc_closed_form_time(float(np.linalg.norm(ep.initial_state)), tol, lam, alpha)

@@ -57,8 +57,15 @@ def test_tracking_scene_draws_the_reference_path_and_heading(make_env) -> None:
 
 def test_renderer_draws_one_dimensional_points_and_no_obstacle() -> None:
     renderer = Renderer("rgb_array", fps=10, size=200)
-    scene = {"vehicle": np.array([1.0]), "heading": None, "goal": np.array([0.0]), "path": None,
-             "trail": np.zeros((0, 1)), "obstacle": None, "text": "1-D"}
+    scene = {
+        "vehicle": np.array([1.0]),
+        "heading": None,
+        "goal": np.array([0.0]),
+        "path": None,
+        "trail": np.zeros((0, 1)),
+        "obstacle": None,
+        "text": "1-D",
+    }
     frame = renderer.draw(scene)
     assert frame.shape == (200, 200, 3)
     assert not _has_color(frame, OBSTACLE, 1)
@@ -89,8 +96,12 @@ def test_missing_pygame_names_the_render_extra(monkeypatch) -> None:
 def test_record_video_writes_an_mp4(tmp_path) -> None:
     from gymnasium.wrappers import RecordVideo
 
-    env = RecordVideo(gym.make("fts_gym/ObstacleReaching-v0", render_mode="rgb_array", max_episode_steps=15),
-                      str(tmp_path / "videos"), episode_trigger=lambda i: True, disable_logger=True)
+    env = RecordVideo(
+        gym.make("fts_gym/ObstacleReaching-v0", render_mode="rgb_array", max_episode_steps=15),
+        str(tmp_path / "videos"),
+        episode_trigger=lambda i: True,
+        disable_logger=True,
+    )
     env.reset(seed=0)
     done = False
     while not done:

@@ -32,7 +32,9 @@ def test_uniform_equals_generator_random_through_path_changes(n: int) -> None:
     streams, reference = Streams(_generators(range(n))), _generators(range(n))
     everyone, some = np.arange(n), np.arange(0, n, 3)
     for count in (3, 1, 2):
-        assert np.array_equal(streams.uniform(everyone, count), np.array([g.random(count) for g in reference]))
+        assert np.array_equal(
+            streams.uniform(everyone, count), np.array([g.random(count) for g in reference])
+        )
         assert np.array_equal(streams.uniform(some, 2), np.array([reference[i].random(2) for i in some]))
         normals = [g.normal(size=2) for g in streams.generators(some)]
         assert all(np.array_equal(x, reference[i].normal(size=2)) for x, i in zip(normals, some))
@@ -45,7 +47,9 @@ def test_random_batch_subset_and_single_generator() -> None:
     streams, reference = Streams(_generators(range(40))), _generators(range(40))
     batch = RandomBatch(streams, np.arange(5, 40))
     assert len(batch) == 35
-    assert np.array_equal(batch.subset([0, 2]).uniform(2), np.array([reference[5].random(2), reference[7].random(2)]))
+    assert np.array_equal(
+        batch.subset([0, 2]).uniform(2), np.array([reference[5].random(2), reference[7].random(2)])
+    )
     g, h = seeding.np_random(4)[0], seeding.np_random(4)[0]
     assert np.array_equal(RandomBatch.of(g).uniform(3)[0], h.random(3))
     assert RandomBatch.of(g).generators() == [g]

@@ -94,7 +94,9 @@ def test_unicycle_step_matches_the_arc_formula(x, y, th, u, w, dt) -> None:
     got = _uni(x, y, th, u, w, dt)
     expected = _arc(x, y, th, u, w, dt)
     # The carried cosine and sine are those of the new heading.
-    np.testing.assert_allclose(got[3:], [math.cos(got[2]), math.sin(got[2])], rtol=0, atol=1e-14 * (1 + abs(got[2])))
+    np.testing.assert_allclose(
+        got[3:], [math.cos(got[2]), math.sin(got[2])], rtol=0, atol=1e-14 * (1 + abs(got[2]))
+    )
     got = got[:3]
     # The closed form loses about eps * |u / w| to cancellation; the step itself does not.
     tol = 1e-14 * (1.0 + abs(x) + abs(y)) + 1e-13 * abs(u / w) * (1.0 + abs(th))
@@ -105,7 +107,9 @@ def test_unicycle_step_matches_the_arc_formula(x, y, th, u, w, dt) -> None:
 @given(finite, finite, st.floats(-20.0, 20.0), st.floats(-10.0, 10.0), periods)
 def test_unicycle_step_without_turning_is_a_straight_line(x, y, th, u, dt) -> None:
     got = _uni(x, y, th, u, 0.0, dt)[:3]
-    np.testing.assert_allclose(got, [x + u * dt * math.cos(th), y + u * dt * math.sin(th), th], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        got, [x + u * dt * math.cos(th), y + u * dt * math.sin(th), th], rtol=0, atol=1e-14
+    )
     assert got[2] == th
 
 
@@ -135,7 +139,17 @@ def test_unicycle_back_ends_agree_bitwise(seed: int) -> None:
     c, s = np.cos(th), np.sin(th)
     batch = unicycle_step(x, y, th, c, s, u, w, 0.05, ARRAY)
     for i in range(16):
-        single = unicycle_step(float(x[i]), float(y[i]), float(th[i]), float(c[i]), float(s[i]), float(u[i]), float(w[i]), 0.05, SCALAR)
+        single = unicycle_step(
+            float(x[i]),
+            float(y[i]),
+            float(th[i]),
+            float(c[i]),
+            float(s[i]),
+            float(u[i]),
+            float(w[i]),
+            0.05,
+            SCALAR,
+        )
         assert [float(c[i]) for c in batch] == single
 
 
@@ -149,9 +163,7 @@ def test_single_integrator_step(x, v, dt) -> None:
 # ---------------------------------------------------------------------- linear systems
 def test_canonical_form_structure() -> None:
     A, B = canonical_form([-1.0, -2.0, -1.0, 0.5])
-    np.testing.assert_array_equal(
-        A, [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [-1.0, -2.0, -1.0, 0.5]]
-    )
+    np.testing.assert_array_equal(A, [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [-1.0, -2.0, -1.0, 0.5]])
     np.testing.assert_array_equal(B, [[0.0], [0.0], [0.0], [1.0]])
     A1, B1 = canonical_form([3.0])
     np.testing.assert_array_equal(A1, [[3.0]])
@@ -212,7 +224,15 @@ def test_linear_zoh_with_sparse_matrices() -> None:
 
 
 # ---------------------------------------------------------------------- references
-BUILT_INS = [Sinusoid(), Circle(), Circle(radius=3.0, rate=-1.2, center=(1.0, -2.0)), FigureEight(), FigureEight(3.0, 0.8), StraightLine(), StraightLine((-2.0, 0.3), (1.0, 1.0))]
+BUILT_INS = [
+    Sinusoid(),
+    Circle(),
+    Circle(radius=3.0, rate=-1.2, center=(1.0, -2.0)),
+    FigureEight(),
+    FigureEight(3.0, 0.8),
+    StraightLine(),
+    StraightLine((-2.0, 0.3), (1.0, 1.0)),
+]
 
 
 @pytest.mark.parametrize("ref", BUILT_INS, ids=repr)
@@ -268,7 +288,9 @@ def test_make_reference() -> None:
 
 
 def test_callable_reference_on_both_back_ends() -> None:
-    ref = CallableReference(lambda t: ([math.sin(t), t], [math.cos(t), 1.0], [-math.sin(t), 0.0]), speed_bound=math.sqrt(2))
+    ref = CallableReference(
+        lambda t: ([math.sin(t), t], [math.cos(t), 1.0], [-math.sin(t), 0.0]), speed_bound=math.sqrt(2)
+    )
     assert ref.speed_bound == math.sqrt(2)
     single = ref.components(0.4, SCALAR)
     assert all(type(v) is float for v in single)
@@ -297,13 +319,28 @@ def test_callable_reference_is_checked(fn, match: str) -> None:
     [
         (lambda: Circle(radius=0.0), r"Circle: radius must be a finite number > 0, got 0\.0"),
         (lambda: Circle(rate=math.nan), "Circle: rate must be finite, got nan"),
-        (lambda: Circle(center=(0.0,)), r"Circle: center must have shape \(2,\), got shape \(1,\): \(0\.0,\)"),
+        (
+            lambda: Circle(center=(0.0,)),
+            r"Circle: center must have shape \(2,\), got shape \(1,\): \(0\.0,\)",
+        ),
         (lambda: Circle(center=("a", 1.0)), r"Circle: center must be an array of numbers, got \('a', 1\.0\)"),
         (lambda: FigureEight(size=-1.0), "FigureEight: size must be a finite number > 0, got -1.0"),
-        (lambda: FigureEight(rate=True), "FigureEight: rate must be a number or an array of numbers, got True"),
-        (lambda: StraightLine(velocity=(1.0, math.inf)), r"StraightLine: velocity must be finite, got \(1\.0, inf\)"),
-        (lambda: StraightLine(origin=3.0), r"StraightLine: origin must have shape \(2,\), got shape \(\): 3\.0"),
-        (lambda: CallableReference(lambda t: ([0, 0], [0, 0], [0, 0]), speed_bound=-1.0), "speed_bound must be >= 0 or None, got -1.0"),
+        (
+            lambda: FigureEight(rate=True),
+            "FigureEight: rate must be a number or an array of numbers, got True",
+        ),
+        (
+            lambda: StraightLine(velocity=(1.0, math.inf)),
+            r"StraightLine: velocity must be finite, got \(1\.0, inf\)",
+        ),
+        (
+            lambda: StraightLine(origin=3.0),
+            r"StraightLine: origin must have shape \(2,\), got shape \(\): 3\.0",
+        ),
+        (
+            lambda: CallableReference(lambda t: ([0, 0], [0, 0], [0, 0]), speed_bound=-1.0),
+            "speed_bound must be >= 0 or None, got -1.0",
+        ),
     ],
 )
 def test_built_in_reference_arguments_are_checked(build, match: str) -> None:

@@ -19,8 +19,7 @@ import yaml
 pytest.importorskip("stable_baselines3")
 
 import fts_gym
-from fts_gym import cli
-from fts_gym import _io
+from fts_gym import _io, cli
 from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner, make_runner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor
@@ -59,7 +58,9 @@ def test_yml_values_are_accepted_by_sb3_ppo(env_id: str) -> None:
 
     raw = load_hyperparams_file()[env_id]
     hp = interpret(raw)
-    assert 10_000 <= hp.n_timesteps <= 2_000_000  # the full 4 envs x 5 seeds comparison stays well under an hour on 2 cores
+    assert (
+        10_000 <= hp.n_timesteps <= 2_000_000
+    )  # the full 4 envs x 5 seeds comparison stays well under an hour on 2 cores
     assert isinstance(raw["policy_kwargs"], str)  # rl-zoo3 evaluates the string
     venv = make_vec_env(env_id, n_envs=hp.n_envs, seed=0)
     if hp.normalize is not None:
@@ -74,8 +75,15 @@ def test_yml_values_are_accepted_by_sb3_ppo(env_id: str) -> None:
 
 
 def test_interpret_follows_rl_zoo3_conventions() -> None:
-    hp = interpret({"n_timesteps": 1e5, "learning_rate": "lin_3e-4", "normalize": "dict(norm_obs=False)", "gamma": 0.98,
-                    "policy_kwargs": "dict(net_arch=[8], activation_fn=nn.ReLU)"})
+    hp = interpret(
+        {
+            "n_timesteps": 1e5,
+            "learning_rate": "lin_3e-4",
+            "normalize": "dict(norm_obs=False)",
+            "gamma": 0.98,
+            "policy_kwargs": "dict(net_arch=[8], activation_fn=nn.ReLU)",
+        }
+    )
     from torch import nn
 
     assert hp.n_timesteps == 100_000 and hp.n_envs == 1
@@ -94,7 +102,9 @@ def test_interpret_follows_rl_zoo3_conventions() -> None:
 
 
 # ---------------------------------------------------------------------- atomic writes
-def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_atomic_write_keeps_the_old_file_when_the_write_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     target = tmp_path / "f.json"
     _io.atomic_write_json(target, {"v": 1})
 
@@ -110,7 +120,14 @@ def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path: Path, mo
 
 # ---------------------------------------------------------------------- train, checkpoints, predictor
 def test_train_writes_model_statistics_checkpoints_and_curve(tmp_path: Path) -> None:
-    result = train("fts_gym/LinearSystem-v0", timesteps=300, seed=1, out=tmp_path, hyperparams=dict(TINY, normalize=True), checkpoint_every=128)
+    result = train(
+        "fts_gym/LinearSystem-v0",
+        timesteps=300,
+        seed=1,
+        out=tmp_path,
+        hyperparams=dict(TINY, normalize=True),
+        checkpoint_every=128,
+    )
     run = run_dir_for(tmp_path, "fts_gym/LinearSystem-v0", 1)
     assert result.run_dir == run
     assert result.total_timesteps == result.num_timesteps == 320  # rounded up to whole rollouts of 64
@@ -135,7 +152,11 @@ def test_predictor_normalizes_raw_observations_with_saved_statistics(tmp_path: P
     assert not np.allclose(vecnorm.obs_rms.mean, 0.0)  # statistics were learned, so normalization matters
     env = gym.make("fts_gym/UnicycleTracking-v0")
     obs, _ = env.reset(seed=3)
-    normalized = np.clip((obs - vecnorm.obs_rms.mean) / np.sqrt(vecnorm.obs_rms.var + vecnorm.epsilon), -vecnorm.clip_obs, vecnorm.clip_obs)
+    normalized = np.clip(
+        (obs - vecnorm.obs_rms.mean) / np.sqrt(vecnorm.obs_rms.var + vecnorm.epsilon),
+        -vecnorm.clip_obs,
+        vecnorm.clip_obs,
+    )
     expected, _ = predictor.model.predict(normalized, deterministic=True)
     action, state = predictor.predict(obs)
     assert state is None and action.shape == (2,)
@@ -149,7 +170,9 @@ def test_predictor_normalizes_raw_observations_with_saved_statistics(tmp_path: P
 
 
 def test_run_without_normalization_has_no_statistics_and_predicts_from_raw_obs(tmp_path: Path) -> None:
-    result = train("fts_gym/LinearSystem-v0", timesteps=64, out=tmp_path, hyperparams=dict(TINY, normalize=False))
+    result = train(
+        "fts_gym/LinearSystem-v0", timesteps=64, out=tmp_path, hyperparams=dict(TINY, normalize=False)
+    )
     assert not result.vecnormalize_path.exists()
     predictor = load_predictor(result.run_dir)
     obs = np.array([0.5, -1.5])
@@ -171,7 +194,9 @@ def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 60.
         if list_checkpoints(run):
             return
         if proc.poll() is not None:
-            raise AssertionError(f"training ended (rc={proc.returncode}) before it could be killed: {proc.stderr.read() if proc.stderr else ''}")
+            raise AssertionError(
+                f"training ended (rc={proc.returncode}) before it could be killed: {proc.stderr.read() if proc.stderr else ''}"
+            )
         time.sleep(0.02)
     raise AssertionError("no checkpoint appeared")
 
@@ -181,8 +206,22 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
 
     yml = tiny_yml(tmp_path)
     total = 64 * 60  # a multiple of the 64-step rollout
-    cmd = [sys.executable, "-m", "fts_gym", "train", "ObstacleReaching-v0", "--timesteps", str(total), "--out", str(tmp_path / "runs"),
-           "--hyperparams", str(yml), "--checkpoint-every", "256", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fts_gym",
+        "train",
+        "ObstacleReaching-v0",
+        "--timesteps",
+        str(total),
+        "--out",
+        str(tmp_path / "runs"),
+        "--hyperparams",
+        str(yml),
+        "--checkpoint-every",
+        "256",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run = run_dir_for(tmp_path / "runs", "fts_gym/ObstacleReaching-v0", 0)
     assert interpret(load_hyperparams_file(yml)["fts_gym/ObstacleReaching-v0"]).normalize is not None
@@ -192,7 +231,9 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    assert not (run / "state.json").exists() or json.loads((run / "state.json").read_text())["status"] != "done"
+    assert (
+        not (run / "state.json").exists() or json.loads((run / "state.json").read_text())["status"] != "done"
+    )
     before = list_checkpoints(run)
     assert before and before[-1].num_timesteps < total
     for ckpt in before:  # every checkpoint on disk after the kill is complete and loadable
@@ -212,7 +253,9 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
     final = PPO.load(str(run / "model.zip"), device="cpu")
     assert final.num_timesteps == total
     curve_steps = [c["num_timesteps"] for c in state["curve"]]
-    assert curve_steps == list(range(64, total + 1, 64))  # one point per rollout, none duplicated by the restart
+    assert curve_steps == list(
+        range(64, total + 1, 64)
+    )  # one point per rollout, none duplicated by the restart
 
 
 def test_resume_of_a_finished_run_returns_it_unchanged(tmp_path: Path) -> None:
@@ -251,7 +294,9 @@ def test_job_runners_return_results_in_order_and_propagate_errors() -> None:
         (["compare", "--seeds", "0,x"], "--seeds expects a whole number"),
     ],
 )
-def test_cli_bad_arguments_exit_2_with_one_line(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_bad_arguments_exit_2_with_one_line(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err

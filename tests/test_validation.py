@@ -16,7 +16,12 @@ import pytest
 import fts_gym
 
 UNI, OBS, NINT, LIN = fts_gym.ENV_IDS
-CLASS = {UNI: "UnicycleTrackingEnv", OBS: "ObstacleReachingEnv", NINT: "NIntegratorEnv", LIN: "LinearSystemEnv"}
+CLASS = {
+    UNI: "UnicycleTrackingEnv",
+    OBS: "ObstacleReachingEnv",
+    NINT: "NIntegratorEnv",
+    LIN: "LinearSystemEnv",
+}
 
 
 def _bad_reference_arity(t):
@@ -47,7 +52,10 @@ COMMON_CASES = [
     ({"action_scale": -5}, ["action_scale", "-5"]),
     ({"action_scale": math.nan}, ["action_scale", "finite", "nan"]),
     ({"action_scale": "big"}, ["action_scale", "'big'"]),
-    ({"action_scale": [1.0] * 7}, ["action_scale", "one per action component", "[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]"]),
+    (
+        {"action_scale": [1.0] * 7},
+        ["action_scale", "one per action component", "[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]"],
+    ),
     ({"goal_tolerance": 0.0}, ["goal_tolerance", "0.0"]),
     ({"goal_tolerance": -1}, ["goal_tolerance", "-1"]),
     ({"render_mode": "video"}, ["render_mode", "'video'", "human", "rgb_array"]),
@@ -60,7 +68,11 @@ SPECIFIC_CASES = [
     (UNI, {"start_spread": 0}, ["start_spread", "0"]),
     # ObstacleReaching
     (OBS, {"goal": [5.0, 7.0]}, ["2 * safe_distance", "goal=[5.0, 7.0]", "obstacle=[4.0, 6.0]"]),
-    (OBS, {"goal": [4.0, 9.9]}, ["2 * safe_distance = 4.0", "goal=[4.0, 9.9]"]),  # 3.9 apart: outside d_c, inside 2 d_c
+    (
+        OBS,
+        {"goal": [4.0, 9.9]},
+        ["2 * safe_distance = 4.0", "goal=[4.0, 9.9]"],
+    ),  # 3.9 apart: outside d_c, inside 2 d_c
     (OBS, {"obstacle": [8.0, 18.0]}, ["2 * safe_distance", "obstacle=[8.0, 18.0]"]),
     (OBS, {"safe_distance": 4.0, "goal": [4.0, 13.0]}, ["2 * safe_distance = 8.0", "goal=[4.0, 13.0]"]),
     (OBS, {"safe_distance": 0.5}, ["safe_distance", "0.5", "obstacle_radius", "1.0"]),
@@ -97,7 +109,11 @@ SPECIFIC_CASES = [
     (NINT, {"action_scale": [20.0, 20.0]}, ["action_scale", "1 entries", "[20.0, 20.0]"]),
     (NINT, {"start_spread": -1.0}, ["start_spread", "-1.0"]),
     # LinearSystem
-    (LIN, {"A": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]}, ["A must be a square matrix", "(2, 3)", "[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]"]),
+    (
+        LIN,
+        {"A": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]},
+        ["A must be a square matrix", "(2, 3)", "[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]"],
+    ),
     (LIN, {"A": [1.0, 2.0]}, ["A must be a square matrix", "(2,)"]),
     (LIN, {"A": [[1.0, math.inf], [0.0, 1.0]]}, ["A must be finite", "inf"]),
     (LIN, {"A": "identity"}, ["A must be an array of numbers", "'identity'"]),
@@ -206,15 +222,31 @@ def test_initial_state_inside_the_obstacle(make_env, state: list[float], distanc
     with pytest.raises(ValueError) as excinfo:
         env.reset(options={"initial_state": state})
     message = str(excinfo.value)
-    for part in ["ObstacleReachingEnv", "initial_state", str(state), "inside the obstacle", distance, "obstacle_radius 1.0"]:
+    for part in [
+        "ObstacleReachingEnv",
+        "initial_state",
+        str(state),
+        "inside the obstacle",
+        distance,
+        "obstacle_radius 1.0",
+    ]:
         assert part in message, f"{part!r} not in {message!r}"
 
 
 def test_initial_state_inside_a_moved_obstacle(make_env) -> None:
-    env = make_env(OBS, n=3, obstacle=[1.0, 1.0, 1.0], obstacle_radius=0.5, safe_distance=0.6, start_center=[-3.0, 0.0, 0.0])
+    env = make_env(
+        OBS,
+        n=3,
+        obstacle=[1.0, 1.0, 1.0],
+        obstacle_radius=0.5,
+        safe_distance=0.6,
+        start_center=[-3.0, 0.0, 0.0],
+    )
     with pytest.raises(ValueError, match=r"inside the obstacle"):
         env.reset(options={"initial_state": [1.0, 1.2, 0.9]})
-    _, info = env.reset(options={"initial_state": [1.0, 1.0, 1.55]})  # between radius and safe distance: allowed
+    _, info = env.reset(
+        options={"initial_state": [1.0, 1.0, 1.55]}
+    )  # between radius and safe distance: allowed
     assert info["cost"] == 1.0
 
 

@@ -22,8 +22,18 @@ CASES = [(env_id, {}) for env_id in fts_gym.ENV_IDS] + [
 
 
 def _pair(env_id: str, n: int, mode: AutoresetMode, kwargs: dict, max_steps: int):
-    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=max_steps, autoreset_mode=mode, **kwargs)
-    sync = SyncVectorEnv([lambda: gym.make(env_id, max_episode_steps=max_steps, **kwargs) for _ in range(n)], autoreset_mode=mode)
+    native = gym.make_vec(
+        env_id,
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=max_steps,
+        autoreset_mode=mode,
+        **kwargs,
+    )
+    sync = SyncVectorEnv(
+        [lambda: gym.make(env_id, max_episode_steps=max_steps, **kwargs) for _ in range(n)],
+        autoreset_mode=mode,
+    )
     return native, sync
 
 
@@ -36,13 +46,24 @@ def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
         elif isinstance(b[key], dict):
             _assert_infos_equal(a[key], b[key], f"{where}/{key}")
         else:
-            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), (where, key, a[key], b[key])
+            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), (
+                where,
+                key,
+                a[key],
+                b[key],
+            )
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=lambda m: m.value)
-@pytest.mark.parametrize("n", [1, 7, ARRAY_DRAW_MIN + 3])  # the last: resets of that many sub-envs take the batched-stream path
-@pytest.mark.parametrize("env_id,kwargs", CASES, ids=lambda v: v if isinstance(v, str) else ",".join(v) or "default")
-def test_vector_env_is_bitwise_equal_to_single_envs(env_id: str, kwargs: dict, n: int, mode: AutoresetMode) -> None:
+@pytest.mark.parametrize(
+    "n", [1, 7, ARRAY_DRAW_MIN + 3]
+)  # the last: resets of that many sub-envs take the batched-stream path
+@pytest.mark.parametrize(
+    "env_id,kwargs", CASES, ids=lambda v: v if isinstance(v, str) else ",".join(v) or "default"
+)
+def test_vector_env_is_bitwise_equal_to_single_envs(
+    env_id: str, kwargs: dict, n: int, mode: AutoresetMode
+) -> None:
     """Same seeds and actions: identical observations, rewards, flags and infos, through several autoresets."""
     native, sync = _pair(env_id, n, mode, kwargs, max_steps=6)
     obs_a, info_a = native.reset(seed=11)
@@ -95,7 +116,9 @@ def test_reset_options_per_env_and_broadcast() -> None:
         venv.reset(options={"initial_state": np.zeros((2, 2))})
     with pytest.raises(ValueError, match="unknown reset option"):
         venv.reset(options={"start": 1})
-    obstacle = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    obstacle = gym.make_vec(
+        "fts_gym/ObstacleReaching-v0", num_envs=2, vectorization_mode="vector_entry_point"
+    )
     with pytest.raises(ValueError, match="inside the obstacle"):
         obstacle.reset(options={"initial_state": [[0.0, 0.0], [4.2, 6.1]]})
 
@@ -135,7 +158,13 @@ def test_make_vec_returns_the_native_env_with_spec_kwargs() -> None:
 
 
 def test_disabled_autoreset_with_reset_mask() -> None:
-    venv = gym.make_vec("fts_gym/LinearSystem-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=2, autoreset_mode=AutoresetMode.DISABLED)
+    venv = gym.make_vec(
+        "fts_gym/LinearSystem-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=2,
+        autoreset_mode=AutoresetMode.DISABLED,
+    )
     venv.reset(seed=0)
     venv.step(np.zeros((3, 2), dtype=np.float32))
     *_, truncated, _ = venv.step(np.zeros((3, 2), dtype=np.float32))
@@ -158,13 +187,17 @@ def test_sb3_adapter_trains_ppo_with_vecnormalize_and_monitor() -> None:
     from fts_gym.sb3 import VecEnvAdapter, make_sb3_vec_env
 
     torch.set_num_threads(1)
-    venv = VecNormalize(VecMonitor(make_sb3_vec_env("fts_gym/ObstacleReaching-v0", n_envs=8, seed=0, max_episode_steps=16)))
+    venv = VecNormalize(
+        VecMonitor(make_sb3_vec_env("fts_gym/ObstacleReaching-v0", n_envs=8, seed=0, max_episode_steps=16))
+    )
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(512)
     assert model.num_timesteps == 512
     assert len(model.ep_info_buffer) >= 8  # VecMonitor saw the truncations
     with pytest.raises(ValueError, match="SAME_STEP"):
-        VecEnvAdapter(gym.make_vec("fts_gym/LinearSystem-v0", num_envs=2, vectorization_mode="vector_entry_point"))
+        VecEnvAdapter(
+            gym.make_vec("fts_gym/LinearSystem-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        )
 
 
 def test_sb3_adapter_maps_final_obs_and_truncation() -> None:
@@ -177,7 +210,7 @@ def test_sb3_adapter_maps_final_obs_and_truncation() -> None:
     expected_obs, _ = reference.reset(seed=0)
     assert np.array_equal(first[0], expected_obs)
     action = np.full((2, 2), 0.3, dtype=np.float32)
-    for step in range(3):
+    for _step in range(3):
         obs, rewards, dones, infos = venv.step(action)
         expected_obs, expected_reward, *_ = reference.step(action[0])
         assert rewards.dtype == np.float32 and rewards[0] == np.float32(expected_reward)
@@ -211,15 +244,38 @@ def test_train_vector_runs_ppo_on_the_native_env_and_resumes(tmp_path) -> None:
     from fts_gym.cli import main
     from fts_gym.training.train import train
 
-    first = train("fts_gym/ObstacleReaching-v0", timesteps=2048, out=tmp_path, vector=True, hyperparams={"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1}, checkpoint_every=512)
+    first = train(
+        "fts_gym/ObstacleReaching-v0",
+        timesteps=2048,
+        out=tmp_path,
+        vector=True,
+        hyperparams={"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1},
+        checkpoint_every=512,
+    )
     assert first.num_timesteps == 2048
     config = json.loads((first.run_dir / "config.json").read_text())
-    assert config["vector"] is True and first.vecnormalize_path is not None and first.vecnormalize_path.is_file()
+    assert (
+        config["vector"] is True and first.vecnormalize_path is not None and first.vecnormalize_path.is_file()
+    )
     # Resuming (here: extending the budget) keeps the native env without being told again.
     more = train("fts_gym/ObstacleReaching-v0", timesteps=3072, out=tmp_path, resume=True)
     assert more.num_timesteps == 3072
     assert json.loads((more.run_dir / "config.json").read_text())["vector"] is True
-    assert main(["train", "LinearSystem-v0", "--vector", "--timesteps", "300", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "LinearSystem-v0",
+                "--vector",
+                "--timesteps",
+                "300",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
 
 
 def test_sb3_adapter_passes_reset_options_and_returns_copies() -> None:
@@ -234,9 +290,15 @@ def test_sb3_adapter_passes_reset_options_and_returns_copies() -> None:
 
 
 def test_vector_step_returns_an_array_it_does_not_keep() -> None:
-    venv = gym.make_vec("fts_gym/LinearSystem-v0", num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=1)
+    venv = gym.make_vec(
+        "fts_gym/LinearSystem-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.DISABLED,
+        max_episode_steps=1,
+    )
     venv.reset(seed=0, options={"initial_state": [[1.0, 1.0], [2.0, 2.0]]})
-    obs, *_ , info = venv.step(np.zeros((2, 2), dtype=np.float32))
+    obs, *_, info = venv.step(np.zeros((2, 2), dtype=np.float32))
     kept = obs.copy()
     obs[:] = 99.0
     info["_t"][0] = False
@@ -261,15 +323,21 @@ def test_randomized_layout_reads_one_row_per_sub_env() -> None:
     """With the layout redrawn per episode, goal and obstacle are each sub-env's own (as its single env has them)."""
     n = 4
     venv = gym.make_vec(
-        "fts_gym/ObstacleReaching-v0", num_envs=n, vectorization_mode="vector_entry_point",
-        randomize_layout=True, max_episode_steps=3, autoreset_mode=AutoresetMode.SAME_STEP,
+        "fts_gym/ObstacleReaching-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        randomize_layout=True,
+        max_episode_steps=3,
+        autoreset_mode=AutoresetMode.SAME_STEP,
     )
-    singles = [gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True, max_episode_steps=3) for _ in range(n)]
+    singles = [
+        gym.make("fts_gym/ObstacleReaching-v0", randomize_layout=True, max_episode_steps=3) for _ in range(n)
+    ]
     venv.reset(seed=5)
     for i, env in enumerate(singles):
         env.reset(seed=5 + i)
     actions = np.zeros((n, 2), dtype=np.float32)
-    for step in range(7):  # through two autoresets, which redraw the layouts
+    for _step in range(7):  # through two autoresets, which redraw the layouts
         assert venv.goal.shape == (n, 2) and venv.obstacle.shape == (n, 2)
         assert np.array_equal(venv.goal, np.array([e.unwrapped.goal for e in singles]))
         assert np.array_equal(venv.obstacle, np.array([e.unwrapped.obstacle for e in singles]))
@@ -292,8 +360,12 @@ def test_seed_list_with_none_keeps_those_streams_like_sync() -> None:
 @pytest.mark.parametrize("kwargs", [{}, {"randomize_layout": True}])
 def test_rejected_seeds_and_starts_change_no_stream(kwargs: dict) -> None:
     """Bad seeds, or a start inside a (randomized) obstacle, fail before any sub-env is reseeded or drawn from."""
-    a = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
-    b = gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    a = gym.make_vec(
+        "fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs
+    )
+    b = gym.make_vec(
+        "fts_gym/ObstacleReaching-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs
+    )
     a.reset(seed=1)
     b.reset(seed=1)
     with pytest.raises(Exception, match="Seed must be"):
@@ -310,7 +382,12 @@ def test_rejected_seeds_and_starts_change_no_stream(kwargs: dict) -> None:
 
 
 def test_first_reset_must_reset_every_sub_env() -> None:
-    venv = gym.make_vec("fts_gym/NIntegrator-v0", num_envs=3, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.DISABLED)
+    venv = gym.make_vec(
+        "fts_gym/NIntegrator-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.DISABLED,
+    )
     with pytest.raises(ValueError, match="first reset must reset every sub-env"):
         venv.reset(options={"reset_mask": np.array([True, False, True])})
     venv.reset(seed=0)

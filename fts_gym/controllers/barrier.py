@@ -58,10 +58,19 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.controllers.base import Expert, check_action_scale, check_alpha, check_positive, safe_norm, vector_power
+from fts_gym.controllers.base import (
+    Expert,
+    check_action_scale,
+    check_alpha,
+    check_positive,
+    safe_norm,
+    vector_power,
+)
 
 
-def barrier_value(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> np.ndarray:
+def barrier_value(
+    to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float
+) -> np.ndarray:
     r"""Barrier function :math:`B` of eq. ``BF eq`` for a batch.
 
     Parameters
@@ -82,7 +91,9 @@ def barrier_value(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: f
         return np.einsum("ij,ij->i", to_goal, to_goal) / (d_o - safe_distance + 1.0 / epsilon)
 
 
-def _gradient_parts(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+def _gradient_parts(
+    to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float
+) -> tuple[np.ndarray, np.ndarray]:
     r"""``(rho, w)`` with :math:`\nabla B = \rho\, w`, :math:`\rho = \|x-\tau\|/x_o`, :math:`w = 2\hat e - \rho\hat n`.
 
     :math:`\hat e = (x-\tau)/\|x-\tau\|`, :math:`\hat n = (x-o)/\|x-o\|`; the factored form
@@ -99,7 +110,9 @@ def _gradient_parts(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance:
     return rho, 2.0 * e_hat - rho[:, None] * n_hat
 
 
-def barrier_gradient(to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float) -> np.ndarray:
+def barrier_gradient(
+    to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float
+) -> np.ndarray:
     r"""Analytic :math:`\nabla B` (proof of Lemma ``BF NZ``) with the rules of the module docstring.
 
     :math:`\nabla B = 2(x-\tau)/x_o - \|x-\tau\|^2/x_o^2\,(x-o)/\|x-o\| = \rho\,(2\hat e - \rho\hat n)`
@@ -164,7 +177,9 @@ class BarrierExpert(Expert):
         self.alpha = check_alpha(name, alpha)
         self.epsilon = check_positive(name, "epsilon", epsilon)
         if self.epsilon * self.safe_distance <= 1.0:
-            raise ValueError(f"{name}: epsilon must exceed 1 / safe_distance = {1.0 / self.safe_distance:g} (epsilon >> 1), got {epsilon!r}")
+            raise ValueError(
+                f"{name}: epsilon must exceed 1 / safe_distance = {1.0 / self.safe_distance:g} (epsilon >> 1), got {epsilon!r}"
+            )
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"{name}: n must be an integer >= 1, got {n!r}")
         self.n = int(n)
@@ -177,7 +192,7 @@ class BarrierExpert(Expert):
     def _split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return obs[:, : self.n], obs[:, self.n :]
 
-    def barrier(self, observation: Any) -> "float | np.ndarray":
+    def barrier(self, observation: Any) -> float | np.ndarray:
         """:math:`B(x)` of eq. ``BF eq`` at ``observation``."""
         obs, single = self._as_batch(observation)
         B = barrier_value(*self._split(obs), self.safe_distance, self.epsilon)

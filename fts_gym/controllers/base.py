@@ -96,7 +96,7 @@ class Expert:
         u = self._physical_action(obs)
         return u[0] if single else u
 
-    def settling_time_bound(self, observation: Any) -> "float | None | np.ndarray":
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         """Upper bound on the continuous-time settling time from ``observation``.
 
         Returns ``None`` (one observation) or an all-``nan`` array (a batch) when the
@@ -136,7 +136,7 @@ class Expert:
             raise ValueError(f"{type(self).__name__}: observation must be finite, got {observation!r}")
         return obs, single
 
-    def _bounds_out(self, bounds: np.ndarray, single: bool) -> "float | None | np.ndarray":
+    def _bounds_out(self, bounds: np.ndarray, single: bool) -> float | None | np.ndarray:
         """Return a batch of bounds (``nan`` = none) as an array, or one bound as float/None."""
         if not single:
             return bounds
@@ -231,11 +231,13 @@ def check_action_scale(owner: str, action_scale: Any, m: int) -> np.ndarray:
     if arr.ndim == 0:
         arr = np.full(m, float(arr))
     if arr.shape != (m,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        raise ValueError(f"{owner}: action_scale must be a positive scalar or {m} positive numbers, got {action_scale!r}")
+        raise ValueError(
+            f"{owner}: action_scale must be a positive scalar or {m} positive numbers, got {action_scale!r}"
+        )
     return arr
 
 
-def bhat_settling_time(V0: np.ndarray, c: "float | np.ndarray", beta: float) -> np.ndarray:
+def bhat_settling_time(V0: np.ndarray, c: float | np.ndarray, beta: float) -> np.ndarray:
     r"""Settling-time bound of Theorem ``FTS Bhat``: :math:`T \le V_0^{1-\beta} / (c (1-\beta))`.
 
     From :math:`\dot V \le -c V^\beta`, :math:`\frac{d}{dt} V^{1-\beta} \le -c(1-\beta)`.

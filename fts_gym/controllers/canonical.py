@@ -100,7 +100,9 @@ from fts_gym.controllers.base import Expert, GainError, check_action_scale, chec
 SINGULAR_THRESHOLD = 1e-12
 
 
-def series_sig_power(s: list[np.ndarray], alpha: float, threshold: float = SINGULAR_THRESHOLD) -> list[np.ndarray]:
+def series_sig_power(
+    s: list[np.ndarray], alpha: float, threshold: float = SINGULAR_THRESHOLD
+) -> list[np.ndarray]:
     r"""Truncated Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` from the series of ``s``.
 
     Parameters
@@ -133,7 +135,9 @@ def series_sig_power(s: list[np.ndarray], alpha: float, threshold: float = SINGU
     return w
 
 
-def virtual_errors(error: np.ndarray, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD) -> tuple[np.ndarray, np.ndarray]:
+def virtual_errors(
+    error: np.ndarray, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Virtual errors :math:`e_i = x_i - x_i^d` and :math:`\dot x_n^d` of eq. ``xid exp``.
 
     Parameters
@@ -184,13 +188,13 @@ def path_coupling_constant(n: int) -> float:
     return 0.0 if n == 1 else 2.0 * math.cos(math.pi / (n + 1))
 
 
-def paper_gain_rule(V0: "float | np.ndarray", alpha: float) -> "float | np.ndarray":
+def paper_gain_rule(V0: float | np.ndarray, alpha: float) -> float | np.ndarray:
     r"""The paper's gain rule of Theorem ``LT FTS``: :math:`k_i > V(x(0))^{1-\alpha} / 2^\beta`."""
     beta = 0.5 * (1.0 + alpha)
     return np.asarray(V0, dtype=np.float64) ** (1.0 - alpha) / 2.0**beta
 
 
-def corrected_gain_rule(V0: "float | np.ndarray", alpha: float, n: int) -> "float | np.ndarray":
+def corrected_gain_rule(V0: float | np.ndarray, alpha: float, n: int) -> float | np.ndarray:
     r"""Corrected gain rule: :math:`k_i > \lambda V(x(0))^{1-\beta} / 2^\beta`, :math:`\lambda = 2\cos(\pi/(n+1))`.
 
     It makes :math:`\lambda V_0^{1-\beta} < c = \min_i k_i 2^\beta`, the condition
@@ -254,9 +258,11 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
     n = e.shape[0]
     alpha = check_canonical_alpha("canonical_gain_lower_bound", alpha, n)
     if rule == "corrected":
+
         def rhs(k: float) -> float:
             return float(corrected_gain_rule(canonical_lyapunov(e, k, alpha), alpha, n))
     elif rule == "paper":
+
         def rhs(k: float) -> float:
             return float(paper_gain_rule(canonical_lyapunov(e, k, alpha), alpha))
     else:
@@ -267,7 +273,9 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
     while rhs(hi) > hi:
         lo, hi = hi, 2.0 * hi
         if hi > 1e300:
-            raise GainError(f"canonical_gain_lower_bound: no uniform gain satisfies the {rule} rule from {e.tolist()}")
+            raise GainError(
+                f"canonical_gain_lower_bound: no uniform gain satisfies the {rule} rule from {e.tolist()}"
+            )
     while hi - lo > tol * hi:
         mid = 0.5 * (lo + hi)
         if rhs(mid) > mid:
@@ -284,7 +292,9 @@ def check_canonical_alpha(owner: str, alpha: Any, n: int) -> float:
     except (TypeError, ValueError):
         raise GainError(f"{owner}: alpha must be a number in ({n - 1}/{n}, 1), got {alpha!r}") from None
     if not ((n - 1) / n < a < 1.0):
-        raise GainError(f"{owner}: Theorem LT FTS needs (n-1)/n = {(n - 1) / n:.6g} < alpha < 1 for n = {n}, got alpha={alpha!r}")
+        raise GainError(
+            f"{owner}: Theorem LT FTS needs (n-1)/n = {(n - 1) / n:.6g} < alpha < 1 for n = {n}, got alpha={alpha!r}"
+        )
     return a
 
 
@@ -339,7 +349,9 @@ class CanonicalFormExpert(Expert):
         if k_arr.ndim == 0:
             k_arr = np.full(n, float(k_arr))
         if k_arr.shape != (n,) or not np.all(np.isfinite(k_arr)) or np.any(k_arr <= 0.0):
-            raise GainError(f"{name}: k must be a positive number or {n} positive numbers (k_1..k_n > 0), got {k!r}")
+            raise GainError(
+                f"{name}: k must be a positive number or {n} positive numbers (k_1..k_n > 0), got {k!r}"
+            )
         self.n = self.obs_dim = n
         self.a = a_arr
         self.target = tgt
@@ -368,13 +380,13 @@ class CanonicalFormExpert(Expert):
         u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
         return u[:, None]
 
-    def lyapunov(self, observation: Any) -> "float | np.ndarray":
+    def lyapunov(self, observation: Any) -> float | np.ndarray:
         """The proof's :math:`V = \\frac12\\|e\\|^2` over the virtual errors."""
         obs, single = self._as_batch(observation)
         V = canonical_lyapunov(obs, self.k, self.alpha, self.singular_threshold)
         return float(V[0]) if single else V
 
-    def settling_time_bound(self, observation: Any) -> "float | None | np.ndarray":
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         r"""Corrected bound :math:`T \le -\ln(1 - \lambda V_0^{1-\beta}/c) / (\lambda(1-\beta))`.
 
         :math:`c = \min_i k_i 2^\beta`, :math:`\lambda = 2\cos(\pi/(n+1))`; for
@@ -393,5 +405,7 @@ class CanonicalFormExpert(Expert):
         else:
             ratio = lam * w0 / c
             with np.errstate(invalid="ignore", divide="ignore"):
-                bounds = np.where(ratio < 1.0, -np.log1p(-np.minimum(ratio, 1.0)) / (lam * (1.0 - self.beta)), np.nan)
+                bounds = np.where(
+                    ratio < 1.0, -np.log1p(-np.minimum(ratio, 1.0)) / (lam * (1.0 - self.beta)), np.nan
+                )
         return self._bounds_out(bounds, single)

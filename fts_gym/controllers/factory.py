@@ -60,7 +60,9 @@ def _base_env(env: Any) -> Any:
     """
     for _ in range(32):
         if getattr(env, "norm_obs", False):  # SB3 VecNormalize: the expert needs raw observations
-            raise ValueError(f"make_expert: {type(env).__name__} normalizes observations; the paper's controllers need the raw ones")
+            raise ValueError(
+                f"make_expert: {type(env).__name__} normalizes observations; the paper's controllers need the raw ones"
+            )
         inner = getattr(env, "venv", None) or getattr(env, "vector_env", None)
         if inner is None:
             break
@@ -121,7 +123,9 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
         finally:
             env.close()
     if env_kwargs is not None:
-        raise ValueError("make_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs")
+        raise ValueError(
+            "make_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs"
+        )
     return _expert_for(_base_env(env_or_id), gains)
 
 
@@ -136,7 +140,9 @@ def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
         raise ValueError(f"make_expert: expected an fts_gym env or env id, got {env!r}")
     unknown = sorted(set(gains) - set(GAIN_NAMES[name]))
     if unknown:
-        raise ValueError(f"make_expert: unknown gain(s) {unknown} for {name}; allowed: {list(GAIN_NAMES[name])}")
+        raise ValueError(
+            f"make_expert: unknown gain(s) {unknown} for {name}; allowed: {list(GAIN_NAMES[name])}"
+        )
     g = {**DEFAULT_GAINS[name], **gains}
     scale = np.array(env.action_scale, dtype=np.float64)
     if name == "UnicycleTrackingEnv":

@@ -40,7 +40,14 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from fts_gym.controllers.base import Expert, GainError, bhat_settling_time, check_action_scale, check_alpha, vector_power
+from fts_gym.controllers.base import (
+    Expert,
+    GainError,
+    bhat_settling_time,
+    check_action_scale,
+    check_alpha,
+    vector_power,
+)
 
 
 def _square(owner: str, name: str, M: Any, n: int | None = None) -> np.ndarray:
@@ -91,7 +98,9 @@ def lqr_gain(A: Any, B: Any, Q: Any = None, R: Any = None) -> np.ndarray:
     try:
         S = scipy.linalg.solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise GainError(f"lqr_gain: no stabilizing Riccati solution for A={A.tolist()}, B={B.tolist()}: {exc}") from exc
+        raise GainError(
+            f"lqr_gain: no stabilizing Riccati solution for A={A.tolist()}, B={B.tolist()}: {exc}"
+        ) from exc
     return -np.linalg.solve(R, B.T @ S)
 
 
@@ -129,7 +138,9 @@ class LinearSystemExpert(Expert):
     Observation: the state ``x``, shape ``(n,)`` (the LinearSystem env's).
     """
 
-    def __init__(self, A: Any, B: Any, K1: Any = None, alpha: float = 0.5, action_scale: Any = 1.0, Q: Any = None) -> None:
+    def __init__(
+        self, A: Any, B: Any, K1: Any = None, alpha: float = 0.5, action_scale: Any = 1.0, Q: Any = None
+    ) -> None:
         name = type(self).__name__
         A = _square(name, "A", A)
         n = A.shape[0]
@@ -140,7 +151,9 @@ class LinearSystemExpert(Expert):
         A_cl = A + B @ K1
         eig = np.linalg.eigvals(A_cl)
         if not np.all(eig.real < 0.0):
-            raise GainError(f"{name}: A + B K1 must be Hurwitz; its eigenvalues are {np.round(eig, 6).tolist()} for K1={K1.tolist()}")
+            raise GainError(
+                f"{name}: A + B K1 must be Hurwitz; its eigenvalues are {np.round(eig, 6).tolist()} for K1={K1.tolist()}"
+            )
         self.A, self.B, self.K1 = A, B, K1
         self.alpha = check_alpha(name, alpha)
         self.beta = 0.5 * (1.0 + self.alpha)
@@ -160,13 +173,13 @@ class LinearSystemExpert(Expert):
         x_alpha = vector_power(obs, self.alpha)[0]  # eq. x-a
         return obs @ self._K1T + x_alpha @ self._K2T  # eq. u-FTS
 
-    def lyapunov(self, observation: Any) -> "float | np.ndarray":
+    def lyapunov(self, observation: Any) -> float | np.ndarray:
         """:math:`V = x^T P x` of the proof."""
         obs, single = self._as_batch(observation)
         V = np.einsum("ij,jk,ik->i", obs, self.P, obs)
         return float(V[0]) if single else V
 
-    def settling_time_bound(self, observation: Any) -> "float | np.ndarray":
+    def settling_time_bound(self, observation: Any) -> float | np.ndarray:
         r""":math:`T \le V_0^{1-\beta}/(c(1-\beta))`, :math:`c = 2\lambda_{min}(P)/\lambda_{max}(P)^\beta` (proof of Theorem ``FTS Lin Sys``)."""
         obs, single = self._as_batch(observation)
         V0 = np.einsum("ij,jk,ik->i", obs, self.P, obs)

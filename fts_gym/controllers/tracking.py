@@ -139,7 +139,9 @@ class TrackingExpert(Expert):
         if speed_bound is not None:
             speed_bound = float(speed_bound)
             if not (math.isfinite(speed_bound) and speed_bound >= 0.0):
-                raise ValueError(f"{name}: speed_bound must be a finite number >= 0 or None, got {speed_bound!r}")
+                raise ValueError(
+                    f"{name}: speed_bound must be a finite number >= 0 or None, got {speed_bound!r}"
+                )
         self.speed_bound = speed_bound
         self.singular_threshold = check_positive(name, "singular_threshold", singular_threshold)
 
@@ -183,14 +185,14 @@ class TrackingExpert(Expert):
         omega = -self.k_omega * sig_power(theta_e, self.alpha) + phi_dot  # eq. path-w
         return np.stack([u, omega], axis=1)
 
-    def heading_error(self, observation: Any) -> "float | np.ndarray":
+    def heading_error(self, observation: Any) -> float | np.ndarray:
         r"""Wrapped heading error :math:`\theta_e = \theta - \varphi_p \in (-\pi, \pi]`."""
         obs, single = self._as_batch(observation)
         _, _, phi, _, theta = self._field(obs)
         th = wrap_angle(theta - phi)
         return float(th[0]) if single else th
 
-    def settling_time_bound(self, observation: Any) -> "float | None | np.ndarray":
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         r"""Bound :math:`T_\theta + T_r` of the module docstring, or ``None`` without a speed bound.
 
         :math:`T_\theta = |\theta_{e0}|^{1-\alpha}/(k_\omega(1-\alpha))` is Theorem

@@ -14,7 +14,7 @@ changes.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -43,7 +43,9 @@ def _mulhi_by_mult_lo(a: np.ndarray) -> np.ndarray:
     return p11 + (p01 >> _U32) + (p10 >> _U32) + (middle >> _U32)
 
 
-def pcg64_next_uint64(state_hi: np.ndarray, state_lo: np.ndarray, inc_hi: np.ndarray, inc_lo: np.ndarray) -> tuple[np.ndarray, ...]:
+def pcg64_next_uint64(
+    state_hi: np.ndarray, state_lo: np.ndarray, inc_hi: np.ndarray, inc_lo: np.ndarray
+) -> tuple[np.ndarray, ...]:
     """One PCG64 (XSL-RR 128/64) step of many streams at once.
 
     ``state = state * MULT + inc (mod 2**128)``, then the output is
@@ -79,7 +81,9 @@ class Streams:
         self._generators = list(generators)
         # Where each stream's current state lives: its Generator (False) or the arrays (True).
         self._in_arrays = np.zeros(len(self._generators), dtype=bool)
-        self._words: tuple[np.ndarray, ...] | None = None  # state hi, state lo, inc hi, inc lo; made on first use
+        self._words: tuple[np.ndarray, ...] | None = (
+            None  # state hi, state lo, inc hi, inc lo; made on first use
+        )
 
     def reseed(self, i: int, generator: np.random.Generator) -> None:
         """Replace sub-env ``i``'s stream."""
@@ -88,7 +92,9 @@ class Streams:
         self._generators[i] = generator
         self._in_arrays[i] = False
 
-    def snapshot(self, indices: Sequence[int] | np.ndarray) -> tuple[np.ndarray, list[np.random.Generator], list[dict]]:
+    def snapshot(
+        self, indices: Sequence[int] | np.ndarray
+    ) -> tuple[np.ndarray, list[np.random.Generator], list[dict]]:
         """The current state of the streams ``indices``, for :meth:`restore` (a reset that may fail)."""
         indices = np.asarray(indices, dtype=np.intp)
         generators = self.generators(indices)
@@ -111,7 +117,10 @@ class Streams:
         for i in moved.tolist():
             bit_generator = self._generators[i].bit_generator
             state = bit_generator.state
-            state["state"] = {"state": (int(hi[i]) << 64) | int(lo[i]), "inc": (int(inc_hi[i]) << 64) | int(inc_lo[i])}
+            state["state"] = {
+                "state": (int(hi[i]) << 64) | int(lo[i]),
+                "inc": (int(inc_hi[i]) << 64) | int(inc_lo[i]),
+            }
             bit_generator.state = state  # keeps has_uint32 / uinteger, which next_double does not touch
         self._in_arrays[moved] = False
         return [self._generators[i] for i in indices.tolist()]
@@ -164,7 +173,7 @@ class RandomBatch:
         self._indices = np.asarray(indices, dtype=np.intp)
 
     @classmethod
-    def of(cls, generator: np.random.Generator) -> "RandomBatch":
+    def of(cls, generator: np.random.Generator) -> RandomBatch:
         """One episode drawn from ``generator``."""
         return cls(Streams([generator]), np.zeros(1, dtype=np.intp))
 
@@ -179,6 +188,6 @@ class RandomBatch:
         """Every row's Generator, for draws of other distributions."""
         return self._streams.generators(self._indices)
 
-    def subset(self, rows: Sequence[int] | np.ndarray) -> "RandomBatch":
+    def subset(self, rows: Sequence[int] | np.ndarray) -> RandomBatch:
         """The rows ``rows`` only (e.g. the rejected draws of a rejection sampler)."""
         return RandomBatch(self._streams, self._indices[np.asarray(rows, dtype=np.intp)])

@@ -10,14 +10,15 @@ transition, the reward, the info values and all validation live here, once.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, ClassVar, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fts_gym.envs._streams import RandomBatch
 from fts_gym._validation import action_scale_vector, positive_float, reset_options
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.systems import SCALAR, squared_norm
 
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
@@ -43,7 +44,9 @@ class TaskParameter:
         try:
             return getattr(env, self.slot)
         except AttributeError:
-            raise AttributeError(f"{type(env).__name__!r} object has no attribute {self.name!r} (not set yet)") from None
+            raise AttributeError(
+                f"{type(env).__name__!r} object has no attribute {self.name!r} (not set yet)"
+            ) from None
 
     def __set__(self, env: Any, value: Any) -> None:
         if hasattr(env, self.slot):
@@ -113,7 +116,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_scale = action_scale_vector(name, action_scale, self.action_dim)
         self.goal_tolerance = positive_float(name, "goal_tolerance", goal_tolerance)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+            raise ValueError(
+                f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self._render_human = render_mode == "human"
         self._scale = tuple(float(s) for s in self.action_scale)
@@ -171,7 +176,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ shared transition
     def _transition(
-        self, state: list[Any], step_index: Any, action: list[Any], ops: Any, splice: Callable[..., tuple[Any, Any]] | None = None
+        self,
+        state: list[Any],
+        step_index: Any,
+        action: list[Any],
+        ops: Any,
+        splice: Callable[..., tuple[Any, Any]] | None = None,
     ) -> tuple[Any, ...]:
         """One sampled-data step on back end ``ops`` (the single and the vector env both call this).
 
@@ -196,7 +206,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
         effort = squared_norm(clipped)
-        tracking_penalty = error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
+        tracking_penalty = (
+            error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
+        )
         if violation is None:  # no safety constraint: cost 0, never terminates
             if ops is SCALAR:
                 cost, collision = 0.0, False
@@ -209,10 +221,23 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             else:
                 cost, hit = ops.indicator(violation), ops.indicator(collision)
             reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
-        return next_state, obs, t_next, u, saturated, error, error <= self._goal_tolerance, cost, reward, collision
+        return (
+            next_state,
+            obs,
+            t_next,
+            u,
+            saturated,
+            error,
+            error <= self._goal_tolerance,
+            cost,
+            reward,
+            collision,
+        )
 
     # ------------------------------------------------------------------ Gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         initial = reset_options(type(self).__name__, options)
         # A rejected reset changes nothing: a given start is checked before reseeding, or,
         # when the episode's task is drawn first (a randomized layout), undone after.
@@ -256,7 +281,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     def _restore_episode_task(self, task: Any) -> None:
         """Put back the per-episode task parameters saved by :meth:`_episode_task`."""
 
-    def _start_episode(self, rng: np.random.Generator, initial_state: Any) -> tuple[list[float], list[float], dict[str, Any]]:
+    def _start_episode(
+        self, rng: np.random.Generator, initial_state: Any
+    ) -> tuple[list[float], list[float], dict[str, Any]]:
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
         state = self._draw_starts(RandomBatch.of(rng), [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
@@ -282,7 +309,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             starts = np.empty((k, self.state_dim))
             for i, (rng, given) in enumerate(zip(streams.generators(), initial_states)):
                 self._new_episode(rng)
-                starts[i] = self._sample_initial_states(streams.subset([i]))[0] if given is None else self.validate_initial_state(given)
+                starts[i] = (
+                    self._sample_initial_states(streams.subset([i]))[0]
+                    if given is None
+                    else self.validate_initial_state(given)
+                )
                 params.append(self._episode_parameters())
             return self._augment(starts), params
         sampled = [i for i, given in enumerate(initial_states) if given is None]
@@ -341,9 +372,13 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         name = type(self).__name__
         try:
-            state = np.array(initial_state, dtype=np.float64).reshape(-1) if np.ndim(initial_state) <= 1 else None
+            state = (
+                np.array(initial_state, dtype=np.float64).reshape(-1) if np.ndim(initial_state) <= 1 else None
+            )
         except (TypeError, ValueError):
-            raise ValueError(f"{name}: initial_state must be an array of {self.state_dim} numbers, got {initial_state!r}") from None
+            raise ValueError(
+                f"{name}: initial_state must be an array of {self.state_dim} numbers, got {initial_state!r}"
+            ) from None
         if state is None or state.shape != (self.state_dim,):
             raise ValueError(
                 f"{name}: initial_state must have shape ({self.state_dim},) ({self.state_doc}), got {initial_state!r}"
@@ -360,7 +395,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             values = action.tolist()
         else:
             values = self._coerce_action(action)
-        if not math.isfinite(sum(values)):  # one check on the hot path; the sum of finite values overflows only past 1e308
+        if not math.isfinite(
+            sum(values)
+        ):  # one check on the hot path; the sum of finite values overflows only past 1e308
             if not all(math.isfinite(v) for v in values):
                 raise ValueError(f"{type(self).__name__}: action must be finite, got {action!r}")
         k = self._step_index
@@ -386,9 +423,13 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         try:
             arr = np.asarray(action, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"{type(self).__name__}: action must be {self.action_dim} numbers, got {action!r}") from None
+            raise ValueError(
+                f"{type(self).__name__}: action must be {self.action_dim} numbers, got {action!r}"
+            ) from None
         if arr.shape != (self.action_dim,):
-            raise ValueError(f"{type(self).__name__}: action must have shape ({self.action_dim},), got {action!r}")
+            raise ValueError(
+                f"{type(self).__name__}: action must have shape ({self.action_dim},), got {action!r}"
+            )
         return arr.tolist()
 
     @property

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from fts_gym.envs._streams import RandomBatch
 from fts_gym._validation import dimension, finite_array, positive_float
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
 
@@ -184,7 +185,9 @@ class LinearSystemEnv(_LinearPlantEnv):
                 or not isinstance(random_system_seed, (int, np.integer))
                 or random_system_seed < 0
             ):
-                raise ValueError(f"{name}: random_system_seed must be an integer >= 0, got {random_system_seed!r}")
+                raise ValueError(
+                    f"{name}: random_system_seed must be an integer >= 0, got {random_system_seed!r}"
+                )
             A, B = random_controllable_pair(n, int(random_system_seed))
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -195,12 +198,16 @@ class LinearSystemEnv(_LinearPlantEnv):
                 "with random_system_seed (A and B give their own size, the default plant has 2 states)"
             )
         if B is None and A.shape != DEFAULT_B.shape:
-            raise ValueError(f"{name}: A has shape {A.shape}, so B (default {DEFAULT_B.shape}) must be given too, with shape {A.shape}")
+            raise ValueError(
+                f"{name}: A has shape {A.shape}, so B (default {DEFAULT_B.shape}) must be given too, with shape {A.shape}"
+            )
         B = finite_array(name, "B", DEFAULT_B if B is None else B)
         if B.shape != A.shape:
             raise ValueError(f"{name}: B must be square with the shape of A {A.shape}, got shape {B.shape}")
         if np.linalg.matrix_rank(B) < B.shape[0]:
-            raise ValueError(f"{name}: B must be full rank (Theorem FTS Lin Sys needs B invertible), got singular B={B.tolist()}")
+            raise ValueError(
+                f"{name}: B must be full rank (Theorem FTS Lin Sys needs B invertible), got singular B={B.tolist()}"
+            )
         self.A, self.B = A, B
         self.start_spread = positive_float(name, "start_spread", start_spread)
         self._build(A, B, np.zeros(A.shape[0]), dt)

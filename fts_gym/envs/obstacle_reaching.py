@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Sequence
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
-from fts_gym.envs._streams import RandomBatch
 from fts_gym._validation import dimension, finite_array, positive_float
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
 
@@ -103,7 +104,9 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         self.state_dim = self.action_dim = n
         self.obs_dim = 2 * n
         self.goal = finite_array(name, "goal", _pad([10.0, 20.0], n) if goal is None else goal, (n,))
-        self.obstacle = finite_array(name, "obstacle", _pad([4.0, 6.0], n) if obstacle is None else obstacle, (n,))
+        self.obstacle = finite_array(
+            name, "obstacle", _pad([4.0, 6.0], n) if obstacle is None else obstacle, (n,)
+        )
         self.obstacle_radius = positive_float(name, "obstacle_radius", obstacle_radius)
         self.safe_distance = positive_float(name, "safe_distance", safe_distance)
         if self.safe_distance < self.obstacle_radius:
@@ -113,15 +116,22 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         if not isinstance(randomize_layout, (bool, np.bool_)):
             raise ValueError(f"{name}: randomize_layout must be True or False, got {randomize_layout!r}")
         self.randomize_layout = bool(randomize_layout)
-        self.start_center = finite_array(name, "start_center", np.zeros(n) if start_center is None else start_center, (n,))
+        self.start_center = finite_array(
+            name, "start_center", np.zeros(n) if start_center is None else start_center, (n,)
+        )
         self._start_center_c = self.start_center.tolist()
         self.start_radius = positive_float(name, "start_radius", start_radius)
         self.ray_clearance = float(finite_array(name, "ray_clearance", ray_clearance, ()))
         if self.ray_clearance < 0:
             raise ValueError(f"{name}: ray_clearance must be >= 0, got {ray_clearance!r}")
         self._check_layout(self.goal, self.obstacle)
-        if not self.randomize_layout and np.linalg.norm(self.start_center - self.obstacle) <= self.safe_distance:
-            raise ValueError(f"{name}: start_center {start_center!r} lies within safe_distance of the obstacle")
+        if (
+            not self.randomize_layout
+            and np.linalg.norm(self.start_center - self.obstacle) <= self.safe_distance
+        ):
+            raise ValueError(
+                f"{name}: start_center {start_center!r} lies within safe_distance of the obstacle"
+            )
         self._set_layout(self.goal, self.obstacle)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 
@@ -154,11 +164,21 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             (x0, x1), (g0, g1), (o0, o1) = state, self._goal_c, self._obstacle_c
             a0, a1, b0, b1 = x0 - g0, x1 - g1, x0 - o0, x1 - o1
             clearance = ops.sqrt(b0 * b0 + b1 * b1)
-            return [a0, a1, b0, b1], ops.sqrt(a0 * a0 + a1 * a1), clearance < self._safe_distance, clearance < self._obstacle_radius
+            return (
+                [a0, a1, b0, b1],
+                ops.sqrt(a0 * a0 + a1 * a1),
+                clearance < self._safe_distance,
+                clearance < self._obstacle_radius,
+            )
         to_goal = [x - g for x, g in zip(state, self._goal_c)]
         to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
         clearance = ops.sqrt(squared_norm(to_obstacle))
-        return to_goal + to_obstacle, ops.sqrt(squared_norm(to_goal)), clearance < self._safe_distance, clearance < self._obstacle_radius
+        return (
+            to_goal + to_obstacle,
+            ops.sqrt(squared_norm(to_goal)),
+            clearance < self._safe_distance,
+            clearance < self._obstacle_radius,
+        )
 
     # ------------------------------------------------------------------ episodes
     @property
@@ -173,7 +193,9 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             goal = self.start_center + _pad([10.0, 20.0], n) + rng.uniform(-5.0, 5.0, size=n)
             along = self.start_center + rng.uniform(0.25, 0.6) * (goal - self.start_center)
             obstacle = along + rng.uniform(-1.5, 1.5, size=n)
-            clear_of_start = np.linalg.norm(obstacle - self.start_center) > self.safe_distance + self.start_radius
+            clear_of_start = (
+                np.linalg.norm(obstacle - self.start_center) > self.safe_distance + self.start_radius
+            )
             if clear_of_start and np.linalg.norm(obstacle - goal) > 2.0 * self.safe_distance:
                 break
         self._set_layout(goal, obstacle)
@@ -235,7 +257,12 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         if n == 2:
             # The default planar case unrolled (about half the cost in floats, where
             # most retries run): the same operations in the same order, so the same bits.
-            (d0, d1), (c0, c1), (o0, o1), (a0, a1) = direction, self._start_center_c, self._obstacle_c, self._ray_axis_c
+            (d0, d1), (c0, c1), (o0, o1), (a0, a1) = (
+                direction,
+                self._start_center_c,
+                self._obstacle_c,
+                self._ray_axis_c,
+            )
             scale = self._start_radius * ops.sqrt(fraction) / ops.sqrt(d0 * d0 + d1 * d1)
             x0, x1 = c0 + d0 * scale, c1 + d1 * scale
             b0, b1 = x0 - o0, x1 - o1

@@ -98,7 +98,12 @@ class Renderer:
 
     # ------------------------------------------------------------------ geometry
     def _fit(self, scene: dict[str, Any]) -> None:
-        pts = [_points(scene.get("vehicle")), _points(scene.get("goal")), _points(scene.get("path")), _points(scene.get("trail"))]
+        pts = [
+            _points(scene.get("vehicle")),
+            _points(scene.get("goal")),
+            _points(scene.get("path")),
+            _points(scene.get("trail")),
+        ]
         obstacle = scene.get("obstacle")
         if obstacle is not None:
             center, _, safe = obstacle
@@ -124,7 +129,9 @@ class Renderer:
     def to_screen(self, p: Any) -> tuple[int, int]:
         """World point -> pixel (y up)."""
         x, y = _points(p)[0]
-        return int(round((x - self._origin[0]) * self._scale)), int(round(self.size - (y - self._origin[1]) * self._scale))
+        return int(round((x - self._origin[0]) * self._scale)), int(
+            round(self.size - (y - self._origin[1]) * self._scale)
+        )
 
     # ------------------------------------------------------------------ drawing
     def _grid(self) -> None:

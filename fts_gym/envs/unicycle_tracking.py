@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from fts_gym.envs._streams import RandomBatch
 from fts_gym._validation import positive_float
+from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
 from fts_gym.systems._ops import QUARTER_TURN
@@ -83,7 +84,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
 
     def __init__(
         self,
-        reference: "str | Reference | Any" = "sinusoid",
+        reference: str | Reference | Any = "sinusoid",
         dt: float = 0.05,
         action_scale: float | Sequence[float] = 5.0,
         goal_tolerance: float = 0.05,
@@ -100,7 +101,9 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
-        return unicycle_step(state[0], state[1], state[2], state[3], state[4], u[0], u[1], self._dt, ops, self._small_turn)
+        return unicycle_step(
+            state[0], state[1], state[2], state[3], state[4], u[0], u[1], self._dt, ops, self._small_turn
+        )
 
     def _augment(self, starts: np.ndarray) -> np.ndarray:
         heading = starts[:, 2]
@@ -128,7 +131,10 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         old = len(self._reference_rows)
         new = max(2 * old, k + 1, 256)
         times = np.arange(old, new) * self.dt
-        block = [np.broadcast_to(np.asarray(c, dtype=np.float64), times.shape) for c in self.reference.components(times, ARRAY)]
+        block = [
+            np.broadcast_to(np.asarray(c, dtype=np.float64), times.shape)
+            for c in self.reference.components(times, ARRAY)
+        ]
         self._reference_columns = [np.concatenate([col, b]) for col, b in zip(self._reference_columns, block)]
         self._reference_rows = list(zip(*[col.tolist() for col in self._reference_columns]))
 
@@ -159,4 +165,3 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
             "obstacle": None,
             "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
-

@@ -94,15 +94,27 @@ class FiniteTimeVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"{name}: num_envs must be an integer >= 1, got {num_envs!r}")
         if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
         ):
-            raise ValueError(f"{name}: max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+            raise ValueError(
+                f"{name}: max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}"
+            )
         try:
-            self.autoreset_mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+            self.autoreset_mode = (
+                AutoresetMode(autoreset_mode)
+                if not isinstance(autoreset_mode, AutoresetMode)
+                else autoreset_mode
+            )
         except ValueError:
-            raise ValueError(f"{name}: autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from None
+            raise ValueError(
+                f"{name}: autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
+            ) from None
         if render_mode is not None:
-            raise ValueError(f"{name}: rendering is offered by the single env only; got render_mode={render_mode!r}")
+            raise ValueError(
+                f"{name}: rendering is offered by the single env only; got render_mode={render_mode!r}"
+            )
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=self.autoreset_mode)
         self.num_envs = int(num_envs)
@@ -159,7 +171,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         return getattr(self._sampler, name)
 
     # ------------------------------------------------------------------ resets
-    def _place_starts(self, indices: np.ndarray, initial_states: list[Any] | None, components: list[np.ndarray]) -> list[dict[str, list[float]]]:
+    def _place_starts(
+        self, indices: np.ndarray, initial_states: list[Any] | None, components: list[np.ndarray]
+    ) -> list[dict[str, list[float]]]:
         """Draw the starts of sub-envs ``indices`` and write them into the state ``components``.
 
         The starts are drawn by the single env's ``_draw_starts``, each from the
@@ -189,7 +203,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         step_index[indices] = 0
         return step_index
 
-    def _reset_many(self, indices: np.ndarray, initial_states: list[Any] | None) -> tuple[np.ndarray, dict[str, Any]]:
+    def _reset_many(
+        self, indices: np.ndarray, initial_states: list[Any] | None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the sub-envs ``indices``: observation rows and info rows for them, measured at once."""
         params = self._place_starts(indices, initial_states, self._state)
         self._step_index = self._restarted_step_index(self._step_index, indices)
@@ -203,7 +219,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         rows = np.array(columns[: self._batch.state_dim]).T
         return _rows(obs_c, len(indices)), self._batch._reset_info(rows, error, violation, ARRAY)
 
-    def _splice_restarts(self, next_state: list[np.ndarray], k_next: int | np.ndarray) -> tuple[list[np.ndarray], int | np.ndarray]:
+    def _splice_restarts(
+        self, next_state: list[np.ndarray], k_next: int | np.ndarray
+    ) -> tuple[list[np.ndarray], int | np.ndarray]:
         """NEXT_STEP autoreset inside a step: sub-envs that ended last step restart here.
 
         Called by ``_transition`` between the physics and the measurement: the
@@ -217,7 +235,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._spliced_step_index = self._restarted_step_index(k_next, ended)
         return next_state, self._spliced_step_index
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         name = type(self).__name__
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
@@ -225,7 +245,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         mask = options.pop("reset_mask", None)
         initial = options.pop("initial_state", None)
         if options:
-            raise ValueError(f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'")
+            raise ValueError(
+                f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'"
+            )
         n = self.num_envs
         if mask is None:
             mask = np.ones(n, dtype=bool)
@@ -245,7 +267,9 @@ class FiniteTimeVectorEnv(VectorEnv):
                 self._sampler.validate_initial_state(per_env[i])
         reseeded = self._generators_for_seed(seed, indices)
         # A randomized layout is drawn before a given start can be checked against it: keep the streams to undo.
-        undo = self._streams.snapshot(indices) if per_env is not None and self._sampler.randomizes_task else None
+        undo = (
+            self._streams.snapshot(indices) if per_env is not None and self._sampler.randomizes_task else None
+        )
         for i, generator in reseeded.items():
             self._streams.reseed(i, generator)
         if self._started:  # sub-envs not reset keep their observation, a function of their state
@@ -284,7 +308,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         elif isinstance(seed, (list, tuple)) and len(seed) == n:
             seeds = list(seed)
         else:
-            raise ValueError(f"{type(self).__name__}: seed must be an int or a list of {n} ints (or None), got {seed!r}")
+            raise ValueError(
+                f"{type(self).__name__}: seed must be an int or a list of {n} ints (or None), got {seed!r}"
+            )
         return {int(i): seeding.np_random(seeds[i])[0] for i in indices if seeds[i] is not None}
 
     def _split_initial_state(self, initial: Any) -> list[Any] | None:
@@ -295,7 +321,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         try:
             arr = np.asarray(initial, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"{type(self).__name__}: initial_state must be numbers of shape ({d},) or ({n}, {d}), got {initial!r}") from None
+            raise ValueError(
+                f"{type(self).__name__}: initial_state must be numbers of shape ({d},) or ({n}, {d}), got {initial!r}"
+            ) from None
         if arr.shape == (d,):
             return [arr] * n
         if arr.shape == (n, d):
@@ -322,12 +350,16 @@ class FiniteTimeVectorEnv(VectorEnv):
         a = np.asarray(actions)
         n = self.num_envs
         if a.shape != (n, self._batch.action_dim):
-            raise ValueError(f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}")
+            raise ValueError(
+                f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}"
+            )
         # One copy: float64, one contiguous row per action component.
         columns = a.T.astype(np.float64, order="C")
         if not np.isfinite(columns).all():
             bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
-            raise ValueError(f"{type(self).__name__}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}")
+            raise ValueError(
+                f"{type(self).__name__}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}"
+            )
         if self.autoreset_mode is AutoresetMode.DISABLED and self._any_done:
             raise RuntimeError(
                 f"{type(self).__name__}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}"
@@ -341,7 +373,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         k = self._step_index = self._spliced_step_index if restarting else self._step_index + 1
         limit = self.max_episode_steps
         if isinstance(k, int):  # every sub-env at step k: one comparison, one time
-            truncated = np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
+            truncated = (
+                np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
+            )
             times = np.empty(n)
             times.fill(t)
         else:

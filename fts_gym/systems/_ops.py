@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-
 QUARTER_TURN = math.pi / 4
 
 
@@ -132,14 +131,18 @@ class ArrayOps:
         return np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
-    def clip_scale(values: "list[np.ndarray] | np.ndarray", scale: tuple[float, ...]) -> tuple[Any, list[np.ndarray], np.ndarray]:
+    def clip_scale(
+        values: list[np.ndarray] | np.ndarray, scale: tuple[float, ...]
+    ) -> tuple[Any, list[np.ndarray], np.ndarray]:
         """Clip each component to [-1, 1] and multiply by its scale: ``(clipped, scaled, where clipping changed any)``.
 
         ``values`` may be a list of rows or one 2-D array (a row per component),
         which clips and compares in one ufunc call each instead of one per component.
         """
         if isinstance(values, np.ndarray):
-            block = values.clip(-1.0, 1.0)  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
+            block = values.clip(
+                -1.0, 1.0
+            )  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
             return block, [c * s for c, s in zip(block, scale)], (block != values).any(axis=0)
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
@@ -169,7 +172,7 @@ SCALAR = ScalarOps()
 ARRAY = ArrayOps()
 
 
-def squared_norm(components: "list[Any] | tuple[Any, ...]") -> Any:
+def squared_norm(components: list[Any] | tuple[Any, ...]) -> Any:
     """Sum of squares of the components, accumulated left to right.
 
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
@@ -183,6 +186,6 @@ def squared_norm(components: "list[Any] | tuple[Any, ...]") -> Any:
     return total
 
 
-def norm(components: "list[Any] | tuple[Any, ...]", ops: Any) -> Any:
+def norm(components: list[Any] | tuple[Any, ...], ops: Any) -> Any:
     """Euclidean norm of a vector given by its components."""
     return ops.sqrt(squared_norm(components))

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 
 def single_integrator_step(position: Sequence[Any], velocity: Sequence[Any], dt: float) -> list[Any]:

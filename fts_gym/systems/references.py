@@ -10,7 +10,8 @@ back end of :mod:`fts_gym.systems._ops` without allocating arrays.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -66,8 +67,13 @@ class Circle(Reference):
 
     name = "circle"
 
-    def __init__(self, radius: float = 2.0, rate: float = 0.5, center: tuple[float, float] = (0.0, 0.0)) -> None:
-        self.radius, self.rate = positive_float("Circle", "radius", radius), float(finite_array("Circle", "rate", rate, ()))
+    def __init__(
+        self, radius: float = 2.0, rate: float = 0.5, center: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
+        self.radius, self.rate = (
+            positive_float("Circle", "radius", radius),
+            float(finite_array("Circle", "rate", rate, ())),
+        )
         self.center = _point("Circle", "center", center)
         self.speed_bound = abs(self.radius * self.rate)
 
@@ -93,7 +99,10 @@ class FigureEight(Reference):
     name = "figure_eight"
 
     def __init__(self, size: float = 2.0, rate: float = 0.5) -> None:
-        self.size, self.rate = positive_float("FigureEight", "size", size), float(finite_array("FigureEight", "rate", rate, ()))
+        self.size, self.rate = (
+            positive_float("FigureEight", "size", size),
+            float(finite_array("FigureEight", "rate", rate, ())),
+        )
         self.speed_bound = abs(self.size * self.rate) * math.sqrt(2.0)
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
@@ -118,7 +127,9 @@ class StraightLine(Reference):
 
     name = "line"
 
-    def __init__(self, velocity: tuple[float, float] = (1.0, 0.5), origin: tuple[float, float] = (0.0, 0.0)) -> None:
+    def __init__(
+        self, velocity: tuple[float, float] = (1.0, 0.5), origin: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
         self.velocity = _point("StraightLine", "velocity", velocity)
         self.origin = _point("StraightLine", "origin", origin)
         self.speed_bound = math.hypot(*self.velocity)
@@ -150,9 +161,14 @@ class CallableReference(Reference):
 
     def __init__(self, fn: ReferenceFn, speed_bound: float | None = None) -> None:
         if not callable(fn):
-            raise ValueError(f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}")
+            raise ValueError(
+                f"reference must be a name in {sorted(REFERENCES)} or a callable t -> (r, r_dot, r_ddot); got {fn!r}"
+            )
         self.fn = fn
-        if speed_bound is not None and float(finite_array("CallableReference", "speed_bound", speed_bound, ())) < 0.0:
+        if (
+            speed_bound is not None
+            and float(finite_array("CallableReference", "speed_bound", speed_bound, ())) < 0.0
+        ):
             raise ValueError(f"CallableReference: speed_bound must be >= 0 or None, got {speed_bound!r}")
         self.speed_bound = None if speed_bound is None else float(speed_bound)
         self._evaluate(0.0)
@@ -191,7 +207,7 @@ REFERENCES: dict[str, type[Reference]] = {
 }
 
 
-def make_reference(spec: "str | Reference | ReferenceFn") -> Reference:
+def make_reference(spec: str | Reference | ReferenceFn) -> Reference:
     """Build a :class:`Reference` from a built-in name, an instance, or a callable.
 
     Raises
@@ -203,6 +219,8 @@ def make_reference(spec: "str | Reference | ReferenceFn") -> Reference:
         return spec
     if isinstance(spec, str):
         if spec not in REFERENCES:
-            raise ValueError(f"unknown reference {spec!r}; built-ins are {sorted(REFERENCES)}, or pass a callable t -> (r, r_dot, r_ddot)")
+            raise ValueError(
+                f"unknown reference {spec!r}; built-ins are {sorted(REFERENCES)}, or pass a callable t -> (r, r_dot, r_ddot)"
+            )
         return REFERENCES[spec]()
     return CallableReference(spec)

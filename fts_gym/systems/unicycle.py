@@ -6,7 +6,15 @@ from typing import Any
 
 
 def unicycle_step(
-    x: Any, y: Any, theta: Any, cos_theta: Any, sin_theta: Any, u: Any, omega: Any, dt: float, ops: Any,
+    x: Any,
+    y: Any,
+    theta: Any,
+    cos_theta: Any,
+    sin_theta: Any,
+    u: Any,
+    omega: Any,
+    dt: float,
+    ops: Any,
     small_turn: bool = False,
 ) -> list[Any]:
     r"""Advance the unicycle exactly over one period with ``(u, omega)`` held.

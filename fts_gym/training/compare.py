@@ -23,15 +23,23 @@ import math
 import os
 import platform
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym.training.jobs import make_runner
-from fts_gym.training.train import QUICK_TIMESTEPS, final_model, newest_checkpoint, round_to_rollouts, run_dir_for, train
+from fts_gym.training.train import (
+    QUICK_TIMESTEPS,
+    final_model,
+    newest_checkpoint,
+    round_to_rollouts,
+    run_dir_for,
+    train,
+)
 
 #: Seed of episode 0 of every evaluation (far from the training seeds' env seeds).
 EVAL_SEED = 1_000_000
@@ -81,7 +89,11 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     run_dir = run_dir_for(out, env_id, seed)
     done = final_model(run_dir)
     if done is not None and done.num_timesteps >= spec["total"]:
-        curve, wall, steps = list(done.state.get("curve", [])), float(done.state.get("wall_time", math.nan)), done.num_timesteps
+        curve, wall, steps = (
+            list(done.state.get("curve", [])),
+            float(done.state.get("wall_time", math.nan)),
+            done.num_timesteps,
+        )
     else:
         resume = newest_checkpoint(run_dir) is not None
         result = train(
@@ -173,7 +185,9 @@ def compare(
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if timesteps is not None and (isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps < 1):
+    if timesteps is not None and (
+        isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps < 1
+    ):
         raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
 
     specs: list[dict[str, Any]] = []
@@ -184,26 +198,53 @@ def compare(
         total = round_to_rollouts(requested, hp.rollout_size)
         models_out = str(models_dir_for(models, env_id, raw, total))
         for seed in seeds:
-            specs.append(dict(env_id=env_id, seed=seed, total=total, models_out=models_out, episodes=episodes,
-                              eval_seed=eval_seed, hyperparams_path=None if hyperparams_path is None else str(hyperparams_path)))
+            specs.append(
+                dict(
+                    env_id=env_id,
+                    seed=seed,
+                    total=total,
+                    models_out=models_out,
+                    episodes=episodes,
+                    eval_seed=eval_seed,
+                    hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
+                )
+            )
     # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
     specs.sort(key=lambda s: -s["total"])
 
     started = time.perf_counter()
     runs: list[PolicyRun] = []
     with make_runner(jobs) as runner:
-        futures = {runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}" for spec in specs}
+        futures = {
+            runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
+            for spec in specs
+        }
         for env_id in envs:
-            futures[runner.submit(expert_job, dict(env_id=env_id, episodes=episodes, eval_seed=eval_seed))] = f"{env_id} expert"
+            futures[
+                runner.submit(expert_job, dict(env_id=env_id, episodes=episodes, eval_seed=eval_seed))
+            ] = f"{env_id} expert"
         for i, future in enumerate(runner.as_completed(futures), 1):
             run = future.result()
             runs.append(run)
             rate = float(np.mean([ep.success for ep in run.episodes]))
-            say(f"[{i}/{len(futures)}] {futures[future]}: success {100 * rate:.0f}% ({time.perf_counter() - started:.0f} s)")
+            say(
+                f"[{i}/{len(futures)}] {futures[future]}: success {100 * rate:.0f}% ({time.perf_counter() - started:.0f} s)"
+            )
     wall = time.perf_counter() - started
     order = {env_id: i for i, env_id in enumerate(envs)}
-    runs.sort(key=lambda r: (order[r.env_id], r.kind != "expert", r.train_seed if r.train_seed is not None else -1))
-    return write_results(runs, out, wall_time=wall, seeds=seeds, episodes=episodes, eval_seed=eval_seed, command=command, log=say)
+    runs.sort(
+        key=lambda r: (order[r.env_id], r.kind != "expert", r.train_seed if r.train_seed is not None else -1)
+    )
+    return write_results(
+        runs,
+        out,
+        wall_time=wall,
+        seeds=seeds,
+        episodes=episodes,
+        eval_seed=eval_seed,
+        command=command,
+        log=say,
+    )
 
 
 # ---------------------------------------------------------------------- outputs
@@ -238,20 +279,35 @@ def write_results(
                 summaries[env_id][r.policy] = summarize(r.episodes, seed=eval_seed)
     files = [
         write_comparison_csv(out / "comparison.csv", runs),
-        atomic_write_json(out / "comparison.json", _json_ready({
-            "summaries": summaries,
-            "wall_time": wall_time,
-            "seeds": list(seeds),
-            "episodes": episodes,
-            "eval_seed": eval_seed,
-            "command": command,
-            "training": [
-                {"env_id": r.env_id, "policy": r.policy, "train_seed": r.train_seed, "num_timesteps": r.train_timesteps,
-                 "train_wall_time": r.train_wall_time, "curve": r.curve}
-                for r in runs if r.kind == "ppo"
-            ],
-        })),
-        atomic_write_text(out / "comparison.md", comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command)),
+        atomic_write_json(
+            out / "comparison.json",
+            _json_ready(
+                {
+                    "summaries": summaries,
+                    "wall_time": wall_time,
+                    "seeds": list(seeds),
+                    "episodes": episodes,
+                    "eval_seed": eval_seed,
+                    "command": command,
+                    "training": [
+                        {
+                            "env_id": r.env_id,
+                            "policy": r.policy,
+                            "train_seed": r.train_seed,
+                            "num_timesteps": r.train_timesteps,
+                            "train_wall_time": r.train_wall_time,
+                            "curve": r.curve,
+                        }
+                        for r in runs
+                        if r.kind == "ppo"
+                    ],
+                }
+            ),
+        ),
+        atomic_write_text(
+            out / "comparison.md",
+            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command),
+        ),
     ]
     try:
         files += write_plots(runs, out)
@@ -270,9 +326,13 @@ def write_comparison_csv(path: Path, runs: Sequence[PolicyRun]) -> Path:
     writer = csv.DictWriter(text, fieldnames=[*ID_COLUMNS, *CSV_COLUMNS], lineterminator="\n")
     writer.writeheader()
     for run in runs:
-        ids = {"env_id": run.env_id, "policy": run.policy, "kind": run.kind,
-               "train_seed": "" if run.train_seed is None else run.train_seed,
-               "train_timesteps": "" if run.train_timesteps is None else run.train_timesteps}
+        ids = {
+            "env_id": run.env_id,
+            "policy": run.policy,
+            "kind": run.kind,
+            "train_seed": "" if run.train_seed is None else run.train_seed,
+            "train_timesteps": "" if run.train_timesteps is None else run.train_timesteps,
+        }
         for ep in run.episodes:
             row = {k: (repr(v) if isinstance(v, float) else v) for k, v in ep.as_row().items()}
             writer.writerow({**ids, **row})
@@ -411,7 +471,9 @@ def comparison_markdown(
             )
             lines.append("")
         if ppo_runs:
-            lines.append("| PPO seed | steps | train wall time (s) | success | time to goal (s) | return, mean |")
+            lines.append(
+                "| PPO seed | steps | train wall time (s) | success | time to goal (s) | return, mean |"
+            )
             lines.append("|---|---|---|---|---|---|")
             for r in ppo_runs:
                 s = per_policy[r.policy]
@@ -470,7 +532,13 @@ def write_plots(runs: Sequence[PolicyRun], out: Path) -> list[Path]:
             axes[0][j].plot(steps, [c["ep_return_mean"] for c in r.curve], lw=1, label=f"PPO s{r.train_seed}")
             axes[1][j].plot(steps, [c["success_rate"] for c in r.curve], lw=1)
         if expert is not None:
-            axes[0][j].axhline(np.mean([ep.episode_return for ep in expert.episodes]), color="k", ls="--", lw=1.2, label="expert")
+            axes[0][j].axhline(
+                np.mean([ep.episode_return for ep in expert.episodes]),
+                color="k",
+                ls="--",
+                lw=1.2,
+                label="expert",
+            )
             axes[1][j].axhline(np.mean([ep.success for ep in expert.episodes]), color="k", ls="--", lw=1.2)
         axes[0][j].set_title(env_id.split("/")[-1], fontsize=9)
         axes[0][j].set_yscale("symlog", linthresh=10.0)  # early divergent episodes reach -1e3 and below

@@ -18,12 +18,21 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 #: rl-zoo3 keys that fts-gym train does not implement (wrappers and callbacks by import path).
-UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs", "noise_type", "noise_std")
+UNSUPPORTED_KEYS = (
+    "env_wrapper",
+    "vec_env_wrapper",
+    "frame_stack",
+    "callback",
+    "monitor_kwargs",
+    "noise_type",
+    "noise_std",
+)
 #: Keys whose string value is a schedule ``lin_<value>``.
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
@@ -59,7 +68,9 @@ def raw_hyperparams(env_id: str, path: str | os.PathLike[str] | None = None) -> 
     """The raw (unprocessed) entry of ``env_id``; ``ValueError`` if the file has none."""
     data = load_hyperparams_file(path)
     if env_id not in data:
-        raise ValueError(f"no hyperparameters for {env_id!r} in {str(path or default_hyperparams_path())!r}; it has {sorted(data)}")
+        raise ValueError(
+            f"no hyperparameters for {env_id!r} in {str(path or default_hyperparams_path())!r}; it has {sorted(data)}"
+        )
     return copy.deepcopy(data[env_id])
 
 
@@ -97,9 +108,22 @@ def _eval_expression(text: str, key: str) -> Any:
     from torch import nn
 
     try:
-        return eval(text, {"__builtins__": {}, "dict": dict, "list": list, "tuple": tuple, "nn": nn, "True": True, "False": False})
+        return eval(
+            text,
+            {
+                "__builtins__": {},
+                "dict": dict,
+                "list": list,
+                "tuple": tuple,
+                "nn": nn,
+                "True": True,
+                "False": False,
+            },
+        )
     except Exception as exc:
-        raise ValueError(f"hyperparameter {key}={text!r} could not be evaluated ({type(exc).__name__}: {exc})") from None
+        raise ValueError(
+            f"hyperparameter {key}={text!r} could not be evaluated ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def linear_schedule(initial_value: float) -> Callable[[float], float]:
@@ -144,7 +168,9 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparam
         elif isinstance(value, dict):
             normalize = dict(value)
         elif value is not False:
-            raise ValueError(f"{where}: normalize must be true, false or a dict(...) string, got {raw['normalize']!r}")
+            raise ValueError(
+                f"{where}: normalize must be true, false or a dict(...) string, got {raw['normalize']!r}"
+            )
         if normalize is not None and "gamma" in hp:
             normalize["gamma"] = hp["gamma"]
     if isinstance(hp.get("policy_kwargs"), str):
@@ -160,4 +186,6 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparam
                 raise ValueError(f"{where}: {key} must be a number or 'lin_<number>', got {hp[key]!r}")
             hp[key] = linear_schedule(start)
     hp.setdefault("policy", "MlpPolicy")
-    return Hyperparams(raw=copy.deepcopy(raw), n_envs=n_envs, n_timesteps=n_timesteps, normalize=normalize, algo_kwargs=hp)
+    return Hyperparams(
+        raw=copy.deepcopy(raw), n_envs=n_envs, n_timesteps=n_timesteps, normalize=normalize, algo_kwargs=hp
+    )

@@ -14,15 +14,16 @@ import multiprocessing
 import signal
 import sys
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any
 
 
 class JobRunner(ABC):
     """Run independent jobs; results come back as futures."""
 
     @abstractmethod
-    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> "Future[Any]":
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
         """Schedule ``fn(*args, **kwargs)`` and return its future."""
 
     def map(self, fn: Callable[..., Any], items: Iterable[Any]) -> list[Any]:
@@ -30,14 +31,14 @@ class JobRunner(ABC):
         futures = [self.submit(fn, item) for item in items]
         return [f.result() for f in futures]
 
-    def as_completed(self, futures: Iterable["Future[Any]"]) -> Iterator["Future[Any]"]:
+    def as_completed(self, futures: Iterable[Future[Any]]) -> Iterator[Future[Any]]:
         """Futures in completion order."""
         return as_completed(list(futures))
 
     def shutdown(self, wait: bool = True) -> None:
         """Release the workers."""
 
-    def __enter__(self) -> "JobRunner":
+    def __enter__(self) -> JobRunner:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -47,7 +48,7 @@ class JobRunner(ABC):
 class SerialRunner(JobRunner):
     """Run each job in the calling process at submit time (``--jobs 1``; easiest to debug)."""
 
-    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> "Future[Any]":
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
         future: Future[Any] = Future()
         try:
             future.set_result(fn(*args, **kwargs))
@@ -72,10 +73,12 @@ class LocalProcessRunner(JobRunner):
             raise ValueError(f"max_workers must be an integer >= 1, got {max_workers!r}")
         self.max_workers = max_workers
         self._pool = ProcessPoolExecutor(
-            max_workers=max_workers, mp_context=multiprocessing.get_context("spawn"), initializer=_die_with_parent
+            max_workers=max_workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_die_with_parent,
         )
 
-    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> "Future[Any]":
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
         return self._pool.submit(fn, *args, **kwargs)
 
     def shutdown(self, wait: bool = True) -> None:

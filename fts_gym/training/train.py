@@ -33,9 +33,10 @@ import pickle
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -252,7 +253,9 @@ def _make_callback(
 
 
 # ---------------------------------------------------------------------- train
-def _make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any] | None, vector: bool = False) -> Any:
+def _make_env(
+    env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any] | None, vector: bool = False
+) -> Any:
     """SB3 training envs: ``make_vec_env`` of single envs, or the native vector env through the adapter."""
     if vector:
         from stable_baselines3.common.vec_env import VecMonitor
@@ -340,7 +343,9 @@ def train(
         raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose one of: {', '.join(ALGOS)}")
-    if timesteps is not None and (isinstance(timesteps, bool) or not isinstance(timesteps, (int, np.integer)) or timesteps < 1):
+    if timesteps is not None and (
+        isinstance(timesteps, bool) or not isinstance(timesteps, (int, np.integer)) or timesteps < 1
+    ):
         raise ValueError(f"timesteps must be a whole number >= 1, got {timesteps!r}")
     if checkpoint_every is not None and checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every!r}")
@@ -351,29 +356,55 @@ def train(
     if resume:
         start = newest_checkpoint(run_dir)
         if start is None:
-            raise NothingToResume(f"nothing to resume in {str(run_dir)!r}: no complete checkpoint (train without --resume first)")
+            raise NothingToResume(
+                f"nothing to resume in {str(run_dir)!r}: no complete checkpoint (train without --resume first)"
+            )
         import json
 
         config = json.loads((run_dir / "config.json").read_text())
         raw = config["hyperparams"]
     else:
         if (run_dir / "config.json").exists() or list_checkpoints(run_dir):
-            raise ValueError(f"run directory {str(run_dir)!r} already holds a run; pass --resume to continue it or choose another --out")
+            raise ValueError(
+                f"run directory {str(run_dir)!r} already holds a run; pass --resume to continue it or choose another --out"
+            )
         raw = raw_hyperparams(env_id, hyperparams_path)
         raw.update(hyperparams or {})
     hp: Hyperparams = interpret(raw, where=f"hyperparameters of {env_id}")
-    requested = timesteps if timesteps is not None else (QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps))
+    requested = (
+        timesteps
+        if timesteps is not None
+        else (QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps))
+    )
     total = round_to_rollouts(int(requested), hp.rollout_size)
-    every = checkpoint_every or max(hp.rollout_size, round_to_rollouts(total // DEFAULT_CHECKPOINTS, hp.rollout_size))
+    every = checkpoint_every or max(
+        hp.rollout_size, round_to_rollouts(total // DEFAULT_CHECKPOINTS, hp.rollout_size)
+    )
 
     if start is not None:
         vector = bool(start.state.get("vector", vector))
-    base_state = {"env_id": env_id, "algo": algo, "seed": seed, "total_timesteps": total, "env_kwargs": env_kwargs or {}, "vector": vector}
+    base_state = {
+        "env_id": env_id,
+        "algo": algo,
+        "seed": seed,
+        "total_timesteps": total,
+        "env_kwargs": env_kwargs or {},
+        "vector": vector,
+    }
     if start is not None and start.num_timesteps >= total:
         if final_model(run_dir) is None or final_model(run_dir).num_timesteps != start.num_timesteps:  # type: ignore[union-attr]
             _finish(run_dir, start, base_state)
         say(f"{env_id} seed {seed}: already trained for {start.num_timesteps} steps")
-        return TrainResult(run_dir, env_id, seed, start.num_timesteps, total, float(start.state.get("wall_time", 0.0)), start.num_timesteps, list(start.state.get("curve", [])))
+        return TrainResult(
+            run_dir,
+            env_id,
+            seed,
+            start.num_timesteps,
+            total,
+            float(start.state.get("wall_time", 0.0)),
+            start.num_timesteps,
+            list(start.state.get("curve", [])),
+        )
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -385,13 +416,17 @@ def train(
         venv = _make_env(env_id, hp.n_envs, seed, env_kwargs, vector)
         if hp.normalize is not None:
             venv = VecNormalize(venv, **hp.normalize)
-        model = PPO(env=venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **hp.algo_kwargs)
+        model = PPO(
+            env=venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **hp.algo_kwargs
+        )
         curve: list[dict[str, float]] = []
         wall_offset, done_steps = 0.0, 0
         say(f"{env_id} seed {seed}: training for {total} steps ({hp.n_envs} envs) into {run_dir}")
     else:
         # Fresh env seeds on resume (the checkpoint's step count makes them reproducible).
-        venv = _make_env(env_id, hp.n_envs, seed + start.num_timesteps, start.state.get("env_kwargs") or env_kwargs, vector)
+        venv = _make_env(
+            env_id, hp.n_envs, seed + start.num_timesteps, start.state.get("env_kwargs") or env_kwargs, vector
+        )
         if start.vecnormalize_path.is_file():
             venv = VecNormalize.load(str(start.vecnormalize_path), venv)
             venv.training = True
@@ -417,7 +452,16 @@ def train(
     _finish(run_dir, final, base_state)
     venv.close()
     say(f"{env_id} seed {seed}: done, {model.num_timesteps} steps in {state['wall_time']:.0f} s")
-    return TrainResult(run_dir, env_id, seed, int(model.num_timesteps), total, float(state["wall_time"]), start.num_timesteps if start else None, curve)
+    return TrainResult(
+        run_dir,
+        env_id,
+        seed,
+        int(model.num_timesteps),
+        total,
+        float(state["wall_time"]),
+        start.num_timesteps if start else None,
+        curve,
+    )
 
 
 def _finish(run_dir: Path, checkpoint: Checkpoint, base_state: dict[str, Any]) -> None:
@@ -426,7 +470,10 @@ def _finish(run_dir: Path, checkpoint: Checkpoint, base_state: dict[str, Any]) -
     if checkpoint.vecnormalize_path.is_file():
         atomic_write_bytes(run_dir / "vecnormalize.pkl", checkpoint.vecnormalize_path.read_bytes())
     write_curve_csv(run_dir / "curve.csv", list(checkpoint.state.get("curve", [])))
-    atomic_write_json(run_dir / "state.json", dict(checkpoint.state, **base_state, status="done", num_timesteps=checkpoint.num_timesteps))
+    atomic_write_json(
+        run_dir / "state.json",
+        dict(checkpoint.state, **base_state, status="done", num_timesteps=checkpoint.num_timesteps),
+    )
 
 
 def stderr_log(message: str) -> None:
