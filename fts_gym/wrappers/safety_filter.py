@@ -1,0 +1,376 @@
+r"""A safety filter (shield) on the paper's safe set ``||x - o|| >= d_c``, exact in discrete time.
+
+The obstacle scenario of the paper (section "Obstacle Avoidance Using Barrier
+Function Based Controller", eq. ``sin int``: :math:`\dot x = u`) asks the state to
+stay in the safe set
+
+.. math:: S = \{x : \|x - o\| \ge d_c\}
+
+(``d_c`` is the env's ``safe_distance``). The env holds each input over a period
+``dt``, so the next sampled state is exactly :math:`x' = x + dt\,u`. The filter
+replaces a policy's input :math:`u_0` by the nearest input (Euclidean distance in
+physical units) in the env's box :math:`[-s, s]` (``s = action_scale``) whose next
+state satisfies the half-space condition
+
+.. math:: (x - o) \cdot (x' - o) \ge d_c \|x - o\|.                       \tag{H}
+
+**(H) is sufficient for** :math:`x' \in S` (for :math:`x \ne o`). By Cauchy-Schwarz,
+
+.. math:: \|x' - o\|\,\|x - o\| \ge (x - o) \cdot (x' - o) \ge d_c \|x - o\|,
+
+and dividing by :math:`\|x - o\| > 0` gives :math:`\|x' - o\| \ge d_c`. Geometrically
+(H) is the half-space beyond the plane tangent to the sphere of radius ``d_c`` at
+the point nearest to ``x``; it is linear in ``u``:
+
+.. math:: g \cdot u \ge b, \qquad g = x - o, \qquad b = \frac{d_c \|g\| - \|g\|^2}{dt}.
+
+It is conservative: an input whose next state is safe but lies outside the
+half-space (passing the obstacle sideways) is still moved onto it. From a safe
+state (:math:`\|g\| \ge d_c`, so :math:`b \le 0`) ``u = 0`` satisfies (H), so the
+problem is feasible and the safe set is forward invariant under the filter.
+
+**The projection** :math:`\min \tfrac12\|u - u_0\|^2` s.t. :math:`g \cdot u \ge b`,
+:math:`l \le u \le h` is solved exactly by its multiplier (:func:`project_halfspace_box`):
+for a multiplier :math:`\lambda \ge 0` of the half-space, the minimizer over the box is
+:math:`u(\lambda) = \mathrm{clip}(u_0 + \lambda g, l, h)`, and
+:math:`\varphi(\lambda) = g \cdot u(\lambda)` is continuous, nondecreasing and piecewise
+linear, with breakpoints where a component reaches a bound. The KKT conditions
+(:math:`\lambda \ge 0`, :math:`\varphi(\lambda) \ge b`, :math:`\lambda(\varphi(\lambda) - b) = 0`)
+give :math:`\lambda = 0` if :math:`u_0` already satisfies (H), else the smallest root of
+:math:`\varphi(\lambda) = b`, found exactly by sorting the breakpoints, locating the
+segment where :math:`\varphi` crosses ``b`` and solving the linear equation on it.
+
+**Infeasible case.** If even :math:`\varphi(\infty) = \max_{l \le u \le h} g \cdot u < b`
+(possible only from inside ``d_c``, the state already unsafe), the filter returns
+:math:`u(\infty)`: ``h_i`` where ``g_i > 0``, ``l_i`` where ``g_i < 0`` and the proposed
+``u0_i`` where ``g_i = 0``, the input nearest to :math:`u_0` among those that maximize
+:math:`g \cdot u` (move away from the obstacle as fast as the box allows). At
+``x = o`` (``g = 0``, inside the obstacle, where the episode has ended anyway) no
+direction is preferred and the input is left unchanged. Both are flagged
+``filter_infeasible``.
+
+**Floating point.** Real arithmetic puts the projected next state on the boundary of
+(H); the env's float64 step (``u / s * s``, ``x + dt u``, the clearance's square
+root) may round it a few ulps inside. The filter therefore enforces (H) with
+``d_c + margin`` (``margin = 1e-9`` m by default, many orders above the rounding of
+positions up to about 1e6 m), so the true condition holds exactly as the env
+computes it. "Safe" inputs, returned unchanged, are those meeting (H) with the margin.
+
+**Information used.** The filter is a shield, not a policy: it reads the env's true
+state (``env.unwrapped.state``) and the current episode's obstacle, safe distance,
+``dt`` and ``action_scale`` from the unwrapped env. The observation holds the same
+offset ``x - o``, so nothing is used that the policy could not see.
+
+:class:`SafetyFilter` wraps a single env, :class:`SafetyFilterVector` the native
+vector env (:mod:`fts_gym.envs.vector`); both call :func:`safe_input` (one
+array-aware implementation, fixed-order sums), so a sub-env of the vector env
+filters bitwise as a single env does.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import VectorActionWrapper, VectorEnv
+
+from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
+from fts_gym.envs.vector import ObstacleReachingVectorEnv
+
+#: Default backoff (metres) added to ``d_c`` in the half-space, against float64 rounding of the env's step.
+DEFAULT_MARGIN = 1e-9
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_i a[..., i] * b[..., i]`` in a fixed order (the same bits for any batch shape)."""
+    out = a[..., 0] * b[..., 0]
+    for i in range(1, a.shape[-1]):
+        out = out + a[..., i] * b[..., i]
+    return out
+
+
+def project_halfspace_box(
+    u0: Any, g: Any, b: Any, lower: Any, upper: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Euclidean projection of ``u0`` onto ``{u : g . u >= b} ∩ [lower, upper]``, exactly.
+
+    Solves :math:`\min_u \tfrac12 \|u - u_0\|^2` s.t. :math:`g \cdot u \ge b`,
+    ``lower <= u <= upper`` through its multiplier: ``u = clip(u0 + lam * g)``
+    with ``lam`` the smallest root of the piecewise-linear nondecreasing
+    :math:`\varphi(\lambda) = g \cdot \mathrm{clip}(u_0 + \lambda g)` on ``[0, inf)``
+    (``lam = 0`` if ``u0`` already satisfies the half-space), computed from the
+    sorted breakpoints (module docstring). Broadcasts over leading axes.
+
+    Parameters
+    ----------
+    u0, g : array_like, shape (..., n)
+        The point to project and the half-space's normal.
+    b : array_like, shape (...)
+        The half-space's offset.
+    lower, upper : array_like, broadcastable to (..., n)
+        The box, ``lower <= upper`` componentwise.
+
+    Returns
+    -------
+    u : ndarray, shape (..., n)
+        The projection; where the intersection is empty, ``clip(u0 + lam g)`` with
+        ``lam`` the largest breakpoint: the box point nearest ``u0`` among those
+        maximizing ``g . u``.
+    lam : ndarray, shape (...)
+        The multiplier (the largest breakpoint where infeasible).
+    feasible : ndarray of bool, shape (...)
+        Whether the intersection is non-empty.
+    """
+    u0 = np.asarray(u0, dtype=np.float64)
+    g = np.asarray(g, dtype=np.float64)
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    shape = np.broadcast_shapes(u0.shape, g.shape, lo.shape, hi.shape)
+    u0, g, lo, hi = (np.broadcast_to(v, shape) for v in (u0, g, lo, hi))
+    b = np.broadcast_to(np.asarray(b, dtype=np.float64), shape[:-1])
+    # Breakpoints: where u0_i + lam g_i meets a bound (for u0 in the box, one per component with g_i != 0).
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        hits = np.concatenate([(lo - u0) / g, (hi - u0) / g], axis=-1)
+    hits = np.where(np.isfinite(hits) & (hits > 0.0), hits, 0.0)
+    lams = np.sort(np.concatenate([np.zeros(shape[:-1] + (1,)), hits], axis=-1), axis=-1)
+    # phi at every breakpoint: shape (..., 2n + 1).
+    u_at = np.clip(
+        u0[..., None, :] + lams[..., :, None] * g[..., None, :], lo[..., None, :], hi[..., None, :]
+    )
+    phi = _dot(g[..., None, :], u_at)
+    reached = phi >= b[..., None]
+    feasible = reached[..., -1]
+    k = np.argmax(reached, axis=-1)[..., None]  # first breakpoint with phi >= b (0 if none)
+    k_prev = np.maximum(k - 1, 0)
+    lam_k, lam_p = (np.take_along_axis(lams, i, axis=-1)[..., 0] for i in (k, k_prev))
+    phi_k, phi_p = (np.take_along_axis(phi, i, axis=-1)[..., 0] for i in (k, k_prev))
+    k = k[..., 0]
+    # On [lam_p, lam_k] phi is linear and phi_p < b <= phi_k (so phi_k > phi_p): solve phi(lam) = b on it.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = lam_p + (b - phi_p) * ((lam_k - lam_p) / (phi_k - phi_p))
+    root = np.clip(np.where(k > 0, root, 0.0), lam_p, lam_k)
+    lam = np.where(feasible, root, lams[..., -1])
+    u = np.clip(u0 + lam[..., None] * g, lo, hi)
+    return u, lam, feasible
+
+
+def barrier_halfspace(x: Any, obstacle: Any, safe_distance: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""The half-space (H) of the module docstring as ``g . u >= b``.
+
+    :math:`(x - o) \cdot (x + dt\,u - o) \ge d_c \|x - o\|` rearranges to
+    :math:`g \cdot u \ge b` with :math:`g = x - o` and
+    :math:`b = (d_c \|g\| - \|g\|^2) / dt`.
+
+    Parameters
+    ----------
+    x, obstacle : array_like, shape (..., n)
+        Positions of the integrator and the obstacle centre.
+    safe_distance : float or array_like, shape (...)
+        ``d_c`` (the filter passes ``d_c + margin``).
+    dt : float
+        Control period.
+
+    Returns
+    -------
+    g : ndarray, shape (..., n)
+    b : ndarray, shape (...)
+    """
+    g = np.asarray(x, dtype=np.float64) - np.asarray(obstacle, dtype=np.float64)
+    gg = _dot(g, g)
+    return g, (np.asarray(safe_distance, dtype=np.float64) * np.sqrt(gg) - gg) / dt
+
+
+class FilterResult(NamedTuple):
+    """What :func:`safe_input` returns (arrays with the batch shape of its inputs)."""
+
+    #: The filtered physical input, shape ``(..., n)`` (the proposed one where not ``active``).
+    u: np.ndarray
+    #: Where the proposed input violated (H) and was replaced.
+    active: np.ndarray
+    #: Where no box input satisfies (H) (state inside ``d_c``, or at the obstacle centre).
+    infeasible: np.ndarray
+    #: The multiplier of the half-space (0 where not active).
+    multiplier: np.ndarray
+
+
+def safe_input(
+    u0: Any,
+    x: Any,
+    obstacle: Any,
+    safe_distance: float,
+    dt: float,
+    bound: Any,
+    margin: float = DEFAULT_MARGIN,
+) -> FilterResult:
+    """The nearest input in the box ``[-bound, bound]`` whose next state ``x + dt u`` satisfies (H).
+
+    Parameters
+    ----------
+    u0 : array_like, shape (..., n)
+        Proposed physical input, already in the box (the env's ``clip(a, -1, 1) * action_scale``).
+    x, obstacle : array_like, shape (..., n)
+        State and obstacle centre (per row, or one obstacle for all).
+    safe_distance : float
+        ``d_c``.
+    dt : float
+        Control period.
+    bound : array_like, broadcastable to (..., n)
+        The env's ``action_scale``.
+    margin : float
+        Backoff added to ``d_c`` (module docstring, "Floating point").
+
+    Returns
+    -------
+    FilterResult
+    """
+    u0 = np.asarray(u0, dtype=np.float64)
+    bound = np.asarray(bound, dtype=np.float64)
+    g, b = barrier_halfspace(x, obstacle, safe_distance + margin, dt)
+    g = np.broadcast_to(g, np.broadcast_shapes(g.shape, u0.shape))
+    at_centre = ~np.any(g != 0.0, axis=-1)
+    satisfied = _dot(g, u0) >= b
+    u, lam, feasible = project_halfspace_box(u0, g, b, -bound, bound)
+    active = ~satisfied & ~at_centre
+    u = np.where(active[..., None], u, u0)
+    return FilterResult(u, active, ~feasible | at_centre, np.where(active, lam, 0.0))
+
+
+def _check_margin(name: str, margin: Any) -> float:
+    if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
+        raise TypeError(f"{name}: margin must be a number (metres), got {margin!r}")
+    value = float(margin)
+    if not (np.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name}: margin must be finite and >= 0 (metres), got {margin!r}")
+    return value
+
+
+class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
+    """Shield an ObstacleReaching env: every action is replaced by the nearest safe one (module docstring).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        An :class:`~fts_gym.envs.ObstacleReachingEnv`, possibly wrapped (``gym.make`` output).
+    margin : float
+        Backoff in metres added to ``d_c`` against rounding (default ``1e-9``).
+
+    Notes
+    -----
+    An action meeting (H) is passed to the env unchanged (the same object). Otherwise
+    the env receives the float64 action ``u / action_scale`` (in ``[-1, 1]``) of the
+    projected input ``u``. ``step`` adds ``info["filter_active"]`` (the action was
+    replaced) and ``info["filter_infeasible"]`` (no box input satisfies (H): the
+    state was already inside ``d_c``; the input then maximizes the clearance's growth).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], margin: float = DEFAULT_MARGIN) -> None:
+        super().__init__(env)
+        model = env.unwrapped
+        if not isinstance(model, ObstacleReachingEnv):
+            raise TypeError(
+                "SafetyFilter: env must be an ObstacleReaching env (single integrator, spherical obstacle); "
+                f"got {type(model).__name__}"
+            )
+        self._model = model
+        self.margin = _check_margin("SafetyFilter", margin)
+        self._scale = np.asarray(model.action_scale, dtype=np.float64)
+        self.last_result: FilterResult | None = None
+
+    def action(self, action: Any) -> Any:
+        """The action the env receives: ``action`` itself if it meets (H), else the projected one."""
+        model = self._model
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (model.action_dim,) or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"SafetyFilter: action must be {model.action_dim} finite numbers, got {action!r}"
+            )
+        result = safe_input(
+            np.clip(a, -1.0, 1.0) * self._scale,
+            model.state,
+            model.obstacle,
+            model.safe_distance,
+            model.dt,
+            self._scale,
+            self.margin,
+        )
+        self.last_result = result
+        return result.u / self._scale if result.active else action
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        assert self.last_result is not None
+        info["filter_active"] = bool(self.last_result.active)
+        info["filter_infeasible"] = bool(self.last_result.infeasible)
+        return obs, reward, terminated, truncated, info
+
+
+class SafetyFilterVector(VectorActionWrapper):
+    """:class:`SafetyFilter` for the native ObstacleReaching vector env, row by row with the same function.
+
+    Parameters
+    ----------
+    env : gymnasium.vector.VectorEnv
+        A :class:`~fts_gym.envs.vector.ObstacleReachingVectorEnv` (``gym.make_vec`` output), possibly wrapped.
+    margin : float
+        As for :class:`SafetyFilter`.
+
+    Notes
+    -----
+    Rows meeting (H) pass bitwise unchanged; ``step`` adds ``filter_active`` and
+    ``filter_infeasible`` bool arrays with their ``_key`` masks (all True). With
+    ``NEXT_STEP`` autoreset a sub-env that ended last step discards its action
+    (it restarts); its flags then describe the filter's view of the ended state.
+    """
+
+    def __init__(self, env: VectorEnv[Any, Any, Any], margin: float = DEFAULT_MARGIN) -> None:
+        super().__init__(env)
+        venv = env.unwrapped
+        if not isinstance(venv, ObstacleReachingVectorEnv):
+            raise TypeError(
+                "SafetyFilterVector: env must be the native ObstacleReaching vector env "
+                f"(gym.make_vec('fts_gym/ObstacleReaching-v0', ...)); got {type(venv).__name__}"
+            )
+        self._venv = venv
+        self.margin = _check_margin("SafetyFilterVector", margin)
+        model = venv.unwrapped_model
+        assert isinstance(model, ObstacleReachingEnv)
+        self._dim = model.action_dim
+        self._scale = np.asarray(model.action_scale, dtype=np.float64)
+        self._safe_distance, self._dt = model.safe_distance, model.dt
+        self.last_result: FilterResult | None = None
+
+    def actions(self, actions: Any) -> Any:
+        """The actions the env receives: rows meeting (H) as given, the others projected."""
+        a = np.asarray(actions, dtype=np.float64)
+        n = self._venv.num_envs
+        if a.shape != (n, self._dim) or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"SafetyFilterVector: actions must be finite with shape {(n, self._dim)}, got {actions!r}"
+            )
+        result = safe_input(
+            np.clip(a, -1.0, 1.0) * self._scale,
+            self._venv.state,
+            self._venv.obstacle,
+            self._safe_distance,
+            self._dt,
+            self._scale,
+            self.margin,
+        )
+        self.last_result = result
+        if not result.active.any():
+            return actions
+        out = np.array(a)
+        out[result.active] = result.u[result.active] / self._scale
+        return out
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        obs, reward, terminated, truncated, infos = self.env.step(self.actions(actions))
+        assert self.last_result is not None
+        mask = np.ones(self._venv.num_envs, dtype=bool)
+        for key, value in (
+            ("filter_active", self.last_result.active),
+            ("filter_infeasible", self.last_result.infeasible),
+        ):
+            infos[key], infos["_" + key] = np.array(value, dtype=bool), mask.copy()
+        return obs, reward, terminated, truncated, infos
