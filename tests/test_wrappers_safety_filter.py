@@ -320,3 +320,41 @@ def test_bad_action_is_a_value_error():
         env.step([1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="nan"):
         env.step([np.nan, 0.0])
+
+
+def test_safe_input_batch_with_per_row_bounds_equals_rows():
+    """A batch (some rows active, per-row bounds and obstacles) gives bitwise each row's own result."""
+    rng = np.random.default_rng(4)
+    k = 50
+    o = rng.uniform(-5, 5, (k, 2))
+    x = o + rng.uniform(-4, 4, (k, 2))
+    bound = rng.uniform(0.5, 6, (k, 2))
+    u0 = rng.uniform(-1, 1, (k, 2)) * bound
+    res = safe_input(u0, x, o, D_C, DT, bound)
+    assert 0 < res.active.sum() < k
+    for i in range(k):
+        row = safe_input(u0[i], x[i], o[i], D_C, DT, bound[i])
+        assert row.u.tobytes() == res.u[i].tobytes()
+        assert (row.active, row.infeasible, row.multiplier) == (
+            res.active[i],
+            res.infeasible[i],
+            res.multiplier[i],
+        )
+
+
+def test_the_margin_is_what_absorbs_rounding():
+    """Head-on inputs projected onto (H): with margin 0 float rounding leaves some next states just inside
+    d_c; with the default margin none, on the same cases."""
+    rng = np.random.default_rng(5)
+    k = 20000
+    o = rng.uniform(-1000, 1000, (k, 2))
+    direction = rng.normal(size=(k, 2))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    x = o + direction * (D_C * rng.uniform(1.0, 1.5, k))[:, None]
+    u0 = -direction * SCALE
+    inside = {}
+    for margin in (0.0, 1e-9):
+        res = safe_input(u0, x, o, D_C, DT, SCALE, margin)
+        u = np.where(res.active[:, None], np.clip(res.u / SCALE, -1, 1) * SCALE, u0)  # as the env applies it
+        inside[margin] = int((np.sqrt(((x + DT * u - o) ** 2).sum(axis=1)) < D_C).sum())
+    assert inside[0.0] > 0 and inside[1e-9] == 0

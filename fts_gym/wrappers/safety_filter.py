@@ -45,16 +45,18 @@ segment where :math:`\varphi` crosses ``b`` and solving the linear equation on i
 :math:`u(\infty)`: ``h_i`` where ``g_i > 0``, ``l_i`` where ``g_i < 0`` and the proposed
 ``u0_i`` where ``g_i = 0``, the input nearest to :math:`u_0` among those that maximize
 :math:`g \cdot u` (move away from the obstacle as fast as the box allows). At
-``x = o`` (``g = 0``, inside the obstacle, where the episode has ended anyway) no
-direction is preferred and the input is left unchanged. Both are flagged
+``x = o`` (``g = 0``, or closer than about 1e-154 m, where :math:`\|g\|^2` underflows:
+inside the obstacle, where the episode has ended anyway) no direction is preferred
+and the input is left unchanged. Both are flagged
 ``filter_infeasible``.
 
 **Floating point.** Real arithmetic puts the projected next state on the boundary of
 (H); the env's float64 step (``u / s * s``, ``x + dt u``, the clearance's square
 root) may round it a few ulps inside. The filter therefore enforces (H) with
-``d_c + margin`` (``margin = 1e-9`` m by default, many orders above the rounding of
-positions up to about 1e6 m), so the true condition holds exactly as the env
-computes it. "Safe" inputs, returned unchanged, are those meeting (H) with the margin.
+``d_c + margin`` (``margin = 1e-9`` m by default, an order of magnitude or more above
+the rounding of positions up to about 1e5 m), so the true condition holds exactly as the env
+computes it (with ``margin = 0`` about 40% of head-on projected steps end a few ulps
+inside ``d_c``; the tests check both). "Safe" inputs, returned unchanged, are those meeting (H) with the margin.
 
 **Information used.** The filter is a shield, not a policy: it reads the env's true
 state (``env.unwrapped.state``) and the current episode's obstacle, safe distance,
@@ -228,12 +230,22 @@ def safe_input(
     bound = np.asarray(bound, dtype=np.float64)
     g, b = barrier_halfspace(x, obstacle, safe_distance + margin, dt)
     g = np.broadcast_to(g, np.broadcast_shapes(g.shape, u0.shape))
-    at_centre = ~np.any(g != 0.0, axis=-1)
-    satisfied = _dot(g, u0) >= b
-    u, lam, feasible = project_halfspace_box(u0, g, b, -bound, bound)
-    active = ~satisfied & ~at_centre
-    u = np.where(active[..., None], u, u0)
-    return FilterResult(u, active, ~feasible | at_centre, np.where(active, lam, 0.0))
+    shape, n = g.shape[:-1], g.shape[-1]
+    u0 = np.broadcast_to(u0, g.shape)
+    at_centre = np.asarray(~(_dot(g, g) > 0.0))  # x = o, or so close that ||x - o||^2 underflows to 0
+    active = np.asarray(~(_dot(g, u0) >= b) & ~at_centre).reshape(-1)
+    u = np.array(u0).reshape(-1, n)
+    infeasible = np.array(at_centre).reshape(-1)
+    lam = np.zeros(active.size)
+    if active.any():  # project only the rows that need it (the result is row by row either way)
+        box = np.broadcast_to(bound, g.shape).reshape(-1, n)[active]
+        u[active], lam[active], feasible = project_halfspace_box(
+            u[active], g.reshape(-1, n)[active], np.broadcast_to(b, shape).reshape(-1)[active], -box, box
+        )
+        infeasible[active] = ~feasible
+    return FilterResult(
+        u.reshape(g.shape), active.reshape(shape), infeasible.reshape(shape), lam.reshape(shape)
+    )
 
 
 def _check_margin(name: str, margin: Any) -> float:
