@@ -331,7 +331,8 @@ class PPOLagrangian(PPO):
         except KeyError:
             raise KeyError(
                 f"PPOLagrangian: the env's step info has no {self.cost_key!r} key (keys: {sorted(infos[0])}); "
-                "train on an env that reports its cost, e.g. make_vec_env of single fts_gym envs"
+                "train on an env that reports its cost, e.g. make_vec_env of single fts_gym envs "
+                "(fts_gym.sb3.VecEnvAdapter passes only is_success)"
             ) from None
         self._episode_cost_sums += costs
         step_costs = costs.astype(np.float32)

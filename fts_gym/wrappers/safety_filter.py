@@ -41,7 +41,7 @@ give :math:`\lambda = 0` if :math:`u_0` already satisfies (H), else the smallest
 segment where :math:`\varphi` crosses ``b`` and solving the linear equation on it.
 
 **Infeasible case.** If even :math:`\varphi(\infty) = \max_{l \le u \le h} g \cdot u < b`
-(possible only from inside ``d_c``, the state already unsafe), the filter returns
+(possible only from inside ``d_c + margin``: the state already unsafe, or within the margin), the filter returns
 :math:`u(\infty)`: ``h_i`` where ``g_i > 0``, ``l_i`` where ``g_i < 0`` and the proposed
 ``u0_i`` where ``g_i = 0``, the input nearest to :math:`u_0` among those that maximize
 :math:`g \cdot u` (move away from the obstacle as fast as the box allows). At
