@@ -358,3 +358,35 @@ def test_the_margin_is_what_absorbs_rounding():
         u = np.where(res.active[:, None], np.clip(res.u / SCALE, -1, 1) * SCALE, u0)  # as the env applies it
         inside[margin] = int((np.sqrt(((x + DT * u - o) ** 2).sum(axis=1)) < D_C).sum())
     assert inside[0.0] > 0 and inside[1e-9] == 0
+
+
+def test_ppo_trains_behind_the_filter_without_cost():
+    """'PPO + filter' with the filter in the training loop (SB3's make_vec_env wrapper_class): every
+    training step is cost-free, from starts next to the obstacle where an unfiltered policy does violate."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    class Costs(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.costs: list[float] = []
+
+        def _on_step(self) -> bool:
+            self.costs += [info["cost"] for info in self.locals["infos"]]
+            return True
+
+    kwargs = {"start_center": [4.0, 3.6], "start_radius": 1.0, "ray_clearance": 0.0, "max_episode_steps": 40}
+    totals = {}
+    for name, wrapper in (("bare", None), ("filter", SafetyFilter)):
+        venv = make_vec_env(
+            "fts_gym/ObstacleReaching-v0", n_envs=2, seed=0, env_kwargs=kwargs, wrapper_class=wrapper
+        )
+        costs = Costs()
+        PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(
+            512, callback=costs
+        )
+        totals[name] = sum(costs.costs)
+        assert len(costs.costs) == 512
+    assert totals["bare"] > 0 and totals["filter"] == 0.0
