@@ -1,14 +1,22 @@
-"""Crash-safe file writes: write a temporary file beside the target, fsync, then ``os.replace``.
+"""Crash-safe file writes and the one JSON conversion every writer uses.
 
-A reader (or a resumed run after ``SIGKILL``) therefore sees either the old
-file or the complete new one, never a half-written file.
+Writes go to a temporary file beside the target, are fsynced, then moved over
+it with ``os.replace``: a reader (or a resumed run after ``SIGKILL``) sees
+either the old file or the complete new one, never a half-written file.
+
+:func:`json_ready` turns results (NumPy scalars and arrays, tuples, paths,
+non-finite floats) into plain JSON values; :func:`atomic_write_json` writes
+through it. This module sits below everything else in fts_gym (it imports
+only the standard library, and NumPy inside :func:`json_ready`).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -44,9 +52,31 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_json(path: str | os.PathLike[str], value: Any) -> Path:
-    """Write ``value`` as indented JSON to ``path`` atomically."""
-    return atomic_write_text(path, json.dumps(value, indent=2, sort_keys=True, default=_json_default) + "\n")
+def atomic_write_json(
+    path: str | os.PathLike[str], value: Any, *, sort_keys: bool = True, null_nonfinite: bool = False
+) -> Path:
+    """Write ``json_ready(value)`` as indented JSON (2 spaces, final newline) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    value : object
+        Anything :func:`json_ready` turns into JSON values.
+    sort_keys : bool
+        Sort the keys of every object.
+    null_nonfinite : bool
+        Write NaN and +-inf as ``null`` (strict JSON, for result files read by
+        other tools); with ``False`` they are written as Python's ``json`` does
+        (``NaN``, ``Infinity``), which it reads back as floats (run state files).
+    """
+    text = json.dumps(
+        json_ready(value, null_nonfinite=null_nonfinite),
+        indent=2,
+        sort_keys=sort_keys,
+        allow_nan=not null_nonfinite,
+    )
+    return atomic_write_text(path, text + "\n")
 
 
 def fsync_dir(path: str | os.PathLike[str]) -> None:
@@ -63,13 +93,47 @@ def fsync_dir(path: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
-def _json_default(value: Any) -> Any:
+def json_ready(value: Any, *, null_nonfinite: bool = True) -> Any:
+    """A copy of ``value`` built from plain JSON types only.
+
+    Parameters
+    ----------
+    value : object
+        Nested mappings, lists, tuples, NumPy arrays and scalars, paths, numbers.
+    null_nonfinite : bool
+        Replace NaN and +-inf by ``None`` (JSON ``null``); with ``False`` they
+        stay Python floats.
+
+    Returns
+    -------
+    object
+        Mappings become dicts with ``str`` keys; lists, tuples and arrays become
+        lists; NumPy booleans, integers and floats become ``bool``, ``int`` and
+        ``float``; paths become strings. Other values (``str``, ``None``, ...)
+        are returned as they are, so ``json.dumps`` still refuses an object it
+        cannot write.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> json_ready({"a": np.float64("nan"), 1: (np.int64(2), np.array([True]))})
+    {'a': None, '1': [2, [True]]}
+    """
     import numpy as np
 
-    if isinstance(value, np.generic):
-        return value.item()
+    if isinstance(value, Mapping):
+        return {str(k): json_ready(v, null_nonfinite=null_nonfinite) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v, null_nonfinite=null_nonfinite) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serializable: {value!r}")
+        return json_ready(value.tolist(), null_nonfinite=null_nonfinite)
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        return None if null_nonfinite and not math.isfinite(number) else number
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    return value

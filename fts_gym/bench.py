@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 import fts_gym
+from fts_gym._text import format_number
 
 
 @dataclass
@@ -74,20 +75,10 @@ class BenchReport:
         ]
         for c in self.comparisons:
             lines.append(
-                f"| {c.group} | {c.candidate} | {c.reference} | {c.size} | {_fmt(c.candidate_rate)} {c.unit} | "
-                f"{_fmt(c.reference_rate)} {c.unit} | {c.ratio:.3g} ({c.ratio_min:.3g}-{c.ratio_max:.3g}) | {c.target} |"
+                f"| {c.group} | {c.candidate} | {c.reference} | {c.size} | {format_number(c.candidate_rate, si=True)} {c.unit} | "
+                f"{format_number(c.reference_rate, si=True)} {c.unit} | {c.ratio:.3g} ({c.ratio_min:.3g}-{c.ratio_max:.3g}) | {c.target} |"
             )
         return "\n".join(lines)
-
-
-def _fmt(x: float) -> str:
-    if x >= 1e6:
-        return f"{x / 1e6:.2f}M"
-    if x >= 1e3:
-        return f"{x / 1e3:.1f}k"
-    if x < 1e-3:
-        return f"{x * 1e6:.2f}u"
-    return f"{x:.3g}"
 
 
 def machine_info() -> dict[str, Any]:

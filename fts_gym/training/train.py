@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir
+from fts_gym._text import short_name
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 
 ALGOS = ("ppo",)
@@ -55,14 +56,9 @@ class NothingToResume(ValueError):
     """``resume=True`` but the run directory holds no complete checkpoint."""
 
 
-def env_slug(env_id: str) -> str:
-    """Directory name of an env id: ``fts_gym/NIntegrator-v0`` -> ``NIntegrator-v0``."""
-    return env_id.split("/")[-1]
-
-
 def run_dir_for(out: str | os.PathLike[str], env_id: str, seed: int) -> Path:
     """The run directory of ``env_id`` and ``seed`` under ``out``."""
-    return Path(out) / env_slug(env_id) / f"seed_{seed}"
+    return Path(out) / short_name(env_id) / f"seed_{seed}"
 
 
 def round_to_rollouts(timesteps: int, rollout_size: int) -> int:

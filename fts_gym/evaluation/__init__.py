@@ -1,0 +1,100 @@
+"""Evaluation: one definition of every metric, used for experts and PPO alike.
+
+What lives where
+----------------
+``metrics``
+    One function per metric (``time_to_goal`` = :func:`settling_time`,
+    ``success``, ``return``, ``cost``, ``min_clearance``, ``collision``,
+    ``effort``, ``saturation``, ``chattering``, ``final_error``,
+    ``residual_error``, ``settling_time_bound``), each with its meaning in the
+    benchmark; :data:`METRICS`, :data:`CSV_COLUMNS`; :class:`EpisodeResult` and
+    :func:`episode_result`, which applies them all to one episode's recorded
+    :class:`EpisodeSamples`.
+``rollouts``
+    Policy adapters (:class:`CallablePolicy`, :func:`as_predictor`), one
+    episode on a single env (:func:`run_episode`), paired evaluation of many
+    (:func:`evaluate`, :func:`evaluate_expert`), env construction
+    (:func:`make_env`, :func:`make_expert_env`, :func:`default_horizon`) and
+    :class:`Trajectory` (samples kept for plots).
+``statistics``
+    :func:`bootstrap_ci` and :func:`summarize` (success rate, per-metric median
+    and mean with percentile-bootstrap intervals).
+``reporting``
+    ``episodes.csv`` / ``summary.json`` writing and reading, the baseline runner
+    (:func:`run_baseline`), the text table of ``fts-gym baseline``
+    (:func:`format_table`), and the Markdown, CSV and plots of ``fts-gym compare``.
+
+Pairing: episode ``i`` of :func:`evaluate` is reset with ``seed + i``, so two
+policies evaluated with the same seed start every episode from the same state.
+
+Imports
+-------
+Dependencies point one way: systems <- envs <- wrappers <- controllers <-
+optimal/evaluation <- training <- cli. This package imports NumPy, the
+low helpers :mod:`fts_gym._io` and :mod:`fts_gym._text`, and (inside functions)
+gymnasium, the env registry and :func:`fts_gym.make_expert`; never
+:mod:`fts_gym.training`, :mod:`fts_gym.plots` or :mod:`fts_gym.cli`.
+Inside it: metrics <- rollouts, statistics <- reporting. matplotlib is
+imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
+"""
+
+from __future__ import annotations
+
+from fts_gym._text import short_name
+from fts_gym.evaluation.metrics import (
+    CSV_COLUMNS,
+    METRICS,
+    EpisodeResult,
+    EpisodeSamples,
+    episode_result,
+    residual_error,
+    settling_time,
+    total_variation_rate,
+)
+from fts_gym.evaluation.reporting import (
+    format_table,
+    read_episodes_csv,
+    run_baseline,
+    write_episodes_csv,
+    write_summary_json,
+)
+from fts_gym.evaluation.rollouts import (
+    CallablePolicy,
+    Trajectory,
+    as_predictor,
+    default_horizon,
+    evaluate,
+    evaluate_expert,
+    make_env,
+    make_expert_env,
+    run_episode,
+)
+from fts_gym.evaluation.statistics import bootstrap_ci, summarize
+
+__all__ = [
+    "METRICS",
+    "CSV_COLUMNS",
+    "CallablePolicy",
+    "as_predictor",
+    "Trajectory",
+    "EpisodeResult",
+    "EpisodeSamples",
+    "episode_result",
+    "settling_time",
+    "total_variation_rate",
+    "residual_error",
+    "run_episode",
+    "make_env",
+    "default_horizon",
+    "evaluate",
+    "evaluate_expert",
+    "make_expert_env",
+    "run_baseline",
+    "short_name",
+    "bootstrap_ci",
+    "summarize",
+    "write_episodes_csv",
+    "read_episodes_csv",
+    "write_summary_json",
+    "format_table",
+]

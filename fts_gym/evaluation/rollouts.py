@@ -1,0 +1,447 @@
+"""Rollouts: policy adapters, one episode on a single env, paired evaluation of many.
+
+Any object with Stable-Baselines3's ``PolicyPredictor`` protocol
+(``predict(observation, state=None, episode_start=None, deterministic=True) ->
+(action, state)``) can be evaluated: an expert from :func:`fts_gym.make_expert`,
+an SB3 model, or a plain callable ``obs -> action`` wrapped by
+:class:`CallablePolicy` (:func:`as_predictor` does this automatically).
+
+Pairing: episode ``i`` of :func:`evaluate` is reset with ``seed + i``. The env
+draws its initial state (and, for a randomized ObstacleReaching layout, its goal
+and obstacle) from that seed only, so two policies evaluated with the same
+``seed`` start every episode from exactly the same state and their per-episode
+metrics can be compared pair by pair.
+
+The metrics themselves are those of :mod:`fts_gym.evaluation.metrics`: a
+rollout only records the samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
+
+#: Static task data copied into :attr:`Trajectory.layout`.
+LAYOUT_KEYS = ("goal", "target", "obstacle", "obstacle_radius", "safe_distance", "goal_tolerance", "dt")
+
+
+# ---------------------------------------------------------------------- policies
+class CallablePolicy:
+    """Wrap a callable ``obs -> action`` as a ``PolicyPredictor``.
+
+    Parameters
+    ----------
+    fn : callable
+        Maps one observation (1-D float64 array) to one action (array-like of
+        shape ``(m,)``) in the env's normalized action units.
+    name : str, optional
+        Label used in reports; defaults to the callable's ``__name__``.
+
+    Examples
+    --------
+    >>> zero = CallablePolicy(lambda obs: np.zeros(2), name="zero")
+    >>> zero.predict(np.ones(8))[0]
+    array([0., 0.])
+    """
+
+    def __init__(self, fn: Callable[[np.ndarray], Any], name: str | None = None) -> None:
+        if not callable(fn):
+            raise TypeError(f"CallablePolicy needs a callable obs -> action, got {fn!r}")
+        self.fn = fn
+        self.name = name or getattr(fn, "__name__", type(fn).__name__)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Return ``(action, None)`` for one observation or a batch (leading axis)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim <= 1:
+            return np.asarray(self.fn(obs), dtype=np.float64), None
+        return np.stack([np.asarray(self.fn(o), dtype=np.float64) for o in obs]), None
+
+    def __repr__(self) -> str:
+        return f"CallablePolicy({self.name})"
+
+
+def as_predictor(policy: Any) -> Any:
+    """Return ``policy`` if it has a ``predict`` method, else wrap a callable in :class:`CallablePolicy`.
+
+    Raises
+    ------
+    TypeError
+        ``policy`` has no ``predict`` method and is not callable.
+    """
+    if callable(getattr(policy, "predict", None)):
+        return policy
+    if callable(policy):
+        return CallablePolicy(policy)
+    raise TypeError(
+        f"policy must have a predict(obs, ...) method (PolicyPredictor) or be a callable obs -> action, got {policy!r}"
+    )
+
+
+# ---------------------------------------------------------------------- one episode
+@dataclass
+class Trajectory:
+    """Samples of one episode, for plotting.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K+1,)
+        Sample times, ``t[0] = 0``.
+    state : ndarray, shape (K+1, n)
+        Physical states ``info["state"]``.
+    obs : ndarray, shape (K+1, obs_dim)
+        Observations.
+    action : ndarray, shape (K, m)
+        The policy's actions (normalized units, before clipping).
+    action_physical : ndarray, shape (K, m)
+        Physical inputs ``info["action_physical"]`` held over ``[t_k, t_{k+1})``.
+    error : ndarray, shape (K+1,)
+        ``info["error_norm"]``.
+    reward : ndarray, shape (K,)
+    layout : dict
+        Static task data read from the env after reset: ``goal`` / ``target``,
+        ``obstacle``, ``obstacle_radius``, ``safe_distance`` where the env has them.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    obs: np.ndarray
+    action: np.ndarray
+    action_physical: np.ndarray
+    error: np.ndarray
+    reward: np.ndarray
+    layout: dict[str, Any] = field(default_factory=dict)
+
+
+def _layout(env: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in LAYOUT_KEYS:
+        value = getattr(env, key, None)
+        if value is not None:
+            out[key] = np.array(value, dtype=np.float64) if np.ndim(value) else float(value)
+    return out
+
+
+def _obstacle(env: Any) -> tuple[np.ndarray | None, float | None]:
+    """The unwrapped env's obstacle centre and safe distance (None, None without an obstacle)."""
+    obstacle = getattr(env, "obstacle", None)
+    safe = getattr(env, "safe_distance", None)
+    if obstacle is None or safe is None:
+        return None, None
+    return np.array(obstacle, dtype=np.float64), float(safe)
+
+
+def _checked_action(policy: Any, action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    action = np.asarray(action)
+    if action.size != int(np.prod(shape)):
+        raise ValueError(
+            f"policy {policy!r} returned an action of shape {action.shape}; the env expects {shape}"
+        )
+    return action.reshape(shape)
+
+
+def run_episode(
+    policy: Any,
+    env: Any,
+    seed: int,
+    episode: int = 0,
+    initial_state: Any = None,
+    deterministic: bool = True,
+    keep_trajectory: bool = False,
+) -> EpisodeResult:
+    """Roll out ``policy`` for one episode of ``env`` (reset with ``seed``) and measure it.
+
+    Parameters
+    ----------
+    policy : PolicyPredictor or callable
+        Passed through :func:`as_predictor`.
+    env : gymnasium.Env
+        A (possibly wrapped) fts_gym env; it must end episodes by itself
+        (``gym.make`` adds the registry's time limit).
+    seed : int
+        Seed of ``env.reset``.
+    episode : int
+        Index stored in the result.
+    initial_state : array-like, optional
+        Passed as ``options={"initial_state": ...}``.
+    deterministic : bool
+        Passed to ``predict``.
+    keep_trajectory : bool
+        Store the samples in ``result.trajectory``.
+
+    Returns
+    -------
+    EpisodeResult
+        The metrics of :func:`fts_gym.evaluation.metrics.episode_result`.
+    """
+    policy = as_predictor(policy)
+    base = env.unwrapped
+    options = None if initial_state is None else {"initial_state": initial_state}
+    obs, info = env.reset(seed=int(seed), options=options)
+    bound = settling_time_bound(policy, obs)
+    ts, errors, states, observations = (
+        [info["t"]],
+        [info["error_norm"]],
+        [np.array(info["state"])],
+        [np.array(obs)],
+    )
+    actions: list[np.ndarray] = []
+    inputs: list[np.ndarray] = []
+    rewards: list[float] = []
+    costs: list[float] = []
+    flags: list[bool] = []
+    recurrent_state: Any = None
+    shape = env.action_space.shape
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action, recurrent_state = policy.predict(
+            obs, state=recurrent_state, episode_start=np.array([not actions]), deterministic=deterministic
+        )
+        action = _checked_action(policy, action, shape)
+        obs, reward, terminated, truncated, info = env.step(action)
+        actions.append(np.array(action, dtype=np.float64))
+        ts.append(info["t"])
+        errors.append(info["error_norm"])
+        states.append(np.array(info["state"]))
+        inputs.append(np.array(info["action_physical"], dtype=np.float64))
+        rewards.append(float(reward))
+        costs.append(float(info["cost"]))
+        flags.append(bool(info["saturated"]))
+        if keep_trajectory:
+            observations.append(np.array(obs))
+    obstacle, safe = _obstacle(base)
+    samples = EpisodeSamples(
+        t=np.array(ts, dtype=np.float64),
+        error=np.array(errors, dtype=np.float64),
+        state=np.array(states),
+        action=np.array(actions),
+        action_physical=np.array(inputs),
+        reward=np.array(rewards),
+        cost=np.array(costs),
+        env_saturated=np.array(flags, dtype=bool),
+        terminated=bool(terminated),
+        dt=float(base.dt),
+        goal_tolerance=float(base.goal_tolerance),
+        obstacle=obstacle,
+        safe_distance=safe,
+        bound=bound,
+    )
+    trajectory = None
+    if keep_trajectory:
+        trajectory = Trajectory(
+            t=samples.t,
+            state=samples.state,
+            obs=np.array(observations),
+            action=samples.action,
+            action_physical=samples.action_physical,
+            error=samples.error,
+            reward=samples.reward,
+            layout=_layout(base),
+        )
+    return episode_result(samples, episode, seed, trajectory)
+
+
+# ---------------------------------------------------------------------- envs
+def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: float | None = None) -> Any:
+    """``gym.make(env_id, **env_kwargs)``, optionally with an episode length of ``horizon`` seconds.
+
+    Parameters
+    ----------
+    env_id : str
+        A registered id (``fts_gym.ENV_IDS``).
+    env_kwargs : mapping, optional
+        Constructor arguments.
+    horizon : float, optional
+        Episode length in seconds: ``max_episode_steps = round(horizon / dt)``
+        with the env's ``dt``. Default: the registry's step count (its length in
+        seconds then scales with ``dt``).
+    """
+    import gymnasium as gym
+
+    import fts_gym  # noqa: F401  (registers the ids)
+
+    kwargs = dict(env_kwargs or {})
+    env: Any = gym.make(env_id, **kwargs)
+    if horizon is None:
+        return env
+    steps = horizon_steps(horizon, env.unwrapped.dt)
+    env.close()
+    return gym.make(env_id, max_episode_steps=steps, **kwargs)
+
+
+def horizon_steps(horizon: Any, dt: float) -> int:
+    """``max(1, round(horizon / dt))``: the step count of an episode of ``horizon`` seconds.
+
+    Raises
+    ------
+    ValueError
+        ``horizon`` is not a finite number of seconds > 0.
+    """
+    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon must be a number of seconds > 0, got {horizon!r}")
+    return max(1, int(round(horizon / dt)))
+
+
+def default_horizon(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> float:
+    """Episode length in seconds of ``gym.make(env_id, **env_kwargs)``: registry steps times ``dt``."""
+    env = make_env(env_id, env_kwargs)
+    try:
+        return float(env.spec.max_episode_steps * env.unwrapped.dt)
+    finally:
+        env.close()
+
+
+def make_expert_env(
+    env_id: str,
+    env_kwargs: Mapping[str, Any] | None = None,
+    gains: Mapping[str, Any] | None = None,
+    horizon: float | None = None,
+) -> tuple[Any, Any]:
+    """Return ``(env, expert)``: :func:`make_env` and ``fts_gym.make_expert(env, **gains)`` on it.
+
+    The env is closed again if the expert cannot be built (bad gains).
+    """
+    from fts_gym import make_expert
+
+    env = make_env(env_id, env_kwargs, horizon)
+    try:
+        return env, make_expert(env, **dict(gains or {}))
+    except BaseException:
+        env.close()
+        raise
+
+
+# ---------------------------------------------------------------------- many episodes
+def episode_count(n_episodes: Any, initial_states: Sequence[Any] | None, seed: Any) -> int:
+    """The number of episodes of :func:`evaluate`, checked (with ``seed``) before anything runs.
+
+    Raises
+    ------
+    ValueError
+        ``n_episodes`` is not an integer >= 1 or disagrees with ``initial_states``;
+        ``seed`` is not an integer.
+    """
+    if initial_states is not None:
+        if n_episodes is None:
+            n_episodes = len(initial_states)
+        elif n_episodes != len(initial_states):
+            raise ValueError(
+                f"n_episodes ({n_episodes}) must equal len(initial_states) ({len(initial_states)})"
+            )
+    if (
+        n_episodes is None
+        or isinstance(n_episodes, bool)
+        or not isinstance(n_episodes, (int, np.integer))
+        or n_episodes < 1
+    ):
+        raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    return int(n_episodes)
+
+
+def evaluate(
+    policy: Any,
+    env: Any,
+    n_episodes: int | None = None,
+    seed: int = 0,
+    env_kwargs: Mapping[str, Any] | None = None,
+    deterministic: bool = True,
+    keep_trajectories: bool = False,
+    initial_states: Sequence[Any] | None = None,
+    horizon: float | None = None,
+    progress: Callable[[EpisodeResult], None] | None = None,
+) -> list[EpisodeResult]:
+    """Evaluate ``policy`` on ``n_episodes`` paired episodes.
+
+    Parameters
+    ----------
+    policy : PolicyPredictor or callable
+        An expert (:func:`fts_gym.make_expert`), an SB3 model or a callable
+        ``obs -> action`` (wrapped by :func:`as_predictor`). An expert is built
+        on an env instance; :func:`evaluate_expert` builds both for an id.
+    env : str or gymnasium.Env
+        An env id (made with :func:`make_env` and closed afterwards) or an env
+        instance (used as is; ``env_kwargs`` and ``horizon`` must then be None).
+    n_episodes : int, optional
+        Number of episodes; default ``len(initial_states)``.
+    seed : int
+        Episode ``i`` is reset with seed ``seed + i``.
+    env_kwargs : mapping, optional
+        Constructor arguments when ``env`` is an id.
+    deterministic : bool
+        Passed to ``predict``. With ``False`` the actions come from the policy's
+        own random generator, which ``evaluate`` does not seed (seed it yourself,
+        e.g. ``model.set_random_seed``); the initial states are paired either way.
+    keep_trajectories : bool
+        Keep each episode's samples in ``result.trajectory``.
+    initial_states : sequence, optional
+        Episode ``i`` starts from ``initial_states[i]`` instead of a seeded draw.
+    horizon : float, optional
+        Episode length in seconds when ``env`` is an id (see :func:`make_env`).
+    progress : callable, optional
+        Called with each :class:`EpisodeResult` as it finishes (progress bars).
+
+    Returns
+    -------
+    list of EpisodeResult
+    """
+    starts = None if initial_states is None else list(initial_states)
+    n = episode_count(n_episodes, starts, seed)
+    owned = isinstance(env, str)
+    if owned:
+        env = make_env(env, env_kwargs, horizon)
+    elif env_kwargs is not None or horizon is not None:
+        raise ValueError("env_kwargs and horizon apply only when env is an id; got an env instance")
+    policy = as_predictor(policy)
+    results = []
+    try:
+        for i in range(n):
+            result = run_episode(
+                policy,
+                env,
+                seed=int(seed) + i,
+                episode=i,
+                initial_state=None if starts is None else starts[i],
+                deterministic=deterministic,
+                keep_trajectory=keep_trajectories,
+            )
+            results.append(result)
+            if progress is not None:
+                progress(result)
+    finally:
+        if owned:
+            env.close()
+    return results
+
+
+def evaluate_expert(
+    env_id: str,
+    n_episodes: int | None = None,
+    seed: int = 0,
+    env_kwargs: Mapping[str, Any] | None = None,
+    gains: Mapping[str, Any] | None = None,
+    **kwargs: Any,
+) -> list[EpisodeResult]:
+    """Evaluate the paper's controller for ``env_id``: ``make_expert(env, **gains)`` on ``make_env(env_id, ...)``.
+
+    ``kwargs`` go to :func:`evaluate` (``keep_trajectories``, ``initial_states``,
+    ``horizon``, ``progress``).
+    """
+    env, expert = make_expert_env(env_id, env_kwargs, gains, kwargs.pop("horizon", None))
+    try:
+        return evaluate(expert, env, n_episodes, seed=seed, **kwargs)
+    finally:
+        env.close()

@@ -1,0 +1,101 @@
+"""Tests of fts_gym.evaluation.reporting: the expert-versus-PPO files built from runs (no training needed)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from fts_gym.evaluation import CSV_COLUMNS, evaluate, summarize
+from fts_gym.evaluation.reporting import (
+    ID_COLUMNS,
+    comparison_markdown,
+    paired_time_ratio,
+    write_comparison_csv,
+    write_plots,
+)
+
+LINEAR = "fts_gym/LinearSystem-v0"
+
+
+@dataclass
+class Run:
+    env_id: str
+    policy: str
+    kind: str
+    episodes: list[Any]
+    train_seed: int | None = None
+    train_timesteps: int | None = None
+    curve: list[dict[str, float]] = field(default_factory=list)
+    train_wall_time: float | None = None
+
+
+@pytest.fixture(scope="module")
+def runs() -> list[Run]:
+    """An 'expert' (a gain of 1) and two 'PPO seeds' (gains 0.5 and 2) on the same 4 seeded starts."""
+
+    def gain(k: float):  # noqa: ANN202
+        return lambda obs: [max(-1.0, min(1.0, -k * v)) for v in obs[:2]]
+
+    curve = [
+        {"num_timesteps": 100.0, "ep_return_mean": -5.0, "success_rate": 0.0},
+        {"num_timesteps": 200.0, "ep_return_mean": -2.0, "success_rate": 1.0},
+    ]
+    return [
+        Run(LINEAR, "expert", "expert", evaluate(gain(1.0), LINEAR, 4, seed=7)),
+        Run(LINEAR, "ppo_seed0", "ppo", evaluate(gain(0.5), LINEAR, 4, seed=7), 0, 256, curve, 12.5),
+        Run(LINEAR, "ppo_seed1", "ppo", evaluate(gain(2.0), LINEAR, 4, seed=7), 1, 256, curve, None),
+    ]
+
+
+def _summaries(runs: list[Run]) -> dict[str, dict[str, Any]]:
+    ppo = [r for r in runs if r.kind == "ppo"]
+    out = {
+        "expert": summarize(runs[0].episodes, seed=7),
+        "ppo": summarize([e for r in ppo for e in r.episodes], seed=7),
+    }
+    out.update({r.policy: summarize(r.episodes, seed=7) for r in ppo})
+    return {LINEAR: out}
+
+
+def test_comparison_csv_rows(tmp_path: Path, runs: list[Run]) -> None:
+    path = write_comparison_csv(tmp_path / "c.csv", runs)
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == [*ID_COLUMNS, *CSV_COLUMNS]
+    assert len(rows) == 12
+    assert [r["train_seed"] for r in rows[:5]] == ["", "", "", "", "0"]
+    for r, ep in zip(rows[4:8], runs[1].episodes):
+        assert float(r["time_to_goal"]) == ep.time_to_goal or math.isnan(ep.time_to_goal)
+        assert float(r["effort"]) == ep.effort  # repr: exact round trip
+
+
+def test_comparison_markdown_tables(runs: list[Run]) -> None:
+    md = comparison_markdown(runs, _summaries(runs), 75.0, [0, 1], 4, 7, "fts-gym compare --quick")
+    assert "Command: `fts-gym compare --quick`" in md and "wall time 75 s = 1.2 min" in md
+    assert "| metric | Expert | PPO (2 seeds) |" in md
+    assert "| collisions | 0 / 4 | 0 / 8 |" in md
+    ratios = paired_time_ratio(runs[1:], runs[0])
+    assert len(ratios) == 8 and f"over {len(ratios)} episode pairs" in md
+    assert "| 0 | 256 | 12.5 |" in md and "| 1 | 256 | - |" in md  # unknown wall time is '-'
+    assert md.endswith("deterministic policies).\n")
+
+
+def test_paired_ratio_needs_the_same_initial_state(runs: list[Run]) -> None:
+    ratios = paired_time_ratio(runs[1:2], runs[0])
+    for ratio, ep, ref in zip(ratios, runs[1].episodes, runs[0].episodes):
+        assert ratio == ep.time_to_goal / ref.time_to_goal
+    other = evaluate(lambda obs: [0.0, 0.0], LINEAR, 4, seed=100)  # other starts: no pair
+    assert paired_time_ratio([Run(LINEAR, "p", "ppo", other)], runs[0]) == []
+
+
+def test_plots_are_png(tmp_path: Path, runs: list[Run]) -> None:
+    pytest.importorskip("matplotlib")
+    files = write_plots(runs, tmp_path)
+    assert [f.name for f in files] == ["time_to_goal.png", "learning_curves.png"]
+    for f in files:
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
