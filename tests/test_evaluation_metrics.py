@@ -13,6 +13,7 @@ from fts_gym.evaluation.metrics import (
     METRICS,
     EpisodeSamples,
     clearance,
+    clearances,
     collision,
     effort,
     episode_result,
@@ -51,6 +52,18 @@ def test_clearance_and_min_clearance() -> None:
     assert min_clearance(states, o, d_c) == pytest.approx(-0.5)
     assert math.isnan(clearance(states[0], None, None))
     assert math.isnan(min_clearance(states, None, 2.0))
+
+
+def test_clearances_of_many_states_equal_the_norm_of_each_bit_for_bit() -> None:
+    """The vectorized clearances reproduce np.linalg.norm of each row exactly (a plain sqrt(x0^2 + x1^2) does not)."""
+    rng = np.random.default_rng(1)
+    states = rng.normal(size=(20_000, 4)) * rng.uniform(0.01, 100.0, size=(20_000, 1))
+    o, d_c = np.array([4.0, 6.0]), 2.0
+    expected = np.array([np.linalg.norm(x[:2] - o) - d_c for x in states])
+    np.testing.assert_array_equal(clearances(states, o, d_c), expected)
+    assert min_clearance(states, o, d_c) == expected.min()
+    naive = np.sqrt(((states[:, :2] - o) ** 2).sum(axis=1)) - d_c
+    assert np.any(naive != expected)  # the test can tell the two apart
 
 
 def test_effort_and_chattering_of_known_inputs() -> None:

@@ -16,6 +16,10 @@ What lives where
     (:func:`evaluate`, :func:`evaluate_expert`), env construction
     (:func:`make_env`, :func:`make_expert_env`, :func:`default_horizon`) and
     :class:`Trajectory` (samples kept for plots).
+``batched``
+    The same episodes in lock step on the native vector env
+    (:func:`evaluate_batched`, :func:`run_batch`, :func:`make_vector_env`):
+    one policy call per step for the whole batch, the same results bit for bit.
 ``statistics``
     :func:`bootstrap_ci` and :func:`summarize` (success rate, per-metric median
     and mean with percentile-bootstrap intervals).
@@ -34,13 +38,14 @@ optimal/evaluation <- training <- cli. This package imports NumPy, the
 low helpers :mod:`fts_gym._io` and :mod:`fts_gym._text`, and (inside functions)
 gymnasium, the env registry and :func:`fts_gym.make_expert`; never
 :mod:`fts_gym.training`, :mod:`fts_gym.plots` or :mod:`fts_gym.cli`.
-Inside it: metrics <- rollouts, statistics <- reporting. matplotlib is
+Inside it: metrics <- rollouts <- batched, statistics <- reporting. matplotlib is
 imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
 """
 
 from __future__ import annotations
 
 from fts_gym._text import short_name
+from fts_gym.evaluation.batched import evaluate_batched, make_vector_env, run_batch
 from fts_gym.evaluation.metrics import (
     CSV_COLUMNS,
     METRICS,
@@ -88,6 +93,9 @@ __all__ = [
     "default_horizon",
     "evaluate",
     "evaluate_expert",
+    "evaluate_batched",
+    "run_batch",
+    "make_vector_env",
     "make_expert_env",
     "run_baseline",
     "short_name",

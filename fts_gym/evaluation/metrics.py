@@ -101,6 +101,20 @@ def safety_cost(costs: ArrayLike) -> float:
     return math.fsum(np.asarray(costs, dtype=np.float64).tolist())
 
 
+def clearances(states: np.ndarray, obstacle: Any, safe_distance: float) -> np.ndarray:
+    """``||x_k - o|| - d_c`` for each row ``x_k`` of ``states`` (the first ``len(o)`` entries are the position).
+
+    The norm is ``sqrt(d . d)`` with NumPy's dot kernel on each row, the same
+    arithmetic as ``np.linalg.norm`` of one row (``np.vecdot`` runs that kernel
+    row by row; NumPy < 2 loops over the rows).
+    """
+    o = np.asarray(obstacle, dtype=np.float64)
+    d = np.asarray(states, dtype=np.float64).reshape(-1, np.shape(states)[-1])[:, : o.size] - o
+    vecdot = getattr(np, "vecdot", None)
+    squared = vecdot(d, d) if vecdot is not None else np.array([row.dot(row) for row in d])
+    return np.sqrt(squared) - safe_distance
+
+
 def clearance(state: np.ndarray, obstacle: Any, safe_distance: Any) -> float:
     """``||x - o|| - d_c`` for the position part of one state, NaN for an env without an obstacle.
 
@@ -115,19 +129,18 @@ def clearance(state: np.ndarray, obstacle: Any, safe_distance: Any) -> float:
     """
     if obstacle is None or safe_distance is None:
         return math.nan
-    o = np.asarray(obstacle, dtype=np.float64)
-    return float(np.linalg.norm(np.asarray(state, dtype=np.float64)[: o.size] - o) - safe_distance)
+    return float(clearances(np.asarray(state)[None], obstacle, safe_distance)[0])
 
 
 def min_clearance(states: np.ndarray, obstacle: Any, safe_distance: Any) -> float:
     """``min_clearance``: ``min_k ||x_k - o|| - d_c`` over all samples, the initial state included.
 
     Negative means the safe distance was violated; NaN for envs without an
-    obstacle. Each sample goes through :func:`clearance`.
+    obstacle. The per-sample values are :func:`clearances`.
     """
     if obstacle is None or safe_distance is None:
         return math.nan
-    return float(np.min([clearance(x, obstacle, safe_distance) for x in states]))
+    return float(np.min(clearances(states, obstacle, safe_distance)))
 
 
 def collision(terminated: bool) -> bool:
