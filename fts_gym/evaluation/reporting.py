@@ -28,12 +28,16 @@ import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym._text import format_number, short_name
+from fts_gym.evaluation.batched import evaluate_batched
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
-from fts_gym.evaluation.rollouts import evaluate, make_expert_env
+from fts_gym.evaluation.rollouts import make_expert_env
 from fts_gym.evaluation.statistics import bootstrap_ci, summarize
 
 #: Extra columns of ``comparison.csv`` before :data:`~fts_gym.evaluation.metrics.CSV_COLUMNS`.
 ID_COLUMNS = ("env_id", "policy", "kind", "train_seed", "train_timesteps")
+
+#: Episodes per batch of :func:`run_baseline` (bounds the memory of the recorded samples).
+BASELINE_BATCH = 1000
 
 #: Metrics shown by :func:`format_table`, with their units.
 TABLE_METRICS: tuple[tuple[str, str], ...] = (
@@ -109,6 +113,10 @@ def run_baseline(
 ) -> tuple[list[EpisodeResult], dict[str, Any]]:
     """Evaluate the expert of ``env_id`` and write ``episodes.csv`` and ``summary.json`` into ``out_dir``.
 
+    The episodes run in lock step on the native vector env
+    (:func:`~fts_gym.evaluation.batched.evaluate_batched`, :data:`BASELINE_BATCH`
+    at a time), with the same results as the single-env path.
+
     Parameters
     ----------
     env_id : str
@@ -130,11 +138,18 @@ def run_baseline(
     """
     from fts_gym import __version__
 
-    env, expert = make_expert_env(env_id, env_kwargs, gains, horizon)
-    try:
-        episodes = evaluate(expert, env, n_episodes, seed=seed, progress=progress)
-    finally:
-        env.close()
+    env, expert = make_expert_env(env_id, env_kwargs, gains, horizon)  # checks the gains on the single env
+    env.close()
+    episodes = evaluate_batched(
+        expert,
+        env_id,
+        n_episodes,
+        seed=seed,
+        env_kwargs=env_kwargs,
+        horizon=horizon,
+        progress=progress,
+        batch_size=BASELINE_BATCH,
+    )
     metadata = {
         "env_id": env_id,
         "policy": repr(expert),
