@@ -295,6 +295,50 @@ def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Compa
     return out
 
 
+# ---------------------------------------------------------------------- evaluation
+def bench_evaluation(env_ids: Sequence[str], n_episodes: int, rounds: int) -> list[Comparison]:
+    """``fts-gym baseline``'s evaluation: experts on ``n_episodes`` seeded episodes per env, batched vs single env.
+
+    Candidate: :func:`fts_gym.evaluation.evaluate_batched` (all episodes of an env
+    in lock step on the native vector env); reference:
+    :func:`fts_gym.evaluation.evaluate` (one episode after the other on
+    ``gym.make``). Both build their env and expert and compute every metric,
+    and give the same episodes bit for bit (``tests/test_evaluation_batched.py``).
+    """
+    from fts_gym.evaluation import evaluate, evaluate_batched, make_expert_env
+
+    def run(batched: bool) -> float:
+        t0 = time.perf_counter()
+        for env_id in env_ids:
+            env, expert = make_expert_env(env_id)
+            if batched:
+                env.close()
+                evaluate_batched(expert, env_id, n_episodes, seed=0)
+            else:
+                evaluate(expert, env, n_episodes, seed=0)
+                env.close()
+        return n_episodes * len(env_ids) / (time.perf_counter() - t0)
+
+    c, r, ratio, lo, hi = interleave(lambda: run(True), lambda: run(False), rounds, higher_is_better=True)
+    label = f"{n_episodes} episodes x {len(env_ids)} envs"
+    return [
+        Comparison(
+            "evaluation",
+            f"baseline evaluation batched ({label})",
+            "evaluate, one episode at a time",
+            n_episodes,
+            "episodes/s",
+            c,
+            r,
+            ratio,
+            lo,
+            hi,
+            ">= 20",
+            rounds,
+        )
+    ]
+
+
 # ---------------------------------------------------------------------- PPO
 def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) -> list[Comparison]:
     """SB3 PPO frames per second on the native adapter against make_vec_env."""
@@ -387,6 +431,7 @@ def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchRepor
     if "expert" in args.groups:
         log("batched experts ...")
         report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)
+        report.comparisons += bench_evaluation(args.envs, 100, max(2, args.rounds // 3))
     if "ppo" in args.groups:
         log("PPO frames per second ...")
         report.comparisons += bench_ppo(
