@@ -299,13 +299,13 @@ def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Compa
 def bench_evaluation(env_ids: Sequence[str], n_episodes: int, rounds: int) -> list[Comparison]:
     """``fts-gym baseline``'s evaluation: experts on ``n_episodes`` seeded episodes per env, batched vs single env.
 
-    Candidate: :func:`fts_gym.evaluation.evaluate_batched` (all episodes of an env
+    Candidate: ``fts_gym.evaluation.evaluate(..., batched=True)`` (all episodes of an env
     in lock step on the native vector env); reference:
     :func:`fts_gym.evaluation.evaluate` (one episode after the other on
     ``gym.make``). Both build their env and expert and compute every metric,
     and give the same episodes bit for bit (``tests/test_evaluation_batched.py``).
     """
-    from fts_gym.evaluation import evaluate, evaluate_batched, make_expert_env
+    from fts_gym.evaluation import evaluate, make_expert_env
 
     def run(batched: bool) -> float:
         t0 = time.perf_counter()
@@ -313,7 +313,7 @@ def bench_evaluation(env_ids: Sequence[str], n_episodes: int, rounds: int) -> li
             env, expert = make_expert_env(env_id)
             if batched:
                 env.close()
-                evaluate_batched(expert, env_id, n_episodes, seed=0)
+                evaluate(expert, env_id, n_episodes, seed=0, batched=True)
             else:
                 evaluate(expert, env, n_episodes, seed=0)
                 env.close()

@@ -20,7 +20,7 @@ from fts_gym.evaluation import (
     CallablePolicy,
     EpisodeResult,
     evaluate,
-    evaluate_batched,
+    evaluate_expert,
     make_expert_env,
     make_vector_env,
     run_baseline,
@@ -58,7 +58,7 @@ def test_expert_episodes_of_every_env_are_identical(env_id: str) -> None:
         single = evaluate(expert, env, 6, seed=40, keep_trajectories=True)
     finally:
         env.close()
-    batched = evaluate_batched(expert, env_id, 6, seed=40, keep_trajectories=True)
+    batched = evaluate(expert, env_id, 6, seed=40, keep_trajectories=True, batched=True)
     assert [e.seed for e in batched] == list(range(40, 46)) and [e.episode for e in batched] == list(range(6))
     assert len({tuple(e.initial_state) for e in batched}) == 6
     assert_identical(single, batched)
@@ -72,8 +72,8 @@ def test_batches_and_padding_give_the_same_episodes() -> None:
     finally:
         env.close()
     seen: list[int] = []
-    batched = evaluate_batched(
-        expert, LINEAR, 7, seed=5, batch_size=3, progress=lambda r: seen.append(r.episode)
+    batched = evaluate(
+        expert, LINEAR, 7, seed=5, batch_size=3, progress=lambda r: seen.append(r.episode), batched=True
     )
     assert seen == list(range(7))
     assert_identical(single, batched)
@@ -90,7 +90,7 @@ def test_collisions_end_episodes_while_the_others_go_on() -> None:
 
     policy = CallablePolicy(into_obstacle)
     single = evaluate(policy, OBSTACLE, seed=0, initial_states=starts, keep_trajectories=True)
-    batched = evaluate_batched(policy, OBSTACLE, seed=0, initial_states=starts, keep_trajectories=True)
+    batched = evaluate(policy, OBSTACLE, seed=0, initial_states=starts, keep_trajectories=True, batched=True)
     assert_identical(single, batched)
     crashed = [e.steps for e in batched if e.collision]
     assert len(crashed) == 4 and len(set(crashed)) == 4, crashed
@@ -104,7 +104,7 @@ def test_randomized_layout_rows_are_per_episode() -> None:
         single = evaluate(expert, env, 4, seed=3, keep_trajectories=True)
     finally:
         env.close()
-    batched = evaluate_batched(expert, OBSTACLE, 4, seed=3, env_kwargs=kw, keep_trajectories=True)
+    batched = evaluate(expert, OBSTACLE, 4, seed=3, env_kwargs=kw, keep_trajectories=True, batched=True)
     assert_identical(single, batched)
     assert len({tuple(e.trajectory.layout["obstacle"]) for e in batched}) == 4
 
@@ -116,10 +116,10 @@ def test_horizon_and_a_vector_env_instance() -> None:
     finally:
         env.close()
     assert {e.steps for e in single} == {20}
-    assert_identical(single, evaluate_batched(expert, LINEAR, 3, seed=9, horizon=1.0))
+    assert_identical(single, evaluate(expert, LINEAR, 3, seed=9, horizon=1.0, batched=True))
     venv = make_vector_env(LINEAR, 2, horizon=1.0)
     try:
-        assert_identical(single, evaluate_batched(expert, venv, 3, seed=9))
+        assert_identical(single, evaluate(expert, venv, 3, seed=9, batched=True))
         assert_identical(single[1:3], run_batch(expert, venv, 9, first_episode=1))
     finally:
         venv.close()
@@ -135,15 +135,29 @@ def test_run_baseline_uses_the_batched_path_with_the_same_files(tmp_path) -> Non
     assert summary["metadata"]["policy"] == repr(expert)
 
 
+def test_evaluate_expert_batched() -> None:
+    kw = {"n": 3}
+    single = evaluate_expert(
+        "fts_gym/NIntegrator-v0", 3, seed=1, env_kwargs=kw, gains={"k": 1.5}, horizon=2.0
+    )
+    batched = evaluate_expert(
+        "fts_gym/NIntegrator-v0", 3, seed=1, env_kwargs=kw, gains={"k": 1.5}, horizon=2.0, batched=True
+    )
+    assert {e.steps for e in batched} == {40} and {len(e.initial_state) for e in batched} == {3}
+    assert_identical(single, batched)
+
+
 def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="batch_size must be an integer >= 1, got 0"):
-        evaluate_batched(np.zeros, LINEAR, 2, batch_size=0)
+        evaluate(np.zeros, LINEAR, 2, batch_size=0, batched=True)
+    with pytest.raises(ValueError, match="batch_size applies only with batched=True"):
+        evaluate(np.zeros, LINEAR, 2, batch_size=2)
     with pytest.raises(ValueError, match="n_episodes must be an integer >= 1"):
-        evaluate_batched(np.zeros, LINEAR, 0)
+        evaluate(np.zeros, LINEAR, 0, batched=True)
     venv = make_vector_env(LINEAR, 2)
     try:
         with pytest.raises(ValueError, match="apply only when env is an id"):
-            evaluate_batched(np.zeros, venv, 2, horizon=1.0)
+            evaluate(np.zeros, venv, 2, horizon=1.0, batched=True)
         with pytest.raises(ValueError, match=r"n_episodes must be in \[1, num_envs=2\], got 3"):
             run_batch(np.zeros, venv, 0, n_episodes=3)
         with pytest.raises(ValueError, match="returned actions of shape"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -18,20 +17,12 @@ from fts_gym.evaluation.reporting import (
     write_comparison_csv,
     write_plots,
 )
+from fts_gym.training.compare import PolicyRun
 
 LINEAR = "fts_gym/LinearSystem-v0"
 
 
-@dataclass
-class Run:
-    env_id: str
-    policy: str
-    kind: str
-    episodes: list[Any]
-    train_seed: int | None = None
-    train_timesteps: int | None = None
-    curve: list[dict[str, float]] = field(default_factory=list)
-    train_wall_time: float | None = None
+Run = PolicyRun  # the record fts-gym compare hands to the reports
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,9 @@ What lives where
     :class:`Trajectory` (samples kept for plots).
 ``batched``
     The same episodes in lock step on the native vector env
-    (:func:`evaluate_batched`, :func:`run_batch`, :func:`make_vector_env`):
-    one policy call per step for the whole batch, the same results bit for bit.
+    (``evaluate(..., batched=True)``; :func:`run_batch`, :func:`iter_batches`,
+    :func:`make_vector_env`): one policy call per step for the whole batch, the
+    same results bit for bit.
 ``statistics``
     :func:`bootstrap_ci` and :func:`summarize` (success rate, per-metric median
     and mean with percentile-bootstrap intervals).
@@ -45,7 +46,7 @@ imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
 from __future__ import annotations
 
 from fts_gym._text import short_name
-from fts_gym.evaluation.batched import evaluate_batched, make_vector_env, run_batch
+from fts_gym.evaluation.batched import iter_batches, make_vector_env, run_batch
 from fts_gym.evaluation.metrics import (
     CSV_COLUMNS,
     METRICS,
@@ -93,7 +94,7 @@ __all__ = [
     "default_horizon",
     "evaluate",
     "evaluate_expert",
-    "evaluate_batched",
+    "iter_batches",
     "run_batch",
     "make_vector_env",
     "make_expert_env",

@@ -1,8 +1,8 @@
 """Batched rollouts: many paired episodes in lock step on the native vector env, one policy call per step.
 
-:func:`evaluate_batched` gives the same :class:`~fts_gym.evaluation.metrics.EpisodeResult`
-list as :func:`~fts_gym.evaluation.rollouts.evaluate` on the single env, bit for
-bit: sub-env ``j`` of a batch starting at episode ``b`` is reset with
+``evaluate(..., batched=True)`` (:func:`~fts_gym.evaluation.rollouts.evaluate`)
+runs here and gives the same :class:`~fts_gym.evaluation.metrics.EpisodeResult`
+list as the single-env path, bit for bit: sub-env ``j`` of a batch starting at episode ``b`` is reset with
 ``seed + b + j`` (the vector env seeds sub-env ``j`` with ``seed + j``, as
 ``SyncVectorEnv`` does), the vector env is bitwise identical to the single env
 under the same seeds and actions, the policy acts on the whole batch (a row of
@@ -17,13 +17,13 @@ sub-env restarts on the next step and its rows are ignored from then on.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
-from fts_gym.evaluation.rollouts import LAYOUT_KEYS, Trajectory, as_predictor, episode_count, horizon_steps
+from fts_gym.evaluation.rollouts import LAYOUT_KEYS, Trajectory, as_predictor, horizon_steps
 
 
 def make_vector_env(
@@ -220,74 +220,22 @@ def run_batch(
     return results
 
 
-def evaluate_batched(
+def iter_batches(
     policy: Any,
-    env: Any,
-    n_episodes: int | None = None,
-    seed: int = 0,
-    env_kwargs: Mapping[str, Any] | None = None,
+    venv: Any,
+    n_episodes: int,
+    seed: int,
+    initial_states: Sequence[Any] | None = None,
     deterministic: bool = True,
     keep_trajectories: bool = False,
-    initial_states: Sequence[Any] | None = None,
-    horizon: float | None = None,
-    progress: Callable[[EpisodeResult], None] | None = None,
-    batch_size: int | None = None,
-) -> list[EpisodeResult]:
-    """:func:`~fts_gym.evaluation.rollouts.evaluate` on the native vector env, ``batch_size`` episodes at a time.
+) -> Iterator[EpisodeResult]:
+    """Episodes ``0 .. n_episodes - 1`` in batches of ``venv.num_envs`` (:func:`run_batch`), in episode order.
 
-    Parameters
-    ----------
-    policy : PolicyPredictor or callable
-        Must accept a batch of observations (experts, SB3 models, :class:`CallablePolicy`).
-    env : str or FiniteTimeVectorEnv
-        An env id (a vector env of ``batch_size`` sub-envs is made with
-        :func:`make_vector_env` and closed afterwards) or a native vector env
-        with ``autoreset_mode=NEXT_STEP`` (its ``num_envs`` is the batch size;
-        ``env_kwargs``, ``horizon`` and ``batch_size`` must then be None).
-    n_episodes, seed, env_kwargs, deterministic, keep_trajectories, initial_states, horizon
-        As in :func:`~fts_gym.evaluation.rollouts.evaluate`; episode ``i`` is reset with ``seed + i``.
-    progress : callable, optional
-        Called with each :class:`EpisodeResult`, in episode order, as its batch finishes.
-    batch_size : int, optional
-        Episodes per batch (default: all of them in one batch).
-
-    Returns
-    -------
-    list of EpisodeResult
-        Equal, field for field, to what :func:`~fts_gym.evaluation.rollouts.evaluate` gives.
+    This is the loop of ``evaluate(..., batched=True)``; the last batch measures
+    only the episodes that remain.
     """
-    starts = None if initial_states is None else list(initial_states)
-    n = episode_count(n_episodes, starts, seed)
-    owned = isinstance(env, str)
-    if owned:
-        if batch_size is not None and (
-            isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1
-        ):
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        env = make_vector_env(env, min(n, int(batch_size or n)), env_kwargs, horizon)
-    elif env_kwargs is not None or horizon is not None or batch_size is not None:
-        raise ValueError("env_kwargs, horizon and batch_size apply only when env is an id; got a vector env")
-    policy = as_predictor(policy)
-    size = int(env.num_envs)
-    results: list[EpisodeResult] = []
-    try:
-        for first in range(0, n, size):
-            count = min(size, n - first)
-            batch = run_batch(
-                policy,
-                env,
-                int(seed),
-                first,
-                count,
-                None if starts is None else starts[first : first + count],
-                deterministic,
-                keep_trajectories,
-            )
-            for result in batch:
-                results.append(result)
-                if progress is not None:
-                    progress(result)
-    finally:
-        if owned:
-            env.close()
-    return results
+    size = int(venv.num_envs)
+    for first in range(0, n_episodes, size):
+        count = min(size, n_episodes - first)
+        starts = None if initial_states is None else initial_states[first : first + count]
+        yield from run_batch(policy, venv, seed, first, count, starts, deterministic, keep_trajectories)

@@ -28,9 +28,8 @@ import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym._text import format_number, short_name
-from fts_gym.evaluation.batched import evaluate_batched
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
-from fts_gym.evaluation.rollouts import make_expert_env
+from fts_gym.evaluation.rollouts import evaluate, make_expert_env
 from fts_gym.evaluation.statistics import bootstrap_ci, summarize
 
 #: Extra columns of ``comparison.csv`` before :data:`~fts_gym.evaluation.metrics.CSV_COLUMNS`.
@@ -114,7 +113,7 @@ def run_baseline(
     """Evaluate the expert of ``env_id`` and write ``episodes.csv`` and ``summary.json`` into ``out_dir``.
 
     The episodes run in lock step on the native vector env
-    (:func:`~fts_gym.evaluation.batched.evaluate_batched`, :data:`BASELINE_BATCH`
+    (``evaluate(..., batched=True)``, :data:`BASELINE_BATCH`
     at a time), with the same results as the single-env path.
 
     Parameters
@@ -140,7 +139,7 @@ def run_baseline(
 
     env, expert = make_expert_env(env_id, env_kwargs, gains, horizon)  # checks the gains on the single env
     env.close()
-    episodes = evaluate_batched(
+    episodes = evaluate(
         expert,
         env_id,
         n_episodes,
@@ -148,6 +147,7 @@ def run_baseline(
         env_kwargs=env_kwargs,
         horizon=horizon,
         progress=progress,
+        batched=True,
         batch_size=BASELINE_BATCH,
     )
     metadata = {

@@ -352,6 +352,34 @@ def episode_count(n_episodes: Any, initial_states: Sequence[Any] | None, seed: A
     return int(n_episodes)
 
 
+def _open_env(
+    env: Any,
+    n: int,
+    env_kwargs: Mapping[str, Any] | None,
+    horizon: float | None,
+    batched: bool,
+    batch_size: int | None,
+) -> tuple[Any, bool]:
+    """``(env, owned)``: the env of :func:`evaluate`, made from an id (then owned: closed by the caller)."""
+    if batch_size is not None and (
+        isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1
+    ):
+        raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+    if batch_size is not None and not batched:
+        raise ValueError(f"batch_size applies only with batched=True, got batch_size={batch_size!r}")
+    if not isinstance(env, str):
+        if env_kwargs is not None or horizon is not None or batch_size is not None:
+            raise ValueError(
+                "env_kwargs, horizon and batch_size apply only when env is an id; got an env instance"
+            )
+        return env, False
+    if not batched:
+        return make_env(env, env_kwargs, horizon), True
+    from fts_gym.evaluation.batched import make_vector_env
+
+    return make_vector_env(env, min(n, int(batch_size or n)), env_kwargs, horizon), True
+
+
 def evaluate(
     policy: Any,
     env: Any,
@@ -363,8 +391,10 @@ def evaluate(
     initial_states: Sequence[Any] | None = None,
     horizon: float | None = None,
     progress: Callable[[EpisodeResult], None] | None = None,
+    batched: bool = False,
+    batch_size: int | None = None,
 ) -> list[EpisodeResult]:
-    """Evaluate ``policy`` on ``n_episodes`` paired episodes.
+    """Evaluate ``policy`` on ``n_episodes`` paired episodes, one after the other or in lock step.
 
     Parameters
     ----------
@@ -372,9 +402,13 @@ def evaluate(
         An expert (:func:`fts_gym.make_expert`), an SB3 model or a callable
         ``obs -> action`` (wrapped by :func:`as_predictor`). An expert is built
         on an env instance; :func:`evaluate_expert` builds both for an id.
-    env : str or gymnasium.Env
-        An env id (made with :func:`make_env` and closed afterwards) or an env
-        instance (used as is; ``env_kwargs`` and ``horizon`` must then be None).
+    env : str or gymnasium.Env or FiniteTimeVectorEnv
+        An env id (made with :func:`make_env`, or with
+        :func:`~fts_gym.evaluation.batched.make_vector_env` when ``batched``,
+        and closed afterwards) or an env instance used as is (``env_kwargs``,
+        ``horizon`` and ``batch_size`` must then be None): a single env, or with
+        ``batched`` a native vector env with ``autoreset_mode=NEXT_STEP`` whose
+        ``num_envs`` is the batch size.
     n_episodes : int, optional
         Number of episodes; default ``len(initial_states)``.
     seed : int
@@ -392,7 +426,15 @@ def evaluate(
     horizon : float, optional
         Episode length in seconds when ``env`` is an id (see :func:`make_env`).
     progress : callable, optional
-        Called with each :class:`EpisodeResult` as it finishes (progress bars).
+        Called with each :class:`EpisodeResult`, in episode order, as it
+        finishes (batched: as its batch finishes).
+    batched : bool
+        Run ``batch_size`` episodes at a time in lock step on the native vector
+        env, one ``predict`` call per step for the whole batch
+        (:mod:`fts_gym.evaluation.batched`); the policy must accept a batch of
+        observations. The results are the same, bit for bit.
+    batch_size : int, optional
+        Episodes per batch when ``env`` is an id (default: all in one batch).
 
     Returns
     -------
@@ -400,24 +442,28 @@ def evaluate(
     """
     starts = None if initial_states is None else list(initial_states)
     n = episode_count(n_episodes, starts, seed)
-    owned = isinstance(env, str)
-    if owned:
-        env = make_env(env, env_kwargs, horizon)
-    elif env_kwargs is not None or horizon is not None:
-        raise ValueError("env_kwargs and horizon apply only when env is an id; got an env instance")
+    env, owned = _open_env(env, n, env_kwargs, horizon, batched, batch_size)
     policy = as_predictor(policy)
     results = []
     try:
-        for i in range(n):
-            result = run_episode(
-                policy,
-                env,
-                seed=int(seed) + i,
-                episode=i,
-                initial_state=None if starts is None else starts[i],
-                deterministic=deterministic,
-                keep_trajectory=keep_trajectories,
+        if batched:
+            from fts_gym.evaluation.batched import iter_batches
+
+            episodes = iter_batches(policy, env, n, int(seed), starts, deterministic, keep_trajectories)
+        else:
+            episodes = (
+                run_episode(
+                    policy,
+                    env,
+                    int(seed) + i,
+                    i,
+                    None if starts is None else starts[i],
+                    deterministic,
+                    keep_trajectories,
+                )
+                for i in range(n)
             )
+        for result in episodes:
             results.append(result)
             if progress is not None:
                 progress(result)
@@ -438,9 +484,14 @@ def evaluate_expert(
     """Evaluate the paper's controller for ``env_id``: ``make_expert(env, **gains)`` on ``make_env(env_id, ...)``.
 
     ``kwargs`` go to :func:`evaluate` (``keep_trajectories``, ``initial_states``,
-    ``horizon``, ``progress``).
+    ``horizon``, ``progress``, ``batched``, ``batch_size``). With ``batched``
+    the expert is built on the single env and run on the vector env.
     """
-    env, expert = make_expert_env(env_id, env_kwargs, gains, kwargs.pop("horizon", None))
+    horizon = kwargs.pop("horizon", None)
+    env, expert = make_expert_env(env_id, env_kwargs, gains, horizon)
+    if kwargs.get("batched"):
+        env.close()
+        return evaluate(expert, env_id, n_episodes, seed, env_kwargs, horizon=horizon, **kwargs)
     try:
         return evaluate(expert, env, n_episodes, seed=seed, **kwargs)
     finally:
