@@ -13,9 +13,11 @@ What lives where
 ``rollouts``
     Policy adapters (:class:`CallablePolicy`, :func:`as_predictor`), one
     episode on a single env (:func:`run_episode`), paired evaluation of many
-    (:func:`evaluate`, :func:`evaluate_expert`), env construction
-    (:func:`make_env`, :func:`make_expert_env`, :func:`default_horizon`) and
+    (:func:`evaluate`, :func:`evaluate_expert`; single env or batched) and
     :class:`Trajectory` (samples kept for plots).
+``environments``
+    The envs an evaluation runs on: :func:`make_env`, :func:`make_vector_env`,
+    :func:`make_expert_env`, :func:`default_horizon`, :func:`horizon_steps`.
 ``batched``
     The same episodes in lock step on the native vector env
     (``evaluate(..., batched=True)``; :func:`run_batch`, :func:`iter_batches`,
@@ -39,14 +41,22 @@ optimal/evaluation <- training <- cli. This package imports NumPy, the
 low helpers :mod:`fts_gym._io` and :mod:`fts_gym._text`, and (inside functions)
 gymnasium, the env registry and :func:`fts_gym.make_expert`; never
 :mod:`fts_gym.training`, :mod:`fts_gym.plots` or :mod:`fts_gym.cli`.
-Inside it: metrics <- rollouts <- batched, statistics <- reporting. matplotlib is
+Inside it: environments, metrics <- rollouts <- batched (which ``evaluate``
+imports when called), statistics <- reporting. matplotlib is
 imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
 """
 
 from __future__ import annotations
 
 from fts_gym._text import short_name
-from fts_gym.evaluation.batched import iter_batches, make_vector_env, run_batch
+from fts_gym.evaluation.batched import iter_batches, run_batch
+from fts_gym.evaluation.environments import (
+    default_horizon,
+    horizon_steps,
+    make_env,
+    make_expert_env,
+    make_vector_env,
+)
 from fts_gym.evaluation.metrics import (
     CSV_COLUMNS,
     METRICS,
@@ -68,11 +78,8 @@ from fts_gym.evaluation.rollouts import (
     CallablePolicy,
     Trajectory,
     as_predictor,
-    default_horizon,
     evaluate,
     evaluate_expert,
-    make_env,
-    make_expert_env,
     run_episode,
 )
 from fts_gym.evaluation.statistics import bootstrap_ci, summarize
@@ -97,6 +104,7 @@ __all__ = [
     "iter_batches",
     "run_batch",
     "make_vector_env",
+    "horizon_steps",
     "make_expert_env",
     "run_baseline",
     "short_name",

@@ -23,36 +23,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
-from fts_gym.evaluation.rollouts import LAYOUT_KEYS, Trajectory, as_predictor, horizon_steps
-
-
-def make_vector_env(
-    env_id: str, num_envs: int, env_kwargs: Mapping[str, Any] | None = None, horizon: float | None = None
-) -> Any:
-    """``gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", **env_kwargs)``.
-
-    ``horizon`` (seconds) sets ``max_episode_steps = round(horizon / dt)`` as
-    :func:`~fts_gym.evaluation.rollouts.make_env` does for the single env.
-    """
-    import gymnasium as gym
-
-    import fts_gym  # noqa: F401  (registers the ids)
-
-    kwargs = dict(env_kwargs or {})
-    venv: Any = gym.make_vec(
-        env_id, num_envs=int(num_envs), vectorization_mode="vector_entry_point", **kwargs
-    )
-    if horizon is None:
-        return venv
-    steps = horizon_steps(horizon, venv.dt)
-    venv.close()
-    return gym.make_vec(
-        env_id,
-        num_envs=int(num_envs),
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=steps,
-        **kwargs,
-    )
+from fts_gym.evaluation.rollouts import LAYOUT_KEYS, Trajectory, as_predictor
 
 
 class _Recorder:
@@ -156,7 +127,7 @@ def run_batch(
     policy : PolicyPredictor or callable
         Acts on the whole batch of observations at once.
     venv : FiniteTimeVectorEnv
-        A native vector env (:func:`make_vector_env`) with ``num_envs >= n_episodes``
+        A native vector env (:func:`~fts_gym.evaluation.environments.make_vector_env`) with ``num_envs >= n_episodes``
         and ``autoreset_mode=NEXT_STEP``; sub-envs past ``n_episodes`` run but are not measured.
     seed : int
         Episode ``i`` (sub-env ``i - first_episode``) is reset with ``seed + i``.

@@ -28,8 +28,9 @@ import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym._text import format_number, short_name
+from fts_gym.evaluation.environments import make_expert_env
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
-from fts_gym.evaluation.rollouts import evaluate, make_expert_env
+from fts_gym.evaluation.rollouts import evaluate
 from fts_gym.evaluation.statistics import bootstrap_ci, summarize
 
 #: Extra columns of ``comparison.csv`` before :data:`~fts_gym.evaluation.metrics.CSV_COLUMNS`.

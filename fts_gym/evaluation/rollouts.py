@@ -18,13 +18,13 @@ rollout only records the samples.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from fts_gym.evaluation.environments import make_env, make_expert_env, make_vector_env
 from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
 
 #: Static task data copied into :attr:`Trajectory.layout`.
@@ -253,76 +253,6 @@ def run_episode(
     return episode_result(samples, episode, seed, trajectory)
 
 
-# ---------------------------------------------------------------------- envs
-def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: float | None = None) -> Any:
-    """``gym.make(env_id, **env_kwargs)``, optionally with an episode length of ``horizon`` seconds.
-
-    Parameters
-    ----------
-    env_id : str
-        A registered id (``fts_gym.ENV_IDS``).
-    env_kwargs : mapping, optional
-        Constructor arguments.
-    horizon : float, optional
-        Episode length in seconds: ``max_episode_steps = round(horizon / dt)``
-        with the env's ``dt``. Default: the registry's step count (its length in
-        seconds then scales with ``dt``).
-    """
-    import gymnasium as gym
-
-    import fts_gym  # noqa: F401  (registers the ids)
-
-    kwargs = dict(env_kwargs or {})
-    env: Any = gym.make(env_id, **kwargs)
-    if horizon is None:
-        return env
-    steps = horizon_steps(horizon, env.unwrapped.dt)
-    env.close()
-    return gym.make(env_id, max_episode_steps=steps, **kwargs)
-
-
-def horizon_steps(horizon: Any, dt: float) -> int:
-    """``max(1, round(horizon / dt))``: the step count of an episode of ``horizon`` seconds.
-
-    Raises
-    ------
-    ValueError
-        ``horizon`` is not a finite number of seconds > 0.
-    """
-    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
-        raise ValueError(f"horizon must be a number of seconds > 0, got {horizon!r}")
-    return max(1, int(round(horizon / dt)))
-
-
-def default_horizon(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> float:
-    """Episode length in seconds of ``gym.make(env_id, **env_kwargs)``: registry steps times ``dt``."""
-    env = make_env(env_id, env_kwargs)
-    try:
-        return float(env.spec.max_episode_steps * env.unwrapped.dt)
-    finally:
-        env.close()
-
-
-def make_expert_env(
-    env_id: str,
-    env_kwargs: Mapping[str, Any] | None = None,
-    gains: Mapping[str, Any] | None = None,
-    horizon: float | None = None,
-) -> tuple[Any, Any]:
-    """Return ``(env, expert)``: :func:`make_env` and ``fts_gym.make_expert(env, **gains)`` on it.
-
-    The env is closed again if the expert cannot be built (bad gains).
-    """
-    from fts_gym import make_expert
-
-    env = make_env(env_id, env_kwargs, horizon)
-    try:
-        return env, make_expert(env, **dict(gains or {}))
-    except BaseException:
-        env.close()
-        raise
-
-
 # ---------------------------------------------------------------------- many episodes
 def episode_count(n_episodes: Any, initial_states: Sequence[Any] | None, seed: Any) -> int:
     """The number of episodes of :func:`evaluate`, checked (with ``seed``) before anything runs.
@@ -375,8 +305,6 @@ def _open_env(
         return env, False
     if not batched:
         return make_env(env, env_kwargs, horizon), True
-    from fts_gym.evaluation.batched import make_vector_env
-
     return make_vector_env(env, min(n, int(batch_size or n)), env_kwargs, horizon), True
 
 
@@ -404,7 +332,7 @@ def evaluate(
         on an env instance; :func:`evaluate_expert` builds both for an id.
     env : str or gymnasium.Env or FiniteTimeVectorEnv
         An env id (made with :func:`make_env`, or with
-        :func:`~fts_gym.evaluation.batched.make_vector_env` when ``batched``,
+        :func:`~fts_gym.evaluation.environments.make_vector_env` when ``batched``,
         and closed afterwards) or an env instance used as is (``env_kwargs``,
         ``horizon`` and ``batch_size`` must then be None): a single env, or with
         ``batched`` a native vector env with ``autoreset_mode=NEXT_STEP`` whose
