@@ -22,7 +22,7 @@ What lives where
     The same episodes in lock step on the native vector env
     (``evaluate(..., batched=True)``; :func:`run_batch`, :func:`iter_batches`,
     :func:`make_vector_env`): one policy call per step for the whole batch, the
-    same results bit for bit.
+    same results bit for bit for the experts.
 ``statistics``
     :func:`bootstrap_ci` and :func:`summarize` (success rate, per-metric median
     and mean with percentile-bootstrap intervals).

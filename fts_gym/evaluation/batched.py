@@ -2,13 +2,15 @@
 
 ``evaluate(..., batched=True)`` (:func:`~fts_gym.evaluation.rollouts.evaluate`)
 runs here and gives the same :class:`~fts_gym.evaluation.metrics.EpisodeResult`
-list as the single-env path, bit for bit: sub-env ``j`` of a batch starting at episode ``b`` is reset with
-``seed + b + j`` (the vector env seeds sub-env ``j`` with ``seed + j``, as
+list as the single-env path, bit for bit, whenever the policy's batched
+``predict`` gives each row the action it gives that observation alone (the
+experts do: ``tests/test_evaluation_batched.py`` checks every env's; a neural
+network's batched forward pass may differ in the last bits, and then so do the
+trajectories). Why: sub-env ``j`` of a batch starting at episode ``b`` is reset
+with ``seed + b + j`` (the vector env seeds sub-env ``j`` with ``seed + j``, as
 ``SyncVectorEnv`` does), the vector env is bitwise identical to the single env
-under the same seeds and actions, the policy acts on the whole batch (a row of
-the batch gets the action the policy gives that observation alone, which
-``tests/test_evaluation_batched.py`` checks for every env's expert), and each
-episode's samples go through the same :func:`~fts_gym.evaluation.metrics.episode_result`.
+under the same seeds and actions, and each episode's samples (contiguous
+float64 copies) go through the same :func:`~fts_gym.evaluation.metrics.episode_result`.
 
 An episode that terminates (a collision) stops being recorded at that step; the
 others go on. The vector env runs with ``autoreset_mode=NEXT_STEP``: the ended

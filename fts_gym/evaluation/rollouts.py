@@ -360,7 +360,8 @@ def evaluate(
         Run ``batch_size`` episodes at a time in lock step on the native vector
         env, one ``predict`` call per step for the whole batch
         (:mod:`fts_gym.evaluation.batched`); the policy must accept a batch of
-        observations. The results are the same, bit for bit.
+        observations. The results are the same bit for bit when its batched
+        ``predict`` acts on each row as on that observation alone (the experts).
     batch_size : int, optional
         Episodes per batch when ``env`` is an id (default: all in one batch).
 
