@@ -7,10 +7,13 @@ r"""Numerical checks of the paper's scalar finite-time results for :math:`\dot x
 * :func:`settling_time` - Haimo's settling-time function :math:`T(p) = \int_p^0 dy/h(y)`,
   finite for every ``p`` exactly when the origin is finite-time stable (with :math:`x h(x) < 0`).
 
-All three probe ``h`` on geometric grids that approach 0 over many decades
-(``decades``, default 60) because the behaviour at 0 is what matters. They are
-numerical judgements, not proofs: a property that shows only below
-``radius * 10**-decades`` (or only in the last digits) is not seen. Each result
+All three work in the log coordinate :math:`L = \ln(1/|x|)` and probe ``h`` over many
+decades toward 0 (down to about ``1e-300``), because the behaviour at 0 is what
+matters. They are numerical judgements, not proofs: ``h`` is a black box known only at
+floating-point arguments, so a property that shows only below about ``1e-300`` is not
+seen, and factors that vary like iterated logarithms cannot be told from constants.
+Where a limit beyond the float range is needed (the tail of :math:`T(p)`, the trend of
+a certificate's ratio) the module says which model it extrapolates with. Each result
 is a small frozen dataclass that carries the evidence it was decided on.
 
 ``h`` may be vectorized (called once on an array) or scalar (then called per point).
@@ -19,33 +22,12 @@ is a small frozen dataclass that carries the evidence it was decided on.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-ScalarField = Callable[[float], float]
-
-
-def _evaluate(h: ScalarField, x: np.ndarray) -> np.ndarray:
-    """``h`` at every point of ``x``: one vectorized call if ``h`` supports it, else a loop."""
-    try:
-        with np.errstate(all="ignore"):
-            out = np.asarray(h(x), dtype=np.float64)  # type: ignore[arg-type]
-        if out.shape == x.shape:
-            return out
-    except Exception:  # a scalar-only callable (math.*) raises on arrays; fall back to a loop
-        pass
-    return np.array([float(h(float(v))) for v in x])
-
-
-def _probes(radius: float, decades: int, per_decade: int) -> np.ndarray:
-    """Positive points ``radius * 10**(-j / per_decade)``, ``j = 0 .. decades * per_decade``, decreasing."""
-    if not (math.isfinite(radius) and radius > 0.0):
-        raise ValueError(f"radius must be a finite number > 0, got {radius!r}")
-    if isinstance(decades, bool) or not isinstance(decades, int) or not 1 <= decades <= 290:
-        raise ValueError(f"decades must be an integer in [1, 290], got {decades!r}")
-    return radius * 10.0 ** (-np.arange(decades * per_decade + 1) / per_decade)
+from fts_gym._fields import ScalarField, _evaluate, _probes
+from fts_gym._haimo import SettlingTimeResult, settling_time
 
 
 # ---------------------------------------------------------------------- Theorem NC
@@ -56,8 +38,8 @@ class NecessaryConditionResult:
     Attributes
     ----------
     holds : bool
-        The difference quotient :math:`h(x)/x` decreases without levelling off as
-        :math:`x \\to 0` from both sides (numerically: slope :math:`\\to -\\infty`).
+        The difference quotient :math:`h(x)/x` tends to :math:`-\\infty` as
+        :math:`x \\to 0` from both sides (numerically: its upper envelope keeps falling).
     holds_left, holds_right : bool
         The same per side.
     slope_left, slope_right : float
@@ -79,29 +61,38 @@ class NecessaryConditionResult:
 
 
 def _diverges_down(q: np.ndarray, decay_ratio: float) -> bool:
-    """``q`` (ordered toward 0) strictly decreases and its decrements do not die out geometrically."""
-    if not np.all(np.isfinite(q)):
-        return bool(np.all(np.isfinite(q[:-1])) and q[-1] == -np.inf)
-    d = q[:-1] - q[1:]  # decrements, > 0 when decreasing toward 0
-    if not np.all(d > 0.0):
+    r"""Whether ``q`` (ordered toward 0) tends to :math:`-\infty`, judged on its upper envelope.
+
+    :math:`q \to -\infty` means :math:`E_j = \sup_{i \ge j} q_i` (the supremum of ``q`` on
+    :math:`(0, x_j]`) falls without bound; ``q`` itself need not be monotone (e.g.
+    :math:`-|x|^{-1/2}(2 + \sin\ln|x|)`). ``E`` is non-increasing by construction; it
+    diverges when its drop over the last tenth of the probes is positive and at least
+    ``decay_ratio`` times its drop over the first tenth. A finite limit
+    :math:`q \to h'(0)` approached like :math:`|x|^\gamma` has drops that die out
+    like :math:`10^{-\gamma j}`; an unbounded fall (power or logarithmic) does not.
+    """
+    if np.any(np.isnan(q)) or np.any(q == np.inf):
         return False
-    per_block = max(1, len(d) // 10)
-    first, last = d[:per_block].mean(), d[-per_block:].mean()
-    return bool(last >= decay_ratio * first)
+    if q[-1] == -np.inf:
+        return True
+    envelope = np.maximum.accumulate(q[::-1])[::-1]
+    block = max(1, (len(q) - 1) // 10)
+    first = envelope[0] - envelope[block]
+    last = envelope[-1 - block] - envelope[-1]
+    return bool(last > 0.0 and last >= decay_ratio * first)
 
 
 def necessary_condition(
     h: ScalarField, radius: float = 1.0, decades: int = 60, decay_ratio: float = 1e-3
 ) -> NecessaryConditionResult:
-    r"""Check Theorem ``NC``: :math:`\partial h/\partial x \to -\infty` at 0, from both sides.
+    r"""Check Theorem ``NC`` (label ``suf con``): :math:`\partial h/\partial x \to -\infty` at 0, from both sides.
 
     With :math:`h(0) = 0` the slope at 0 is the limit of :math:`q(x) = h(x)/x`. ``q``
     is evaluated at ``x = +-radius * 10**-j`` (10 points per decade). A side passes
-    when ``q`` strictly decreases toward 0 and its decrements in the last tenth of
-    the probes are at least ``decay_ratio`` times those in the first tenth: a
-    differentiable ``h`` has :math:`q(x) = h'(0) + O(x^\gamma)` whose decrements
-    shrink like :math:`10^{-\gamma j}`, while :math:`-k|x|^{\alpha-1}` grows and the
-    paper's counterexample's :math:`-2\sqrt{\ln(x_0/|x|)}` decreases slowly without bound.
+    when the upper envelope of ``q`` toward 0 keeps falling (see :func:`_diverges_down`):
+    a differentiable ``h`` has :math:`q(x) = h'(0) + O(x^\gamma)`, which levels off,
+    while :math:`-k|x|^{\alpha-1}` and the paper's counterexample's
+    :math:`-2\sqrt{\ln(x_0/|x|)}` fall without bound. ``q`` need not be monotone.
 
     Parameters
     ----------
@@ -142,15 +133,22 @@ class SufficientConditionResult:
     Attributes
     ----------
     found : bool
-        Whether some :math:`k > 0`, :math:`0 < \alpha < 1` satisfy
-        :math:`\mathrm{sign}(x)h(x) \le -k|x|^\alpha` at every probe of the domain.
+        Whether a certificate :math:`k > 0`, :math:`0 < \alpha < 1` of
+        :math:`\mathrm{sign}(x)h(x) \le -k|x|^\alpha` was found on the domain.
     k, alpha : float or None
-        The certificate: the smallest feasible :math:`\alpha` (to ``exponent_tol``)
-        and the largest :math:`k` for it on the probes; ``None`` when none was found.
+        The certificate; ``None`` when none was found. The inequality holds at every
+        probe (``k`` is the minimum of :math:`m(x)/|x|^\alpha` over them, refined between
+        probes at its near-minimal points).
     domain : tuple of float
         ``(-radius, radius)``.
     reason : str
         Why none was found, or ``""``.
+    window_exponents : ndarray
+        Per side (rows: right, left) and per pair of adjacent windows in the deeper half
+        of the probes (columns, toward 0): the smallest :math:`\alpha` for which the
+        ratio's minimum over the deeper window is not below that over the window above.
+    limit_exponent : float
+        Their extrapolation to :math:`\ln(1/|x|) \to \infty` (the larger over both sides).
     """
 
     found: bool
@@ -158,43 +156,127 @@ class SufficientConditionResult:
     alpha: float | None
     domain: tuple[float, float]
     reason: str = ""
+    window_exponents: np.ndarray = field(default_factory=lambda: np.empty((2, 0)), repr=False)
+    limit_exponent: float = math.nan
 
 
-def _limit_exponent(x: np.ndarray, m: np.ndarray, per_decade: int) -> float:
-    r"""Extrapolated limit of the local exponent :math:`d\ln m / d\ln x` as :math:`x \to 0`.
+_NSC_WINDOWS = 28  # windows of decades/28 decades (10 at the default 280); the deeper 14 pairs are used
 
-    The exponent is taken per decade on the probes below ``radius * 10**-(decades/2)``
-    and fitted as :math:`a + b/L + c/L^2`, :math:`L = \ln(1/x)`; ``a`` is returned. A pure
-    power :math:`|x|^\alpha` gives ``alpha`` exactly; a logarithmic correction
-    (:math:`|x|\sqrt{\ln(x_0/|x|)}`, the paper's counterexample) goes into the ``b, c`` terms.
+
+def _window_exponent(L_up: np.ndarray, lr_up: np.ndarray, L_down: np.ndarray, lr_down: np.ndarray) -> float:
+    r"""Smallest :math:`\alpha \in [-1, 3]` with :math:`\min_{down}(\ln m + \alpha L) \ge \min_{up}(\ln m + \alpha L)`.
+
+    The deeper window has the larger ``L = ln(1/|x|)`` everywhere, so the difference of
+    the two minima is non-decreasing in :math:`\alpha` and bisection finds the threshold
+    (``inf`` when even :math:`\alpha = 3` fails).
     """
-    xd, md = x[::per_decade], m[::per_decade]
-    lx, lm = np.log(xd), np.log(md)
-    expo = (lm[:-1] - lm[1:]) / (lx[:-1] - lx[1:])
-    L = -0.5 * (lx[:-1] + lx[1:])
-    half = len(expo) // 2
-    design = np.stack([np.ones(len(expo) - half), 1.0 / L[half:], 1.0 / L[half:] ** 2], axis=1)
-    coef = np.linalg.lstsq(design, expo[half:], rcond=None)[0]
-    return float(coef[0])
+
+    def gap(a: float) -> float:
+        return float(np.min(lr_down + a * L_down) - np.min(lr_up + a * L_up))
+
+    lo, hi = -1.0, 3.0
+    if gap(lo) >= 0.0:
+        return lo
+    if gap(hi) < 0.0:
+        return math.inf
+    for _ in range(64):
+        mid = 0.5 * (lo + hi)
+        if gap(mid) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _side_exponents(L: np.ndarray, log_m: np.ndarray) -> tuple[np.ndarray, float]:
+    r"""Window exponents of one side (toward 0) and their extrapolation to :math:`L \to \infty`.
+
+    For :math:`m = C|x|^p L^c` the window exponent between windows meeting at depth
+    :math:`\Lambda` is :math:`p - c/\Lambda` to second order, with :math:`\Lambda` the
+    shared boundary when :math:`c < 0` (the ratio's valley sits there) and the
+    logarithmic mean of the outer edges when :math:`c > 0` (its ends decide). A quadratic
+    in :math:`1/\Lambda` is fitted and its intercept returned; a field without a trend
+    returns about its exponents' common value.
+    """
+    idx = np.array_split(np.arange(len(L)), _NSC_WINDOWS)
+    half = _NSC_WINDOWS // 2
+    expo, boundary, logmean = [], [], []
+    for up, down in zip(idx[half - 1 : -1], idx[half:], strict=True):
+        expo.append(_window_exponent(L[up], log_m[up], L[down], log_m[down]))
+        top, bottom = L[up[0]], L[down[-1]]
+        boundary.append(L[down[0]])
+        logmean.append((bottom - top) / math.log(bottom / top) if top > 0.0 else math.nan)
+    e = np.array(expo)
+    if not np.all(np.isfinite(e)) or not np.all(np.isfinite(logmean)) or min(boundary) <= 1.0:
+        return e, float(e[-1])
+    depth = np.array(logmean if e[-1] > e[0] else boundary)
+    return e, float(np.polyfit(1.0 / depth, e, 2)[-1])
+
+
+def _certificate_k(
+    h: ScalarField, L: np.ndarray, sides: np.ndarray, log_m: np.ndarray, alpha: float
+) -> float:
+    r"""Largest ``k`` with :math:`m \ge k|x|^\alpha` at the probes, refined between probes near its minima.
+
+    ``log r = ln m + alpha L`` is minimized over the probes; around each probe whose
+    value is within ``1e-3`` of the minimum and is a local minimum along its side (at
+    most 64 of them) the continuous minimum between the neighbouring probes is found
+    with a bounded scalar search in ``L``.
+    """
+    from scipy.optimize import minimize_scalar
+
+    log_r = log_m + alpha * L
+    best = float(np.min(log_r))
+    for s in (1.0, -1.0):
+        order = np.flatnonzero(sides == s)
+        order = order[np.argsort(L[order])]
+        lr = log_r[order]
+        inner = np.arange(1, len(order) - 1)
+        local = inner[
+            (lr[inner] <= lr[inner - 1]) & (lr[inner] <= lr[inner + 1]) & (lr[inner] <= best + 1e-3)
+        ]
+        for i in local[np.argsort(lr[local])][:64]:
+
+            def log_ratio(ell: float, s: float = s) -> float:
+                m = -s * float(_evaluate(h, np.array([s * math.exp(-ell)]))[0])
+                return math.log(m) + alpha * ell if m > 0.0 and math.isfinite(m) else -math.inf
+
+            bounds = (float(L[order[i - 1]]), float(L[order[i + 1]]))
+            res = minimize_scalar(log_ratio, bounds=bounds, method="bounded", options={"xatol": 1e-12})
+            best = min(best, float(res.fun))
+    return math.exp(best)
 
 
 def sufficient_condition(
     h: ScalarField, radius: float = 1.0, decades: int = 280, exponent_tol: float = 1e-6
 ) -> SufficientConditionResult:
-    r"""Search a certificate of Theorem ``NSC``: :math:`\mathrm{sign}(x)h(x) \le -k|x|^\alpha` on ``[-radius, radius]``.
+    r"""Search a certificate of Theorem ``NSC`` (label ``nec suf ineq``): :math:`\mathrm{sign}(x)h(x) \le -k|x|^\alpha`.
 
-    Near 0 the inequality is decided by the exponent of the margin
-    :math:`m(x) = -\mathrm{sign}(x)h(x)`: with :math:`m \approx |x|^{p}` it holds for
-    :math:`\alpha \ge p` and fails for :math:`\alpha < p` (then :math:`m/|x|^\alpha \to 0`).
-    The limit exponent :math:`p_\infty` is extrapolated from the local exponents
-    over the probes (20 per decade, ``decades`` decades toward 0, both sides; see
-    :func:`_limit_exponent`), so that slowly varying factors such as
-    :math:`\sqrt{\ln(1/|x|)}` are not mistaken for a smaller exponent. A certificate
-    exists when :math:`p_\infty < 1 -` ``exponent_tol``; it is
-    :math:`\alpha = \max(p_\infty, 0) +` ``exponent_tol`` and the largest ``k`` that
-    satisfies the inequality at every probe of the domain (a geometric grid toward 0
-    and a uniform grid). Exponents within ``exponent_tol`` of 1 are reported as
-    not found: within the float range they cannot be told from 1.
+    The domain is ``[-radius, radius]``. With the margin :math:`m(x) = -\mathrm{sign}(x)h(x)`
+    a pair :math:`(k, \alpha)` is a certificate on the domain exactly when the ratio
+    :math:`r_\alpha = m/|x|^\alpha` has a positive infimum there, which is decided by its
+    behaviour as :math:`x \to 0`. ``h`` is evaluated on both sides at 200 probes per
+    decade over ``decades`` decades (and a uniform grid); in :math:`L = \ln(1/|x|)`:
+
+    1. **Trend.** The deeper half of the probes is cut into adjacent windows of
+       ``decades/28`` decades. For each pair the smallest :math:`\alpha` is found for
+       which :math:`\min r_\alpha` over the deeper window is not below that over the window
+       above (``window_exponents``): a smaller :math:`\alpha` makes the ratio fall toward 0.
+       Taking minima over windows makes this indifferent to oscillating factors such as
+       :math:`2 + \sin\ln|x|`, where local exponents swing and have no limit.
+    2. **Log factors.** A factor :math:`\ln^c(1/|x|)` shifts the window exponents by
+       :math:`-c/L`, a trend the float range cannot outrun (:math:`|x|\sqrt{\ln(x_0/|x|)}`, the
+       paper's counterexample, looks like :math:`|x|^{0.9992}` at :math:`10^{-280}`). The
+       window exponents are extrapolated to :math:`L \to \infty` (see
+       :func:`_side_exponents`). The extrapolation may only *raise* the exponent.
+    3. **Certificate.** :math:`\alpha = \max(\text{deepest window exponent}, \text{limit}) +`
+       ``exponent_tol`` (the larger over both sides); none exists when that maximum is
+       within ``exponent_tol`` of 1 or above. ``k`` is the minimum of :math:`r_\alpha`
+       over all probes, refined between probes (:func:`_certificate_k`): the inequality is
+       evaluated, not extrapolated, and holds at every probe.
+
+    What is not seen: behaviour that first shows below ``radius * 10**-decades``, and
+    iterated-log factors (they shift the exponents by less than the extrapolation resolves).
 
     Parameters
     ----------
@@ -202,19 +284,20 @@ def sufficient_condition(
     radius : float
         Half-width of the domain ``D``.
     decades : int
-        Decades probed toward 0 (at most 290).
+        Decades probed toward 0 (at most 290, and ``radius * 10**-decades >= 1e-300``).
     exponent_tol : float
-        Resolution on the exponent.
+        Margin added to the exponent, and the resolution of "below 1".
 
     Returns
     -------
     SufficientConditionResult
     """
-    per_decade = 20
+    per_decade = 200
     geo = _probes(radius, decades, per_decade)
-    x = np.concatenate([geo, np.linspace(radius, 0.0, 201)[1:-1]])
-    x = np.concatenate([x, -x])
-    margin = -np.sign(x) * _evaluate(h, x)  # must be >= k |x|^alpha > 0
+    uni = np.linspace(radius, 0.0, 201)[1:-1]
+    x = np.concatenate([geo, uni, -geo, -uni])
+    sides = np.sign(x)
+    margin = -sides * _evaluate(h, x)  # must be >= k |x|^alpha > 0
     domain = (-float(radius), float(radius))
     ok = np.isfinite(margin) & (margin > 0.0)
     if not np.all(ok):
@@ -223,147 +306,27 @@ def sufficient_condition(
         return SufficientConditionResult(
             False, None, None, domain, f"x h(x) < 0 fails at x = {bad!r} (h = {value!r})"
         )
-    n_geo, half = len(geo), len(x) // 2
-    p_inf = max(
-        _limit_exponent(geo, margin[:n_geo], per_decade),
-        _limit_exponent(geo, margin[half : half + n_geo], per_decade),
-    )
-    if p_inf >= 1.0 - exponent_tol:
+    L, log_m = -np.log(np.abs(x)), np.log(margin)
+    n = len(geo)
+    right = _side_exponents(L[:n], log_m[:n])
+    left = _side_exponents(L[n + len(uni) : 2 * n + len(uni)], log_m[n + len(uni) : 2 * n + len(uni)])
+    windows = np.stack([right[0], left[0]])
+    limit = max(right[1], left[1])
+    exponent = max(float(windows[0, -1]), float(windows[1, -1]), limit)
+    if not exponent < 1.0 - exponent_tol:
         return SufficientConditionResult(
             False,
             None,
             None,
             domain,
-            f"the margin -sign(x) h(x) vanishes like |x|^p with p -> {p_inf:.9g} at the origin, not below 1 - {exponent_tol:g}: "
-            "no alpha < 1 works",
+            f"the margin -sign(x) h(x) vanishes like |x|^p with p = {exponent:.9g} toward the origin, "
+            f"not below 1 - {exponent_tol:g}: no alpha < 1 works",
+            windows,
+            limit,
         )
-    alpha = max(p_inf, 0.0) + exponent_tol
-    k = float(np.min(margin / np.abs(x) ** alpha))
-    return SufficientConditionResult(True, k, alpha, domain)
-
-
-# ---------------------------------------------------------------------- Haimo's T(p)
-@dataclass(frozen=True)
-class SettlingTimeResult:
-    r"""Outcome of :func:`settling_time`.
-
-    Attributes
-    ----------
-    p : float
-        Initial condition.
-    T : float
-        :math:`\int_p^0 dy/h(y)`, or ``inf`` when the integral diverges.
-    converged : bool
-        Whether the integral was judged convergent.
-    partial : float
-        The integral over the probed range ``|y| >= |p| e^{-S}``.
-    tail : float
-        The estimated rest (0 when divergent).
-    tail_rate : float
-        Exponential decay rate of the integrand in :math:`s` at the end of the range
-        (:math:`1-\alpha` for :math:`h = -k\,\mathrm{sign}(x)|x|^\alpha`).
-    reason : str
-    """
-
-    p: float
-    T: float
-    converged: bool
-    partial: float
-    tail: float
-    tail_rate: float
-    reason: str = ""
-
-
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(20)
-
-
-def settling_time(
-    h: ScalarField, p: float, y_min: float = 1e-300, rate_ratio: float = 0.9
-) -> SettlingTimeResult:
-    r"""Haimo's settling-time function :math:`T(p) = \int_p^0 dy/h(y)`, with divergence reported as ``inf``.
-
-    Substituting :math:`y = p e^{-s}`,
-
-    .. math:: T(p) = \int_0^\infty \frac{p e^{-s}}{-h(p e^{-s})}\, ds,
-
-    a positive integrand when :math:`y h(y) < 0`. It is integrated by 20-point
-    Gauss-Legendre on unit intervals up to :math:`S = \ln(|p|/y_{min})` (where
-    ``y`` reaches ``y_min``). The tail is judged from the integrand's local decay rate
-    :math:`\gamma(s) = -d\ln f/ds` on the last ten units and ten units around
-    :math:`S/2`: an exponential tail (:math:`\gamma` positive and steady,
-    :math:`\gamma(S) \ge` ``rate_ratio`` :math:`\gamma(S/2)`) converges and adds
-    :math:`f(S)/\gamma`; a decay rate that vanishes (:math:`\gamma \propto 1/s`, as for the paper's
-    counterexample, whose integrand is :math:`1/(2\sqrt{\ln(x_0/p)+s})`) or is 0
-    (Lipschitz :math:`h`) diverges. Integrands that decay slower than
-    exponentially but still integrably (e.g. :math:`e^{-\sqrt s}`) are reported as
-    divergent: beyond the float range the two cannot be told apart.
-
-    Parameters
-    ----------
-    h : callable
-    p : float
-        Initial condition (any sign); ``T(0) = 0``.
-    y_min : float
-        Smallest ``|y|`` probed.
-    rate_ratio : float
-        Steadiness threshold of the tail test.
-
-    Returns
-    -------
-    SettlingTimeResult
-    """
-    p = float(p)
-    if not math.isfinite(p):
-        raise ValueError(f"settling_time: p must be finite, got {p!r}")
-    if p == 0.0:
-        return SettlingTimeResult(p, 0.0, True, 0.0, 0.0, math.inf)
-    S = math.ceil(math.log(abs(p) / y_min))
-    if S < 40:
-        raise ValueError(
-            f"settling_time: |p| = {abs(p)!r} is too close to y_min = {y_min!r} to judge the tail"
-        )
-    s = (np.arange(S)[:, None] + 0.5 * (_GL_NODES[None, :] + 1.0)).ravel()
-    y = p * np.exp(-s)
-    hy = _evaluate(h, y)
-    with np.errstate(all="ignore"):
-        f = y / -hy
-    if not np.all(np.isfinite(f)) or np.any(f <= 0.0):
-        bad = y[~(np.isfinite(f) & (f > 0.0))][0]
-        return SettlingTimeResult(
-            p,
-            math.inf,
-            False,
-            math.inf,
-            0.0,
-            0.0,
-            f"y h(y) < 0 fails at y = {bad!r}: the origin is not reached from p",
-        )
-    pieces = (f.reshape(S, -1) * (0.5 * _GL_WEIGHTS)).sum(axis=1)
-    partial = float(pieces.sum())
-
-    def rate(s_end: float) -> float:
-        ends = np.array([s_end - 10.0, s_end])
-        fe = y_fn(ends)
-        return float(-(math.log(fe[1]) - math.log(fe[0])) / 10.0)
-
-    def y_fn(ss: np.ndarray) -> np.ndarray:
-        yy = p * np.exp(-ss)
-        return yy / -_evaluate(h, yy)
-
-    gamma_end, gamma_mid = rate(float(S)), rate(0.5 * S)
-    if gamma_end > 0.0 and gamma_end >= rate_ratio * gamma_mid:
-        tail = float(y_fn(np.array([float(S)]))[0]) / gamma_end
-        return SettlingTimeResult(p, partial + tail, True, partial, tail, gamma_end)
-    return SettlingTimeResult(
-        p,
-        math.inf,
-        False,
-        partial,
-        0.0,
-        gamma_end,
-        f"the integrand's decay rate in s vanishes (gamma = {gamma_mid:.3g} at s = {S / 2:.0f}, {gamma_end:.3g} at s = {S}): "
-        "the integral diverges, the origin is not reached in finite time",
-    )
+    alpha = max(exponent, 0.0) + exponent_tol
+    k = _certificate_k(h, L, sides, log_m, alpha)
+    return SufficientConditionResult(True, k, alpha, domain, "", windows, limit)
 
 
 __all__ = [

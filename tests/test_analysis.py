@@ -67,10 +67,12 @@ def test_paper_counterexample_satisfies_nc_but_is_not_finite_time(x0: float) -> 
     assert not nsc.found and nsc.k is None and nsc.alpha is None
     r = settling_time(h, 1.0)
     assert not r.converged and r.T == math.inf
-    # the partial integral is the closed form int_0^S ds / (2 sqrt(ln(x0/p) + s)) = sqrt(c + S) - sqrt(c)
+    # the partial integral (L = ln(1/|y|) from 0 to ln(1e300)) is the closed form
+    # int dL / (2 sqrt(ln x0 + L)) = sqrt(c + L_end) - sqrt(c)
     c = math.log(x0)
-    S = math.ceil(math.log(1.0 / 1e-300))
-    assert r.partial == pytest.approx(math.sqrt(c + S) - math.sqrt(c), rel=1e-8)
+    L_end = math.log(1e300)
+    assert r.partial == pytest.approx(math.sqrt(c + L_end) - math.sqrt(c), rel=1e-10)
+    assert r.tail_power == pytest.approx(0.5, abs=2e-3)
 
 
 def test_lipschitz_fields_fail_nc_and_nsc_and_diverge() -> None:
@@ -104,8 +106,16 @@ def test_log_corrected_power_is_finite_time_and_nsc_needs_a_larger_exponent() ->
     """h = -sign(x)|x|^0.6 / ln(2/|x|): FTS (T finite) and sign(x)h <= -k|x|^alpha only for alpha > 0.6."""
     h = lambda x: -np.sign(x) * np.abs(x) ** 0.6 / np.log(2.0 / np.abs(x))  # noqa: E731
     nsc = sufficient_condition(h)
-    assert nsc.found and nsc.alpha > 0.6 and nsc.alpha == pytest.approx(0.6, abs=1e-4)
-    x = np.geomspace(1.0, 1e-250, 2000)
+    # The ratio r(L) = |x|^-(alpha - 0.6) / ln(2/|x|) = exp(d L) / (L + ln 2), d = alpha - 0.6, has its
+    # minimum at L* = 1/d - ln 2: the certificate is true only if k <= r(L*). (This test used to accept
+    # alpha = 0.6 + 1e-6 with k taken on probes down to 1e-280, a certificate that fails near |x| = e^-1e6.)
+    assert nsc.found and 0.6 < nsc.alpha < 0.61
+    d = nsc.alpha - 0.6
+    L_star = 1.0 / d - math.log(2.0)
+    assert L_star < math.log(1e300)  # the minimum lies in the probed range
+    assert nsc.k <= math.exp(d * L_star) / (L_star + math.log(2.0)) * (1 + 1e-9)
+    assert nsc.k >= 0.999 * math.exp(d * L_star) / (L_star + math.log(2.0))  # and is not needlessly small
+    x = np.geomspace(1.0, 1e-300, 20001)
     assert np.all(-h(x) >= nsc.k * x**nsc.alpha * (1 - 1e-12))
     r = settling_time(h, 1.0)
     # T = int_0^1 ln(2/y) y^-0.6 dy = (ln 2 / 0.4 + 1 / 0.4^2)
@@ -120,3 +130,88 @@ def test_argument_validation() -> None:
         sufficient_condition(h, decades=0)
     with pytest.raises(ValueError, match="finite"):
         settling_time(h, math.inf)
+
+
+# ---------------------------------------------------------------- issue 12: the four counterexamples
+def log_field(power: float, x0: float = 1.0):
+    """h(y) = -y ln^power(x0/|y|): finite-time for power > 1 although slower than every |y|^alpha."""
+
+    def h(y):
+        y = np.asarray(y, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(y == 0.0, 0.0, -y * np.log(x0 / np.abs(y)) ** power)
+
+    return h
+
+
+@pytest.mark.parametrize("p", [0.5, 0.1, -0.5])
+def test_log_squared_field_is_finite_time_with_exact_settling_time(p: float) -> None:
+    """(1) h = -y ln^2(1/|y|): T = int_0^p dy / (y ln^2(1/y)) = 1/ln(1/p) (1.443 at 0.5, 0.434 at 0.1)."""
+    r = settling_time(log_field(2.0), p)
+    assert r.converged
+    assert r.T == pytest.approx(1.0 / math.log(1.0 / abs(p)), rel=1e-10)
+    assert r.tail_power == pytest.approx(2.0, rel=1e-9)
+    assert 0.0 < r.tail < 0.01 * r.T  # the extrapolated part below 1e-300 is 1/ln(1e300)
+    assert r.tail == pytest.approx(1.0 / math.log(1e300), rel=1e-9)
+
+
+def test_log_power_1_5_field_is_finite_time_with_exact_settling_time() -> None:
+    """(1) h = -y ln^1.5(1/|y|): T = int_0^p dy / (y ln^1.5(1/y)) = 2 / sqrt(ln(1/p)) = 2.40224 at p = 0.5."""
+    r = settling_time(log_field(1.5), 0.5)
+    assert r.converged
+    assert r.T == pytest.approx(2.0 / math.sqrt(math.log(2.0)), rel=1e-10)
+    assert r.T == pytest.approx(2.402, abs=5e-4)
+    # a shifted logarithm is not of the model family: exact to the quadrature, extrapolated tail approximate
+    shifted = settling_time(log_field(2.0, x0=2.0), 0.5)
+    assert shifted.converged and shifted.T == pytest.approx(1.0 / math.log(4.0), rel=1e-4)
+    # both are slower than every power law: Theorem NC holds, Theorem NSC finds no certificate
+    for power in (1.5, 2.0):
+        assert necessary_condition(log_field(power)).holds
+        assert not sufficient_condition(log_field(power)).found
+
+
+def oscillating(x):
+    """h(x) = -sign(x)|x|^0.5 (2 + sin ln|x|): finite-time, with a quotient h/x that is not monotone."""
+    x = np.asarray(x, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(x == 0.0, 0.0, -np.sign(x) * np.abs(x) ** 0.5 * (2.0 + np.sin(np.log(np.abs(x)))))
+
+
+def test_oscillating_field_settling_time_and_necessary_condition() -> None:
+    """(2) T(1) = int_0^1 dx / (x^0.5 (2 + sin ln x)) = 1.38574; NC holds although h(x)/x is not monotone."""
+    from scipy.integrate import quad
+
+    # independent reference: x = u^2 gives 2 int_0^1 du / (2 + sin(2 ln u)), a bounded integrand
+    ref = (
+        2.0 * quad(lambda u: 1.0 / (2.0 + math.sin(2.0 * math.log(u))), 0.0, 1.0, limit=2000, epsabs=1e-13)[0]
+    )
+    assert ref == pytest.approx(1.38574, abs=5e-6)
+    for p in (1.0, -1.0):
+        r = settling_time(oscillating, p)
+        assert r.converged and r.T == pytest.approx(ref, rel=1e-9)
+    nc = necessary_condition(oscillating)
+    assert not np.all(np.diff(nc.quotients_right) < 0)  # the quotient is not monotone ...
+    assert nc.holds and nc.holds_left and nc.holds_right  # ... but tends to -inf
+
+
+def test_oscillating_field_gets_a_true_sufficient_certificate() -> None:
+    """(3) The true certificate is alpha = 0.5, k = 1 (min of 2 + sin); the old exponent extrapolation gave
+    alpha = 0.3096, k = 7.2e-54, false below about 1e-280."""
+    nsc = sufficient_condition(oscillating)
+    assert nsc.found
+    assert 0.5 <= nsc.alpha <= 0.5 + 1e-5
+    # with alpha >= 0.5 the ratio (2 + sin ln x) x^(0.5 - alpha) has its infimum on (0, 1] at the first
+    # minimum of sin, ln x = -pi/2: the certificate is true iff k <= that value
+    inf_ratio = math.exp((nsc.alpha - 0.5) * math.pi / 2)
+    assert 1.0 <= nsc.k <= inf_ratio * (1 + 1e-10)
+    # and it holds, evaluated, on a dense log grid down to 1e-300 on both sides (not the probes it was found on)
+    x = np.geomspace(1.0, 1e-300, 300_001)
+    for s in (1.0, -1.0):
+        assert np.all(-s * oscillating(s * x) >= nsc.k * x**nsc.alpha * (1 - 1e-12))
+
+
+@pytest.mark.parametrize("p", [2e8, 1e12, -3.3e200, 1.7e308])
+def test_settling_time_for_large_initial_conditions(p: float) -> None:
+    """(4) The old code overflowed for |p| above about 1.8e8; T = 2 sqrt(|p|) for h = -sign(x)|x|^0.5."""
+    r = settling_time(power_field(1.0, 0.5), p)
+    assert r.converged and r.T == pytest.approx(2.0 * math.sqrt(abs(p)), rel=1e-12)
