@@ -17,6 +17,7 @@ _REGISTRATIONS: dict[str, tuple[str, int]] = {
     "fts_gym/ObstacleReaching-v0": ("ObstacleReachingEnv", 300),
     "fts_gym/NIntegrator-v0": ("NIntegratorEnv", 300),
     "fts_gym/LinearSystem-v0": ("LinearSystemEnv", 100),
+    "fts_gym/ScalarTracking-v0": ("ScalarTrackingEnv", 200),
 }
 ENV_IDS: tuple[str, ...] = tuple(_REGISTRATIONS)
 

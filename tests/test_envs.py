@@ -29,6 +29,7 @@ SPEC = {
     "fts_gym/ObstacleReaching-v0": (2, 2, 4, 5.0, 10.0, 300),
     "fts_gym/NIntegrator-v0": (4, 1, 4, 20.0, 5.0, 300),
     "fts_gym/LinearSystem-v0": (2, 2, 2, 10.0, 1.0, 100),
+    "fts_gym/ScalarTracking-v0": (1, 1, 3, 10.0, 1.0, 200),
 }
 # Reward weights documented in FiniteTimeEnv's docstring.
 EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0
@@ -226,6 +227,8 @@ def _expected_error_norm(env_id: str, env: gym.Env, obs: np.ndarray) -> float:
         return float(np.linalg.norm(obs[:2]))  # ||r - r_g(t)||
     if env_id == "fts_gym/ObstacleReaching-v0":
         return float(np.linalg.norm(obs[: env.unwrapped.state_dim]))  # ||x - tau||
+    if env_id == "fts_gym/ScalarTracking-v0":
+        return abs(float(obs[0]))  # |x - x_d(t)|
     return float(np.linalg.norm(obs))  # full state error ||x - x_d||
 
 
@@ -238,6 +241,9 @@ def _expected_obs(env_id: str, env: gym.Env, state: np.ndarray, t: float) -> np.
         return np.concatenate([state - u.goal, state - u.obstacle])
     if env_id == "fts_gym/NIntegrator-v0":
         return state - u.target
+    if env_id == "fts_gym/ScalarTracking-v0":
+        x_d = u.offset + u.amplitude * math.sin(u.frequency * t)
+        return np.array([state[0] - x_d, x_d, u.amplitude * u.frequency * math.cos(u.frequency * t)])
     return state.copy()
 
 
@@ -311,6 +317,9 @@ def test_no_termination_on_success(env_id: str, make_env) -> None:
         start, action = u.goal.copy(), np.zeros(2)
     elif env_id == "fts_gym/NIntegrator-v0":
         start, action = u.target.copy(), np.zeros(1)  # x_d = [5, 0, 0, 0] is an equilibrium of a chain
+    elif env_id == "fts_gym/ScalarTracking-v0":
+        env = make_env(env_id, frequency=0.0, offset=0.0)  # a constant reference at the equilibrium x = 0
+        start, action = np.zeros(1), np.zeros(1)
     else:
         start, action = np.zeros(2), np.zeros(2)  # the origin is an equilibrium
     _, info = env.reset(seed=0, options={"initial_state": start})
@@ -578,6 +587,8 @@ def _continuous_rhs(env_id: str, env: gym.Env, u: np.ndarray):
         return _integrator_rhs(u)
     if env_id == "fts_gym/NIntegrator-v0":
         return _chain_rhs(np.asarray(e.a), u)
+    if env_id == "fts_gym/ScalarTracking-v0":
+        return lambda t, s: e.a * s + e.b * u
     return _linear_rhs(np.asarray(e.A), np.asarray(e.B), u)
 
 
@@ -610,6 +621,9 @@ EXACTNESS_CASES = [
         [0.2, -0.4, 1.0, 0.6],
         [0.5, -0.2, 0.1, 0.9],
     ),
+    ("fts_gym/ScalarTracking-v0", {}, [0.7], [0.45]),
+    ("fts_gym/ScalarTracking-v0", {"a": -3.0, "b": -0.5}, [-1.5], [-0.8]),
+    ("fts_gym/ScalarTracking-v0", {"a": 0.0, "b": 2.0}, [2.0], [1.0]),
 ]
 
 

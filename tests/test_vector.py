@@ -18,6 +18,7 @@ CASES = [(env_id, {}) for env_id in fts_gym.ENV_IDS] + [
     ("fts_gym/ObstacleReaching-v0", {"n": 3, "goal": [10, 20, 3], "obstacle": [4, 6, 1]}),
     ("fts_gym/UnicycleTracking-v0", {"reference": "figure_eight"}),
     ("fts_gym/NIntegrator-v0", {"a": [-1.0, -2.0, -1.0, 0.5]}),
+    ("fts_gym/ScalarTracking-v0", {"a": -2.0, "b": 0.5, "amplitude": 2.0, "frequency": 3.0, "offset": 0.5}),
 ]
 
 

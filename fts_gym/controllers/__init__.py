@@ -5,7 +5,8 @@ One class per theorem of Garg & Panagou:
 * :class:`TrackingExpert` - Theorem ``PathUni`` (eqs. ``F-traj``, ``path-u``, ``path-w``), UnicycleTracking;
 * :class:`BarrierExpert` - Theorem ``BF FTS`` (eqs. ``BF eq``, ``u consens``), ObstacleReaching;
 * :class:`LinearSystemExpert` - Theorem ``FTS Lin Sys`` (eq. ``u-FTS``), LinearSystem;
-* :class:`CanonicalFormExpert` - Theorem ``LT FTS`` (eqs. ``xid exp``, ``LTI FTC``), NIntegrator.
+* :class:`CanonicalFormExpert` - Theorem ``LT FTS`` (eqs. ``xid exp``, ``LTI FTC``), NIntegrator;
+* :class:`ScalarTrackingExpert` - Lemma ``Sclr FT`` (eq. ``scrl u``), ScalarTracking.
 
 :func:`make_expert` builds the one for an env with the env's parameters bound.
 """
@@ -23,6 +24,7 @@ from fts_gym.controllers.canonical import (
 )
 from fts_gym.controllers.factory import DEFAULT_GAINS, GAIN_NAMES, make_expert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, lyapunov_matrix
+from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import TrackingExpert, wrap_angle
 
 __all__ = [
@@ -32,6 +34,7 @@ __all__ = [
     "BarrierExpert",
     "LinearSystemExpert",
     "CanonicalFormExpert",
+    "ScalarTrackingExpert",
     "make_expert",
     "DEFAULT_GAINS",
     "GAIN_NAMES",

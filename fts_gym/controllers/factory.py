@@ -38,6 +38,7 @@ from fts_gym.controllers.barrier import BarrierExpert
 from fts_gym.controllers.base import Expert
 from fts_gym.controllers.canonical import CanonicalFormExpert
 from fts_gym.controllers.lti import LinearSystemExpert
+from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import TrackingExpert
 
 #: Default gains per env class name.
@@ -46,6 +47,7 @@ DEFAULT_GAINS: dict[str, dict[str, Any]] = {
     "ObstacleReachingEnv": {"k1": 10.0, "alpha": 0.7, "epsilon": 1e4},
     "NIntegratorEnv": {"k": 2.0, "alpha": 0.95},
     "LinearSystemEnv": {"K1": None, "alpha": 0.5},
+    "ScalarTrackingEnv": {"k": 2.0, "alpha": 0.5},
 }
 #: Gain names accepted by :func:`make_expert` per env class name (the paper's notation).
 GAIN_NAMES: dict[str, tuple[str, ...]] = {name: tuple(g) for name, g in DEFAULT_GAINS.items()}
@@ -130,9 +132,15 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
 
 
 def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
-    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
+    from fts_gym.envs import (
+        LinearSystemEnv,
+        NIntegratorEnv,
+        ObstacleReachingEnv,
+        ScalarTrackingEnv,
+        UnicycleTrackingEnv,
+    )
 
-    for cls in (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv):
+    for cls in (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv, ScalarTrackingEnv):
         if isinstance(env, cls):
             name = cls.__name__
             break
@@ -153,4 +161,6 @@ def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
         if "alpha" not in gains:  # keep the default inside ((n-1)/n, 1) for long chains
             g["alpha"] = max(g["alpha"], 1.0 - 0.5 / env.state_dim)
         return CanonicalFormExpert(env.a, env.target, action_scale=scale, **g)
+    if name == "ScalarTrackingEnv":
+        return ScalarTrackingExpert(env.a, env.b, action_scale=scale, **g)
     return LinearSystemExpert(env.A, env.B, action_scale=scale, **g)

@@ -31,6 +31,7 @@ from fts_gym.envs._streams import RandomBatch, Streams
 from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
+from fts_gym.envs.scalar_tracking import ScalarTrackingEnv
 from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
 from fts_gym.systems import ARRAY
 
@@ -481,3 +482,9 @@ class LinearSystemVectorEnv(FiniteTimeVectorEnv):
     """Vector version of :class:`~fts_gym.envs.LinearSystemEnv` (same kwargs)."""
 
     env_class = LinearSystemEnv
+
+
+class ScalarTrackingVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`~fts_gym.envs.scalar_tracking.ScalarTrackingEnv`."""
+
+    env_class = ScalarTrackingEnv

@@ -1,0 +1,151 @@
+"""ScalarTracking: a scalar linear plant tracking a time-varying reference (paper Lemma ``Sclr FT``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from fts_gym._validation import finite_array, positive_float
+from fts_gym.envs._streams import RandomBatch
+from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.systems import SCALAR, norm
+from fts_gym.systems.scalar import ScalarZOH, sinusoid_reference
+
+
+def _finite_float(owner: str, name: str, value: Any) -> float:
+    return float(finite_array(owner, name, value, ()))
+
+
+class ScalarTrackingEnv(FiniteTimeEnv):
+    r"""Make the scalar plant ``x' = a x + b u`` track a time-varying reference ``x_d(t)``.
+
+    ## Description
+    Lemma ``Sclr FT`` of Garg & Panagou: :math:`\dot x = a x + b u` with :math:`b \ne 0`
+    converges in finite time to any :math:`C^1` trajectory :math:`x^d(t)` under
+    eq. ``scrl u``. The reference is the sinusoid
+    :math:`x^d(t) = \text{offset} + \text{amplitude}\,\sin(\text{frequency}\; t)`
+    (default :math:`\sin t`; ``frequency = 0`` gives a constant set point). The
+    default plant ``a = 1, b = 1`` is unstable. The input is held over each
+    control period ``dt`` and the state advances by the exact solution
+    :math:`x^+ = e^{a\,dt}x + b\,(e^{a\,dt}-1)/a\;u` (:class:`~fts_gym.systems.scalar.ScalarZOH`).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``; the physical input is ``u = clip(a, -1, 1) * action_scale``.
+
+    | Num | Action    | Unit          | Default scale |
+    |-----|-----------|---------------|---------------|
+    | 0   | input u   | state units/s | 10.0          |
+
+    ## Observation Space
+    ``Box(-inf, inf, (3,), float64)``:
+
+    | Num | Observation                       | Unit          |
+    |-----|-----------------------------------|---------------|
+    | 0   | tracking error ``x - x_d(t)``     | state units   |
+    | 1   | reference ``x_d(t)``              | state units   |
+    | 2   | reference rate ``x_d_dot(t)``     | state units/s |
+
+    Exactly what eq. ``scrl u`` needs: the error, the state ``x = e + x_d`` for the
+    drift term ``-a x``, and the feed-forward ``x_d_dot``.
+
+    ## Physical state
+    ``(x,)``, in ``info["state"]``.
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = |x - x_d(t)|`` and
+    ``error_scale = 1``. No safety constraint (``cost`` is always 0).
+
+    ## Starting State
+    ``x_d(0) + U(-start_spread, start_spread)`` with ``start_spread = 2``, from
+    ``self.np_random``; ``reset(options={"initial_state": [x]})`` starts from a given state.
+
+    ## Episode End
+    Never terminates (settling is measured: reach and stay); truncated after
+    ``max_episode_steps`` (200 steps = 10 s at the default ``dt``).
+
+    ## Arguments
+    ``gym.make("fts_gym/ScalarTracking-v0", a=1.0, b=1.0, amplitude=1.0, frequency=1.0,
+    offset=0.0, dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0,
+    render_mode=None)``; ``b`` must be nonzero, the others finite (``dt``,
+    ``action_scale``, ``goal_tolerance``, ``start_spread`` positive).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    a = TaskParameter()
+    b = TaskParameter()
+    amplitude = TaskParameter()
+    frequency = TaskParameter()
+    offset = TaskParameter()
+    start_spread = TaskParameter()
+
+    state_dim = 1
+    action_dim = 1
+    obs_dim = 3
+    error_scale = 1.0
+    state_doc = "x"
+
+    def __init__(
+        self,
+        a: float = 1.0,
+        b: float = 1.0,
+        amplitude: float = 1.0,
+        frequency: float = 1.0,
+        offset: float = 0.0,
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] = 10.0,
+        goal_tolerance: float = 0.05,
+        start_spread: float = 2.0,
+        render_mode: str | None = None,
+    ) -> None:
+        name = type(self).__name__
+        self.a = _finite_float(name, "a", a)
+        b = _finite_float(name, "b", b)
+        if b == 0.0:
+            raise ValueError(f"{name}: b must be nonzero (Lemma Sclr FT needs b != 0), got {b!r}")
+        self.b = b
+        self.amplitude = _finite_float(name, "amplitude", amplitude)
+        self.frequency = _finite_float(name, "frequency", frequency)
+        self.offset = _finite_float(name, "offset", offset)
+        self.start_spread = positive_float(name, "start_spread", start_spread)
+        super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        self._zoh = ScalarZOH(self._a, self._b, self._dt)
+        if not (math.isfinite(self._zoh.ad) and math.isfinite(self._zoh.bd)):
+            raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")
+
+    def reference(self, t: Any, ops: Any = SCALAR) -> tuple[Any, Any]:
+        """``(x_d(t), x_d_dot(t))`` at time(s) ``t``."""
+        return sinusoid_reference(t, self._amplitude, self._frequency, self._offset, ops)
+
+    def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
+        return [self._zoh.step(state[0], u[0])]
+
+    def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
+        x_d, x_d_dot = self.reference(k * self._dt, ops)
+        error = state[0] - x_d
+        return [error, x_d, x_d_dot], norm([error], ops), None, None  # no safety constraint
+
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
+        x_d = self.reference(0.0)[0]
+        # U(-s, s) as s (2 U(0, 1) - 1): Generator.random is the draw a vector env batches.
+        return x_d + self.start_spread * (2.0 * streams.uniform(1) - 1.0)
+
+    def _trail_point(self) -> np.ndarray:
+        return np.array([self.t, self._state[0]])
+
+    def _scene(self) -> dict[str, Any]:
+        t = self.t
+        times = np.linspace(max(0.0, t - 6.0), t + 2.0, 80)
+        return {
+            "vehicle": np.array([t, self._state[0]]),
+            "heading": None,
+            "goal": np.array([t, self.reference(t)[0]]),
+            "path": np.column_stack([times, self.reference(times, np)[0]]),
+            "trail": np.array(self._trail),
+            "obstacle": None,
+            "text": f"t={t:5.2f}s  |x-x_d|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
+        }
