@@ -72,7 +72,9 @@ class ScalarTrackingExpert(Expert):
 
     obs_dim = 3
 
-    def __init__(self, a: float, b: float, k: float = 2.0, alpha: float = 0.5, action_scale: Any = 1.0) -> None:
+    def __init__(
+        self, a: float, b: float, k: float = 2.0, alpha: float = 0.5, action_scale: Any = 1.0
+    ) -> None:
         name = type(self).__name__
         for label, value in (("a", a), ("b", b)):
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -62,6 +61,10 @@ class ScalarTrackingEnv(FiniteTimeEnv):
     ``x_d(0) + U(-start_spread, start_spread)`` with ``start_spread = 2``, from
     ``self.np_random``; ``reset(options={"initial_state": [x]})`` starts from a given state.
 
+    ## Rendering
+    The ``(t, x)`` plane: the reference curve ``x_d`` from ``t - 6`` to ``t + 2`` s, the
+    state's trail and the current point ``(t, x)``.
+
     ## Episode End
     Never terminates (settling is measured: reach and stay); truncated after
     ``max_episode_steps`` (200 steps = 10 s at the default ``dt``).
@@ -82,6 +85,14 @@ class ScalarTrackingEnv(FiniteTimeEnv):
     frequency = TaskParameter()
     offset = TaskParameter()
     start_spread = TaskParameter()
+
+    # the values behind the task parameters (set through TaskParameter; read directly on the hot path)
+    _a: float
+    _b: float
+    _amplitude: float
+    _frequency: float
+    _offset: float
+    _dt: float
 
     state_dim = 1
     action_dim = 1
@@ -113,9 +124,9 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         self.offset = _finite_float(name, "offset", offset)
         self.start_spread = positive_float(name, "start_spread", start_spread)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
-        self._zoh = ScalarZOH(self._a, self._b, self._dt)
-        if not (math.isfinite(self._zoh.ad) and math.isfinite(self._zoh.bd)):
+        if self._a * self._dt > 700.0:  # exp(709.8) is the largest float
             raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")
+        self._zoh = ScalarZOH(self._a, self._b, self._dt)
 
     def reference(self, t: Any, ops: Any = SCALAR) -> tuple[Any, Any]:
         """``(x_d(t), x_d_dot(t))`` at time(s) ``t``."""

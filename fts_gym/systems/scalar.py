@@ -3,7 +3,7 @@ r"""The scalar plant of Lemma ``Sclr FT``, :math:`\dot x = a x + b u`, and its e
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -41,6 +41,8 @@ class ScalarZOH:
     a: float
     b: float
     dt: float
+    _ad: float = field(init=False, repr=False, compare=False)
+    _bd: float = field(init=False, repr=False, compare=False)
 
     @property
     def ad(self) -> float:
@@ -63,7 +65,9 @@ class ScalarZOH:
         object.__setattr__(self, "_bd", self.bd)
 
 
-def sinusoid_reference(t: Any, amplitude: float, frequency: float, offset: float, ops: Any) -> tuple[Any, Any]:
+def sinusoid_reference(
+    t: Any, amplitude: float, frequency: float, offset: float, ops: Any
+) -> tuple[Any, Any]:
     r"""The default reference of ScalarTracking: :math:`x^d(t) = o + A\sin(\omega t)` and its derivative.
 
     Parameters
