@@ -215,3 +215,51 @@ def test_settling_time_for_large_initial_conditions(p: float) -> None:
     """(4) The old code overflowed for |p| above about 1.8e8; T = 2 sqrt(|p|) for h = -sign(x)|x|^0.5."""
     r = settling_time(power_field(1.0, 0.5), p)
     assert r.converged and r.T == pytest.approx(2.0 * math.sqrt(abs(p)), rel=1e-12)
+
+
+# ---------------------------------------------------------------- the remark after Theorem PathUni
+def test_heading_error_of_the_tracking_expert_satisfies_both_scalar_conditions() -> None:
+    """Remark after Theorem PathUni: under eq. path-w the heading error obeys theta_e' = h(theta_e) =
+    -k_omega sign(theta_e)|theta_e|^alpha, which satisfies Theorem NC and Theorem NSC (k = k_omega).
+
+    Checked on the real closed loop: the unicycle under the default TrackingExpert (unclipped, continuous
+    time, solve_ivp) has theta_e(t) = sign(theta_e0)(|theta_e0|^(1-alpha) - k_omega (1-alpha) t)^(1/(1-alpha)),
+    the solution of that scalar ODE; and fts_gym.analysis gives the field's verdicts and settling time.
+    (The paper writes dh/dtheta_e = -k_omega sign(theta_e)|theta_e|^(alpha-1); the derivative is
+    -alpha k_omega |theta_e|^(alpha-1), -> -inf from both sides. NC probes h(x)/x = -k_omega |x|^(alpha-1).)"""
+    import gymnasium as gym
+    from scipy.integrate import solve_ivp
+
+    import fts_gym
+
+    env = gym.make("fts_gym/UnicycleTracking-v0")
+    expert = fts_gym.make_expert(env)
+    k_w, alpha = expert.k_omega, expert.alpha
+    reference = env.unwrapped.reference
+
+    def obs(t: float, s: np.ndarray) -> np.ndarray:
+        r, v, a = reference(t)
+        return np.array([s[0] - r[0], s[1] - r[1], math.cos(s[2]), math.sin(s[2]), *v, *a])
+
+    def rhs(t: float, s: np.ndarray) -> list[float]:
+        u, omega = expert.physical_action(obs(t, s))
+        return [u * math.cos(s[2]), u * math.sin(s[2]), omega]
+
+    s0 = np.array([1.5, -0.5, 2.2])
+    th0 = expert.heading_error(obs(0.0, s0))
+    T = abs(th0) ** (1 - alpha) / (k_w * (1 - alpha))
+    times = np.linspace(0.0, 0.95 * T, 15)
+    sol = solve_ivp(rhs, (0.0, times[-1]), s0, t_eval=times, method="DOP853", rtol=1e-11, atol=1e-12)
+    assert sol.success
+    theta_e = np.array([expert.heading_error(obs(t, s)) for t, s in zip(times, sol.y.T)])
+    closed_form = math.copysign(1.0, th0) * (abs(th0) ** (1 - alpha) - k_w * (1 - alpha) * times) ** (
+        1 / (1 - alpha)
+    )
+    np.testing.assert_allclose(theta_e, closed_form, rtol=1e-6, atol=1e-9)
+
+    h = power_field(k_w, alpha)
+    nc = necessary_condition(h)
+    assert nc.holds and nc.slope_left == pytest.approx(-k_w * nc.probes[-1] ** (alpha - 1), rel=1e-12)
+    nsc = sufficient_condition(h)
+    assert nsc.found and nsc.alpha == pytest.approx(alpha, abs=2e-6) and nsc.k == pytest.approx(k_w, rel=1e-5)
+    assert settling_time(h, th0).T == pytest.approx(T, rel=1e-10)
