@@ -119,18 +119,20 @@ def settling_time(
     overflow or underflow for any finite ``p``). :math:`g` is integrated with
     ``scipy.integrate.quad`` (relative tolerance ``1e-12``) on pieces of width 4 up to
     :math:`L_{end} = \ln(1/y_{min})`. Beyond, ``h`` cannot be evaluated, so the tail
-    is extrapolated from the integrand's log-log slope :math:`\beta` (a least-squares
-    fit of :math:`\ln g` against :math:`\ln L` over the last half of the range, and over the
-    quarter before it as a steadiness check): with :math:`g \approx g_{end}(L/L_{end})^{-\beta}`,
+    is extrapolated with the model :math:`\ln g = a - \beta\ln L - \gamma L` (least squares
+    over the last half of the range, :class:`_TailFit`), which is exact for power laws
+    (:math:`\beta = 0`, :math:`\gamma = 1 - \alpha`; a tail of order
+    :math:`e^{-(1-\alpha)L_{end}}`) and for the logarithmic class
+    :math:`h = -y\ln^b(1/|y|)` (:math:`g = L^{-b}`, :math:`\gamma = 0`, tail
+    :math:`L_{end}^{1-b}/(b-1)`, :math:`T = \ln^{1-b}(1/|p|)/(b - 1)`). Other fields are
+    integrated exactly down to ``y_min`` and only their tail is approximate (for
+    :math:`-y\ln^2(2/|y|)`, whose logarithm is shifted, :math:`T` comes out 3e-5 low).
 
-    .. math:: \int_{L_{end}}^\infty g\, dL = \frac{g_{end}\, L_{end}}{\beta - 1},
-
-    exact for the logarithmic class :math:`h = -y\ln^\beta(1/|y|)` (:math:`g = L^{-\beta}`,
-    :math:`T = \ln^{1-\beta}(1/|p|)/(\beta - 1)`) and negligible for power laws
-    (:math:`\beta \approx (1-\alpha)L`, a tail of order :math:`e^{-(1-\alpha)L_{end}}`).
-    The integral is judged convergent when :math:`\beta >` ``min_power`` and
-    :math:`\beta \ge` ``rate_ratio`` times the earlier slope. :math:`\beta \le 1`
-    (Lipschitz :math:`h`: 0; the paper's counterexample: 1/2) diverges. Slopes in
+    The verdict uses the model's local log-log slope at the end,
+    :math:`\beta_{end} = -d\ln g/d\ln L = \beta + \gamma L_{end}`: convergent when
+    :math:`\beta_{end} >` ``min_power`` and :math:`\beta_{end} \ge` ``rate_ratio`` times
+    the slope fitted on the quarter before (steadiness). Lipschitz :math:`h` have
+    :math:`\beta_{end} = 0`, the paper's counterexample 1/2: divergent. Slopes in
     :math:`(1,` ``min_power`` :math:`]` are reported as divergent: at
     :math:`L \le 690` an iterated-log integrand such as :math:`1/(L\ln L)` (divergent)
     has slope 1.15 and cannot be told from :math:`L^{-1.15}` (convergent).
