@@ -33,8 +33,8 @@ class SettlingTimeResult:
         :math:`L = \ln(1/|y|)` (:math:`1-\alpha` for :math:`h = -k\,\mathrm{sign}(x)|x|^\alpha`,
         about :math:`\beta/L` for the logarithmic class).
     tail_power : float
-        The integrand's log-log slope :math:`\beta = -d\ln g/d\ln L` over the last half of
-        the range; the integral converges when it stays above ``min_power``.
+        The tail model's local log-log slope :math:`\beta_{end} = -d\ln g/d\ln L` at the end of
+        the range; the integral is judged convergent when it exceeds ``min_power``.
     reason : str
     """
 
