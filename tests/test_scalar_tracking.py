@@ -3,7 +3,8 @@
 The shared env, vector-env and expert tests (tests/test_envs.py, test_vector.py, test_controllers.py,
 test_closed_loop.py) parametrize over fts_gym.ENV_IDS and cover this env too; here: the closed-form
 ZOH step, the continuous-time closed loop against the lemma's exact settling time, the sampled-data
-residual the expert's docstring quotes, and argument validation.
+residual the expert's docstring quotes, and the expert's argument validation (the env's is in
+tests/test_validation.py with the other envs').
 """
 
 from __future__ import annotations
@@ -104,24 +105,6 @@ def test_sampled_residual_is_one_to_two_times_the_held_law_two_cycle(dt: float) 
     assert two_cycle <= residual <= 2.0 * two_cycle, residual / two_cycle
     assert saturated == 0
     venv.close()
-
-
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        ({"b": 0.0}, "b must be nonzero"),
-        ({"a": math.nan}, "a must be finite"),
-        ({"amplitude": "big"}, "amplitude must be an array of numbers"),
-        ({"frequency": True}, "frequency must be a number"),
-        ({"offset": [1.0, 2.0]}, "offset must have shape"),
-        ({"start_spread": -1.0}, "start_spread must be a finite number > 0"),
-        ({"a": 1e4, "dt": 0.2}, "exp\\(a \\* dt\\) overflows"),
-        ({"dt": 0.0}, "dt must be a finite number > 0"),
-    ],
-)
-def test_env_arguments_are_validated(kwargs: dict, match: str) -> None:
-    with pytest.raises(ValueError, match=match):
-        gym.make(ENV_ID, **kwargs)
 
 
 def test_expert_arguments_are_validated() -> None:

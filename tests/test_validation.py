@@ -15,12 +15,13 @@ import pytest
 
 import fts_gym
 
-UNI, OBS, NINT, LIN = fts_gym.ENV_IDS
+UNI, OBS, NINT, LIN, SCAL = fts_gym.ENV_IDS
 CLASS = {
     UNI: "UnicycleTrackingEnv",
     OBS: "ObstacleReachingEnv",
     NINT: "NIntegratorEnv",
     LIN: "LinearSystemEnv",
+    SCAL: "ScalarTrackingEnv",
 }
 
 
@@ -128,6 +129,15 @@ SPECIFIC_CASES = [
     (LIN, {"random_system_seed": -1}, ["random_system_seed", "-1"]),
     (LIN, {"random_system_seed": 1, "n": 0}, ["n", ">= 1", "got 0"]),
     (LIN, {"action_scale": [10.0, 10.0, 10.0]}, ["action_scale", "2 entries", "[10.0, 10.0, 10.0]"]),
+    # ScalarTracking
+    (SCAL, {"b": 0.0}, ["b must be nonzero", "Lemma Sclr FT", "0.0"]),
+    (SCAL, {"a": math.nan}, ["a must be finite", "nan"]),
+    (SCAL, {"amplitude": "big"}, ["amplitude must be an array of numbers", "'big'"]),
+    (SCAL, {"frequency": True}, ["frequency must be a number", "True"]),
+    (SCAL, {"offset": [1.0, 2.0]}, ["offset must have shape ()", "[1.0, 2.0]"]),
+    (SCAL, {"start_spread": -1.0}, ["start_spread", "-1.0"]),
+    (SCAL, {"a": 1e4, "dt": 0.2}, ["exp(a * dt) overflows", "10000.0", "0.2"]),
+    (SCAL, {"action_scale": [10.0, 10.0]}, ["action_scale", "1 entries", "[10.0, 10.0]"]),
 ]
 
 REFERENCE_CASES = [
@@ -182,9 +192,9 @@ def test_valid_edge_values_are_accepted() -> None:
 
 # ---------------------------------------------------------------------- reset options
 def _bad_states(env_id: str, state_dim: int) -> list[tuple[object, list[str]]]:
-    return [
+    too_short = [] if state_dim == 1 else [([1.0], ["initial_state", f"shape ({state_dim},)", "[1.0]"])]
+    return too_short + [
         ([1.0] * (state_dim + 1), ["initial_state", f"shape ({state_dim},)", str([1.0] * (state_dim + 1))]),
-        ([1.0], ["initial_state", f"shape ({state_dim},)", "[1.0]"]),
         (np.zeros((state_dim, 2)), ["initial_state", f"shape ({state_dim},)"]),
         ([math.nan] + [0.0] * (state_dim - 1), ["initial_state", "finite", "nan"]),
         ([0.0] * (state_dim - 1) + [math.inf], ["initial_state", "finite", "inf"]),
