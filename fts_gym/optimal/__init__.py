@@ -1,0 +1,1 @@
+"""Minimum time to goal (the physical limit) per initial state."""
