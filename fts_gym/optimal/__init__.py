@@ -36,7 +36,7 @@ __all__ = ["MinimumTime", "OraclePolicy", "Replay", "bench_brackets", "minimum_t
 
 
 def minimum_time(
-    env_or_id: Any, initial_state: Any, *, hint: int | None = None, **env_kwargs: Any
+    env_or_id: Any, initial_state: Any, *, hint: int | None = None, backend: str = "auto", **env_kwargs: Any
 ) -> MinimumTime:
     """Certified bracket on the minimum time to goal from ``initial_state``.
 
@@ -50,6 +50,9 @@ def minimum_time(
     hint : int, optional
         Linear envs: the step count to start the search from (the answer for a
         nearby start); it changes the cost only, never the result.
+    backend : {"auto", "highspy", "scipy"}
+        LP backend: ``highspy`` if installed (the ``optimal`` extra), else
+        :func:`scipy.optimize.linprog`; both run HiGHS.
     **env_kwargs
         Constructor arguments, with an id only.
 
@@ -82,7 +85,7 @@ def minimum_time(
     if isinstance(env, (LinearSystemEnv, NIntegratorEnv)):
         from fts_gym.optimal._linear import linear_bracket
 
-        return linear_bracket(env, x0, horizon, hint=hint)
+        return linear_bracket(env, x0, horizon, hint=hint, backend=backend)
     if isinstance(env, ObstacleReachingEnv):
         from fts_gym.optimal._obstacle import obstacle_bracket
 
@@ -94,13 +97,15 @@ def minimum_time(
     raise TypeError(f"minimum_time: no bracket for {type(env).__name__}")
 
 
-def minimum_times(env_or_id: Any, initial_states: Sequence[Any], **env_kwargs: Any) -> list[MinimumTime]:
+def minimum_times(
+    env_or_id: Any, initial_states: Sequence[Any], *, backend: str = "auto", **env_kwargs: Any
+) -> list[MinimumTime]:
     """:func:`minimum_time` for many starts of one env, each search starting from the last answer."""
     env, _ = resolve_env(env_or_id, env_kwargs)
     out: list[MinimumTime] = []
     hint: int | None = None
     for x in initial_states:
-        result = minimum_time(env, x, hint=hint)
+        result = minimum_time(env, x, hint=hint, backend=backend)
         out.append(result)
         hint = result.upper_steps if np.isfinite(result.upper) else None
     return out
@@ -159,13 +164,15 @@ def bench_brackets(
     env_ids: Sequence[str] = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"),
     n_states: int = 40,
     seed: int = 0,
+    backend: str = "auto",
 ) -> dict[str, dict[str, float]]:
     """Bracket cost: initial states per CPU second for the exact LP cases.
 
     Starts are the env's default resets with seeds ``seed .. seed + n_states - 1``.
     ``cold`` runs each search from scratch, ``warm`` passes the previous answer as
     ``hint`` (as :func:`minimum_times` does). CPU time of this process
-    (:func:`time.process_time`), so the rates are per core.
+    (:func:`time.process_time`), so the rates are per core. ``backend`` as in
+    :func:`minimum_time`.
 
     Returns
     -------
@@ -180,9 +187,9 @@ def bench_brackets(
             env.reset(seed=seed + i)
             starts.append(env.state)
         t0 = time.process_time()
-        cold = [minimum_time(env, x) for x in starts]
+        cold = [minimum_time(env, x, backend=backend) for x in starts]
         t1 = time.process_time()
-        minimum_times(env, starts)
+        minimum_times(env, starts, backend=backend)
         t2 = time.process_time()
         out[env_id] = {
             "cold": n_states / (t1 - t0),

@@ -44,12 +44,10 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from fts_gym.optimal._common import MinimumTime, replay
+from fts_gym.optimal._lp import INFEASIBLE, OPTIMAL, solve_lp
 
-# Presolve off: these LPs are small and dense, and presolve took 40 % of the time (measured).
-_HIGHS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9, "presolve": False}
 _UPPER_SHRINK = 1.0 - 1e-5
 _UPPER_CHECK = 1.0 - 1e-6
 _LOWER_GROW = 1.0 + 1e-6
@@ -93,7 +91,14 @@ class CondensedPlant:
 
 
 def _ball_lp(
-    plant: CondensedPlant, N: int, E: int, radius: float, check: float, terminal: bool, max_rounds: int
+    plant: CondensedPlant,
+    N: int,
+    E: int,
+    radius: float,
+    check: float,
+    terminal: bool,
+    max_rounds: int,
+    backend: str = "auto",
 ) -> tuple[bool, np.ndarray | None, int]:
     """Decide ``G(N)`` (``terminal``) or ``F(N; E)`` with cutting planes: ``(feasible, actions, LPs)``.
 
@@ -120,7 +125,8 @@ def _ball_lp(
     # so that few cutting rounds are needed; infeasible means the ball problem is.
     objective = np.zeros(width + 1)
     objective[-1] = 1.0
-    bounds = [(-1.0, 1.0)] * width + [(0.0, 1.0)]
+    lower = np.concatenate([-np.ones(width), [0.0]])
+    upper = np.ones(width + 1)
     if a_eq is not None:
         a_eq = np.hstack([a_eq, np.zeros((a_eq.shape[0], 1))])
     for rounds in range(1, max_rounds + 1):
@@ -130,10 +136,10 @@ def _ball_lp(
             b_ub = np.concatenate([-(c @ free[i]) / radius for i, c in enumerate(cuts)])
         else:
             a_ub = b_ub = None
-        res = scipy.optimize.linprog(objective, a_ub, b_ub, a_eq, b_eq, bounds=bounds, method="highs", options=_HIGHS)
-        if res.status != 0:
-            return (not terminal) and res.status != 2, None, rounds
-        x = np.clip(res.x[:width], -1.0, 1.0)
+        status, sol = solve_lp(objective, a_ub, b_ub, a_eq, b_eq, lower, upper, backend)
+        if status != OPTIMAL or sol is None:
+            return (not terminal) and status != INFEASIBLE, None, rounds
+        x = np.clip(sol[:width], -1.0, 1.0)
         errors = free[: len(ks)] + M[: len(ks)] @ x
         norms = np.linalg.norm(errors, axis=1)
         bad = np.flatnonzero(norms > check)
@@ -207,6 +213,7 @@ def linear_bracket(
     max_rounds: int = 40,
     max_steps: int | None = None,
     hint: int | None = None,
+    backend: str = "auto",
 ) -> MinimumTime:
     """Exact minimum time to goal of a linear env from ``x0`` (see the module docstring).
 
@@ -227,6 +234,8 @@ def linear_bracket(
     hint : int, optional
         Where the search starts (e.g. the answer for a nearby start); it changes the
         cost, never the result (the search is exact for any start).
+    backend : {"auto", "highspy", "scipy"}
+        LP backend (:func:`~fts_gym.optimal._lp.solve_lp`).
     """
     zoh, scale, tol = env._zoh, np.asarray(env.action_scale, dtype=np.float64), float(env.goal_tolerance)
     goal = np.array(env._target_c, dtype=np.float64)
@@ -238,14 +247,14 @@ def linear_bracket(
     solutions: dict[tuple[int, int], np.ndarray] = {}
 
     def upper_ok(N: int) -> bool:
-        ok, x, lps = _ball_lp(plant, N, N + H, tol * _UPPER_SHRINK, tol * _UPPER_CHECK, True, max_rounds)
+        ok, x, lps = _ball_lp(plant, N, N + H, tol * _UPPER_SHRINK, tol * _UPPER_CHECK, True, max_rounds, backend)
         stats["lp_solves"] += lps
         if ok and x is not None:
             solutions[(N, H)] = x
         return ok
 
     def lower_feasible(N: int, E: int) -> bool:
-        ok, _, lps = _ball_lp(plant, N, E, tol * _LOWER_GROW, tol * _LOWER_CHECK, False, max_rounds)
+        ok, _, lps = _ball_lp(plant, N, E, tol * _LOWER_GROW, tol * _LOWER_CHECK, False, max_rounds, backend)
         stats["lp_solves"] += lps
         return ok
 
@@ -293,14 +302,14 @@ def _finish(
     """Append holding actions (``a_eq`` plus LQR feedback on the replayed state), replay, report."""
     total = max(horizon_steps, len(planned) + 1)
     K = hold_gain(plant)
-    first = replay(env, x0, planned)
-    state = first.states[-1]
+    E = len(planned)
+    free, M = plant.rows(np.array([E]), E)
+    state = plant.goal + free[0] + M[0] @ planned.ravel()  # x_E as the LP predicts it
     hold = []
-    zoh = env._zoh
-    for _ in range(total - len(planned)):
+    for _ in range(total - E):  # the feedback only picks the inputs; the replay below is the env's own
         a = np.clip(a_eq + K @ (state - plant.goal), -1.0, 1.0)
         hold.append(a)
-        state = np.array(zoh.step(list(state), list(a * np.asarray(env.action_scale))))
+        state = plant.Ad @ state + plant.Bs @ a
     actions = np.vstack([planned, np.array(hold).reshape(-1, plant.m)])
     run = replay(env, x0, actions)
     settled = run.settling_index(float(env.goal_tolerance))

@@ -44,12 +44,11 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from fts_gym.optimal._common import MinimumTime, replay
+from fts_gym.optimal._lp import OPTIMAL, solve_lp
 
 _SIDES = 16  # goal polygon
-_HIGHS = {"presolve": False, "primal_feasibility_tolerance": 1e-9}
 
 
 def time_norm(v: np.ndarray, U: np.ndarray) -> float:
@@ -149,14 +148,12 @@ def _lp(x0, goal, o, d_c, tol, step, normals):  # type: ignore[no-untyped-def]
         rhs.append(-c @ (x0 - goal))
     objective = np.zeros(width)
     objective[-1] = 1.0
-    res = scipy.optimize.linprog(
-        objective, np.array(rows), np.array(rhs), bounds=[(-1.0, 1.0)] * (2 * N) + [(0.0, None)],
-        method="highs", options=_HIGHS,
-    )
-    if res.status != 0:
+    lower = np.concatenate([-np.ones(2 * N), [0.0]])
+    upper = np.concatenate([np.ones(2 * N), [np.inf]])
+    status, x = solve_lp(objective, np.array(rows), np.array(rhs), None, None, lower, upper)
+    if status != OPTIMAL or x is None:
         return None, math.inf
-    a = np.clip(res.x[: 2 * N].reshape(N, 2), -1.0, 1.0)
-    return a, float(res.x[-1])
+    return np.clip(x[: 2 * N].reshape(N, 2), -1.0, 1.0), float(x[-1])
 
 
 def _guess_path(
