@@ -32,7 +32,15 @@ import numpy as np
 
 from fts_gym.optimal._common import MinimumTime, Replay, check_initial_state, replay, resolve_env
 
-__all__ = ["MinimumTime", "OraclePolicy", "Replay", "bench_brackets", "minimum_time", "minimum_times", "replay"]
+__all__ = [
+    "MinimumTime",
+    "OraclePolicy",
+    "Replay",
+    "bench_brackets",
+    "minimum_time",
+    "minimum_times",
+    "replay",
+]
 
 
 def minimum_time(

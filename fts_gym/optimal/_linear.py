@@ -110,7 +110,8 @@ def _ball_lp(
     free, M = plant.rows(np.append(ks, E), E)
     box = np.vstack([np.eye(plant.n), -np.eye(plant.n)])
     cuts = [box for _ in ks]
-    a_eq = b_eq = None
+    a_eq: np.ndarray | None = None
+    b_eq: np.ndarray | None = None
     if terminal:
         a_eq, b_eq = M[-1] / radius, -free[-1] / radius
     width = E * plant.m
@@ -130,12 +131,12 @@ def _ball_lp(
     if a_eq is not None:
         a_eq = np.hstack([a_eq, np.zeros((a_eq.shape[0], 1))])
     for rounds in range(1, max_rounds + 1):
+        a_ub: np.ndarray | None = None
+        b_ub: np.ndarray | None = None
         if len(ks):
             a_ub = np.vstack([c @ M[i] for i, c in enumerate(cuts)]) / radius
             a_ub = np.hstack([a_ub, -np.ones((a_ub.shape[0], 1))])
             b_ub = np.concatenate([-(c @ free[i]) / radius for i, c in enumerate(cuts)])
-        else:
-            a_ub = b_ub = None
         status, sol = solve_lp(objective, a_ub, b_ub, a_eq, b_eq, lower, upper, backend)
         if status != OPTIMAL or sol is None:
             return (not terminal) and status != INFEASIBLE, None, rounds
@@ -243,11 +244,13 @@ def linear_bracket(
     a_eq = equilibrium_action(plant.Ad, plant.Bs, goal)
     H = 2 * plant.n + 2 if window is None else int(window)
     cap = 8 * horizon_steps if max_steps is None else int(max_steps)
-    stats = {"lp_solves": 0, "windows": []}
+    stats: dict[str, Any] = {"lp_solves": 0, "windows": []}
     solutions: dict[tuple[int, int], np.ndarray] = {}
 
     def upper_ok(N: int) -> bool:
-        ok, x, lps = _ball_lp(plant, N, N + H, tol * _UPPER_SHRINK, tol * _UPPER_CHECK, True, max_rounds, backend)
+        ok, x, lps = _ball_lp(
+            plant, N, N + H, tol * _UPPER_SHRINK, tol * _UPPER_CHECK, True, max_rounds, backend
+        )
         stats["lp_solves"] += lps
         if ok and x is not None:
             solutions[(N, H)] = x

@@ -80,8 +80,9 @@ def solve_lp(
     if hs is None:
         if backend == "highspy":
             raise ImportError("solve_lp: backend='highspy' needs the highspy package (pip install highspy)")
-        res = scipy.optimize.linprog(
-            c, a_ub, b_ub, a_eq, b_eq, bounds=np.column_stack([lower, upper]), method="highs", options=_OPTIONS
+        bounds = [(float(lo), float(hi)) for lo, hi in zip(lower, upper)]
+        res = scipy.optimize.linprog(  # type: ignore[call-overload]  # the stubs reject ndarray | None
+            c, a_ub, b_ub, a_eq, b_eq, bounds=bounds, method="highs", options=_OPTIONS
         )
         if res.status == 0:
             return OPTIMAL, np.asarray(res.x)
@@ -89,14 +90,23 @@ def solve_lp(
     return _solve_highspy(hs, c, a_ub, b_ub, a_eq, b_eq, lower, upper)
 
 
-def _solve_highspy(hs: Any, c, a_ub, b_ub, a_eq, b_eq, lower, upper) -> tuple[int, np.ndarray | None]:  # type: ignore[no-untyped-def]
+def _solve_highspy(
+    hs: Any,
+    c: np.ndarray,
+    a_ub: np.ndarray | None,
+    b_ub: np.ndarray | None,
+    a_eq: np.ndarray | None,
+    b_eq: np.ndarray | None,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[int, np.ndarray | None]:
     n = len(c)
     blocks, lo, hi = [], [], []
-    if a_ub is not None:
+    if a_ub is not None and b_ub is not None:
         blocks.append(a_ub)
         lo.append(np.full(len(b_ub), -np.inf))
         hi.append(b_ub)
-    if a_eq is not None:
+    if a_eq is not None and b_eq is not None:
         blocks.append(a_eq)
         lo.append(b_eq)
         hi.append(b_eq)

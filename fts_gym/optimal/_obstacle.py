@@ -126,7 +126,15 @@ def box_steps(x0: np.ndarray, goal: np.ndarray, tol: float, step: np.ndarray) ->
     return n
 
 
-def _lp(x0, goal, o, d_c, tol, step, normals):  # type: ignore[no-untyped-def]
+def _lp(
+    x0: np.ndarray,
+    goal: np.ndarray,
+    o: np.ndarray,
+    d_c: float,
+    tol: float,
+    step: np.ndarray,
+    normals: list[np.ndarray],
+) -> tuple[np.ndarray | None, float]:
     """One sequential LP: minimize the goal polygon gauge subject to the tangent half-planes."""
     N = len(normals)
     width = 2 * N + 1
@@ -161,8 +169,8 @@ def _guess_path(
 ) -> np.ndarray:
     """``N`` points of the taut path around ``(o, radius)`` on ``side``, evenly spaced in :math:`\tau`-length."""
     d = goal - x0
-    s = float(np.clip((o - x0) @ d / (d @ d), 0.0, 1.0)) if d @ d > 0 else 0.0
-    if np.linalg.norm(x0 + s * d - o) >= radius:  # the straight line is clear: no detour
+    frac = float(np.clip((o - x0) @ d / (d @ d), 0.0, 1.0)) if d @ d > 0 else 0.0
+    if np.linalg.norm(x0 + frac * d - o) >= radius:  # the straight line is clear: no detour
         pts = np.vstack([x0, goal])
     else:
         p1 = _tangent_angle(x0, o, radius, side, True)
@@ -177,9 +185,19 @@ def _guess_path(
     return np.column_stack([np.interp(q, s, pts[:, 0]), np.interp(q, s, pts[:, 1])])
 
 
-def _solve_side(x0, goal, o, d_c, tol, step, path, iterations):  # type: ignore[no-untyped-def]
+def _solve_side(
+    x0: np.ndarray,
+    goal: np.ndarray,
+    o: np.ndarray,
+    d_c: float,
+    tol: float,
+    step: np.ndarray,
+    path: np.ndarray,
+    iterations: int,
+) -> tuple[np.ndarray | None, int]:
+    """Sequential LPs on one side: an action plan reaching the goal polygon, or ``None``; and the LP count."""
     target = tol * math.cos(math.pi / _SIDES) * (1.0 - 1e-6)
-    best_miss, best = math.inf, None
+    best_miss = math.inf
     lps = 0
     for _ in range(iterations):
         normals = [(p - o) / np.linalg.norm(p - o) for p in path]
@@ -192,14 +210,18 @@ def _solve_side(x0, goal, o, d_c, tol, step, path, iterations):  # type: ignore[
             return a, lps
         if miss > best_miss - 1e-9 * tol:
             break
-        best_miss, best = miss, a
+        best_miss = miss
     return None, lps
 
 
-def obstacle_bracket(env: Any, x0: np.ndarray, horizon_steps: int, iterations: int = 8, max_extra: int = 60) -> MinimumTime:
+def obstacle_bracket(
+    env: Any, x0: np.ndarray, horizon_steps: int, iterations: int = 8, max_extra: int = 60
+) -> MinimumTime:
     """Bracket for ObstacleReaching from ``x0`` (see the module docstring); planar envs only."""
     if env.state_dim != 2:
-        raise NotImplementedError(f"minimum_time: ObstacleReaching brackets are planar only, got n={env.state_dim}")
+        raise NotImplementedError(
+            f"minimum_time: ObstacleReaching brackets are planar only, got n={env.state_dim}"
+        )
     U = np.asarray(env.action_scale, dtype=np.float64)
     dt, tol, d_c = float(env.dt), float(env.goal_tolerance), float(env.safe_distance)
     goal, o = np.asarray(env.goal, dtype=np.float64), np.asarray(env.obstacle, dtype=np.float64)
@@ -226,7 +248,14 @@ def obstacle_bracket(env: Any, x0: np.ndarray, horizon_steps: int, iterations: i
     if n_low == 0:
         found = np.zeros((0, 2))
     if found is None:
-        return MinimumTime(n_low * dt, math.inf, np.zeros((horizon_steps, 2)), dt, "obstacle-scp (no plan)", {"lp_solves": lps})
+        return MinimumTime(
+            n_low * dt,
+            math.inf,
+            np.zeros((horizon_steps, 2)),
+            dt,
+            "obstacle-scp (no plan)",
+            {"lp_solves": lps},
+        )
     actions = np.vstack([found, np.zeros((max(horizon_steps - len(found), 1), 2))])
     run = replay(env, x0, actions)
     settled = run.settling_index(tol)
@@ -238,5 +267,10 @@ def obstacle_bracket(env: Any, x0: np.ndarray, horizon_steps: int, iterations: i
         actions=actions,
         dt=dt,
         method="obstacle: hull/box lower, sequential LP upper",
-        diagnostics={"lp_solves": lps, "planned_steps": len(found), "hull_time": chain, "replay_cost": float(run.costs.sum())},
+        diagnostics={
+            "lp_solves": lps,
+            "planned_steps": len(found),
+            "hull_time": chain,
+            "replay_cost": float(run.costs.sum()),
+        },
     )

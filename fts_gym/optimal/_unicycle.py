@@ -16,13 +16,14 @@ this fails (reach and stay needs it at every later sample).
 
 Upper bound
 -----------
-Direct shooting: for a candidate step ``N`` the normalized actions of the whole
-horizon minimize :math:`\sum_{k \ge N} \max(0, \|e_k\|^2 - \rho^2)^2`
+Direct shooting: for a candidate step ``N`` the normalized actions of the first
+``N + hold`` steps (``hold`` = 20) minimize :math:`\sum_{k \ge N} \max(0, \|e_k\|^2 - \rho^2)^2`
 (:math:`\rho = 0.8\,\varepsilon`) with L-BFGS-B in the box ``[-1, 1]``; the gradient is
 exact, by the adjoint of the exact arc step (eq. ``uni-sys`` integrated with held
 inputs, :func:`~fts_gym.systems.unicycle_step`). The search starts from the
 paper's tracking expert (its closed-loop actions, replayed, give the first upper
-bound and the first guess) and bisects ``N`` between the lower bound and the best
+bound and the first guess; after the optimized steps its feedback, run on the
+replayed state and stored open loop, holds the tolerance) and bisects ``N`` between the lower bound and the best
 replayed time. Every candidate is replayed in the env; ``upper`` is the best replayed
 settling time, so it is achieved, and the gap is reported.
 """
@@ -57,7 +58,9 @@ def heading_reach_bound(
     return dist - tol <= reach
 
 
-def _rollout(s0: np.ndarray, a: np.ndarray, V: float, W: float, dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _rollout(
+    s0: np.ndarray, a: np.ndarray, V: float, W: float, dt: float
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """States ``(x, y, theta)`` of the arc step for actions ``a`` (K, 2), and what the adjoint needs."""
     K = len(a)
     u, w = V * a[:, 0], W * a[:, 1]
@@ -77,7 +80,16 @@ def _rollout(s0: np.ndarray, a: np.ndarray, V: float, W: float, dt: float) -> tu
     return s, {"chord": chord, "c": c, "s": sn, "sinc": sinc, "dsinc": dsinc, "u": u}
 
 
-def _objective(a_flat: np.ndarray, s0: np.ndarray, ref: np.ndarray, N: int, rho: float, V: float, W: float, dt: float):  # type: ignore[no-untyped-def]
+def _objective(
+    a_flat: np.ndarray,
+    s0: np.ndarray,
+    ref: np.ndarray,
+    N: int,
+    rho: float,
+    V: float,
+    W: float,
+    dt: float,
+) -> tuple[float, np.ndarray]:
     """``J`` and its exact gradient by the adjoint of the arc step."""
     a = a_flat.reshape(-1, 2)
     s, q = _rollout(s0, a, V, W, dt)
@@ -101,7 +113,23 @@ def _objective(a_flat: np.ndarray, s0: np.ndarray, ref: np.ndarray, N: int, rho:
     return J, grad.ravel()
 
 
-def unicycle_bracket(env: Any, x0: np.ndarray, horizon_steps: int, max_iter: int = 300) -> MinimumTime:
+def _closed_loop(env: Any, expert: Any, x0: np.ndarray, planned: np.ndarray, steps: int) -> np.ndarray:
+    """``planned`` followed by the expert's closed-loop actions up to ``steps``, stepped on the env's transition."""
+    state = env._augment(x0[None, :])[0].tolist()
+    out = []
+    for k in range(steps):
+        if k < len(planned):
+            a = planned[k]
+        else:
+            a = np.asarray(expert.predict(np.array(env._measure(state, k, SCALAR)[0]))[0], dtype=np.float64)
+        out.append(a)
+        state = env._transition(state, k, a.tolist(), SCALAR)[0]
+    return np.array(out)
+
+
+def unicycle_bracket(
+    env: Any, x0: np.ndarray, horizon_steps: int, max_iter: int = 300, hold: int = 20
+) -> MinimumTime:
     """Bracket for UnicycleTracking from ``x0 = (x, y, theta)`` (see the module docstring)."""
     from fts_gym.controllers import make_expert
 
@@ -114,26 +142,25 @@ def unicycle_bracket(env: Any, x0: np.ndarray, horizon_steps: int, max_iter: int
     n_low = 0 if failing.size == 0 else int(failing[-1] + 1)
 
     expert = make_expert(env)
-    state = env._augment(x0[None, :])[0].tolist()
-    seed_actions = []
-    for k in range(K):
-        obs = env._measure(state, k, SCALAR)[0]
-        a = np.asarray(expert.predict(np.array(obs))[0], dtype=np.float64)
-        seed_actions.append(a)
-        state = env._transition(state, k, a.tolist(), SCALAR)[0]
-    best = np.array(seed_actions)
+    best = _closed_loop(env, expert, x0, np.zeros((0, 2)), K)
     settled = replay(env, x0, best).settling_index(tol)
     best_n = K + 1 if settled is None else settled
     expert_n = best_n
     lo, hi, shots = n_low - 1, best_n, 0
     while hi - lo > 1:
         N = (lo + hi) // 2
+        E = min(N + hold, K)  # optimized steps; the expert's feedback holds afterwards
         res = scipy.optimize.minimize(
-            _objective, best.ravel(), args=(x0, ref, N, 0.8 * tol, V, W, dt), jac=True,
-            method="L-BFGS-B", bounds=[(-1.0, 1.0)] * (2 * K), options={"maxiter": max_iter},
+            _objective,
+            best[:E].ravel(),
+            args=(x0, ref[: E + 1], N, 0.8 * tol, V, W, dt),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=[(-1.0, 1.0)] * (2 * E),
+            options={"maxiter": max_iter},
         )
         shots += 1
-        candidate = np.clip(res.x.reshape(K, 2), -1.0, 1.0)
+        candidate = _closed_loop(env, expert, x0, np.clip(res.x.reshape(E, 2), -1.0, 1.0), K)
         got = replay(env, x0, candidate).settling_index(tol)
         if got is not None and got < best_n:
             best, best_n = candidate, got
