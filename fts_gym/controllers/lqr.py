@@ -1,4 +1,29 @@
-"""LQR: the exponentially stabilizing baseline beside the finite-time experts (issue 13 item 3)."""
+r"""LQR: the exponentially stabilizing baseline beside the finite-time experts (issue 13, item 3).
+
+For the linear envs (LinearSystem, eq. ``sys 2``; NIntegrator, eq. ``lin-sys``) the
+state feedback
+
+.. math:: u = u_{eq} + K (x - x^d),
+
+with :math:`K` the LQR gain and :math:`u_{eq}` the constant input that holds the goal
+(:math:`A x^d + B u_{eq} = 0`), drives the error to zero exponentially, never in finite
+time: the comparison with the paper's fractional-power laws (Theorems ``FTS Lin Sys``
+and ``LT FTS``) under the same input bounds is what the issue asks for.
+
+Two gains:
+
+* ``discrete=True`` (default): the Riccati equation of the env's exact
+  zero-order-hold model :math:`x_{k+1} = A_d x_k + B_d u_k`
+  (:func:`~fts_gym.systems.zoh_discretize`, the matrices the env steps with), solved
+  by :func:`scipy.linalg.solve_discrete_are` (:func:`discrete_lqr_gain`): optimal for
+  the sampled loop the benchmark runs;
+* ``discrete=False``: the continuous-time gain (:func:`~fts_gym.controllers.lti.lqr_gain`,
+  :func:`scipy.linalg.solve_continuous_are`), applied through the hold.
+
+Weights are in physical units, ``Q = I`` and ``R = I`` by default. :meth:`Expert.predict`
+saturates the input at ``action_scale`` like every policy; saturation can break the
+stability of an open-loop unstable plant from far away (as for the finite-time experts).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +32,20 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from fts_gym.controllers.base import GainError
+from fts_gym._validation import finite_array
+from fts_gym.controllers.base import Expert, GainError, check_action_scale
+from fts_gym.controllers.lti import lqr_gain
+from fts_gym.systems import canonical_form, zoh_discretize
+
+
+def _matrix(owner: str, name: str, M: Any, shape: tuple[int, int]) -> np.ndarray:
+    try:
+        arr = np.array(M, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be a matrix of numbers, got {M!r}") from None
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}: {name} must be a finite array of shape {shape}, got {M!r}")
+    return arr
 
 
 def discrete_lqr_gain(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> np.ndarray:
@@ -34,14 +72,152 @@ def discrete_lqr_gain(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> np.ndar
     ------
     GainError
         If the Riccati equation has no stabilizing solution.
+    ValueError
+        If a shape is wrong or an entry is not finite.
     """
     Ad = np.asarray(Ad, dtype=np.float64)
+    if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1]:
+        raise ValueError(f"discrete_lqr_gain: Ad must be square, got shape {Ad.shape}")
+    n = Ad.shape[0]
     Bd = np.asarray(Bd, dtype=np.float64)
-    n, m = Bd.shape
-    Q = np.eye(n) if Q is None else np.asarray(Q, dtype=np.float64)
-    R = np.eye(m) if R is None else np.asarray(R, dtype=np.float64)
+    if Bd.ndim != 2 or Bd.shape[0] != n:
+        raise ValueError(f"discrete_lqr_gain: Bd must have shape ({n}, m), got shape {Bd.shape}")
+    m = Bd.shape[1]
+    Q = np.eye(n) if Q is None else _matrix("discrete_lqr_gain", "Q", Q, (n, n))
+    R = np.eye(m) if R is None else _matrix("discrete_lqr_gain", "R", R, (m, m))
     try:
         S = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise GainError(f"discrete_lqr_gain: no stabilizing Riccati solution for Ad={Ad.tolist()}: {exc}") from exc
+        raise GainError(
+            f"discrete_lqr_gain: no stabilizing Riccati solution for Ad={Ad.tolist()}, Bd={Bd.tolist()}: {exc}"
+        ) from exc
     return -np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+
+
+class LQRExpert(Expert):
+    r"""Exponentially stabilizing LQR state feedback :math:`u = u_{eq} + K (x - x^d)`.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    dt : float
+        Control period of the hold (the env's ``dt``); used by ``discrete=True``.
+    target : array_like, shape (n,), optional
+        :math:`x^d` (default the origin); it must be an equilibrium under a constant input.
+    observation : {"error", "state"}
+        What the env observes: ``x - x^d`` (NIntegrator) or ``x`` (LinearSystem).
+    Q, R : array_like, optional
+        LQR weights in physical units (default identities).
+    discrete : bool
+        Riccati equation of the exact ZOH model (default) or the continuous one.
+    action_scale : float or array_like, shape (m,)
+
+    Raises
+    ------
+    GainError
+        No stabilizing Riccati solution, or a target that no constant input holds.
+    ValueError
+        A wrong shape, a non-finite entry, a non-positive ``dt``, or an unknown ``observation``.
+    """
+
+    def __init__(
+        self,
+        A: Any,
+        B: Any,
+        dt: float,
+        target: Any = None,
+        observation: str = "error",
+        Q: Any = None,
+        R: Any = None,
+        discrete: bool = True,
+        action_scale: Any = 1.0,
+    ) -> None:
+        name = type(self).__name__
+        A_arr = np.asarray(A, dtype=np.float64)
+        if A_arr.ndim != 2 or A_arr.shape[0] != A_arr.shape[1] or not np.all(np.isfinite(A_arr)):
+            raise ValueError(f"{name}: A must be a finite square matrix, got {A!r}")
+        n = A_arr.shape[0]
+        B_arr = np.asarray(B, dtype=np.float64)
+        if B_arr.ndim != 2 or B_arr.shape[0] != n or not np.all(np.isfinite(B_arr)):
+            raise ValueError(f"{name}: B must be a finite matrix with {n} rows, got {B!r}")
+        m = B_arr.shape[1]
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (0.0 < float(dt) < np.inf):
+            raise ValueError(f"{name}: dt must be a finite number > 0, got {dt!r}")
+        if observation not in ("error", "state"):
+            raise ValueError(f"{name}: observation must be 'error' or 'state', got {observation!r}")
+        x_d = np.zeros(n) if target is None else finite_array(name, "target", target, (n,))
+        self.A, self.B, self.dt, self.target = A_arr, B_arr, float(dt), x_d
+        self.discrete, self.observation = bool(discrete), observation
+        self.Q = np.eye(n) if Q is None else _matrix(name, "Q", Q, (n, n))
+        self.R = np.eye(m) if R is None else _matrix(name, "R", R, (m, m))
+        if self.discrete:
+            Ad, Bd = zoh_discretize(A_arr, B_arr, self.dt)
+            self.K = discrete_lqr_gain(Ad, Bd, self.Q, self.R)
+        else:
+            self.K = lqr_gain(A_arr, B_arr, self.Q, self.R)
+        rhs = -A_arr @ x_d
+        u_eq, *_ = np.linalg.lstsq(B_arr, rhs, rcond=None)
+        if np.linalg.norm(B_arr @ u_eq - rhs) > 1e-9 * max(1.0, float(np.linalg.norm(rhs))):
+            raise GainError(
+                f"{name}: no constant input holds target {x_d.tolist()} (A x_d is not in the range of B)"
+            )
+        self.u_eq = u_eq
+        self.obs_dim = n
+        self.action_scale = check_action_scale(name, action_scale, m)
+        self._KT = self.K.T.copy()
+
+    def gains(self) -> dict[str, Any]:
+        return {"K": self.K.tolist(), "discrete": self.discrete}
+
+    def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        error = obs if self.observation == "error" else obs - self.target
+        return self.u_eq + error @ self._KT
+
+
+def make_lqr_expert(
+    env_or_id: Any,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    Q: Any = None,
+    R: Any = None,
+    discrete: bool = True,
+) -> LQRExpert:
+    """The LQR baseline for a LinearSystem or NIntegrator env, with its plant, ``dt`` and input bounds bound.
+
+    Parameters
+    ----------
+    env_or_id : gymnasium.Env or str
+        An fts_gym linear env (wrapped or not) or its id.
+    env_kwargs : dict, optional
+        Constructor arguments for an id only.
+    Q, R, discrete
+        As for :class:`LQRExpert`.
+
+    Raises
+    ------
+    ValueError
+        Not a LinearSystem or NIntegrator env, or ``env_kwargs`` with an env object.
+    """
+    import gymnasium as gym
+
+    from fts_gym.controllers.factory import _base_env
+    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv
+
+    if isinstance(env_or_id, str):
+        made = gym.make(env_or_id, **(env_kwargs or {}))
+        env = _base_env(made)
+        made.close()
+    elif env_kwargs is not None:
+        raise ValueError(
+            "make_lqr_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs"
+        )
+    else:
+        env = _base_env(env_or_id)
+    scale = np.array(env.action_scale, dtype=np.float64)
+    if isinstance(env, NIntegratorEnv):
+        A, B = canonical_form(env.a)
+        return LQRExpert(A, B, env.dt, env.target, "error", Q, R, discrete, scale)
+    if isinstance(env, LinearSystemEnv):
+        return LQRExpert(env.A, env.B, env.dt, None, "state", Q, R, discrete, scale)
+    raise ValueError(f"make_lqr_expert: LQR needs a LinearSystem or NIntegrator env, got {env!r}")

@@ -1,0 +1,104 @@
+"""The LQR baseline (fts_gym.controllers.lqr): Riccati identities, closed loops in the envs, errors."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import scipy.linalg
+
+import fts_gym  # noqa: F401
+from fts_gym.controllers.base import GainError
+from fts_gym.controllers.lqr import LQRExpert, discrete_lqr_gain, make_lqr_expert
+from fts_gym.controllers.lti import lqr_gain
+from fts_gym.evaluation import run_episode
+from fts_gym.systems import canonical_form, zoh_discretize
+
+
+def test_discrete_gain_solves_the_riccati_equation_and_stabilizes() -> None:
+    A, B = canonical_form([0.0, 0.0, 0.0])
+    Ad, Bd = zoh_discretize(A, B, 0.05)
+    Q, R = np.diag([1.0, 2.0, 3.0]), np.array([[0.5]])
+    K = discrete_lqr_gain(Ad, Bd, Q, R)
+    S = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
+    # the optimal gain makes the cost-to-go S satisfy the Bellman identity for the closed loop
+    Acl = Ad + Bd @ K
+    np.testing.assert_allclose(Acl.T @ S @ Acl + Q + K.T @ R @ K, S, rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(np.linalg.eigvals(Acl))) < 1.0
+
+
+def test_discrete_gain_tends_to_the_continuous_one_as_dt_shrinks() -> None:
+    A, B = np.array([[0.0, 1.0], [2.0, -1.0]]), np.array([[1.0, 0.0], [0.5, 1.0]])
+    Kc = lqr_gain(A, B)
+    errors = [np.abs(discrete_lqr_gain(*zoh_discretize(A, B, dt)) - Kc).max() for dt in (0.1, 0.01, 0.001)]
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 5e-3
+
+
+@pytest.mark.parametrize("env_id", ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"])
+@pytest.mark.parametrize("discrete", [True, False])
+def test_closed_loop_settles_and_keeps_decaying(env_id: str, discrete: bool) -> None:
+    env = gym.make(env_id)
+    expert = make_lqr_expert(env, discrete=discrete)
+    base = env.unwrapped
+    Ad, Bd = base._zoh.Ad, base._zoh.Bd
+    target = np.asarray(getattr(base, "target", np.zeros(base.state_dim)))
+    closed = Ad + Bd @ expert.K  # the sampled closed loop, exact when the input is not saturated
+    for seed in range(3):
+        result = run_episode(expert, env, seed=seed, keep_trajectory=True)
+        assert result.success
+        assert result.final_error < 0.1 * base.goal_tolerance  # the decay goes on inside the tolerance
+        e = result.trajectory.state[-11:] - target
+        np.testing.assert_allclose(e[1:], e[:-1] @ closed.T, rtol=1e-6, atol=1e-12)
+        assert np.all(np.diff(result.trajectory.error[-20:]) < 0.0)  # never settles exactly (exponential)
+    env.close()
+
+
+def test_nonzero_equilibrium_input_holds_the_target() -> None:
+    # a_1 != 0: holding x_d = [2, 0, 0] needs u_eq = -a_1 * 2
+    env = gym.make("fts_gym/NIntegrator-v0", n=3, a=[-1.5, 0.2, -0.3], target=[2.0, 0.0, 0.0])
+    expert = make_lqr_expert(env)
+    np.testing.assert_allclose(expert.u_eq, [3.0])
+    np.testing.assert_allclose(expert.physical_action(np.zeros(3)), [3.0])
+    result = run_episode(expert, env, seed=0)
+    assert result.success and result.final_error < 0.01 * env.unwrapped.goal_tolerance
+    env.close()
+
+
+def test_predict_is_the_clipped_normalized_feedback() -> None:
+    expert = make_lqr_expert("fts_gym/LinearSystem-v0")
+    obs = np.array([[0.1, -0.2], [30.0, 40.0]])
+    action, state = expert.predict(obs)
+    assert state is None and action.shape == (2, 2) and action.dtype == np.float32
+    np.testing.assert_allclose(action[0], obs[0] @ expert.K.T / 10.0, rtol=1e-6)
+    assert np.all(np.abs(action[1]) == 1.0)  # saturated far away
+    np.testing.assert_allclose(expert.predict(obs[0])[0], action[0])
+
+
+def test_lqr_is_not_faster_than_the_physical_limit() -> None:
+    from fts_gym.optimal import minimum_time
+
+    env = gym.make("fts_gym/NIntegrator-v0")
+    expert = make_lqr_expert(env)
+    for seed in range(3):
+        result = run_episode(expert, env, seed=seed)
+        bracket = minimum_time(env, result.initial_state)
+        assert bracket.lower <= result.time_to_goal
+    env.close()
+
+
+def test_errors_name_the_problem() -> None:
+    with pytest.raises(ValueError, match="LinearSystem or NIntegrator"):
+        make_lqr_expert("fts_gym/ObstacleReaching-v0")
+    with pytest.raises(ValueError, match="env_kwargs"):
+        make_lqr_expert(gym.make("fts_gym/LinearSystem-v0"), env_kwargs={"n": 2})
+    with pytest.raises(GainError, match="holds target"):
+        LQRExpert(np.zeros((2, 2)) + np.eye(2, k=1), [[0.0], [1.0]], 0.05, target=[0.0, 1.0])
+    with pytest.raises(ValueError, match="dt"):
+        LQRExpert(np.eye(2), np.eye(2), dt=0.0)
+    with pytest.raises(ValueError, match="observation"):
+        LQRExpert(np.eye(2), np.eye(2), dt=0.1, observation="obs")
+    with pytest.raises(ValueError, match="Q"):
+        LQRExpert(np.eye(2), np.eye(2), dt=0.1, Q=np.eye(3))
+    with pytest.raises(GainError, match="Riccati"):  # uncontrollable unstable mode
+        LQRExpert(np.diag([1.0, 2.0]), [[1.0], [0.0]], dt=0.1)
