@@ -170,6 +170,28 @@ def equilibrium_action(Ad: np.ndarray, Bs: np.ndarray, goal: np.ndarray) -> np.n
     return a
 
 
+def _box_hint(plant: CondensedPlant, tol: float, cap: int) -> int:
+    r"""A cheap first guess: the first step from which every error component can reach ``[-tol, tol]``.
+
+    With the box input, component ``i`` of :math:`e_k` ranges over
+    :math:`f_{k,i} \pm \sum_j |(M_k)_{i,j}|`; the ball needs each within ``tol``. This is
+    a necessary condition (so never above the answer), used only to start the search.
+    """
+    if np.linalg.norm(plant._states[0] - plant.goal) <= tol:
+        return 0
+    end = min(64, cap)
+    while True:
+        plant._extend(end + 1)
+        spread = np.cumsum(np.abs(np.array(plant._impulse[:end])).sum(axis=2), axis=0)  # sum_j |M_k[i, j]|
+        free = np.array(plant._states[1 : end + 1]) - plant.goal
+        hits = np.flatnonzero(np.all(np.abs(free) - spread <= tol, axis=1))
+        if hits.size:
+            return int(hits[0]) + 1
+        if end >= cap:
+            return 0
+        end = min(2 * end, cap)
+
+
 def _gallop(test: Any, start: int, cap: int) -> int | None:
     """Smallest ``N`` in ``[0, cap]`` with ``test(N)`` for a monotone ``test``, searched outward from ``start``.
 
@@ -261,7 +283,7 @@ def linear_bracket(
         stats["lp_solves"] += lps
         return ok
 
-    start = 0 if hint is None else min(max(int(hint), 0), cap)
+    start = _box_hint(plant, tol, cap) if hint is None else min(max(int(hint), 0), cap)
     while True:
         stats["windows"].append(H)
         n_up = _gallop(upper_ok, start, cap)
@@ -270,11 +292,11 @@ def linear_bracket(
         E = n_up + H
         if n_up == 0 or not lower_feasible(n_up - 1, E):
             n_low = n_up
-        else:
-            n_low = _first_feasible(lambda N: lower_feasible(N, E), -1, n_up - 1)
-        if n_low == n_up or 2 * H > max_window:
             break
-        H, start = 2 * H, n_up - 1  # a longer window can only lower G's answer
+        if 2 * H > max_window:  # settle for the best lower bound this window proves
+            n_low = _first_feasible(lambda N: lower_feasible(N, E), -1, n_up - 1)
+            break
+        H, start = 2 * H, n_up - 1  # a longer window can only lower G's answer and raise F's
     x = solutions[(n_up, H)].reshape(n_up + H, plant.m)
     return _finish(env, x0, x, a_eq, plant, horizon_steps, n_low, n_up, stats)
 
