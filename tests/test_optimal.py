@@ -12,7 +12,7 @@ import fts_gym
 from fts_gym.evaluation import run_episode
 from fts_gym.optimal import MinimumTime, OraclePolicy, bench_brackets, minimum_time, minimum_times
 from fts_gym.optimal._obstacle import arc_time, hull_chain_time, time_norm
-from fts_gym.optimal._unicycle import _objective, _reference
+from fts_gym.optimal._unicycle import _objective, _reference, lower_bound_steps
 
 
 def _default_start(env_id: str, seed: int, **kwargs: object) -> np.ndarray:
@@ -221,14 +221,22 @@ def test_randomized_layout_uses_the_envs_current_layout() -> None:
 
 # ---------------------------------------------------------------------- unicycle
 def test_unicycle_lower_bound_counts_heading_and_reference_motion() -> None:
-    # on the reference, facing backwards along it: already inside, and the reference moves at
-    # most sqrt(2) < 5 m/s, so no time is forced; facing sideways far away forces a turn.
-    r = minimum_time("fts_gym/UnicycleTracking-v0", [0.0, 1.0, 0.0])
-    assert r.lower == 0.0 and r.lower <= r.upper
-    far = minimum_time("fts_gym/UnicycleTracking-v0", [0.0, -2.0, 0.0])
-    # straight-line bound without heading: (2 - 0.05)/5 plus reference motion; heading pi/2 adds more
-    assert far.lower > (2.0 - 0.05) / (5.0 + math.sqrt(2.0))
-    assert far.lower <= far.upper
+    env = gym.make("fts_gym/UnicycleTracking-v0").unwrapped
+    ref = _reference(env, 200)
+    dt, V, W, tol = 0.05, 5.0, 5.0, 0.05
+    # on the reference (r_g(0) = (0, 1)), heading anywhere: nothing is forced
+    assert lower_bound_steps(np.array([0.0, 1.0, 2.0]), ref, dt, V, W, tol) == 0
+    # 3 m below it, heading along x: the reference must be reached across, so the heading turns
+    # by about pi/2 first; with an instant turn the speed bound alone allows less
+    x0 = np.array([0.0, -2.0, 0.0])
+    turning = lower_bound_steps(x0, ref, dt, V, W, tol)
+    instant = lower_bound_steps(x0, ref, dt, V, 1e9, tol)
+    facing = lower_bound_steps(np.array([0.0, -2.0, math.pi / 2]), ref, dt, V, W, tol)
+    assert turning > instant == facing
+    # the speed bound alone: ||r_g(t) - r_0|| - tol <= V t first holds at the computed step
+    k = np.arange(201)
+    reach = np.linalg.norm(ref - x0[:2], axis=1) - tol <= V * k * dt
+    assert instant == int(np.flatnonzero(~reach)[-1] + 1)
 
 
 def test_unicycle_adjoint_gradient_matches_central_differences() -> None:

@@ -8,15 +8,15 @@ the obstacle): the same plant, sampling period, input box (``Box(-1, 1)`` times
 itself. ``upper`` is achieved by the returned actions when replayed in the env, and
 :class:`OraclePolicy` replays them as a policy.
 
-========================  =====================================================  ==========================
-env                       method                                                  bracket
-========================  =====================================================  ==========================
-LinearSystem, NIntegrator  LP bisection on the step count (:mod:`._linear`)       exact (``lower == upper``)
-ObstacleReaching (n = 2)   hull chain in the input-time norm / sequential LPs     measured 0 gap, 2 % target
+=========================  ====================================================  ================================
+env                        method                                                bracket (40 / 12 default starts)
+=========================  ====================================================  ================================
+LinearSystem, NIntegrator  LP bisection on the step count (:mod:`._linear`)      exact (``lower == upper``), 40/40
+ObstacleReaching (n = 2)   hull chain in the input-time norm / sequential LPs    39/40 exact, largest gap 1.3 %
                            (:mod:`._obstacle`)
-UnicycleTracking           heading and speed bound / direct shooting              gap reported
+UnicycleTracking           heading and speed bound / direct shooting             0 to 6 steps, mean 22 %
                            (:mod:`._unicycle`)
-========================  =====================================================  ==========================
+=========================  ====================================================  ================================
 
 Times are sample times (multiples of ``dt``), as ``time_to_goal`` measures them.
 No torch; the LPs run on HiGHS through :func:`scipy.optimize.linprog`.

@@ -22,8 +22,10 @@ Direct shooting: for a candidate step ``N`` the normalized actions of the first
 exact, by the adjoint of the exact arc step (eq. ``uni-sys`` integrated with held
 inputs, :func:`~fts_gym.systems.unicycle_step`). The search starts from the
 paper's tracking expert (its closed-loop actions, replayed, give the first upper
-bound and the first guess; after the optimized steps its feedback, run on the
-replayed state and stored open loop, holds the tolerance) and bisects ``N`` between the lower bound and the best
+bound and the first guess, followed by ``restarts`` seeded uniform random guesses
+while none succeeds; after the optimized steps its feedback, run on the replayed
+state and stored open loop, holds the tolerance, helped by a small penalty on the
+final heading's mismatch with the reference's direction) and bisects ``N`` between the lower bound and the best
 replayed time. Every candidate is replayed in the env; ``upper`` is the best replayed
 settling time, so it is achieved, and the gap is reported.
 """
@@ -58,6 +60,13 @@ def heading_reach_bound(
     return dist - tol <= reach
 
 
+def lower_bound_steps(x0: np.ndarray, ref: np.ndarray, dt: float, V: float, W: float, tol: float) -> int:
+    """One step after the last sample ``k`` of ``ref`` (``r_g(t_k)``) that :func:`heading_reach_bound` rules out."""
+    ok = heading_reach_bound(x0[:2], float(x0[2]), ref, np.arange(len(ref)) * dt, V, W, tol)
+    failing = np.flatnonzero(~ok)
+    return 0 if failing.size == 0 else int(failing[-1] + 1)
+
+
 def _rollout(
     s0: np.ndarray, a: np.ndarray, V: float, W: float, dt: float
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -89,8 +98,15 @@ def _objective(
     V: float,
     W: float,
     dt: float,
+    heading_end: float | None = None,
+    heading_weight: float = 1e-4,
 ) -> tuple[float, np.ndarray]:
-    """``J`` and its exact gradient by the adjoint of the arc step."""
+    """``J`` and its exact gradient by the adjoint of the arc step.
+
+    With ``heading_end`` (the reference velocity's angle at the last sample),
+    ``heading_weight * (1 - cos(theta_E - heading_end))`` is added, so that the
+    expert taking over after the window finds the vehicle driving forward along the reference.
+    """
     a = a_flat.reshape(-1, 2)
     s, q = _rollout(s0, a, V, W, dt)
     e = s[:, :2] - ref
@@ -108,6 +124,10 @@ def _objective(
     later = np.concatenate([np.cumsum(d_mid[::-1])[::-1][1:], [0.0]])
     d_chord = lam_next[:, 0] * c + lam_next[:, 1] * sn
     dh = d_mid + 2.0 * later + d_chord * q["u"] * dt * q["dsinc"]
+    if heading_end is not None:  # theta_E = theta_0 + sum_j 2 h_j
+        mismatch = s[-1, 2] - heading_end
+        J += heading_weight * (1.0 - math.cos(mismatch))
+        dh = dh + 2.0 * heading_weight * math.sin(mismatch)
     du = d_chord * dt * q["sinc"]
     grad = np.column_stack([du * V, dh * 0.5 * dt * W])
     return J, grad.ravel()
@@ -128,7 +148,7 @@ def _closed_loop(env: Any, expert: Any, x0: np.ndarray, planned: np.ndarray, ste
 
 
 def unicycle_bracket(
-    env: Any, x0: np.ndarray, horizon_steps: int, max_iter: int = 300, hold: int = 20
+    env: Any, x0: np.ndarray, horizon_steps: int, max_iter: int = 300, hold: int = 20, restarts: int = 3
 ) -> MinimumTime:
     """Bracket for UnicycleTracking from ``x0 = (x, y, theta)`` (see the module docstring)."""
     from fts_gym.controllers import make_expert
@@ -137,9 +157,7 @@ def unicycle_bracket(
     dt, tol = float(env.dt), float(env.goal_tolerance)
     K = horizon_steps
     ref = _reference(env, K)
-    ok = heading_reach_bound(x0[:2], float(x0[2]), ref, np.arange(K + 1) * dt, V, W, tol)
-    failing = np.flatnonzero(~ok)
-    n_low = 0 if failing.size == 0 else int(failing[-1] + 1)
+    n_low = lower_bound_steps(x0, ref, dt, V, W, tol)
 
     expert = make_expert(env)
     best = _closed_loop(env, expert, x0, np.zeros((0, 2)), K)
@@ -150,20 +168,27 @@ def unicycle_bracket(
     while hi - lo > 1:
         N = (lo + hi) // 2
         E = min(N + hold, K)  # optimized steps; the expert's feedback holds afterwards
-        res = scipy.optimize.minimize(
-            _objective,
-            best[:E].ravel(),
-            args=(x0, ref[: E + 1], N, 0.8 * tol, V, W, dt),
-            jac=True,
-            method="L-BFGS-B",
-            bounds=[(-1.0, 1.0)] * (2 * E),
-            options={"maxiter": max_iter},
-        )
-        shots += 1
-        candidate = _closed_loop(env, expert, x0, np.clip(res.x.reshape(E, 2), -1.0, 1.0), K)
-        got = replay(env, x0, candidate).settling_index(tol)
-        if got is not None and got < best_n:
-            best, best_n = candidate, got
+        vx, vy = env._reference_at(E, SCALAR)[2:4]
+        rng = np.random.default_rng(N)  # deterministic restarts
+        starts = [best[:E]] + [rng.uniform(-1.0, 1.0, (E, 2)) for _ in range(restarts)]
+        got = None
+        for guess in starts:
+            res = scipy.optimize.minimize(
+                _objective,
+                guess.ravel(),
+                args=(x0, ref[: E + 1], N, 0.8 * tol, V, W, dt, math.atan2(vy, vx)),
+                jac=True,
+                method="L-BFGS-B",
+                bounds=[(-1.0, 1.0)] * (2 * E),
+                options={"maxiter": max_iter},
+            )
+            shots += 1
+            candidate = _closed_loop(env, expert, x0, np.clip(res.x.reshape(E, 2), -1.0, 1.0), K)
+            got = replay(env, x0, candidate).settling_index(tol)
+            if got is not None and got < best_n:
+                best, best_n = candidate, got
+            if got is not None and got <= N:
+                break
         if got is not None and got <= N:
             hi = got
         else:
