@@ -19,7 +19,8 @@ UnicycleTracking           heading and speed bound / direct shooting            
 =========================  ====================================================  ================================
 
 Times are sample times (multiples of ``dt``), as ``time_to_goal`` measures them.
-No torch; the LPs run on HiGHS through :func:`scipy.optimize.linprog`.
+No torch; the LPs run on HiGHS, through ``highspy`` when it is installed (the
+``optimal`` extra) and :func:`scipy.optimize.linprog` otherwise.
 """
 
 from __future__ import annotations

@@ -19,7 +19,9 @@ which makes bisection valid.
 
 ``F(N; E)`` (lower): :math:`\|e_k\| \le \varepsilon` for :math:`N \le k \le E`, nothing
 else. Any input that keeps the tolerance from step ``N`` on satisfies it, so ``F``
-infeasible at ``N`` proves the minimum time exceeds ``N dt``; with ``E`` fixed, ``F`` is
+infeasible at ``N`` proves the minimum time exceeds ``N dt`` (``E`` is capped at the
+episode's last step, so this holds for ``time_to_goal``, which asks for the tolerance
+only until the episode ends, and a fortiori for staying forever); with ``E`` fixed, ``F`` is
 monotone in ``N`` (fewer constraints as ``N`` grows), so ``F(N - 1; E)`` infeasible
 proves the bound for every smaller ``N`` too.
 
@@ -289,7 +291,9 @@ def linear_bracket(
         n_up = _gallop(upper_ok, start, cap)
         if n_up is None:
             return _unreachable(env, x0, horizon_steps, stats)
-        E = n_up + H
+        # F's window ends at most at the episode's last sample, so that the lower bound also
+        # holds for time_to_goal, which asks the tolerance only until the episode ends.
+        E = max(min(n_up + H, horizon_steps), n_up - 1)
         if n_up == 0 or not lower_feasible(n_up - 1, E):
             n_low = n_up
             break
