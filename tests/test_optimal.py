@@ -219,6 +219,19 @@ def test_randomized_layout_uses_the_envs_current_layout() -> None:
     env.close()
 
 
+@pytest.mark.parametrize(
+    "env_id", ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0", "fts_gym/ObstacleReaching-v0"]
+)
+def test_no_expert_beats_the_lower_bound(env_id: str) -> None:
+    env = gym.make(env_id)
+    expert = fts_gym.make_expert(env)
+    for seed in range(3):
+        result = run_episode(expert, env, seed=seed)
+        bracket = minimum_time(env, result.initial_state)
+        assert bracket.lower <= bracket.upper <= result.time_to_goal
+    env.close()
+
+
 # ---------------------------------------------------------------------- unicycle
 def test_unicycle_lower_bound_counts_heading_and_reference_motion() -> None:
     env = gym.make("fts_gym/UnicycleTracking-v0").unwrapped
@@ -270,6 +283,12 @@ def test_oracle_policy_indexing() -> None:
     np.testing.assert_array_equal(oracle.predict(np.zeros(8))[0], actions[2])  # past the end: the last
     np.testing.assert_array_equal(oracle.predict(np.zeros(8), episode_start=[True])[0], actions[0])
     np.testing.assert_array_equal(oracle.action_at(0.05), actions[1])
+    # a batch: one index per sub-env, reset where episode_start is true
+    batch, s = oracle.predict(np.zeros((2, 8)), state=np.array([1, 2]), episode_start=np.array([False, True]))
+    np.testing.assert_array_equal(batch, actions[[1, 0]])
+    np.testing.assert_array_equal(s, [2, 1])
+    with pytest.raises(ValueError, match="state"):
+        oracle.predict(np.zeros((2, 8)), state=np.array([1, 2, 3]))
     with pytest.raises(TypeError, match="MinimumTime"):
         OraclePolicy(actions)  # type: ignore[arg-type]
 

@@ -161,12 +161,42 @@ class OraclePolicy:
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(action, next state)``; ``observation`` is ignored (open loop)."""
-        k = self._k if state is None else int(np.asarray(state).reshape(-1)[0])
-        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
-            k = 0
-        self._k = k + 1
-        return self._action(k), np.array([k + 1])
+        """Return ``(action, next state)``; ``observation`` is ignored (open loop) except for its batch size.
+
+        Parameters
+        ----------
+        observation : array_like, shape (d,) or (N, d)
+            One observation or a batch (a vector env whose sub-envs all started
+            from the bracket's initial state).
+        state : array_like of int, shape (N,), optional
+            The step index of each sub-env, as returned by the previous call.
+        episode_start : array_like of bool, shape (N,), optional
+            Sub-envs that were just reset restart at step 0.
+        deterministic : bool
+            Ignored.
+
+        Returns
+        -------
+        action : ndarray of float64, shape (m,) or (N, m)
+        state : ndarray of int, shape (N,)
+            The next step index of each sub-env.
+        """
+        obs = np.asarray(observation)
+        batched = obs.ndim == 2
+        n = obs.shape[0] if batched else 1
+        if state is None:
+            ks = np.full(n, self._k, dtype=np.int64)
+        else:
+            ks = np.asarray(state, dtype=np.int64).reshape(-1)
+            if ks.shape != (n,):
+                raise ValueError(f"OraclePolicy: state must hold {n} step indices, got {state!r}")
+        if episode_start is not None:
+            ks = np.where(np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,)), 0, ks)
+        if np.any(ks < 0):
+            raise ValueError(f"OraclePolicy: step indices must be >= 0, got {ks.tolist()}")
+        actions = self.actions[np.minimum(ks, len(self.actions) - 1)]
+        self._k = int(ks[0]) + 1
+        return (actions if batched else actions[0].copy()), ks + 1
 
 
 def bench_brackets(
