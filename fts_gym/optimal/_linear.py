@@ -172,32 +172,33 @@ def equilibrium_action(Ad: np.ndarray, Bs: np.ndarray, goal: np.ndarray) -> np.n
     return a
 
 
-def _box_hint(plant: CondensedPlant, tol: float, cap: int) -> int:
-    r"""A cheap first guess: the first step from which every error component can reach ``[-tol, tol]``.
+def box_reachable(plant: CondensedPlant, tol: float, end: int) -> np.ndarray:
+    r"""Per step ``k = 0..end``: whether every error component can be within ``tol`` at step ``k``.
 
     With the box input, component ``i`` of :math:`e_k` ranges over
-    :math:`f_{k,i} \pm \sum_j |(M_k)_{i,j}|`; the ball needs each within ``tol``. This is
-    a necessary condition (so never above the answer), used only to start the search.
+    :math:`f_{k,i} \pm \sum_j |(M_k)_{i,j}|`; the ball needs each within ``tol``. A
+    ``False`` is a proof that :math:`\|e_k\| \le \varepsilon` is impossible at step ``k``.
     """
-    if np.linalg.norm(plant._states[0] - plant.goal) <= tol:
-        return 0
-    end = min(64, cap)
-    while True:
-        plant._extend(end + 1)
-        spread = np.cumsum(np.abs(np.array(plant._impulse[:end])).sum(axis=2), axis=0)  # sum_j |M_k[i, j]|
-        free = np.array(plant._states[1 : end + 1]) - plant.goal
-        hits = np.flatnonzero(np.all(np.abs(free) - spread <= tol, axis=1))
-        if hits.size:
-            return int(hits[0]) + 1
-        if end >= cap:
-            return 0
-        end = min(2 * end, cap)
+    plant._extend(end + 1)
+    spread = np.cumsum(np.abs(np.array(plant._impulse[:end])).sum(axis=2), axis=0)  # sum_j |M_k[i, j]|
+    free = np.array(plant._states[: end + 1]) - plant.goal
+    ok = np.empty(end + 1, dtype=bool)
+    ok[0] = bool(np.all(np.abs(free[0]) <= tol))
+    ok[1:] = np.all(np.abs(free[1:]) - spread <= tol * (1.0 + 1e-9), axis=1)
+    return ok
+
+
+def _box_hint(ok: np.ndarray) -> int:
+    """The first step from which :func:`box_reachable` holds to the end (only the search's start)."""
+    bad = np.flatnonzero(~ok)
+    return 0 if bad.size == 0 else min(int(bad[-1]) + 1, len(ok) - 1)
 
 
 def _gallop(test: Any, start: int, cap: int) -> int | None:
     """Smallest ``N`` in ``[0, cap]`` with ``test(N)`` for a monotone ``test``, searched outward from ``start``.
 
-    Steps of 1, 2, 4, ... away from ``start`` find a bracket, bisection closes it, so
+    Steps of 1, 2, 4, ... away from ``start`` (upward at least a quarter of the
+    current value) find a bracket, bisection closes it, so
     a good ``start`` costs about two tests and a bad one twice the logarithm of the miss.
     ``None`` if ``test(cap)`` fails.
     """
@@ -211,7 +212,7 @@ def _gallop(test: Any, start: int, cap: int) -> int | None:
         return 0
     lo, step = start, 1
     while lo < cap:
-        probe = min(lo + step, cap)
+        probe = min(lo + max(step, lo // 4), cap)  # at least 25 % up: large answers take few probes
         if test(probe):
             return _first_feasible(test, lo, probe)
         lo, step = probe, 2 * step
@@ -271,7 +272,13 @@ def linear_bracket(
     stats: dict[str, Any] = {"lp_solves": 0, "windows": []}
     solutions: dict[tuple[int, int], np.ndarray] = {}
 
+    reach = [box_reachable(plant, tol, min(128, cap + max_window))]
+
     def upper_ok(N: int) -> bool:
+        while len(reach[0]) <= N + H and len(reach[0]) <= cap + max_window:
+            reach[0] = box_reachable(plant, tol, min(2 * len(reach[0]), cap + max_window))
+        if not reach[0][N : N + H + 1].all():  # some step of the window cannot be in the ball
+            return False
         ok, x, lps = _ball_lp(
             plant, N, N + H, tol * _UPPER_SHRINK, tol * _UPPER_CHECK, True, max_rounds, backend
         )
@@ -285,7 +292,7 @@ def linear_bracket(
         stats["lp_solves"] += lps
         return ok
 
-    start = _box_hint(plant, tol, cap) if hint is None else min(max(int(hint), 0), cap)
+    start = _box_hint(reach[0]) if hint is None else min(max(int(hint), 0), cap)
     while True:
         stats["windows"].append(H)
         n_up = _gallop(upper_ok, start, cap)
