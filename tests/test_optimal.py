@@ -179,6 +179,16 @@ def test_linear_exact_on_random_unstable_plants() -> None:
         env.close()
 
 
+def test_actions_cover_the_env_episode_length() -> None:
+    from fts_gym.evaluation import make_env
+
+    env = make_env("fts_gym/LinearSystem-v0", horizon=12.0)  # 240 steps instead of 100
+    r = minimum_time(env, [1.0, -1.5])
+    assert r.actions.shape == (240, 2)
+    assert run_episode(OraclePolicy(r), env, seed=0, initial_state=[1.0, -1.5]).time_to_goal == r.upper
+    env.close()
+
+
 def test_start_inside_tolerance_is_zero() -> None:
     r = minimum_time("fts_gym/LinearSystem-v0", [0.01, -0.01])
     assert r.lower == r.upper == 0.0
@@ -304,6 +314,8 @@ def test_errors_name_the_problem() -> None:
         minimum_time("fts_gym/ObstacleReaching-v0", [4.0, 7.5])
     with pytest.raises(TypeError, match="fts_gym env"):
         minimum_time(gym.make("CartPole-v1"), [0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(NotImplementedError, match="planar"):
+        minimum_time("fts_gym/ObstacleReaching-v0", [0.0, 0.0, 0.0], n=3)
     with pytest.raises(ValueError, match="backend"):
         minimum_time("fts_gym/LinearSystem-v0", [1.0, 1.0], backend="cplex")
 
