@@ -37,4 +37,13 @@ def make_expert(env_or_id: Any, **gains: Any) -> Any:
     return _make_expert(env_or_id, **gains)
 
 
+def __getattr__(name: str) -> Any:
+    """Lazy submodules: ``fts_gym.sb3`` (imports stable-baselines3 and torch) loads on first access only."""
+    if name == "sb3":
+        import importlib
+
+        return importlib.import_module("fts_gym.sb3")
+    raise AttributeError(f"module 'fts_gym' has no attribute {name!r}")
+
+
 __all__ = ["ENV_IDS", "__version__", "make_expert"]

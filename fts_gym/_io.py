@@ -27,11 +27,15 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(
+            fd, _new_file_mode(target)
+        )  # mkstemp creates 0600; a result file is as readable as any other
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+        fsync_dir(target.parent)  # make the rename itself durable
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -73,3 +77,69 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serializable: {value!r}")
+
+
+def _new_file_mode(target: Path) -> int:
+    """Mode of an existing ``target``, else ``0o666`` less the process umask (what ``open`` would give)."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
+def remove_stale_tmp(directory: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files ``.<name>.*.tmp`` that an interrupted atomic write left in ``directory``.
+
+    Call it only on a directory this process writes alone (a run directory, a
+    results directory at the start of a run). Returns the removed paths.
+    """
+    removed = []
+    root = Path(directory)
+    if root.is_dir():
+        for path in root.glob(".*.tmp"):
+            if path.is_file():
+                path.unlink(missing_ok=True)
+                removed.append(path)
+    return removed
+
+
+def check_writable_dir(path: str | os.PathLike[str], what: str = "output directory") -> Path:
+    """Check, before any work, that ``path`` is or can become a directory this process can write in.
+
+    Nothing is created: the nearest existing ancestor must be a directory in
+    which a temporary file can be made (this catches read-only mounts and
+    pseudo file systems such as ``/proc`` even for root).
+
+    Raises
+    ------
+    ValueError
+        ``path`` (or an ancestor) is a file, or the directory cannot be written;
+        the message names ``what`` and quotes the path.
+    """
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is an existing file, not a directory")
+    ancestor = target.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"{what} {str(path)!r} lies under {str(ancestor)!r}, which is a file")
+    try:
+        with tempfile.TemporaryFile(dir=ancestor):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"{what} {str(path)!r} cannot be written: {str(ancestor)!r}: {exc.strerror}"
+        ) from None
+    return target
+
+
+def check_writable_file(path: str | os.PathLike[str], what: str = "output file") -> Path:
+    """Like :func:`check_writable_dir` for a file to be (over)written: ``path`` must not be a directory."""
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a directory, not a file")
+    check_writable_dir(target.parent, what=f"directory of {what}")
+    return target

@@ -2,8 +2,13 @@
 
 Each subcommand has one ``_add_<name>`` function that declares its arguments
 and one ``_run_<name>`` function that calls the library; no logic lives here.
-Errors a user can cause (bad ids, malformed JSON, bad values) end with exit
-code 2 and one line on stderr, never a traceback.
+Errors a user can cause (bad ids, malformed JSON, bad values, an output path
+that cannot be written) are checked before any work starts and end with exit
+code 2 and one line on stderr, never a traceback. Only :class:`UsageError` is
+turned into that line: each ``_run_<name>`` converts the library's validation
+errors of its own checking step (``prepare``, ``plan_comparison``, building the
+env) into it, so a ``ValueError`` raised later, inside the work, is a bug and
+keeps its traceback. Ctrl-C prints one line and exits 130.
 """
 
 from __future__ import annotations
@@ -37,6 +42,28 @@ def check_env_id(env_id: str) -> str:
     if env_id not in ENV_IDS:
         raise UsageError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
     return env_id
+
+
+def user_errors(what: str = "") -> Any:
+    """Context manager: a ``ValueError``/``TypeError`` inside becomes a :class:`UsageError` (prefixed ``what``)."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def convert() -> Any:
+        try:
+            yield
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"{what}{exc}") from None
+
+    return convert()
+
+
+def check_out_dir(path: str, option: str = "--out") -> None:
+    """:class:`UsageError` unless ``path`` is or can become a writable directory (nothing is created)."""
+    from fts_gym._io import check_writable_dir
+
+    with user_errors():
+        check_writable_dir(path, option)
 
 
 def non_negative_int(text: str) -> int:
@@ -83,7 +110,7 @@ def _add_rollout(sub: Any) -> None:
         help="short random-policy rollout of each env (smoke test)",
         description="Roll out a uniformly random policy for one episode on each env and print a line per env.",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the env reset and the action space")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of the env reset and the action space (>= 0)")
     p.add_argument("--steps", type=positive_int, default=100, help="maximum steps per env")
     p.set_defaults(func=_run_rollout)
 
@@ -93,10 +120,11 @@ def _run_rollout(args: argparse.Namespace) -> int:
 
     from fts_gym import ENV_IDS
 
+    seed = _int_option("--seed", args.seed, 0)
     for env_id in ENV_IDS:
         env = gym.make(env_id)
-        env.reset(seed=args.seed)
-        env.action_space.seed(args.seed)
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
         total, steps, info = 0.0, 0, {}
         for steps in range(1, args.steps + 1):  # noqa: B007 (read after the loop)
             _, reward, terminated, truncated, info = env.step(env.action_space.sample())
@@ -117,7 +145,7 @@ def _add_baseline(sub: Any) -> None:
         help="evaluate the paper's expert controller on an env (or all) and write episodes.csv + summary.json",
         description=(
             "Run the analytic expert (fts_gym.make_expert) for N seeded episodes, print a table of the metrics "
-            "(median [95%% bootstrap CI]) and write episodes.csv and summary.json. Episode i is reset with seed S+i, "
+            "(median [95% bootstrap CI]) and write episodes.csv and summary.json. Episode i is reset with seed S+i, "
             "so any policy evaluated with the same seed sees the same initial states."
         ),
     )
@@ -176,32 +204,69 @@ def _resolve_env_ids(text: str) -> list[str]:
     return [check_env_id(text)]
 
 
-def _run_baseline(args: argparse.Namespace) -> int:
+#: Longest episode ``--horizon`` accepts: one day of simulated time.
+MAX_HORIZON = 86_400.0
+
+
+def _horizon_option(text: str | None) -> float | None:
+    """``--horizon`` in seconds: a finite number > 0 and at most :data:`MAX_HORIZON` (``dt`` is checked per env)."""
     import math
+
+    if text is None:
+        return None
+    try:
+        horizon = float(text)
+    except ValueError:
+        raise UsageError(f"--horizon expects a number of seconds, got {text!r}") from None
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise UsageError(f"--horizon must be > 0, got {text!r}")
+    if horizon > MAX_HORIZON:
+        raise UsageError(f"--horizon must be at most one day ({MAX_HORIZON:g} s), got {text!r}")
+    return horizon
+
+
+def _check_baseline_setup(
+    env_ids: list[str],
+    dirs: list[Any],
+    env_kwargs: dict[str, Any] | None,
+    gains: dict[str, Any] | None,
+    horizon: float | None,
+) -> None:
+    """Before any episode: the output directories, the env kwargs and gains (by building each env and expert once), ``horizon >= dt``."""
+    from fts_gym.evaluation import make_expert_env
+
+    for out in dirs:
+        check_out_dir(str(out))
+    for env_id in env_ids:
+        with user_errors():
+            env, _ = make_expert_env(env_id, env_kwargs, gains)
+        dt = float(env.unwrapped.dt)
+        env.close()
+        if horizon is not None and horizon < dt:
+            raise UsageError(
+                f"--horizon must be at least one step dt = {dt:g} s of {env_id}, got {horizon:g}"
+            )
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fts_gym.evaluation import format_table, run_baseline, short_name
 
     env_ids = _resolve_env_ids(args.env_id)
     episodes = _int_option("--episodes", args.episodes, 1)
-    seed = _int_option("--seed", args.seed, None)
+    seed = _int_option("--seed", args.seed, 0)
     env_kwargs = parse_json_object(args.env_kwargs, "--env-kwargs") if args.env_kwargs is not None else None
     gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
     if len(env_ids) > 1 and (env_kwargs or gains):
         raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
-    horizon = None
-    if args.horizon is not None:
-        try:
-            horizon = float(args.horizon)
-        except ValueError:
-            raise UsageError(f"--horizon expects a number of seconds, got {args.horizon!r}") from None
-        if not (math.isfinite(horizon) and horizon > 0):
-            raise UsageError(f"--horizon must be > 0, got {args.horizon!r}")
+    horizon = _horizon_option(args.horizon)
     if len(env_ids) == 1:
         dirs = [Path(args.out) if args.out else Path("baselines/results") / short_name(env_ids[0])]
     else:
         root = Path(args.out or "baselines/results")
         dirs = [root / short_name(e) for e in env_ids]
+    _check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
     bar = _progress_bar(len(env_ids) * episodes)
     summaries = {}
     try:
@@ -275,7 +340,8 @@ def _add_figures(sub: Any) -> None:
 
 def _run_figures(args: argparse.Namespace) -> int:
     episodes = _int_option("--episodes", args.episodes, 1)
-    seed = _int_option("--seed", args.seed, None)
+    seed = _int_option("--seed", args.seed, 0)
+    check_out_dir(args.out)
     import importlib.util
 
     if importlib.util.find_spec("matplotlib") is None:
@@ -295,9 +361,10 @@ def _add_train(sub: Any) -> None:
         help="train PPO on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
         description=(
             "Train stable-baselines3 PPO on ENV_ID with the hyperparameters of train/hyperparams/ppo.yml (rl-zoo3 format). "
-            "The run goes to OUT/<env>/seed_<S>: model.zip beside vecnormalize.pkl, periodic checkpoints, the learning curve. "
-            "Every file is written atomically; --resume continues from the newest complete checkpoint after a kill. "
-            "Needs the 'train' extra."
+            "The run goes to OUT/<env>/seed_<S>: model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
+            "the learning curve. Every file is written atomically; --resume continues from the newest complete "
+            "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models contain pickled objects: "
+            "resume or load only runs you trust. Needs the 'train' extra."
         ),
     )
     p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
@@ -347,26 +414,34 @@ def _run_train(args: argparse.Namespace) -> int:
     if args.algo != "ppo":
         raise UsageError(f"unknown --algo {args.algo!r}; only 'ppo' is configured")
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
-    seed = _int_option("--seed", args.seed, None)
+    seed = _int_option("--seed", args.seed, 0)
     every = (
         None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
     )
-    from fts_gym.training.train import stderr_log, train
+    import torch
 
-    result = train(
-        env_id,
-        algo=args.algo,
-        timesteps=timesteps,
-        seed=seed,
-        out=args.out,
-        resume=args.resume,
-        quick=args.quick,
-        hyperparams_path=args.hyperparams,
-        checkpoint_every=every,
-        progress_bar=not args.no_progress and sys.stderr.isatty(),
-        log=stderr_log,
-        vector=args.vector,
-    )
+    from fts_gym.training.session import start_or_resume
+    from fts_gym.training.train import prepare, stderr_log, train_planned
+
+    torch.set_num_threads(1)
+    with (
+        user_errors()
+    ):  # the checking steps: arguments, run directory, hyperparameters, building env and model
+        plan = prepare(
+            env_id,
+            algo=args.algo,
+            timesteps=timesteps,
+            seed=seed,
+            out=args.out,
+            resume=args.resume,
+            quick=args.quick,
+            hyperparams_path=args.hyperparams,
+            checkpoint_every=every,
+            vector=args.vector,
+            progress_bar=not args.no_progress and sys.stderr.isatty(),
+        )
+        session = None if plan.already_done else start_or_resume(plan, stderr_log)
+    result = train_planned(plan, stderr_log, session)
     stats = (
         f" (VecNormalize: {result.vecnormalize_path})"
         if result.vecnormalize_path.is_file()
@@ -405,7 +480,10 @@ def _add_compare(sub: Any) -> None:
         description=(
             "For each env: train (or reuse) PPO for each seed, evaluate the expert and every PPO seed on the same seeded "
             "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
-            "Jobs run in parallel over --jobs local processes. Needs the 'train' and 'plot' extras."
+            "Jobs run in parallel over --jobs local processes. An interrupted comparison (Ctrl-C, a kill) is resumed "
+            "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
+            "checkpoint, and comparison.json says which. SB3 .zip models in --models contain pickled objects: "
+            "use only model folders you trust. Needs the 'train' and 'plot' extras."
         ),
     )
     p.add_argument(
@@ -474,22 +552,23 @@ def _run_compare(args: argparse.Namespace) -> int:
         args.models = "runs/quick/models" if args.quick else "train/models"
     from pathlib import Path
 
-    from fts_gym.training.compare import compare
+    from fts_gym.training.compare import plan_comparison, run_comparison
     from fts_gym.training.train import stderr_log
 
-    result = compare(
-        envs,
-        seeds=seeds,
-        episodes=episodes,
-        timesteps=timesteps,
-        jobs=jobs,
-        out=args.out,
-        models=args.models,
-        quick=args.quick,
-        hyperparams_path=args.hyperparams,
-        command=_compare_command(args),
-        log=stderr_log,
-    )
+    with user_errors():
+        plan = plan_comparison(
+            envs,
+            seeds=seeds,
+            episodes=episodes,
+            timesteps=timesteps,
+            jobs=jobs,
+            out=args.out,
+            models=args.models,
+            quick=args.quick,
+            hyperparams_path=args.hyperparams,
+            command=_compare_command(args),
+        )
+    result = run_comparison(plan, log=stderr_log)
     for env_id, per_policy in result["summaries"].items():
         cells = []
         for name in ("expert", "ppo"):
@@ -550,6 +629,10 @@ def _run_bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if not sizes or min(sizes) < 1:
         raise UsageError(f"--sizes must be integers >= 1, got {args.sizes!r}")
+    from fts_gym._io import check_writable_file
+
+    with user_errors():
+        check_writable_file(args.out, "--out")
     bench_args = BenchArgs(groups=groups, envs=envs, sizes=sizes, rounds=args.rounds)
     if args.quick:
         bench_args = BenchArgs(
@@ -606,12 +689,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"fts-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, TypeError) as exc:
-        # Validation errors from the library quote the bad value; show them as one line.
-        print(f"fts-gym {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        print(f"fts-gym {args.command}: interrupted", file=sys.stderr)
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C while exiting changes nothing
+        hint = (
+            " (finished checkpoints kept; run the same command again to resume)"
+            if args.command
+            in (
+                "train",
+                "compare",
+            )
+            else ""
+        )
+        print(f"fts-gym {args.command}: interrupted{hint}", file=sys.stderr, flush=True)
         return 130
 
 

@@ -3,10 +3,20 @@
 Importing this package imports nothing heavy; :mod:`torch` and
 :mod:`stable_baselines3` load when a function that needs them runs
 (``import fts_gym`` never imports torch).
+
+Modules: :mod:`~fts_gym.training.hyperparams` (the rl-zoo3 file, parsed without
+``eval``), :mod:`~fts_gym.training.rundir` (checkpoints on disk),
+:mod:`~fts_gym.training.vecnorm` (normalization statistics as arrays),
+:mod:`~fts_gym.training.train` (``train``: prepare, start or resume, train,
+finish), :mod:`~fts_gym.training.compare`, :mod:`~fts_gym.training.predictor`,
+:mod:`~fts_gym.training.jobs`. The training function is
+``fts_gym.training.train.train``; the package does not re-export it, so that
+``fts_gym.training.train`` is always the module.
 """
 
 from fts_gym.training.jobs import JobRunner, LocalProcessRunner, SerialRunner, make_runner
-from fts_gym.training.train import TrainResult, list_checkpoints, newest_checkpoint, run_dir_for, train
+from fts_gym.training.rundir import list_checkpoints, newest_checkpoint, run_dir_for
+from fts_gym.training.train import TrainResult
 
 __all__ = [
     "JobRunner",
@@ -17,5 +27,4 @@ __all__ = [
     "make_runner",
     "newest_checkpoint",
     "run_dir_for",
-    "train",
 ]

@@ -30,16 +30,16 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from fts_gym.training.jobs import make_runner
-from fts_gym.training.train import (
-    QUICK_TIMESTEPS,
-    final_model,
-    newest_checkpoint,
-    round_to_rollouts,
-    run_dir_for,
-    train,
+from fts_gym._io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    check_writable_dir,
+    remove_stale_tmp,
 )
+from fts_gym.training.jobs import make_runner
+from fts_gym.training.rundir import final_model, newest_checkpoint, round_to_rollouts, run_dir_for
+from fts_gym.training.train import QUICK_TIMESTEPS, train
 
 #: Seed of episode 0 of every evaluation (far from the training seeds' env seeds).
 EVAL_SEED = 1_000_000
@@ -64,6 +64,10 @@ class PolicyRun:
     curve: list[dict[str, float]] = field(default_factory=list)
     train_wall_time: float | None = None
     run_dir: str | None = None
+    #: Steps of the checkpoint this session resumed from (``None``: trained from scratch or reused).
+    resumed_from: int | None = None
+    #: The finished run was found on disk and only evaluated.
+    reused: bool = False
 
 
 # ---------------------------------------------------------------------- jobs (top-level: picklable)
@@ -77,38 +81,46 @@ def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, A
     return Path(models) / f"{total}steps-{digest}"
 
 
+def _train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
+    """``train`` arguments of a job: resume when the run has a checkpoint, else (re)start it."""
+    run_dir = run_dir_for(spec["models_out"], spec["env_id"], spec["seed"])
+    return dict(
+        timesteps=spec["total"],
+        seed=spec["seed"],
+        out=spec["models_out"],
+        resume=newest_checkpoint(run_dir) is not None,
+        hyperparams_path=spec.get("hyperparams_path"),
+        progress_bar=False,
+    )
+
+
 def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
-    """Train (or reuse / resume) one PPO seed, then evaluate it on the paired episodes."""
+    """Train (or reuse / resume / restart) one PPO seed, then evaluate it on the paired episodes."""
     import torch
 
     from fts_gym.evaluation import evaluate
     from fts_gym.training.predictor import load_predictor
 
     torch.set_num_threads(1)
-    env_id, seed, out = spec["env_id"], spec["seed"], spec["models_out"]
-    run_dir = run_dir_for(out, env_id, seed)
+    env_id, seed = spec["env_id"], spec["seed"]
+    run_dir = run_dir_for(spec["models_out"], env_id, seed)
     done = final_model(run_dir)
     if done is not None and done.num_timesteps >= spec["total"]:
-        curve, wall, steps = (
-            list(done.state.get("curve", [])),
-            float(done.state.get("wall_time", math.nan)),
-            done.num_timesteps,
-        )
+        curve = list(done.state.get("curve", []))
+        wall, steps, resumed_from = float(done.state.get("wall_time", math.nan)), done.num_timesteps, None
     else:
-        resume = newest_checkpoint(run_dir) is not None
-        result = train(
-            env_id,
-            timesteps=spec["total"],
-            seed=seed,
-            out=out,
-            resume=resume,
-            hyperparams_path=spec.get("hyperparams_path"),
-            progress_bar=False,
+        result = train(env_id, **_train_arguments(spec))
+        curve, wall, steps, resumed_from = (
+            result.curve,
+            result.wall_time,
+            result.num_timesteps,
+            result.resumed_from,
         )
-        curve, wall, steps = result.curve, result.wall_time, result.num_timesteps
     predictor = load_predictor(run_dir, name=f"ppo_seed{seed}")
     episodes = evaluate(predictor, env_id, spec["episodes"], seed=spec["eval_seed"])
-    return PolicyRun(env_id, f"ppo_seed{seed}", "ppo", episodes, seed, steps, curve, wall, str(run_dir))
+    run = PolicyRun(env_id, f"ppo_seed{seed}", "ppo", episodes, seed, steps, curve, wall, str(run_dir))
+    run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
+    return run
 
 
 def expert_job(spec: dict[str, Any]) -> PolicyRun:
@@ -119,7 +131,155 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
     return PolicyRun(spec["env_id"], "expert", "expert", episodes)
 
 
-# ---------------------------------------------------------------------- compare
+# ---------------------------------------------------------------------- compare: plan, run, write
+@dataclass
+class ComparePlan:
+    """A checked comparison: its jobs and where the results go (see :func:`plan_comparison`)."""
+
+    envs: list[str]
+    seeds: list[int]
+    episodes: int
+    eval_seed: int
+    jobs: int
+    out: Path
+    specs: list[dict[str, Any]]
+    command: str | None = None
+
+
+def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
+    if not seeds:
+        raise ValueError("seeds must name at least one training seed")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
+    for name, value in (("episodes", episodes), ("timesteps", timesteps), ("jobs", jobs)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+
+def _ppo_specs(
+    env_id: str,
+    seeds: list[int],
+    common: dict[str, Any],
+    timesteps: int | None,
+    quick: bool,
+    models: str | os.PathLike[str],
+) -> list[dict[str, Any]]:
+    """One job per seed; each is checked by :func:`~fts_gym.training.train.prepare` (which writes nothing)."""
+    from fts_gym.training.hyperparams import interpret, raw_hyperparams
+    from fts_gym.training.train import prepare
+
+    raw = raw_hyperparams(env_id, common["hyperparams_path"])
+    hp = interpret(raw, where=f"hyperparameters of {env_id}")
+    requested = timesteps if timesteps is not None else (QUICK_TIMESTEPS if quick else hp.n_timesteps)
+    total = round_to_rollouts(requested, hp.rollout_size)
+    models_out = str(models_dir_for(models, env_id, raw, total))
+    specs = [dict(common, env_id=env_id, seed=seed, total=total, models_out=models_out) for seed in seeds]
+    for spec in specs:
+        prepare(env_id, **{k: v for k, v in _train_arguments(spec).items() if k != "progress_bar"})
+    return specs
+
+
+def plan_comparison(
+    envs: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    episodes: int | None = None,
+    timesteps: int | None = None,
+    jobs: int = 1,
+    out: str | os.PathLike[str] = "train/results",
+    models: str | os.PathLike[str] = "train/models",
+    quick: bool = False,
+    eval_seed: int = EVAL_SEED,
+    hyperparams_path: str | os.PathLike[str] | None = None,
+    command: str | None = None,
+) -> ComparePlan:
+    """Check every argument, output directory, hyperparameter file and run directory; write nothing.
+
+    The parameters are those of :func:`compare`.
+
+    Raises
+    ------
+    ValueError
+        Any of them is wrong (the message names it).
+    """
+    from fts_gym import ENV_IDS
+
+    envs = list(envs or ENV_IDS)
+    for env_id in envs:
+        if env_id not in ENV_IDS:
+            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+    seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
+    episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
+    _check_counts(seeds, episodes, timesteps, jobs)
+    check_writable_dir(out, "results directory")
+    check_writable_dir(models, "models directory")
+    common = dict(
+        episodes=episodes,
+        eval_seed=eval_seed,
+        hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
+    )
+    specs = [spec for env_id in envs for spec in _ppo_specs(env_id, seeds, common, timesteps, quick, models)]
+    # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
+    specs.sort(key=lambda s: -s["total"])
+    return ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command)
+
+
+def _job_label(run: PolicyRun, label: str) -> str:
+    if run.reused:
+        return f"{label} (reused)"
+    if run.resumed_from is not None:
+        return f"{label} (resumed from {run.resumed_from} steps)"
+    return label
+
+
+def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> list[PolicyRun]:
+    """Run every PPO and expert job of ``plan``; runs come back in table order.
+
+    A ``KeyboardInterrupt`` (or a failing job) stops the runner at once
+    (:meth:`~fts_gym.training.jobs.JobRunner.shutdown` with ``wait=False``);
+    finished checkpoints stay on disk and the next call resumes from them.
+    """
+    say = log or (lambda message: None)
+    started = time.perf_counter()
+    runs: list[PolicyRun] = []
+    with make_runner(plan.jobs) as runner:
+        futures = {
+            runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
+            for spec in plan.specs
+        }
+        for env_id in plan.envs:
+            spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed)
+            futures[runner.submit(expert_job, spec)] = f"{env_id} expert"
+        for i, future in enumerate(runner.as_completed(futures), 1):
+            run = future.result()
+            runs.append(run)
+            rate = float(np.mean([ep.success for ep in run.episodes]))
+            say(
+                f"[{i}/{len(futures)}] {_job_label(run, futures[future])}: success {100 * rate:.0f}% "
+                f"({time.perf_counter() - started:.0f} s)"
+            )
+    order = {env_id: i for i, env_id in enumerate(plan.envs)}
+    runs.sort(
+        key=lambda r: (order[r.env_id], r.kind != "expert", -1 if r.train_seed is None else r.train_seed)
+    )
+    return runs
+
+
+def run_comparison(plan: ComparePlan, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the jobs of a checked plan and write the result files (see :func:`compare`)."""
+    started = time.perf_counter()
+    runs = run_jobs(plan, log)
+    return write_results(
+        runs,
+        plan.out,
+        wall_time=time.perf_counter() - started,
+        seeds=plan.seeds,
+        episodes=plan.episodes,
+        eval_seed=plan.eval_seed,
+        command=plan.command,
+        log=log,
+    )
+
+
 def compare(
     envs: Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
@@ -152,7 +312,8 @@ def compare(
     out : path-like
         Directory of the results.
     models : path-like
-        Directory of the trained runs (reused across calls).
+        Directory of the trained runs (reused across calls; an interrupted run
+        is resumed from its newest checkpoint, one without a checkpoint restarted).
     quick : bool
         Small budget for smoke tests.
     eval_seed : int
@@ -169,82 +330,10 @@ def compare(
     dict
         ``{"summaries": {env_id: {policy: summary}}, "wall_time": seconds, "files": [...]}``.
     """
-    from fts_gym import ENV_IDS
-    from fts_gym.training.hyperparams import interpret, raw_hyperparams
-
-    say = log or (lambda message: None)
-    envs = list(envs or ENV_IDS)
-    for env_id in envs:
-        if env_id not in ENV_IDS:
-            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
-    seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
-    if not seeds:
-        raise ValueError("seeds must name at least one training seed")
-    if len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds must be distinct, got {seeds}")
-    episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if timesteps is not None and (
-        isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps < 1
-    ):
-        raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
-
-    specs: list[dict[str, Any]] = []
-    for env_id in envs:
-        raw = raw_hyperparams(env_id, hyperparams_path)
-        hp = interpret(raw, where=f"hyperparameters of {env_id}")
-        requested = timesteps if timesteps is not None else (QUICK_TIMESTEPS if quick else hp.n_timesteps)
-        total = round_to_rollouts(requested, hp.rollout_size)
-        models_out = str(models_dir_for(models, env_id, raw, total))
-        for seed in seeds:
-            specs.append(
-                dict(
-                    env_id=env_id,
-                    seed=seed,
-                    total=total,
-                    models_out=models_out,
-                    episodes=episodes,
-                    eval_seed=eval_seed,
-                    hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
-                )
-            )
-    # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
-    specs.sort(key=lambda s: -s["total"])
-
-    started = time.perf_counter()
-    runs: list[PolicyRun] = []
-    with make_runner(jobs) as runner:
-        futures = {
-            runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
-            for spec in specs
-        }
-        for env_id in envs:
-            futures[
-                runner.submit(expert_job, dict(env_id=env_id, episodes=episodes, eval_seed=eval_seed))
-            ] = f"{env_id} expert"
-        for i, future in enumerate(runner.as_completed(futures), 1):
-            run = future.result()
-            runs.append(run)
-            rate = float(np.mean([ep.success for ep in run.episodes]))
-            say(
-                f"[{i}/{len(futures)}] {futures[future]}: success {100 * rate:.0f}% ({time.perf_counter() - started:.0f} s)"
-            )
-    wall = time.perf_counter() - started
-    order = {env_id: i for i, env_id in enumerate(envs)}
-    runs.sort(
-        key=lambda r: (order[r.env_id], r.kind != "expert", r.train_seed if r.train_seed is not None else -1)
+    plan = plan_comparison(
+        envs, seeds, episodes, timesteps, jobs, out, models, quick, eval_seed, hyperparams_path, command
     )
-    return write_results(
-        runs,
-        out,
-        wall_time=wall,
-        seeds=seeds,
-        episodes=episodes,
-        eval_seed=eval_seed,
-        command=command,
-        log=say,
-    )
+    return run_comparison(plan, log)
 
 
 # ---------------------------------------------------------------------- outputs
@@ -264,6 +353,7 @@ def write_results(
     say = log or (lambda message: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_tmp(out)
     envs = list(dict.fromkeys(r.env_id for r in runs))
     summaries: dict[str, dict[str, Any]] = {}
     for env_id in envs:
@@ -296,6 +386,8 @@ def write_results(
                             "train_seed": r.train_seed,
                             "num_timesteps": r.train_timesteps,
                             "train_wall_time": r.train_wall_time,
+                            "resumed_from": r.resumed_from,
+                            "reused": r.reused,
                             "curve": r.curve,
                         }
                         for r in runs

@@ -7,10 +7,14 @@ follows rl-zoo3's ``ExperimentManager`` so the same file works with
 * ``n_envs`` (default 1) and ``n_timesteps`` (a number, ``!!float 3e5`` allowed) are
   removed; the rest goes to the algorithm's constructor;
 * ``normalize``: ``true``/``false`` or a string such as
-  ``"dict(norm_obs=True, norm_reward=True)"`` evaluated to ``VecNormalize`` keyword
-  arguments, to which the algorithm's ``gamma`` is added;
+  ``"dict(norm_obs=True, norm_reward=True)"`` (or a YAML mapping) giving ``VecNormalize``
+  keyword arguments, to which the algorithm's ``gamma`` is added;
 * ``policy_kwargs``: a string such as ``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``
-  evaluated with ``nn`` = :mod:`torch.nn`;
+  (or a YAML mapping with ``activation_fn: nn.Tanh``).
+
+Strings are parsed by :func:`parse_expression`, a whitelist (literals,
+``dict(...)``, ``nn.<Activation>``), never evaluated: a hyperparameter file or a
+run's ``config.json`` cannot run code.
 * ``learning_rate`` / ``clip_range``: a number or ``"lin_<value>"`` (linear decay to 0).
 """
 
@@ -104,26 +108,119 @@ class Hyperparams:
         return int(self.raw.get("n_steps", 2048)) * self.n_envs
 
 
-def _eval_expression(text: str, key: str) -> Any:
-    from torch import nn
+#: The ``torch.nn`` activation classes a ``policy_kwargs`` string may name as ``nn.<Name>``.
+ACTIVATIONS = (
+    "CELU",
+    "ELU",
+    "GELU",
+    "Hardsigmoid",
+    "Hardswish",
+    "Hardtanh",
+    "Identity",
+    "LeakyReLU",
+    "LogSigmoid",
+    "Mish",
+    "PReLU",
+    "ReLU",
+    "ReLU6",
+    "RReLU",
+    "SELU",
+    "SiLU",
+    "Sigmoid",
+    "Softplus",
+    "Softsign",
+    "Tanh",
+    "Tanhshrink",
+)
+
+
+def parse_expression(text: str, key: str) -> Any:
+    """Parse rl-zoo3's ``dict(...)`` strings without running them.
+
+    Accepted: Python literals (numbers, strings, ``True``/``False``/``None``,
+    lists, tuples, ``{...}`` dicts), ``dict(name=value, ...)`` calls with such
+    values, and ``nn.<Activation>`` for the classes in :data:`ACTIVATIONS`
+    (mapped to :mod:`torch.nn`). Nothing is evaluated: the text is parsed
+    with :func:`ast.parse` and only these node types are walked.
+
+    Parameters
+    ----------
+    text : str
+        The value as written, e.g. ``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``.
+    key : str
+        The hyperparameter's name, quoted in errors.
+
+    Raises
+    ------
+    ValueError
+        Anything else (names, attribute chains, other calls, operators), naming
+        ``key`` and quoting ``text``.
+    """
+    import ast
 
     try:
-        return eval(
-            text,
-            {
-                "__builtins__": {},
-                "dict": dict,
-                "list": list,
-                "tuple": tuple,
-                "nn": nn,
-                "True": True,
-                "False": False,
-            },
-        )
-    except Exception as exc:
+        tree = ast.parse(text.strip(), mode="eval")
+    except RecursionError:
+        raise ValueError(f"hyperparameter {key}={text[:80]!r}... is nested too deeply") from None
+    except SyntaxError as exc:
+        raise ValueError(f"hyperparameter {key}={text!r} is not valid syntax ({exc.msg})") from None
+    try:
+        return _literal(tree.body)
+    except RecursionError:
+        raise ValueError(f"hyperparameter {key}={text[:80]!r}... is nested too deeply") from None
+    except _Refused as exc:
         raise ValueError(
-            f"hyperparameter {key}={text!r} could not be evaluated ({type(exc).__name__}: {exc})"
+            f"hyperparameter {key}={text!r} is not allowed: {exc} (only literals, dict(...) and "
+            f"nn.<Activation> with an activation from fts_gym.training.hyperparams.ACTIVATIONS)"
         ) from None
+
+
+class _Refused(Exception):
+    """A node outside the whitelist of :func:`parse_expression`."""
+
+
+def _literal(node: Any) -> Any:
+    import ast
+
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool, type(None))):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        value = _literal(node.operand)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _Refused("a sign applies to numbers only")
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        items = [_literal(e) for e in node.elts]
+        return items if isinstance(node, ast.List) else tuple(items)
+    if isinstance(node, ast.Dict):
+        if any(k is None for k in node.keys):
+            raise _Refused("** in a dict")
+        return {_literal(k): _literal(v) for k, v in zip(node.keys, node.values)}
+    if isinstance(node, ast.Call):
+        return _dict_call(node)
+    if isinstance(node, ast.Attribute):
+        return _activation(node)
+    raise _Refused(f"{type(node).__name__} nodes are not literals")
+
+
+def _dict_call(node: Any) -> dict[str, Any]:
+    import ast
+
+    if not (isinstance(node.func, ast.Name) and node.func.id == "dict") or node.args:
+        raise _Refused("the only call allowed is dict(name=value, ...)")
+    if any(kw.arg is None for kw in node.keywords):
+        raise _Refused("** in dict(...)")
+    return {kw.arg: _literal(kw.value) for kw in node.keywords}
+
+
+def _activation(node: Any) -> Any:
+    import ast
+
+    if not (isinstance(node.value, ast.Name) and node.value.id == "nn") or node.attr not in ACTIVATIONS:
+        raise _Refused(f"attribute {ast.unparse(node)!r} is not nn.<Activation>")
+    from torch import nn
+
+    return getattr(nn, node.attr)
 
 
 def linear_schedule(initial_value: float) -> Callable[[float], float]:
@@ -135,6 +232,10 @@ def linear_schedule(initial_value: float) -> Callable[[float], float]:
     return schedule
 
 
+#: ``VecNormalize`` keyword arguments a ``normalize`` entry may set.
+NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
+
+
 def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparams:
     """Turn a raw entry into :class:`Hyperparams` (rl-zoo3's preprocessing).
 
@@ -143,6 +244,8 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparam
     ValueError
         An unsupported key, a malformed schedule, normalize or policy_kwargs value.
     """
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where} must be a mapping, got {raw!r}")
     hp = copy.deepcopy(raw)
     bad = [k for k in UNSUPPORTED_KEYS if k in hp]
     if bad:
@@ -150,42 +253,77 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparam
     n_envs = hp.pop("n_envs", 1)
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"{where}: n_envs must be an integer >= 1, got {n_envs!r}")
-    if "n_timesteps" not in hp:
-        raise ValueError(f"{where}: n_timesteps is required")
-    try:
-        n_timesteps = int(float(hp.pop("n_timesteps")))
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: n_timesteps must be a number, got {raw['n_timesteps']!r}") from None
-    if n_timesteps < 1:
-        raise ValueError(f"{where}: n_timesteps must be >= 1, got {raw['n_timesteps']!r}")
-    normalize: dict[str, Any] | None = None
-    if "normalize" in hp:
-        value = hp.pop("normalize")
-        if isinstance(value, str):
-            value = _eval_expression(value, "normalize")
-        if value is True:
-            normalize = {}
-        elif isinstance(value, dict):
-            normalize = dict(value)
-        elif value is not False:
-            raise ValueError(
-                f"{where}: normalize must be true, false or a dict(...) string, got {raw['normalize']!r}"
-            )
-        if normalize is not None and "gamma" in hp:
-            normalize["gamma"] = hp["gamma"]
-    if isinstance(hp.get("policy_kwargs"), str):
-        hp["policy_kwargs"] = _eval_expression(hp["policy_kwargs"], "policy_kwargs")
+    n_timesteps = _n_timesteps(hp, where)
+    normalize = _normalize_kwargs(hp, where)
+    if "policy_kwargs" in hp:
+        hp["policy_kwargs"] = _policy_kwargs(hp["policy_kwargs"], where)
     for key in SCHEDULE_KEYS:
         if isinstance(hp.get(key), str):
-            kind, _, value = hp[key].partition("_")
-            try:
-                start = float(value)
-            except ValueError:
-                start = None
-            if kind != "lin" or start is None:
-                raise ValueError(f"{where}: {key} must be a number or 'lin_<number>', got {hp[key]!r}")
-            hp[key] = linear_schedule(start)
+            hp[key] = _schedule(hp[key], key, where)
+    n_steps = hp.get("n_steps", 2048)
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+        raise ValueError(f"{where}: n_steps must be an integer >= 1, got {n_steps!r}")
     hp.setdefault("policy", "MlpPolicy")
     return Hyperparams(
         raw=copy.deepcopy(raw), n_envs=n_envs, n_timesteps=n_timesteps, normalize=normalize, algo_kwargs=hp
     )
+
+
+def _n_timesteps(hp: dict[str, Any], where: str) -> int:
+    if "n_timesteps" not in hp:
+        raise ValueError(f"{where}: n_timesteps is required")
+    text = hp.pop("n_timesteps")
+    try:
+        if isinstance(text, bool):
+            raise TypeError
+        value = float(text)
+        n_timesteps = int(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{where}: n_timesteps must be a number, got {text!r}") from None
+    if n_timesteps < 1:
+        raise ValueError(f"{where}: n_timesteps must be >= 1, got {text!r}")
+    return n_timesteps
+
+
+def _normalize_kwargs(hp: dict[str, Any], where: str) -> dict[str, Any] | None:
+    if "normalize" not in hp:
+        return None
+    text = hp.pop("normalize")
+    value = parse_expression(text, "normalize") if isinstance(text, str) else text
+    if value is False:
+        return None
+    if value is True:
+        normalize: dict[str, Any] = {}
+    elif isinstance(value, dict) and all(k in NORMALIZE_KEYS for k in value):
+        normalize = dict(value)
+    else:
+        raise ValueError(
+            f"{where}: normalize must be true, false or a dict of {', '.join(NORMALIZE_KEYS)}, got {text!r}"
+        )
+    if "gamma" in hp:
+        normalize["gamma"] = hp["gamma"]
+    return normalize
+
+
+def _policy_kwargs(value: Any, where: str) -> dict[str, Any]:
+    """``policy_kwargs`` as a ``dict(...)`` string or a YAML mapping (``activation_fn: nn.Tanh`` allowed)."""
+    text = value
+    if isinstance(value, str):
+        value = parse_expression(value, "policy_kwargs")
+    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+        raise ValueError(f"{where}: policy_kwargs must be a mapping or a dict(...) string, got {text!r}")
+    value = dict(value)
+    if isinstance(value.get("activation_fn"), str):
+        value["activation_fn"] = parse_expression(value["activation_fn"], "policy_kwargs.activation_fn")
+    return value
+
+
+def _schedule(text: str, key: str, where: str) -> Callable[[float], float]:
+    kind, _, value = text.partition("_")
+    try:
+        start = float(value)
+    except ValueError:
+        start = None
+    if kind != "lin" or start is None:
+        raise ValueError(f"{where}: {key} must be a number or 'lin_<number>', got {text!r}")
+    return linear_schedule(start)

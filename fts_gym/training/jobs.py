@@ -5,6 +5,13 @@ A backend implements :meth:`JobRunner.submit` (returning a
 and the context manager come for free. Jobs are top-level picklable functions
 with picklable arguments, so any backend that can ship a function call to a
 worker (a process pool, Ray, Dask, a batch queue) can run them.
+
+Interrupts: leaving the context manager with an exception (Ctrl-C's
+``KeyboardInterrupt`` among them) calls ``shutdown(wait=False)``, which for
+:class:`LocalProcessRunner` cancels the queued jobs and terminates the workers
+at once; what they had written atomically (finished checkpoints) stays. Workers
+ignore SIGINT themselves, so a Ctrl-C sent to the whole process group (a
+terminal does that) reaches only the parent, which then stops them.
 """
 
 from __future__ import annotations
@@ -75,14 +82,50 @@ class LocalProcessRunner(JobRunner):
         self._pool = ProcessPoolExecutor(
             max_workers=max_workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_die_with_parent,
+            initializer=_worker_init,
         )
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
         return self._pool.submit(fn, *args, **kwargs)
 
     def shutdown(self, wait: bool = True) -> None:
-        self._pool.shutdown(wait=wait, cancel_futures=not wait)
+        """Wait for the jobs (``wait``), or cancel the queued ones and terminate the workers now."""
+        if wait:
+            self._pool.shutdown(wait=True)
+        else:
+            self.terminate()
+
+    def terminate(self, grace: float = 2.0) -> None:
+        """Cancel queued jobs, SIGTERM every worker (SIGKILL after ``grace`` seconds) and release the pool.
+
+        SIGINT is ignored meanwhile (in the main thread), so a second Ctrl-C
+        cannot interrupt the cleanup and leave a half-stopped pool behind.
+        """
+        import threading
+
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            workers = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for process in workers:
+                if process.is_alive():
+                    process.terminate()
+            for process in workers:
+                process.join(grace)
+                if process.is_alive():
+                    process.kill()
+                    process.join(grace)
+            self._pool.shutdown(wait=True)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+
+
+def _worker_init() -> None:
+    """Worker initializer: ignore SIGINT (the parent stops the workers) and die with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
 
 
 def _die_with_parent() -> None:

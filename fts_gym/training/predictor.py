@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +21,9 @@ class NormalizedPredictor:
     ----------
     model : stable_baselines3.PPO
         The trained model.
-    vecnormalize : VecNormalize or None
-        The statistics saved beside the model (``None`` if training did not normalize).
+    vecnormalize : VecNormalizeStats, VecNormalize or None
+        The statistics saved beside the model (``None`` if training did not
+        normalize): anything with ``norm_obs`` and ``normalize_obs``.
     name : str
         Label used in result tables.
     """
@@ -31,7 +31,7 @@ class NormalizedPredictor:
     def __init__(self, model: Any, vecnormalize: Any | None, name: str = "ppo") -> None:
         self.model = model
         self.vecnormalize = vecnormalize
-        if vecnormalize is not None:
+        if vecnormalize is not None and hasattr(vecnormalize, "training"):
             vecnormalize.training = False
         self.name = name
 
@@ -61,23 +61,32 @@ class NormalizedPredictor:
 
 
 def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> NormalizedPredictor:
-    """Load the final model of a run directory (``model.zip`` + ``vecnormalize.pkl``).
+    """Load the finished model of a run directory (``model.zip`` + ``vecnormalize.npz``).
+
+    The run must be complete: ``state.json`` says done and records the SHA-256
+    of both files, which must match (so a model and statistics from different
+    steps are never paired). The statistics are plain arrays; ``model.zip`` is
+    SB3's format, which holds pickled objects, so load only trusted runs.
 
     Raises
     ------
     ValueError
-        The directory holds no finished model.
+        The directory holds no finished model, or its files do not match.
     """
     import torch
     from stable_baselines3 import PPO
 
+    from fts_gym.training.rundir import final_model
+    from fts_gym.training.vecnorm import VecNormalizeStats
+
     torch.set_num_threads(1)
     path = Path(run_dir)
-    if not (path / "model.zip").is_file():
-        raise ValueError(f"no trained model in {str(path)!r} (expected model.zip; run `fts-gym train` first)")
-    model = PPO.load(str(path / "model.zip"), device="cpu")
-    vecnorm = None
-    if (path / "vecnormalize.pkl").is_file():
-        with open(path / "vecnormalize.pkl", "rb") as fh:
-            vecnorm = pickle.load(fh)
+    done = final_model(path)
+    if done is None:
+        raise ValueError(
+            f"no finished model in {str(path)!r} (model.zip with a state.json whose digests match; "
+            "run or resume `fts-gym train` first)"
+        )
+    model = PPO.load(str(done.model_path), device="cpu")
+    vecnorm = VecNormalizeStats.load(done.vecnormalize_path) if done.vecnormalize_path.is_file() else None
     return NormalizedPredictor(model, vecnorm, name or f"ppo[{path.name}]")

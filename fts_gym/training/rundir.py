@@ -1,0 +1,195 @@
+"""A training run on disk: checkpoints, the finished model, and how to tell them complete.
+
+Run directory layout (``run_dir = out / <env name> / seed_<S>``)::
+
+    config.json                 env id, algo, seed, total_timesteps, raw hyperparameters
+    checkpoints/step_<N>/       model.zip, vecnormalize.npz, state.json   (one per checkpoint)
+    model.zip, vecnormalize.npz the final model and its VecNormalize statistics
+    state.json                  {"status": "done", "num_timesteps": ..., "files": {name: sha256}, ...}
+    curve.csv                   learning curve: training-episode return and success per rollout
+
+Every file is written atomically (temporary file, fsync, ``os.replace``). A
+checkpoint is built as ``checkpoints/.tmp_step_<N>_<pid>`` and renamed when
+complete. Each ``state.json`` (written last) records the SHA-256 of the model
+and statistics beside it, and a checkpoint or final model counts only when those
+digests match, so files from different steps (a kill while the final files are
+copied) are never paired: such a run is simply not finished, and ``--resume``
+finishes it again from its newest checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir, remove_stale_tmp
+from fts_gym.training.vecnorm import STATS_FILE
+
+CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")
+#: Files of a finished run that a fresh start removes (a stale, unverifiable run).
+FINAL_FILES = ("state.json", "model.zip", STATS_FILE, "curve.csv")
+
+
+def env_slug(env_id: str) -> str:
+    """Directory name of an env id: ``fts_gym/NIntegrator-v0`` -> ``NIntegrator-v0``."""
+    return env_id.split("/")[-1]
+
+
+def run_dir_for(out: str | os.PathLike[str], env_id: str, seed: int) -> Path:
+    """The run directory of ``env_id`` and ``seed`` under ``out``."""
+    return Path(out) / env_slug(env_id) / f"seed_{seed}"
+
+
+def round_to_rollouts(timesteps: int, rollout_size: int) -> int:
+    """Smallest multiple of ``rollout_size`` that is >= ``timesteps`` (PPO only stops between rollouts)."""
+    return max(1, math.ceil(timesteps / rollout_size)) * rollout_size
+
+
+def sha256(data: bytes) -> str:
+    """Hex SHA-256 of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+@dataclass
+class Checkpoint:
+    """A complete checkpoint (or the final model) on disk, its digests verified."""
+
+    path: Path
+    num_timesteps: int
+    state: dict[str, Any]
+
+    @property
+    def model_path(self) -> Path:
+        """``model.zip`` of this checkpoint."""
+        return self.path / "model.zip"
+
+    @property
+    def vecnormalize_path(self) -> Path:
+        """``vecnormalize.npz`` of this checkpoint (absent when training did not normalize)."""
+        return self.path / STATS_FILE
+
+
+def read_verified_state(path: Path) -> dict[str, Any] | None:
+    """``state.json`` of a checkpoint or run directory if it and every file it lists are intact, else ``None``."""
+    try:
+        state = json.loads((path / "state.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(state, dict) or not isinstance(state.get("num_timesteps"), int):
+        return None
+    files = state.get("files")
+    if not isinstance(files, dict) or "model.zip" not in files:
+        return None
+    for name, digest in files.items():
+        if name not in ("model.zip", STATS_FILE):
+            return None
+        try:
+            if sha256((path / name).read_bytes()) != digest:
+                return None
+        except OSError:
+            return None
+    if STATS_FILE not in files and (path / STATS_FILE).exists():
+        return None
+    return state
+
+
+def list_checkpoints(run_dir: str | os.PathLike[str]) -> list[Checkpoint]:
+    """Complete checkpoints of a run (``checkpoints/step_*`` with verified digests), oldest first."""
+    root = Path(run_dir) / "checkpoints"
+    found: list[Checkpoint] = []
+    if root.is_dir():
+        for path in root.iterdir():
+            state = read_verified_state(path) if path.name.startswith("step_") else None
+            if state is not None:
+                found.append(Checkpoint(path, state["num_timesteps"], state))
+    return sorted(found, key=lambda c: c.num_timesteps)
+
+
+def final_model(run_dir: str | os.PathLike[str]) -> Checkpoint | None:
+    """The finished model of a run, or ``None`` if training has not completed (or its files do not match)."""
+    state = read_verified_state(Path(run_dir))
+    if state is None or state.get("status") != "done":
+        return None
+    return Checkpoint(Path(run_dir), state["num_timesteps"], state)
+
+
+def newest_checkpoint(run_dir: str | os.PathLike[str]) -> Checkpoint | None:
+    """The complete checkpoint or final model with the most steps, or ``None``."""
+    candidates = list_checkpoints(run_dir)
+    done = final_model(run_dir)
+    if done is not None:
+        candidates.append(done)
+    return max(candidates, key=lambda c: c.num_timesteps) if candidates else None
+
+
+def _write_files(directory: Path, model_zip: bytes, stats: bytes | None, state: dict[str, Any]) -> None:
+    """Model, statistics, then ``state.json`` with their digests (the last write marks completion)."""
+    atomic_write_bytes(directory / "model.zip", model_zip)
+    files = {"model.zip": sha256(model_zip)}
+    if stats is not None:
+        atomic_write_bytes(directory / STATS_FILE, stats)
+        files[STATS_FILE] = sha256(stats)
+    elif (directory / STATS_FILE).exists():
+        (directory / STATS_FILE).unlink()
+    atomic_write_json(directory / "state.json", dict(state, files=files))
+
+
+def save_checkpoint(run_dir: Path, model_zip: bytes, stats: bytes | None, state: dict[str, Any]) -> Path:
+    """Write ``checkpoints/step_<N>`` (built under a temporary name, then renamed into place)."""
+    root = run_dir / "checkpoints"
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / f"step_{state['num_timesteps']:010d}"
+    tmp = root / f".tmp_step_{state['num_timesteps']:010d}_{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    _write_files(tmp, model_zip, stats, state)
+    fsync_dir(tmp)
+    if final.exists():  # an unverifiable leftover of the same step (verified ones are never rewritten)
+        shutil.rmtree(final)
+    os.rename(tmp, final)
+    fsync_dir(root)
+    return final
+
+
+def finish(run_dir: Path, checkpoint: Checkpoint, extra: dict[str, Any]) -> Checkpoint:
+    """Copy a checkpoint to the run's final files; ``state.json`` (status done, digests) is removed first and written last."""
+    (run_dir / "state.json").unlink(missing_ok=True)
+    fsync_dir(run_dir)
+    stats = checkpoint.vecnormalize_path.read_bytes() if checkpoint.vecnormalize_path.is_file() else None
+    write_curve_csv(run_dir / "curve.csv", list(checkpoint.state.get("curve", [])))
+    state = dict(checkpoint.state, **extra, status="done", num_timesteps=checkpoint.num_timesteps)
+    state.pop("files", None)
+    _write_files(run_dir, checkpoint.model_path.read_bytes(), stats, state)
+    fsync_dir(run_dir)
+    done = final_model(run_dir)
+    if done is None:  # pragma: no cover - only if the disk changed the bytes under us
+        raise OSError(f"the final files of {str(run_dir)!r} do not match their digests after writing")
+    return done
+
+
+def clear_for_fresh_start(run_dir: Path) -> None:
+    """Remove what an unfinished start left (config without checkpoint, partial files, temporary files)."""
+    if (run_dir / "checkpoints").is_dir():
+        shutil.rmtree(run_dir / "checkpoints")
+    for name in FINAL_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    remove_stale_tmp(run_dir)
+
+
+def write_curve_csv(path: Path, curve: list[dict[str, float]]) -> None:
+    """Write the learning curve (one row per rollout) atomically."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=CURVE_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    for row in curve:
+        writer.writerow({k: row.get(k) for k in CURVE_FIELDS})
+    atomic_write_text(path, text.getvalue())

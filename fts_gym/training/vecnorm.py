@@ -1,0 +1,148 @@
+"""``VecNormalize`` statistics as plain arrays (``vecnormalize.npz``), never a pickle.
+
+SB3's ``VecNormalize.save`` pickles the whole wrapper, and loading a pickle runs
+whatever code it names. A run directory instead holds the numbers that define
+the normalization: the running mean, variance and count of the observations
+(``obs_rms``) and of the discounted returns (``ret_rms``), the clip limits,
+``gamma``, ``epsilon`` and the two switches. They are written with
+:func:`numpy.savez` and read with ``np.load(allow_pickle=False)``, and a
+``VecNormalize`` is rebuilt from them around a fresh env.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: File name of the statistics inside a checkpoint or run directory.
+STATS_FILE = "vecnormalize.npz"
+_ARRAYS = ("obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var", "ret_count")
+_SCALARS = ("clip_obs", "clip_reward", "gamma", "epsilon")
+_FLAGS = ("norm_obs", "norm_reward")
+
+
+@dataclass(frozen=True)
+class VecNormalizeStats:
+    """The state of a ``VecNormalize`` wrapper that training and evaluation need.
+
+    Attributes
+    ----------
+    obs_mean, obs_var : numpy.ndarray
+        Running mean and variance of the observations (float64).
+    obs_count : float
+        Their sample count.
+    ret_mean, ret_var : numpy.ndarray
+        Running mean and variance of the discounted return (shape ``()``).
+    ret_count : float
+        Its sample count.
+    clip_obs, clip_reward, gamma, epsilon : float
+        ``VecNormalize`` parameters.
+    norm_obs, norm_reward : bool
+        Whether observations and rewards are normalized.
+    """
+
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    obs_count: float
+    ret_mean: np.ndarray
+    ret_var: np.ndarray
+    ret_count: float
+    clip_obs: float
+    clip_reward: float
+    gamma: float
+    epsilon: float
+    norm_obs: bool
+    norm_reward: bool
+
+    @classmethod
+    def from_vecnormalize(cls, vecnorm: Any) -> VecNormalizeStats:
+        """Copy the statistics of a live ``VecNormalize`` (Box observations only)."""
+        if not isinstance(vecnorm.obs_rms.mean, np.ndarray):
+            raise TypeError("VecNormalize statistics of dict observations are not supported")
+        return cls(
+            obs_mean=np.array(vecnorm.obs_rms.mean, dtype=np.float64),
+            obs_var=np.array(vecnorm.obs_rms.var, dtype=np.float64),
+            obs_count=float(vecnorm.obs_rms.count),
+            ret_mean=np.array(vecnorm.ret_rms.mean, dtype=np.float64),
+            ret_var=np.array(vecnorm.ret_rms.var, dtype=np.float64),
+            ret_count=float(vecnorm.ret_rms.count),
+            clip_obs=float(vecnorm.clip_obs),
+            clip_reward=float(vecnorm.clip_reward),
+            gamma=float(vecnorm.gamma),
+            epsilon=float(vecnorm.epsilon),
+            norm_obs=bool(vecnorm.norm_obs),
+            norm_reward=bool(vecnorm.norm_reward),
+        )
+
+    def to_bytes(self) -> bytes:
+        """The ``.npz`` content (no object arrays, so it loads with ``allow_pickle=False``)."""
+        buffer = io.BytesIO()
+        values = {name: np.asarray(getattr(self, name), dtype=np.float64) for name in _ARRAYS + _SCALARS}
+        values.update({name: np.asarray(getattr(self, name), dtype=np.bool_) for name in _FLAGS})
+        np.savez(buffer, **values)  # type: ignore[arg-type]
+        return buffer.getvalue()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> VecNormalizeStats:
+        """Read a ``vecnormalize.npz`` written by :meth:`to_bytes`.
+
+        Raises
+        ------
+        ValueError
+            The file is not such an archive (missing or extra arrays, wrong types).
+        """
+        try:
+            with np.load(Path(path), allow_pickle=False) as data:
+                names = set(data.files)
+                arrays = {name: data[name] for name in names}
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{str(path)!r} is not a VecNormalize statistics file ({exc})") from None
+        expected = set(_ARRAYS + _SCALARS + _FLAGS)
+        if names != expected:
+            raise ValueError(f"{str(path)!r} holds arrays {sorted(names)}, expected {sorted(expected)}")
+        if arrays["obs_mean"].shape != arrays["obs_var"].shape or any(
+            arrays[n].shape != () for n in ("obs_count", "ret_count", *_SCALARS, *_FLAGS)
+        ):
+            raise ValueError(f"{str(path)!r}: statistics of inconsistent shapes")
+        return cls(
+            **{name: np.array(arrays[name], dtype=np.float64) for name in ("obs_mean", "obs_var")},
+            **{name: np.array(arrays[name], dtype=np.float64) for name in ("ret_mean", "ret_var")},
+            **{name: float(arrays[name]) for name in ("obs_count", "ret_count", *_SCALARS)},
+            **{name: bool(arrays[name]) for name in _FLAGS},
+        )
+
+    def wrap(self, venv: Any, training: bool = True) -> Any:
+        """A ``VecNormalize`` around ``venv`` carrying these statistics (its running return starts at 0)."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        shape = venv.observation_space.shape
+        if self.obs_mean.shape != shape:
+            raise ValueError(f"statistics of observations {self.obs_mean.shape} do not fit the env's {shape}")
+        vecnorm = VecNormalize(
+            venv,
+            training=training,
+            norm_obs=self.norm_obs,
+            norm_reward=self.norm_reward,
+            clip_obs=self.clip_obs,
+            clip_reward=self.clip_reward,
+            gamma=self.gamma,
+            epsilon=self.epsilon,
+        )
+        vecnorm.obs_rms.mean, vecnorm.obs_rms.var = self.obs_mean.copy(), self.obs_var.copy()
+        vecnorm.obs_rms.count = self.obs_count
+        vecnorm.ret_rms.mean, vecnorm.ret_rms.var = self.ret_mean.copy(), self.ret_var.copy()
+        vecnorm.ret_rms.count = self.ret_count
+        return vecnorm
+
+    def normalize_obs(self, obs: Any) -> np.ndarray:
+        """``clip((obs - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)`` as float32, as ``VecNormalize.normalize_obs``."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if not self.norm_obs:
+            return obs
+        scaled = (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
