@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -24,6 +23,7 @@ from fts_gym.training.hyperparams import default_hyperparams_path, interpret, lo
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner, make_runner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor
 from fts_gym.training.train import list_checkpoints, newest_checkpoint, run_dir_for, train
+from fts_gym.training.vecnorm import VecNormalizeStats
 
 REPO = Path(__file__).resolve().parents[1]
 #: A tiny rollout (2 envs x 32 steps) so tests train in a second.
@@ -133,7 +133,7 @@ def test_train_writes_model_statistics_checkpoints_and_curve(tmp_path: Path) -> 
     assert result.total_timesteps == result.num_timesteps == 320  # rounded up to whole rollouts of 64
     steps = [c.num_timesteps for c in list_checkpoints(run)]
     assert steps == [128, 256, 320]
-    for name in ("model.zip", "vecnormalize.pkl", "state.json", "curve.csv", "config.json"):
+    for name in ("model.zip", "vecnormalize.npz", "state.json", "curve.csv", "config.json"):
         assert (run / name).is_file(), name
     state = json.loads((run / "state.json").read_text())
     assert state["status"] == "done" and state["num_timesteps"] == 320
@@ -147,13 +147,12 @@ def test_predictor_normalizes_raw_observations_with_saved_statistics(tmp_path: P
     train("fts_gym/UnicycleTracking-v0", timesteps=64, out=tmp_path, hyperparams=dict(TINY, normalize=True))
     run = run_dir_for(tmp_path, "fts_gym/UnicycleTracking-v0", 0)
     predictor = load_predictor(run)
-    with open(run / "vecnormalize.pkl", "rb") as fh:
-        vecnorm = pickle.load(fh)
-    assert not np.allclose(vecnorm.obs_rms.mean, 0.0)  # statistics were learned, so normalization matters
+    vecnorm = VecNormalizeStats.load(run / "vecnormalize.npz")
+    assert not np.allclose(vecnorm.obs_mean, 0.0)  # statistics were learned, so normalization matters
     env = gym.make("fts_gym/UnicycleTracking-v0")
     obs, _ = env.reset(seed=3)
     normalized = np.clip(
-        (obs - vecnorm.obs_rms.mean) / np.sqrt(vecnorm.obs_rms.var + vecnorm.epsilon),
+        (obs - vecnorm.obs_mean) / np.sqrt(vecnorm.obs_var + vecnorm.epsilon),
         -vecnorm.clip_obs,
         vecnorm.clip_obs,
     )
@@ -239,8 +238,7 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
     for ckpt in before:  # every checkpoint on disk after the kill is complete and loadable
         model = PPO.load(str(ckpt.model_path), device="cpu")
         assert model.num_timesteps == ckpt.num_timesteps == ckpt.state["num_timesteps"]
-        with open(ckpt.vecnormalize_path, "rb") as fh:
-            assert pickle.load(fh).ret_rms.count > 0  # statistics were being learned
+        assert VecNormalizeStats.load(ckpt.vecnormalize_path).ret_count > 1  # statistics were being learned
     resumed_from = newest_checkpoint(run).num_timesteps
 
     done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=120)
