@@ -110,7 +110,9 @@ def _add_rollout(sub: Any) -> None:
         help="short random-policy rollout of each env (smoke test)",
         description="Roll out a uniformly random policy for one episode on each env and print a line per env.",
     )
-    p.add_argument("--seed", default="0", metavar="S", help="seed of the env reset and the action space (>= 0)")
+    p.add_argument(
+        "--seed", default="0", metavar="S", help="seed of the env reset and the action space (>= 0)"
+    )
     p.add_argument("--steps", type=positive_int, default=100, help="maximum steps per env")
     p.set_defaults(func=_run_rollout)
 
@@ -125,10 +127,10 @@ def _run_rollout(args: argparse.Namespace) -> int:
         env = gym.make(env_id)
         env.reset(seed=seed)
         env.action_space.seed(seed)
-        total, steps, info = 0.0, 0, {}
+        total, steps, info = 0.0, 0, dict[str, Any]()
         for steps in range(1, args.steps + 1):  # noqa: B007 (read after the loop)
             _, reward, terminated, truncated, info = env.step(env.action_space.sample())
-            total += reward
+            total += float(reward)
             if terminated or truncated:
                 break
         print(

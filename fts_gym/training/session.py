@@ -32,7 +32,7 @@ def _ppo_class() -> Any:
     """PPO whose schedules see the whole budget while ``learn`` runs one segment."""
     from stable_baselines3 import PPO
 
-    class BudgetPPO(PPO):  # type: ignore[misc]
+    class BudgetPPO(PPO):
         budget: int | None = None
 
         def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
@@ -46,6 +46,7 @@ def _ppo_class() -> Any:
 
 def _make_env(plan: RunPlan, seed: int, stats: VecNormalizeStats | None) -> Any:
     """SB3 training envs seeded ``seed``: ``make_vec_env`` of single envs or the native vector env, normalized as planned."""
+    venv: Any
     if plan.vector:
         from stable_baselines3.common.vec_env import VecMonitor
 
@@ -156,7 +157,7 @@ def start_or_resume(plan: RunPlan, log: Callable[[str], None] | None = None) -> 
 def _curve_callback(curve: list[dict[str, float]]) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class _Curve(BaseCallback):  # type: ignore[misc]
+    class _Curve(BaseCallback):
         """Record the training episodes' mean return, length and success at each rollout end."""
 
         def _on_rollout_end(self) -> None:

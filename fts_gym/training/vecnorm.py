@@ -110,10 +110,18 @@ class VecNormalizeStats:
         ):
             raise ValueError(f"{str(path)!r}: statistics of inconsistent shapes")
         return cls(
-            **{name: np.array(arrays[name], dtype=np.float64) for name in ("obs_mean", "obs_var")},
-            **{name: np.array(arrays[name], dtype=np.float64) for name in ("ret_mean", "ret_var")},
-            **{name: float(arrays[name]) for name in ("obs_count", "ret_count", *_SCALARS)},
-            **{name: bool(arrays[name]) for name in _FLAGS},
+            obs_mean=np.array(arrays["obs_mean"], dtype=np.float64),
+            obs_var=np.array(arrays["obs_var"], dtype=np.float64),
+            obs_count=float(arrays["obs_count"]),
+            ret_mean=np.array(arrays["ret_mean"], dtype=np.float64),
+            ret_var=np.array(arrays["ret_var"], dtype=np.float64),
+            ret_count=float(arrays["ret_count"]),
+            clip_obs=float(arrays["clip_obs"]),
+            clip_reward=float(arrays["clip_reward"]),
+            gamma=float(arrays["gamma"]),
+            epsilon=float(arrays["epsilon"]),
+            norm_obs=bool(arrays["norm_obs"]),
+            norm_reward=bool(arrays["norm_reward"]),
         )
 
     def wrap(self, venv: Any, training: bool = True) -> Any:
@@ -123,7 +131,7 @@ class VecNormalizeStats:
         shape = venv.observation_space.shape
         if self.obs_mean.shape != shape:
             raise ValueError(f"statistics of observations {self.obs_mean.shape} do not fit the env's {shape}")
-        vecnorm = VecNormalize(
+        vecnorm: Any = VecNormalize(
             venv,
             training=training,
             norm_obs=self.norm_obs,
