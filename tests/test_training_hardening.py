@@ -221,6 +221,35 @@ def test_a_config_without_checkpoint_is_a_fresh_start_with_or_without_resume(tmp
         shutil.rmtree(run)
 
 
+def test_resume_removes_what_a_kill_left_half_written(tmp_path: Path) -> None:
+    first = train(LINEAR, timesteps=128, out=tmp_path, hyperparams=TINY, checkpoint_every=64)
+    stale = [
+        first.run_dir / ".model.zip.x1y2.tmp",
+        first.run_dir / "checkpoints" / ".tmp_step_0000000192_4242",
+    ]
+    stale[0].write_bytes(b"partial")
+    stale[1].mkdir()
+    (stale[1] / "model.zip").write_bytes(b"partial")
+    assert train(LINEAR, timesteps=256, out=tmp_path, resume=True).resumed_from == 128
+    assert not any(p.exists() for p in stale)
+
+
+def test_model_files_without_digests_are_never_overwritten_silently(tmp_path: Path) -> None:
+    """An older run (pickled statistics, no digests) is neither loaded nor wiped by a fresh start."""
+    run = run_dir_for(tmp_path, LINEAR, 0)
+    (run / "checkpoints" / "step_0000000064").mkdir(parents=True)
+    for directory in (run, run / "checkpoints" / "step_0000000064"):
+        (directory / "model.zip").write_bytes(b"old")
+        (directory / "vecnormalize.pkl").write_bytes(b"old")
+        (directory / "state.json").write_text(json.dumps({"status": "done", "num_timesteps": 64}))
+    for resume in (False, True):
+        with pytest.raises(ValueError, match="without matching digests"):
+            train(LINEAR, timesteps=64, out=tmp_path, hyperparams=TINY, resume=resume)
+    assert (run / "model.zip").read_bytes() == b"old"
+    with pytest.raises(ValueError, match="no finished model"):
+        load_predictor(run)
+
+
 def test_resume_with_no_run_at_all_is_still_an_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="nothing to resume"):
         train(LINEAR, out=tmp_path, resume=True)

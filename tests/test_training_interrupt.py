@@ -101,9 +101,9 @@ def _check_stopped(proc: subprocess.CompletedProcess[str], sig: str, command: st
     [
         ("checkpoint1", "SIGINT", 0),  # before the first checkpoint: config.json only
         ("checkpoint1", "SIGKILL", 0),
-        ("checkpoint3", "SIGINT", 2),  # mid-run
+        pytest.param("checkpoint3", "SIGINT", 2, marks=pytest.mark.slow),  # mid-run
         ("checkpoint3", "SIGKILL", 2),
-        ("final", "SIGINT", 4),  # during the final write
+        pytest.param("final", "SIGINT", 4, marks=pytest.mark.slow),  # during the final write
         ("final", "SIGKILL", 4),
     ],
 )

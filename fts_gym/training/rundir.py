@@ -35,7 +35,7 @@ from fts_gym.training.vecnorm import STATS_FILE
 
 CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")
 #: Files of a finished run that a fresh start removes (a stale, unverifiable run).
-FINAL_FILES = ("state.json", "model.zip", STATS_FILE, "curve.csv")
+FINAL_FILES = ("state.json", "model.zip", STATS_FILE, "curve.csv", "vecnormalize.pkl")
 
 
 def env_slug(env_id: str) -> str:
@@ -176,6 +176,16 @@ def finish(run_dir: Path, checkpoint: Checkpoint, extra: dict[str, Any]) -> Chec
     return done
 
 
+def unverified_models(run_dir: str | os.PathLike[str]) -> list[Path]:
+    """Model files that no verified ``state.json`` vouches for (a run of an older version, or damaged files)."""
+    root = Path(run_dir)
+    found = [root / "model.zip"] if (root / "model.zip").exists() and final_model(root) is None else []
+    verified = {c.path for c in list_checkpoints(root)}
+    if (root / "checkpoints").is_dir():
+        found += [p for p in sorted((root / "checkpoints").glob("step_*")) if p not in verified]
+    return found
+
+
 def clear_for_fresh_start(run_dir: Path) -> None:
     """Remove what an unfinished start left (config without checkpoint, partial files, temporary files)."""
     if (run_dir / "checkpoints").is_dir():
@@ -183,6 +193,15 @@ def clear_for_fresh_start(run_dir: Path) -> None:
     for name in FINAL_FILES:
         (run_dir / name).unlink(missing_ok=True)
     remove_stale_tmp(run_dir)
+
+
+def remove_stale_partials(run_dir: Path) -> None:
+    """Before resuming: delete the temporary files and half-built ``checkpoints/.tmp_step_*`` a kill left."""
+    remove_stale_tmp(run_dir)
+    root = run_dir / "checkpoints"
+    if root.is_dir():
+        for path in root.glob(".tmp_step_*"):
+            shutil.rmtree(path, ignore_errors=True)
 
 
 def write_curve_csv(path: Path, curve: list[dict[str, float]]) -> None:

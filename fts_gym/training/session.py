@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fts_gym._io import atomic_write_json
-from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, save_checkpoint
+from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
 from fts_gym.training.vecnorm import VecNormalizeStats
 
 if TYPE_CHECKING:
@@ -139,6 +139,7 @@ def start_or_resume(plan: RunPlan, log: Callable[[str], None] | None = None) -> 
         )
         return _ready(Session(plan, model, [], 0.0, None))
     model = model_from_checkpoint(plan, start)
+    remove_stale_partials(plan.run_dir)
     atomic_write_json(plan.run_dir / "config.json", dict(plan.base_state, hyperparams=plan.raw))
     say(
         f"{plan.env_id} seed {plan.seed}: resuming from {start.path.name} ({start.num_timesteps} of {plan.total} steps)"

@@ -47,6 +47,7 @@ from fts_gym.training.rundir import (
     newest_checkpoint,
     round_to_rollouts,
     run_dir_for,
+    unverified_models,
 )
 from fts_gym.training.vecnorm import STATS_FILE
 
@@ -174,6 +175,27 @@ def _recorded_settings(run_dir: Path) -> dict[str, Any]:
     return config
 
 
+def _starting_checkpoint(run_dir: Path, resume: bool) -> Checkpoint | None:
+    """The checkpoint to continue from (``None``: fresh start), or the reason the directory cannot be used."""
+    start = newest_checkpoint(run_dir)
+    if start is not None and not resume:
+        raise ValueError(
+            f"run directory {str(run_dir)!r} already holds a run ({start.num_timesteps} steps); "
+            "pass --resume to continue it or choose another --out"
+        )
+    leftovers = unverified_models(run_dir) if start is None else []
+    if leftovers:
+        raise ValueError(
+            f"run directory {str(run_dir)!r} holds model files without matching digests ({leftovers[0].name}: "
+            "a run of an older fts_gym, or damaged); delete the directory or choose another --out"
+        )
+    if resume and start is None and not (run_dir / "config.json").exists():
+        raise NothingToResume(
+            f"nothing to resume in {str(run_dir)!r}: no checkpoint and no config.json (train without --resume first)"
+        )
+    return start
+
+
 def prepare(
     env_id: str,
     *,
@@ -207,16 +229,7 @@ def prepare(
     _check_arguments(env_id, algo, timesteps, seed, checkpoint_every)
     run_dir = run_dir_for(out, env_id, seed)
     check_writable_dir(run_dir, "run directory")
-    start = newest_checkpoint(run_dir)
-    if start is not None and not resume:
-        raise ValueError(
-            f"run directory {str(run_dir)!r} already holds a run ({start.num_timesteps} steps); "
-            "pass --resume to continue it or choose another --out"
-        )
-    if resume and start is None and not (run_dir / "config.json").exists():
-        raise NothingToResume(
-            f"nothing to resume in {str(run_dir)!r}: no checkpoint and no config.json (train without --resume first)"
-        )
+    start = _starting_checkpoint(run_dir, resume)
     recorded: dict[str, Any] = {}
     if start is not None:
         recorded = _recorded_settings(run_dir)
