@@ -327,3 +327,36 @@ def test_training_leaves_no_sb3_folder_in_the_temp_dir(
     monkeypatch.delenv("SB3_LOGDIR", raising=False)
     train(LINEAR, timesteps=128, out=tmp_path / "runs", hyperparams=TINY, checkpoint_every=64)
     assert not [p.name for p in temp.iterdir() if p.name.startswith("SB3-")]
+
+
+# ---------------------------------------------------------------------- issue 10 item 2: the steps on their own
+def test_prepare_and_plan_comparison_check_everything_and_write_nothing(tmp_path: Path) -> None:
+    from fts_gym.training.compare import plan_comparison
+    from fts_gym.training.train import prepare
+
+    plan = prepare(LINEAR, timesteps=100, out=tmp_path / "runs", hyperparams=TINY)
+    assert (plan.total, plan.every, plan.start, plan.hp.n_envs) == (128, 64, None, 2)
+    assert plan.base_state["checkpoint_every"] == 64 and not plan.already_done
+    data = load_hyperparams_file()
+    for entry in data.values():
+        entry.update(TINY)
+    yml = tmp_path / "tiny.yml"
+    yml.write_text(yaml.safe_dump(data))
+    compare_plan = plan_comparison(
+        ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"],
+        seeds=[3, 4],
+        episodes=2,
+        timesteps=100,
+        out=tmp_path / "results",
+        models=tmp_path / "models",
+        hyperparams_path=yml,
+    )
+    assert [(s["env_id"], s["seed"], s["total"]) for s in compare_plan.specs] == [
+        ("fts_gym/LinearSystem-v0", 3, 128),
+        ("fts_gym/LinearSystem-v0", 4, 128),
+        ("fts_gym/NIntegrator-v0", 3, 128),
+        ("fts_gym/NIntegrator-v0", 4, 128),
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.yml"]
+    with pytest.raises(ValueError, match="seed must be"):
+        plan_comparison(["fts_gym/LinearSystem-v0"], seeds=[2**32 - 10], timesteps=100, models=tmp_path / "m")
