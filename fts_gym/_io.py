@@ -27,9 +27,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        os.fchmod(
-            fd, _new_file_mode(target)
-        )  # mkstemp creates 0600; a result file is as readable as any other
+        # mkstemp creates 0600; a result file gets the mode any other new file would get.
+        os.fchmod(fd, _new_file_mode(target))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
