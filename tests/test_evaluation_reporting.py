@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,9 @@ import pytest
 from fts_gym.evaluation import CSV_COLUMNS, evaluate, summarize
 from fts_gym.evaluation.reporting import (
     ID_COLUMNS,
+    across_seeds,
     comparison_markdown,
+    comparison_summaries,
     paired_time_ratio,
     write_comparison_csv,
     write_plots,
@@ -68,12 +71,43 @@ def test_comparison_csv_rows(tmp_path: Path, runs: list[Run]) -> None:
 def test_comparison_markdown_tables(runs: list[Run]) -> None:
     md = comparison_markdown(runs, _summaries(runs), 75.0, [0, 1], 4, 7, "fts-gym compare --quick")
     assert "Command: `fts-gym compare --quick`" in md and "wall time 75 s = 1.2 min" in md
-    assert "| metric | Expert | PPO (2 seeds) |" in md
-    assert "| collisions | 0 / 4 | 0 / 8 |" in md
-    ratios = paired_time_ratio(runs[1:], runs[0])
-    assert len(ratios) == 8 and f"over {len(ratios)} episode pairs" in md
-    assert "| 0 | 256 | 12.5 |" in md and "| 1 | 256 | - |" in md  # unknown wall time is '-'
+    assert "| metric | Expert | PPO (2 seeds) | PPO seed 0 | PPO seed 1 |" in md
+    safety = [line for line in md.splitlines() if line.startswith("| ") and "(reference)" in line]
+    assert len(safety) == 1 and safety[0].startswith("| Expert | 100.0% [51.0, 100.0] |")  # Wilson, 4/4
+    for r in runs[1:]:  # a row per training seed: success [Wilson], time to goal, ratio, violation rate
+        s = summarize(r.episodes, seed=7)
+        lo, hi = s["success_rate_ci"]
+        row = next(line for line in md.splitlines() if line.startswith(f"| PPO seed {r.train_seed} |"))
+        assert f"| {100 * s['success_rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] |" in row
+        ratios = paired_time_ratio([r], runs[0])
+        assert f"({len(ratios)} pairs)" in row and row.count("0 / 4") == 1
+    assert "| **PPO IQM over 2 seeds** |" in md
+    assert "Time to goal, PPO / expert" in md and "Worst PPO seed" in md
+    assert "| training steps | - | - | 256 | 256 |" in md
+    assert "| train wall time (s) | - | - | 12.5 | - |" in md  # unknown wall time is '-'
     assert md.endswith("deterministic policies).\n")
+
+
+def test_markdown_is_the_same_from_stored_or_computed_across_seed_statistics(runs: list[Run]) -> None:
+    stored = comparison_summaries(runs, eval_seed=7)
+    assert set(stored[LINEAR]) == {"expert", "ppo", "ppo_seed0", "ppo_seed1", "across_seeds"}
+    agg = stored[LINEAR]["across_seeds"]["ppo"]
+    assert agg["success"]["seeds"] == [0, 1] and agg["time_ratio_median"]["n_groups"] == 2
+    same = json.dumps(agg, sort_keys=True) == json.dumps(
+        across_seeds(runs[1:], runs[0], seed=7), sort_keys=True
+    )
+    assert same and math.isnan(agg["min_clearance_median"]["iqm"])  # NaN: no obstacle
+    args = (75.0, [0, 1], 4, 7, None)
+    assert comparison_markdown(runs, stored, *args) == comparison_markdown(runs, _summaries(runs), *args)
+
+
+def test_markdown_has_rows_for_every_learner_kind_and_seed(runs: list[Run]) -> None:
+    sac = [Run(LINEAR, f"sac_seed{r.train_seed}", "sac", r.episodes, r.train_seed, 512) for r in runs[1:]]
+    md = comparison_markdown([*runs, *sac], _summaries(runs), 1.0, [0, 1], 4, 7, None)
+    for label in ("PPO", "SAC"):
+        for seed in (0, 1):
+            assert f"| {label} seed {seed} |" in md
+        assert f"| **{label} IQM over 2 seeds** |" in md and f"{label} / expert" in md
 
 
 def test_paired_ratio_needs_the_same_initial_state(runs: list[Run]) -> None:

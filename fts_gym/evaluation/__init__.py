@@ -24,12 +24,23 @@ What lives where
     :func:`make_vector_env`): one policy call per step for the whole batch, the
     same results bit for bit for the experts.
 ``statistics``
-    :func:`bootstrap_ci` and :func:`summarize` (success rate, per-metric median
-    and mean with percentile-bootstrap intervals).
+    All from SciPy: :func:`bootstrap_ci` (:func:`scipy.stats.bootstrap`;
+    percentile for medians, BCa for means), :func:`wilson_ci` (Wilson score
+    intervals of rates, ``scipy.stats.binomtest``), :func:`iqm`
+    (``scipy.stats.trim_mean(x, 0.25)``), :func:`stratified_iqm` (the IQM across
+    training seeds with a bootstrap that resamples episodes within each seed)
+    and :func:`summarize` (success, violation and collision rates with Wilson
+    intervals; per-metric median and mean with bootstrap intervals).
+``comparison``
+    The expert-versus-learner summaries and Markdown of ``fts-gym compare``: a
+    row per training seed, the IQM across seeds (:func:`across_seeds`,
+    :func:`comparison_summaries`, :func:`comparison_markdown`) and the paired
+    time ratio (:func:`paired_time_ratio`).
 ``reporting``
     ``episodes.csv`` / ``summary.json`` writing and reading, the baseline runner
     (:func:`run_baseline`), the text table of ``fts-gym baseline``
-    (:func:`format_table`), and the Markdown, CSV and plots of ``fts-gym compare``.
+    (:func:`format_table`), and the CSV and plots of ``fts-gym compare`` (it
+    re-exports the ``comparison`` functions).
 
 Pairing: episode ``i`` of :func:`evaluate` is reset with ``seed + i``, so two
 policies evaluated with the same seed start every episode from the same state.
@@ -42,7 +53,7 @@ low helpers :mod:`fts_gym._io` and :mod:`fts_gym._text`, and (inside functions)
 gymnasium, the env registry and :func:`fts_gym.make_expert`; never
 :mod:`fts_gym.training`, :mod:`fts_gym.plots` or :mod:`fts_gym.cli`.
 Inside it: environments, metrics <- rollouts <- batched (which ``evaluate``
-imports when called), statistics <- reporting. matplotlib is
+imports when called), statistics <- comparison <- reporting. matplotlib is
 imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
 """
 
@@ -50,6 +61,7 @@ from __future__ import annotations
 
 from fts_gym._text import short_name
 from fts_gym.evaluation.batched import iter_batches, run_batch
+from fts_gym.evaluation.comparison import across_seeds, comparison_summaries, paired_time_ratio
 from fts_gym.evaluation.environments import (
     default_horizon,
     horizon_steps,
@@ -82,7 +94,7 @@ from fts_gym.evaluation.rollouts import (
     evaluate_expert,
     run_episode,
 )
-from fts_gym.evaluation.statistics import bootstrap_ci, summarize
+from fts_gym.evaluation.statistics import bootstrap_ci, iqm, stratified_iqm, summarize, wilson_ci
 
 __all__ = [
     "METRICS",
@@ -109,7 +121,13 @@ __all__ = [
     "run_baseline",
     "short_name",
     "bootstrap_ci",
+    "wilson_ci",
+    "iqm",
+    "stratified_iqm",
     "summarize",
+    "across_seeds",
+    "comparison_summaries",
+    "paired_time_ratio",
     "write_episodes_csv",
     "read_episodes_csv",
     "write_summary_json",

@@ -3,9 +3,11 @@
 * ``episodes.csv`` / ``summary.json`` of one policy on one env
   (:func:`write_episodes_csv`, :func:`read_episodes_csv`, :func:`write_summary_json`),
   written by :func:`run_baseline` and printed side by side by :func:`format_table`;
-* the expert-versus-PPO files of ``fts-gym compare`` (:func:`write_comparison_csv`,
-  :func:`comparison_markdown`, :func:`write_plots`), which take the runs as
-  :class:`PolicyRunLike` records (``fts_gym.training.compare.PolicyRun``).
+* the files of ``fts-gym compare``: :func:`write_comparison_csv` and
+  :func:`write_plots` here; the summaries and Markdown tables
+  (:func:`comparison_summaries`, :func:`across_seeds`, :func:`comparison_markdown`,
+  :func:`paired_time_ratio`, :class:`PolicyRunLike`) live in
+  :mod:`fts_gym.evaluation.comparison` and are re-exported here.
 
 Numbers are written by :func:`fts_gym._text.format_number`, JSON through
 :func:`fts_gym._io.json_ready`. matplotlib is imported inside :func:`write_plots`.
@@ -19,19 +21,43 @@ import io
 import json
 import math
 import os
-import platform
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym._text import format_number, short_name
+from fts_gym.evaluation.comparison import (
+    PolicyRunLike,
+    across_seeds,
+    comparison_markdown,
+    comparison_summaries,
+    paired_time_ratio,
+)
 from fts_gym.evaluation.environments import make_expert_env
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.rollouts import evaluate
-from fts_gym.evaluation.statistics import bootstrap_ci, summarize
+from fts_gym.evaluation.statistics import summarize
+
+__all__ = [
+    "ID_COLUMNS",
+    "BASELINE_BATCH",
+    "TABLE_METRICS",
+    "PolicyRunLike",
+    "across_seeds",
+    "comparison_markdown",
+    "comparison_summaries",
+    "format_table",
+    "paired_time_ratio",
+    "read_episodes_csv",
+    "run_baseline",
+    "write_comparison_csv",
+    "write_episodes_csv",
+    "write_plots",
+    "write_summary_json",
+]
 
 #: Extra columns of ``comparison.csv`` before :data:`~fts_gym.evaluation.metrics.CSV_COLUMNS`.
 ID_COLUMNS = ("env_id", "policy", "kind", "train_seed", "train_timesteps")
@@ -172,10 +198,10 @@ def _table_number(x: float) -> str:
     return format_number(x, digits=3, digits_from_one=4)
 
 
-def _success_text(summary: Mapping[str, Any], decimals: int = 0) -> str:
-    """``rate% [lo, hi]`` of a summary's success rate and its interval."""
-    lo, hi = summary["success_rate_ci"]
-    return f"{100 * summary['success_rate']:.{decimals}f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+def _rate_text(rate: Mapping[str, Any]) -> str:
+    """``rate% [lo, hi]`` of a summary's rate entry and its Wilson interval (in percent, one decimal)."""
+    lo, hi = rate["ci"]
+    return f"{100 * rate['rate']:.0f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def _table_cell(metric: Mapping[str, Any], name: str) -> str:
@@ -191,13 +217,16 @@ def _table_cell(metric: Mapping[str, Any], name: str) -> str:
 def format_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     """A plain-text table: one column per summary (labelled by its key), one row per metric.
 
-    Each cell is ``median [lo, hi]`` (median and its bootstrap interval);
-    ``time_to_goal`` adds ``(k NaN)`` when k episodes never settled.
+    Rates (success; violation = episodes with ``cost > 0``) are ``rate% [lo, hi]``
+    with Wilson intervals; every other cell is ``median [lo, hi]`` (median and
+    its percentile-bootstrap interval); ``time_to_goal`` adds ``(k NaN)`` when
+    k episodes never settled.
     """
     labels = list(summaries)
     rows: list[list[str]] = [["", *labels]]
     rows.append(["episodes", *[str(summaries[k]["n_episodes"]) for k in labels]])
-    rows.append(["success", *[_success_text(summaries[k]) for k in labels]])
+    for rate in ("success", "violation"):
+        rows.append([rate, *[_rate_text(summaries[k]["rates"][rate]) for k in labels]])
     for name, unit in TABLE_METRICS:
         cells = [_table_cell(summaries[k]["metrics"][name], name) for k in labels]
         rows.append([f"{name} ({unit})" if unit else name, *cells])
@@ -207,23 +236,13 @@ def format_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
         for r in rows
     ]
     lines.insert(1, "-" * len(lines[0]))
-    return "\n".join(lines) + "\nmedian [95% bootstrap CI]; '-' = not defined for this env/policy\n"
+    return "\n".join(lines) + (
+        "\nrates: % [95% Wilson interval]; metrics: median [95% percentile-bootstrap CI]; "
+        "'-' = not defined for this env/policy\n"
+    )
 
 
-# ---------------------------------------------------------------------- expert versus PPO
-class PolicyRunLike(Protocol):
-    """What the comparison reports read of one policy's run (``fts_gym.training.compare.PolicyRun``)."""
-
-    env_id: str
-    policy: str
-    kind: str
-    episodes: list[Any]
-    train_seed: int | None
-    train_timesteps: int | None
-    curve: list[dict[str, float]]
-    train_wall_time: float | None
-
-
+# ---------------------------------------------------------------------- expert versus learners
 def write_comparison_csv(path: Path, runs: Sequence[PolicyRunLike]) -> Path:
     """One row per env x policy x episode: :data:`ID_COLUMNS` then :data:`CSV_COLUMNS`."""
     text = io.StringIO()
@@ -240,166 +259,6 @@ def write_comparison_csv(path: Path, runs: Sequence[PolicyRunLike]) -> Path:
         for ep in run.episodes:
             writer.writerow({**ids, **_csv_row(ep)})
     return atomic_write_text(path, text.getvalue())
-
-
-def _cell(summary: Mapping[str, Any], name: str, stat: str = "median") -> str:
-    """``stat [lo, hi]`` of metric ``name`` in a summary, ``-`` when no episode defines it."""
-    m = summary["metrics"][name]
-    if m["n"] == 0:
-        return "-"
-    lo, hi = m[f"{stat}_ci"]
-    return f"{format_number(m[stat])} [{format_number(lo)}, {format_number(hi)}]"
-
-
-def paired_time_ratio(ppo_runs: Sequence[PolicyRunLike], expert: PolicyRunLike) -> list[float]:
-    """Per-episode ``time_to_goal(PPO) / time_to_goal(expert)`` over pairs where both settled in positive time."""
-    by_episode = {ep.episode: ep for ep in expert.episodes}
-    ratios = []
-    for run in ppo_runs:
-        for ep in run.episodes:
-            ref = by_episode.get(ep.episode)
-            if ref is None or ref.initial_state != ep.initial_state:
-                continue
-            if math.isfinite(ep.time_to_goal) and math.isfinite(ref.time_to_goal) and ref.time_to_goal > 0:
-                ratios.append(ep.time_to_goal / ref.time_to_goal)
-    return ratios
-
-
-#: Rows of the per-env Markdown table that are one summary cell: label, metric, statistic.
-_SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("settling-time bound (s)", "settling_time_bound", "median"),
-    ("cost: violation steps, mean [CI]", "cost", "mean"),
-)
-_TAIL_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("effort (integral of squared input over time)", "effort", "median"),
-    ("chattering (TV of u per s)", "chattering", "median"),
-    ("saturation (fraction of steps)", "saturation", "median"),
-    ("final error", "final_error", "median"),
-    ("residual error (last 20%)", "residual_error", "median"),
-    ("return, mean [CI]", "return", "mean"),
-)
-
-
-def _metrics_table(
-    per_policy: Mapping[str, Any], expert_run: PolicyRunLike | None, ppo_runs: Sequence[PolicyRunLike]
-) -> list[str]:
-    """The side-by-side table of one env: a column per policy group (expert, PPO pooled)."""
-    columns = [k for k in ("expert", "ppo") if k in per_policy]
-    header = {"expert": "Expert", "ppo": f"PPO ({len(ppo_runs)} seeds)"}
-    groups = {"expert": list(expert_run.episodes) if expert_run is not None else []}
-    groups["ppo"] = [ep for r in ppo_runs for ep in r.episodes]
-
-    def stat(name: str, statistic: str = "median") -> Callable[[str], str]:
-        return lambda c: _cell(per_policy[c], name, statistic)
-
-    def ttg(c: str) -> str:
-        n_nan = per_policy[c]["metrics"]["time_to_goal"]["n_nan"]
-        return _cell(per_policy[c], "time_to_goal") + (f" ({n_nan} not settled)" if n_nan else "")
-
-    def violation_rate(c: str) -> str:
-        return f"{100 * np.mean([ep.cost > 0 for ep in groups[c]]):.1f}%"
-
-    def collisions(c: str) -> str:
-        return f"{sum(bool(ep.collision) for ep in groups[c])} / {len(groups[c])}"
-
-    cells: list[tuple[str, Callable[[str], str]]] = [
-        ("success rate [95% CI]", lambda c: _success_text(per_policy[c], 1)),
-        ("time to goal (s)", ttg),
-        *[(label, stat(name, statistic)) for label, name, statistic in _SUMMARY_ROWS],
-        ("violation rate (episodes with cost > 0)", violation_rate),
-        ("min clearance (distance to obstacle - d_c)", stat("min_clearance")),
-        ("collisions", collisions),
-        *[(label, stat(name, statistic)) for label, name, statistic in _TAIL_ROWS],
-    ]
-    lines = ["| metric | " + " | ".join(header[c] for c in columns) + " |", "|---|" + "---|" * len(columns)]
-    lines += [f"| {label} | " + " | ".join(fn(c) for c in columns) + " |" for label, fn in cells]
-    return lines + [""]
-
-
-def _ratio_lines(
-    per_policy: Mapping[str, Any],
-    expert_run: PolicyRunLike,
-    ppo_runs: Sequence[PolicyRunLike],
-    eval_seed: int,
-) -> list[str]:
-    """PPO / expert time to goal: the ratio of the medians and the paired per-episode ratio."""
-    e = per_policy["expert"]["metrics"]["time_to_goal"]["median"]
-    p = per_policy["ppo"]["metrics"]["time_to_goal"]["median"]
-    ratio_of_medians = p / e if math.isfinite(e) and math.isfinite(p) and e > 0 else math.nan
-    ratios = paired_time_ratio(ppo_runs, expert_run)
-    lo, hi = bootstrap_ci(ratios, np.median, rng=eval_seed) if ratios else (math.nan, math.nan)
-    median = float(np.median(ratios)) if ratios else math.nan
-    return [
-        f"Time to goal, PPO / expert: ratio of medians {format_number(ratio_of_medians)}; "
-        f"paired per-episode ratio median {format_number(median)} "
-        f"[{format_number(lo)}, {format_number(hi)}] over {len(ratios)} episode pairs where both settled (< 1: PPO is faster).",
-        "",
-    ]
-
-
-def _seed_table(per_policy: Mapping[str, Any], ppo_runs: Sequence[PolicyRunLike]) -> list[str]:
-    """One row per PPO training seed."""
-    lines = [
-        "| PPO seed | steps | train wall time (s) | success | time to goal (s) | return, mean |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in ppo_runs:
-        s = per_policy[r.policy]
-        lines.append(
-            f"| {r.train_seed} | {r.train_timesteps} | {format_number(r.train_wall_time)} | {100 * s['success_rate']:.0f}% | "
-            f"{_cell(s, 'time_to_goal')} | {format_number(s['metrics']['return']['mean'])} |"
-        )
-    return lines + [""]
-
-
-def _env_section(
-    env_id: str, per_policy: Mapping[str, Any], runs: Sequence[PolicyRunLike], eval_seed: int
-) -> list[str]:
-    env_runs = [r for r in runs if r.env_id == env_id]
-    expert_run = next((r for r in env_runs if r.kind == "expert"), None)
-    ppo_runs = [r for r in env_runs if r.kind == "ppo"]
-    lines = [f"## {env_id}", "", *_metrics_table(per_policy, expert_run, ppo_runs)]
-    if "expert" in per_policy and "ppo" in per_policy and expert_run is not None:
-        lines += _ratio_lines(per_policy, expert_run, ppo_runs, eval_seed)
-    if ppo_runs:
-        lines += _seed_table(per_policy, ppo_runs)
-    return lines
-
-
-def comparison_markdown(
-    runs: Sequence[PolicyRunLike],
-    summaries: Mapping[str, Mapping[str, Any]],
-    wall_time: float,
-    seeds: Sequence[int],
-    episodes: int,
-    eval_seed: int,
-    command: str | None,
-) -> str:
-    """The tables of comparison.md: per env, expert and PPO (all seeds pooled) side by side."""
-    lines = [
-        "# Expert versus PPO",
-        "",
-        f"Command: `{command}`" if command else "Generated by `fts_gym.training.compare`.",
-        "",
-        f"Machine: {os.cpu_count()} CPU cores ({platform.machine()}, {platform.system()}), no GPU; "
-        f"wall time {wall_time:.0f} s = {wall_time / 60:.1f} min (training and evaluation, as run).",
-        "",
-        f"Each policy ran {episodes} deterministic episodes; episode i of every policy starts from the same initial "
-        f"state (reset seed {eval_seed} + i). PPO pools the {len(seeds)} training seeds {list(seeds)} "
-        f"({len(seeds) * episodes} episodes). Cells: median [95% bootstrap CI] unless stated; "
-        "time to goal = settling time (reach the goal tolerance and stay until the episode ends), over settled episodes.",
-        "",
-    ]
-    for env_id, per_policy in summaries.items():
-        lines += _env_section(env_id, per_policy, runs, eval_seed)
-    lines += [
-        "Plots: `time_to_goal.png` (distributions over the paired episodes), `learning_curves.png` "
-        "(mean return and end-of-episode success of the training episodes of each PPO seed, i.e. of the stochastic "
-        "policy while it learns, with the expert's deterministic level as a dashed line; the tables above are for the "
-        "deterministic policies).",
-        "",
-    ]
-    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------- plots
