@@ -17,6 +17,7 @@ from fts_gym.evaluation.reporting import (
     comparison_markdown,
     comparison_summaries,
     paired_time_ratio,
+    read_comparison,
     write_comparison_csv,
     write_plots,
 )
@@ -124,3 +125,24 @@ def test_plots_are_png(tmp_path: Path, runs: list[Run]) -> None:
     assert [f.name for f in files] == ["time_to_goal.png", "learning_curves.png"]
     for f in files:
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_read_comparison_gives_back_the_runs(tmp_path: Path, runs: list[Run]) -> None:
+    write_comparison_csv(tmp_path / "comparison.csv", runs)
+    training = [
+        {"env_id": r.env_id, "policy": r.policy, "curve": r.curve, "train_wall_time": r.train_wall_time}
+        for r in runs[1:]
+    ]
+    (tmp_path / "comparison.json").write_text(
+        json.dumps({"summaries": {}, "eval_seed": 7, "training": training})
+    )
+    records, settings = read_comparison(tmp_path)
+    assert settings == {"eval_seed": 7, "training": training}
+    back = [Run(**r) for r in records]
+    assert [(r.policy, r.kind, r.train_seed, r.train_timesteps) for r in back] == [
+        (r.policy, r.kind, r.train_seed, r.train_timesteps) for r in runs
+    ]
+    assert back[1].curve == runs[1].curve and back[1].train_wall_time == 12.5 and back[0].curve == []
+    assert [e.effort for e in back[2].episodes] == [e.effort for e in runs[2].episodes]
+    write_comparison_csv(tmp_path / "again.csv", back)  # byte for byte the same file
+    assert (tmp_path / "again.csv").read_bytes() == (tmp_path / "comparison.csv").read_bytes()

@@ -3,8 +3,9 @@
 * ``episodes.csv`` / ``summary.json`` of one policy on one env
   (:func:`write_episodes_csv`, :func:`read_episodes_csv`, :func:`write_summary_json`),
   written by :func:`run_baseline` and printed side by side by :func:`format_table`;
-* the files of ``fts-gym compare``: :func:`write_comparison_csv` and
-  :func:`write_plots` here; the summaries and Markdown tables
+* the files of ``fts-gym compare``: :func:`write_comparison_csv`,
+  :func:`read_comparison` (the runs back from a results folder, to rebuild its
+  tables without training) and :func:`write_plots` here; the summaries and Markdown tables
   (:func:`comparison_summaries`, :func:`across_seeds`, :func:`comparison_markdown`,
   :func:`paired_time_ratio`, :class:`PolicyRunLike`) live in
   :mod:`fts_gym.evaluation.comparison` and are re-exported here.
@@ -51,6 +52,7 @@ __all__ = [
     "comparison_summaries",
     "format_table",
     "paired_time_ratio",
+    "read_comparison",
     "read_episodes_csv",
     "run_baseline",
     "write_comparison_csv",
@@ -109,15 +111,15 @@ def _parse_field(name: str, raw: str) -> Any:
     return float(raw)
 
 
+def _episode_from_row(row: Mapping[str, str]) -> EpisodeResult:
+    names = [f.name for f in dataclasses.fields(EpisodeResult) if f.name != "trajectory"]
+    return EpisodeResult(**{n: _parse_field(n, row["return" if n == "episode_return" else n]) for n in names})
+
+
 def read_episodes_csv(path: str | os.PathLike[str]) -> list[EpisodeResult]:
     """Read a file written by :func:`write_episodes_csv` back into :class:`EpisodeResult` objects."""
-    names = [f.name for f in dataclasses.fields(EpisodeResult) if f.name != "trajectory"]
-    out = []
     with open(path, newline="", encoding="utf-8") as fh:
-        for row in csv.DictReader(fh):
-            values = {n: _parse_field(n, row["return" if n == "episode_return" else n]) for n in names}
-            out.append(EpisodeResult(**values))
-    return out
+        return [_episode_from_row(row) for row in csv.DictReader(fh)]
 
 
 def write_summary_json(path: str | os.PathLike[str], summary: Mapping[str, Any]) -> Path:
@@ -259,6 +261,49 @@ def write_comparison_csv(path: Path, runs: Sequence[PolicyRunLike]) -> Path:
         for ep in run.episodes:
             writer.writerow({**ids, **_csv_row(ep)})
     return atomic_write_text(path, text.getvalue())
+
+
+def read_comparison(results: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Read back the runs of a ``fts-gym compare`` results folder (no training, no model files).
+
+    Parameters
+    ----------
+    results : path-like
+        Folder holding ``comparison.csv`` (:func:`write_comparison_csv`) and
+        ``comparison.json`` (for the training records and the run's settings).
+
+    Returns
+    -------
+    runs : list of dict
+        Per env x policy, in file order, the fields of
+        ``fts_gym.training.compare.PolicyRun`` (``env_id, policy, kind, episodes,
+        train_seed, train_timesteps, curve, train_wall_time``): ``PolicyRun(**run)``.
+    settings : dict
+        ``comparison.json`` without its summaries (``wall_time, seeds, episodes,
+        eval_seed, command, training``).
+    """
+    folder = Path(results)
+    settings = json.loads((folder / "comparison.json").read_text(encoding="utf-8"))
+    settings.pop("summaries", None)
+    training = {(t["env_id"], t["policy"]): t for t in settings.get("training", [])}
+    runs: dict[tuple[str, str], dict[str, Any]] = {}
+    with open(folder / "comparison.csv", newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            key = (row["env_id"], row["policy"])
+            if key not in runs:
+                record = training.get(key, {})
+                runs[key] = {
+                    "env_id": row["env_id"],
+                    "policy": row["policy"],
+                    "kind": row["kind"],
+                    "episodes": [],
+                    "train_seed": int(row["train_seed"]) if row["train_seed"] else None,
+                    "train_timesteps": int(row["train_timesteps"]) if row["train_timesteps"] else None,
+                    "curve": list(record.get("curve", [])),
+                    "train_wall_time": record.get("train_wall_time"),
+                }
+            runs[key]["episodes"].append(_episode_from_row(row))
+    return list(runs.values()), settings
 
 
 # ---------------------------------------------------------------------- plots
