@@ -363,14 +363,16 @@ def _ratio_lines(view: _EnvView) -> list[str]:
 
 def _worst_seed_line(label: str, across: Mapping[str, Any]) -> str:
     """The IQM drops the best and worst quarter of the seeds: name the worst seed's success and violation rate."""
-    success, violation = across["success"], across["violation"]
-    seeds = success["seeds"]
-    worst = int(np.argmin(success["per_group"]))
-    unsafe = int(np.argmax(violation["per_group"]))
+
+    def worst(entry: Mapping[str, Any], pick: Callable[..., Any]) -> str:
+        values = entry["per_group"]
+        i = int(pick(values))
+        every = all(v == values[i] for v in values)
+        return f"{100 * values[i]:.1f}% ({'every seed' if every else 'seed ' + str(entry['seeds'][i])})"
+
     return (
         f"Worst {label} seed (the IQM leaves out the lowest and highest quarter of the seeds): success "
-        f"{100 * success['per_group'][worst]:.1f}% (seed {seeds[worst]}); violation rate "
-        f"{100 * violation['per_group'][unsafe]:.1f}% (seed {seeds[unsafe]})."
+        f"{worst(across['success'], np.argmin)}; violation rate {worst(across['violation'], np.argmax)}."
     )
 
 
