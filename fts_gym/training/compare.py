@@ -34,7 +34,12 @@ from fts_gym._io import (
     json_ready,
     remove_stale_tmp,
 )
-from fts_gym.evaluation.reporting import comparison_markdown, write_comparison_csv, write_plots
+from fts_gym.evaluation.reporting import (
+    comparison_markdown,
+    comparison_summaries,
+    write_comparison_csv,
+    write_plots,
+)
 from fts_gym.training.jobs import make_runner
 from fts_gym.training.rundir import final_model, newest_checkpoint, round_to_rollouts, run_dir_for
 from fts_gym.training.train import QUICK_TIMESTEPS, train
@@ -344,25 +349,11 @@ def write_results(
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Write comparison.csv / .json / .md and the plots; return the summaries."""
-    from fts_gym.evaluation import summarize
-
     say = log or (lambda message: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    envs = list(dict.fromkeys(r.env_id for r in runs))
-    summaries: dict[str, dict[str, Any]] = {}
-    for env_id in envs:
-        env_runs = [r for r in runs if r.env_id == env_id]
-        expert = [r for r in env_runs if r.kind == "expert"]
-        ppo = [r for r in env_runs if r.kind == "ppo"]
-        summaries[env_id] = {}
-        if expert:
-            summaries[env_id]["expert"] = summarize(expert[0].episodes, seed=eval_seed)
-        if ppo:
-            summaries[env_id]["ppo"] = summarize([ep for r in ppo for ep in r.episodes], seed=eval_seed)
-            for r in ppo:
-                summaries[env_id][r.policy] = summarize(r.episodes, seed=eval_seed)
+    summaries = comparison_summaries(runs, eval_seed)
     files = [
         write_comparison_csv(out / "comparison.csv", runs),
         atomic_write_json(
