@@ -39,6 +39,7 @@ import numpy as np
 
 from fts_gym.evaluation import (
     EpisodeResult,
+    Trajectory,
     default_horizon,
     evaluate,
     make_expert_env,
@@ -89,6 +90,13 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _trajectory(ep: EpisodeResult) -> Trajectory:
+    """The recorded trajectory of an episode run with ``keep_trajectory=True``."""
+    if ep.trajectory is None:
+        raise ValueError("the episode was run without keep_trajectory=True")
+    return ep.trajectory
+
+
 def expert_rollout(
     env_id: str, initial_state: Sequence[float], env_kwargs: dict[str, Any] | None = None
 ) -> tuple[EpisodeResult, Any]:
@@ -113,7 +121,7 @@ def fig_tracking(out_dir: Path) -> list[Path]:
     """Figures "Deviation from Desired Trajectory with time" and "Actual and Desired Trajectories"."""
     plt = _pyplot()
     ep, env = expert_rollout(TRACKING, TRACKING_START)
-    tr = ep.trajectory
+    tr = _trajectory(ep)
     ref = np.array([env.reference(t)[0] for t in tr.t])
     err = tr.state[:, :2] - ref
 
@@ -149,7 +157,7 @@ def fig_obstacle(out_dir: Path) -> list[Path]:
     """Figures "Distance of the vehicle from desired goal location" and "Vehicle Path in presence of Obstacle"."""
     plt = _pyplot()
     ep, env = expert_rollout(OBSTACLE, OBSTACLE_START)
-    tr = ep.trajectory
+    tr = _trajectory(ep)
     goal, obstacle = env.goal, env.obstacle
 
     fig, ax = plt.subplots(figsize=(7, 3.8))
@@ -211,7 +219,7 @@ def fig_nintegrator(out_dir: Path) -> list[Path]:
     """Figure "Time Evolution of the system states with time" (4 states, ``x_d = [5, 0, 0, 0]``)."""
     plt = _pyplot()
     ep, env = expert_rollout(NINTEGRATOR, NINTEGRATOR_START)
-    tr = ep.trajectory
+    tr = _trajectory(ep)
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for i in range(tr.state.shape[1]):
         line = ax.plot(tr.t, tr.state[:, i], lw=1.8, label=f"$x_{i + 1}$")[0]
