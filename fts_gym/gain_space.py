@@ -1,0 +1,163 @@
+r"""The searched box of each expert's gains: the theorem's admissible ranges, made finite.
+
+Search space (:func:`search_space`)
+-----------------------------------
+Each range is the one the expert validates, made finite where it is open or unbounded:
+
+* a gain validated as :math:`g > 0` (``check_positive``: ``k``, ``k_omega``, ``k1``, the
+  chain gains :math:`k_1..k_n` of Theorem ``LT FTS``, one parameter each) is searched
+  log-uniformly over :math:`[g_0/10, 10 g_0]` around the paper's gain :math:`g_0`
+  (:data:`~fts_gym.controllers.factory.DEFAULT_GAINS`). The decade is a choice, not a
+  bound of the theorem: the factory's notes already find failures inside it at both ends
+  under the same input bounds (``k = 3`` diverges from saturation on NIntegrator,
+  ``k1 = 2`` does not arrive within the episode on ObstacleReaching), so the optimum
+  lies well inside; a best gain at an edge of the box would show it is too small;
+* ``epsilon`` of Theorem ``BF FTS``, validated as :math:`\epsilon > 1/d_c`: the same
+  decade around the default ``1e4``, which lies inside (its effect is nil from the default
+  starts, see :mod:`fts_gym.controllers.barrier`);
+* :math:`\alpha`, validated in the open interval :math:`(a, 1)` (:math:`a = 0`, or
+  :math:`(n-1)/n` for Theorem ``LT FTS``): the closed interval shrunk by
+  :data:`ALPHA_MARGIN` of its width at each end, because at :math:`\alpha = 1` the law
+  is no longer finite-time and at :math:`\alpha = a` the theorem fails;
+* :math:`K_1` of Theorem ``FTS Lin Sys``, validated as ":math:`A + BK_1` Hurwitz": each
+  entry uniform in :math:`[-10 m, 10 m]`, :math:`m = \max_{ij}|K_{1,ij}^{lqr}|` (the default
+  LQR gain); a sample that is not Hurwitz is rejected by the expert (``GainError``) and
+  recorded as an infeasible trial, so the searched set is exactly the admissible set
+  intersected with the box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Factor of the log-uniform box around the paper's value for gains validated only as > 0.
+GAIN_SPAN = 10.0
+#: Fraction of the width of alpha's open interval left out at each end.
+ALPHA_MARGIN = 0.02
+
+
+@dataclass(frozen=True)
+class GainRange:
+    """One searched parameter: the box searched and the open admissible interval it lies in.
+
+    Attributes
+    ----------
+    name : str
+        Optuna parameter name (``"k"``, ``"k_2"`` for :math:`k_2`, ``"K1_0_1"`` for :math:`K_{1,01}`).
+    low, high : float
+        Searched closed box.
+    log : bool
+        Log-uniform search.
+    admissible_low, admissible_high : float
+        The open interval the expert validates (``-inf``/``inf`` when unbounded).
+    gain : str
+        The ``make_expert`` keyword it sets (``"k"``, ``"K1"``, ...).
+    index : tuple of int
+        Entry of that gain (``()`` for a scalar).
+    """
+
+    name: str
+    low: float
+    high: float
+    log: bool
+    admissible_low: float
+    admissible_high: float
+    gain: str = ""
+    index: tuple[int, ...] = ()
+
+    def stored(self) -> dict[str, Any]:
+        """The fields a study records (and checks on resume)."""
+        return {
+            k: getattr(self, k) for k in ("name", "low", "high", "log", "admissible_low", "admissible_high")
+        }
+
+
+def env_class_name(env_id: str, env_kwargs: Mapping[str, Any] | None) -> tuple[str, Any]:
+    """``(class name, unwrapped env)`` for ``env_id`` (the env is closed; its attributes stay readable)."""
+    from fts_gym.evaluation import make_env
+
+    env = make_env(env_id, env_kwargs)
+    env.close()
+    return type(env.unwrapped).__name__, env.unwrapped
+
+
+def _positive(gain: str, default: float, index: tuple[int, ...] = ()) -> GainRange:
+    name = gain + "".join(f"_{i + 1}" for i in index)
+    return GainRange(name, default / GAIN_SPAN, default * GAIN_SPAN, True, 0.0, math.inf, gain, index)
+
+
+def _alpha(low: float) -> GainRange:
+    pad = ALPHA_MARGIN * (1.0 - low)
+    return GainRange("alpha", low + pad, 1.0 - pad, False, low, 1.0, "alpha")
+
+
+def search_space(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[GainRange, ...]:
+    """The searched box of each gain of ``env_id``'s expert (see the module docstring).
+
+    Parameters
+    ----------
+    env_id : str
+        One of ``fts_gym.ENV_IDS``.
+    env_kwargs : mapping, optional
+        Constructor arguments (the chain length ``n``, the plant ``A``, ``B``, ``safe_distance``...).
+
+    Returns
+    -------
+    tuple of GainRange
+    """
+    from fts_gym.controllers import DEFAULT_GAINS, lqr_gain
+
+    name, env = env_class_name(env_id, env_kwargs)
+    g = DEFAULT_GAINS[name]
+    if name == "UnicycleTrackingEnv":
+        return (_positive("k", g["k"]), _alpha(0.0), _positive("k_omega", g["k_omega"]))
+    if name == "ObstacleReachingEnv":
+        eps = _positive("epsilon", g["epsilon"])  # validated as epsilon > 1 / d_c
+        eps = dataclasses.replace(eps, admissible_low=1.0 / env.safe_distance)
+        return (_positive("k1", g["k1"]), _alpha(0.0), eps)
+    if name == "NIntegratorEnv":
+        n = env.state_dim
+        return (*(_positive("k", g["k"], (i,)) for i in range(n)), _alpha((n - 1) / n))
+    K = lqr_gain(env.A, env.B)  # the default K1; the admissible set: A + B K1 Hurwitz
+    m = GAIN_SPAN * float(np.max(np.abs(K)))
+    entries = (
+        GainRange(f"K1_{i}_{j}", -m, m, False, -math.inf, math.inf, "K1", (i, j))
+        for i, j in np.ndindex(K.shape)
+    )
+    return (*entries, _alpha(0.0))
+
+
+def _shapes(space: Sequence[GainRange]) -> dict[str, tuple[int, ...]]:
+    shapes: dict[str, tuple[int, ...]] = {}
+    for r in space:
+        shapes[r.gain] = tuple(
+            max(a, b + 1) for a, b in zip(shapes.get(r.gain, (0,) * len(r.index)), r.index)
+        )
+    return shapes
+
+
+def gains_from_params(params: Mapping[str, float], space: Sequence[GainRange]) -> dict[str, Any]:
+    """``make_expert`` gains from Optuna parameters: ``k_1..k_n`` become the list ``k``, ``K1_i_j`` the matrix ``K1``."""
+    gains: dict[str, Any] = {}
+    for gain, shape in _shapes(space).items():
+        value = np.zeros(shape)
+        for r in space:
+            if r.gain == gain:
+                value[r.index] = float(params[r.name])
+        gains[gain] = value.tolist() if shape else float(value)
+    return gains
+
+
+def params_from_gains(gains: Mapping[str, Any], space: Sequence[GainRange]) -> dict[str, float]:
+    """Inverse of :func:`gains_from_params` (a scalar ``k`` fills ``k_1..k_n``)."""
+    shapes = _shapes(space)
+    return {
+        r.name: float(np.broadcast_to(np.asarray(gains[r.gain], dtype=np.float64), shapes[r.gain])[r.index])
+        for r in space
+    }

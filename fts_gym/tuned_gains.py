@@ -1,0 +1,248 @@
+"""The committed tuned gains (``baselines/tuned_gains.json``): reading, validating, writing, checking.
+
+No Optuna here: :mod:`fts_gym.tuning` produces the records, this module reads them as
+data (JSON, validated field by field; never executed) and compares a tuned expert with
+the paper's gains on given reset seeds (:func:`compare_gains`).
+
+File layout: a JSON object keyed by env id; each record holds
+
+``gains``
+    ``make_expert`` keyword arguments (``k`` a list for NIntegrator, ``K1`` nested lists).
+``best_median_time_to_goal``, ``best_mean_time_to_goal``
+    The study's best feasible trial on the tuning seeds (seconds).
+``n_trials``, ``n_feasible``, ``best_trial``
+    Finished trials of the study, how many were feasible, and the best one's number.
+``seeds``
+    ``{"tuning_seed": s, "n_episodes": e}``: tuning episodes were reset with ``s .. s + e - 1``.
+``sampler_seed``, ``env_kwargs``, ``fts_gym_version``, ``optuna_version``, ``command``
+    What reproduces the record.
+``comparison``
+    :func:`compare_gains` on the comparison seeds (paper versus tuned), when it was run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fts_gym._io import atomic_write_json
+
+#: Default location of the committed tuned gains (repository checkout).
+TUNED_GAINS_PATH = Path(__file__).resolve().parent.parent / "baselines" / "tuned_gains.json"
+#: Keys every record must have.
+RECORD_KEYS = ("gains", "best_median_time_to_goal", "n_trials", "seeds", "fts_gym_version", "command")
+
+
+def _env_id_of(env: str) -> str:
+    """Accept a registered id or an env class name (``"NIntegratorEnv"``, as ``make_expert`` sees it)."""
+    from fts_gym import _REGISTRATIONS
+
+    if env in _REGISTRATIONS:
+        return env
+    for env_id, (cls, _) in _REGISTRATIONS.items():
+        if cls == env:
+            return env_id
+    raise ValueError(f"env: expected one of {sorted(_REGISTRATIONS)} or their class names, got {env!r}")
+
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _validated_gains(env_id: str, gains: Any, where: str) -> dict[str, Any]:
+    from fts_gym import _REGISTRATIONS
+    from fts_gym.controllers import GAIN_NAMES
+
+    if not isinstance(gains, dict) or not gains:
+        raise ValueError(f"{where}: gains must be a non-empty JSON object, got {gains!r}")
+    allowed = GAIN_NAMES[_REGISTRATIONS[env_id][0]]
+    out: dict[str, Any] = {}
+    for name, value in gains.items():
+        if name not in allowed:
+            raise ValueError(f"{where}: unknown gain {name!r} for {env_id}; allowed: {list(allowed)}")
+        arr = np.asarray(value, dtype=object)
+        flat = arr.reshape(-1).tolist()
+        if arr.ndim > 2 or not flat:
+            raise ValueError(f"{where}: gain {name!r} must be a number or a list of numbers, got {value!r}")
+        for v in flat:
+            _number(f"{where}: gain {name!r}", v)
+        out[name] = value
+    return out
+
+
+def validate_record(env_id: str, record: Any, where: str = "tuned_gains") -> dict[str, Any]:
+    """Check one record's keys and types (not its gain ranges: the expert validates those when built).
+
+    Raises
+    ------
+    ValueError
+        Naming the record and the offending field.
+    """
+    where = f"{where}[{env_id!r}]"
+    if not isinstance(record, dict):
+        raise ValueError(f"{where} must be a JSON object, got {record!r}")
+    missing = [k for k in RECORD_KEYS if k not in record]
+    if missing:
+        raise ValueError(f"{where} misses {missing}")
+    _validated_gains(env_id, record["gains"], where)
+    _number(f"{where}.best_median_time_to_goal", record["best_median_time_to_goal"])
+    n = record["n_trials"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"{where}.n_trials must be an integer >= 1, got {n!r}")
+    seeds = record["seeds"]
+    if not (isinstance(seeds, dict) and {"tuning_seed", "n_episodes"} <= set(seeds)):
+        raise ValueError(f"{where}.seeds must hold tuning_seed and n_episodes, got {seeds!r}")
+    for key in ("tuning_seed", "n_episodes"):
+        if isinstance(seeds[key], bool) or not isinstance(seeds[key], int) or seeds[key] < 0:
+            raise ValueError(f"{where}.seeds.{key} must be an integer >= 0, got {seeds[key]!r}")
+    for key in ("fts_gym_version", "command"):
+        if not isinstance(record[key], str):
+            raise ValueError(f"{where}.{key} must be a string, got {record[key]!r}")
+    return record
+
+
+def read_tuned_gains(path: str | os.PathLike[str] | None = None) -> dict[str, dict[str, Any]]:
+    """All records of ``path`` (default :data:`TUNED_GAINS_PATH`), validated."""
+    path = Path(TUNED_GAINS_PATH if path is None else path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            f"no tuned gains at {path}; run `fts-gym tune-expert ENV_ID` (it is in the repository's baselines/)"
+        ) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} must hold a JSON object keyed by env id, got {type(data).__name__}")
+    from fts_gym import _REGISTRATIONS
+
+    unknown = sorted(set(data) - set(_REGISTRATIONS))
+    if unknown:
+        raise ValueError(f"{path}: keys must be env ids {sorted(_REGISTRATIONS)}, got {unknown}")
+    return {k: validate_record(k, v, str(path)) for k, v in data.items()}
+
+
+def load_tuned_gains(env: str, path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """The tuned gains of ``env``, as keyword arguments for :func:`fts_gym.make_expert`.
+
+    Parameters
+    ----------
+    env : str
+        A registered id (``"fts_gym/NIntegrator-v0"``) or its env class name (``"NIntegratorEnv"``).
+    path : path-like, optional
+        Default :data:`TUNED_GAINS_PATH` (``baselines/tuned_gains.json`` of the checkout).
+
+    Returns
+    -------
+    dict
+        For example ``{"k1": ..., "alpha": ..., "epsilon": ...}``. They were tuned for the env's
+        default constructor arguments (the record's ``env_kwargs``).
+
+    Raises
+    ------
+    ValueError
+        Unknown env, a malformed file, or no record for ``env``.
+    FileNotFoundError
+        No file at ``path``.
+
+    Examples
+    --------
+    >>> import fts_gym
+    >>> from fts_gym.tuning import load_tuned_gains
+    >>> expert = fts_gym.make_expert("fts_gym/LinearSystem-v0", **load_tuned_gains("fts_gym/LinearSystem-v0"))
+    """
+    env_id = _env_id_of(env)
+    records = read_tuned_gains(path)
+    if env_id not in records:
+        raise ValueError(
+            f"env: no tuned gains for {env_id!r} in {path or TUNED_GAINS_PATH}; have {sorted(records)}"
+        )
+    return dict(records[env_id]["gains"])
+
+
+def write_tuned_record(env_id: str, record: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
+    """Validate ``record`` and store it under ``env_id`` in ``path``, keeping the other envs' records."""
+    env_id = _env_id_of(env_id)
+    record = validate_record(env_id, json.loads(json.dumps(dict(record))))
+    target = Path(path)
+    data: dict[str, Any] = dict(read_tuned_gains(target)) if target.exists() else {}
+    data[env_id] = record
+    return atomic_write_json(target, data)
+
+
+def score_episodes(episodes: Sequence[Any], horizon: float) -> dict[str, float]:
+    """Objective and constraint of a set of episodes (one definition for tuning and verification).
+
+    Parameters
+    ----------
+    episodes : sequence of EpisodeResult
+    horizon : float
+        Episode length in seconds; an unsettled episode counts as ``horizon``.
+
+    Returns
+    -------
+    dict
+        ``median`` and ``mean`` time to goal (unsettled = ``horizon``), ``unsettled``, ``unsafe``
+        (episodes with a cost step or a collision), ``cost`` (total cost steps), ``collisions``,
+        ``success`` (count) and ``violations = unsettled + unsafe`` (feasible iff 0).
+    """
+    t = np.array([e.time_to_goal for e in episodes], dtype=np.float64)
+    unsettled = int(np.sum(~np.isfinite(t)))
+    times = np.where(np.isfinite(t), t, horizon)
+    unsafe = int(sum(1 for e in episodes if e.cost > 0 or e.collision))
+    return {
+        "median": float(np.median(times)),
+        "mean": float(np.mean(times)),
+        "unsettled": float(unsettled),
+        "unsafe": float(unsafe),
+        "cost": float(sum(e.cost for e in episodes)),
+        "collisions": float(sum(1 for e in episodes if e.collision)),
+        "success": float(sum(1 for e in episodes if e.success)),
+        "violations": float(unsettled + unsafe),
+    }
+
+
+def compare_gains(
+    env_id: str,
+    gains: Mapping[str, Any],
+    n_episodes: int,
+    seed: int,
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> dict[str, dict[str, float]]:
+    """:func:`score_episodes` of the paper's gains and of ``gains`` on the same seeded episodes.
+
+    Parameters
+    ----------
+    env_id : str
+    gains : mapping
+        Gains for ``make_expert`` (e.g. :func:`load_tuned_gains`).
+    n_episodes, seed : int
+        Episode ``i`` is reset with ``seed + i`` for both experts (paired starts).
+    env_kwargs : mapping, optional
+
+    Returns
+    -------
+    dict
+        ``{"paper": score, "tuned": score}``.
+    """
+    from fts_gym.evaluation import default_horizon, evaluate_expert
+
+    horizon = default_horizon(env_id, env_kwargs)
+    return {
+        "paper": score_episodes(
+            evaluate_expert(env_id, n_episodes, seed=seed, env_kwargs=env_kwargs), horizon
+        ),
+        "tuned": score_episodes(
+            evaluate_expert(env_id, n_episodes, seed=seed, env_kwargs=env_kwargs, gains=dict(gains)), horizon
+        ),
+    }
