@@ -13,7 +13,10 @@ File layout: a JSON object keyed by env id; each record holds
 ``n_trials``, ``n_feasible``, ``best_trial``
     Finished trials of the study, how many were feasible, and the best one's number.
 ``seeds``
-    ``{"tuning_seed": s, "n_episodes": e}``: tuning episodes were reset with ``s .. s + e - 1``.
+    ``{"tuning_seed": s, "n_episodes": e, "n_validation": v}``: trials ran episodes reset with
+    ``s .. s + e - 1``, the chosen gains were validated on ``s + e .. s + e + v - 1``.
+``validation``, ``rejected_trials``
+    The chosen gains' score on the validation episodes, and the faster trials that failed them.
 ``sampler_seed``, ``env_kwargs``, ``fts_gym_version``, ``optuna_version``, ``command``
     What reproduces the record.
 ``comparison``

@@ -19,8 +19,12 @@ counted as the episode length (:func:`score_episodes`). The safety constraint is
 Optuna constraint, not a penalty (``trial.set_constraint`` on Optuna >= 5,
 ``TPESampler(constraints_func=...)`` before): the number of
 episodes that are unsettled, have a cost step (safety violation) or collide must be 0.
-The best trial (:func:`best_feasible_trial`) is the feasible one with the smallest
-median, ties broken by the mean and then by trial number; infeasible trials are never chosen.
+The feasible trials are ranked by median, ties broken by the mean and then by trial
+number (:func:`ranked_feasible_trials`); infeasible trials are never chosen. With
+``n_validation > 0`` (the CLI's default 200) the result is the first ranked trial that also
+settles safely in every one of ``n_validation`` further episodes, seeds
+``tuning_seed + n_episodes + i`` (:func:`select_validated_trial`): 40 episodes cannot see a
+1 % failure rate, and the first NIntegrator optimum failed 1 of the 100 comparison episodes.
 The paper's gains are enqueued as trial 0, so the result is never slower than them on
 the tuning seeds when they are feasible there.
 
@@ -59,6 +63,8 @@ from fts_gym.tuned_gains import TUNED_GAINS_PATH, load_tuned_gains, score_episod
 
 #: Reset seed of tuning episode 0 (episode ``i`` uses ``TUNING_SEED + i``).
 TUNING_SEED = 500_000_000
+#: Fastest feasible trials re-evaluated on the validation seeds, in order, before giving up.
+VALIDATION_CANDIDATES = 20
 
 
 def _constraints(trial: Any) -> tuple[float]:
@@ -70,22 +76,70 @@ def _is_feasible(trial: Any) -> bool:
     return trial.value is not None and trial.user_attrs.get("violations", 1.0) <= 0.0
 
 
+def ranked_feasible_trials(study: Any) -> list[Any]:
+    """The finished feasible trials, fastest first: by median, then mean, then trial number."""
+    import optuna
+
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    feasible = [t for t in done if _is_feasible(t)]
+    return sorted(
+        feasible, key=lambda t: (t.value, t.user_attrs.get("score", {}).get("mean", math.inf), t.number)
+    )
+
+
 def best_feasible_trial(study: Any) -> Any:
-    """The finished feasible trial with the smallest median (then mean, then number).
+    """The first of :func:`ranked_feasible_trials`.
 
     Raises
     ------
     ValueError
         When no finished trial is feasible.
     """
-    import optuna
+    ranked = ranked_feasible_trials(study)
+    if not ranked:
+        raise ValueError(f"study {study.study_name!r}: none of its {len(study.trials)} trials is feasible")
+    return ranked[0]
 
-    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-    feasible = [t for t in done if _is_feasible(t)]
-    if not feasible:
-        raise ValueError(f"study {study.study_name!r}: none of its {len(done)} finished trials is feasible")
-    return min(
-        feasible, key=lambda t: (t.value, t.user_attrs.get("score", {}).get("mean", math.inf), t.number)
+
+def select_validated_trial(
+    study: Any, validate: Callable[[Any], dict[str, float]], key: str, candidates: int = VALIDATION_CANDIDATES
+) -> tuple[Any, dict[str, float], list[int]]:
+    """The fastest feasible trial that is also feasible on the validation episodes.
+
+    Parameters
+    ----------
+    study : optuna.Study
+    validate : callable
+        ``trial -> score`` (:func:`score_episodes` of the trial's gains on the validation seeds).
+    key : str
+        Names the validation set; scores are cached in the study's ``validation`` attribute
+        under ``"<trial number>@<key>"`` so a rerun does not evaluate them again.
+    candidates : int
+        How many of :func:`ranked_feasible_trials` to try, in order.
+
+    Returns
+    -------
+    trial, score, rejected
+        The chosen trial, its validation score and the numbers of the faster trials that failed validation.
+
+    Raises
+    ------
+    ValueError
+        When none of the first ``candidates`` feasible trials passes.
+    """
+    cache = dict(study.user_attrs.get("validation", {}))
+    rejected: list[int] = []
+    for trial in ranked_feasible_trials(study)[:candidates]:
+        name = f"{trial.number}@{key}"
+        if name not in cache:
+            cache[name] = validate(trial)
+            study.set_user_attr("validation", cache)
+        if cache[name]["violations"] <= 0.0:
+            return trial, cache[name], rejected
+        rejected.append(trial.number)
+    raise ValueError(
+        f"study {study.study_name!r}: none of its {candidates} fastest feasible trials settles safely "
+        f"in every validation episode ({key}); rejected trials {rejected}"
     )
 
 
@@ -105,6 +159,9 @@ class TuningResult:
     sampler_seed: int
     study_name: str
     study_path: str
+    n_validation: int = 0
+    validation: dict[str, float] | None = None
+    rejected_trials: list[int] = field(default_factory=list)
 
 
 def _check_int(name: str, value: Any, minimum: int) -> int:
@@ -138,8 +195,9 @@ def _study(study_path: str | os.PathLike[str], study_name: str, settings: dict[s
     if stored is None:
         study.set_user_attr("settings", settings)
     elif stored != settings:
+        diff = {k: (stored.get(k), v) for k, v in settings.items() if stored.get(k) != v}
         raise ValueError(
-            f"study_path: study {study_name!r} in {path} was run with {stored}, not {settings}; "
+            f"study_path: study {study_name!r} in {path} was run with other settings (stored, given): {diff}; "
             "use another study_path or the same settings"
         )
     return study
@@ -155,6 +213,7 @@ def tune_expert(
     env_kwargs: Mapping[str, Any] | None = None,
     study_name: str | None = None,
     progress: Callable[[Any], None] | None = None,
+    n_validation: int = 0,
 ) -> TuningResult:
     """Search the admissible gains of ``env_id``'s expert for the smallest median time to goal.
 
@@ -178,6 +237,10 @@ def tune_expert(
         Default ``"tune-expert:<env_id>"``.
     progress : callable, optional
         Called with each finished ``optuna.trial.FrozenTrial``.
+    n_validation : int
+        Validation episodes (seeds ``tuning_seed + n_episodes + i``): the result is the fastest
+        feasible trial that also settles safely in all of them (:func:`select_validated_trial`);
+        0 takes :func:`best_feasible_trial`.
 
     Returns
     -------
@@ -197,7 +260,8 @@ def tune_expert(
     n_episodes = _check_int("n_episodes", n_episodes, 1)
     tuning_seed = _check_int("tuning_seed", tuning_seed, 0)
     sampler_seed = _check_int("sampler_seed", sampler_seed, 0)
-    check_tuning_seeds(tuning_seed, n_episodes)
+    n_validation = _check_int("n_validation", n_validation, 0)
+    check_tuning_seeds(tuning_seed, n_episodes + n_validation)
     space = search_space(env_id, env_kwargs)
     horizon = default_horizon(env_id, env_kwargs)
     name = study_name or f"tune-expert:{env_id}"
@@ -258,7 +322,19 @@ def tune_expert(
                 progress(study.trials[-1])
     finally:
         optuna.logging.set_verbosity(previous)
-    best = best_feasible_trial(study)
+    validation: dict[str, float] | None = None
+    rejected: list[int] = []
+    if n_validation:
+        first = tuning_seed + n_episodes
+
+        def validate(trial: Any) -> dict[str, float]:
+            gains = gains_from_params(trial.params, space)
+            episodes = evaluate_expert(env_id, n_validation, seed=first, env_kwargs=env_kwargs, gains=gains)
+            return score_episodes(episodes, horizon)
+
+        best, validation, rejected = select_validated_trial(study, validate, f"{first}+{n_validation}")
+    else:
+        best = best_feasible_trial(study)
     done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     return TuningResult(
         env_id=env_id,
@@ -273,6 +349,9 @@ def tune_expert(
         sampler_seed=sampler_seed,
         study_name=name,
         study_path=str(study_path),
+        n_validation=n_validation,
+        validation=validation,
+        rejected_trials=rejected,
     )
 
 
@@ -285,6 +364,10 @@ class TuneExpertArgs:
         metadata={"help": "finished trials wanted in the study (a rerun resumes, running the missing ones)"},
     )
     n_episodes: int = field(default=40, metadata={"help": "seeded episodes per trial"})
+    n_validation: int = field(
+        default=200,
+        metadata={"help": "further tuning-seed episodes the chosen gains must settle safely in; 0 to skip"},
+    )
     tuning_seed: int = field(
         default=TUNING_SEED,
         metadata={"help": "reset seed of tuning episode 0 (disjoint from the comparison's)"},
@@ -350,6 +433,7 @@ def tune_expert_main(
         n_episodes=args.n_episodes,
         sampler_seed=args.sampler_seed,
         progress=progress,
+        n_validation=args.n_validation,
     )
     record: dict[str, Any] = {
         "gains": result.gains,
@@ -358,7 +442,13 @@ def tune_expert_main(
         "best_trial": result.best_trial,
         "n_trials": result.n_trials,
         "n_feasible": result.n_feasible,
-        "seeds": {"tuning_seed": result.tuning_seed, "n_episodes": result.n_episodes},
+        "seeds": {
+            "tuning_seed": result.tuning_seed,
+            "n_episodes": result.n_episodes,
+            "n_validation": result.n_validation,
+        },
+        "validation": result.validation,
+        "rejected_trials": result.rejected_trials,
         "sampler_seed": result.sampler_seed,
         "env_kwargs": {},
         "fts_gym_version": __version__,
@@ -385,7 +475,10 @@ __all__ = [
     "GainRange",
     "TuneExpertArgs",
     "TuningResult",
+    "VALIDATION_CANDIDATES",
     "best_feasible_trial",
+    "ranked_feasible_trials",
+    "select_validated_trial",
     "check_tuning_seeds",
     "command_line",
     "gains_from_params",

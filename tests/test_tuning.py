@@ -28,7 +28,9 @@ from fts_gym.tuning import (
     gains_from_params,
     load_tuned_gains,
     params_from_gains,
+    ranked_feasible_trials,
     search_space,
+    select_validated_trial,
     tune_expert,
 )
 
@@ -104,7 +106,9 @@ def test_gain_parameter_round_trip() -> None:
 def test_tuning_seeds_are_disjoint_from_comparison_baseline_and_training_seeds() -> None:
     from fts_gym.training.hyperparams import load_hyperparams_file
 
-    n = max(TuneExpertArgs().n_episodes, *(r["seeds"]["n_episodes"] for r in read_tuned_gains().values()))
+    args = TuneExpertArgs()
+    used = [r["seeds"]["n_episodes"] + r["seeds"]["n_validation"] for r in read_tuned_gains().values()]
+    n = max(args.n_episodes + args.n_validation, *used)
     tuning = set(range(TUNING_SEED, TUNING_SEED + n))
     assert tuning.isdisjoint(range(EVAL_SEED, EVAL_SEED + DEFAULT_EPISODES))  # comparison
     assert tuning.isdisjoint(range(DEFAULT_EPISODES))  # fts-gym baseline: seed 0 + i
@@ -142,10 +146,11 @@ def test_tiny_study_runs_resumes_and_reproduces(tmp_path) -> None:
     resumed = tune_expert(LINEAR, 5, db, n_episodes=4)  # continues the same study
     five = _params(_load(db))
     assert resumed.n_trials == 5 and five[:3] == three
-    straight = tune_expert(LINEAR, 5, tmp_path / "other.db", n_episodes=4)  # one go: same trials
-    assert _params(_load(tmp_path / "other.db")) == five and straight.gains == resumed.gains
-    other_seed = tune_expert(LINEAR, 3, tmp_path / "seed1.db", n_episodes=4, sampler_seed=1)
-    assert _params(_load(tmp_path / "seed1.db"))[1:] != three[1:]
+    # one go, in the same file under another name (a new SQLite file costs seconds): the same trials
+    straight = tune_expert(LINEAR, 5, db, n_episodes=4, study_name="straight")
+    assert _params(_load(db, "straight")) == five and straight.gains == resumed.gains
+    other_seed = tune_expert(LINEAR, 3, db, n_episodes=4, sampler_seed=1, study_name="seed1")
+    assert _params(_load(db, "seed1"))[1:] != three[1:]
     assert other_seed.n_trials == 3
     with pytest.raises(ValueError, match="settings"):  # resuming with other settings is refused
         tune_expert(LINEAR, 6, db, n_episodes=5)
@@ -182,6 +187,36 @@ def test_infeasible_trials_are_never_chosen_as_best() -> None:
     empty.add_trial(_trial(0.1, 1.0, 0.1))
     with pytest.raises(ValueError, match="feasible"):
         best_feasible_trial(empty)
+
+
+def test_validation_skips_trials_that_fail_on_the_validation_seeds() -> None:
+    study = optuna.create_study(direction="minimize")
+    for value in (0.3, 0.1, 0.2, 0.4):
+        study.add_trial(_trial(value, 0.0, value))
+    study.add_trial(_trial(0.05, 2.0, 0.05))  # infeasible: never validated, never chosen
+    calls: list[float] = []
+
+    def validate(trial):  # the two fastest fail validation
+        calls.append(trial.value)
+        return {"violations": 1.0 if trial.value < 0.25 else 0.0, "median": trial.value}
+
+    chosen, score, rejected = select_validated_trial(study, validate, "k")
+    assert chosen.value == 0.3 and score["violations"] == 0.0
+    assert rejected == [1, 2] and calls == [0.1, 0.2, 0.3]
+    again = select_validated_trial(study, validate, "k")  # cached in the study: no new evaluations
+    assert again[0].number == chosen.number and calls == [0.1, 0.2, 0.3]
+    select_validated_trial(study, validate, "other")  # another validation set is evaluated afresh
+    assert calls == [0.1, 0.2, 0.3] * 2
+    with pytest.raises(ValueError, match="validation"):
+        select_validated_trial(study, validate, "few", candidates=2)
+
+
+def test_tiny_study_with_validation_picks_a_validated_feasible_trial(tmp_path) -> None:
+    result = tune_expert(LINEAR, 4, tmp_path / "s.db", n_episodes=4, n_validation=6)
+    assert result.validation is not None and result.validation["violations"] == 0
+    ranked = [t.number for t in ranked_feasible_trials(_load(tmp_path / "s.db"))]
+    assert ranked.index(result.best_trial) == len(result.rejected_trials)
+    assert ranked[: len(result.rejected_trials)] == result.rejected_trials
 
 
 def test_tune_expert_rejects_bad_arguments(tmp_path) -> None:
@@ -228,6 +263,7 @@ def test_tuned_experts_are_at_least_as_fast_and_as_safe_on_comparison_seeds(env_
     assert full["seeds"] == {"first": EVAL_SEED, "n_episodes": DEFAULT_EPISODES}
     assert full["tuned"]["median"] <= full["paper"]["median"]
     assert full["tuned"]["unsafe"] <= full["paper"]["unsafe"]
+    assert full["tuned"]["unsettled"] <= full["paper"]["unsettled"]
 
 
 # ---------------------------------------------------------------------- the file as data
