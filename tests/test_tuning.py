@@ -251,8 +251,8 @@ def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) ->
 
 
 def test_tuned_experts_are_at_least_as_fast_and_as_safe_on_comparison_seeds(env_id: str) -> None:
-    """The first 25 comparison episodes (EVAL_SEED + i); the 100-episode numbers are in the record."""
-    score = compare_gains(env_id, load_tuned_gains(env_id), 25, EVAL_SEED)
+    """The first 50 comparison episodes (EVAL_SEED + i), recomputed; the 100-episode numbers are in the record."""
+    score = compare_gains(env_id, load_tuned_gains(env_id), 50, EVAL_SEED)
     paper, tuned = score["paper"], score["tuned"]
     assert tuned["median"] <= paper["median"]
     assert tuned["cost"] <= paper["cost"] and tuned["collisions"] <= paper["collisions"]
