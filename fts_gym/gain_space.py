@@ -11,7 +11,9 @@ Each range is the one the expert validates, made finite where it is open or unbo
   bound of the theorem: the factory's notes already find failures inside it at both ends
   under the same input bounds (``k = 3`` diverges from saturation on NIntegrator,
   ``k1 = 2`` does not arrive within the episode on ObstacleReaching), so the optimum
-  lies well inside; a best gain at an edge of the box would show it is too small;
+  lies inside. The tuned ObstacleReaching ``k1`` (98.9) sits at the upper edge; measured on
+  the 40 tuning seeds with its ``alpha`` and ``epsilon``, ``k1 = 300`` already settles in none
+  (the clipped input chatters at saturation), and the same holds for 3 x the tuned LinearSystem ``K1``;
 * ``epsilon`` of Theorem ``BF FTS``, validated as :math:`\epsilon > 1/d_c`: the same
   decade around the default ``1e4``, which lies inside (its effect is nil from the default
   starts, see :mod:`fts_gym.controllers.barrier`);
