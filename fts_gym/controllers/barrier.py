@@ -58,6 +58,7 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import dimension
 from fts_gym.controllers.base import (
     Expert,
     check_action_scale,
@@ -180,9 +181,7 @@ class BarrierExpert(Expert):
             raise ValueError(
                 f"{name}: epsilon must exceed 1 / safe_distance = {1.0 / self.safe_distance:g} (epsilon >> 1), got {epsilon!r}"
             )
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"{name}: n must be an integer >= 1, got {n!r}")
-        self.n = int(n)
+        self.n = dimension(name, "n", n, 1)
         self.obs_dim = 2 * self.n
         self.action_scale = check_action_scale(name, action_scale, self.n)
 

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import positive_real, real_array, real_float
+
 
 class GainError(ValueError):
     """A controller gain or parameter outside the range the paper's theorem allows."""
@@ -118,11 +120,14 @@ class Expert:
     def _as_batch(self, observation: Any) -> tuple[np.ndarray, bool]:
         """Return ``(obs of shape (N, d) float64, was_single)`` or raise ``ValueError``."""
         try:
-            obs = np.asarray(observation, dtype=np.float64)
-        except (TypeError, ValueError):
+            obs = np.asarray(observation)
+        except (TypeError, ValueError):  # ragged input
+            obs = np.asarray(None)
+        if obs.dtype.kind not in "iuf":  # not bools, strings, complex numbers or objects
             raise ValueError(
-                f"{type(self).__name__}: observation must be an array of numbers, got {observation!r}"
-            ) from None
+                f"{type(self).__name__}: observation must be an array of real numbers, got {observation!r}"
+            )
+        obs = obs.astype(np.float64, copy=False)
         d = self.obs_dim
         if obs.ndim == 1 and obs.shape[0] == d:
             obs, single = obs[None, :], True
@@ -200,37 +205,44 @@ def vector_power(v: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray, n
     return unit * (norm**alpha)[:, None], norm, unit
 
 
+def _as_gain_error(exc: ValueError) -> GainError:
+    return GainError(str(exc))
+
+
 def check_alpha(owner: str, alpha: Any, low: float = 0.0) -> float:
-    """Return ``alpha`` as a float in ``(low, 1)`` or raise :class:`GainError` quoting it."""
+    """Return ``alpha`` as a float in ``(low, 1)`` or raise :class:`GainError` quoting it.
+
+    ``alpha`` must be a real number (:func:`fts_gym._validation.real_float`: no bool, no string).
+    """
     try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: alpha must be a number in ({low:g}, 1), got {alpha!r}") from None
+        a = real_float(owner, "alpha", alpha)
+    except ValueError as exc:
+        raise _as_gain_error(exc) from None
     if not (low < a < 1.0):
         raise GainError(f"{owner}: alpha must lie in ({low:g}, 1), got {alpha!r}")
     return a
 
 
 def check_positive(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a finite float > 0 or raise :class:`GainError` quoting it."""
+    """Return ``value`` as a finite float > 0 or raise :class:`GainError` quoting it.
+
+    :func:`fts_gym._validation.positive_real` (no bool, no string), as a :class:`GainError`.
+    """
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: {name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise GainError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
-    return v
+        return positive_real(owner, name, value)
+    except ValueError as exc:
+        raise _as_gain_error(exc) from None
 
 
 def check_action_scale(owner: str, action_scale: Any, m: int) -> np.ndarray:
-    """Broadcast ``action_scale`` to a positive float array of shape ``(m,)``."""
-    try:
-        arr = np.array(action_scale, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: action_scale must be numbers, got {action_scale!r}") from None
+    """Broadcast ``action_scale`` to a positive float array of shape ``(m,)``.
+
+    :func:`fts_gym._validation.real_array` (no bool, no string), then the shape and the sign.
+    """
+    arr = real_array(owner, "action_scale", action_scale)
     if arr.ndim == 0:
         arr = np.full(m, float(arr))
-    if arr.shape != (m,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+    if arr.shape != (m,) or np.any(arr <= 0.0):
         raise ValueError(
             f"{owner}: action_scale must be a positive scalar or {m} positive numbers, got {action_scale!r}"
         )

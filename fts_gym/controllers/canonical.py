@@ -94,6 +94,7 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import positive_real, real_array, real_float
 from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
 
 #: Default threshold of the singular-point rule (see the module docstring).
@@ -254,8 +255,9 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
     float
         The least ``k`` with ``k >= rule(V(x(0); k))`` (0 at the goal).
     """
-    e = np.asarray(error, dtype=np.float64).reshape(-1)
+    e = real_array("canonical_gain_lower_bound", "error", error).reshape(-1)
     n = e.shape[0]
+    tol = positive_real("canonical_gain_lower_bound", "tol", tol)
     alpha = check_canonical_alpha("canonical_gain_lower_bound", alpha, n)
     if rule == "corrected":
 
@@ -288,9 +290,9 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
 def check_canonical_alpha(owner: str, alpha: Any, n: int) -> float:
     """Return ``alpha`` if ``(n-1)/n < alpha < 1`` (Theorem ``LT FTS``), else raise :class:`GainError`."""
     try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: alpha must be a number in ({n - 1}/{n}, 1), got {alpha!r}") from None
+        a = real_float(owner, "alpha", alpha)
+    except ValueError as exc:
+        raise GainError(f"{exc}; Theorem LT FTS needs a number in ({n - 1}/{n}, 1)") from None
     if not ((n - 1) / n < a < 1.0):
         raise GainError(
             f"{owner}: Theorem LT FTS needs (n-1)/n = {(n - 1) / n:.6g} < alpha < 1 for n = {n}, got alpha={alpha!r}"
@@ -334,21 +336,24 @@ class CanonicalFormExpert(Expert):
         singular_threshold: float = SINGULAR_THRESHOLD,
     ) -> None:
         name = type(self).__name__
-        a_arr = np.array(a, dtype=np.float64).reshape(-1)
+        a_arr = real_array(name, "a", a).reshape(-1)
         n = a_arr.shape[0]
-        if n < 1 or not np.all(np.isfinite(a_arr)):
+        if n < 1:
             raise ValueError(f"{name}: a must be n >= 1 finite numbers, got {a!r}")
-        tgt = np.array(target, dtype=np.float64).reshape(-1)
-        if tgt.shape != (n,) or not np.all(np.isfinite(tgt)):
+        tgt = real_array(name, "target", target).reshape(-1)
+        if tgt.shape != (n,):
             raise ValueError(f"{name}: target must be {n} finite numbers, got {target!r}")
         if np.any(tgt[1:] != 0.0):
             raise ValueError(
                 f"{name}: Theorem LT FTS steers to x^d = [x_1^d, 0, ..., 0] (the only equilibria of the chain), got target={tgt.tolist()}"
             )
-        k_arr = np.array(k, dtype=np.float64)
+        try:
+            k_arr = real_array(name, "k", k)
+        except ValueError as exc:
+            raise GainError(f"{exc} (k_1..k_n > 0)") from None
         if k_arr.ndim == 0:
             k_arr = np.full(n, float(k_arr))
-        if k_arr.shape != (n,) or not np.all(np.isfinite(k_arr)) or np.any(k_arr <= 0.0):
+        if k_arr.shape != (n,) or np.any(k_arr <= 0.0):
             raise GainError(
                 f"{name}: k must be a positive number or {n} positive numbers (k_1..k_n > 0), got {k!r}"
             )

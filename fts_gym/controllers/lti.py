@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from fts_gym._validation import real_array
 from fts_gym.controllers.base import (
     Expert,
     GainError,
@@ -51,15 +52,11 @@ from fts_gym.controllers.base import (
 
 
 def _square(owner: str, name: str, M: Any, n: int | None = None) -> np.ndarray:
-    try:
-        arr = np.array(M, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be a matrix of numbers, got {M!r}") from None
+    """``M`` as a finite real square matrix (of size ``n``), by :func:`fts_gym._validation.real_array`."""
+    arr = real_array(owner, name, M)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or (n is not None and arr.shape[0] != n):
         want = f"({n}, {n})" if n is not None else "square"
         raise ValueError(f"{owner}: {name} must have shape {want}, got shape {arr.shape}: {M!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}: {name} must be finite, got {M!r}")
     return arr
 
 
@@ -88,7 +85,7 @@ def lqr_gain(A: Any, B: Any, Q: Any = None, R: Any = None) -> np.ndarray:
         If the Riccati equation has no stabilizing solution (e.g. ``(A, B)`` not stabilizable).
     """
     A = _square("lqr_gain", "A", A)
-    B = np.array(B, dtype=np.float64)
+    B = real_array("lqr_gain", "B", B)
     n = A.shape[0]
     if B.ndim != 2 or B.shape[0] != n:
         raise ValueError(f"lqr_gain: B must have shape ({n}, m), got shape {B.shape}")

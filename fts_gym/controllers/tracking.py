@@ -77,6 +77,7 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import real_float
 from fts_gym.controllers.base import (
     Expert,
     bhat_settling_time,
@@ -137,8 +138,8 @@ class TrackingExpert(Expert):
         self.beta = 0.5 * (1.0 + self.alpha)
         self.action_scale = check_action_scale(name, action_scale, 2)
         if speed_bound is not None:
-            speed_bound = float(speed_bound)
-            if not (math.isfinite(speed_bound) and speed_bound >= 0.0):
+            speed_bound = real_float(name, "speed_bound", speed_bound)
+            if speed_bound < 0.0:
                 raise ValueError(
                     f"{name}: speed_bound must be a finite number >= 0 or None, got {speed_bound!r}"
                 )
