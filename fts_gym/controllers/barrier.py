@@ -64,8 +64,11 @@ from fts_gym.controllers.base import (
     check_action_scale,
     check_alpha,
     check_positive,
+    row_exponent,
     safe_norm,
+    scale_down,
     vector_power,
+    wide_rows,
 )
 
 
@@ -93,19 +96,27 @@ def barrier_value(
 
 
 def _gradient_parts(
-    to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float
+    to_goal: np.ndarray,
+    to_obstacle: np.ndarray,
+    safe_distance: Any,
+    epsilon: float,
+    inv_epsilon: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""``(rho, w)`` with :math:`\nabla B = \rho\, w`, :math:`\rho = \|x-\tau\|/x_o`, :math:`w = 2\hat e - \rho\hat n`.
 
     :math:`\hat e = (x-\tau)/\|x-\tau\|`, :math:`\hat n = (x-o)/\|x-o\|`; the factored form
-    avoids squaring :math:`\|x-\tau\|`, so it neither overflows nor underflows.
+    avoids squaring :math:`\|x-\tau\|`, so it neither overflows nor underflows. ``inv_epsilon``
+    (one per row) replaces ``1 / epsilon`` on the wide-range path (lengths in units of ``2**E``).
     """
     d_o, n_hat = safe_norm(to_obstacle)
     at_obstacle = d_o == 0.0
     if np.any(at_obstacle):
         toward_goal = safe_norm(to_obstacle - to_goal)[1]  # tau - o
         n_hat = np.where(at_obstacle[:, None], toward_goal, n_hat)
-    x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    if inv_epsilon is None:
+        x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    else:
+        x_o = np.maximum(d_o - safe_distance + inv_epsilon, 0.5 * inv_epsilon)
     a, e_hat = safe_norm(to_goal)
     rho = a / x_o
     return rho, 2.0 * e_hat - rho[:, None] * n_hat
@@ -204,7 +215,53 @@ class BarrierExpert(Expert):
         return g[0] if single else g
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(obs)
+        wide = wide_rows(obs, u)
+        if wide.any():
+            u[wide] = self._scaled_action(obs[wide])
+        return u
+
+    def _action(self, obs: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Eq. ``u consens``; with ``E`` the lengths of ``obs`` are in units of ``2**E`` (one per row)."""
+        if E is None:
+            rho, w = _gradient_parts(*self._split(obs), self.safe_distance, self.epsilon)
+        else:
+            d_c = np.ldexp(self.safe_distance, -E.astype(np.int32))
+            inv_eps = np.ldexp(1.0 / self.epsilon, -E.astype(np.int32))
+            rho, w = _gradient_parts(*self._split(obs), d_c, self.epsilon, inv_eps)
         # eq. u consens: -k1 grad ||grad||^(alpha-1) = -k1 w_hat (rho ||w||)^alpha, grad = rho w
-        rho, w = _gradient_parts(*self._split(obs), self.safe_distance, self.epsilon)
         w_pow, _, _ = vector_power(w, self.alpha)
         return (-self.k1 * rho**self.alpha)[:, None] * w_pow
+
+    def _scaled_action(self, obs: np.ndarray) -> np.ndarray:
+        r"""Eq. ``u consens`` for huge positions, in units of a power of two ``s = 2**E`` per row.
+
+        :math:`\rho = \|x-\tau\|/x_o` and :math:`w` do not change when :math:`x-\tau`,
+        :math:`x-o`, :math:`d_c` and :math:`1/\epsilon` (all lengths) are divided by ``s``, so
+        this is the same law without overflowing norms. Where even :math:`\rho` exceeds the
+        float range (inside the obstacle, the goal more than ~1e300 away) the limit
+        :math:`\rho\to\infty` is returned: :math:`w/\rho \to -\hat n`, so
+        :math:`u_j = +\infty\,\mathrm{sign}(\hat n_j)`, and where :math:`\hat n_j = 0`,
+        :math:`u_j \approx -2k_1\hat e_j\rho^{2\alpha-1}` (``-inf sign(e_j)``, ``0`` or
+        :math:`-2k_1\hat e_j` for :math:`\alpha` above, below or at 1/2).
+        """
+        # largest length ~2**900: the norms stay in range and d_c, 1/epsilon stay normal numbers
+        E = np.maximum(row_exponent(obs, top=900), 0)
+        scaled = scale_down(obs, E)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(scaled, E)
+        lost = np.isnan(u).any(axis=1)  # rho overflowed: w = 2 e_hat - rho n_hat is inf - inf
+        if lost.any():
+            to_goal, to_obstacle = self._split(scaled[lost])
+            d_o, n_hat = safe_norm(to_obstacle)
+            e_hat = safe_norm(to_goal)[1]
+            n_hat = np.where((d_o == 0.0)[:, None], -e_hat, n_hat)  # at o: toward the goal (module rules)
+            if self.alpha > 0.5:
+                along = np.where(e_hat == 0.0, 0.0, np.copysign(np.inf, -e_hat))
+            elif self.alpha < 0.5:
+                along = np.zeros_like(e_hat)
+            else:
+                along = -2.0 * self.k1 * e_hat
+            u[lost] = np.where(n_hat != 0.0, np.where(n_hat > 0.0, np.inf, -np.inf), along)
+        return u

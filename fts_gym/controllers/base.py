@@ -205,6 +205,48 @@ def vector_power(v: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray, n
     return unit * (norm**alpha)[:, None], norm, unit
 
 
+#: Entries above this magnitude go through an expert's scaled (wide-range) path: 2**1000 ~ 1.07e301.
+WIDE_ABOVE = 2.0**1000
+
+
+def wide_rows(parts: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rows to recompute in scaled form: an entry of ``parts`` above :data:`WIDE_ABOVE`, or ``u`` not finite.
+
+    Parameters
+    ----------
+    parts : ndarray, shape (N, d)
+        The observation entries that carry the scale (positions, velocities).
+    u : ndarray, shape (N, m)
+        The float64 result.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    return (np.max(np.abs(parts), axis=1) > WIDE_ABOVE) | ~np.all(np.isfinite(u), axis=1)
+
+
+def row_exponent(parts: np.ndarray, top: int = -2) -> np.ndarray:
+    """Per row the integer ``E`` with ``max|parts| * 2**-E`` in ``[2**(top-1), 2**top)`` (0 for an all-zero row).
+
+    Dividing by the power of two ``2**E`` is exact (no rounding), so a scaled
+    evaluation differs from the float64 one only where the law is not homogeneous.
+    """
+    top_abs = np.max(np.abs(parts), axis=1)
+    return np.where(top_abs > 0.0, np.frexp(top_abs)[1] - top, 0).astype(np.int64)
+
+
+def scale_down(x: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """``x * 2**-E`` row-wise (exact; ``E`` from :func:`row_exponent`)."""
+    return np.ldexp(x, -E.astype(np.int32)[:, None])
+
+
+def scale_up(x: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """``x * 2**E`` row-wise: ``+-inf`` where the exact value exceeds the float64 range, never NaN."""
+    with np.errstate(over="ignore"):
+        return np.ldexp(x, E.astype(np.int32)[:, None])
+
+
 def _as_gain_error(exc: ValueError) -> GainError:
     return GainError(str(exc))
 

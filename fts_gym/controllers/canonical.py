@@ -95,6 +95,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._validation import positive_real, real_array, real_float
+from fts_gym.controllers._wide import Wide, regular_inverse, sig_power_of, stack_columns
 from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
 
 #: Default threshold of the singular-point rule (see the module docstring).
@@ -108,7 +109,7 @@ def series_sig_power(
 
     Parameters
     ----------
-    s : list of ndarray
+    s : list of ndarray (or of :class:`~fts_gym.controllers._wide.Wide`)
         Normalized Taylor coefficients ``s_k = s^(k)(0) / k!``, ``k = 0..m``, each of shape ``(N,)``.
     alpha : float
         Exponent in (0, 1).
@@ -123,11 +124,10 @@ def series_sig_power(
         :math:`w_k = \frac{1}{k s_0}\sum_{j=1}^k ((\alpha+1) j - k) s_j w_{k-j}`.
     """
     s0 = s[0]
-    w = [np.sign(s0) * np.abs(s0) ** alpha]
+    w = [sig_power_of(s0, alpha)]
     if len(s) == 1:
         return w
-    regular = np.abs(s0) > threshold
-    inv_s0 = np.where(regular, 1.0 / np.where(regular, s0, 1.0), 0.0)
+    inv_s0, _ = regular_inverse(s0, threshold)
     for k in range(1, len(s)):
         acc = ((alpha + 1.0) - k) * s[1] * w[k - 1]
         for j in range(2, k + 1):
@@ -143,7 +143,7 @@ def virtual_errors(
 
     Parameters
     ----------
-    error : ndarray, shape (N, n)
+    error : ndarray or :class:`~fts_gym.controllers._wide.Wide`, shape (N, n)
         ``x - x^d`` with ``x^d = [x_1^d, 0, ..., 0]``: the first entry is
         ``x_1 - x_1^d``, the others are the states ``x_2..x_n`` themselves.
     k : ndarray, shape (n,)
@@ -176,7 +176,7 @@ def virtual_errors(
         e_series = [error[:, i + q] * inv_fact[q] - xd_series[q] for q in range(m)]
         e_out.append(e_series[0])
     xnd_dot = xd_series[1] if n > 1 else np.zeros(N)
-    return np.stack(e_out, axis=1), xnd_dot
+    return stack_columns(e_out), xnd_dot
 
 
 def path_coupling_constant(n: int) -> float:
@@ -378,12 +378,26 @@ class CanonicalFormExpert(Expert):
         return e[0] if single else e
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
-        en = e[:, -1]
-        drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
-        # eq. LTI FTC
-        u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
+        with np.errstate(over="ignore", invalid="ignore"):
+            e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
+            en = e[:, -1]
+            drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
+            # eq. LTI FTC
+            u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
+        bad = ~np.isfinite(u)
+        if bad.any():  # intermediate overflow (inf - inf): redo those rows in wide range
+            u[bad] = self._wide_action(obs[bad])
         return u[:, None]
+
+    def _wide_action(self, obs: np.ndarray) -> np.ndarray:
+        """Eq. ``LTI FTC`` in :class:`~fts_gym.controllers._wide.Wide` arithmetic (no intermediate overflow)."""
+        x = Wide.of(obs)
+        e, xnd_dot = virtual_errors(x, self.k, self.alpha, self.singular_threshold)
+        drift: Any = 0.0
+        for i in range(self.n):  # sum_i a_i x_i, x = obs + x^d
+            drift = drift + float(self.a[i]) * (x[:, i] + float(self.target[i]))
+        u = xnd_dot - drift - float(self.k[-1]) * e[:, -1].sig_power(self.alpha)
+        return Wide.of(u).to_float()
 
     def lyapunov(self, observation: Any) -> float | np.ndarray:
         """The proof's :math:`V = \\frac12\\|e\\|^2` over the virtual errors."""

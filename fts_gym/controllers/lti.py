@@ -47,7 +47,11 @@ from fts_gym.controllers.base import (
     bhat_settling_time,
     check_action_scale,
     check_alpha,
+    row_exponent,
+    scale_down,
+    scale_up,
     vector_power,
+    wide_rows,
 )
 
 
@@ -167,8 +171,24 @@ class LinearSystemExpert(Expert):
         return {"K1": self.K1.tolist(), "alpha": self.alpha}
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        x_alpha = vector_power(obs, self.alpha)[0]  # eq. x-a
-        return obs @ self._K1T + x_alpha @ self._K2T  # eq. u-FTS
+        with np.errstate(over="ignore", invalid="ignore"):
+            x_alpha = vector_power(obs, self.alpha)[0]  # eq. x-a
+            u = obs @ self._K1T + x_alpha @ self._K2T  # eq. u-FTS
+        wide = wide_rows(obs, u)
+        if wide.any():
+            u[wide] = self._scaled_action(obs[wide])
+        return u
+
+    def _scaled_action(self, obs: np.ndarray) -> np.ndarray:
+        r"""Eq. ``u-FTS`` for huge states: :math:`u = s\,(K_1	ilde x - B^{-1}\hat x\,\|	ilde x\|^lpha s^{lpha-1})`, :math:`x = s	ilde x`.
+
+        ``s`` is a power of two per row (:func:`~fts_gym.controllers.base.row_exponent`), so
+        the linear part is exact; only the product with ``s`` may overflow, to ``+-inf``.
+        """
+        E = row_exponent(obs)
+        x = scale_down(obs, E)
+        x_alpha = vector_power(x, self.alpha)[0] * np.exp2(E * (self.alpha - 1.0))[:, None]
+        return scale_up(x @ self._K1T + x_alpha @ self._K2T, E)
 
     def lyapunov(self, observation: Any) -> float | np.ndarray:
         """:math:`V = x^T P x` of the proof."""

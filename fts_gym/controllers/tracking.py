@@ -84,13 +84,19 @@ from fts_gym.controllers.base import (
     check_action_scale,
     check_alpha,
     check_positive,
+    row_exponent,
     safe_norm,
+    scale_down,
+    scale_up,
     sig_power,
     vector_power,
+    wide_rows,
 )
 
 #: Default threshold of the singular-point rules (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12
+#: Observation columns that are lengths (r_e, r_g_dot, r_g_ddot), as opposed to the heading's cos/sin.
+_LENGTHS = np.r_[0:2, 4:8]
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
@@ -155,8 +161,18 @@ class TrackingExpert(Expert):
         F, _, phi, phi_dot, _ = self._field(obs)
         return (F[0], phi[0], phi_dot[0]) if single else (F, phi, phi_dot)
 
-    def _field(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return ``(F_p, ||F_p||, phi_p, phi_p_dot, theta)`` for a batch."""
+    def _field(
+        self, obs: np.ndarray, E: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r"""Return ``(F_p, ||F_p||, phi_p, phi_p_dot, theta)`` for a batch.
+
+        With ``E`` (one integer per row) the lengths of ``obs`` (``r_e``, ``r_g_dot``,
+        ``r_g_ddot``) are given in units of :math:`s = 2^E` and ``F_p``, ``||F_p||`` are
+        returned in those units; the fractional terms then carry the factor
+        :math:`s^{lpha-1}` (:math:`r_e\|r_e\|^{lpha-1} = s\,	ilde r\|	ilde r\|^{lpha-1} s^{lpha-1}`,
+        and likewise :math:`\|r_e\|^{lpha-1}`), and :math:`arphi_p`, :math:`\dotarphi_p` are
+        scale-free. This is the wide-range path of :meth:`_physical_action`.
+        """
         k, alpha, eps = self.k, self.alpha, self.singular_threshold
         r_e = obs[:, 0:2]
         heading = obs[:, 2:4]
@@ -164,6 +180,11 @@ class TrackingExpert(Expert):
         ag = obs[:, 6:8]
         theta = np.arctan2(obs[:, 3], obs[:, 2])
         term, r_norm, r_hat = vector_power(r_e, alpha)
+        if E is not None:
+            s = np.ldexp(1.0, E.astype(np.int32))
+            power_factor = np.exp2(E * (alpha - 1.0))  # s^(alpha - 1)
+            term = term * power_factor[:, None]
+            eps = eps / s  # thresholds are in meters (and m/s): in units of s
         F = vg - k * term  # eq. F-traj
         F_norm, F_hat = safe_norm(F)
         u = F_norm  # eq. path-u
@@ -171,6 +192,8 @@ class TrackingExpert(Expert):
         # d/dt (r_e |r_e|^(alpha-1)) = |r_e|^(alpha-1) (r_e_dot + (alpha-1)(r_hat . r_e_dot) r_hat)
         regular_r = r_norm > eps
         gain = np.where(regular_r, np.where(regular_r, r_norm, 1.0) ** (alpha - 1.0), 0.0)
+        if E is not None:
+            gain = gain * power_factor
         radial = np.einsum("ij,ij->i", r_hat, r_e_dot)
         d_term = gain[:, None] * (r_e_dot + (alpha - 1.0) * radial[:, None] * r_hat)
         F_dot = ag - k * d_term
@@ -181,7 +204,20 @@ class TrackingExpert(Expert):
         return F, u, phi, phi_dot, theta
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        _, u, phi, phi_dot, theta = self._field(obs)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(obs)
+        wide = wide_rows(obs[:, _LENGTHS], u)
+        if wide.any():  # huge lengths: the same law in units of a power of two, then u scaled back
+            part = obs[wide]
+            E = row_exponent(part[:, _LENGTHS])
+            part[:, _LENGTHS] = scale_down(part[:, _LENGTHS], E)
+            scaled = self._action(part, E)
+            scaled[:, :1] = scale_up(scaled[:, :1], E)
+            u[wide] = scaled
+        return u
+
+    def _action(self, obs: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        _, u, phi, phi_dot, theta = self._field(obs, E)
         theta_e = wrap_angle(theta - phi)
         omega = -self.k_omega * sig_power(theta_e, self.alpha) + phi_dot  # eq. path-w
         return np.stack([u, omega], axis=1)
