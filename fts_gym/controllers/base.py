@@ -14,11 +14,20 @@ large components underflow or overflow), and returns ``0`` at ``x = 0``, which i
 the continuous extension since ``||x||^alpha -> 0``. Their *derivatives* have
 infinite slope at 0; each controller documents how it treats them.
 
-Range: the tracking and LTI experts return finite physical inputs for every
-finite observation (checked for entries up to 1e300), the barrier expert up to
-1e200 (beyond, its true input can exceed the float range and overflows to +-inf); the canonical-form expert's Taylor coefficients are degree-``n``
-polynomials of the state, so its range shrinks with ``n`` (see
-:mod:`fts_gym.controllers.canonical`). :meth:`Expert.predict` clips ``+-inf`` to ``+-1``.
+Range (issue 11.9): for every finite observation :meth:`Expert.predict` returns a
+finite action in ``[-1, 1]`` and :meth:`Expert.physical_action` never returns NaN;
+a physical input is ``+-inf`` only where its exact value exceeds the float64 range
+(e.g. a canonical-form input from states near 1e308, a barrier input at the
+obstacle's centre with the goal 1e250 away). Measured by
+``tests/test_controllers_range.py`` (hypothesis over the whole float64 range, all
+four experts, no RuntimeWarning escapes). How: rows whose entries exceed
+:data:`WIDE_ABOVE` (2**1000), or whose float64 result is not finite, are evaluated
+again without overflowing intermediates - the LTI, tracking and barrier laws in
+units of a power of two per row (:func:`row_exponent`, exact scaling), the
+canonical-form law in wide-range arithmetic (:mod:`fts_gym.controllers._wide`).
+Ordinary observations never take those paths, so their results are the float64
+ones bit for bit. The other public methods (``virtual_errors``, ``lyapunov``,
+``settling_time_bound``) make no such promise.
 """
 
 from __future__ import annotations

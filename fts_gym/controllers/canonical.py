@@ -44,11 +44,13 @@ derivative of the fractional power is taken to be the one of the settled motion
 :math:`s \equiv 0`. Above the threshold the exact (possibly very large)
 derivatives are used; they are finite, and the env's ``action_scale`` saturates
 them. The Taylor coefficients are polynomials of degree up to ``n`` in the state,
-so the physical input is finite while those products stay in the float range:
-measured, for random states with entries up to ``10^p``, the physical input first
-overflows at ``p = 100`` for ``n = 4`` (``p = 40`` for ``n = 6``, 182 for ``n = 2``)
-and the clipped action first becomes NaN at ``p = 108`` (``n = 4``). The property
-tests cover ``|x| <= 1e6`` with exact and subnormal zeros.
+so for large states their float64 products overflow (``inf - inf = nan`` from
+entries near 1e108 for ``n = 4`` before issue 11.9); such rows are evaluated again
+in wide-range arithmetic (:class:`~fts_gym.controllers._wide.Wide`, the same
+recurrence), which matches sympy at 1e200 to 1e-9 relative
+(``tests/test_controllers_range.py``). Measured: random states with entries up
+to 1e306 give finite inputs for ``n = 2, 4, 6``; at 1.7e308 some are ``+-inf``
+(their exact value exceeds the float range), none NaN.
 
 Settling-time bound (and a slip in the paper's proof)
 -----------------------------------------------------
@@ -102,9 +104,7 @@ from fts_gym.controllers.base import Expert, GainError, check_action_scale, chec
 SINGULAR_THRESHOLD = 1e-12
 
 
-def series_sig_power(
-    s: list[np.ndarray], alpha: float, threshold: float = SINGULAR_THRESHOLD
-) -> list[np.ndarray]:
+def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THRESHOLD) -> list[Any]:
     r"""Truncated Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` from the series of ``s``.
 
     Parameters
@@ -137,8 +137,8 @@ def series_sig_power(
 
 
 def virtual_errors(
-    error: np.ndarray, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
-) -> tuple[np.ndarray, np.ndarray]:
+    error: Any, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
+) -> tuple[Any, Any]:
     r"""Virtual errors :math:`e_i = x_i - x_i^d` and :math:`\dot x_n^d` of eq. ``xid exp``.
 
     Parameters

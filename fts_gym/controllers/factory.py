@@ -132,6 +132,7 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
 def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
     from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
 
+    cls: type
     for cls in (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv):
         if isinstance(env, cls):
             name = cls.__name__

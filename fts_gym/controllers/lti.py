@@ -196,7 +196,7 @@ class LinearSystemExpert(Expert):
         V = np.einsum("ij,jk,ik->i", obs, self.P, obs)
         return float(V[0]) if single else V
 
-    def settling_time_bound(self, observation: Any) -> float | np.ndarray:
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         r""":math:`T \le V_0^{1-\beta}/(c(1-\beta))`, :math:`c = 2\lambda_{min}(P)/\lambda_{max}(P)^\beta` (proof of Theorem ``FTS Lin Sys``)."""
         obs, single = self._as_batch(observation)
         V0 = np.einsum("ij,jk,ik->i", obs, self.P, obs)

@@ -173,7 +173,8 @@ class TrackingExpert(Expert):
         and likewise :math:`\|r_e\|^{lpha-1}`), and :math:`arphi_p`, :math:`\dotarphi_p` are
         scale-free. This is the wide-range path of :meth:`_physical_action`.
         """
-        k, alpha, eps = self.k, self.alpha, self.singular_threshold
+        k, alpha = self.k, self.alpha
+        eps: float | np.ndarray = self.singular_threshold
         r_e = obs[:, 0:2]
         heading = obs[:, 2:4]
         vg = obs[:, 4:6]
@@ -181,10 +182,9 @@ class TrackingExpert(Expert):
         theta = np.arctan2(obs[:, 3], obs[:, 2])
         term, r_norm, r_hat = vector_power(r_e, alpha)
         if E is not None:
-            s = np.ldexp(1.0, E.astype(np.int32))
             power_factor = np.exp2(E * (alpha - 1.0))  # s^(alpha - 1)
             term = term * power_factor[:, None]
-            eps = eps / s  # thresholds are in meters (and m/s): in units of s
+            eps = np.ldexp(eps, -E.astype(np.int32))  # thresholds are in meters (and m/s): in units of s
         F = vg - k * term  # eq. F-traj
         F_norm, F_hat = safe_norm(F)
         u = F_norm  # eq. path-u
