@@ -285,7 +285,9 @@ def test_predict_single_and_batch_shapes_dtype_and_clipping() -> None:
     single, _ = ex.predict(batch[3], state=None, episode_start=np.array([True]), deterministic=False)
     assert single.shape == (2,)
     np.testing.assert_array_equal(single, actions[3])
-    np.testing.assert_array_equal(ex(batch[3]), actions[3])
+    called, called_state = ex(batch[3], None, np.array([True]))  # the (obs, state, episode_start) convention
+    assert called_state is None
+    np.testing.assert_array_equal(called, actions[3])
 
 
 @pytest.mark.parametrize(

@@ -116,9 +116,21 @@ class Expert:
         obs, single = self._as_batch(observation)
         return None if single else np.full(obs.shape[0], np.nan)
 
-    def __call__(self, observation: Any) -> np.ndarray:
-        """Shorthand for ``predict(observation)[0]``."""
-        return self.predict(observation)[0]
+    def __call__(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Same as :meth:`predict`: ``expert(obs, state, episode_start) -> (action, state)``.
+
+        This is how imitation-learning libraries call a policy given as a callable
+        (``imitation``'s ``PolicyCallable``: ``(obs, state, episode_start) -> (actions,
+        state)``), so an expert can be passed to them directly. It returns the pair, not
+        the bare action; use ``expert.predict(obs)[0]`` for the action alone.
+        """
+        return self.predict(observation, state, episode_start, deterministic)
 
     # ------------------------------------------------------------------ to implement
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:

@@ -51,29 +51,83 @@ DEFAULT_GAINS: dict[str, dict[str, Any]] = {
 GAIN_NAMES: dict[str, tuple[str, ...]] = {name: tuple(g) for name, g in DEFAULT_GAINS.items()}
 
 
+#: Class attribute by which an observation wrapper declares that it keeps the env's observation
+#: coordinates (e.g. additive noise or a delay), so that an expert may still read them.
+KEEPS_OBSERVATION_COORDINATES = "keeps_observation_coordinates"
+
+
+def _refuse_observation_change(layer: Any) -> None:
+    """Raise if ``layer`` changes observations (the paper's controllers need the env's own ones).
+
+    Refused: Gymnasium ``ObservationWrapper`` / ``VectorObservationWrapper`` (e.g.
+    ``NormalizeObservation``, ``TransformObservation``) unless their class sets
+    ``keeps_observation_coordinates = True``, and SB3 ``VecNormalize`` with ``norm_obs``.
+    """
+    from gymnasium.vector import VectorObservationWrapper
+
+    name = type(layer).__name__
+    if getattr(layer, "norm_obs", False):  # SB3 VecNormalize
+        raise ValueError(
+            f"make_expert: {name} normalizes observations; the paper's controllers need the raw ones "
+            "(build the expert from the env inside it, e.g. make_expert(venv.venv))"
+        )
+    changes = isinstance(layer, (gym.ObservationWrapper, VectorObservationWrapper))
+    if changes and not getattr(type(layer), KEEPS_OBSERVATION_COORDINATES, False):
+        raise ValueError(
+            f"make_expert: {name} changes the observations, and the paper's controllers need the env's own "
+            f"coordinates; build the expert from the env inside the wrapper and feed it the unwrapped "
+            f"observations (or set {KEEPS_OBSERVATION_COORDINATES} = True on a wrapper that keeps them)"
+        )
+
+
+def _observation_space(layer: Any) -> Any:
+    """One env's observation space at ``layer`` (single env, Gymnasium vector env or SB3 VecEnv)."""
+    return getattr(layer, "single_observation_space", None) or getattr(layer, "observation_space", None)
+
+
 def _base_env(env: Any) -> Any:
     """The single :class:`~fts_gym.envs.base.FiniteTimeEnv` holding the task parameters.
 
-    Unwraps Gymnasium wrappers, fts_gym's native vector env (``unwrapped_model``),
-    Gymnasium's ``SyncVectorEnv``/SB3's ``DummyVecEnv`` (``envs[0]``), SB3
-    ``VecEnvWrapper`` chains (``venv``) and :class:`fts_gym.sb3.VecEnvAdapter` (``vector_env``).
+    Walks Gymnasium wrappers (``env``), SB3 ``VecEnvWrapper`` chains (``venv``) and
+    :class:`fts_gym.sb3.VecEnvAdapter` (``vector_env``) down to the env, refusing layers
+    that change observations (:func:`_refuse_observation_change`, and any layer whose
+    observation space differs from the env's); then takes fts_gym's native vector env
+    (``unwrapped_model``), sub-env 0 of Gymnasium's ``SyncVectorEnv`` / SB3's
+    ``DummyVecEnv`` (``envs``), or, for Gymnasium's ``AsyncVectorEnv``, whose sub-envs
+    live in other processes, a local copy built from ``env_fns[0]`` (as ``AsyncVectorEnv``
+    itself does for its spaces) and closed again.
     """
-    for _ in range(32):
-        if getattr(env, "norm_obs", False):  # SB3 VecNormalize: the expert needs raw observations
-            raise ValueError(
-                f"make_expert: {type(env).__name__} normalizes observations; the paper's controllers need the raw ones"
-            )
+    layers = []
+    for _ in range(64):
+        _refuse_observation_change(env)
+        layers.append(env)
         inner = getattr(env, "venv", None) or getattr(env, "vector_env", None)
+        if inner is None and isinstance(env, (gym.Wrapper, gym.vector.VectorWrapper)):
+            inner = env.env
         if inner is None:
             break
         env = inner
-    base = getattr(env, "unwrapped", env)
-    model = getattr(base, "unwrapped_model", None)  # fts_gym's native vector env
+    model = getattr(env, "unwrapped_model", None)  # fts_gym's native vector env
     if model is not None:
-        return model
-    subenvs = getattr(base, "envs", None)  # SyncVectorEnv, SB3 DummyVecEnv
-    if subenvs:
-        return getattr(subenvs[0], "unwrapped", subenvs[0])
+        base = model
+    elif getattr(env, "envs", None):  # SyncVectorEnv, SB3 DummyVecEnv
+        base = _base_env(env.envs[0])
+    elif isinstance(env, gym.vector.AsyncVectorEnv):
+        local = env.env_fns[0]()
+        try:
+            base = _base_env(local)
+        finally:
+            local.close()
+    else:
+        base = getattr(env, "unwrapped", env)
+    space = getattr(base, "observation_space", None)
+    for layer in layers:
+        seen = _observation_space(layer)
+        if space is not None and seen is not None and seen != space:
+            raise ValueError(
+                f"make_expert: {type(layer).__name__} has observation space {seen}, not the env's {space}; "
+                "the paper's controllers need the env's own observations"
+            )
     return base
 
 
@@ -83,9 +137,16 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
     Parameters
     ----------
     env_or_id : gymnasium.Env, vector env, or str
-        An fts_gym env (wrapped or not; a Gymnasium or SB3 vector env of one too),
-        or a registered id such as ``"fts_gym/NIntegrator-v0"``; an id is built
+        An fts_gym env, wrapped or not; a vector env of one (fts_gym's own,
+        Gymnasium's ``SyncVectorEnv`` or ``AsyncVectorEnv``, SB3's ``DummyVecEnv`` and
+        its wrappers); or a registered id such as ``"fts_gym/NIntegrator-v0"``, built
         with ``gymnasium.make(env_or_id, **env_kwargs)`` to read its parameters.
+        Rule for wrappers: the expert reads the env's own observations, so a layer that
+        changes them (``NormalizeObservation`` or any other ``ObservationWrapper``,
+        SB3 ``VecNormalize(norm_obs=True)``, a changed observation space) is refused
+        with a ``ValueError``; a wrapper whose observations keep the env's coordinates
+        (noise, delay) says so with the class attribute
+        ``keeps_observation_coordinates = True``.
     env_kwargs : dict, optional
         Constructor arguments for an id (e.g. ``{"n": 3}``); not allowed with an env.
     **gains
@@ -105,7 +166,8 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
     ------
     ValueError
         Unknown gain name (the message lists the allowed ones), ``env_kwargs`` with an
-        env object, or an env that is not an fts_gym env.
+        env object, an env that is not an fts_gym env, or a wrapper that changes the
+        observations (see the rule above).
     GainError
         A gain outside its theorem's range.
 
@@ -132,12 +194,9 @@ def make_expert(env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, **g
 def _expert_for(env: Any, gains: dict[str, Any]) -> Expert:
     from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
 
-    cls: type
-    for cls in (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv):
-        if isinstance(env, cls):
-            name = cls.__name__
-            break
-    else:
+    classes = (UnicycleTrackingEnv, ObstacleReachingEnv, NIntegratorEnv, LinearSystemEnv)
+    name = next((cls.__name__ for cls in classes if isinstance(env, cls)), None)
+    if name is None:
         raise ValueError(f"make_expert: expected an fts_gym env or env id, got {env!r}")
     unknown = sorted(set(gains) - set(GAIN_NAMES[name]))
     if unknown:
