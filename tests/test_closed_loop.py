@@ -142,7 +142,9 @@ N_STARTS = 200
 
 @pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
 def test_default_gains_settle_from_every_default_start(env_id: str) -> None:
-    """200 seeded default resets: every episode settles (and stays) and, where the paper gives one, within the bound."""
+    """200 seeded default resets: every episode reaches the tolerance and stays, and where the paper gives a bound
+    that time to goal is within it. (A weak check: the bound is for reaching 0 exactly in continuous time;
+    tests/test_controllers_settling.py checks the exact settling time against it.)"""
     r = vector_rollout(env_id, N_STARTS, seed=1000)
     settle = r["settle"]
     assert not np.any(np.isnan(settle)), f"{np.isnan(settle).sum()} episodes did not settle"
@@ -233,3 +235,28 @@ def test_nintegrator_bound_under_saturation() -> None:
     assert not exceed.any(), (
         f"{np.isnan(r['settle']).sum()} of 300 unsettled, {exceed.sum()} exceed the bound"
     )
+
+
+@pytest.mark.parametrize("dt,measured,heading", [(0.05, 7.50e-4, 4.27e-2), (0.01, 5.43e-5, 1.26e-4)])
+def test_tracking_sampled_residual_floor(dt: float, measured: float, heading: float) -> None:
+    """The position error's floor in the sampled loop (max over the last 10 s of a 20 s episode).
+
+    Measured (20 seeds give the same value to 3 digits): 7.50e-4 at dt = 0.05, 1.46e-4 at 0.02,
+    5.43e-5 at 0.01, i.e. about dt^1.4..1.6; the old docstring's (k dt / 2)^(1/(1-alpha)) is 16x
+    (dt = 0.05) to 250x (dt = 0.01) smaller (controllers/tracking.py). The heading error's floor:
+    4.27e-2 at dt = 0.05, 1.86e-3 at 0.02, 1.26e-4 at 0.01 (44x to 28x the old (k_omega dt / 2)^(1/(1-alpha))).
+    """
+    steps = int(round(20.0 / dt))
+    env = gym.make("fts_gym/UnicycleTracking-v0", dt=dt, max_episode_steps=steps)
+    expert = fts_gym.make_expert(env)
+    obs, _ = env.reset(seed=0)
+    late, late_heading = [], []
+    for i in range(steps):
+        obs, *_ = env.step(expert.predict(obs)[0])
+        if i >= steps // 2:
+            late.append(float(np.linalg.norm(obs[:2])))
+            late_heading.append(abs(float(expert.heading_error(obs))))
+    floor = max(late)
+    assert floor == pytest.approx(measured, rel=0.02)
+    assert max(late_heading) == pytest.approx(heading, rel=0.02)
+    assert floor > 10.0 * (expert.k * dt / 2.0) ** (1.0 / (1.0 - expert.alpha))

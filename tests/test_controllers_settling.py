@@ -184,3 +184,18 @@ def test_tracking_exact_time_matches_direct_integration_of_the_unicycle() -> Non
     # after T_theta, |r_e| follows Lemma FT exactly: |r_e(t)| = (k (1-alpha) (T - t))^(1/(1-alpha))
     want = [(ex.k * (1 - ex.alpha) * (T - t)) ** (1 / (1 - ex.alpha)) for t in (0.9 * T, 0.95 * T)]
     np.testing.assert_allclose(err, want, rtol=1e-5)
+
+
+def test_barrier_paper_bound_is_vacuous() -> None:
+    """Issue 12: the proof's bound from the origin is ~1.6e8 s against the exact 5.527 s."""
+    from fts_gym.controllers.barrier import paper_settling_time_bound
+
+    env = gym.make("fts_gym/ObstacleReaching-v0")
+    ex = make_expert(env)
+    obs, _ = env.reset(seed=0, options={"initial_state": [0.0, 0.0]})
+    bound, c = paper_settling_time_bound(ex, obs)
+    assert 1e8 < bound < 3e8 and 1e-3 < c < 3e-3, (bound, c)
+    assert (
+        paper_settling_time_bound(ex, obs, ray_band=0.1)[0] > bound
+    )  # a thinner band: smaller c, larger bound
+    assert bound > 1e7 * barrier_settling_time(ex, obs)

@@ -7,10 +7,19 @@ One class per theorem of Garg & Panagou:
 * :class:`LinearSystemExpert` - Theorem ``FTS Lin Sys`` (eq. ``u-FTS``), LinearSystem;
 * :class:`CanonicalFormExpert` - Theorem ``LT FTS`` (eqs. ``xid exp``, ``LTI FTC``), NIntegrator.
 
-:func:`make_expert` builds the one for an env with the env's parameters bound.
+:func:`make_expert` builds the one for an env with the env's parameters bound;
+:func:`exact_settling_time` (module :mod:`fts_gym.controllers.settling`) gives the
+continuous-time time to reach zero error under the unclipped law, the quantity the
+``settling_time_bound`` methods bound.
 """
 
-from fts_gym.controllers.barrier import BarrierExpert, barrier_gradient, barrier_value, saddle_point
+from fts_gym.controllers.barrier import (
+    BarrierExpert,
+    barrier_gradient,
+    barrier_value,
+    paper_settling_time_bound,
+    saddle_point,
+)
 from fts_gym.controllers.base import Expert, GainError
 from fts_gym.controllers.canonical import (
     CanonicalFormExpert,
@@ -23,6 +32,13 @@ from fts_gym.controllers.canonical import (
 )
 from fts_gym.controllers.factory import DEFAULT_GAINS, GAIN_NAMES, make_expert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, lyapunov_matrix
+from fts_gym.controllers.settling import (
+    barrier_settling_time,
+    canonical_settling_time,
+    exact_settling_time,
+    lti_settling_time,
+    tracking_settling_time,
+)
 from fts_gym.controllers.tracking import TrackingExpert, wrap_angle
 
 __all__ = [
@@ -47,4 +63,10 @@ __all__ = [
     "corrected_gain_rule",
     "path_coupling_constant",
     "wrap_angle",
+    "paper_settling_time_bound",
+    "exact_settling_time",
+    "canonical_settling_time",
+    "lti_settling_time",
+    "tracking_settling_time",
+    "barrier_settling_time",
 ]

@@ -36,7 +36,17 @@ Settling time
 -------------
 The proof's constant :math:`c` of Lemma ``BF grad`` (a minimum of
 :math:`\|\nabla B\|/\|x-\tau\|` over a compact domain) has no closed form, so
-:meth:`BarrierExpert.settling_time_bound` returns ``None``.
+:meth:`BarrierExpert.settling_time_bound` returns ``None``. :func:`paper_settling_time_bound`
+evaluates the proof's bound :math:`T \le B(x_0)^{1-\beta}/(K(1-\beta))`,
+:math:`K = \epsilon^{-\beta}k_1c^{1+\alpha}`, with :math:`c` minimized on a grid of the
+sublevel set :math:`\{B \le B(x_0)\}` (which the flow never leaves) outside the safe disc
+and a band around the excluded ray. **The bound is vacuous**: from the origin of the
+default env it is 1.6e8 s (ray band 0.5; 1.9e9 s for band 0.1) against the exact
+settling time of 5.527 s (:func:`fts_gym.controllers.settling.barrier_settling_time`);
+the factor :math:`\epsilon^{-\beta}` (Lemma ``BF B``'s :math:`B \le \epsilon\|x-\tau\|^2`,
+4e-4 for :math:`\epsilon = 10^4`) and the small :math:`c` far from the goal
+(:math:`\|\nabla B\| \sim` const while :math:`\|x-\tau\|` grows; :math:`c \approx 1.7\cdot10^{-3}`)
+make it so. Measured by ``tests/test_controllers_settling.py::test_barrier_paper_bound_is_vacuous``.
 
 Sampled-data caveats
 --------------------
@@ -265,3 +275,47 @@ class BarrierExpert(Expert):
                 along = -2.0 * self.k1 * e_hat
             u[lost] = np.where(n_hat != 0.0, np.where(n_hat > 0.0, np.inf, -np.inf), along)
         return u
+
+
+def paper_settling_time_bound(
+    expert: BarrierExpert, observation: Any, ray_band: float = 0.5, grid: int = 801
+) -> tuple[float, float]:
+    r"""The proof of Theorem ``BF FTS``'s bound :math:`B(x_0)^{1-\beta}/(K(1-\beta))`, :math:`K = \epsilon^{-\beta}k_1c^{1+\alpha}`.
+
+    :math:`c = \min\|\nabla B\|/\|x-\tau\|` (Lemma ``BF grad``) is taken on a ``grid x grid``
+    lattice over the box holding the sublevel set :math:`\{B \le B(x_0)\}` (two dimensions),
+    restricted to that set, to :math:`\|x-o\| \ge d_c` and to distance ``ray_band`` or more
+    from the ray :math:`\tau + s(o-\tau)`, :math:`s \ge 1`. A grid minimum is at least the true
+    minimum, so the returned bound is at most the proof's. See the module docstring: it is vacuous.
+
+    Returns
+    -------
+    bound : float
+        Seconds.
+    c : float
+        The grid estimate of Lemma ``BF grad``'s constant.
+    """
+    obs, _ = expert._as_batch(observation)
+    if expert.n != 2:
+        raise ValueError(f"paper_settling_time_bound: only for n = 2 positions, got n = {expert.n}")
+    x_tau, x_o = obs[:, :2], obs[:, 2:]
+    o_tau = (x_tau - x_o)[0]  # o - tau
+    B0 = float(barrier_value(x_tau, x_o, expert.safe_distance, expert.epsilon)[0])
+    c0 = float(np.linalg.norm(o_tau)) - expert.safe_distance + 1.0 / expert.epsilon
+    R = 0.5 * (B0 + np.sqrt(B0**2 + 4.0 * B0 * c0))  # ||x - tau||^2 <= B0 x_o <= B0 (||x - tau|| + c0)
+    g = np.linspace(-R, R, grid)
+    P = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)  # x - tau
+    to_o = P - o_tau
+    B = barrier_value(P, to_o, expert.safe_distance, expert.epsilon)
+    G = np.linalg.norm(barrier_gradient(P, to_o, expert.safe_distance, expert.epsilon), axis=1)
+    dist = np.linalg.norm(P, axis=1)
+    L = float(np.linalg.norm(o_tau))
+    along = np.clip(P @ (o_tau / L), L, None)
+    to_ray = np.linalg.norm(P - along[:, None] * (o_tau / L), axis=1)
+    keep = (
+        (B <= B0) & (np.linalg.norm(to_o, axis=1) >= expert.safe_distance) & (to_ray >= ray_band) & (dist > 0)
+    )
+    c = float(np.min(G[keep] / dist[keep]))
+    beta = 0.5 * (1.0 + expert.alpha)
+    K = expert.epsilon ** (-beta) * expert.k1 * c ** (1.0 + expert.alpha)
+    return B0 ** (1.0 - beta) / (K * (1.0 - beta)), c

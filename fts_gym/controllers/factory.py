@@ -2,29 +2,46 @@ r"""``make_expert``: the paper's controller for an fts_gym environment, with the
 
 Default gains, chosen by closed-loop runs over seeded default resets of the
 registered envs at their frozen defaults (``dt = 0.05``, the envs' ``action_scale``
-and episode lengths). Measured over 1000 seeded starts each (sub-env ``i`` reset
-with seed ``i``; ``tests/test_closed_loop.py`` repeats it for 200 starts):
+and episode lengths). Two different times are quoted below, and they must not be
+confused:
 
-* UnicycleTracking: ``k = 2, alpha = 0.7, k_omega = 5``. All 1000 settle (0.05, and
-  stay) within 2.35 s, final error <= 4.9e-4, measured time <= 0.51 x the bound.
-  ``alpha = 0.5`` keeps :math:`\omega` saturated in 30-40 % of the last 50 steps (the exact
-  :math:`\dot\varphi_p` grows like :math:`\|r_e\|^{\alpha-1}` times the heading mismatch);
-  ``k = 3, k_omega = 8`` saturates more and breaks the bound in 2 of 1000 starts.
-* ObstacleReaching: ``k1 = 10, alpha = 0.7, epsilon = 1e4``. All settle within
-  10.8 s with zero cost steps; the closest approach to the obstacle is 5.24 (``d_c = 2``).
+* *time to goal* - the sampled, clipped env loop's time to enter ``goal_tolerance``
+  (0.05) and stay (the benchmark's ``time_to_goal``); measured over 1000 seeded starts
+  (sub-env ``i`` reset with seed ``i``; ``tests/test_closed_loop.py`` repeats it for 200);
+* *exact settling time* - the continuous-time loop under the unclipped law reaching
+  zero error exactly (:mod:`fts_gym.controllers.settling`), the quantity the theorems'
+  ``settling_time_bound`` bounds; measured over seeds 0..199 with
+  ``exact_settling_time(expert, obs, rtol=1e-9)`` (``tests/test_controllers_settling.py``
+  checks 30+ of them against the bounds).
+
+Per env:
+
+* UnicycleTracking: ``k = 2, alpha = 0.7, k_omega = 5``. Time to goal <= 2.35 s for all
+  1000, final error <= 4.9e-4. Exact settling time 1.07-2.65 s, 0.229-0.678 of the
+  bound. ``alpha = 0.5`` keeps :math:`\omega` saturated in 30-40 % of the last 50 steps (the
+  exact :math:`\dot\varphi_p` grows like :math:`\|r_e\|^{\alpha-1}` times the heading
+  mismatch); ``k = 3, k_omega = 8`` saturates more and its time to goal exceeds the bound
+  in 2 of 1000 starts.
+* ObstacleReaching: ``k1 = 10, alpha = 0.7, epsilon = 1e4``. Time to goal <= 10.8 s for
+  all, with zero cost steps; the closest approach to the obstacle is 5.24 (``d_c = 2``).
+  Exact settling time 4.45-6.68 s (5.53 s from the origin). No computable bound
+  (:func:`~fts_gym.controllers.barrier.paper_settling_time_bound` is vacuous, ~1e8 s).
   The gradient flow of ``B`` makes a wide detour (its denominator rewards distance
   from the obstacle), so ``k1 = 2`` does not arrive within the 15 s episode.
   ``epsilon`` has no measurable effect from the default starts (1e3, 1e4, 1e6 give
   identical runs): along the flow :math:`x_o \ge \|x-\tau\|^2/B(x_0)` keeps far from ``d_c``.
-* NIntegrator (n = 4): ``k = 2, alpha = 0.95``. All settle within 6.6 s and stay at
-  ~1e-10 (checked to 120 s); measured time <= 0.39 x the corrected bound. The input
-  bound of 20 makes larger gains unstable (``k = 3`` diverges from saturation) and
-  ``alpha`` near ``(n-1)/n`` excites the singular derivatives so that the sampled
-  loop leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end outside
-  the tolerance, limit cycle up to 0.6). For chains longer than 10 the default
-  ``alpha`` is ``1 - 1/(2n)``, to stay inside Theorem LT FTS's ``((n-1)/n, 1)``.
-* LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``. All settle within
-  1.15 s, never saturated, measured time <= 0.29 x the bound.
+* NIntegrator (n = 4): ``k = 2, alpha = 0.95``. Time to goal <= 6.6 s for all, then the
+  error stays at ~1e-10 (checked to 120 s). Exact settling time 13.3-14.2 s, 0.846-0.856
+  of the corrected bound (from the origin 13.87 s against 16.31 s): with ``alpha = 0.95``
+  going from error 0.05 to 0 takes about 8 s, which is why the time to goal (about 0.39
+  of the bound) says little about the bound. The input bound of 20 makes larger gains
+  unstable (``k = 3`` diverges from saturation) and ``alpha`` near ``(n-1)/n`` excites the
+  singular derivatives so that the sampled loop leaves the goal again (``k = 1, alpha =
+  0.85``: 11 of 200 starts end outside the tolerance, limit cycle up to 0.6). For chains
+  longer than 10 the default ``alpha`` is ``1 - 1/(2n)``, to stay inside Theorem LT FTS's
+  ``((n-1)/n, 1)``.
+* LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``. Time to goal <= 1.15 s
+  for all, never saturated. Exact settling time 0.59-1.58 s, 0.335-0.556 of the bound.
 """
 
 from __future__ import annotations

@@ -170,7 +170,9 @@ def canonical_cascade(
                 raise RuntimeError(f"canonical_settling_time: integration failed: {sol.message}")
             e[:m] = sol.y[:, -1]
             t_stop = float(sol.t[-1])
-            if sol.t_events[0].size:  # e_m is within delta of 0 and stays so: settled with its driver
+            if (
+                sol.t_events is not None and sol.t_events[0].size
+            ):  # e_m is within delta of 0 and stays so: settled with its driver
                 e[m - 1] = 0.0
             stages.append((t, t_stop, sol.sol, e_m0))
             t = t_stop
@@ -232,7 +234,7 @@ def lti_settling_time(
     done.terminal = True  # type: ignore[attr-defined]
     y0 = np.concatenate([x0 / r0, [0.0, 0.0]])
     sol = solve_ivp(rhs, (0.0, t_max), y0, method="DOP853", rtol=rtol, atol=rtol * 1e-4, events=done)
-    return float(sol.t_events[0][0]) if sol.t_events[0].size else math.inf
+    return float(sol.t_events[0][0]) if sol.t_events is not None and sol.t_events[0].size else math.inf
 
 
 # ---------------------------------------------------------------------- Theorem PathUni
@@ -319,7 +321,7 @@ def barrier_settling_time(
         atol=np.append(np.full(n, rtol * rtol * a0), rtol * 1e-6),  # positions stay >= rtol a0 from 0
         events=near,
     )
-    if not sol.t_events[0].size:
+    if sol.t_events is None or sol.y_events is None or not sol.t_events[0].size:
         return math.inf
     y_end = sol.y_events[0][0]
     g_end = float(np.linalg.norm(grad(y_end[:n])))

@@ -59,13 +59,21 @@ or ``None`` when the reference has no ``speed_bound``. It is conservative (the
 
 Sampled-data caveats
 --------------------
-With the inputs held over ``dt`` the fractional terms have infinite gain at 0:
-the position error chatters at a scale :math:`\sim (k\,dt/2)^{1/(1-\alpha)}` and the
-heading error at :math:`\sim (k_\omega dt/2)^{1/(1-\alpha)}`. Saturation of
+With the inputs held over ``dt`` the fractional terms have infinite gain at 0 and
+the errors settle on a floor instead of 0. Measured on the default env (gains
+``k = 2, alpha = 0.7, k_omega = 5``, sinusoid; max over the last 10 s of a 20 s episode,
+20 seeds agree to 3 digits; ``tests/test_closed_loop.py::test_tracking_sampled_residual_floor``):
+position error 7.5e-4 (``dt = 0.05``), 1.46e-4 (0.02), 5.4e-5 (0.01), about
+:math:`dt^{1.4..1.6}`; heading error 4.3e-2, 1.9e-3, 1.3e-4. The scale
+:math:`(k\,dt/2)^{1/(1-\alpha)}` that a scalar chattering argument gives (and that this
+docstring used to state) is 16x (``dt = 0.05``) to 250x (``dt = 0.01``) below the measured
+position floor, so it is no estimate of it. Saturation of
 :math:`u` or :math:`\omega` (``action_scale``) breaks the proof's identity
 :math:`u = \|F_p\|`. Measured (``tests/test_closed_loop.py``, default env,
-seeded starts): with the default gains the settling time never exceeded the
-bound (1000 starts, at most 0.51 of it); at ``dt = 0.2`` it exceeded the bound in
+seeded starts; *time to goal*, i.e. the sampled loop entering the 0.05 tolerance): with the
+default gains it never exceeded the bound (1000 starts, at most 0.51 of it; the exact
+continuous-time settling time is 0.229-0.678 of the bound over 200 starts, see
+:mod:`fts_gym.controllers.settling`); at ``dt = 0.2`` it exceeded the bound in
 300 of 300 starts (10 never settled within 20 s); with ``k = 3, alpha = 0.6,
 k_omega = 8`` (:math:`\omega` saturating) in 2 of 1000 starts, by up to 0.16 s.
 """
