@@ -244,6 +244,8 @@ def wide_rows(parts: np.ndarray, u: np.ndarray) -> np.ndarray:
     -------
     ndarray of bool, shape (N,)
     """
+    if np.isfinite(u).all() and not (np.abs(parts).max(initial=0.0) > WIDE_ABOVE):  # the usual case, cheaply
+        return np.zeros(u.shape[0], dtype=bool)
     return (np.max(np.abs(parts), axis=1) > WIDE_ABOVE) | ~np.all(np.isfinite(u), axis=1)
 
 
