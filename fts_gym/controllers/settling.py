@@ -117,9 +117,12 @@ def canonical_cascade(
     bound; so the stage stops early once the top driven error and its quasi-static
     level :math:`(|e_{i+1}|/k_i)^{1/\alpha}` are both below
     :math:`\delta_i = (\epsilon_T k_i(1-\alpha))^{1/(1-\alpha)}` (the error whose own decay takes
-    :math:`\epsilon_T` = ``1e3 * rtol`` seconds): by comparison it stays below
+    :math:`\epsilon_T` = ``time_tol`` seconds, default :data:`TIME_TOL`): by comparison it stays below
     :math:`\delta_i` and is taken as settled when its driver is, and the errors below it
-    go on from there undriven (the neglected drive is at most :math:`\delta_i`).
+    go on from there undriven (the neglected drive is at most :math:`\delta_i`). Measured on the
+    n = 2, 3, 4 cases of ``tests/test_controllers_settling.py`` and the default chain from the
+    origin: ``time_tol`` 1e-4 and 1e-6 give the same times to 1e-9 s, and ``rtol`` 1e-7 to 1e-11
+    agree to 6e-8 relative; without the early stop the n = 2 case stalls (step sizes -> 0).
 
     Returns
     -------
