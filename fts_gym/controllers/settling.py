@@ -122,7 +122,7 @@ def canonical_cascade(
     go on from there undriven (the neglected drive is at most :math:`\delta_i`). Measured on the
     n = 2, 3, 4 cases of ``tests/test_controllers_settling.py`` and the default chain from the
     origin: ``time_tol`` 1e-4 and 1e-6 give the same times to 1e-9 s, and ``rtol`` 1e-7 to 1e-11
-    agree to 6e-8 relative; without the early stop the n = 2 case stalls (step sizes -> 0).
+    agree to 2e-8 relative; without the early stop the n = 2 case stalls (step sizes -> 0).
 
     Returns
     -------
