@@ -36,7 +36,17 @@ Settling time
 -------------
 The proof's constant :math:`c` of Lemma ``BF grad`` (a minimum of
 :math:`\|\nabla B\|/\|x-\tau\|` over a compact domain) has no closed form, so
-:meth:`BarrierExpert.settling_time_bound` returns ``None``.
+:meth:`BarrierExpert.settling_time_bound` returns ``None``. :func:`paper_settling_time_bound`
+evaluates the proof's bound :math:`T \le B(x_0)^{1-\beta}/(K(1-\beta))`,
+:math:`K = \epsilon^{-\beta}k_1c^{1+\alpha}`, with :math:`c` minimized on a grid of the
+sublevel set :math:`\{B \le B(x_0)\}` (which the flow never leaves) outside the safe disc
+and a band around the excluded ray. **The bound is vacuous**: from the origin of the
+default env it is 1.6e8 s (ray band 0.5; 1.9e9 s for band 0.1) against the exact
+settling time of 5.527 s (:func:`fts_gym.controllers.settling.barrier_settling_time`);
+the factor :math:`\epsilon^{-\beta}` (Lemma ``BF B``'s :math:`B \le \epsilon\|x-\tau\|^2`,
+4e-4 for :math:`\epsilon = 10^4`) and the small :math:`c` far from the goal
+(:math:`\|\nabla B\| \sim` const while :math:`\|x-\tau\|` grows; :math:`c \approx 1.7\cdot10^{-3}`)
+make it so. Measured by ``tests/test_controllers_settling.py::test_barrier_paper_bound_is_vacuous``.
 
 Sampled-data caveats
 --------------------
@@ -58,13 +68,17 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import dimension
 from fts_gym.controllers.base import (
     Expert,
     check_action_scale,
     check_alpha,
     check_positive,
+    row_exponent,
     safe_norm,
+    scale_down,
     vector_power,
+    wide_rows,
 )
 
 
@@ -92,19 +106,27 @@ def barrier_value(
 
 
 def _gradient_parts(
-    to_goal: np.ndarray, to_obstacle: np.ndarray, safe_distance: float, epsilon: float
+    to_goal: np.ndarray,
+    to_obstacle: np.ndarray,
+    safe_distance: Any,
+    epsilon: float,
+    inv_epsilon: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""``(rho, w)`` with :math:`\nabla B = \rho\, w`, :math:`\rho = \|x-\tau\|/x_o`, :math:`w = 2\hat e - \rho\hat n`.
 
     :math:`\hat e = (x-\tau)/\|x-\tau\|`, :math:`\hat n = (x-o)/\|x-o\|`; the factored form
-    avoids squaring :math:`\|x-\tau\|`, so it neither overflows nor underflows.
+    avoids squaring :math:`\|x-\tau\|`, so it neither overflows nor underflows. ``inv_epsilon``
+    (one per row) replaces ``1 / epsilon`` on the wide-range path (lengths in units of ``2**E``).
     """
     d_o, n_hat = safe_norm(to_obstacle)
     at_obstacle = d_o == 0.0
     if np.any(at_obstacle):
         toward_goal = safe_norm(to_obstacle - to_goal)[1]  # tau - o
         n_hat = np.where(at_obstacle[:, None], toward_goal, n_hat)
-    x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    if inv_epsilon is None:
+        x_o = np.maximum(d_o - safe_distance + 1.0 / epsilon, 0.5 / epsilon)
+    else:
+        x_o = np.maximum(d_o - safe_distance + inv_epsilon, 0.5 * inv_epsilon)
     a, e_hat = safe_norm(to_goal)
     rho = a / x_o
     return rho, 2.0 * e_hat - rho[:, None] * n_hat
@@ -180,9 +202,7 @@ class BarrierExpert(Expert):
             raise ValueError(
                 f"{name}: epsilon must exceed 1 / safe_distance = {1.0 / self.safe_distance:g} (epsilon >> 1), got {epsilon!r}"
             )
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"{name}: n must be an integer >= 1, got {n!r}")
-        self.n = int(n)
+        self.n = dimension(name, "n", n, 1)
         self.obs_dim = 2 * self.n
         self.action_scale = check_action_scale(name, action_scale, self.n)
 
@@ -205,7 +225,97 @@ class BarrierExpert(Expert):
         return g[0] if single else g
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(obs)
+        wide = wide_rows(obs, u)
+        if wide.any():
+            u[wide] = self._scaled_action(obs[wide])
+        return u
+
+    def _action(self, obs: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Eq. ``u consens``; with ``E`` the lengths of ``obs`` are in units of ``2**E`` (one per row)."""
+        if E is None:
+            rho, w = _gradient_parts(*self._split(obs), self.safe_distance, self.epsilon)
+        else:
+            d_c = np.ldexp(self.safe_distance, -E.astype(np.int32))
+            inv_eps = np.ldexp(1.0 / self.epsilon, -E.astype(np.int32))
+            rho, w = _gradient_parts(*self._split(obs), d_c, self.epsilon, inv_eps)
         # eq. u consens: -k1 grad ||grad||^(alpha-1) = -k1 w_hat (rho ||w||)^alpha, grad = rho w
-        rho, w = _gradient_parts(*self._split(obs), self.safe_distance, self.epsilon)
         w_pow, _, _ = vector_power(w, self.alpha)
         return (-self.k1 * rho**self.alpha)[:, None] * w_pow
+
+    def _scaled_action(self, obs: np.ndarray) -> np.ndarray:
+        r"""Eq. ``u consens`` for huge positions, in units of a power of two ``s = 2**E`` per row.
+
+        :math:`\rho = \|x-\tau\|/x_o` and :math:`w` do not change when :math:`x-\tau`,
+        :math:`x-o`, :math:`d_c` and :math:`1/\epsilon` (all lengths) are divided by ``s``, so
+        this is the same law without overflowing norms. Where even :math:`\rho` exceeds the
+        float range (inside the obstacle, the goal more than ~1e300 away) the limit
+        :math:`\rho\to\infty` is returned: :math:`w/\rho \to -\hat n`, so
+        :math:`u_j = +\infty\,\mathrm{sign}(\hat n_j)`, and where :math:`\hat n_j = 0`,
+        :math:`u_j \approx -2k_1\hat e_j\rho^{2\alpha-1}` (``-inf sign(e_j)``, ``0`` or
+        :math:`-2k_1\hat e_j` for :math:`\alpha` above, below or at 1/2).
+        """
+        # largest length ~2**900: the norms stay in range and d_c, 1/epsilon stay normal numbers
+        E = np.maximum(row_exponent(obs, top=900), 0)
+        scaled = scale_down(obs, E)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(scaled, E)
+        lost = np.isnan(u).any(axis=1)  # rho overflowed: w = 2 e_hat - rho n_hat is inf - inf
+        if lost.any():
+            to_goal, to_obstacle = self._split(scaled[lost])
+            d_o, n_hat = safe_norm(to_obstacle)
+            e_hat = safe_norm(to_goal)[1]
+            n_hat = np.where((d_o == 0.0)[:, None], -e_hat, n_hat)  # at o: toward the goal (module rules)
+            if self.alpha > 0.5:
+                along = np.where(e_hat == 0.0, 0.0, np.copysign(np.inf, -e_hat))
+            elif self.alpha < 0.5:
+                along = np.zeros_like(e_hat)
+            else:
+                along = -2.0 * self.k1 * e_hat
+            u[lost] = np.where(n_hat != 0.0, np.where(n_hat > 0.0, np.inf, -np.inf), along)
+        return u
+
+
+def paper_settling_time_bound(
+    expert: BarrierExpert, observation: Any, ray_band: float = 0.5, grid: int = 801
+) -> tuple[float, float]:
+    r"""The proof of Theorem ``BF FTS``'s bound :math:`B(x_0)^{1-\beta}/(K(1-\beta))`, :math:`K = \epsilon^{-\beta}k_1c^{1+\alpha}`.
+
+    :math:`c = \min\|\nabla B\|/\|x-\tau\|` (Lemma ``BF grad``) is taken on a ``grid x grid``
+    lattice over the box holding the sublevel set :math:`\{B \le B(x_0)\}` (two dimensions),
+    restricted to that set, to :math:`\|x-o\| \ge d_c` and to distance ``ray_band`` or more
+    from the ray :math:`\tau + s(o-\tau)`, :math:`s \ge 1`. A grid minimum is at least the true
+    minimum, so the returned bound is at most the proof's. See the module docstring: it is vacuous.
+
+    Returns
+    -------
+    bound : float
+        Seconds.
+    c : float
+        The grid estimate of Lemma ``BF grad``'s constant.
+    """
+    obs, _ = expert._as_batch(observation)
+    if expert.n != 2:
+        raise ValueError(f"paper_settling_time_bound: only for n = 2 positions, got n = {expert.n}")
+    x_tau, x_o = obs[:, :2], obs[:, 2:]
+    o_tau = (x_tau - x_o)[0]  # o - tau
+    B0 = float(barrier_value(x_tau, x_o, expert.safe_distance, expert.epsilon)[0])
+    c0 = float(np.linalg.norm(o_tau)) - expert.safe_distance + 1.0 / expert.epsilon
+    R = 0.5 * (B0 + np.sqrt(B0**2 + 4.0 * B0 * c0))  # ||x - tau||^2 <= B0 x_o <= B0 (||x - tau|| + c0)
+    g = np.linspace(-R, R, grid)
+    P = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)  # x - tau
+    to_o = P - o_tau
+    B = barrier_value(P, to_o, expert.safe_distance, expert.epsilon)
+    G = np.linalg.norm(barrier_gradient(P, to_o, expert.safe_distance, expert.epsilon), axis=1)
+    dist = np.linalg.norm(P, axis=1)
+    L = float(np.linalg.norm(o_tau))
+    along = np.clip(P @ (o_tau / L), L, None)
+    to_ray = np.linalg.norm(P - along[:, None] * (o_tau / L), axis=1)
+    keep = (
+        (B <= B0) & (np.linalg.norm(to_o, axis=1) >= expert.safe_distance) & (to_ray >= ray_band) & (dist > 0)
+    )
+    c = float(np.min(G[keep] / dist[keep]))
+    beta = 0.5 * (1.0 + expert.alpha)
+    K = expert.epsilon ** (-beta) * expert.k1 * c ** (1.0 + expert.alpha)
+    return B0 ** (1.0 - beta) / (K * (1.0 - beta)), c

@@ -14,11 +14,20 @@ large components underflow or overflow), and returns ``0`` at ``x = 0``, which i
 the continuous extension since ``||x||^alpha -> 0``. Their *derivatives* have
 infinite slope at 0; each controller documents how it treats them.
 
-Range: the tracking and LTI experts return finite physical inputs for every
-finite observation (checked for entries up to 1e300), the barrier expert up to
-1e200 (beyond, its true input can exceed the float range and overflows to +-inf); the canonical-form expert's Taylor coefficients are degree-``n``
-polynomials of the state, so its range shrinks with ``n`` (see
-:mod:`fts_gym.controllers.canonical`). :meth:`Expert.predict` clips ``+-inf`` to ``+-1``.
+Range (issue 11.9): for every finite observation :meth:`Expert.predict` returns a
+finite action in ``[-1, 1]`` and :meth:`Expert.physical_action` never returns NaN;
+a physical input is ``+-inf`` only where its exact value exceeds the float64 range
+(e.g. a canonical-form input from states near 1e308, a barrier input at the
+obstacle's centre with the goal 1e250 away). Measured by
+``tests/test_controllers_range.py`` (hypothesis over the whole float64 range, all
+four experts, no RuntimeWarning escapes). How: rows whose entries exceed
+:data:`WIDE_ABOVE` (2**1000), or whose float64 result is not finite, are evaluated
+again without overflowing intermediates - the LTI, tracking and barrier laws in
+units of a power of two per row (:func:`row_exponent`, exact scaling), the
+canonical-form law in wide-range arithmetic (:mod:`fts_gym.controllers._wide`).
+Ordinary observations never take those paths, so their results are the float64
+ones bit for bit. The other public methods (``virtual_errors``, ``lyapunov``,
+``settling_time_bound``) make no such promise.
 """
 
 from __future__ import annotations
@@ -27,6 +36,8 @@ import math
 from typing import Any
 
 import numpy as np
+
+from fts_gym._validation import positive_real, real_array, real_float
 
 
 class GainError(ValueError):
@@ -105,9 +116,21 @@ class Expert:
         obs, single = self._as_batch(observation)
         return None if single else np.full(obs.shape[0], np.nan)
 
-    def __call__(self, observation: Any) -> np.ndarray:
-        """Shorthand for ``predict(observation)[0]``."""
-        return self.predict(observation)[0]
+    def __call__(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Same as :meth:`predict`: ``expert(obs, state, episode_start) -> (action, state)``.
+
+        This is how imitation-learning libraries call a policy given as a callable
+        (``imitation``'s ``PolicyCallable``: ``(obs, state, episode_start) -> (actions,
+        state)``), so an expert can be passed to them directly. It returns the pair, not
+        the bare action; use ``expert.predict(obs)[0]`` for the action alone.
+        """
+        return self.predict(observation, state, episode_start, deterministic)
 
     # ------------------------------------------------------------------ to implement
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
@@ -118,11 +141,14 @@ class Expert:
     def _as_batch(self, observation: Any) -> tuple[np.ndarray, bool]:
         """Return ``(obs of shape (N, d) float64, was_single)`` or raise ``ValueError``."""
         try:
-            obs = np.asarray(observation, dtype=np.float64)
-        except (TypeError, ValueError):
+            obs = np.asarray(observation)
+        except (TypeError, ValueError):  # ragged input
+            obs = np.asarray(None)
+        if obs.dtype.kind not in "iuf":  # not bools, strings, complex numbers or objects
             raise ValueError(
-                f"{type(self).__name__}: observation must be an array of numbers, got {observation!r}"
-            ) from None
+                f"{type(self).__name__}: observation must be an array of real numbers, got {observation!r}"
+            )
+        obs = obs.astype(np.float64, copy=False)
         d = self.obs_dim
         if obs.ndim == 1 and obs.shape[0] == d:
             obs, single = obs[None, :], True
@@ -200,37 +226,88 @@ def vector_power(v: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray, n
     return unit * (norm**alpha)[:, None], norm, unit
 
 
+#: Entries above this magnitude go through an expert's scaled (wide-range) path: 2**1000 ~ 1.07e301.
+WIDE_ABOVE = 2.0**1000
+
+
+def wide_rows(parts: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rows to recompute in scaled form: an entry of ``parts`` above :data:`WIDE_ABOVE`, or ``u`` not finite.
+
+    Parameters
+    ----------
+    parts : ndarray, shape (N, d)
+        The observation entries that carry the scale (positions, velocities).
+    u : ndarray, shape (N, m)
+        The float64 result.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    if np.isfinite(u).all() and not (np.abs(parts).max(initial=0.0) > WIDE_ABOVE):  # the usual case, cheaply
+        return np.zeros(u.shape[0], dtype=bool)
+    return (np.max(np.abs(parts), axis=1) > WIDE_ABOVE) | ~np.all(np.isfinite(u), axis=1)
+
+
+def row_exponent(parts: np.ndarray, top: int = -2) -> np.ndarray:
+    """Per row the integer ``E`` with ``max|parts| * 2**-E`` in ``[2**(top-1), 2**top)`` (0 for an all-zero row).
+
+    Dividing by the power of two ``2**E`` is exact (no rounding), so a scaled
+    evaluation differs from the float64 one only where the law is not homogeneous.
+    """
+    top_abs = np.max(np.abs(parts), axis=1)
+    return np.where(top_abs > 0.0, np.frexp(top_abs)[1] - top, 0).astype(np.int64)
+
+
+def scale_down(x: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """``x * 2**-E`` row-wise (exact; ``E`` from :func:`row_exponent`)."""
+    return np.ldexp(x, -E.astype(np.int32)[:, None])
+
+
+def scale_up(x: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """``x * 2**E`` row-wise: ``+-inf`` where the exact value exceeds the float64 range, never NaN."""
+    with np.errstate(over="ignore"):
+        return np.ldexp(x, E.astype(np.int32)[:, None])
+
+
+def _as_gain_error(exc: ValueError) -> GainError:
+    return GainError(str(exc))
+
+
 def check_alpha(owner: str, alpha: Any, low: float = 0.0) -> float:
-    """Return ``alpha`` as a float in ``(low, 1)`` or raise :class:`GainError` quoting it."""
+    """Return ``alpha`` as a float in ``(low, 1)`` or raise :class:`GainError` quoting it.
+
+    ``alpha`` must be a real number (:func:`fts_gym._validation.real_float`: no bool, no string).
+    """
     try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: alpha must be a number in ({low:g}, 1), got {alpha!r}") from None
+        a = real_float(owner, "alpha", alpha)
+    except ValueError as exc:
+        raise _as_gain_error(exc) from None
     if not (low < a < 1.0):
         raise GainError(f"{owner}: alpha must lie in ({low:g}, 1), got {alpha!r}")
     return a
 
 
 def check_positive(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a finite float > 0 or raise :class:`GainError` quoting it."""
+    """Return ``value`` as a finite float > 0 or raise :class:`GainError` quoting it.
+
+    :func:`fts_gym._validation.positive_real` (no bool, no string), as a :class:`GainError`.
+    """
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: {name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise GainError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
-    return v
+        return positive_real(owner, name, value)
+    except ValueError as exc:
+        raise _as_gain_error(exc) from None
 
 
 def check_action_scale(owner: str, action_scale: Any, m: int) -> np.ndarray:
-    """Broadcast ``action_scale`` to a positive float array of shape ``(m,)``."""
-    try:
-        arr = np.array(action_scale, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: action_scale must be numbers, got {action_scale!r}") from None
+    """Broadcast ``action_scale`` to a positive float array of shape ``(m,)``.
+
+    :func:`fts_gym._validation.real_array` (no bool, no string), then the shape and the sign.
+    """
+    arr = real_array(owner, "action_scale", action_scale)
     if arr.ndim == 0:
         arr = np.full(m, float(arr))
-    if arr.shape != (m,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+    if arr.shape != (m,) or np.any(arr <= 0.0):
         raise ValueError(
             f"{owner}: action_scale must be a positive scalar or {m} positive numbers, got {action_scale!r}"
         )

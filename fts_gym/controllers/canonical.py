@@ -44,11 +44,13 @@ derivative of the fractional power is taken to be the one of the settled motion
 :math:`s \equiv 0`. Above the threshold the exact (possibly very large)
 derivatives are used; they are finite, and the env's ``action_scale`` saturates
 them. The Taylor coefficients are polynomials of degree up to ``n`` in the state,
-so the physical input is finite while those products stay in the float range:
-measured, for random states with entries up to ``10^p``, the physical input first
-overflows at ``p = 100`` for ``n = 4`` (``p = 40`` for ``n = 6``, 182 for ``n = 2``)
-and the clipped action first becomes NaN at ``p = 108`` (``n = 4``). The property
-tests cover ``|x| <= 1e6`` with exact and subnormal zeros.
+so for large states their float64 products overflow (``inf - inf = nan`` from
+entries near 1e108 for ``n = 4`` before issue 11.9); such rows are evaluated again
+in wide-range arithmetic (:class:`~fts_gym.controllers._wide.Wide`, the same
+recurrence), which matches sympy at 1e200 to 1e-9 relative
+(``tests/test_controllers_range.py``). Measured: random states with entries up
+to 1e306 give finite inputs for ``n = 2, 4, 6``; at 1.7e308 some are ``+-inf``
+(their exact value exceeds the float range), none NaN.
 
 Settling-time bound (and a slip in the paper's proof)
 -----------------------------------------------------
@@ -94,20 +96,20 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import positive_real, real_array, real_float
+from fts_gym.controllers._wide import Wide, regular_inverse, sig_power_of, stack_columns
 from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
 
 #: Default threshold of the singular-point rule (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12
 
 
-def series_sig_power(
-    s: list[np.ndarray], alpha: float, threshold: float = SINGULAR_THRESHOLD
-) -> list[np.ndarray]:
+def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THRESHOLD) -> list[Any]:
     r"""Truncated Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` from the series of ``s``.
 
     Parameters
     ----------
-    s : list of ndarray
+    s : list of ndarray (or of :class:`~fts_gym.controllers._wide.Wide`)
         Normalized Taylor coefficients ``s_k = s^(k)(0) / k!``, ``k = 0..m``, each of shape ``(N,)``.
     alpha : float
         Exponent in (0, 1).
@@ -122,11 +124,10 @@ def series_sig_power(
         :math:`w_k = \frac{1}{k s_0}\sum_{j=1}^k ((\alpha+1) j - k) s_j w_{k-j}`.
     """
     s0 = s[0]
-    w = [np.sign(s0) * np.abs(s0) ** alpha]
+    w = [sig_power_of(s0, alpha)]
     if len(s) == 1:
         return w
-    regular = np.abs(s0) > threshold
-    inv_s0 = np.where(regular, 1.0 / np.where(regular, s0, 1.0), 0.0)
+    inv_s0, _ = regular_inverse(s0, threshold)
     for k in range(1, len(s)):
         acc = ((alpha + 1.0) - k) * s[1] * w[k - 1]
         for j in range(2, k + 1):
@@ -136,13 +137,13 @@ def series_sig_power(
 
 
 def virtual_errors(
-    error: np.ndarray, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
-) -> tuple[np.ndarray, np.ndarray]:
+    error: Any, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
+) -> tuple[Any, Any]:
     r"""Virtual errors :math:`e_i = x_i - x_i^d` and :math:`\dot x_n^d` of eq. ``xid exp``.
 
     Parameters
     ----------
-    error : ndarray, shape (N, n)
+    error : ndarray or :class:`~fts_gym.controllers._wide.Wide`, shape (N, n)
         ``x - x^d`` with ``x^d = [x_1^d, 0, ..., 0]``: the first entry is
         ``x_1 - x_1^d``, the others are the states ``x_2..x_n`` themselves.
     k : ndarray, shape (n,)
@@ -175,7 +176,7 @@ def virtual_errors(
         e_series = [error[:, i + q] * inv_fact[q] - xd_series[q] for q in range(m)]
         e_out.append(e_series[0])
     xnd_dot = xd_series[1] if n > 1 else np.zeros(N)
-    return np.stack(e_out, axis=1), xnd_dot
+    return stack_columns(e_out), xnd_dot
 
 
 def path_coupling_constant(n: int) -> float:
@@ -254,8 +255,9 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
     float
         The least ``k`` with ``k >= rule(V(x(0); k))`` (0 at the goal).
     """
-    e = np.asarray(error, dtype=np.float64).reshape(-1)
+    e = real_array("canonical_gain_lower_bound", "error", error).reshape(-1)
     n = e.shape[0]
+    tol = positive_real("canonical_gain_lower_bound", "tol", tol)
     alpha = check_canonical_alpha("canonical_gain_lower_bound", alpha, n)
     if rule == "corrected":
 
@@ -288,9 +290,9 @@ def canonical_gain_lower_bound(error: Any, alpha: float, rule: str = "corrected"
 def check_canonical_alpha(owner: str, alpha: Any, n: int) -> float:
     """Return ``alpha`` if ``(n-1)/n < alpha < 1`` (Theorem ``LT FTS``), else raise :class:`GainError`."""
     try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise GainError(f"{owner}: alpha must be a number in ({n - 1}/{n}, 1), got {alpha!r}") from None
+        a = real_float(owner, "alpha", alpha)
+    except ValueError as exc:
+        raise GainError(f"{exc}; Theorem LT FTS needs a number in ({n - 1}/{n}, 1)") from None
     if not ((n - 1) / n < a < 1.0):
         raise GainError(
             f"{owner}: Theorem LT FTS needs (n-1)/n = {(n - 1) / n:.6g} < alpha < 1 for n = {n}, got alpha={alpha!r}"
@@ -334,21 +336,24 @@ class CanonicalFormExpert(Expert):
         singular_threshold: float = SINGULAR_THRESHOLD,
     ) -> None:
         name = type(self).__name__
-        a_arr = np.array(a, dtype=np.float64).reshape(-1)
+        a_arr = real_array(name, "a", a).reshape(-1)
         n = a_arr.shape[0]
-        if n < 1 or not np.all(np.isfinite(a_arr)):
+        if n < 1:
             raise ValueError(f"{name}: a must be n >= 1 finite numbers, got {a!r}")
-        tgt = np.array(target, dtype=np.float64).reshape(-1)
-        if tgt.shape != (n,) or not np.all(np.isfinite(tgt)):
+        tgt = real_array(name, "target", target).reshape(-1)
+        if tgt.shape != (n,):
             raise ValueError(f"{name}: target must be {n} finite numbers, got {target!r}")
         if np.any(tgt[1:] != 0.0):
             raise ValueError(
                 f"{name}: Theorem LT FTS steers to x^d = [x_1^d, 0, ..., 0] (the only equilibria of the chain), got target={tgt.tolist()}"
             )
-        k_arr = np.array(k, dtype=np.float64)
+        try:
+            k_arr = real_array(name, "k", k)
+        except ValueError as exc:
+            raise GainError(f"{exc} (k_1..k_n > 0)") from None
         if k_arr.ndim == 0:
             k_arr = np.full(n, float(k_arr))
-        if k_arr.shape != (n,) or not np.all(np.isfinite(k_arr)) or np.any(k_arr <= 0.0):
+        if k_arr.shape != (n,) or np.any(k_arr <= 0.0):
             raise GainError(
                 f"{name}: k must be a positive number or {n} positive numbers (k_1..k_n > 0), got {k!r}"
             )
@@ -373,12 +378,26 @@ class CanonicalFormExpert(Expert):
         return e[0] if single else e
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
-        en = e[:, -1]
-        drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
-        # eq. LTI FTC
-        u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
+        with np.errstate(over="ignore", invalid="ignore"):
+            e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
+            en = e[:, -1]
+            drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
+            # eq. LTI FTC
+            u = xnd_dot - drift[:, 0] - self.k[-1] * np.sign(en) * np.abs(en) ** self.alpha
+        bad = ~np.isfinite(u)
+        if bad.any():  # intermediate overflow (inf - inf): redo those rows in wide range
+            u[bad] = self._wide_action(obs[bad])
         return u[:, None]
+
+    def _wide_action(self, obs: np.ndarray) -> np.ndarray:
+        """Eq. ``LTI FTC`` in :class:`~fts_gym.controllers._wide.Wide` arithmetic (no intermediate overflow)."""
+        x = Wide.of(obs)
+        e, xnd_dot = virtual_errors(x, self.k, self.alpha, self.singular_threshold)
+        drift: Any = 0.0
+        for i in range(self.n):  # sum_i a_i x_i, x = obs + x^d
+            drift = drift + float(self.a[i]) * (x[:, i] + float(self.target[i]))
+        u = xnd_dot - drift - float(self.k[-1]) * e[:, -1].sig_power(self.alpha)
+        return Wide.of(u).to_float()
 
     def lyapunov(self, observation: Any) -> float | np.ndarray:
         """The proof's :math:`V = \\frac12\\|e\\|^2` over the virtual errors."""

@@ -40,26 +40,27 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from fts_gym._validation import real_array
 from fts_gym.controllers.base import (
     Expert,
     GainError,
     bhat_settling_time,
     check_action_scale,
     check_alpha,
+    row_exponent,
+    scale_down,
+    scale_up,
     vector_power,
+    wide_rows,
 )
 
 
 def _square(owner: str, name: str, M: Any, n: int | None = None) -> np.ndarray:
-    try:
-        arr = np.array(M, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be a matrix of numbers, got {M!r}") from None
+    """``M`` as a finite real square matrix (of size ``n``), by :func:`fts_gym._validation.real_array`."""
+    arr = real_array(owner, name, M)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or (n is not None and arr.shape[0] != n):
         want = f"({n}, {n})" if n is not None else "square"
         raise ValueError(f"{owner}: {name} must have shape {want}, got shape {arr.shape}: {M!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}: {name} must be finite, got {M!r}")
     return arr
 
 
@@ -88,7 +89,7 @@ def lqr_gain(A: Any, B: Any, Q: Any = None, R: Any = None) -> np.ndarray:
         If the Riccati equation has no stabilizing solution (e.g. ``(A, B)`` not stabilizable).
     """
     A = _square("lqr_gain", "A", A)
-    B = np.array(B, dtype=np.float64)
+    B = real_array("lqr_gain", "B", B)
     n = A.shape[0]
     if B.ndim != 2 or B.shape[0] != n:
         raise ValueError(f"lqr_gain: B must have shape ({n}, m), got shape {B.shape}")
@@ -170,8 +171,24 @@ class LinearSystemExpert(Expert):
         return {"K1": self.K1.tolist(), "alpha": self.alpha}
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        x_alpha = vector_power(obs, self.alpha)[0]  # eq. x-a
-        return obs @ self._K1T + x_alpha @ self._K2T  # eq. u-FTS
+        with np.errstate(over="ignore", invalid="ignore"):
+            x_alpha = vector_power(obs, self.alpha)[0]  # eq. x-a
+            u = obs @ self._K1T + x_alpha @ self._K2T  # eq. u-FTS
+        wide = wide_rows(obs, u)
+        if wide.any():
+            u[wide] = self._scaled_action(obs[wide])
+        return u
+
+    def _scaled_action(self, obs: np.ndarray) -> np.ndarray:
+        r"""Eq. ``u-FTS`` for huge states: :math:`u = s\,(K_1	ilde x - B^{-1}\hat x\,\|	ilde x\|^lpha s^{lpha-1})`, :math:`x = s	ilde x`.
+
+        ``s`` is a power of two per row (:func:`~fts_gym.controllers.base.row_exponent`), so
+        the linear part is exact; only the product with ``s`` may overflow, to ``+-inf``.
+        """
+        E = row_exponent(obs)
+        x = scale_down(obs, E)
+        x_alpha = vector_power(x, self.alpha)[0] * np.exp2(E * (self.alpha - 1.0))[:, None]
+        return scale_up(x @ self._K1T + x_alpha @ self._K2T, E)
 
     def lyapunov(self, observation: Any) -> float | np.ndarray:
         """:math:`V = x^T P x` of the proof."""
@@ -179,7 +196,7 @@ class LinearSystemExpert(Expert):
         V = np.einsum("ij,jk,ik->i", obs, self.P, obs)
         return float(V[0]) if single else V
 
-    def settling_time_bound(self, observation: Any) -> float | np.ndarray:
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         r""":math:`T \le V_0^{1-\beta}/(c(1-\beta))`, :math:`c = 2\lambda_{min}(P)/\lambda_{max}(P)^\beta` (proof of Theorem ``FTS Lin Sys``)."""
         obs, single = self._as_batch(observation)
         V0 = np.einsum("ij,jk,ik->i", obs, self.P, obs)

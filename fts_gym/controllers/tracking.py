@@ -59,13 +59,21 @@ or ``None`` when the reference has no ``speed_bound``. It is conservative (the
 
 Sampled-data caveats
 --------------------
-With the inputs held over ``dt`` the fractional terms have infinite gain at 0:
-the position error chatters at a scale :math:`\sim (k\,dt/2)^{1/(1-\alpha)}` and the
-heading error at :math:`\sim (k_\omega dt/2)^{1/(1-\alpha)}`. Saturation of
+With the inputs held over ``dt`` the fractional terms have infinite gain at 0 and
+the errors settle on a floor instead of 0. Measured on the default env (gains
+``k = 2, alpha = 0.7, k_omega = 5``, sinusoid; max over the last 10 s of a 20 s episode,
+20 seeds agree to 3 digits; ``tests/test_closed_loop.py::test_tracking_sampled_residual_floor``):
+position error 7.5e-4 (``dt = 0.05``), 1.46e-4 (0.02), 5.4e-5 (0.01), about
+:math:`dt^{1.4..1.6}`; heading error 4.3e-2, 1.9e-3, 1.3e-4. The scale
+:math:`(k\,dt/2)^{1/(1-\alpha)}` that a scalar chattering argument gives (and that this
+docstring used to state) is 16x (``dt = 0.05``) to 250x (``dt = 0.01``) below the measured
+position floor, so it is no estimate of it. Saturation of
 :math:`u` or :math:`\omega` (``action_scale``) breaks the proof's identity
 :math:`u = \|F_p\|`. Measured (``tests/test_closed_loop.py``, default env,
-seeded starts): with the default gains the settling time never exceeded the
-bound (1000 starts, at most 0.51 of it); at ``dt = 0.2`` it exceeded the bound in
+seeded starts; *time to goal*, i.e. the sampled loop entering the 0.05 tolerance): with the
+default gains it never exceeded the bound (1000 starts, at most 0.51 of it; the exact
+continuous-time settling time is 0.229-0.678 of the bound over 200 starts, see
+:mod:`fts_gym.controllers.settling`); at ``dt = 0.2`` it exceeded the bound in
 300 of 300 starts (10 never settled within 20 s); with ``k = 3, alpha = 0.6,
 k_omega = 8`` (:math:`\omega` saturating) in 2 of 1000 starts, by up to 0.16 s.
 """
@@ -77,19 +85,26 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._validation import real_float
 from fts_gym.controllers.base import (
     Expert,
     bhat_settling_time,
     check_action_scale,
     check_alpha,
     check_positive,
+    row_exponent,
     safe_norm,
+    scale_down,
+    scale_up,
     sig_power,
     vector_power,
+    wide_rows,
 )
 
 #: Default threshold of the singular-point rules (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12
+#: Observation columns that are lengths (r_e, r_g_dot, r_g_ddot), as opposed to the heading's cos/sin.
+_LENGTHS = np.r_[0:2, 4:8]
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
@@ -137,8 +152,8 @@ class TrackingExpert(Expert):
         self.beta = 0.5 * (1.0 + self.alpha)
         self.action_scale = check_action_scale(name, action_scale, 2)
         if speed_bound is not None:
-            speed_bound = float(speed_bound)
-            if not (math.isfinite(speed_bound) and speed_bound >= 0.0):
+            speed_bound = real_float(name, "speed_bound", speed_bound)
+            if speed_bound < 0.0:
                 raise ValueError(
                     f"{name}: speed_bound must be a finite number >= 0 or None, got {speed_bound!r}"
                 )
@@ -154,15 +169,30 @@ class TrackingExpert(Expert):
         F, _, phi, phi_dot, _ = self._field(obs)
         return (F[0], phi[0], phi_dot[0]) if single else (F, phi, phi_dot)
 
-    def _field(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return ``(F_p, ||F_p||, phi_p, phi_p_dot, theta)`` for a batch."""
-        k, alpha, eps = self.k, self.alpha, self.singular_threshold
+    def _field(
+        self, obs: np.ndarray, E: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r"""Return ``(F_p, ||F_p||, phi_p, phi_p_dot, theta)`` for a batch.
+
+        With ``E`` (one integer per row) the lengths of ``obs`` (``r_e``, ``r_g_dot``,
+        ``r_g_ddot``) are given in units of :math:`s = 2^E` and ``F_p``, ``||F_p||`` are
+        returned in those units; the fractional terms then carry the factor
+        :math:`s^{lpha-1}` (:math:`r_e\|r_e\|^{lpha-1} = s\,	ilde r\|	ilde r\|^{lpha-1} s^{lpha-1}`,
+        and likewise :math:`\|r_e\|^{lpha-1}`), and :math:`arphi_p`, :math:`\dotarphi_p` are
+        scale-free. This is the wide-range path of :meth:`_physical_action`.
+        """
+        k, alpha = self.k, self.alpha
+        eps: float | np.ndarray = self.singular_threshold
         r_e = obs[:, 0:2]
         heading = obs[:, 2:4]
         vg = obs[:, 4:6]
         ag = obs[:, 6:8]
         theta = np.arctan2(obs[:, 3], obs[:, 2])
         term, r_norm, r_hat = vector_power(r_e, alpha)
+        if E is not None:
+            power_factor = np.exp2(E * (alpha - 1.0))  # s^(alpha - 1)
+            term = term * power_factor[:, None]
+            eps = np.ldexp(eps, -E.astype(np.int32))  # thresholds are in meters (and m/s): in units of s
         F = vg - k * term  # eq. F-traj
         F_norm, F_hat = safe_norm(F)
         u = F_norm  # eq. path-u
@@ -170,6 +200,8 @@ class TrackingExpert(Expert):
         # d/dt (r_e |r_e|^(alpha-1)) = |r_e|^(alpha-1) (r_e_dot + (alpha-1)(r_hat . r_e_dot) r_hat)
         regular_r = r_norm > eps
         gain = np.where(regular_r, np.where(regular_r, r_norm, 1.0) ** (alpha - 1.0), 0.0)
+        if E is not None:
+            gain = gain * power_factor
         radial = np.einsum("ij,ij->i", r_hat, r_e_dot)
         d_term = gain[:, None] * (r_e_dot + (alpha - 1.0) * radial[:, None] * r_hat)
         F_dot = ag - k * d_term
@@ -180,7 +212,20 @@ class TrackingExpert(Expert):
         return F, u, phi, phi_dot, theta
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
-        _, u, phi, phi_dot, theta = self._field(obs)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._action(obs)
+        wide = wide_rows(obs[:, _LENGTHS], u)
+        if wide.any():  # huge lengths: the same law in units of a power of two, then u scaled back
+            part = obs[wide]
+            E = row_exponent(part[:, _LENGTHS])
+            part[:, _LENGTHS] = scale_down(part[:, _LENGTHS], E)
+            scaled = self._action(part, E)
+            scaled[:, :1] = scale_up(scaled[:, :1], E)
+            u[wide] = scaled
+        return u
+
+    def _action(self, obs: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        _, u, phi, phi_dot, theta = self._field(obs, E)
         theta_e = wrap_angle(theta - phi)
         omega = -self.k_omega * sig_power(theta_e, self.alpha) + phi_dot  # eq. path-w
         return np.stack([u, omega], axis=1)
