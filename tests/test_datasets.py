@@ -1,0 +1,110 @@
+"""Expert datasets in Minari's format (fts_gym.datasets)."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+import fts_gym
+from fts_gym.datasets import (
+    LABEL_KEY,
+    collect_expert_dataset,
+    dataset_id_for,
+    discounted_returns,
+    load_transitions,
+)
+
+minari = pytest.importorskip("minari")
+
+
+@pytest.fixture
+def datasets_path(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    return tmp_path
+
+
+def test_dataset_id_follows_minari_syntax():
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    assert dataset_id_for("fts_gym/NIntegrator-v0") == "fts_gym/NIntegrator/expert-v0"
+    assert parse_dataset_id(dataset_id_for("fts_gym/LinearSystem-v0")) == (
+        "fts_gym/LinearSystem",
+        "expert",
+        0,
+    )
+    with pytest.raises(ValueError, match="NIntegrator"):
+        dataset_id_for("NIntegrator")
+
+
+@pytest.mark.parametrize("env_id", ["fts_gym/LinearSystem-v0", "fts_gym/ObstacleReaching-v0"])
+def test_replay_in_recovered_env_is_exact(datasets_path, env_id):
+    """Load with minari.load_dataset, recover the env, replay the actions from the seeds: same obs and rewards."""
+    collect_expert_dataset(env_id, 3, seed=11, noise=0.2)
+    dataset = minari.load_dataset(dataset_id_for(env_id))
+    assert (datasets_path / "fts_gym" / env_id.split("/")[1].split("-v")[0] / "expert-v0").is_dir()
+    assert dataset.total_episodes == 3
+    env = dataset.recover_environment()
+    expert = fts_gym.make_expert(env)
+    seeds = [m["seed"] for m in dataset.storage.get_episode_metadata(range(3))]
+    assert seeds == [11, 12, 13] == dataset.storage.metadata["episode_seeds"]
+    for episode, seed in zip(dataset.iterate_episodes(), seeds):
+        obs, _ = env.reset(seed=seed)
+        assert np.array_equal(obs, episode.observations[0])
+        for t, action in enumerate(episode.actions):
+            label = episode.infos[LABEL_KEY][t]
+            assert np.array_equal(label, expert.predict(episode.observations[t])[0])
+            obs, reward, terminated, truncated, _ = env.step(action)
+            assert np.array_equal(obs, episode.observations[t + 1])
+            assert reward == episode.rewards[t]
+            assert terminated == episode.terminations[t] and truncated == episode.truncations[t]
+        assert truncated or terminated
+        # the noise perturbed the executed actions; the label is the clean expert action
+        assert not np.array_equal(episode.actions, episode.infos[LABEL_KEY][:-1])
+    env.close()
+
+
+def test_metadata_and_noise_free_actions(datasets_path):
+    dataset = collect_expert_dataset(
+        "fts_gym/NIntegrator-v0", 2, seed=3, dataset_id="fts_gym/NIntegrator/clean-v1"
+    )
+    meta = dataset.storage.metadata
+    assert meta["dataset_id"] == "fts_gym/NIntegrator/clean-v1"
+    assert meta["fts_gym_version"] == fts_gym.__version__
+    assert meta["gains"] == "paper" and meta["expert"] == "CanonicalFormExpert"
+    assert meta["noise_std"] == 0.0 and meta["noise_seed"] is None
+    assert meta["episode_seeds"] == [3, 4]
+    assert '"fts_gym/NIntegrator-v0"' in meta["env_spec"]
+    data = load_transitions(dataset)
+    assert len(data) == dataset.total_steps == 600
+    assert np.array_equal(data.labels, data.actions)
+    assert np.array_equal(data.next_observations[:-1][:299], data.observations[1:300])
+    assert data.episode_ends.tolist() == [300, 600] and not data.terminated.any()
+
+
+def test_existing_id_and_bad_arguments(datasets_path):
+    collect_expert_dataset("fts_gym/LinearSystem-v0", 1)
+    with pytest.raises(ValueError, match="already exists"):
+        collect_expert_dataset("fts_gym/LinearSystem-v0", 1)
+    assert collect_expert_dataset("fts_gym/LinearSystem-v0", 2, overwrite=True).total_episodes == 2
+    with pytest.raises(ValueError, match="n_episodes"):
+        collect_expert_dataset("fts_gym/LinearSystem-v0", 0, overwrite=True)
+    with pytest.raises(ValueError, match="noise"):
+        collect_expert_dataset("fts_gym/LinearSystem-v0", 1, noise=-0.1, overwrite=True)
+    with pytest.raises(ValueError, match="unknown env id"):
+        collect_expert_dataset("fts_gym/Nope-v0", 1)
+    with pytest.raises(ValueError, match="gains"):
+        collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="best", overwrite=True)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("fts_gym.tuning") is not None, reason="fts_gym.tuning exists")
+def test_tuned_gains_missing_is_a_clear_error(datasets_path):
+    with pytest.raises(ValueError, match="tuned gains not available"):
+        collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="tuned")
+
+
+def test_discounted_returns():
+    rewards = np.array([1.0, 2.0, 3.0, -1.0, 4.0])
+    got = discounted_returns(rewards, np.array([3, 5]), 0.5)
+    assert np.allclose(got, [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3, -1 + 0.5 * 4, 4], rtol=0, atol=0)
