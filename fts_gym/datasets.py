@@ -52,9 +52,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 import gymnasium as gym
+import numpy as np
 
 #: Info key holding the expert's clean action at each recorded observation.
 LABEL_KEY = "expert_action"
