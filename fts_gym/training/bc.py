@@ -1,0 +1,445 @@
+r"""Behaviour cloning (and DAgger) of the paper's experts into stable-baselines3 PPO policies.
+
+:func:`behaviour_cloning` fits the policy PPO would train for the env (``MlpPolicy`` with the
+env's ``policy_kwargs`` from ``train/hyperparams/ppo.yml``, built by constructing that PPO
+model) to an expert dataset (:mod:`fts_gym.datasets`) by maximum likelihood of the expert's
+actions, so the weights can be handed to PPO unchanged (:mod:`fts_gym.training.warm_start`).
+
+The likelihood is clip-aware
+----------------------------
+The labels are the expert's actions clipped to :math:`[-1, 1]` (the env clips every
+action), while SB3's PPO samples an unclipped Gaussian :math:`a \sim N(\mu(s), \sigma^2)`
+per dimension (``DiagGaussianDistribution``; ``predict`` with ``deterministic=True``
+returns :math:`\mu`) and the env then clips it. The label is therefore a censored
+observation of that Gaussian, and the log-likelihood per dimension is (Tobit)
+
+.. math::
+
+    \ell(a \mid \mu, \sigma) = \begin{cases}
+        \log \Phi\big((\mu - 1)/\sigma\big) & a \ge 1 \quad (P[\mathrm{clip}(x) = 1]) \\
+        \log \Phi\big((-1 - \mu)/\sigma\big) & a \le -1 \\
+        \log N(a; \mu, \sigma^2) & \text{otherwise,}
+    \end{cases}
+
+summed over the action dimensions (:func:`censored_log_likelihood`). Inside the bounds it is
+exactly ``policy.evaluate_actions``' log-probability; for a saturated label it asks only that
+the clipped action saturate too, instead of pulling :math:`\mu` back to the bound. The fit
+maximizes the mean of :math:`\ell` over the dataset (Adam, minibatches) over the actor's
+parameters (``mlp_extractor.policy_net``, ``action_net``, ``log_std``); the critic is
+untouched.
+
+Observation normalization
+-------------------------
+Where the env's PPO entry normalizes (``normalize`` in ``ppo.yml``), :class:`Normalization`
+holds the statistics ``VecNormalize`` would have after seeing the dataset: SB3's
+``RunningMeanStd`` updated with every observation an episode's steps start from (the reset
+one included, the final one not: ``VecNormalize`` never counts terminal observations) and with
+the running discounted returns :math:`R_t = \gamma R_{t-1} + r_t` (reset at episode
+starts) that ``VecNormalize`` tracks for reward scaling. The policy is fitted on
+``VecNormalize.normalize_obs`` of the observations, and the result is a PPO-compatible
+``(model, VecNormalize)`` pair, evaluated through
+:class:`fts_gym.training.predictor.NormalizedPredictor` like a trained PPO run.
+
+DAgger
+------
+With ``dagger_rounds = K``, after the fit on the dataset each round rolls out the mixture
+policy (at every step the expert's action with probability :math:`\beta_i = \beta_0
+\cdot \text{decay}^i`, else the learner's deterministic action), labels every visited
+observation with the expert's action (``make_expert(env).predict(obs)``), adds them to the
+training set and refits for ``epochs`` more epochs from the current weights (Ross et al.
+2011). The normalization statistics stay those of the original dataset.
+
+Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``normalization.json``
+and ``history.json``; :meth:`BCResult.load` reads them (no pickle). torch and
+stable-baselines3 are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fts_gym.datasets import Transitions, load_transitions
+from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
+
+#: ``VecNormalize`` defaults (SB3 2.9) used when the entry does not set them.
+VECNORMALIZE_DEFAULTS = {"clip_obs": 10.0, "clip_reward": 10.0, "epsilon": 1e-8}
+
+
+# ---------------------------------------------------------------------- normalization
+@dataclass
+class Normalization:
+    """``VecNormalize`` statistics computed from a dataset (module docstring).
+
+    Attributes
+    ----------
+    norm_obs, norm_reward : bool
+        Whether observations / rewards are normalized (the env's ``ppo.yml`` entry).
+    obs_mean, obs_var : list of float
+        ``obs_rms`` mean and variance; ``obs_count`` its count.
+    ret_mean, ret_var, ret_count : float
+        ``ret_rms`` of the running discounted returns.
+    clip_obs, clip_reward, epsilon, gamma : float
+        ``VecNormalize`` parameters.
+    """
+
+    norm_obs: bool
+    norm_reward: bool
+    obs_mean: list[float]
+    obs_var: list[float]
+    obs_count: float
+    ret_mean: float
+    ret_var: float
+    ret_count: float
+    clip_obs: float
+    clip_reward: float
+    epsilon: float
+    gamma: float
+
+    @classmethod
+    def from_transitions(cls, data: Transitions, kwargs: dict[str, Any], gamma: float) -> Normalization:
+        """The statistics ``VecNormalize(**kwargs)`` would have after the dataset's episodes."""
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+        options = {**VECNORMALIZE_DEFAULTS, **kwargs}
+        obs_rms = RunningMeanStd(shape=data.observations.shape[1:])
+        obs_rms.update(data.observations)
+        ret_rms = RunningMeanStd(shape=())
+        running, start = [], 0
+        for end in data.episode_ends:
+            acc = 0.0
+            for r in data.rewards[start:end]:
+                acc = acc * gamma + float(r)
+                running.append(acc)
+            start = int(end)
+        ret_rms.update(np.asarray(running))
+        return cls(
+            norm_obs=bool(options.get("norm_obs", True)),
+            norm_reward=bool(options.get("norm_reward", True)),
+            obs_mean=[float(v) for v in obs_rms.mean],
+            obs_var=[float(v) for v in obs_rms.var],
+            obs_count=float(obs_rms.count),
+            ret_mean=float(ret_rms.mean),
+            ret_var=float(ret_rms.var),
+            ret_count=float(ret_rms.count),
+            clip_obs=float(options["clip_obs"]),
+            clip_reward=float(options["clip_reward"]),
+            epsilon=float(options["epsilon"]),
+            gamma=float(gamma),
+        )
+
+    def vecnormalize(self, venv: Any, training: bool = False) -> Any:
+        """Wrap ``venv`` in a ``VecNormalize`` holding these statistics."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        wrapped = VecNormalize(
+            venv,
+            training=training,
+            norm_obs=self.norm_obs,
+            norm_reward=self.norm_reward,
+            clip_obs=self.clip_obs,
+            clip_reward=self.clip_reward,
+            gamma=self.gamma,
+            epsilon=self.epsilon,
+        )
+        wrapped.obs_rms.mean = np.asarray(self.obs_mean, dtype=np.float64)
+        wrapped.obs_rms.var = np.asarray(self.obs_var, dtype=np.float64)
+        wrapped.obs_rms.count = self.obs_count
+        wrapped.ret_rms.mean = np.float64(self.ret_mean)
+        wrapped.ret_rms.var = np.float64(self.ret_var)
+        wrapped.ret_rms.count = self.ret_count
+        return wrapped
+
+    def normalize_reward(self, rewards: np.ndarray) -> np.ndarray:
+        """``VecNormalize.normalize_reward`` with these statistics (identity without ``norm_reward``)."""
+        r = np.asarray(rewards, dtype=np.float64)
+        if not self.norm_reward:
+            return r
+        return np.clip(r / np.sqrt(self.ret_var + self.epsilon), -self.clip_reward, self.clip_reward)
+
+
+# ---------------------------------------------------------------------- the likelihood
+def censored_log_likelihood(mean: Any, std: Any, target: Any) -> Any:
+    """Per-sample log-likelihood of clipped labels under ``N(mean, std^2)`` then clipping (module docstring).
+
+    Parameters
+    ----------
+    mean, std, target : torch.Tensor, shape (B, m)
+        Gaussian means and standard deviations, and labels in ``[-1, 1]``.
+
+    Returns
+    -------
+    torch.Tensor, shape (B,)
+    """
+    import torch as th
+    from torch.distributions import Normal
+
+    inner = Normal(mean, std).log_prob(target)
+    upper = th.special.log_ndtr((mean - 1.0) / std)
+    lower = th.special.log_ndtr((-1.0 - mean) / std)
+    per_dim = th.where(target >= 1.0, upper, th.where(target <= -1.0, lower, inner))
+    return per_dim.sum(dim=-1)
+
+
+def policy_log_likelihood(policy: Any, obs: Any, target: Any) -> Any:
+    """:func:`censored_log_likelihood` of ``target`` under an SB3 ``ActorCriticPolicy`` at (normalized) ``obs``."""
+    dist = policy.get_distribution(obs).distribution
+    return censored_log_likelihood(dist.mean, dist.stddev, target)
+
+
+def actor_parameters(policy: Any) -> list[Any]:
+    """The parameters of the actor of an SB3 ``ActorCriticPolicy`` (policy net, action net, ``log_std``)."""
+    extractor = policy.mlp_extractor
+    params = [*extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+    if not policy.share_features_extractor:
+        params.extend(policy.pi_features_extractor.parameters())
+    return params
+
+
+# ---------------------------------------------------------------------- the result
+@dataclass
+class BCResult:
+    """A cloned policy: the SB3 PPO model, its normalization and the training history.
+
+    Attributes
+    ----------
+    model : stable_baselines3.PPO
+        Built with the env's hyperparameters; ``model.policy`` holds the fitted actor.
+    normalization : Normalization or None
+        ``None`` where the env's PPO entry does not normalize.
+    env_id : str
+    history : list of dict
+        One entry per epoch: ``round`` (0 = the dataset, then DAgger rounds), ``epoch``,
+        ``loss`` (mean negative log-likelihood per sample), ``samples``.
+    """
+
+    model: Any
+    normalization: Normalization | None
+    env_id: str
+    history: list[dict[str, float]] = field(default_factory=list)
+
+    def vecnormalize(self) -> Any | None:
+        """A frozen ``VecNormalize`` with the dataset's statistics over one env (``None`` without normalization)."""
+        if self.normalization is None:
+            return None
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from fts_gym.evaluation import make_env
+
+        return self.normalization.vecnormalize(DummyVecEnv([lambda: make_env(self.env_id)]))
+
+    def predictor(self, name: str = "bc") -> Any:
+        """The policy on raw observations: :class:`~fts_gym.training.predictor.NormalizedPredictor`."""
+        from fts_gym.training.predictor import NormalizedPredictor
+
+        return NormalizedPredictor(self.model, self.vecnormalize(), name)
+
+    def save(self, directory: str | os.PathLike[str]) -> Path:
+        """Write ``model.zip``, ``normalization.json`` (``null`` without normalization) and ``history.json``."""
+        from fts_gym._io import atomic_write_json
+
+        path = Path(directory)
+        path.mkdir(parents=True, exist_ok=True)
+        self.model.save(str(path / "model.zip"))
+        norm = None if self.normalization is None else asdict(self.normalization)
+        atomic_write_json(path / "normalization.json", {"env_id": self.env_id, "normalization": norm})
+        atomic_write_json(path / "history.json", self.history)
+        return path
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> BCResult:
+        """Read a directory written by :meth:`save`.
+
+        Raises
+        ------
+        ValueError
+            The directory lacks ``model.zip`` or ``normalization.json``.
+        """
+        from stable_baselines3 import PPO
+
+        path = Path(directory)
+        if not (path / "model.zip").is_file() or not (path / "normalization.json").is_file():
+            raise ValueError(f"no BC result in {str(path)!r} (expected model.zip and normalization.json)")
+        meta = json.loads((path / "normalization.json").read_text())
+        norm = None if meta["normalization"] is None else Normalization(**meta["normalization"])
+        history = json.loads((path / "history.json").read_text()) if (path / "history.json").is_file() else []
+        return cls(PPO.load(str(path / "model.zip"), device="cpu"), norm, str(meta["env_id"]), history)
+
+
+# ---------------------------------------------------------------------- fitting
+def make_ppo(
+    env_id: str, hp: Hyperparams, venv: Any, seed: int, **overrides: Any
+) -> Any:  # the env's PPO, as fts-gym train builds it
+    """``PPO(env=venv, seed=seed, device="cpu", **hp.algo_kwargs, **overrides)``."""
+    from stable_baselines3 import PPO
+
+    return PPO(env=venv, seed=seed, device="cpu", verbose=0, **{**hp.algo_kwargs, **overrides})
+
+
+def _fit(
+    result: BCResult,
+    obs: np.ndarray,
+    labels: np.ndarray,
+    epochs: int,
+    batch_size: int,
+    optimizer: Any,
+    rng: np.random.Generator,
+    round_index: int,
+) -> None:
+    import torch as th
+
+    policy = result.model.policy
+    norm = result.vecnormalize()
+    x = th.as_tensor(norm.normalize_obs(obs) if norm is not None else obs, dtype=th.float32)
+    y = th.as_tensor(labels, dtype=th.float32)
+    policy.set_training_mode(True)
+    for epoch in range(epochs):
+        order = th.as_tensor(rng.permutation(len(x)))
+        total = 0.0
+        for start in range(0, len(x), batch_size):
+            idx = order[start : start + batch_size]
+            loss = -policy_log_likelihood(policy, x[idx], y[idx]).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += float(loss.item()) * len(idx)
+        result.history.append(
+            {"round": round_index, "epoch": epoch, "loss": total / len(x), "samples": float(len(x))}
+        )
+    policy.set_training_mode(False)
+
+
+def _dagger_rollouts(
+    result: BCResult, n_episodes: int, beta: float, seed: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Roll out the beta-mixture of expert and learner; return the visited observations and the expert's labels."""
+    import fts_gym
+    from fts_gym.evaluation import make_env
+
+    env = make_env(result.env_id)
+    expert = fts_gym.make_expert(env)
+    learner = result.predictor()
+    observations, labels = [], []
+    try:
+        for i in range(n_episodes):
+            obs, _ = env.reset(seed=seed + i)
+            done = False
+            while not done:
+                label = np.asarray(expert.predict(obs)[0], dtype=np.float64).reshape(env.action_space.shape)
+                observations.append(np.asarray(obs, dtype=np.float64))
+                labels.append(label)
+                action = label if rng.random() < beta else learner.predict(obs)[0]
+                obs, _, terminated, truncated, _ = env.step(np.asarray(action, dtype=np.float32))
+                done = bool(terminated or truncated)
+    finally:
+        env.close()
+    return np.asarray(observations), np.asarray(labels)
+
+
+def _check_count(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def behaviour_cloning(
+    dataset: Any,
+    *,
+    env_id: str | None = None,
+    epochs: int = 50,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+    dagger_rounds: int = 0,
+    dagger_episodes: int = 10,
+    dagger_beta: float = 0.5,
+    dagger_decay: float = 0.5,
+    hyperparams_path: str | os.PathLike[str] | None = None,
+) -> BCResult:
+    """Fit the env's PPO ``MlpPolicy`` to an expert dataset by clip-aware maximum likelihood (module docstring).
+
+    Parameters
+    ----------
+    dataset : minari.MinariDataset, str or Transitions
+        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id), or its
+        :class:`~fts_gym.datasets.Transitions` (then ``env_id`` is required).
+    env_id : str, optional
+        Default: the dataset's ``env_id`` metadata.
+    epochs, batch_size, learning_rate : int, int, float
+        Adam over the actor's parameters, ``epochs`` passes per fit.
+    seed : int
+        Seeds the PPO model's initialization, the minibatch order and the DAgger rollouts
+        (episode ``i`` of round ``k`` reset with ``10_000 * (k + 1) + seed + i``).
+    dagger_rounds : int
+        DAgger rounds after the fit (0 = plain behaviour cloning).
+    dagger_episodes : int
+        Episodes rolled out per round.
+    dagger_beta, dagger_decay : float
+        Round ``i`` (from 0) takes the expert's action with probability ``beta * decay**i``.
+    hyperparams_path : path-like, optional
+        The rl-zoo3 file with the env's PPO entry (default ``train/hyperparams/ppo.yml``).
+
+    Returns
+    -------
+    BCResult
+
+    Raises
+    ------
+    ValueError
+        Bad counts or rates, a dataset without ``env_id`` and none given.
+    """
+    import torch as th
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from fts_gym.evaluation import make_env
+
+    epochs = _check_count("epochs", epochs, 1)
+    batch_size = _check_count("batch_size", batch_size, 1)
+    dagger_rounds = _check_count("dagger_rounds", dagger_rounds, 0)
+    dagger_episodes = _check_count("dagger_episodes", dagger_episodes, 1)
+    for name, value, upper in (
+        ("learning_rate", learning_rate, math.inf),
+        ("dagger_beta", dagger_beta, 1.0),
+        ("dagger_decay", dagger_decay, 1.0),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= upper):
+            raise ValueError(f"{name} must be a number in [0, {upper}], got {value!r}")
+    if not isinstance(dataset, Transitions):
+        if isinstance(dataset, str):
+            import minari
+
+            dataset = minari.load_dataset(dataset)
+        env_id = env_id or dataset.storage.metadata.get("env_id")
+        dataset = load_transitions(dataset)
+    if env_id is None:
+        raise ValueError("env_id is required: the dataset's metadata has no env_id")
+    th.set_num_threads(1)
+    hp = interpret(raw_hyperparams(env_id, hyperparams_path), where=f"hyperparameters of {env_id}")
+    norm = None
+    if hp.normalize is not None:
+        norm = Normalization.from_transitions(dataset, hp.normalize, float(hp.algo_kwargs.get("gamma", 0.99)))
+    model = make_ppo(env_id, hp, DummyVecEnv([lambda: make_env(env_id)]), seed)
+    result = BCResult(model, norm, env_id)
+    optimizer = th.optim.Adam(actor_parameters(model.policy), lr=learning_rate)
+    rng = np.random.default_rng(seed)
+    obs, labels = dataset.observations, dataset.labels
+    _fit(result, obs, labels, epochs, batch_size, optimizer, rng, 0)
+    for k in range(dagger_rounds):
+        beta = dagger_beta * dagger_decay**k
+        new_obs, new_labels = _dagger_rollouts(result, dagger_episodes, beta, 10_000 * (k + 1) + seed, rng)
+        obs, labels = np.concatenate([obs, new_obs]), np.concatenate([labels, new_labels])
+        _fit(result, obs, labels, epochs, batch_size, optimizer, rng, k + 1)
+    return result
+
+
+def evaluate_bc(result: BCResult, n_episodes: int = 100, seed: int = 1_000_000) -> list[Any]:
+    """Deterministic episodes of the cloned policy with :func:`fts_gym.evaluation.evaluate` (default seeds: compare's)."""
+    from fts_gym.evaluation import evaluate
+
+    return evaluate(result.predictor(), result.env_id, n_episodes, seed=seed)
