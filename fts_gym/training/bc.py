@@ -148,11 +148,12 @@ class Normalization:
             gamma=self.gamma,
             epsilon=self.epsilon,
         )
-        wrapped.obs_rms.mean = np.asarray(self.obs_mean, dtype=np.float64)
-        wrapped.obs_rms.var = np.asarray(self.obs_var, dtype=np.float64)
-        wrapped.obs_rms.count = self.obs_count
-        wrapped.ret_rms.mean = np.float64(self.ret_mean)
-        wrapped.ret_rms.var = np.float64(self.ret_var)
+        obs_rms: Any = wrapped.obs_rms
+        obs_rms.mean = np.asarray(self.obs_mean, dtype=np.float64)
+        obs_rms.var = np.asarray(self.obs_var, dtype=np.float64)
+        obs_rms.count = self.obs_count
+        wrapped.ret_rms.mean = np.asarray(self.ret_mean, dtype=np.float64)
+        wrapped.ret_rms.var = np.asarray(self.ret_var, dtype=np.float64)
         wrapped.ret_rms.count = self.ret_count
         return wrapped
 

@@ -109,6 +109,8 @@ class PPOFromBC(PPO):
         self.bc_coef_history: list[float] = []
         self.bc_observations: np.ndarray | None = None
         self.bc_labels: np.ndarray | None = None
+        #: Mean squared error of the critic's pre-fit, last epoch (set by :func:`warm_start_ppo`).
+        self.value_prefit_loss = math.nan
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
@@ -288,7 +290,7 @@ def warm_start_ppo(
     model.set_teacher_data(data.observations, data.labels)
     vecnorm = model.get_vec_normalize_env()
 
-    def normalize(obs: np.ndarray) -> np.ndarray:
+    def normalize(obs: np.ndarray) -> Any:
         return vecnorm.normalize_obs(obs) if vecnorm is not None else obs
 
     gamma = float(model.gamma)
