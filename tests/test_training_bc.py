@@ -23,6 +23,8 @@ from fts_gym.training.bc import (  # noqa: E402
 )
 
 LINEAR = "fts_gym/LinearSystem-v0"
+#: Small rollouts for the warm-start tests (2 envs x 64 steps).
+SMALL = {"n_envs": 2, "n_steps": 64, "batch_size": 64}
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +158,14 @@ def warm_model(linear_bc, linear_dataset):
     from fts_gym.training.warm_start import warm_start_ppo
 
     return warm_start_ppo(
-        LINEAR, linear_bc, linear_dataset, seed=0, bc_coef=2.0, bc_decay=0.5, value_epochs=5
+        LINEAR,
+        linear_bc,
+        linear_dataset,
+        seed=0,
+        bc_coef=2.0,
+        bc_decay=0.5,
+        value_epochs=5,
+        hyperparams=SMALL,
     )
 
 
@@ -187,8 +196,15 @@ def test_regularizer_keeps_the_policy_near_the_teacher(linear_bc, linear_dataset
     drift = {}
     for coef in (0.0, 10.0):
         model = warm_start_ppo(
-            LINEAR, linear_bc, linear_dataset, seed=3, bc_coef=coef, bc_decay=1.0, value_epochs=2
+            LINEAR,
+            linear_bc,
+            linear_dataset,
+            seed=3,
+            bc_coef=coef,
+            bc_decay=1.0,
+            value_epochs=2,
+            hyperparams=SMALL,
         )
-        model.learn(2 * model.n_steps * model.n_envs)
+        model.learn(4 * model.n_steps * model.n_envs)
         drift[coef] = float(np.abs(model.predict(obs, deterministic=True)[0] - teacher).mean())
-    assert drift[10.0] < drift[0.0]
+    assert drift[10.0] < drift[0.0], drift
