@@ -178,11 +178,20 @@ def test_warm_start_copies_the_actor_and_sets_a_small_std(warm_model, linear_bc,
     assert warm_model.value_prefit_loss < 0.05  # returns of LinearSystem's expert are O(1)
 
 
-def test_regularizer_decays_per_schedule(warm_model):
+def test_regularizer_decays_per_schedule(warm_model, tmp_path):
     rollout = warm_model.n_steps * warm_model.n_envs
     warm_model.learn(3 * rollout)
     assert warm_model.bc_coef_history == [2.0, 1.0, 0.5]
     assert warm_model.current_bc_coef() == 0.25
+    # SB3's save/load (what fts-gym train checkpoints): a plain PPO.load gives the same policy
+    from stable_baselines3 import PPO
+
+    warm_model.save(tmp_path / "warm.zip")
+    obs = np.random.default_rng(1).normal(size=(8, 2))
+    loaded = PPO.load(tmp_path / "warm.zip", device="cpu")
+    assert np.array_equal(
+        loaded.predict(obs, deterministic=True)[0], warm_model.predict(obs, deterministic=True)[0]
+    )
     warm_model.bc_coef_history.extend([0.0] * 8)  # 2 * 0.5**11 < bc_coef_min = 1e-3: dropped
     assert warm_model.current_bc_coef() == 0.0
 
