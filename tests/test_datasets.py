@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 import fts_gym
 from fts_gym.datasets import (
     LABEL_KEY,
+    _json_value,
     collect_expert_dataset,
     dataset_id_for,
     discounted_returns,
@@ -108,3 +110,17 @@ def test_discounted_returns():
     rewards = np.array([1.0, 2.0, 3.0, -1.0, 4.0])
     got = discounted_returns(rewards, np.array([3, 5]), 0.5)
     assert np.allclose(got, [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3, -1 + 0.5 * 4, 4], rtol=0, atol=0)
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("fts_gym.tuning") is None, reason="fts_gym.tuning not merged yet"
+)
+def test_tuned_gains_are_recorded(datasets_path):
+    from fts_gym.tuning import load_tuned_gains
+
+    dataset = collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="tuned")
+    meta = dataset.storage.metadata
+    assert meta["gains"] == "tuned"
+    assert meta["expert_gains"] == json.loads(
+        json.dumps(_json_value(load_tuned_gains("fts_gym/LinearSystem-v0")))
+    )

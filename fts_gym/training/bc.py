@@ -134,7 +134,7 @@ class Normalization:
             gamma=float(gamma),
         )
 
-    def vecnormalize(self, venv: Any, training: bool = False) -> Any:
+    def wrap(self, venv: Any, training: bool = True) -> Any:
         """Wrap ``venv`` in a ``VecNormalize`` holding these statistics."""
         from stable_baselines3.common.vec_env import VecNormalize
 
@@ -233,7 +233,7 @@ class BCResult:
 
         from fts_gym.evaluation import make_env
 
-        return self.normalization.vecnormalize(DummyVecEnv([lambda: make_env(self.env_id)]))
+        return self.normalization.wrap(DummyVecEnv([lambda: make_env(self.env_id)]), training=False)
 
     def predictor(self, name: str = "bc") -> Any:
         """The policy on raw observations: :class:`~fts_gym.training.predictor.NormalizedPredictor`."""

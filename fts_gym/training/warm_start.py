@@ -1,7 +1,7 @@
 r"""PPO warm-started from a behaviour-cloned expert (:mod:`fts_gym.training.bc`).
 
-:func:`warm_start_ppo` builds the env's PPO (``train/hyperparams/ppo.yml``, the same
-``make_vec_env`` training envs as ``fts-gym train``) as a :class:`PPOFromBC` whose
+:func:`warm_start_ppo` builds the env's PPO (``train/hyperparams/ppo.yml``, ``make_vec_env``
+of single envs seeded ``seed``, as ``fts-gym train`` builds them) as a :class:`PPOFromBC` whose
 
 * **actor** is the BC policy's (``policy_net``, ``action_net`` copied);
 * **initial** ``log_std`` is ``log(0.1)`` by default (exploration noise of 0.1 in
@@ -256,7 +256,7 @@ def warm_start_ppo(
     ValueError
         Mismatched env ids, a non-positive ``initial_std``, bad counts.
     """
-    from fts_gym.training.train import _make_env
+    from stable_baselines3.common.env_util import make_vec_env
 
     if bc_result.env_id != env_id:
         raise ValueError(f"bc_result was cloned on {bc_result.env_id!r}, not env_id={env_id!r}")
@@ -270,10 +270,10 @@ def warm_start_ppo(
     raw = raw_hyperparams(env_id, hyperparams_path)
     raw.update(hyperparams or {})
     hp = interpret(raw, where=f"hyperparameters of {env_id}")
-    venv = _make_env(env_id, hp.n_envs, seed, dict(env_kwargs or {}) or None)
+    venv: Any = make_vec_env(env_id, n_envs=hp.n_envs, seed=seed, env_kwargs=dict(env_kwargs or {}) or None)
     norm = bc_result.normalization
     if norm is not None:
-        venv = norm.vecnormalize(venv, training=True)
+        venv = norm.wrap(venv, training=True)
     model = PPOFromBC(
         env=venv,
         seed=seed,
