@@ -656,6 +656,60 @@ def _run_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- tune-expert
+def _add_tune_expert(sub: Any) -> None:
+    import dataclasses
+
+    from fts_gym.tuning import TuneExpertArgs
+
+    p = sub.add_parser(
+        "tune-expert",
+        help="search the theorem's admissible gains for the fastest safe expert (Optuna, resumable SQLite study)",
+        description=(
+            "Tune an expert's gains within the ranges its theorem admits for the smallest median time to goal "
+            "under the env's input bounds, with no unsettled episode and no safety violation allowed, on tuning "
+            "seeds disjoint from the comparison's. The study is stored in SQLite and a rerun resumes it. "
+            "Needs Optuna (extra 'tune')."
+        ),
+    )
+    p.add_argument("env_id", metavar="ENV_ID", help="a registered fts_gym env id")
+    for f in dataclasses.fields(TuneExpertArgs):
+        p.add_argument(
+            "--" + f.name.replace("_", "-"),
+            dest=f.name,
+            default=str(f.default),
+            metavar=f.name.split("_")[-1].upper(),
+            help=f"{f.metadata['help']} (default {f.default!r})",
+        )
+    p.set_defaults(func=_run_tune_expert)
+
+
+def _run_tune_expert(args: argparse.Namespace) -> int:
+    import dataclasses
+    import importlib.util
+
+    from fts_gym.tuning import TuneExpertArgs, tune_expert_main
+
+    env_id = check_env_id(args.env_id)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(TuneExpertArgs):
+        text = getattr(args, f.name)
+        option = "--" + f.name.replace("_", "-")
+        values[f.name] = _int_option(option, text, 0) if f.type in (int, "int") else text
+    tune_args = TuneExpertArgs(**values)
+    if tune_args.output:
+        with user_errors():
+            from fts_gym._io import check_writable_file
+
+            check_writable_file(tune_args.output, "--output")
+    if importlib.util.find_spec("optuna") is None:
+        raise UsageError('Optuna is not installed, run `pip install "fts_gym[tune]"`')
+    with user_errors():
+        record = tune_expert_main(env_id, tune_args)
+    print(json.dumps({k: v for k, v in record.items() if k != "trials"}, indent=2, default=str))
+    return 0
+
+
 COMMANDS: list[Callable[[Any], None]] = [
     _add_envs,
     _add_rollout,
@@ -664,6 +718,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_train,
     _add_compare,
     _add_bench,
+    _add_tune_expert,
 ]
 
 

@@ -123,6 +123,8 @@ def search_space(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> tu
         eps = _positive("epsilon", g["epsilon"])  # validated as epsilon > 1 / d_c
         eps = dataclasses.replace(eps, admissible_low=1.0 / env.safe_distance)
         return (_positive("k1", g["k1"]), _alpha(0.0), eps)
+    if name == "ScalarTrackingEnv":
+        return (_positive("k", g["k"]), _alpha(0.0))
     if name == "NIntegratorEnv":
         n = env.state_dim
         return (*(_positive("k", g["k"], (i,)) for i in range(n)), _alpha((n - 1) / n))
