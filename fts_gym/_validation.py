@@ -9,29 +9,60 @@ import numpy as np
 
 
 def positive_float(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it."""
-    try:
-        v = float(value) if not isinstance(value, bool) else math.nan
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}") from None
+    """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it.
+
+    Only real numbers are numbers here: a bool, a string (``"0.05"``) or a
+    complex number is refused, not converted.
+    """
+    if not _is_real_scalar(value):
+        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}")
+    v = float(value)
     if not math.isfinite(v) or v <= 0.0:
         raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
     return v
 
 
 def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """Return ``value`` as a float64 array of ``shape`` with finite entries, or raise ``ValueError``."""
-    if isinstance(value, bool):
-        raise ValueError(f"{owner}: {name} must be a number or an array of numbers, got {value!r}")
+    """Return ``value`` as a float64 array of ``shape`` with finite entries, or raise ``ValueError``.
+
+    Integers and floats only: bools (also inside lists), strings, complex
+    numbers and ragged or object input are refused, not converted.
+    """
+    if _holds_bool_or_text(value):
+        kind = (
+            "a number or an array of numbers"
+            if isinstance(value, (bool, np.bool_))
+            else "an array of numbers"
+        )
+        raise ValueError(f"{owner}: {name} must be {kind}, got {value!r}")
     try:
-        arr = np.array(value, dtype=np.float64)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
         raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}")
+    arr = np.array(raw, dtype=np.float64)
     if shape is not None and arr.shape != shape:
         raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
     return arr
+
+
+def _is_real_scalar(value: Any) -> bool:
+    """Whether ``value`` is one int or float (a NumPy scalar or 0-d array too), not a bool, string or complex."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return True
+    return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+
+
+def _holds_bool_or_text(value: Any) -> bool:
+    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return True
+    return isinstance(value, (list, tuple)) and any(_holds_bool_or_text(v) for v in value)
 
 
 def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
@@ -45,6 +76,7 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
         )
     if np.any(arr <= 0.0):
         raise ValueError(f"{owner}: action_scale entries must be > 0, got {value!r}")
+    _check_magnitude(owner, "action_scale", arr, value, MAGNITUDE_LIMIT)
     return arr
 
 
@@ -53,6 +85,80 @@ def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+# ---------------------------------------------------------------------- magnitudes, integers, flags, actions
+#: The largest magnitude accepted for a user-given state, position, scale, period or tolerance.
+#: Sums and products of a few such numbers, and squared norms of vectors of them, stay far inside
+#: the float64 range (about 1.8e308), so the envs never compute an overflow from finite input;
+#: an open loop that grows past :data:`DIVERGENCE_LIMIT` ends its episode first.
+MAGNITUDE_LIMIT = 1e30
+#: An episode whose error norm passes this ends (truncated, ``info["diverged"] = True``): one more
+#: step from there with inputs bounded by :data:`MAGNITUDE_LIMIT` still gives finite values.
+DIVERGENCE_LIMIT = 1e60
+
+
+def _check_magnitude(owner: str, name: str, arr: np.ndarray, value: Any, limit: float) -> None:
+    if arr.size and float(np.max(np.abs(arr))) > limit:
+        raise ValueError(f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {value!r}")
+
+
+def bounded_array(
+    owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None, limit: float = MAGNITUDE_LIMIT
+) -> np.ndarray:
+    """:func:`finite_array` whose entries are at most ``limit`` in magnitude (default :data:`MAGNITUDE_LIMIT`)."""
+    arr = finite_array(owner, name, value, shape)
+    _check_magnitude(owner, name, arr, value, limit)
+    return arr
+
+
+def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
+    """:func:`positive_float` that is at most ``limit`` (default :data:`MAGNITUDE_LIMIT`)."""
+    v = positive_float(owner, name, value)
+    if v > limit:
+        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {value!r}")
+    return v
+
+
+def bounded_nonnegative(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
+    """A real number in ``[0, limit]`` (no bool, no string), or raise ``ValueError`` quoting it."""
+    if not _is_real_scalar(value) or not 0.0 <= float(value) <= limit:
+        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {value!r}")
+    return float(value)
+
+
+def optional_integer(owner: str, name: str, value: Any, minimum: int) -> int | None:
+    """``None``, or :func:`dimension` (an int >= ``minimum``, not a bool)."""
+    return None if value is None else dimension(owner, name, value, minimum)
+
+
+def boolean(owner: str, name: str, value: Any) -> bool:
+    """A Python or NumPy bool (not a number, not a string), or raise ``ValueError`` quoting it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{owner}: {name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def real_values(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as float64 of exactly ``shape``: real numbers only, no reshaping, no complex cast.
+
+    For actions, whose shape is part of the contract: ``(1, 2)`` is not an
+    action of shape ``(2,)``. Non-finite entries are left to the caller.
+
+    Raises
+    ------
+    ValueError
+        For bools, strings, complex numbers or objects, and for any other shape.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {value!r}") from None
+    if raw.dtype.kind not in "iuf" or _holds_bool_or_text(value):
+        raise ValueError(f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {value!r}")
+    if raw.shape != shape:
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {value!r}")
+    return raw.astype(np.float64, copy=False)
 
 
 def reset_options(owner: str, options: Any) -> Any:

@@ -17,7 +17,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fts_gym._validation import action_scale_vector, positive_float, reset_options
+from fts_gym._validation import (
+    DIVERGENCE_LIMIT,
+    MAGNITUDE_LIMIT,
+    action_scale_vector,
+    bounded_positive,
+    real_values,
+    reset_options,
+)
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.systems import SCALAR, squared_norm
 
@@ -112,9 +119,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None,
     ) -> None:
         name = type(self).__name__
-        self.dt = positive_float(name, "dt", dt)
+        self.dt = bounded_positive(name, "dt", dt)
         self.action_scale = action_scale_vector(name, action_scale, self.action_dim)
-        self.goal_tolerance = positive_float(name, "goal_tolerance", goal_tolerance)
+        self.goal_tolerance = bounded_positive(name, "goal_tolerance", goal_tolerance)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
@@ -210,16 +217,10 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
         )
         if violation is None:  # no safety constraint: cost 0, never terminates
-            if ops is SCALAR:
-                cost, collision = 0.0, False
-            else:
-                cost, collision = ops.zeros_like(error), ops.false_like(error)
+            cost, collision = ops.no_constraint(error)
             reward = -dt * tracking_penalty
         else:
-            if ops is SCALAR:  # inline indicators: this runs once per single-env step
-                cost, hit = (1.0 if violation else 0.0), (1.0 if collision else 0.0)
-            else:
-                cost, hit = ops.indicator(violation), ops.indicator(collision)
+            cost, hit = ops.indicators(violation, collision)
             reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
         return (
             next_state,
@@ -287,7 +288,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
         state = self._draw_starts(RandomBatch.of(rng), [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
-        return state, obs, self._reset_info(state, error, violation, SCALAR)
+        return state, obs, self._reset_info(state, error, violation)
 
     def _draw_starts(
         self, streams: RandomBatch, initial_states: Sequence[Any] | None
@@ -331,25 +332,27 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Internal states from physical starts (rows; appends the ``hidden_dim`` carried components)."""
         return starts
 
-    def _reset_info(self, state: Any, error: Any, violation: Any, ops: Any) -> dict[str, Any]:
-        """The info of a reset, for one state (``SCALAR``) or rows of states (``ARRAY``)."""
-        if ops is SCALAR:
-            return {
-                "t": 0.0,
-                "state": np.array(state[: self.state_dim]),
-                "error_norm": error,
-                "is_success": error <= self.goal_tolerance,
-                "cost": 1.0 if violation else 0.0,  # None (no constraint) counts as 0
-                "action_physical": np.zeros(self.action_dim),
-                "saturated": False,
-            }
+    def _reset_info(self, state: list[float], error: float, violation: Any) -> dict[str, Any]:
+        """The info of a single env's reset (the vector env builds rows of it: ``_reset_info_rows``)."""
+        return {
+            "t": 0.0,
+            "state": np.array(state[: self.state_dim]),
+            "error_norm": error,
+            "is_success": error <= self.goal_tolerance,
+            "cost": 1.0 if violation else 0.0,  # None (no constraint) counts as 0
+            "action_physical": np.zeros(self.action_dim),
+            "saturated": False,
+        }
+
+    def _reset_info_rows(self, states: np.ndarray, error: np.ndarray, violation: Any) -> dict[str, Any]:
+        """The infos of resets of many sub-envs at once: :meth:`_reset_info` with one row per state."""
         rows = len(error)
         return {
             "t": np.zeros(rows),
-            "state": state[:, : self.state_dim],
+            "state": states[:, : self.state_dim],
             "error_norm": error,
             "is_success": error <= self.goal_tolerance,
-            "cost": np.zeros(rows) if violation is None else ops.indicator(violation),
+            "cost": np.zeros(rows) if violation is None else violation.astype(np.float64),
             "action_physical": np.zeros((rows, self.action_dim)),
             "saturated": np.zeros(rows, dtype=bool),
         }
@@ -385,16 +388,20 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         if not np.all(np.isfinite(state)):
             raise ValueError(f"{name}: initial_state must be finite, got {initial_state!r}")
+        if np.max(np.abs(state)) > MAGNITUDE_LIMIT:
+            raise ValueError(
+                f"{name}: initial_state entries must be at most {MAGNITUDE_LIMIT:g} in magnitude, got {initial_state!r}"
+            )
         self._check_initial_state(state)
         return state
 
     state_doc: str = "the physical state"
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if type(action) is np.ndarray and action.shape == self._action_shape:
+        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype.kind == "f":
             values = action.tolist()
         else:
-            values = self._coerce_action(action)
+            values = real_values(type(self).__name__, "action", action, self._action_shape).tolist()
         if not math.isfinite(
             sum(values)
         ):  # one check on the hot path; the sum of finite values overflows only past 1e308
@@ -415,22 +422,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             "action_physical": np.array(u),
             "saturated": saturated,
         }
+        diverged = error > DIVERGENCE_LIMIT
+        if diverged:  # an open loop running away: end the episode while every value is finite
+            info["diverged"] = True
         if self._render_human:
             self.render()
-        return np.array(obs), reward, collision, False, info
-
-    def _coerce_action(self, action: Any) -> list[float]:
-        try:
-            arr = np.asarray(action, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"{type(self).__name__}: action must be {self.action_dim} numbers, got {action!r}"
-            ) from None
-        if arr.shape != (self.action_dim,):
-            raise ValueError(
-                f"{type(self).__name__}: action must have shape ({self.action_dim},), got {action!r}"
-            )
-        return arr.tolist()
+        return np.array(obs), reward, collision, diverged, info
 
     @property
     def t(self) -> float:

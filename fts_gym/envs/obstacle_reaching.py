@@ -7,10 +7,30 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from fts_gym._validation import dimension, finite_array, positive_float
+from fts_gym._validation import (
+    boolean,
+    bounded_array,
+    bounded_nonnegative,
+    bounded_positive,
+    dimension,
+    real_values,
+)
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
+from fts_gym.systems._ops import add_scaled, difference, dot
+
+#: Draws after which a rejection loop (a start, a randomized layout) gives up with an error. The
+#: construction probe refuses regions where under MIN_START_ACCEPTANCE of its draws are accepted,
+#: so a region it lets through fails here only with a vanishing probability (about e^-100 at an
+#: acceptance of 1e-3, e^-50 at half that).
+MAX_DRAWS = 100_000
+#: The start-region probe at construction: attempts per layout, and the smallest accepted fraction.
+PROBE_DRAWS = 4096
+MIN_START_ACCEPTANCE = 1e-3
+#: Randomized layouts the probe draws, and how many of the accepted ones it tests starts on.
+PROBE_LAYOUTS = 512
+PROBE_LAYOUTS_USED = 8
 
 
 class ObstacleReachingEnv(FiniteTimeEnv):
@@ -103,27 +123,23 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         n = dimension(name, "n", n, 2)
         self.state_dim = self.action_dim = n
         self.obs_dim = 2 * n
-        self.goal = finite_array(name, "goal", _pad([10.0, 20.0], n) if goal is None else goal, (n,))
-        self.obstacle = finite_array(
+        self.goal = bounded_array(name, "goal", _pad([10.0, 20.0], n) if goal is None else goal, (n,))
+        self.obstacle = bounded_array(
             name, "obstacle", _pad([4.0, 6.0], n) if obstacle is None else obstacle, (n,)
         )
-        self.obstacle_radius = positive_float(name, "obstacle_radius", obstacle_radius)
-        self.safe_distance = positive_float(name, "safe_distance", safe_distance)
+        self.obstacle_radius = bounded_positive(name, "obstacle_radius", obstacle_radius)
+        self.safe_distance = bounded_positive(name, "safe_distance", safe_distance)
         if self.safe_distance < self.obstacle_radius:
             raise ValueError(
                 f"{name}: safe_distance ({safe_distance!r}) must be at least obstacle_radius ({obstacle_radius!r})"
             )
-        if not isinstance(randomize_layout, (bool, np.bool_)):
-            raise ValueError(f"{name}: randomize_layout must be True or False, got {randomize_layout!r}")
-        self.randomize_layout = bool(randomize_layout)
-        self.start_center = finite_array(
+        self.randomize_layout = boolean(name, "randomize_layout", randomize_layout)
+        self.start_center = bounded_array(
             name, "start_center", np.zeros(n) if start_center is None else start_center, (n,)
         )
         self._start_center_c = self.start_center.tolist()
-        self.start_radius = positive_float(name, "start_radius", start_radius)
-        self.ray_clearance = float(finite_array(name, "ray_clearance", ray_clearance, ()))
-        if self.ray_clearance < 0:
-            raise ValueError(f"{name}: ray_clearance must be >= 0, got {ray_clearance!r}")
+        self.start_radius = bounded_positive(name, "start_radius", start_radius)
+        self.ray_clearance = bounded_nonnegative(name, "ray_clearance", ray_clearance)
         self._check_layout(self.goal, self.obstacle)
         if (
             not self.randomize_layout
@@ -133,6 +149,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
                 f"{name}: start_center {start_center!r} lies within safe_distance of the obstacle"
             )
         self._set_layout(self.goal, self.obstacle)
+        self._check_start_region()
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 
     def _check_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
@@ -158,20 +175,8 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         return single_integrator_step(state, u, self._dt)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
-        if self.state_dim == 2:
-            # The default planar case unrolled (half the cost of the loops below on
-            # one env): the same operations in the same order, so the same bits.
-            (x0, x1), (g0, g1), (o0, o1) = state, self._goal_c, self._obstacle_c
-            a0, a1, b0, b1 = x0 - g0, x1 - g1, x0 - o0, x1 - o1
-            clearance = ops.sqrt(b0 * b0 + b1 * b1)
-            return (
-                [a0, a1, b0, b1],
-                ops.sqrt(a0 * a0 + a1 * a1),
-                clearance < self._safe_distance,
-                clearance < self._obstacle_radius,
-            )
-        to_goal = [x - g for x, g in zip(state, self._goal_c)]
-        to_obstacle = [x - o for x, o in zip(state, self._obstacle_c)]
+        to_goal = difference(state, self._goal_c)
+        to_obstacle = difference(state, self._obstacle_c)
         clearance = ops.sqrt(squared_norm(to_obstacle))
         return (
             to_goal + to_obstacle,
@@ -188,17 +193,83 @@ class ObstacleReachingEnv(FiniteTimeEnv):
     def _new_episode(self, rng: np.random.Generator) -> None:
         if not self.randomize_layout:
             return
+        for _ in range(MAX_DRAWS):
+            layout = self._layout_attempt(rng)
+            if layout is not None:
+                self._set_layout(*layout)
+                return
+        raise ValueError(
+            f"{type(self).__name__}: randomize_layout=True drew {MAX_DRAWS} layouts and none keeps the obstacle "
+            f"farther than safe_distance + start_radius = {self.safe_distance + self.start_radius:g} from "
+            f"start_center and farther than 2 * safe_distance from the goal; use a smaller start_radius or safe_distance"
+        )
+
+    def _layout_attempt(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
+        """One draw of a randomized layout: ``(goal, obstacle)``, or ``None`` if it is rejected."""
         n = self.state_dim
-        while True:
-            goal = self.start_center + _pad([10.0, 20.0], n) + rng.uniform(-5.0, 5.0, size=n)
-            along = self.start_center + rng.uniform(0.25, 0.6) * (goal - self.start_center)
-            obstacle = along + rng.uniform(-1.5, 1.5, size=n)
-            clear_of_start = (
-                np.linalg.norm(obstacle - self.start_center) > self.safe_distance + self.start_radius
+        goal = self.start_center + _pad([10.0, 20.0], n) + rng.uniform(-5.0, 5.0, size=n)
+        along = self.start_center + rng.uniform(0.25, 0.6) * (goal - self.start_center)
+        obstacle = along + rng.uniform(-1.5, 1.5, size=n)
+        clear_of_start = np.linalg.norm(obstacle - self.start_center) > self.safe_distance + self.start_radius
+        if clear_of_start and np.linalg.norm(obstacle - goal) > 2.0 * self.safe_distance:
+            return goal, obstacle
+        return None
+
+    def _check_start_region(self) -> None:
+        """Refuse, at construction, a start region from which no (or almost no) start may be drawn.
+
+        Exact cases first: the start ball lies within ``safe_distance`` of the
+        obstacle, or within ``ray_clearance`` of the saddle ray (distance to a
+        convex set is 1-Lipschitz, so the ball lies in the set when its centre's
+        distance plus its radius is at most the set's width). Then a fixed
+        probe (:data:`PROBE_DRAWS` attempts of the sampler, from a generator of
+        its own, on each of up to :data:`PROBE_LAYOUTS` layouts): fewer than
+        :data:`MIN_START_ACCEPTANCE` of them accepted means a start would take
+        thousands of draws. The env's own random streams are not touched.
+        """
+        name = type(self).__name__
+        region = f"start_center={self.start_center.tolist()}, start_radius={self.start_radius:g}"
+        probe = np.random.default_rng(0)
+        original = layouts = [(self.goal, self.obstacle)]
+        if self.randomize_layout:
+            drawn = [self._layout_attempt(probe) for _ in range(PROBE_LAYOUTS)]
+            layouts = [layout for layout in drawn if layout is not None]
+            if not layouts:
+                raise ValueError(
+                    f"{name}: randomize_layout=True with {region}, safe_distance={self.safe_distance:g}: none of "
+                    f"{PROBE_LAYOUTS} drawn layouts keeps the obstacle farther than safe_distance + start_radius "
+                    f"= {self.safe_distance + self.start_radius:g} from start_center and farther than "
+                    f"2 * safe_distance from the goal; use a smaller start_radius or safe_distance"
+                )
+            layouts = layouts[:PROBE_LAYOUTS_USED]
+        accepted = 0.0
+        for goal, obstacle in layouts:
+            self._set_layout(goal, obstacle)
+            offset = self.start_center - self.obstacle
+            if float(np.linalg.norm(offset)) + self.start_radius <= self.safe_distance:
+                raise ValueError(
+                    f"{name}: the start ball ({region}) lies within safe_distance={self.safe_distance:g} of the "
+                    f"obstacle {self.obstacle.tolist()}: no start may be drawn"
+                )
+            ray = float(self._saddle_ray_distance(offset.tolist(), SCALAR))
+            if self.ray_clearance > 0.0 and ray + self.start_radius <= self.ray_clearance:
+                raise ValueError(
+                    f"{name}: the start ball ({region}) lies within ray_clearance={self.ray_clearance:g} of the "
+                    f"saddle ray behind the obstacle (its centre is {ray:.3g} from it): no start may be drawn; "
+                    "use a smaller ray_clearance or move the start region"
+                )
+            directions = probe.standard_normal((self.state_dim, PROBE_DRAWS))
+            accepted += float(
+                np.mean(self._start_attempt(list(directions), probe.random(PROBE_DRAWS), ARRAY)[1])
             )
-            if clear_of_start and np.linalg.norm(obstacle - goal) > 2.0 * self.safe_distance:
-                break
-        self._set_layout(goal, obstacle)
+        self._set_layout(*original[0])
+        if accepted / len(layouts) < MIN_START_ACCEPTANCE:
+            raise ValueError(
+                f"{name}: fewer than {MIN_START_ACCEPTANCE:g} of the start ball ({region}) lies farther than "
+                f"safe_distance={self.safe_distance:g} from the obstacle and ray_clearance={self.ray_clearance:g} "
+                "from the saddle ray: starts would take thousands of draws; enlarge the start region or lower "
+                "safe_distance / ray_clearance"
+            )
 
     def _episode_task(self) -> Any:
         return (self.goal.copy(), self.obstacle.copy())
@@ -227,7 +298,9 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         out = np.empty((len(rngs), n))
         pending = np.arange(len(rngs))
         array_round_min = self._ARRAY_ROUND_MIN if n == 2 else 1
-        while pending.size >= array_round_min:
+        rounds = 0
+        while pending.size >= array_round_min and rounds < MAX_DRAWS:
+            rounds += 1
             draws = np.empty((pending.size, n + 1))
             for i, row in zip(pending.tolist(), draws):
                 # standard_normal into the row is normal(size=n) without the copy (0 + 1 z = z,
@@ -239,12 +312,19 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             pending = pending[~accepted]
         for i in pending.tolist():
             rng = rngs[i]
-            while True:
+            for _ in range(rounds, MAX_DRAWS):
                 direction = rng.standard_normal(n).tolist()
                 x, accepted = self._start_attempt(direction, rng.random(), SCALAR)
                 if accepted:
                     out[i] = x
                     break
+            else:
+                raise ValueError(
+                    f"{type(self).__name__}: no start accepted in {MAX_DRAWS} draws from the start ball "
+                    f"(start_center={self.start_center.tolist()}, start_radius={self.start_radius:g}) outside "
+                    f"safe_distance={self.safe_distance:g} of the obstacle {self.obstacle.tolist()} and "
+                    f"ray_clearance={self.ray_clearance:g} of the saddle ray"
+                )
         return out
 
     def _start_attempt(self, direction: list[Any], fraction: Any, ops: Any) -> tuple[list[Any], Any]:
@@ -253,29 +333,9 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         ``direction`` (standard normal components) and ``fraction`` (uniform in
         [0, 1)) are the attempt's draws: floats (``SCALAR``) or arrays (``ARRAY``).
         """
-        n = self.state_dim
-        if n == 2:
-            # The default planar case unrolled (about half the cost in floats, where
-            # most retries run): the same operations in the same order, so the same bits.
-            (d0, d1), (c0, c1), (o0, o1), (a0, a1) = (
-                direction,
-                self._start_center_c,
-                self._obstacle_c,
-                self._ray_axis_c,
-            )
-            scale = self._start_radius * ops.sqrt(fraction) / ops.sqrt(d0 * d0 + d1 * d1)
-            x0, x1 = c0 + d0 * scale, c1 + d1 * scale
-            b0, b1 = x0 - o0, x1 - o1
-            accepted = ops.sqrt(b0 * b0 + b1 * b1) > self._safe_distance
-            if self._ray_clearance > 0.0:
-                along = ops.positive_part(b0 * a0 + b1 * a1)
-                r0, r1 = b0 - along * a0, b1 - along * a1
-                accepted = accepted & (ops.sqrt(r0 * r0 + r1 * r1) >= self._ray_clearance)
-            return [x0, x1], accepted
-        root = fraction ** (1.0 / n)
-        scale = self._start_radius * root / ops.sqrt(squared_norm(direction))
-        x = [c + d * scale for c, d in zip(self._start_center_c, direction)]
-        offset = [xi - o for xi, o in zip(x, self._obstacle_c)]
+        scale = self._start_radius * ops.root(fraction, self.state_dim) / ops.sqrt(squared_norm(direction))
+        x = add_scaled(self._start_center_c, scale, direction)
+        offset = difference(x, self._obstacle_c)
         accepted = ops.sqrt(squared_norm(offset)) > self._safe_distance
         if self._ray_clearance > 0.0:
             accepted = accepted & (self._saddle_ray_distance(offset, ops) >= self._ray_clearance)
@@ -283,17 +343,15 @@ class ObstacleReachingEnv(FiniteTimeEnv):
 
     def distance_to_saddle_ray(self, x: Sequence[float]) -> float:
         """Distance from ``x`` to the ray ``{o + s (o - tau), s >= 0}`` that holds the barrier's saddle (Lemma BF NZ)."""
-        offset = [float(v) - o for v, o in zip(np.asarray(x, dtype=np.float64).reshape(-1), self._obstacle_c)]
+        point = real_values(type(self).__name__, "x", x, (self.state_dim,))
+        offset = [float(v) - o for v, o in zip(point.tolist(), self._obstacle_c)]
         return float(self._saddle_ray_distance(offset, SCALAR))
 
     def _saddle_ray_distance(self, offset: list[Any], ops: Any) -> Any:
         """Distance to the saddle ray of a point given by its offset components ``x - o``."""
         axis = self._ray_axis_c
-        along = offset[0] * axis[0]  # fixed-order dot product (not BLAS): the same bits for any batch size
-        for o, a in zip(offset[1:], axis[1:]):
-            along = along + o * a
-        along = ops.positive_part(along)
-        return ops.sqrt(squared_norm([o - along * a for o, a in zip(offset, axis)]))
+        along = ops.positive_part(dot(offset, axis))
+        return ops.sqrt(squared_norm(difference(offset, [along * a for a in axis])))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

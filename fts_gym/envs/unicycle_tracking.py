@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import positive_float
+from fts_gym._validation import bounded_positive
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
@@ -92,11 +93,10 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         render_mode: str | None = None,
     ) -> None:
         self.reference = make_reference(reference)
-        self._reference_rows: list[tuple[float, ...]] = []
-        self._reference_columns: list[np.ndarray] = [np.zeros(0) for _ in range(6)]
-        self.start_spread = positive_float(type(self).__name__, "start_spread", start_spread)
+        self.start_spread = bounded_positive(type(self).__name__, "start_spread", start_spread)
         self._start_half_widths = np.array([self.start_spread, self.start_spread, math.pi])
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        self._reference_table = ReferenceTable(self.reference, self.dt)
         # |omega| <= action_scale[1] after clipping bounds the half-turn of every step.
         self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
 
@@ -109,34 +109,16 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         heading = starts[:, 2]
         return np.column_stack([starts, np.cos(heading), np.sin(heading)])
 
-    def _reference_at(self, k: Any, ops: Any) -> tuple[Any, ...]:
-        """``(rx, ry, vx, vy, ax, ay)`` at the control instants ``t = k dt``, tabulated.
+    def _reference_at(self, k: Any, ops: Any) -> Sequence[Any]:
+        """``(rx, ry, vx, vy, ax, ay)`` at the control instants ``t = k dt`` (see :class:`ReferenceTable`).
 
-        The reference is only ever needed at ``t_k = k dt``, so it is evaluated
-        once per instant (in blocks, as far as episodes reach) and looked up
-        afterwards: a list index for one env or for a vector env whose sub-envs
-        are all at step ``k`` (an ``int``), a gather for one whose sub-envs are
-        at different steps (an int array). The table holds exactly the values a
-        direct evaluation gives.
+        ``k`` is an ``int`` for one env, or for a vector env whose sub-envs are
+        all at step ``k`` (floats, shared by every sub-env), or an int array
+        when they are at different steps (one gather).
         """
-        if ops is SCALAR or isinstance(k, int):
-            if k >= len(self._reference_rows):
-                self._extend_reference_table(k)
-            return self._reference_rows[k]
-        if k.max(initial=0) >= len(self._reference_rows):
-            self._extend_reference_table(int(k.max()))
-        return tuple(column[k] for column in self._reference_columns)
-
-    def _extend_reference_table(self, k: int) -> None:
-        old = len(self._reference_rows)
-        new = max(2 * old, k + 1, 256)
-        times = np.arange(old, new) * self.dt
-        block = [
-            np.broadcast_to(np.asarray(c, dtype=np.float64), times.shape)
-            for c in self.reference.components(times, ARRAY)
-        ]
-        self._reference_columns = [np.concatenate([col, b]) for col, b in zip(self._reference_columns, block)]
-        self._reference_rows = list(zip(*[col.tolist() for col in self._reference_columns]))
+        if isinstance(k, int):
+            return self._reference_table.at(k)
+        return self._reference_table.gather(k)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         rx, ry, vx, vy, ax, ay = self._reference_at(k, ops)
@@ -165,3 +147,82 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
             "obstacle": None,
             "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
+
+
+#: At most this many control instants are tabulated per env (two copies of 6 float64 each, about
+#: 1.5 MB); an episode that runs longer evaluates the reference directly at the later instants.
+REFERENCE_TABLE_STEPS = 1 << 14
+
+
+class ReferenceTable:
+    """The reference at the control instants ``t_k = k dt``, tabulated lazily in float64 arrays.
+
+    The reference is only ever needed at ``t_k``, so each instant is evaluated
+    once and looked up afterwards. The table grows only as episodes reach new
+    instants: a built-in reference (a total, cheap function) is evaluated in
+    blocks a little ahead (at least 256 instants, doubling), a user callable
+    only at the instants reached, so one that is defined only on the episode's
+    horizon is never called past it. The table stops at
+    :data:`REFERENCE_TABLE_STEPS` instants; later ones are evaluated directly.
+    A direct evaluation gives the same bits as the table: the table is filled
+    by the same ``components`` on the array back end, whose ``sin``/``cos``
+    agree bitwise with :mod:`math` (:mod:`fts_gym.systems._ops`).
+
+    Two copies are kept, both arrays: a row-major :class:`array.array` (one
+    slice gives a row of Python floats, the cheapest lookup for a single env)
+    and a ``(6, capacity)`` NumPy array (one gather for a vector env).
+
+    Parameters
+    ----------
+    reference : Reference
+    dt : float
+        Control period in seconds.
+    """
+
+    def __init__(self, reference: Reference, dt: float, limit: int = REFERENCE_TABLE_STEPS) -> None:
+        self.reference, self.dt, self.limit = reference, dt, limit
+        self._ahead = reference.tabulate_ahead
+        self._rows = array.array("d")
+        self._columns = np.empty((6, 0))
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def at(self, k: int) -> Sequence[float]:
+        """The six components at instant ``k``, as Python floats."""
+        if k >= self._count:
+            if k >= self.limit:
+                return self.reference.components(k * self.dt, SCALAR)
+            self._extend(k)
+        i = 6 * k
+        return self._rows[i : i + 6]
+
+    def gather(self, k: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The six components at the instants ``k`` (an int array), one array each."""
+        top = int(k.max(initial=0))
+        if top >= self._count:
+            if top >= self.limit:
+                return tuple(
+                    np.broadcast_to(np.asarray(c, dtype=np.float64), k.shape)
+                    for c in self.reference.components(k * self.dt, ARRAY)
+                )
+            self._extend(top)
+        return tuple(self._columns[:, k])
+
+    def _extend(self, k: int) -> None:
+        """Tabulate up to instant ``k`` at least (further ahead for a built-in reference)."""
+        old = self._count
+        new = min(max(2 * old, k + 1, 256), self.limit) if self._ahead else k + 1
+        times = np.arange(old, new) * self.dt
+        block = np.empty((6, new - old))
+        for j, c in enumerate(self.reference.components(times, ARRAY)):
+            block[j] = c
+        if new > self._columns.shape[1]:
+            capacity = min(max(2 * self._columns.shape[1], new), self.limit)
+            grown = np.empty((6, capacity))
+            grown[:, :old] = self._columns[:, :old]
+            self._columns = grown
+        self._columns[:, old:new] = block
+        self._rows.frombytes(np.ascontiguousarray(block.T).tobytes())
+        self._count = new

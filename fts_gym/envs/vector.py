@@ -27,6 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from fts_gym._validation import DIVERGENCE_LIMIT, dimension, optional_integer
 from fts_gym.envs._streams import RandomBatch, Streams
 from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
@@ -60,9 +61,14 @@ class FiniteTimeVectorEnv(VectorEnv):
     ``reset(options={"initial_state": x})`` takes one state for every sub-env
     (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
     Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
-    Observations are fresh ``(num_envs, obs_dim)`` arrays in Fortran order (one
-    write per component); ``np.ascontiguousarray`` gives C order where a
-    consumer needs it.
+    Observations (of ``reset`` and ``step`` alike) are fresh ``(num_envs, obs_dim)``
+    arrays in Fortran order (one write per component); ``np.ascontiguousarray``
+    gives C order where a consumer needs it.
+
+    A sub-env whose error norm passes
+    :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (an open loop running away)
+    is truncated, with ``info["diverged"]`` True for it (the key is present on
+    the steps where some sub-env diverged), while its values are still finite.
 
     Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on
     the single env and are fixed at construction. Those redrawn every episode
@@ -91,16 +97,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         **kwargs: Any,
     ) -> None:
         name = f"{type(self).__name__}"
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"{name}: num_envs must be an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"{name}: max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}"
-            )
+        num_envs = dimension(name, "num_envs", num_envs, 1)
+        max_episode_steps = optional_integer(name, "max_episode_steps", max_episode_steps, 1)
         try:
             self.autoreset_mode = (
                 AutoresetMode(autoreset_mode)
@@ -217,7 +215,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         columns = [component[indices] for component in self._state]
         obs_c, error, violation, _ = model._measure(columns, 0, ARRAY)
         rows = np.array(columns[: self._batch.state_dim]).T
-        return _rows(obs_c, len(indices)), self._batch._reset_info(rows, error, violation, ARRAY)
+        return _rows(obs_c, len(indices)), self._batch._reset_info_rows(rows, error, violation)
 
     def _splice_restarts(
         self, next_state: list[np.ndarray], k_next: int | np.ndarray
@@ -275,7 +273,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         if self._started:  # sub-envs not reset keep their observation, a function of their state
             obs = _rows(self._batch._measure(self._state, self._step_index, ARRAY)[0], n)
         else:
-            obs = np.zeros((n, self._batch.obs_dim))
+            obs = np.zeros((n, self._batch.obs_dim), order="F")
         try:
             obs_rows, info_rows = self._reset_many(indices, per_env)
         except ValueError:
@@ -353,6 +351,10 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise ValueError(
                 f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}"
             )
+        if a.dtype.kind not in "fiu":
+            raise ValueError(
+                f"{type(self).__name__}: actions must be real numbers, got dtype {a.dtype}: {actions!r}"
+            )
         # One copy: float64, one contiguous row per action component.
         columns = a.T.astype(np.float64, order="C")
         if not np.isfinite(columns).all():
@@ -403,15 +405,20 @@ class FiniteTimeVectorEnv(VectorEnv):
             terminated[ended] = False
             infos["action_physical"][ended] = 0.0
             infos["saturated"][ended] = False
+        if error.max() > DIVERGENCE_LIMIT:  # an open loop running away: end it while values are finite
+            diverged = error > DIVERGENCE_LIMIT
+            truncated = truncated | diverged
+            infos["diverged"], infos["_diverged"] = diverged, mask.copy()
         done = terminated | truncated
         any_done = bool(done.any())
         if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:
             final_obs = np.full(n, None, dtype=object)
             final_info: dict[str, Any] = {}
             ended = np.flatnonzero(done)
+            keys = INFO_KEYS + ("diverged",) if "diverged" in infos else INFO_KEYS
             for i in ended:
                 final_obs[i] = obs[i].copy()
-                self._store_info(final_info, {key: infos[key][i] for key in INFO_KEYS}, int(i))
+                self._store_info(final_info, {key: infos[key][i] for key in keys}, int(i))
             self._write_resets(ended, obs, infos)
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()

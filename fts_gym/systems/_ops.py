@@ -22,6 +22,7 @@ differ from libm in the last ulp on some CPUs.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -83,16 +84,19 @@ class ScalarOps:
         return 0.0 if 0.0 >= v else v
 
     @staticmethod
-    def indicator(cond: bool) -> float:
-        return 1.0 if cond else 0.0
+    def indicators(a: bool, b: bool) -> tuple[float, float]:
+        """``(1.0 if a else 0.0, 1.0 if b else 0.0)``: a step's cost and collision as numbers."""
+        return (1.0 if a else 0.0), (1.0 if b else 0.0)
 
     @staticmethod
-    def zeros_like(v: float) -> float:
-        return 0.0
+    def no_constraint(v: float) -> tuple[float, bool]:
+        """The cost and collision of an env without a safety constraint: ``(0.0, False)``."""
+        return 0.0, False
 
     @staticmethod
-    def false_like(v: float) -> bool:
-        return False
+    def root(v: float, n: int) -> float:
+        """``v ** (1 / n)``, as ``sqrt`` for ``n = 2`` (correctly rounded, so equal on both back ends)."""
+        return math.sqrt(v) if n == 2 else v ** (1.0 / n)
 
 
 class ArrayOps:
@@ -156,29 +160,65 @@ class ArrayOps:
         return np.maximum(0.0, v)
 
     @staticmethod
-    def indicator(cond: np.ndarray) -> np.ndarray:
-        return cond.astype(np.float64)
+    def indicators(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``a`` and ``b`` (bool arrays) as float64 0/1 arrays."""
+        return a.astype(np.float64), b.astype(np.float64)
 
     @staticmethod
-    def zeros_like(v: np.ndarray) -> np.ndarray:
-        return np.zeros(v.shape)
+    def no_constraint(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The cost and collision of an env without a safety constraint: zeros and False, shaped as ``v``."""
+        return np.zeros(v.shape), np.zeros(v.shape, dtype=bool)
 
     @staticmethod
-    def false_like(v: np.ndarray) -> np.ndarray:
-        return np.zeros(v.shape, dtype=bool)
+    def root(v: np.ndarray, n: int) -> np.ndarray:
+        """``v ** (1 / n)``: ``sqrt`` for ``n = 2`` (bitwise equal to :meth:`ScalarOps.root`); NumPy's power
+        otherwise, whose SIMD result need not match libm's ``pow`` (so callers keep ``n != 2`` on arrays)."""
+        return np.sqrt(v) if n == 2 else v ** (1.0 / n)
 
 
 SCALAR = ScalarOps()
 ARRAY = ArrayOps()
 
 
-def squared_norm(components: list[Any] | tuple[Any, ...]) -> Any:
+# ---------------------------------------------------------------------- small-vector kernels
+# Vectors are lists of components (floats or equal-length arrays). The planar case (two
+# components: every default env) is unrolled here, and only here: a single-env step runs
+# these a few times, and the unrolled form skips building an iterator and a list per call
+# (about half the cost at n = 2). The unrolled and the general form do the same operations
+# in the same order, so they give the same bits (tests/test_systems.py checks both).
+
+
+def difference(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
+    """Components of ``a - b``."""
+    if len(a) == 2:
+        return [a[0] - b[0], a[1] - b[1]]
+    return [x - y for x, y in zip(a, b, strict=True)]
+
+
+def add_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
+    """Components of ``x + s v`` (each ``x_i + s * v_i``)."""
+    if len(x) == 2:
+        return [x[0] + s * v[0], x[1] + s * v[1]]
+    return [xi + s * vi for xi, vi in zip(x, v, strict=True)]
+
+
+def dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
+    """``sum_i a_i b_i``, accumulated left to right (not BLAS: the same bits for any batch size)."""
+    if len(a) == 2:
+        return a[0] * b[0] + a[1] * b[1]
+    total = a[0] * b[0]
+    for x, y in zip(a[1:], b[1:], strict=True):
+        total = total + x * y
+    return total
+
+
+def squared_norm(components: Sequence[Any]) -> Any:
     """Sum of squares of the components, accumulated left to right.
 
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
     layout) keeps single and vector envs bitwise identical.
     """
-    if len(components) == 2:  # the common planar case, unrolled: same order, same bits
+    if len(components) == 2:
         return components[0] * components[0] + components[1] * components[1]
     total = components[0] * components[0]
     for c in components[1:]:
@@ -186,6 +226,6 @@ def squared_norm(components: list[Any] | tuple[Any, ...]) -> Any:
     return total
 
 
-def norm(components: list[Any] | tuple[Any, ...], ops: Any) -> Any:
+def norm(components: Sequence[Any], ops: Any) -> Any:
     """Euclidean norm of a vector given by its components."""
     return ops.sqrt(squared_norm(components))

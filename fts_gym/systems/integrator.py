@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from fts_gym.systems._ops import add_scaled
+
 
 def single_integrator_step(position: Sequence[Any], velocity: Sequence[Any], dt: float) -> list[Any]:
     """Exact zero-order-hold step of eq. ``sin int``: ``x+ = x + dt * u``.
@@ -21,6 +23,4 @@ def single_integrator_step(position: Sequence[Any], velocity: Sequence[Any], dt:
     list
         Components of ``x`` after ``dt``.
     """
-    if len(position) == 2:  # the planar default unrolled: the same operations, once per single-env step
-        return [position[0] + dt * velocity[0], position[1] + dt * velocity[1]]
-    return [p + dt * v for p, v in zip(position, velocity)]
+    return add_scaled(position, dt, velocity)

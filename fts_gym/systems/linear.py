@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from fts_gym._validation import MAGNITUDE_LIMIT
+
 
 def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     r"""Exact zero-order-hold discretization of ``x' = A x + B u``.
@@ -68,13 +70,15 @@ def canonical_form(a: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
 class LinearZOH:
     """Exact sampled-data step of a linear system, batch-aware.
 
-    The matrix exponential is computed once, at construction. The step
-    ``Ad x + Bd u`` is compiled once into straight-line Python (the entries of
-    ``Ad`` and ``Bd`` as float constants, exact zeros left out), which serves
-    both back ends: for Python floats it costs one function call instead of
-    nested loops, and for arrays it is one ufunc per nonzero entry. A fixed
-    summation order (rather than BLAS, which picks its order by problem size)
-    makes a batch of states and a single state give bitwise-identical results.
+    The matrix exponential is computed once, at construction, and each row of
+    ``[Ad Bd]`` is kept as its nonzero coefficients with the index of the
+    state or input component each multiplies. The step evaluates every row as
+    ``c_1 v_1 + c_2 v_2 + ...``, left to right, which serves both back ends: for
+    Python floats it is plain float arithmetic, for arrays one ufunc per
+    nonzero entry. A fixed summation order (rather than BLAS, which picks its
+    order by problem size) makes a batch of states and a single state give
+    bitwise-identical results. Exact zeros are left out: they add ``0 * v``,
+    which changes nothing for finite ``v``.
 
     Parameters
     ----------
@@ -82,19 +86,34 @@ class LinearZOH:
     B : ndarray, shape (n, m)
     dt : float
         Control period in seconds.
+    owner : str
+        Named in the error message (the env that builds the step).
+
+    Raises
+    ------
+    ValueError
+        If ``Ad = e^{A dt}`` or ``Bd`` has an entry that is not finite or exceeds
+        :data:`~fts_gym._validation.MAGNITUDE_LIMIT` (the plant grows too much
+        within one period to be stepped in float64).
     """
 
-    def __init__(self, A: np.ndarray, B: np.ndarray, dt: float) -> None:
-        self.Ad, self.Bd = zoh_discretize(A, B, dt)
-        self._step = _compile_affine_map(self.Ad, self.Bd)
-
-    def __getstate__(self) -> dict[str, Any]:
-        # The compiled step is a function made by exec, which pickle cannot store; it is rebuilt on load.
-        return {"Ad": self.Ad, "Bd": self.Bd}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.Ad, self.Bd = state["Ad"], state["Bd"]
-        self._step = _compile_affine_map(self.Ad, self.Bd)
+    def __init__(self, A: np.ndarray, B: np.ndarray, dt: float, owner: str = "LinearZOH") -> None:
+        with np.errstate(all="ignore"):
+            try:
+                self.Ad, self.Bd = zoh_discretize(A, B, dt)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                n, m = np.shape(B)
+                self.Ad, self.Bd = np.full((n, n), np.nan), np.full((n, m), np.nan)
+        for label, matrix in (("e^(A dt)", self.Ad), ("the input integral Bd", self.Bd)):
+            finite = bool(np.all(np.isfinite(matrix)))
+            largest = float(np.max(np.abs(matrix))) if finite and matrix.size else 0.0
+            if not finite or largest > MAGNITUDE_LIMIT:
+                raise ValueError(
+                    f"{owner}: A and dt={dt!r} give a one-period step {label} with "
+                    f"{'non-finite entries' if not finite else f'entries up to {largest:.3g}'} "
+                    f"(at most {MAGNITUDE_LIMIT:g} allowed); use a smaller dt or a slower A"
+                )
+        self._rows = _affine_rows(self.Ad, self.Bd)
 
     def step(self, state: Sequence[Any], control: Sequence[Any]) -> list[Any]:
         """Return the components of ``Ad x + Bd u``.
@@ -104,23 +123,27 @@ class LinearZOH:
         state : sequence of float or ndarray, length n
         control : sequence of float or ndarray, length m
         """
-        return self._step(state, control)
+        values = [*state, *control]
+        out = []
+        for c0, j0, rest in self._rows:
+            total = c0 * values[j0]
+            for c, j in rest:
+                total = total + c * values[j]
+            out.append(total)
+        return out
 
 
-def _compile_affine_map(Ad: np.ndarray, Bd: np.ndarray) -> Any:
-    """Build ``f(x, u) -> [sum_j Ad[i, j] x_j + sum_k Bd[i, k] u_k for i]`` as straight-line code.
+def _affine_rows(Ad: np.ndarray, Bd: np.ndarray) -> list[tuple[float, int, list[tuple[float, int]]]]:
+    """Each row of ``[Ad Bd]`` as ``(first coefficient, its index, [(coefficient, index), ...])``.
 
-    Terms with an exactly zero coefficient are dropped: they add ``0 * v``,
-    which changes nothing for finite ``v``. ``repr`` of a float round-trips
-    exactly, so the compiled constants are the matrix entries bit for bit.
+    Indices run over ``x`` then ``u`` (``u_k`` is ``n + k``); only nonzero
+    coefficients are kept, in column order. An all-zero row keeps ``0 * x_0``
+    (so it still has the shape and type of a component).
     """
-    n, m = Bd.shape
+    augmented = np.hstack([Ad, Bd])
     rows = []
-    for i in range(n):
-        terms = [f"{float(Ad[i, j])!r} * x[{j}]" for j in range(n) if Ad[i, j] != 0.0]
-        terms += [f"{float(Bd[i, k])!r} * u[{k}]" for k in range(m) if Bd[i, k] != 0.0]
-        rows.append(" + ".join(terms) if terms else "0.0 * x[0]")
-    source = "def affine_map(x, u):\n    return [" + ", ".join(rows) + "]\n"
-    namespace: dict[str, Any] = {}
-    exec(compile(source, "<fts_gym.systems.linear affine map>", "exec"), namespace)  # noqa: S102 - generated from floats only
-    return namespace["affine_map"]
+    for row in augmented:
+        nonzero = np.flatnonzero(row).tolist()
+        terms = list(zip(row[nonzero].tolist(), nonzero)) or [(0.0, 0)]
+        rows.append((terms[0][0], terms[0][1], terms[1:]))
+    return rows

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import finite_array, positive_float
+from fts_gym._validation import MAGNITUDE_LIMIT, bounded_array, bounded_positive
 
 ReferenceFn = Callable[[float], "tuple[Any, Any, Any]"]
 
 
 def _point(owner: str, name: str, value: Any) -> tuple[float, float]:
-    x, y = finite_array(owner, name, value, (2,)).tolist()
+    x, y = bounded_array(owner, name, value, (2,)).tolist()
     return x, y
 
 
@@ -35,6 +35,9 @@ class Reference:
 
     name: str = "reference"
     speed_bound: float | None = None
+    #: Whether the reference may be evaluated at instants no episode has reached yet
+    #: (built-ins: pure and total; a user callable is called only where needed).
+    tabulate_ahead: bool = True
 
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
         """Return ``(rx, ry, vx, vy, ax, ay)`` at time(s) ``t``."""
@@ -71,8 +74,8 @@ class Circle(Reference):
         self, radius: float = 2.0, rate: float = 0.5, center: tuple[float, float] = (0.0, 0.0)
     ) -> None:
         self.radius, self.rate = (
-            positive_float("Circle", "radius", radius),
-            float(finite_array("Circle", "rate", rate, ())),
+            bounded_positive("Circle", "radius", radius),
+            float(bounded_array("Circle", "rate", rate, ())),
         )
         self.center = _point("Circle", "center", center)
         self.speed_bound = abs(self.radius * self.rate)
@@ -100,8 +103,8 @@ class FigureEight(Reference):
 
     def __init__(self, size: float = 2.0, rate: float = 0.5) -> None:
         self.size, self.rate = (
-            positive_float("FigureEight", "size", size),
-            float(finite_array("FigureEight", "rate", rate, ())),
+            bounded_positive("FigureEight", "size", size),
+            float(bounded_array("FigureEight", "rate", rate, ())),
         )
         self.speed_bound = abs(self.size * self.rate) * math.sqrt(2.0)
 
@@ -158,6 +161,7 @@ class CallableReference(Reference):
     """
 
     name = "callable"
+    tabulate_ahead = False
 
     def __init__(self, fn: ReferenceFn, speed_bound: float | None = None) -> None:
         if not callable(fn):
@@ -167,7 +171,7 @@ class CallableReference(Reference):
         self.fn = fn
         if (
             speed_bound is not None
-            and float(finite_array("CallableReference", "speed_bound", speed_bound, ())) < 0.0
+            and float(bounded_array("CallableReference", "speed_bound", speed_bound, ())) < 0.0
         ):
             raise ValueError(f"CallableReference: speed_bound must be >= 0 or None, got {speed_bound!r}")
         self.speed_bound = None if speed_bound is None else float(speed_bound)
@@ -186,6 +190,11 @@ class CallableReference(Reference):
             )
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise ValueError(f"reference callable {self.fn!r} returned non-finite values at t={t}: {arrays}")
+        if any(np.max(np.abs(a)) > MAGNITUDE_LIMIT for a in arrays):
+            raise ValueError(
+                f"reference callable {self.fn!r} returned values above {MAGNITUDE_LIMIT:g} in magnitude "
+                f"at t={t}: {arrays}"
+            )
         r, v, a = arrays
         return float(r[0]), float(r[1]), float(v[0]), float(v[1]), float(a[0]), float(a[1])
 
