@@ -105,7 +105,16 @@ class VecEnvAdapter(VecEnv):
         return list(indices)
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The attribute of each sub-env in ``indices``.
+
+        A task parameter redrawn per episode (ObstacleReaching's ``goal`` and
+        ``obstacle`` with ``randomize_layout=True``) reads as one row per
+        sub-env on the vector env; each index gets its own row. Everything
+        else is shared by the sub-envs and repeated.
+        """
         value = getattr(self.vector_env, attr_name)
+        if self.vector_env.is_per_episode(attr_name):
+            return [value[i] for i in self._indices(indices)]
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:

@@ -139,6 +139,10 @@ class Streams:
             for g, row in zip(self.generators(indices), out):
                 g.random(out=row)
             return out
+        return self._array_uniform(indices, fresh, count)
+
+    def _array_uniform(self, indices: np.ndarray, fresh: np.ndarray, count: int) -> np.ndarray:
+        """:meth:`uniform` on the arrays (``fresh``: the streams whose state is still in their Generator)."""
         if self._words is None:
             self._words = tuple(np.zeros(len(self._generators), dtype=np.uint64) for _ in range(4))
         hi_all, lo_all, inc_hi_all, inc_lo_all = self._words
@@ -159,6 +163,47 @@ class Streams:
 def _is_pcg64(generator: np.random.Generator) -> bool:
     # Only PCG64 (Gymnasium's np_random) has an array version; any other generator is called directly.
     return type(generator.bit_generator) is np.random.PCG64
+
+
+def self_check() -> None:
+    """Compare the array PCG64 with NumPy's own, through a state round trip; raise if they differ.
+
+    Run once at import: :class:`Streams` re-implements PCG64's step and reads
+    and writes the bit generator's state dict, so a NumPy release that changed
+    either would otherwise give silently different episodes. This makes it fail
+    loudly instead, at ``import fts_gym``.
+
+    Raises
+    ------
+    RuntimeError
+        If the arrays' draws, or a Generator's draws after the state is written
+        back, differ from NumPy's.
+    """
+    seeds = [0, 1, 2**32 + 5, 2**127 + 3]
+    mine = Streams([np.random.Generator(np.random.PCG64(s)) for s in seeds])
+    numpy_own = [np.random.Generator(np.random.PCG64(s)) for s in seeds]
+    indices = np.arange(len(seeds))
+    try:
+        drawn = mine._array_uniform(indices, indices, 3)  # the array path, whatever the batch size
+        expected = np.array([g.random(3) for g in numpy_own])
+        written_back = np.array([g.random(2) for g in mine.generators(indices)])
+        same = np.array_equal(drawn, expected) and np.array_equal(
+            written_back, np.array([g.random(2) for g in numpy_own])
+        )
+    except (KeyError, TypeError, ValueError) as exc:  # a changed state layout
+        raise RuntimeError(
+            f"fts_gym.envs._streams: NumPy {np.__version__}'s PCG64 state layout changed ({exc!r}); "
+            "the batched streams must be updated before the vector envs can reproduce single envs"
+        ) from exc
+    if not same:
+        raise RuntimeError(
+            f"fts_gym.envs._streams: the batched PCG64 no longer matches NumPy {np.__version__}'s "
+            "Generator.random; the vector envs would not reproduce single envs. Update _streams.py "
+            "(or set ARRAY_DRAW_MIN to a huge value to draw from each Generator)"
+        )
+
+
+self_check()
 
 
 class RandomBatch:

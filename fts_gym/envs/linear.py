@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import dimension, finite_array, positive_float
+from fts_gym._validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
@@ -25,7 +25,8 @@ class _LinearPlantEnv(FiniteTimeEnv):
     def _build(self, A: np.ndarray, B: np.ndarray, target: np.ndarray, dt: float) -> None:
         self.state_dim, self.action_dim = B.shape
         self.obs_dim = self.state_dim
-        self._zoh = LinearZOH(A, B, positive_float(type(self).__name__, "dt", dt))
+        name = type(self).__name__
+        self._zoh = LinearZOH(A, B, bounded_positive(name, "dt", dt), owner=name)
         self._target_c = [float(v) for v in target]
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
@@ -109,11 +110,11 @@ class NIntegratorEnv(_LinearPlantEnv):
     ) -> None:
         name = type(self).__name__
         n = dimension(name, "n", n, 1)
-        self.a = finite_array(name, "a", np.zeros(n) if a is None else a, (n,))
+        self.a = bounded_array(name, "a", np.zeros(n) if a is None else a, (n,))
         default_target = np.zeros(n)
         default_target[0] = 5.0
-        self.target = finite_array(name, "target", default_target if target is None else target, (n,))
-        self.start_spread = positive_float(name, "start_spread", start_spread)
+        self.target = bounded_array(name, "target", default_target if target is None else target, (n,))
+        self.start_spread = bounded_positive(name, "start_spread", start_spread)
         A, B = canonical_form(self.a)
         self._build(A, B, self.target, dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
@@ -175,20 +176,12 @@ class LinearSystemEnv(_LinearPlantEnv):
         render_mode: str | None = None,
     ) -> None:
         name = type(self).__name__
-        requested_n = None if n is None else dimension(name, "n", n, 1)
+        requested_n = optional_integer(name, "n", n, 1)
         n = 2 if requested_n is None else requested_n
         if random_system_seed is not None:
             if A is not None or B is not None:
                 raise ValueError(f"{name}: give either A and B or random_system_seed, not both")
-            if (
-                isinstance(random_system_seed, bool)
-                or not isinstance(random_system_seed, (int, np.integer))
-                or random_system_seed < 0
-            ):
-                raise ValueError(
-                    f"{name}: random_system_seed must be an integer >= 0, got {random_system_seed!r}"
-                )
-            A, B = random_controllable_pair(n, int(random_system_seed))
+            A, B = random_controllable_pair(n, dimension(name, "random_system_seed", random_system_seed, 0))
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise ValueError(f"{name}: A must be a square matrix, got shape {A.shape}: {A.tolist()}")
@@ -209,7 +202,7 @@ class LinearSystemEnv(_LinearPlantEnv):
                 f"{name}: B must be full rank (Theorem FTS Lin Sys needs B invertible), got singular B={B.tolist()}"
             )
         self.A, self.B = A, B
-        self.start_spread = positive_float(name, "start_spread", start_spread)
+        self.start_spread = bounded_positive(name, "start_spread", start_spread)
         self._build(A, B, np.zeros(A.shape[0]), dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
 

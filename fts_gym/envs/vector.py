@@ -160,6 +160,10 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         return getattr(self._sampler, name)
 
+    def is_per_episode(self, name: str) -> bool:
+        """Whether the task parameter ``name`` currently reads as one row per sub-env (redrawn per episode)."""
+        return self.env_class.episode_parameter_names.get(name) in self._params
+
     def _task_parameter(self, name: str) -> Any:
         per_episode = self.env_class.episode_parameter_names.get(name)
         if per_episode in self._params:
