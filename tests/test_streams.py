@@ -72,3 +72,18 @@ def test_single_env_accepts_a_non_pcg64_np_random() -> None:
     env.unwrapped.np_random = np.random.Generator(np.random.MT19937(3))
     obs, _ = env.reset()
     assert np.isfinite(obs).all()
+
+
+def test_self_check_passes_on_this_numpy_and_fails_loudly_on_a_changed_pcg64(monkeypatch) -> None:
+    """The import-time check compares the array PCG64 with NumPy's; a different step must raise."""
+    from fts_gym.envs import _streams
+
+    _streams.self_check()
+
+    def off_by_one(state_hi, state_lo, inc_hi, inc_lo):
+        raw, hi, lo = pcg64_next_uint64(state_hi, state_lo, inc_hi, inc_lo)
+        return raw ^ np.uint64(1), hi, lo
+
+    monkeypatch.setattr(_streams, "pcg64_next_uint64", off_by_one)
+    with pytest.raises(RuntimeError, match="no longer matches NumPy"):
+        _streams.self_check()

@@ -364,3 +364,25 @@ def test_clip_scale_back_ends_agree(m: int) -> None:
         assert clipped == [float(c[j]) for c in clipped_a]
         assert scaled == [float(s[j]) for s in scaled_a]
         assert saturated == bool(saturated_a[j]) == bool(np.any(np.abs(block[:, j]) > 1.0))
+
+
+# ---------------------------------------------------------------------- small-vector kernels
+@given(
+    st.lists(st.floats(-1e6, 1e6), min_size=2, max_size=2),
+    st.lists(st.floats(-1e6, 1e6), min_size=2, max_size=2),
+    st.floats(-1e3, 1e3),
+)
+def test_unrolled_planar_kernels_equal_the_general_form(a: list[float], b: list[float], s: float) -> None:
+    """The n = 2 paths of _ops do the general form's operations in its order: the same bits."""
+    from fts_gym.systems._ops import add_scaled, difference, dot
+
+    assert difference(a, b) == [x - y for x, y in zip(a, b)]
+    assert add_scaled(a, s, b) == [x + s * y for x, y in zip(a, b)]
+    total = a[0] * b[0]
+    total = total + a[1] * b[1]
+    assert dot(a, b) == total
+    three = a + [0.0]
+    assert difference(three, b + [0.0])[:2] == difference(a, b)
+    assert add_scaled(three, s, b + [0.0])[:2] == add_scaled(a, s, b)
+    assert dot(three, b + [0.0]) == dot(a, b)
+    assert squared_norm(three) == squared_norm(a)
