@@ -82,7 +82,7 @@ def test_self_check_passes_on_this_numpy_and_fails_loudly_on_a_changed_pcg64(mon
 
     def off_by_one(state_hi, state_lo, inc_hi, inc_lo):
         raw, hi, lo = pcg64_next_uint64(state_hi, state_lo, inc_hi, inc_lo)
-        return raw ^ np.uint64(1), hi, lo
+        return raw ^ np.uint64(1 << 40), hi, lo  # a bit the double keeps
 
     monkeypatch.setattr(_streams, "pcg64_next_uint64", off_by_one)
     with pytest.raises(RuntimeError, match="no longer matches NumPy"):
