@@ -1,4 +1,11 @@
-"""Argument validation shared by the envs (single and vector) and the reference trajectories."""
+"""Argument validation: the one set of checks used by systems, envs (single and vector) and controllers.
+
+Every check raises ``ValueError`` naming the owner (the class or function
+checking) and the parameter, and quoting the offending value. Numbers are
+real numbers only: bools, numeric strings and complex values are refused, not
+converted. Magnitudes are bounded (:data:`MAGNITUDE_LIMIT`) so that the envs
+never overflow from finite input. This module imports only NumPy.
+"""
 
 from __future__ import annotations
 
@@ -159,6 +166,41 @@ def real_values(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np
     if raw.shape != shape:
         raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {value!r}")
     return raw.astype(np.float64, copy=False)
+
+
+def is_real_array_like(value: Any) -> bool:
+    """Whether ``value`` is a number or a (nested) sequence/array of ints and floats only.
+
+    Bools (also inside lists), strings, complex numbers and objects are not:
+    NumPy would convert them to float silently.
+    """
+    if _holds_bool_or_text(value):
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):  # ragged input
+        return False
+
+
+def vector_seeds(owner: str, seed: Any, num_envs: int) -> list[int | None] | None:
+    """The per-sub-env seeds of a vector env's ``reset(seed=...)``.
+
+    ``seed`` is ``None``, an int >= 0 (sub-env ``i`` gets ``seed + i``, as
+    :class:`gymnasium.vector.SyncVectorEnv`) or a list of ``num_envs`` ints >= 0
+    or ``None``; bools and strings are refused.
+    """
+    message = f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {seed!r}"
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
+        return [int(seed) + i for i in range(num_envs)]
+    if isinstance(seed, (list, tuple)) and len(seed) == num_envs:
+        if all(
+            s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, (bool, np.bool_)) and s >= 0)
+            for s in seed
+        ):
+            return [None if s is None else int(s) for s in seed]
+    raise ValueError(message)
 
 
 def reset_options(owner: str, options: Any) -> Any:

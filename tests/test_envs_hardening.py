@@ -326,3 +326,18 @@ def test_vector_observations_are_fortran_order_as_documented(env_id: str) -> Non
     assert obs.flags.f_contiguous
     obs, _ = venv.reset(seed=1, options={"reset_mask": np.array([True, False, True, False, True])})
     assert obs.flags.f_contiguous
+
+
+@pytest.mark.parametrize("seed", [True, "3", -1, [0, 1], [0, 1, "2"], [0, False, 1], 1.5])
+def test_vector_seeds_are_checked(seed) -> None:
+    venv = ObstacleReachingVectorEnv(num_envs=3)
+    with pytest.raises(ValueError, match="seed must be an int >= 0 or a list of 3 ints"):
+        venv.reset(seed=seed)
+
+
+@pytest.mark.parametrize("initial_state", [["1.0", "2.0"], [True, 0.0], [1 + 0j, 0.0]])
+def test_initial_states_must_be_real_numbers(initial_state) -> None:
+    with pytest.raises(ValueError, match="initial_state must"):
+        ObstacleReachingEnv().reset(seed=0, options={"initial_state": initial_state})
+    with pytest.raises(ValueError, match="initial_state must"):
+        ObstacleReachingVectorEnv(num_envs=2).reset(seed=0, options={"initial_state": initial_state})

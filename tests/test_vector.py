@@ -368,7 +368,7 @@ def test_rejected_seeds_and_starts_change_no_stream(kwargs: dict) -> None:
     )
     a.reset(seed=1)
     b.reset(seed=1)
-    with pytest.raises(Exception, match="Seed must be"):
+    with pytest.raises(ValueError, match=r"seed must be an int >= 0 or a list of 3 ints.*\[1, 2, -3\]"):
         a.reset(seed=[1, 2, -3])
     # The obstacle centre that sub-env 2 draws with seed 9 + 2 (the fixed one without a randomized layout).
     inside = gym.make("fts_gym/ObstacleReaching-v0", **kwargs).unwrapped

@@ -22,6 +22,7 @@ from fts_gym._validation import (
     MAGNITUDE_LIMIT,
     action_scale_vector,
     bounded_positive,
+    is_real_array_like,
     real_values,
     reset_options,
 )
@@ -69,6 +70,24 @@ class TaskParameter:
         object.__setattr__(env, "_" + name, _frozen(value))
 
 
+class TaskParameterView:
+    """A task parameter on the vector env: read from the single env, not settable."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, venv: Any, owner: type | None = None) -> Any:
+        if venv is None:
+            return self
+        return venv._task_parameter(self.name)
+
+    def __set__(self, venv: Any, value: Any) -> None:
+        raise AttributeError(
+            f"{type(venv).__name__}.{self.name} is fixed at construction (the physics is built from it); "
+            f"make a new env with {self.name}={value!r} instead"
+        )
+
+
 def _frozen(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         value = value.copy()
@@ -94,6 +113,14 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     action. The first term pulls from far away, the second (bounded, slope
     ``1/goal_tolerance`` at 0) rewards settling inside the tolerance, which is
     what ``time_to_goal`` measures. Both only reshape the same task.
+
+    Episode end (all envs, besides each env's own rules): an episode whose
+    ``error_norm`` passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (1e60; an
+    open loop running away, e.g. an unstable plant without a time limit) is
+    truncated, with ``info["diverged"] = True``, while every value is still
+    finite. User-given magnitudes are at most
+    :data:`~fts_gym._validation.MAGNITUDE_LIMIT` (1e30), which keeps that one
+    step finite.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -375,6 +402,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         name = type(self).__name__
         try:
+            if not is_real_array_like(initial_state):
+                raise ValueError
             state = (
                 np.array(initial_state, dtype=np.float64).reshape(-1) if np.ndim(initial_state) <= 1 else None
             )

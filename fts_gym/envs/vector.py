@@ -27,9 +27,15 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fts_gym._validation import DIVERGENCE_LIMIT, dimension, optional_integer
+from fts_gym._validation import (
+    DIVERGENCE_LIMIT,
+    dimension,
+    is_real_array_like,
+    optional_integer,
+    vector_seeds,
+)
 from fts_gym.envs._streams import RandomBatch, Streams
-from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter
+from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter, TaskParameterView
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
 from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
@@ -84,7 +90,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         if "env_class" in cls.__dict__:
             for name in dir(cls.env_class):
                 if isinstance(getattr(cls.env_class, name, None), TaskParameter):
-                    view = _TaskParameterView()
+                    view = TaskParameterView()
                     view.__set_name__(cls, name)
                     setattr(cls, name, view)
 
@@ -240,27 +246,8 @@ class FiniteTimeVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        name = type(self).__name__
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        initial = options.pop("initial_state", None)
-        if options:
-            raise ValueError(
-                f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'"
-            )
+        mask, initial = self._reset_request(options)
         n = self.num_envs
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        else:
-            mask = np.asarray(mask)
-            if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
-            if not mask.any():
-                raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
-            if not self._started and not mask.all():
-                raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
         indices = np.flatnonzero(mask)
         # Everything that can be rejected is checked before anything changes.
         per_env = self._split_initial_state(initial)
@@ -295,6 +282,29 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._started = True
         return obs, infos
 
+    def _reset_request(self, options: Any) -> tuple[np.ndarray, Any]:
+        """The reset options checked: ``(mask of the sub-envs to reset, initial_state option or None)``."""
+        name, n = type(self).__name__, self.num_envs
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        initial = options.pop("initial_state", None)
+        if options:
+            raise ValueError(
+                f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'"
+            )
+        if mask is None:
+            return np.ones(n, dtype=bool), initial
+        mask = np.asarray(mask)
+        if mask.shape != (n,) or mask.dtype != np.bool_:
+            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
+        if not mask.any():
+            raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
+        if not self._started and not mask.all():
+            raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
+        return mask, initial
+
     def _generators_for_seed(self, seed: Any, indices: np.ndarray) -> dict[int, np.random.Generator]:
         """The new generators of the sub-envs ``indices`` that ``seed`` reseeds (as each single env's ``reset(seed=...)``).
 
@@ -302,17 +312,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         ``None`` per sub-env (``None`` keeps that sub-env's stream, as a single
         env's ``reset(seed=None)`` does), or ``None``.
         """
-        n = self.num_envs
-        if seed is None:
+        seeds = vector_seeds(type(self).__name__, seed, self.num_envs)
+        if seeds is None:
             return {}
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds: list[Any] = [int(seed) + i for i in range(n)]
-        elif isinstance(seed, (list, tuple)) and len(seed) == n:
-            seeds = list(seed)
-        else:
-            raise ValueError(
-                f"{type(self).__name__}: seed must be an int or a list of {n} ints (or None), got {seed!r}"
-            )
         return {int(i): seeding.np_random(seeds[i])[0] for i in indices if seeds[i] is not None}
 
     def _split_initial_state(self, initial: Any) -> list[Any] | None:
@@ -321,6 +323,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         if initial is None:
             return None
         try:
+            if not is_real_array_like(initial):
+                raise ValueError
             arr = np.asarray(initial, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(
@@ -349,23 +353,8 @@ class FiniteTimeVectorEnv(VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
-        a = np.asarray(actions)
+        columns = self._action_columns(actions)
         n = self.num_envs
-        if a.shape != (n, self._batch.action_dim):
-            raise ValueError(
-                f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}"
-            )
-        if a.dtype.kind not in "fiu":
-            raise ValueError(
-                f"{type(self).__name__}: actions must be real numbers, got dtype {a.dtype}: {actions!r}"
-            )
-        # One copy: float64, one contiguous row per action component.
-        columns = a.T.astype(np.float64, order="C")
-        if not np.isfinite(columns).all():
-            bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
-            raise ValueError(
-                f"{type(self).__name__}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}"
-            )
         if self.autoreset_mode is AutoresetMode.DISABLED and self._any_done:
             raise RuntimeError(
                 f"{type(self).__name__}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}"
@@ -377,16 +366,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         )
         self._state = state
         k = self._step_index = self._spliced_step_index if restarting else self._step_index + 1
-        limit = self.max_episode_steps
-        if isinstance(k, int):  # every sub-env at step k: one comparison, one time
-            truncated = (
-                np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
-            )
-            times = np.empty(n)
-            times.fill(t)
-        else:
-            truncated = k >= limit if limit is not None else np.zeros(n, dtype=bool)
-            times = t
+        truncated, times = self._time_limit(k, t)
         obs = _rows(obs_c, n)
         infos: dict[str, Any] = {
             "t": times,
@@ -416,18 +396,51 @@ class FiniteTimeVectorEnv(VectorEnv):
         done = terminated | truncated
         any_done = bool(done.any())
         if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:
-            final_obs = np.full(n, None, dtype=object)
-            final_info: dict[str, Any] = {}
-            ended = np.flatnonzero(done)
-            keys = INFO_KEYS + ("diverged",) if "diverged" in infos else INFO_KEYS
-            for i in ended:
-                final_obs[i] = obs[i].copy()
-                self._store_info(final_info, {key: infos[key][i] for key in keys}, int(i))
-            self._write_resets(ended, obs, infos)
-            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
-            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+            self._same_step_autoreset(done, obs, infos)
         self._done, self._any_done = done, any_done
         return obs, reward, terminated, truncated, infos
+
+    def _action_columns(self, actions: Any) -> np.ndarray:
+        """The actions checked, as float64 with one contiguous row per action component (one copy)."""
+        name, a = type(self).__name__, np.asarray(actions)
+        if a.shape != (self.num_envs, self._batch.action_dim):
+            raise ValueError(
+                f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}"
+            )
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"{name}: actions must be real numbers, got dtype {a.dtype}: {actions!r}")
+        columns = a.T.astype(np.float64, order="C")
+        if not np.isfinite(columns).all():
+            bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
+            raise ValueError(
+                f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}"
+            )
+        return columns
+
+    def _time_limit(self, k: int | np.ndarray, t: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(truncated, info["t"])`` of the sub-envs at step(s) ``k`` (one comparison when all are in step)."""
+        n, limit = self.num_envs, self.max_episode_steps
+        if isinstance(k, int):
+            truncated = (
+                np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
+            )
+            times = np.empty(n)
+            times.fill(t)
+            return truncated, times
+        return (k >= limit if limit is not None else np.zeros(n, dtype=bool)), t
+
+    def _same_step_autoreset(self, done: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
+        """SAME_STEP: keep the ended sub-envs' last step in ``final_obs``/``final_info``, then reset them in place."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_info: dict[str, Any] = {}
+        ended = np.flatnonzero(done)
+        keys = INFO_KEYS + ("diverged",) if "diverged" in infos else INFO_KEYS
+        for i in ended:
+            final_obs[i] = obs[i].copy()
+            self._store_info(final_info, {key: infos[key][i] for key in keys}, int(i))
+        self._write_resets(ended, obs, infos)
+        infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+        infos["final_info"], infos["_final_info"] = final_info, done.copy()
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
@@ -438,24 +451,6 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._sampler.close()
-
-
-class _TaskParameterView:
-    """A task parameter on the vector env: read from the single env, not settable."""
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    def __get__(self, venv: Any, owner: type | None = None) -> Any:
-        if venv is None:
-            return self
-        return venv._task_parameter(self.name)
-
-    def __set__(self, venv: Any, value: Any) -> None:
-        raise AttributeError(
-            f"{type(venv).__name__}.{self.name} is fixed at construction (the physics is built from it); "
-            f"make a new env with {self.name}={value!r} instead"
-        )
 
 
 def _rows(components: list[Any], rows: int) -> np.ndarray:

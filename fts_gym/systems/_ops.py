@@ -17,6 +17,14 @@ offered, so that a vector env and a loop of single envs produce identical bits.
 accurate to an ulp or two, and ten times cheaper than ``cos`` on arrays).
 ``pow``, ``exp`` and ``log`` are deliberately absent: NumPy's SIMD versions
 differ from libm in the last ulp on some CPUs.
+
+Where the two front ends need different code for the same quantity (an
+indicator is a branch on floats and a cast on arrays; "no constraint" is
+``(0.0, False)`` or two fresh arrays), the difference is a method of the back
+end, so the shared transition (:meth:`fts_gym.envs.base.FiniteTimeEnv._transition`)
+never branches on which back end it runs on. The speed-motivated special
+cases live here, each once, with its reason: the planar (two-component)
+kernels below, and the unrolled clip of one or two action components.
 """
 
 from __future__ import annotations
