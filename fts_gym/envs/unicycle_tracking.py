@@ -116,9 +116,13 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         all at step ``k`` (floats, shared by every sub-env), or an int array
         when they are at different steps (one gather).
         """
+        table = self._reference_table
         if isinstance(k, int):
-            return self._reference_table.at(k)
-        return self._reference_table.gather(k)
+            if k < table._count:  # the common case, inlined (once per single-env step)
+                i = 6 * k
+                return table._rows[i : i + 6]
+            return table.at(k)
+        return table.gather(k)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         rx, ry, vx, vy, ax, ay = self._reference_at(k, ops)
