@@ -13,6 +13,9 @@ Measured:
 * ``vector``: env-steps per second of each native vector env over Gymnasium's
   ``CartPoleVectorEnv`` (target >= 1.0 at N = 4096) and over a
   ``SyncVectorEnv`` of the same env (target >= 20).
+* ``streams`` (run with ``vector``): episodes' env-steps per second of a native
+  vector env at the largest N with the batched PCG64 streams over the same env
+  calling each sub-env's Generator (issue 10: kept while it buys >= 15%).
 * ``expert``: observations per second of each expert's batched ``predict`` at
   N = 4096 (target >= 1e6), and its speed-up over a per-observation loop.
 * ``ppo``: SB3 PPO frames per second on :class:`fts_gym.sb3.VecEnvAdapter`
@@ -262,6 +265,67 @@ def bench_vector(
     return out
 
 
+def bench_streams(env_ids: Sequence[str], n: int, rounds: int) -> list[Comparison]:
+    """What the batched PCG64 streams (:mod:`fts_gym.envs._streams`) buy a native vector env at size ``n``.
+
+    Two copies of each env, one drawing its autoresets with the batched
+    streams and one calling every sub-env's Generator; a round times full
+    resets of all ``n`` sub-envs on each and blocks of steps (the fastest of each). The rate compared is
+    episodes' env-steps per second, an episode being one reset plus the
+    registered episode length of steps, so the ratio is what the streams add
+    to the vector-env ratios.
+    """
+    from fts_gym.envs import _streams
+
+    out = []
+    default, never = _streams.ARRAY_DRAW_MIN, 1 << 62
+    for env_id in env_ids:
+        steps = gym.spec(env_id).max_episode_steps or 1000
+        envs = {}
+        for mode in (default, never):
+            _streams.ARRAY_DRAW_MIN = mode
+            envs[mode] = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+            envs[mode].reset(seed=0)
+        _streams.ARRAY_DRAW_MIN = default
+        actions = _box_actions(envs[default], np.random.default_rng(0))
+        everyone = np.arange(n)
+
+        def rate(mode: int, envs: dict[int, Any] = envs) -> Callable[[], float]:
+            def run() -> float:
+                _streams.ARRAY_DRAW_MIN = mode
+                try:
+                    # The fastest of three resets and of four blocks of steps: one reset is a few ms,
+                    # which a busy machine's scheduler alone can double.
+                    reset = min(
+                        _time_steps(lambda: envs[mode]._reset_many(everyone, None), 1) for _ in range(3)
+                    )
+                    step = min(_time_steps(lambda: envs[mode].step(actions), 10) for _ in range(4)) / 10
+                finally:
+                    _streams.ARRAY_DRAW_MIN = default
+                return n * steps / (reset + steps * step)
+
+            return run
+
+        c, r, ratio, lo, hi = interleave(rate(default), rate(never), rounds, higher_is_better=True)
+        out.append(
+            Comparison(
+                "streams",
+                env_id,
+                "one Generator call per sub-env",
+                n,
+                "steps/s",
+                c,
+                r,
+                ratio,
+                lo,
+                hi,
+                ">= 1.15 to keep _streams",
+                rounds,
+            )
+        )
+    return out
+
+
 # ---------------------------------------------------------------------- experts
 def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Comparison]:
     """Batched expert ``predict`` throughput, against a per-observation loop of the same expert."""
@@ -393,6 +457,7 @@ def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchRepor
         report.comparisons += bench_vector(
             args.envs, args.sizes, args.rounds, args.vector_steps, args.sync_sizes
         )
+        report.comparisons += bench_streams(args.envs, max(args.sizes), args.rounds)
     if "expert" in args.groups:
         log("batched experts ...")
         report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)
