@@ -244,7 +244,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
         )
         if violation is None:  # no safety constraint: cost 0, never terminates
-            cost, collision = ops.no_constraint(error)
+            # 0.0 and False shaped as error, on either back end, without a call (error >= 0, finite).
+            cost, collision = 0.0 * error, error < 0.0
             reward = -dt * tracking_penalty
         else:
             cost, hit = ops.indicators(violation, collision)

@@ -19,9 +19,8 @@ accurate to an ulp or two, and ten times cheaper than ``cos`` on arrays).
 differ from libm in the last ulp on some CPUs.
 
 Where the two front ends need different code for the same quantity (an
-indicator is a branch on floats and a cast on arrays; "no constraint" is
-``(0.0, False)`` or two fresh arrays), the difference is a method of the back
-end, so the shared transition (:meth:`fts_gym.envs.base.FiniteTimeEnv._transition`)
+indicator is a branch on floats and a cast on arrays), the difference is a
+method of the back end, so the shared transition (:meth:`fts_gym.envs.base.FiniteTimeEnv._transition`)
 never branches on which back end it runs on. The speed-motivated special
 cases live here, each once, with its reason: the planar (two-component)
 kernels below, and the unrolled clip of one or two action components.
@@ -97,11 +96,6 @@ class ScalarOps:
         return (1.0 if a else 0.0), (1.0 if b else 0.0)
 
     @staticmethod
-    def no_constraint(v: float) -> tuple[float, bool]:
-        """The cost and collision of an env without a safety constraint: ``(0.0, False)``."""
-        return 0.0, False
-
-    @staticmethod
     def root(v: float, n: int) -> float:
         """``v ** (1 / n)``, as ``sqrt`` for ``n = 2`` (correctly rounded, so equal on both back ends)."""
         return math.sqrt(v) if n == 2 else v ** (1.0 / n)
@@ -171,11 +165,6 @@ class ArrayOps:
     def indicators(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``a`` and ``b`` (bool arrays) as float64 0/1 arrays."""
         return a.astype(np.float64), b.astype(np.float64)
-
-    @staticmethod
-    def no_constraint(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The cost and collision of an env without a safety constraint: zeros and False, shaped as ``v``."""
-        return np.zeros(v.shape), np.zeros(v.shape, dtype=bool)
 
     @staticmethod
     def root(v: np.ndarray, n: int) -> np.ndarray:
