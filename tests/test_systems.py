@@ -374,10 +374,12 @@ def test_clip_scale_back_ends_agree(m: int) -> None:
 )
 def test_unrolled_planar_kernels_equal_the_general_form(a: list[float], b: list[float], s: float) -> None:
     """The n = 2 paths of _ops do the general form's operations in its order: the same bits."""
-    from fts_gym.systems._ops import add_scaled, difference, dot
+    from fts_gym.systems._ops import add_scaled, difference, dot, subtract_scaled
 
     assert difference(a, b) == [x - y for x, y in zip(a, b)]
     assert add_scaled(a, s, b) == [x + s * y for x, y in zip(a, b)]
+    assert subtract_scaled(a, s, b) == [x - s * y for x, y in zip(a, b)]
+    assert subtract_scaled(a + [0.0], s, b + [0.0])[:2] == subtract_scaled(a, s, b)
     total = a[0] * b[0]
     total = total + a[1] * b[1]
     assert dot(a, b) == total

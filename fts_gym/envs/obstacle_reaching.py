@@ -18,7 +18,7 @@ from fts_gym._validation import (
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
-from fts_gym.systems._ops import add_scaled, difference, dot
+from fts_gym.systems._ops import add_scaled, difference, dot, subtract_scaled
 
 #: Draws after which a rejection loop (a start, a randomized layout) gives up with an error. The
 #: construction probe refuses regions where under MIN_START_ACCEPTANCE of its draws are accepted,
@@ -351,7 +351,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         """Distance to the saddle ray of a point given by its offset components ``x - o``."""
         axis = self._ray_axis_c
         along = ops.positive_part(dot(offset, axis))
-        return ops.sqrt(squared_norm(difference(offset, [along * a for a in axis])))
+        return ops.sqrt(squared_norm(subtract_scaled(offset, along, axis)))
 
     def _check_initial_state(self, state: np.ndarray) -> None:
         distance = float(np.linalg.norm(state - self.obstacle))

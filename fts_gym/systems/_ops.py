@@ -199,6 +199,13 @@ def add_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
     return [xi + s * vi for xi, vi in zip(x, v, strict=True)]
 
 
+def subtract_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
+    """Components of ``x - s v`` (each ``x_i - s * v_i``)."""
+    if len(x) == 2:
+        return [x[0] - s * v[0], x[1] - s * v[1]]
+    return [xi - s * vi for xi, vi in zip(x, v, strict=True)]
+
+
 def dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
     """``sum_i a_i b_i``, accumulated left to right (not BLAS: the same bits for any batch size)."""
     if len(a) == 2:
