@@ -17,7 +17,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fts_gym._validation import action_scale_vector, positive_float, reset_options
+from fts_gym._validation import (
+    DIVERGENCE_LIMIT,
+    MAGNITUDE_LIMIT,
+    action_scale_vector,
+    bounded_positive,
+    is_real_array_like,
+    real_values,
+    reset_options,
+)
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.systems import SCALAR, squared_norm
 
@@ -62,6 +70,24 @@ class TaskParameter:
         object.__setattr__(env, "_" + name, _frozen(value))
 
 
+class TaskParameterView:
+    """A task parameter on the vector env: read from the single env, not settable."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, venv: Any, owner: type | None = None) -> Any:
+        if venv is None:
+            return self
+        return venv._task_parameter(self.name)
+
+    def __set__(self, venv: Any, value: Any) -> None:
+        raise AttributeError(
+            f"{type(venv).__name__}.{self.name} is fixed at construction (the physics is built from it); "
+            f"make a new env with {self.name}={value!r} instead"
+        )
+
+
 def _frozen(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         value = value.copy()
@@ -87,6 +113,14 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     action. The first term pulls from far away, the second (bounded, slope
     ``1/goal_tolerance`` at 0) rewards settling inside the tolerance, which is
     what ``time_to_goal`` measures. Both only reshape the same task.
+
+    Episode end (all envs, besides each env's own rules): an episode whose
+    ``error_norm`` passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (1e60; an
+    open loop running away, e.g. an unstable plant without a time limit) is
+    truncated, with ``info["diverged"] = True``, while every value is still
+    finite. User-given magnitudes are at most
+    :data:`~fts_gym._validation.MAGNITUDE_LIMIT` (1e30), which keeps that one
+    step finite.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -112,9 +146,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None,
     ) -> None:
         name = type(self).__name__
-        self.dt = positive_float(name, "dt", dt)
+        self.dt = bounded_positive(name, "dt", dt)
         self.action_scale = action_scale_vector(name, action_scale, self.action_dim)
-        self.goal_tolerance = positive_float(name, "goal_tolerance", goal_tolerance)
+        self.goal_tolerance = bounded_positive(name, "goal_tolerance", goal_tolerance)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
@@ -210,16 +244,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
         )
         if violation is None:  # no safety constraint: cost 0, never terminates
-            if ops is SCALAR:
-                cost, collision = 0.0, False
-            else:
-                cost, collision = ops.zeros_like(error), ops.false_like(error)
+            # 0.0 and False shaped as error, on either back end, without a call (error >= 0, finite).
+            cost, collision = 0.0 * error, error < 0.0
             reward = -dt * tracking_penalty
         else:
-            if ops is SCALAR:  # inline indicators: this runs once per single-env step
-                cost, hit = (1.0 if violation else 0.0), (1.0 if collision else 0.0)
-            else:
-                cost, hit = ops.indicator(violation), ops.indicator(collision)
+            cost, hit = ops.indicators(violation, collision)
             reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
         return (
             next_state,
@@ -287,7 +316,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
         state = self._draw_starts(RandomBatch.of(rng), [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
-        return state, obs, self._reset_info(state, error, violation, SCALAR)
+        return state, obs, self._reset_info(state, error, violation)
 
     def _draw_starts(
         self, streams: RandomBatch, initial_states: Sequence[Any] | None
@@ -331,25 +360,27 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Internal states from physical starts (rows; appends the ``hidden_dim`` carried components)."""
         return starts
 
-    def _reset_info(self, state: Any, error: Any, violation: Any, ops: Any) -> dict[str, Any]:
-        """The info of a reset, for one state (``SCALAR``) or rows of states (``ARRAY``)."""
-        if ops is SCALAR:
-            return {
-                "t": 0.0,
-                "state": np.array(state[: self.state_dim]),
-                "error_norm": error,
-                "is_success": error <= self.goal_tolerance,
-                "cost": 1.0 if violation else 0.0,  # None (no constraint) counts as 0
-                "action_physical": np.zeros(self.action_dim),
-                "saturated": False,
-            }
+    def _reset_info(self, state: list[float], error: float, violation: Any) -> dict[str, Any]:
+        """The info of a single env's reset (the vector env builds rows of it: ``_reset_info_rows``)."""
+        return {
+            "t": 0.0,
+            "state": np.array(state[: self.state_dim]),
+            "error_norm": error,
+            "is_success": error <= self.goal_tolerance,
+            "cost": 1.0 if violation else 0.0,  # None (no constraint) counts as 0
+            "action_physical": np.zeros(self.action_dim),
+            "saturated": False,
+        }
+
+    def _reset_info_rows(self, states: np.ndarray, error: np.ndarray, violation: Any) -> dict[str, Any]:
+        """The infos of resets of many sub-envs at once: :meth:`_reset_info` with one row per state."""
         rows = len(error)
         return {
             "t": np.zeros(rows),
-            "state": state[:, : self.state_dim],
+            "state": states[:, : self.state_dim],
             "error_norm": error,
             "is_success": error <= self.goal_tolerance,
-            "cost": np.zeros(rows) if violation is None else ops.indicator(violation),
+            "cost": np.zeros(rows) if violation is None else violation.astype(np.float64),
             "action_physical": np.zeros((rows, self.action_dim)),
             "saturated": np.zeros(rows, dtype=bool),
         }
@@ -372,6 +403,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         name = type(self).__name__
         try:
+            if not is_real_array_like(initial_state):
+                raise ValueError
             state = (
                 np.array(initial_state, dtype=np.float64).reshape(-1) if np.ndim(initial_state) <= 1 else None
             )
@@ -385,16 +418,20 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         if not np.all(np.isfinite(state)):
             raise ValueError(f"{name}: initial_state must be finite, got {initial_state!r}")
+        if np.max(np.abs(state)) > MAGNITUDE_LIMIT:
+            raise ValueError(
+                f"{name}: initial_state entries must be at most {MAGNITUDE_LIMIT:g} in magnitude, got {initial_state!r}"
+            )
         self._check_initial_state(state)
         return state
 
     state_doc: str = "the physical state"
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if type(action) is np.ndarray and action.shape == self._action_shape:
+        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype.kind == "f":
             values = action.tolist()
         else:
-            values = self._coerce_action(action)
+            values = real_values(type(self).__name__, "action", action, self._action_shape).tolist()
         if not math.isfinite(
             sum(values)
         ):  # one check on the hot path; the sum of finite values overflows only past 1e308
@@ -415,22 +452,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             "action_physical": np.array(u),
             "saturated": saturated,
         }
+        diverged = error > DIVERGENCE_LIMIT
+        if diverged:  # an open loop running away: end the episode while every value is finite
+            info["diverged"] = True
         if self._render_human:
             self.render()
-        return np.array(obs), reward, collision, False, info
-
-    def _coerce_action(self, action: Any) -> list[float]:
-        try:
-            arr = np.asarray(action, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"{type(self).__name__}: action must be {self.action_dim} numbers, got {action!r}"
-            ) from None
-        if arr.shape != (self.action_dim,):
-            raise ValueError(
-                f"{type(self).__name__}: action must have shape ({self.action_dim},), got {action!r}"
-            )
-        return arr.tolist()
+        return np.array(obs), reward, collision, diverged, info
 
     @property
     def t(self) -> float:
