@@ -217,34 +217,16 @@ def reset_options(owner: str, options: Any) -> Any:
     return options.get("initial_state")
 
 
-# ---------------------------------------------------------------------- strict numbers (controllers)
-# The checks below refuse what ``float()`` and ``np.array(..., dtype=float)`` would quietly convert:
-# bools (``True`` is not a gain of 1) and strings (``"2"`` is not a number).
-def _is_real_dtype(arr: np.ndarray) -> bool:
-    """Whether ``arr`` holds integers or floats (not bools, strings, objects or complex numbers)."""
-    return arr.dtype.kind in "iuf"
-
-
-def _holds_bool(value: Any) -> bool:
-    """Whether a (nested) list or tuple holds a bool, which NumPy would promote to a number silently."""
-    if isinstance(value, (bool, np.bool_)):
-        return True
-    return isinstance(value, (list, tuple)) and any(_holds_bool(v) for v in value)
-
-
+# ---------------------------------------------------------------------- names the controllers use
 def real_float(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a finite float; refuse bools, strings and arrays with more than one entry.
+    """Return ``value`` as a finite float; refuse bools, strings, complex numbers and arrays of more than one entry.
 
     Raises
     ------
     ValueError
         Quoting ``value`` and naming ``name``.
     """
-    arr = value if isinstance(value, np.ndarray) else None
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    if arr is not None:
-        ok = arr.ndim == 0 and _is_real_dtype(arr)
-    if not ok:
+    if not _is_real_scalar(value):
         raise ValueError(f"{owner}: {name} must be a real number (not a bool or a string), got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -252,34 +234,7 @@ def real_float(owner: str, name: str, value: Any) -> float:
     return v
 
 
-def positive_real(owner: str, name: str, value: Any) -> float:
-    """Return ``value`` as a finite float > 0 (:func:`real_float`, then the sign), or raise ``ValueError``."""
-    v = real_float(owner, name, value)
-    if v <= 0.0:
-        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
-    return v
-
-
-def real_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """Return ``value`` as a float64 array of finite numbers (optionally of ``shape``).
-
-    Refuses bools, strings, complex numbers and ragged or object input, which
-    :func:`finite_array` would convert or pass.
-
-    Raises
-    ------
-    ValueError
-        Quoting ``value`` and naming ``name``.
-    """
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError):
-        raw = np.asarray(None)
-    if not _is_real_dtype(raw) or _holds_bool(value):
-        raise ValueError(f"{owner}: {name} must be a number or an array of real numbers, got {value!r}")
-    arr = np.array(raw, dtype=np.float64)
-    if shape is not None and arr.shape != shape:
-        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
-    return arr
+#: A finite float > 0 (the same check the envs use).
+positive_real = positive_float
+#: A float64 array of finite real numbers, optionally of a given shape (the same check the envs use).
+real_array = finite_array

@@ -34,7 +34,7 @@ def test_positive_real_and_real_array() -> None:
         with pytest.raises(ValueError, match="gain_x"):
             positive_real("owner", "gain_x", bad)
     for bad in (["1", "2"], [True, 1.0], [[1.0, 2.0], [3.0, False]], [[1.0], [1.0, 2.0]], [1j], [1.0, None]):
-        with pytest.raises(ValueError, match="arr must be a number or an array of real numbers"):
+        with pytest.raises(ValueError, match="arr must be (a number or )?an array of numbers"):
             real_array("owner", "arr", bad)
     with pytest.raises(ValueError, match=r"arr must have shape \(2,\)"):
         real_array("owner", "arr", [1.0, 2.0, 3.0], shape=(2,))
