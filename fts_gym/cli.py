@@ -459,7 +459,17 @@ def _compare_command(args: argparse.Namespace) -> str:
     parts = ["fts-gym compare"]
     if args.envs != ["all"]:
         parts.append("--envs " + " ".join(args.envs))
-    for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
+    for flag in (
+        "seeds",
+        "episodes",
+        "timesteps",
+        "jobs",
+        "backend",
+        "address",
+        "out",
+        "models",
+        "hyperparams",
+    ):
         value = getattr(args, flag)
         defaults = (
             ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
@@ -467,6 +477,7 @@ def _compare_command(args: argparse.Namespace) -> str:
         if (
             value is not None
             and not (flag == "jobs" and value == "1")
+            and not (flag == "backend" and value == "local")
             and not (flag in ("out", "models") and value in defaults)
         ):
             parts.append(f"--{flag} {value}")
@@ -510,6 +521,7 @@ def _add_compare(sub: Any) -> None:
         help="training steps per run (default: each env's n_timesteps)",
     )
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
+    _add_backend_options(p)
     p.add_argument(
         "--out",
         default=None,
@@ -534,6 +546,36 @@ def _add_compare(sub: Any) -> None:
     p.set_defaults(func=_run_compare)
 
 
+def _add_backend_options(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`_runner_options`)."""
+    from fts_gym.training.jobs import BACKENDS
+
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=BACKENDS,
+        help="job runner: 'local' (--jobs local processes, default) or 'ray' (Ray tasks on a local Ray instance "
+        "or the cluster at --address; needs the 'distributed' extra and output folders every node sees)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster address with --backend ray ('auto': the cluster 'ray start' runs on this node; "
+        "default: start a local Ray instance)",
+    )
+
+
+def _runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
+    """``backend`` and ``address`` from ``args``, checked with ``jobs`` (exit 2 with one line when they clash)."""
+    from fts_gym.training.jobs import check_backend
+
+    options = dict(backend=args.backend, address=args.address)
+    with user_errors():
+        check_backend(jobs, **options)
+    return options
+
+
 def _run_compare(args: argparse.Namespace) -> int:
     envs: list[str] = []
     for text in args.envs:
@@ -548,6 +590,7 @@ def _run_compare(args: argparse.Namespace) -> int:
     episodes = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     jobs = _int_option("--jobs", args.jobs, 1)
+    runner_options = _runner_options(args, jobs)
     if args.out is None:
         args.out = "runs/quick/results" if args.quick else "train/results"
     if args.models is None:
@@ -570,6 +613,7 @@ def _run_compare(args: argparse.Namespace) -> int:
             hyperparams_path=args.hyperparams,
             command=_compare_command(args),
         )
+    plan.backend, plan.address = runner_options["backend"], runner_options["address"]
     result = run_comparison(plan, log=stderr_log)
     for env_id, per_policy in result["summaries"].items():
         cells = []

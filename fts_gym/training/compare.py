@@ -40,7 +40,7 @@ from fts_gym.evaluation.reporting import (
     write_comparison_csv,
     write_plots,
 )
-from fts_gym.training.jobs import make_runner
+from fts_gym.training.jobs import check_backend, make_runner
 from fts_gym.training.rundir import final_model, newest_checkpoint, round_to_rollouts, run_dir_for
 from fts_gym.training.train import QUICK_TIMESTEPS, train
 
@@ -145,6 +145,9 @@ class ComparePlan:
     out: Path
     specs: list[dict[str, Any]]
     command: str | None = None
+    #: Job runner backend and Ray address (see :func:`~fts_gym.training.jobs.make_runner`).
+    backend: str = "local"
+    address: str | None = None
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -242,7 +245,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
     say = log or (lambda message: None)
     started = time.perf_counter()
     runs: list[PolicyRun] = []
-    with make_runner(plan.jobs) as runner:
+    with make_runner(plan.jobs, plan.backend, plan.address) as runner:
         futures = {
             runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
             for spec in plan.specs
@@ -294,6 +297,8 @@ def compare(
     hyperparams_path: str | os.PathLike[str] | None = None,
     command: str | None = None,
     log: Callable[[str], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Run the expert-versus-PPO comparison and write its files into ``out``.
 
@@ -325,6 +330,11 @@ def compare(
         The command line, recorded in comparison.md.
     log : callable, optional
         Receives one-line progress messages.
+    backend : {"local", "ray"}
+        Job runner (see :func:`~fts_gym.training.jobs.make_runner`); ``"ray"``
+        needs ``jobs=1`` and output paths every Ray node sees.
+    address : str, optional
+        Ray cluster address (``"auto"``; default: start a local Ray instance).
 
     Returns
     -------
@@ -334,6 +344,8 @@ def compare(
     plan = plan_comparison(
         envs, seeds, episodes, timesteps, jobs, out, models, quick, eval_seed, hyperparams_path, command
     )
+    check_backend(jobs, backend, address)
+    plan.backend, plan.address = backend, address
     return run_comparison(plan, log)
 
 
@@ -347,6 +359,8 @@ def write_results(
     eval_seed: int,
     command: str | None = None,
     log: Callable[[str], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Write comparison.csv / .json / .md and the plots; return the summaries."""
     say = log or (lambda message: None)

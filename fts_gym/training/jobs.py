@@ -1,10 +1,12 @@
-"""A small job-runner interface, so compare can fan out over local processes now and a cluster later.
+"""A small job-runner interface, so compare can fan out over local processes or a Ray cluster.
 
 A backend implements :meth:`JobRunner.submit` (returning a
 :class:`concurrent.futures.Future`) and :meth:`JobRunner.shutdown`; ``map``
 and the context manager come for free. Jobs are top-level picklable functions
 with picklable arguments, so any backend that can ship a function call to a
 worker (a process pool, Ray, Dask, a batch queue) can run them.
+:func:`make_runner` picks the backend for every command; the Ray one lives in
+:mod:`fts_gym.training.ray_runner` (imported only when asked for).
 
 Interrupts: leaving the context manager with an exception (Ctrl-C's
 ``KeyboardInterrupt`` among them) calls ``shutdown(wait=False)``, which for
@@ -142,8 +144,57 @@ def _die_with_parent() -> None:
             pass
 
 
-def make_runner(jobs: int) -> JobRunner:
-    """:class:`SerialRunner` for ``jobs == 1``, else :class:`LocalProcessRunner` with ``jobs`` workers."""
+#: Values of ``backend`` (``--backend``) accepted by :func:`make_runner`.
+BACKENDS = ("local", "ray")
+
+
+def make_runner(jobs: int, backend: str = "local", address: str | None = None) -> JobRunner:
+    """The runner of every command that runs many jobs (``--jobs``, ``--backend``, ``--address``).
+
+    Parameters
+    ----------
+    jobs : int
+        Local worker processes: :class:`SerialRunner` for 1, else
+        :class:`LocalProcessRunner`. With ``backend="ray"`` it must stay 1:
+        the cluster's CPUs set the parallelism there.
+    backend : {"local", "ray"}
+        ``"ray"``: :class:`~fts_gym.training.ray_runner.RayRunner` (needs the
+        ``distributed`` extra; ray is imported only then).
+    address : str, optional
+        Ray cluster address (``"auto"``, ``"ray://host:10001"``); only with
+        ``backend="ray"``, where ``None`` starts a local Ray instance.
+
+    Raises
+    ------
+    ValueError
+        An argument is out of range or they do not fit together.
+    """
+    check_backend(jobs, backend, address)
+    if backend == "ray":
+        from fts_gym.training.ray_runner import RayRunner
+
+        return RayRunner(address=address)
+    return SerialRunner() if jobs == 1 else LocalProcessRunner(jobs)
+
+
+def check_backend(jobs: int, backend: str = "local", address: str | None = None) -> None:
+    """Check the arguments of :func:`make_runner` without starting anything.
+
+    Raises
+    ------
+    ValueError
+        An argument is out of range or they do not fit together (the message names it).
+    """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
-    return SerialRunner() if jobs == 1 else LocalProcessRunner(jobs)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "ray" and jobs != 1:
+        raise ValueError(
+            f"jobs is the size of the local pool; with backend 'ray' the cluster's CPUs set the "
+            f"parallelism, so leave jobs at 1, got {jobs!r}"
+        )
+    if backend != "ray" and address is not None:
+        raise ValueError(
+            f"address is for backend 'ray' only, got address={address!r} with backend {backend!r}"
+        )
