@@ -493,7 +493,7 @@ def _add_compare(sub: Any) -> None:
         description=(
             "For each env: train (or reuse) PPO for each seed, evaluate the expert and every PPO seed on the same seeded "
             "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
-            "Jobs run in parallel over --jobs local processes. An interrupted comparison (Ctrl-C, a kill) is resumed "
+            "Jobs run in parallel over --jobs local processes, or as Ray tasks with --backend ray. An interrupted comparison (Ctrl-C, a kill) is resumed "
             "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
             "checkpoint, and comparison.json says which. SB3 .zip models in --models contain pickled objects: "
             "use only model folders you trust. Needs the 'train' and 'plot' extras."

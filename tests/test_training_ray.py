@@ -39,7 +39,7 @@ KILL_ENV = (
 
 @pytest.fixture(scope="module")
 def ray_instance() -> Any:
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     # The killing job below lives in this test module, which Ray workers cannot import: ship it by value.
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     yield ray

@@ -47,8 +47,8 @@ class RayRunner(JobRunner):
     ----------
     address : str, optional
         Cluster to connect to (``"auto"``: the one ``ray start`` runs on this
-        node; ``"ray://host:10001"``: a remote one). ``None`` starts a local
-        Ray instance on this machine. When Ray is already initialized in this
+        node; ``"ray://host:10001"``: a remote one). ``None`` starts a new local
+        Ray instance on this machine (even when ``ray start`` runs one: pass ``"auto"`` for that). When Ray is already initialized in this
         process (e.g. by a test), that instance is used and ``address`` is ignored.
     num_cpus : int
         CPUs reserved per job, and the torch / OpenMP threads it runs with.
@@ -92,7 +92,7 @@ class RayRunner(JobRunner):
         self._owns = not ray.is_initialized()
         if self._owns:
             if address is None:
-                ray.init(include_dashboard=False, log_to_driver=True)
+                ray.init(address="local", include_dashboard=False, log_to_driver=True)
             else:
                 ray.init(address=address, log_to_driver=True)
         self._task = ray.remote(_run_job).options(
@@ -176,8 +176,9 @@ class JobProgress:
     def finished(self, failed: bool, pending: int) -> None:
         """Count one finished job (``failed``: it raised)."""
         self.failed += int(failed)
+        running = min(pending, self.slots)
+        self._bar.set_postfix(running=running, queued=pending - running, failed=self.failed, refresh=False)
         self._bar.update(1)
-        self.refresh(pending)
 
     def close(self) -> None:
         """Close the bar."""
