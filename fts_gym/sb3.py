@@ -53,7 +53,9 @@ class VecEnvAdapter(VecEnv):
                 f"VecEnvAdapter needs autoreset_mode=AutoresetMode.SAME_STEP, got {base.autoreset_mode}; "
                 "use make_sb3_vec_env(env_id, n_envs) or gym.make_vec(..., autoreset_mode=AutoresetMode.SAME_STEP)"
             )
-        self.vector_env = base
+        # Step the env as given (vector wrappers such as SafetyFilterVector act); check and query the base.
+        self.vector_env = vector_env
+        self._base = base
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._actions: np.ndarray | None = None
 
@@ -83,14 +85,18 @@ class VecEnvAdapter(VecEnv):
         self._actions = None
         dones = terminated | truncated
         success = info["is_success"]
-        infos: list[dict[str, Any]] = [{"is_success": bool(s)} for s in success.tolist()]
+        infos: list[dict[str, Any]] = [
+            {"is_success": bool(s), "cost": float(c)} for s, c in zip(success.tolist(), info["cost"].tolist())
+        ]
         if dones.any():
             final_obs = info["final_obs"]
             final_success = info["final_info"]["is_success"]
+            final_cost = info["final_info"]["cost"]  # the ended step's cost (PPO-Lagrangian reads it)
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 infos[i]["is_success"] = bool(final_success[i])
+                infos[i]["cost"] = float(final_cost[i])
         return np.ascontiguousarray(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -105,7 +111,7 @@ class VecEnvAdapter(VecEnv):
         return list(indices)
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self.vector_env, attr_name)
+        value = getattr(self._base, attr_name)
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
@@ -121,7 +127,7 @@ class VecEnvAdapter(VecEnv):
         The sub-envs of a native vector env have no objects of their own: a
         method that would change one sub-env cannot be offered per index.
         """
-        result = getattr(self.vector_env.unwrapped_model, method_name)(*method_args, **method_kwargs)
+        result = getattr(self._base.unwrapped_model, method_name)(*method_args, **method_kwargs)
         return [result for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:

@@ -1,4 +1,4 @@
-"""Read ``train/hyperparams/ppo.yml`` (rl-zoo3 format) and turn one entry into PPO arguments.
+"""Read ``train/hyperparams/<algo>.yml`` (rl-zoo3 format) and turn one entry into the algorithm's arguments.
 
 The file is keyed by env id; each entry holds rl-zoo3's keys. Interpretation
 follows rl-zoo3's ``ExperimentManager`` so the same file works with
@@ -41,12 +41,16 @@ UNSUPPORTED_KEYS = (
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
 
-def default_hyperparams_path() -> Path:
-    """``train/hyperparams/ppo.yml`` of the source checkout (the package is installed editable)."""
-    return Path(__file__).resolve().parents[2] / "train" / "hyperparams" / "ppo.yml"
+def default_hyperparams_path(algo: str = "ppo") -> Path:
+    """``train/hyperparams/<algo>.yml`` of the source checkout (the package is installed editable)."""
+    from fts_gym.training.algorithms import algorithm
+
+    return Path(__file__).resolve().parents[2] / "train" / "hyperparams" / algorithm(algo).hyperparams_file
 
 
-def load_hyperparams_file(path: str | os.PathLike[str] | None = None) -> dict[str, dict[str, Any]]:
+def load_hyperparams_file(
+    path: str | os.PathLike[str] | None = None, algo: str = "ppo"
+) -> dict[str, dict[str, Any]]:
     """Parse the YAML file and return ``{env_id: raw entry}``.
 
     Raises
@@ -56,7 +60,7 @@ def load_hyperparams_file(path: str | os.PathLike[str] | None = None) -> dict[st
     """
     import yaml
 
-    p = Path(path) if path is not None else default_hyperparams_path()
+    p = Path(path) if path is not None else default_hyperparams_path(algo)
     if not p.is_file():
         raise ValueError(f"hyperparameter file {str(p)!r} does not exist (pass --hyperparams PATH)")
     try:
@@ -68,12 +72,14 @@ def load_hyperparams_file(path: str | os.PathLike[str] | None = None) -> dict[st
     return data
 
 
-def raw_hyperparams(env_id: str, path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """The raw (unprocessed) entry of ``env_id``; ``ValueError`` if the file has none."""
-    data = load_hyperparams_file(path)
+def raw_hyperparams(
+    env_id: str, path: str | os.PathLike[str] | None = None, algo: str = "ppo"
+) -> dict[str, Any]:
+    """The raw (unprocessed) entry of ``env_id`` in ``path`` (default: ``algo``'s file); ``ValueError`` if none."""
+    data = load_hyperparams_file(path, algo)
     if env_id not in data:
         raise ValueError(
-            f"no hyperparameters for {env_id!r} in {str(path or default_hyperparams_path())!r}; it has {sorted(data)}"
+            f"no hyperparameters for {env_id!r} in {str(path or default_hyperparams_path(algo))!r}; it has {sorted(data)}"
         )
     return copy.deepcopy(data[env_id])
 
@@ -94,6 +100,8 @@ class Hyperparams:
         ``VecNormalize`` keyword arguments, or ``None`` for no normalization.
     algo_kwargs : dict
         Everything else, ready for the algorithm's constructor (``policy`` included).
+    algo : str
+        The algorithm (:data:`fts_gym.training.algorithms.ALGORITHMS`) the entry is for.
     """
 
     raw: dict[str, Any]
@@ -101,11 +109,14 @@ class Hyperparams:
     n_timesteps: int
     normalize: dict[str, Any] | None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    algo: str = "ppo"
 
     @property
     def rollout_size(self) -> int:
-        """Env steps per PPO rollout: ``n_steps * n_envs`` (2048 * n_envs if ``n_steps`` is unset)."""
-        return int(self.raw.get("n_steps", 2048)) * self.n_envs
+        """Env steps per rollout: PPO ``n_steps * n_envs`` (``n_steps`` 2048 if unset), SAC ``train_freq * n_envs``."""
+        from fts_gym.training.algorithms import algorithm
+
+        return algorithm(self.algo).rollout_size(self.raw, self.n_envs)
 
 
 #: The ``torch.nn`` activation classes a ``policy_kwargs`` string may name as ``nn.<Name>``.
@@ -236,8 +247,8 @@ def linear_schedule(initial_value: float) -> Callable[[float], float]:
 NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
 
 
-def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparams:
-    """Turn a raw entry into :class:`Hyperparams` (rl-zoo3's preprocessing).
+def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "ppo") -> Hyperparams:
+    """Turn a raw entry for ``algo`` into :class:`Hyperparams` (rl-zoo3's preprocessing).
 
     Raises
     ------
@@ -260,12 +271,27 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters") -> Hyperparam
     for key in SCHEDULE_KEYS:
         if isinstance(hp.get(key), str):
             hp[key] = _schedule(hp[key], key, where)
-    n_steps = hp.get("n_steps", 2048)
-    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
-        raise ValueError(f"{where}: n_steps must be an integer >= 1, got {n_steps!r}")
+    from fts_gym.training.algorithms import algorithm
+
+    if algorithm(algo).on_policy:
+        n_steps = hp.get("n_steps", 2048)
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+            raise ValueError(f"{where}: n_steps must be an integer >= 1, got {n_steps!r}")
+    else:
+        try:
+            algorithm(algo).rollout_size(hp, n_envs)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        if isinstance(hp.get("train_freq"), list):
+            hp["train_freq"] = tuple(hp["train_freq"])
     hp.setdefault("policy", "MlpPolicy")
     return Hyperparams(
-        raw=copy.deepcopy(raw), n_envs=n_envs, n_timesteps=n_timesteps, normalize=normalize, algo_kwargs=hp
+        raw=copy.deepcopy(raw),
+        n_envs=n_envs,
+        n_timesteps=n_timesteps,
+        normalize=normalize,
+        algo_kwargs=hp,
+        algo=algo,
     )
 
 

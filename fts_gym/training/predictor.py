@@ -1,4 +1,4 @@
-"""A trained PPO model as a policy that takes raw env observations, like the experts."""
+"""A trained model (PPO, SAC, PPO-Lagrangian) as a policy that takes raw env observations, like the experts."""
 
 from __future__ import annotations
 
@@ -19,17 +19,30 @@ class NormalizedPredictor:
 
     Parameters
     ----------
-    model : stable_baselines3.PPO
+    model : stable_baselines3.PPO, SAC or PPOLagrangian
         The trained model.
     vecnormalize : VecNormalizeStats, VecNormalize or None
         The statistics saved beside the model (``None`` if training did not
         normalize): anything with ``norm_obs`` and ``normalize_obs``.
     name : str
         Label used in result tables.
+    algo : str
+        The algorithm that trained it (:data:`fts_gym.training.algorithms.ALGORITHMS`).
+    safety_filter : bool
+        It was trained behind the safety filter (evaluate it behind the filter too).
     """
 
-    def __init__(self, model: Any, vecnormalize: Any | None, name: str = "ppo") -> None:
+    def __init__(
+        self,
+        model: Any,
+        vecnormalize: Any | None,
+        name: str = "ppo",
+        algo: str = "ppo",
+        safety_filter: bool = False,
+    ) -> None:
         self.model = model
+        self.algo = algo
+        self.safety_filter = safety_filter
         self.vecnormalize = vecnormalize
         if vecnormalize is not None and hasattr(vecnormalize, "training"):
             vecnormalize.training = False
@@ -63,6 +76,10 @@ class NormalizedPredictor:
 def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> NormalizedPredictor:
     """Load the finished model of a run directory (``model.zip`` + ``vecnormalize.npz``).
 
+    The model class is the one of the algorithm the run's ``state.json`` records
+    (``algo``, ``"ppo"`` for runs made before there was a choice), from
+    :mod:`fts_gym.training.algorithms`: ``PPO``, ``SAC`` or ``PPOLagrangian``.
+
     The run must be complete: ``state.json`` says done and records the SHA-256
     of both files, which must match (so a model and statistics from different
     steps are never paired). The statistics are plain arrays; ``model.zip`` is
@@ -71,11 +88,11 @@ def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> 
     Raises
     ------
     ValueError
-        The directory holds no finished model, or its files do not match.
+        The directory holds no finished model, its files do not match, or it records an unknown algo.
     """
     import torch
-    from stable_baselines3 import PPO
 
+    from fts_gym.training.algorithms import algorithm
     from fts_gym.training.rundir import final_model
     from fts_gym.training.vecnorm import VecNormalizeStats
 
@@ -87,6 +104,12 @@ def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> 
             f"no finished model in {str(path)!r} (model.zip with a state.json whose digests match; "
             "run or resume `fts-gym train` first)"
         )
-    model = PPO.load(str(done.model_path), device="cpu")
+    algo = done.state.get("algo", "ppo")
+    try:
+        spec = algorithm(algo)
+    except ValueError as exc:
+        raise ValueError(f"run {str(path)!r}: {exc}") from None
+    model = spec.model_class().load(str(done.model_path), device="cpu")
     vecnorm = VecNormalizeStats.load(done.vecnormalize_path) if done.vecnormalize_path.is_file() else None
-    return NormalizedPredictor(model, vecnorm, name or f"ppo[{path.name}]")
+    filtered = bool(done.state.get("safety_filter", False))
+    return NormalizedPredictor(model, vecnorm, name or f"{algo}[{path.name}]", algo, filtered)

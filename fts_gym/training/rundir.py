@@ -3,15 +3,19 @@
 Run directory layout (``run_dir = out / <env name> / seed_<S>``)::
 
     config.json                 env id, algo, seed, total_timesteps, raw hyperparameters
-    checkpoints/step_<N>/       model.zip, vecnormalize.npz, state.json   (one per checkpoint)
+    checkpoints/step_<N>/       model.zip, vecnormalize.npz, state.json   (one per checkpoint;
+                                SAC's also replay_buffer.npz, its replay buffer as plain arrays)
     model.zip, vecnormalize.npz the final model and its VecNormalize statistics
     state.json                  {"status": "done", "num_timesteps": ..., "files": {name: sha256}, ...}
     curve.csv                   learning curve: training-episode return and success per rollout
 
+Runs of other learners than plain PPO live in ``out / <env name> / <learner> / seed_<S>``
+(``<learner>`` such as ``sac`` or ``ppo+filter``).
+
 Every file is written atomically (temporary file, fsync, ``os.replace``). A
 checkpoint is built as ``checkpoints/.tmp_step_<N>_<pid>`` and renamed when
-complete. Each ``state.json`` (written last) records the SHA-256 of the model
-and statistics beside it, and a checkpoint or final model counts only when those
+complete. Each ``state.json`` (written last) records the SHA-256 of the model,
+statistics and replay buffer beside it, and a checkpoint or final model counts only when those
 digests match, so files from different steps (a kill while the final files are
 copied) are never paired: such a run is simply not finished, and ``--resume``
 finishes it again from its newest checkpoint.
@@ -36,12 +40,18 @@ from fts_gym.training.vecnorm import STATS_FILE
 
 CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")
 #: Files of a finished run that a fresh start removes (a stale, unverifiable run).
-FINAL_FILES = ("state.json", "model.zip", STATS_FILE, "curve.csv", "vecnormalize.pkl")
+#: An off-policy checkpoint's replay buffer (npz of plain arrays, never pickled; see ``session``).
+REPLAY_FILE = "replay_buffer.npz"
+#: Files of a finished run that a fresh start removes (a stale, unverifiable run).
+FINAL_FILES = ("state.json", "model.zip", STATS_FILE, REPLAY_FILE, "curve.csv", "vecnormalize.pkl")
+#: The files a ``state.json`` may vouch for.
+DIGESTED_FILES = ("model.zip", STATS_FILE, REPLAY_FILE)
 
 
-def run_dir_for(out: str | os.PathLike[str], env_id: str, seed: int) -> Path:
-    """The run directory of ``env_id`` and ``seed`` under ``out``."""
-    return Path(out) / short_name(env_id) / f"seed_{seed}"
+def run_dir_for(out: str | os.PathLike[str], env_id: str, seed: int, learner: str = "ppo") -> Path:
+    """The run directory of ``env_id``, ``seed`` and ``learner`` under ``out`` (PPO's without a learner level)."""
+    base = Path(out) / short_name(env_id)
+    return (base if learner == "ppo" else base / learner) / f"seed_{seed}"
 
 
 def round_to_rollouts(timesteps: int, rollout_size: int) -> int:
@@ -72,6 +82,11 @@ class Checkpoint:
         """``vecnormalize.npz`` of this checkpoint (absent when training did not normalize)."""
         return self.path / STATS_FILE
 
+    @property
+    def replay_buffer_path(self) -> Path:
+        """``replay_buffer.npz`` of an off-policy checkpoint (absent for PPO and in the final files)."""
+        return self.path / REPLAY_FILE
+
 
 def read_verified_state(path: Path) -> dict[str, Any] | None:
     """``state.json`` of a checkpoint or run directory if it and every file it lists are intact, else ``None``."""
@@ -85,14 +100,14 @@ def read_verified_state(path: Path) -> dict[str, Any] | None:
     if not isinstance(files, dict) or "model.zip" not in files:
         return None
     for name, digest in files.items():
-        if name not in ("model.zip", STATS_FILE):
+        if name not in DIGESTED_FILES:
             return None
         try:
             if sha256((path / name).read_bytes()) != digest:
                 return None
         except OSError:
             return None
-    if STATS_FILE not in files and (path / STATS_FILE).exists():
+    if any(name not in files and (path / name).exists() for name in (STATS_FILE, REPLAY_FILE)):
         return None
     return state
 
@@ -126,19 +141,32 @@ def newest_checkpoint(run_dir: str | os.PathLike[str]) -> Checkpoint | None:
     return max(candidates, key=lambda c: c.num_timesteps) if candidates else None
 
 
-def _write_files(directory: Path, model_zip: bytes, stats: bytes | None, state: dict[str, Any]) -> None:
-    """Model, statistics, then ``state.json`` with their digests (the last write marks completion)."""
+def _write_files(
+    directory: Path,
+    model_zip: bytes,
+    stats: bytes | None,
+    state: dict[str, Any],
+    replay: bytes | None = None,
+) -> None:
+    """Model, statistics, replay buffer, then ``state.json`` with their digests (the last write marks completion)."""
     atomic_write_bytes(directory / "model.zip", model_zip)
     files = {"model.zip": sha256(model_zip)}
-    if stats is not None:
-        atomic_write_bytes(directory / STATS_FILE, stats)
-        files[STATS_FILE] = sha256(stats)
-    elif (directory / STATS_FILE).exists():
-        (directory / STATS_FILE).unlink()
+    for name, data in ((STATS_FILE, stats), (REPLAY_FILE, replay)):
+        if data is not None:
+            atomic_write_bytes(directory / name, data)
+            files[name] = sha256(data)
+        elif (directory / name).exists():
+            (directory / name).unlink()
     atomic_write_json(directory / "state.json", dict(state, files=files))
 
 
-def save_checkpoint(run_dir: Path, model_zip: bytes, stats: bytes | None, state: dict[str, Any]) -> Path:
+def save_checkpoint(
+    run_dir: Path,
+    model_zip: bytes,
+    stats: bytes | None,
+    state: dict[str, Any],
+    replay: bytes | None = None,
+) -> Path:
     """Write ``checkpoints/step_<N>`` (built under a temporary name, then renamed into place)."""
     root = run_dir / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
@@ -147,7 +175,7 @@ def save_checkpoint(run_dir: Path, model_zip: bytes, stats: bytes | None, state:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
-    _write_files(tmp, model_zip, stats, state)
+    _write_files(tmp, model_zip, stats, state, replay)
     fsync_dir(tmp)
     if final.exists():  # an unverifiable leftover of the same step (verified ones are never rewritten)
         shutil.rmtree(final)
@@ -157,7 +185,10 @@ def save_checkpoint(run_dir: Path, model_zip: bytes, stats: bytes | None, state:
 
 
 def finish(run_dir: Path, checkpoint: Checkpoint, extra: dict[str, Any]) -> Checkpoint:
-    """Copy a checkpoint to the run's final files; ``state.json`` (status done, digests) is removed first and written last."""
+    """Copy a checkpoint to the run's final files; ``state.json`` (status done, digests) is removed first and written last.
+
+    The replay buffer stays in the checkpoint (evaluation does not need it; a resume continues from the checkpoint).
+    """
     (run_dir / "state.json").unlink(missing_ok=True)
     fsync_dir(run_dir)
     stats = checkpoint.vecnormalize_path.read_bytes() if checkpoint.vecnormalize_path.is_file() else None

@@ -2,12 +2,14 @@
 
 Every segment after the first starts from the checkpoint just written, exactly
 as ``--resume`` does (:func:`model_from_checkpoint`), so an interrupted and
-resumed run is the uninterrupted run bit for bit.
+resumed run is the uninterrupted run bit for bit. The model class comes from
+:mod:`fts_gym.training.algorithms`; an off-policy model's replay buffer is saved
+with each checkpoint as plain arrays (:func:`replay_buffer_bytes`, never pickled)
+and restored at the next segment, which is what makes SAC's resume exact.
 """
 
 from __future__ import annotations
 
-import functools
 import importlib.util
 import io
 import time
@@ -19,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fts_gym._io import atomic_write_json
+from fts_gym.training.algorithms import algorithm
 from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
 from fts_gym.training.vecnorm import VecNormalizeStats
 
@@ -27,36 +30,55 @@ if TYPE_CHECKING:
 
 
 # ---------------------------------------------------------------------- 2. start or resume
-@functools.lru_cache(maxsize=1)
-def _ppo_class() -> Any:
-    """PPO whose schedules see the whole budget while ``learn`` runs one segment."""
-    from stable_baselines3 import PPO
+def _training_class(plan: RunPlan) -> Any:
+    """The plan's algorithm, with schedules that see the whole budget while ``learn`` runs one segment."""
+    return algorithm(plan.algo).training_class()
 
-    class BudgetPPO(PPO):
-        budget: int | None = None
 
-        def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
-            super()._update_current_progress_remaining(num_timesteps, self.budget or total_timesteps)
+def _native_vec_env(plan: RunPlan, seed: int) -> Any:
+    """The native vector env as an SB3 VecEnv (behind ``SafetyFilterVector`` when planned), seeded ``seed``."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+    from stable_baselines3.common.vec_env import VecMonitor
 
-        def _excluded_save_params(self) -> list[str]:
-            return [*super()._excluded_save_params(), "budget"]
+    from fts_gym.sb3 import VecEnvAdapter, make_sb3_vec_env
 
-    return BudgetPPO
+    if not plan.safety_filter:
+        return VecMonitor(make_sb3_vec_env(plan.env_id, n_envs=plan.hp.n_envs, seed=seed, **plan.env_kwargs))
+    from fts_gym.wrappers import SafetyFilterVector
+
+    native: Any = gym.make_vec(
+        plan.env_id,
+        num_envs=plan.hp.n_envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        **plan.env_kwargs,
+    )
+    adapter = VecEnvAdapter(SafetyFilterVector(native))
+    adapter.seed(seed)
+    return VecMonitor(adapter)
 
 
 def _make_env(plan: RunPlan, seed: int, stats: VecNormalizeStats | None) -> Any:
     """SB3 training envs seeded ``seed``: ``make_vec_env`` of single envs or the native vector env, normalized as planned."""
     venv: Any
     if plan.vector:
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        from fts_gym.sb3 import make_sb3_vec_env
-
-        venv = VecMonitor(make_sb3_vec_env(plan.env_id, n_envs=plan.hp.n_envs, seed=seed, **plan.env_kwargs))
+        venv = _native_vec_env(plan, seed)
     else:
         from stable_baselines3.common.env_util import make_vec_env
 
-        venv = make_vec_env(plan.env_id, n_envs=plan.hp.n_envs, seed=seed, env_kwargs=plan.env_kwargs or None)
+        wrapper: Any = None
+        if plan.safety_filter:
+            from fts_gym.wrappers import SafetyFilter
+
+            wrapper = SafetyFilter
+        venv = make_vec_env(
+            plan.env_id,
+            n_envs=plan.hp.n_envs,
+            seed=seed,
+            env_kwargs=plan.env_kwargs or None,
+            wrapper_class=wrapper,
+        )
     if stats is not None:
         return stats.wrap(venv)
     if plan.hp.normalize is not None:
@@ -71,7 +93,7 @@ def _quiet_logger(model: Any, plan: RunPlan) -> None:
     from stable_baselines3.common.logger import Logger, configure
 
     if importlib.util.find_spec("tensorboard") is not None:
-        model.set_logger(configure(str(plan.run_dir / "tb" / "ppo"), ["tensorboard"]))
+        model.set_logger(configure(str(plan.run_dir / "tb" / plan.algo), ["tensorboard"]))
     else:
         model.set_logger(Logger(folder=None, output_formats=[]))
 
@@ -83,11 +105,48 @@ def _fresh_model(plan: RunPlan) -> Any:
     except (ValueError, TypeError) as exc:
         raise ValueError(f"env {plan.env_id} with env_kwargs {plan.env_kwargs!r}: {exc}") from None
     try:
-        model = _ppo_class()(env=venv, seed=plan.seed, verbose=0, device="cpu", **plan.hp.algo_kwargs)
+        model = _training_class(plan)(
+            env=venv, seed=plan.seed, verbose=0, device="cpu", **plan.hp.algo_kwargs
+        )
     except (ValueError, TypeError, AssertionError) as exc:
         venv.close()
-        raise ValueError(f"hyperparameters of {plan.env_id} rejected by PPO: {exc}") from None
+        raise ValueError(f"hyperparameters of {plan.env_id} rejected by {plan.algo}: {exc}") from None
     return model
+
+
+#: The arrays of an SB3 ``ReplayBuffer`` saved with an off-policy checkpoint (rows ``[:pos]`` unless full).
+REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def replay_buffer_bytes(buffer: Any) -> bytes:
+    """An SB3 ``ReplayBuffer`` as an uncompressed npz of plain arrays (its filled rows, ``pos`` and ``full``)."""
+    rows = buffer.buffer_size if buffer.full else buffer.pos
+    arrays = {name: np.ascontiguousarray(getattr(buffer, name)[:rows]) for name in REPLAY_ARRAYS}
+    out = io.BytesIO()
+    np.savez(out, pos=np.int64(buffer.pos), full=np.bool_(buffer.full), **arrays)
+    return out.getvalue()
+
+
+def restore_replay_buffer(buffer: Any, path: Any) -> None:
+    """Fill a fresh SB3 ``ReplayBuffer`` from :func:`replay_buffer_bytes`' file (``allow_pickle=False``).
+
+    Raises
+    ------
+    ValueError
+        The file's arrays do not fit the buffer (another buffer size, space or env count).
+    """
+    with np.load(path, allow_pickle=False) as data:
+        pos, full = int(data["pos"]), bool(data["full"])
+        rows = buffer.buffer_size if full else pos
+        for name in REPLAY_ARRAYS:
+            target, saved = getattr(buffer, name), data[name]
+            if saved.shape != (rows, *target.shape[1:]) or saved.dtype != target.dtype:
+                raise ValueError(
+                    f"replay buffer {str(path)!r}: {name} has shape {saved.shape} {saved.dtype}, "
+                    f"expected {(rows, *target.shape[1:])} {target.dtype}"
+                )
+            target[:rows] = saved
+    buffer.pos, buffer.full = pos, full
 
 
 def model_from_checkpoint(plan: RunPlan, checkpoint: Checkpoint) -> Any:
@@ -99,7 +158,9 @@ def model_from_checkpoint(plan: RunPlan, checkpoint: Checkpoint) -> Any:
     )
     segment_seed = plan.seed + checkpoint.num_timesteps
     venv = _make_env(plan, segment_seed, stats)
-    model = _ppo_class().load(str(checkpoint.model_path), env=venv, device="cpu")
+    model = _training_class(plan).load(str(checkpoint.model_path), env=venv, device="cpu")
+    if checkpoint.replay_buffer_path.is_file() and getattr(model, "replay_buffer", None) is not None:
+        restore_replay_buffer(model.replay_buffer, checkpoint.replay_buffer_path)
     model.num_timesteps = checkpoint.num_timesteps
     model.set_random_seed(segment_seed)
     window = model._stats_window_size
@@ -155,13 +216,20 @@ def start_or_resume(plan: RunPlan, log: Callable[[str], None] | None = None) -> 
 
 
 # ---------------------------------------------------------------------- 3. train
-def _curve_callback(curve: list[dict[str, float]]) -> Any:
+#: Env steps between learning-curve rows of an off-policy learner (PPO: one row per rollout).
+OFF_POLICY_CURVE_INTERVAL = 2048
+
+
+def _curve_callback(curve: list[dict[str, float]], interval: int = 1) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Curve(BaseCallback):
-        """Record the training episodes' mean return, length and success at each rollout end."""
+        """Record the training episodes' mean return, length and success at a rollout end every ``interval`` steps."""
 
         def _on_rollout_end(self) -> None:
+            steps = int(self.model.num_timesteps)
+            if curve and steps // interval <= int(curve[-1]["num_timesteps"]) // interval:
+                return
             infos = list(self.model.ep_info_buffer or [])
             successes = list(self.model.ep_success_buffer or [])
             curve.append(
@@ -198,8 +266,15 @@ def _save(session: Session) -> Checkpoint:
     session.model.save(buffer)
     vecnorm = session.model.get_vec_normalize_env()
     stats = VecNormalizeStats.from_vecnormalize(vecnorm).to_bytes() if vecnorm is not None else None
+    replay = getattr(session.model, "replay_buffer", None)
     state = _checkpoint_state(session)
-    path = save_checkpoint(session.plan.run_dir, buffer.getvalue(), stats, state)
+    path = save_checkpoint(
+        session.plan.run_dir,
+        buffer.getvalue(),
+        stats,
+        state,
+        None if replay is None else replay_buffer_bytes(replay),
+    )
     return Checkpoint(path, state["num_timesteps"], dict(state))
 
 
@@ -213,10 +288,12 @@ def run_segments(session: Session, log: Callable[[str], None] | None = None) -> 
         started = time.perf_counter()
         session.model.learn(
             total_timesteps=end - done,
-            callback=_curve_callback(session.curve),
+            callback=_curve_callback(
+                session.curve, 1 if algorithm(plan.algo).on_policy else OFF_POLICY_CURVE_INTERVAL
+            ),
             reset_num_timesteps=False,
             progress_bar=plan.progress_bar,
-            tb_log_name="ppo",
+            tb_log_name=plan.algo,
         )
         session.wall_time += time.perf_counter() - started
         checkpoint = _save(session)

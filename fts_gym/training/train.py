@@ -1,4 +1,8 @@
-"""Train PPO on an fts_gym env with crash-safe checkpoints and ``--resume``.
+"""Train PPO, SAC or PPO-Lagrangian on an fts_gym env with crash-safe checkpoints and ``--resume``.
+
+The algorithms: :mod:`fts_gym.training.algorithms` (one registry); each reads
+``train/hyperparams/<algo>.yml``. ``safety_filter`` trains behind
+:class:`fts_gym.wrappers.SafetyFilter` (ObstacleReaching only).
 
 :func:`train` runs four steps, each a function of its own:
 
@@ -17,7 +21,9 @@ are loaded from the checkpoint just written, fresh envs are seeded with
 same number. A run resumed after a kill therefore continues bit for bit as the
 uninterrupted run does, and gives the same model. Each segment ends on a whole
 rollout, whose last value PPO bootstraps, so cutting episodes there costs
-nothing but an unlogged partial episode. The learning-rate and clip schedules
+nothing but an unlogged partial episode (SAC: on a whole ``train_freq`` step,
+with its replay buffer saved beside the model as plain arrays, so SAC resumes
+bit for bit too). The learning-rate and clip schedules
 run over the whole budget (not the segment).
 
 The layout of a run directory and how completeness is checked: :mod:`fts_gym.training.rundir`.
@@ -36,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._io import check_writable_dir
+from fts_gym.training.algorithms import ALGOS, Learner, algorithm, check_filter_env
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 from fts_gym.training.rundir import (
     CURVE_FIELDS,
@@ -67,7 +74,6 @@ __all__ = [
     "train",
 ]
 
-ALGOS = ("ppo",)
 #: Budget of ``--quick`` (env steps per run, rounded up to whole rollouts).
 QUICK_TIMESTEPS = 60_000
 #: Checkpoints per run when no interval is given.
@@ -120,6 +126,12 @@ class RunPlan:
     vector: bool
     start: Checkpoint | None
     progress_bar: bool = False
+    safety_filter: bool = False
+
+    @property
+    def learner(self) -> Learner:
+        """The algorithm and whether the safety filter wraps the envs."""
+        return Learner(self.algo, self.safety_filter)
 
     @property
     def base_state(self) -> dict[str, Any]:
@@ -132,6 +144,7 @@ class RunPlan:
             "env_kwargs": self.env_kwargs,
             "vector": self.vector,
             "checkpoint_every": self.every,
+            "safety_filter": self.safety_filter,
         }
 
     @property
@@ -151,8 +164,7 @@ def _check_arguments(env_id: str, algo: str, timesteps: Any, seed: Any, checkpoi
 
     if env_id not in ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algo {algo!r}; choose one of: {', '.join(ALGOS)}")
+    algorithm(algo)
     _check_whole("seed", seed, 0)
     if timesteps is not None:
         _check_whole("timesteps", timesteps, 1)
@@ -160,8 +172,8 @@ def _check_arguments(env_id: str, algo: str, timesteps: Any, seed: Any, checkpoi
         _check_whole("checkpoint_every", checkpoint_every, 1)
 
 
-def _recorded_settings(run_dir: Path) -> dict[str, Any]:
-    """``config.json`` of a run being resumed (its hyperparameters are parsed, never evaluated)."""
+def _recorded_settings(run_dir: Path, algo: str) -> dict[str, Any]:
+    """``config.json`` of a run of ``algo`` being resumed (its hyperparameters are parsed, never evaluated)."""
     import json
 
     try:
@@ -170,6 +182,10 @@ def _recorded_settings(run_dir: Path) -> dict[str, Any]:
         raise ValueError(f"cannot resume {str(run_dir)!r}: config.json is unreadable ({exc})") from None
     if not isinstance(config, dict) or not isinstance(config.get("hyperparams"), dict):
         raise ValueError(f"cannot resume {str(run_dir)!r}: config.json has no 'hyperparams' mapping")
+    if config.get("algo", "ppo") != algo:
+        raise ValueError(
+            f"cannot resume {str(run_dir)!r} with algo {algo!r}: it is a run of {config.get('algo')!r}"
+        )
     return config
 
 
@@ -209,6 +225,7 @@ def prepare(
     env_kwargs: dict[str, Any] | None = None,
     vector: bool = False,
     progress_bar: bool = False,
+    safety_filter: bool = False,
 ) -> RunPlan:
     """Check the arguments against the run directory and the hyperparameters; write nothing.
 
@@ -225,18 +242,22 @@ def prepare(
         ``resume`` in a directory with no run at all.
     """
     _check_arguments(env_id, algo, timesteps, seed, checkpoint_every)
-    run_dir = run_dir_for(out, env_id, seed)
+    if not isinstance(safety_filter, bool):
+        raise TypeError(f"safety_filter must be a bool, got {safety_filter!r}")
+    if safety_filter:
+        check_filter_env(env_id, env_kwargs)
+    run_dir = run_dir_for(out, env_id, seed, Learner(algo, safety_filter).name)
     check_writable_dir(run_dir, "run directory")
     start = _starting_checkpoint(run_dir, resume)
     recorded: dict[str, Any] = {}
     if start is not None:
-        recorded = _recorded_settings(run_dir)
+        recorded = _recorded_settings(run_dir, algo)
         raw, env_kwargs = recorded["hyperparams"], recorded.get("env_kwargs") or env_kwargs
         vector = bool(recorded.get("vector", vector))
     else:
-        raw = raw_hyperparams(env_id, hyperparams_path)
+        raw = raw_hyperparams(env_id, hyperparams_path, algo)
         raw.update(hyperparams or {})
-    hp = interpret(raw, where=f"hyperparameters of {env_id}")
+    hp = interpret(raw, where=f"{algo} hyperparameters of {env_id}", algo=algo)
     requested = timesteps or (
         QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps)
     )
@@ -262,6 +283,7 @@ def prepare(
         vector,
         start,
         progress_bar,
+        safety_filter,
     )
 
 
@@ -299,24 +321,26 @@ def train(
     env_kwargs: dict[str, Any] | None = None,
     log: Callable[[str], None] | None = None,
     vector: bool = False,
+    safety_filter: bool = False,
 ) -> TrainResult:
-    """Train (or resume training) PPO on ``env_id`` and save the model beside its VecNormalize statistics.
+    """Train (or resume training) a learner on ``env_id`` and save the model beside its VecNormalize statistics.
 
     Parameters
     ----------
     env_id : str
         A registered fts_gym id.
-    algo : {"ppo"}
-        The algorithm (only PPO is configured).
+    algo : {"ppo", "sac", "ppo_lagrangian"}
+        The algorithm (:data:`fts_gym.training.algorithms.ALGORITHMS`).
     timesteps : int, optional
         Total env steps; default ``n_timesteps`` of the hyperparameter file, or
         :data:`QUICK_TIMESTEPS` with ``quick``. Rounded up to whole rollouts
         (``n_steps * n_envs``).
     seed : int
-        Seed of PPO and of the training envs (``0 <= seed``, and
+        Seed of the algorithm and of the training envs (``0 <= seed``, and
         ``seed + timesteps + n_envs < 2**32``).
     out : path-like
-        Parent directory; the run lives in ``out/<env name>/seed_<seed>``.
+        Parent directory; the run lives in ``out/<env name>/seed_<seed>`` (PPO) or
+        ``out/<env name>/<learner>/seed_<seed>`` (``sac``, ``ppo+filter``, ...).
     resume : bool
         Continue from the newest complete checkpoint of an interrupted run
         (a finished run with the same total is returned as is; a directory with
@@ -324,7 +348,7 @@ def train(
     quick : bool
         Small budget for smoke tests.
     hyperparams_path : path-like, optional
-        The rl-zoo3 YAML file (default ``train/hyperparams/ppo.yml``).
+        The rl-zoo3 YAML file (default ``train/hyperparams/<algo>.yml``).
     hyperparams : dict, optional
         Raw entry overriding single keys of the file's entry for ``env_id``.
     checkpoint_every : int, optional
@@ -340,6 +364,8 @@ def train(
         Train on the native vector env (:mod:`fts_gym.sb3` adapter, with
         ``VecMonitor``) instead of ``make_vec_env`` of single envs. The same
         physics and seeds per sub-env; a resumed run keeps its choice.
+    safety_filter : bool
+        Train behind the safety filter (ObstacleReaching only; a ValueError elsewhere).
 
     Returns
     -------
@@ -371,6 +397,7 @@ def train(
         env_kwargs=env_kwargs,
         vector=vector,
         progress_bar=progress_bar,
+        safety_filter=safety_filter,
     )
     return train_planned(plan, say)
 
