@@ -370,7 +370,16 @@ def _add_train(sub: Any) -> None:
         ),
     )
     p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
-    p.add_argument("--algo", default="ppo", help="algorithm (only ppo is configured)")
+    p.add_argument(
+        "--algo",
+        default="ppo",
+        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="train behind the safety filter (ObstacleReaching only); the run goes to OUT/<env>/<algo>+filter/seed_<S>",
+    )
     p.add_argument(
         "--timesteps",
         default=None,
@@ -394,7 +403,7 @@ def _add_train(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
     )
     p.add_argument(
         "--checkpoint-every",
@@ -413,8 +422,10 @@ def _add_train(sub: Any) -> None:
 
 def _run_train(args: argparse.Namespace) -> int:
     (env_id,) = _resolve_env_ids(args.env_id)
-    if args.algo != "ppo":
-        raise UsageError(f"unknown --algo {args.algo!r}; only 'ppo' is configured")
+    from fts_gym.training.algorithms import ALGOS
+
+    if args.algo not in ALGOS:
+        raise UsageError(f"unknown --algo {args.algo!r}; choose one of: {', '.join(ALGOS)}")
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     seed = _int_option("--seed", args.seed, 0)
     every = (
@@ -441,6 +452,7 @@ def _run_train(args: argparse.Namespace) -> int:
             checkpoint_every=every,
             vector=args.vector,
             progress_bar=not args.no_progress and sys.stderr.isatty(),
+            safety_filter=args.safety_filter,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)
@@ -459,7 +471,7 @@ def _compare_command(args: argparse.Namespace) -> str:
     parts = ["fts-gym compare"]
     if args.envs != ["all"]:
         parts.append("--envs " + " ".join(args.envs))
-    for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
+    for flag in ("algos", "seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
         value = getattr(args, flag)
         defaults = (
             ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
@@ -467,9 +479,12 @@ def _compare_command(args: argparse.Namespace) -> str:
         if (
             value is not None
             and not (flag == "jobs" and value == "1")
+            and not (flag == "algos" and value == "ppo")
             and not (flag in ("out", "models") and value in defaults)
         ):
             parts.append(f"--{flag} {value}")
+    if args.safety_filter:
+        parts.append("--safety-filter")
     if args.quick:
         parts.append("--quick")
     return " ".join(parts)
@@ -492,10 +507,22 @@ def _add_compare(sub: Any) -> None:
         "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
     )
     p.add_argument(
+        "--algos",
+        default="ppo",
+        metavar="LIST",
+        help="comma-separated learners: ppo, sac, ppo_lagrangian, each optionally +filter, e.g. ppo,sac,ppo+filter "
+        "(default ppo; +filter learners run on ObstacleReaching only)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="add each learner's +filter variant, and the expert behind the filter (ObstacleReaching only)",
+    )
+    p.add_argument(
         "--seeds",
         default=None,
         metavar="LIST",
-        help="comma-separated PPO training seeds (default 0,1,2,3,4; 0,1 with --quick)",
+        help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
     )
     p.add_argument(
         "--episodes",
@@ -529,7 +556,7 @@ def _add_compare(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
     )
     p.set_defaults(func=_run_compare)
 
@@ -569,11 +596,13 @@ def _run_compare(args: argparse.Namespace) -> int:
             quick=args.quick,
             hyperparams_path=args.hyperparams,
             command=_compare_command(args),
+            algos=[a.strip() for a in args.algos.split(",") if a.strip()],
+            safety_filter=args.safety_filter,
         )
     result = run_comparison(plan, log=stderr_log)
     for env_id, per_policy in result["summaries"].items():
         cells = []
-        for name in ("expert", "ppo"):
+        for name in ("expert", "expert+filter", *plan.learners):
             if name in per_policy:
                 s = per_policy[name]
                 cells.append(

@@ -1,12 +1,19 @@
-"""Expert versus PPO on the same seeded initial states: ``fts-gym compare``.
+"""Expert versus learners (PPO, SAC, PPO-Lagrangian, ... + filter) on the same seeded initial states: ``fts-gym compare``.
 
-For every env and training seed, a job trains PPO (or reuses a finished run
-with the same hyperparameters and budget, or resumes an interrupted one) and
-evaluates it deterministically through :class:`~fts_gym.training.predictor.NormalizedPredictor`;
-another job evaluates the expert. Every policy is evaluated with
+For every env, learner and training seed, a job trains the learner (or reuses
+a finished run with the same hyperparameters and budget, or resumes an
+interrupted one) and evaluates it deterministically through
+:class:`~fts_gym.training.predictor.NormalizedPredictor`; another job evaluates
+the expert. A learner is an algorithm of :mod:`fts_gym.training.algorithms`
+(``"ppo"``, ``"sac"``, ``"ppo_lagrangian"``), optionally with ``"+filter"``:
+trained and evaluated behind :class:`fts_gym.wrappers.SafetyFilter`. Filtered
+learners run only on the envs with the paper's obstacle (ObstacleReaching), and
+there the expert is also evaluated behind the filter (kind ``"expert+filter"``). Every policy is evaluated with
 :func:`fts_gym.evaluation.evaluate` and the same ``eval_seed``, so episode ``i``
 of every policy starts from the same initial state (reset seed ``eval_seed + i``)
 and the metrics are those of :mod:`fts_gym.evaluation`, one definition for all.
+
+The jobs and :class:`PolicyRun`: :mod:`fts_gym.training.compare_jobs`.
 
 Outputs in ``out``: ``comparison.csv`` (one row per env x policy x episode),
 ``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert and
@@ -15,9 +22,6 @@ PPO side by side), ``time_to_goal.png`` and ``learning_curves.png``.
 
 from __future__ import annotations
 
-import hashlib
-import json
-import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -40,96 +44,27 @@ from fts_gym.evaluation.reporting import (
     write_comparison_csv,
     write_plots,
 )
+from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
+from fts_gym.training.compare_jobs import (
+    EXPERT_FILTER,
+    PolicyRun,
+    _spec_learner,
+    _train_arguments,
+    expert_job,
+    models_dir_for,
+    train_and_evaluate_job,
+)
 from fts_gym.training.jobs import make_runner
-from fts_gym.training.rundir import final_model, newest_checkpoint, round_to_rollouts, run_dir_for
-from fts_gym.training.train import QUICK_TIMESTEPS, train
+from fts_gym.training.rundir import round_to_rollouts
+from fts_gym.training.train import QUICK_TIMESTEPS
 
 #: Seed of episode 0 of every evaluation (far from the training seeds' env seeds).
 EVAL_SEED = 1_000_000
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 DEFAULT_EPISODES = 100
+DEFAULT_ALGOS = ("ppo",)
 QUICK_SEEDS = (0, 1)
 QUICK_EPISODES = 10
-
-
-@dataclass
-class PolicyRun:
-    """Evaluated episodes of one policy on one env (and, for PPO, its training record)."""
-
-    env_id: str
-    policy: str
-    kind: str
-    episodes: list[Any]
-    train_seed: int | None = None
-    train_timesteps: int | None = None
-    curve: list[dict[str, float]] = field(default_factory=list)
-    train_wall_time: float | None = None
-    run_dir: str | None = None
-    #: Steps of the checkpoint this session resumed from (``None``: trained from scratch or reused).
-    resumed_from: int | None = None
-    #: The finished run was found on disk and only evaluated.
-    reused: bool = False
-
-
-# ---------------------------------------------------------------------- jobs (top-level: picklable)
-def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
-    """Where compare keeps the runs of one env: keyed by budget and a hash of the hyperparameters.
-
-    A finished run is reused only when it was trained with exactly these
-    hyperparameters and this budget.
-    """
-    digest = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    return Path(models) / f"{total}steps-{digest}"
-
-
-def _train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
-    """``train`` arguments of a job: resume when the run has a checkpoint, else (re)start it."""
-    run_dir = run_dir_for(spec["models_out"], spec["env_id"], spec["seed"])
-    return dict(
-        timesteps=spec["total"],
-        seed=spec["seed"],
-        out=spec["models_out"],
-        resume=newest_checkpoint(run_dir) is not None,
-        hyperparams_path=spec.get("hyperparams_path"),
-        progress_bar=False,
-    )
-
-
-def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
-    """Train (or reuse / resume / restart) one PPO seed, then evaluate it on the paired episodes."""
-    import torch
-
-    from fts_gym.evaluation import evaluate
-    from fts_gym.training.predictor import load_predictor
-
-    torch.set_num_threads(1)
-    env_id, seed = spec["env_id"], spec["seed"]
-    run_dir = run_dir_for(spec["models_out"], env_id, seed)
-    done = final_model(run_dir)
-    if done is not None and done.num_timesteps >= spec["total"]:
-        curve = list(done.state.get("curve", []))
-        wall, steps, resumed_from = float(done.state.get("wall_time", math.nan)), done.num_timesteps, None
-    else:
-        result = train(env_id, **_train_arguments(spec))
-        curve, wall, steps, resumed_from = (
-            result.curve,
-            result.wall_time,
-            result.num_timesteps,
-            result.resumed_from,
-        )
-    predictor = load_predictor(run_dir, name=f"ppo_seed{seed}")
-    episodes = evaluate(predictor, env_id, spec["episodes"], seed=spec["eval_seed"])
-    run = PolicyRun(env_id, f"ppo_seed{seed}", "ppo", episodes, seed, steps, curve, wall, str(run_dir))
-    run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
-    return run
-
-
-def expert_job(spec: dict[str, Any]) -> PolicyRun:
-    """Evaluate the expert of one env on the paired episodes."""
-    from fts_gym.evaluation import evaluate_expert
-
-    episodes = evaluate_expert(spec["env_id"], spec["episodes"], seed=spec["eval_seed"])
-    return PolicyRun(spec["env_id"], "expert", "expert", episodes)
 
 
 # ---------------------------------------------------------------------- compare: plan, run, write
@@ -145,6 +80,10 @@ class ComparePlan:
     out: Path
     specs: list[dict[str, Any]]
     command: str | None = None
+    #: Learner kinds in table order (``"ppo"``, ``"sac"``, ``"ppo+filter"``, ...).
+    learners: list[str] = field(default_factory=lambda: list(DEFAULT_ALGOS))
+    #: Envs where the expert is also evaluated behind the safety filter.
+    filter_envs: list[str] = field(default_factory=list)
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -157,8 +96,9 @@ def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) ->
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
-def _ppo_specs(
+def _learner_specs(
     env_id: str,
+    learner: Learner,
     seeds: list[int],
     common: dict[str, Any],
     timesteps: int | None,
@@ -169,12 +109,23 @@ def _ppo_specs(
     from fts_gym.training.hyperparams import interpret, raw_hyperparams
     from fts_gym.training.train import prepare
 
-    raw = raw_hyperparams(env_id, common["hyperparams_path"])
-    hp = interpret(raw, where=f"hyperparameters of {env_id}")
+    raw = raw_hyperparams(env_id, common["hyperparams_path"], learner.algo)
+    hp = interpret(raw, where=f"{learner.algo} hyperparameters of {env_id}", algo=learner.algo)
     requested = timesteps if timesteps is not None else (QUICK_TIMESTEPS if quick else hp.n_timesteps)
     total = round_to_rollouts(requested, hp.rollout_size)
     models_out = str(models_dir_for(models, env_id, raw, total))
-    specs = [dict(common, env_id=env_id, seed=seed, total=total, models_out=models_out) for seed in seeds]
+    specs = [
+        dict(
+            common,
+            env_id=env_id,
+            seed=seed,
+            total=total,
+            models_out=models_out,
+            algo=learner.algo,
+            safety_filter=learner.safety_filter,
+        )
+        for seed in seeds
+    ]
     for spec in specs:
         prepare(env_id, **{k: v for k, v in _train_arguments(spec).items() if k != "progress_bar"})
     return specs
@@ -192,6 +143,8 @@ def plan_comparison(
     eval_seed: int = EVAL_SEED,
     hyperparams_path: str | os.PathLike[str] | None = None,
     command: str | None = None,
+    algos: Sequence[str] = DEFAULT_ALGOS,
+    safety_filter: bool = False,
 ) -> ComparePlan:
     """Check every argument, output directory, hyperparameter file and run directory; write nothing.
 
@@ -218,10 +171,48 @@ def plan_comparison(
         eval_seed=eval_seed,
         hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
     )
-    specs = [spec for env_id in envs for spec in _ppo_specs(env_id, seeds, common, timesteps, quick, models)]
+    learners = _learners(algos, safety_filter, hyperparams_path)
+    filtered = [env_id for env_id in envs if supports_filter(env_id)] if _any_filter(learners) else []
+    if _any_filter(learners) and not filtered:
+        raise ValueError(
+            f"the safety filter (learners {[x.name for x in learners if x.safety_filter]}) applies only to envs "
+            f"with the paper's obstacle (ObstacleReaching); none of envs {envs} has one"
+        )
+    specs = [
+        spec
+        for env_id in envs
+        for learner in learners
+        if not learner.safety_filter or env_id in filtered
+        for spec in _learner_specs(env_id, learner, seeds, common, timesteps, quick, models)
+    ]
     # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
     specs.sort(key=lambda s: -s["total"])
-    return ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command)
+    plan = ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command)
+    plan.learners, plan.filter_envs = [x.name for x in learners], filtered
+    return plan
+
+
+def _any_filter(learners: list[Learner]) -> bool:
+    return any(x.safety_filter for x in learners)
+
+
+def _learners(
+    algos: Sequence[str], safety_filter: bool, hyperparams_path: str | os.PathLike[str] | None
+) -> list[Learner]:
+    """The learners of ``algos`` (``safety_filter`` adds each one's filtered variant), distinct, in order."""
+    if isinstance(algos, str) or not algos:
+        raise ValueError(f"algos must be a non-empty sequence of learner names, got {algos!r}")
+    learners = [parse_learner(a) for a in algos]
+    if safety_filter:
+        learners += [Learner(x.algo, True) for x in learners]
+    learners = list(dict.fromkeys(learners))
+    several = len({x.algo for x in learners}) > 1
+    if hyperparams_path is not None and several and not Path(hyperparams_path).is_dir():
+        raise ValueError(
+            f"hyperparams_path {str(hyperparams_path)!r} is one algorithm's file; with several algos "
+            f"({[x.name for x in learners]}) pass a folder of <algo>.yml files"
+        )
+    return learners
 
 
 def _job_label(run: PolicyRun, label: str) -> str:
@@ -233,7 +224,7 @@ def _job_label(run: PolicyRun, label: str) -> str:
 
 
 def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> list[PolicyRun]:
-    """Run every PPO and expert job of ``plan``; runs come back in table order.
+    """Run every learner and expert job of ``plan``; runs come back in table order.
 
     A ``KeyboardInterrupt`` (or a failing job) stops the runner at once
     (:meth:`~fts_gym.training.jobs.JobRunner.shutdown` with ``wait=False``);
@@ -244,12 +235,19 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
     runs: list[PolicyRun] = []
     with make_runner(plan.jobs) as runner:
         futures = {
-            runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
+            runner.submit(train_and_evaluate_job, spec): (
+                f"{spec['env_id']} {_spec_learner(spec).name} seed {spec['seed']}"
+            )
             for spec in plan.specs
         }
         for env_id in plan.envs:
-            spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed)
-            futures[runner.submit(expert_job, spec)] = f"{env_id} expert"
+            for filtered in (False, True) if env_id in plan.filter_envs else (False,):
+                spec = dict(
+                    env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=filtered
+                )
+                futures[runner.submit(expert_job, spec)] = (
+                    f"{env_id} {EXPERT_FILTER if filtered else 'expert'}"
+                )
         for i, future in enumerate(runner.as_completed(futures), 1):
             run = future.result()
             runs.append(run)
@@ -259,8 +257,13 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
                 f"({time.perf_counter() - started:.0f} s)"
             )
     order = {env_id: i for i, env_id in enumerate(plan.envs)}
+    kinds = {kind: i for i, kind in enumerate(["expert", EXPERT_FILTER, *plan.learners])}
     runs.sort(
-        key=lambda r: (order[r.env_id], r.kind != "expert", -1 if r.train_seed is None else r.train_seed)
+        key=lambda r: (
+            order[r.env_id],
+            kinds.get(r.kind, len(kinds)),
+            -1 if r.train_seed is None else r.train_seed,
+        )
     )
     return runs
 
@@ -294,15 +297,17 @@ def compare(
     hyperparams_path: str | os.PathLike[str] | None = None,
     command: str | None = None,
     log: Callable[[str], None] | None = None,
+    algos: Sequence[str] = DEFAULT_ALGOS,
+    safety_filter: bool = False,
 ) -> dict[str, Any]:
-    """Run the expert-versus-PPO comparison and write its files into ``out``.
+    """Run the expert-versus-learners comparison and write its files into ``out``.
 
     Parameters
     ----------
     envs : sequence of str, optional
         Env ids (default all of ``fts_gym.ENV_IDS``).
     seeds : sequence of int, optional
-        PPO training seeds (default 0-4; 0-1 with ``quick``).
+        Training seeds of every learner (default 0-4; 0-1 with ``quick``).
     episodes : int, optional
         Evaluation episodes per policy (default 100; 10 with ``quick``).
     timesteps : int, optional
@@ -320,11 +325,19 @@ def compare(
     eval_seed : int
         Reset seed of episode 0 (episode ``i`` uses ``eval_seed + i``) for every policy.
     hyperparams_path : path-like, optional
-        rl-zoo3 YAML file (default ``train/hyperparams/ppo.yml``).
+        rl-zoo3 YAML file (only with a single algo), or a folder of ``<algo>.yml`` files
+        (default ``train/hyperparams``).
     command : str, optional
         The command line, recorded in comparison.md.
     log : callable, optional
         Receives one-line progress messages.
+    algos : sequence of str
+        Learners (:func:`~fts_gym.training.algorithms.parse_learner`): ``"ppo"``, ``"sac"``,
+        ``"ppo_lagrangian"``, each optionally ``"+filter"`` (default ``("ppo",)``).
+    safety_filter : bool
+        Add each learner's ``+filter`` variant. Filtered learners run on the envs with an
+        obstacle only (a ValueError if there is none); there the expert is also evaluated
+        behind the filter (``"expert+filter"``).
 
     Returns
     -------
@@ -332,7 +345,19 @@ def compare(
         ``{"summaries": {env_id: {policy: summary}}, "wall_time": seconds, "files": [...]}``.
     """
     plan = plan_comparison(
-        envs, seeds, episodes, timesteps, jobs, out, models, quick, eval_seed, hyperparams_path, command
+        envs,
+        seeds,
+        episodes,
+        timesteps,
+        jobs,
+        out,
+        models,
+        quick,
+        eval_seed,
+        hyperparams_path,
+        command,
+        algos,
+        safety_filter,
     )
     return run_comparison(plan, log)
 
@@ -378,7 +403,7 @@ def write_results(
                             "curve": r.curve,
                         }
                         for r in runs
-                        if r.kind == "ppo"
+                        if r.train_seed is not None
                     ],
                 }
             ),

@@ -51,7 +51,7 @@ def default_hyperparams_path(algo: str = "ppo") -> Path:
 def load_hyperparams_file(
     path: str | os.PathLike[str] | None = None, algo: str = "ppo"
 ) -> dict[str, dict[str, Any]]:
-    """Parse the YAML file and return ``{env_id: raw entry}``.
+    """Parse the YAML file (``path``, or ``path/<algo>.yml`` if ``path`` is a folder) and return ``{env_id: raw entry}``.
 
     Raises
     ------
@@ -61,6 +61,10 @@ def load_hyperparams_file(
     import yaml
 
     p = Path(path) if path is not None else default_hyperparams_path(algo)
+    if p.is_dir():  # a folder of <algo>.yml files, like train/hyperparams
+        from fts_gym.training.algorithms import algorithm
+
+        p = p / algorithm(algo).hyperparams_file
     if not p.is_file():
         raise ValueError(f"hyperparameter file {str(p)!r} does not exist (pass --hyperparams PATH)")
     try:

@@ -1,0 +1,139 @@
+"""The jobs of ``fts-gym compare`` (top-level functions with picklable arguments, for any job runner).
+
+:func:`train_and_evaluate_job` trains (or reuses / resumes) one learner seed and
+evaluates it; :func:`expert_job` evaluates the expert, behind the safety filter
+when its spec asks. Both return a :class:`PolicyRun`. The plan that makes the
+specs and the result files: :mod:`fts_gym.training.compare`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fts_gym.training.algorithms import Learner
+from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
+from fts_gym.training.train import train
+
+#: Kind of the expert's row evaluated behind the safety filter.
+EXPERT_FILTER = "expert+filter"
+
+
+@dataclass
+class PolicyRun:
+    """Evaluated episodes of one policy on one env (and, for PPO, its training record)."""
+
+    env_id: str
+    policy: str
+    kind: str
+    episodes: list[Any]
+    train_seed: int | None = None
+    train_timesteps: int | None = None
+    curve: list[dict[str, float]] = field(default_factory=list)
+    train_wall_time: float | None = None
+    run_dir: str | None = None
+    #: Steps of the checkpoint this session resumed from (``None``: trained from scratch or reused).
+    resumed_from: int | None = None
+    #: The finished run was found on disk and only evaluated.
+    reused: bool = False
+
+
+def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
+    """Where compare keeps the runs of one env: keyed by budget and a hash of the hyperparameters.
+
+    A finished run is reused only when it was trained with exactly these
+    hyperparameters and this budget.
+    """
+    digest = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    return Path(models) / f"{total}steps-{digest}"
+
+
+def _spec_learner(spec: dict[str, Any]) -> Learner:
+    return Learner(spec.get("algo", "ppo"), bool(spec.get("safety_filter", False)))
+
+
+def _train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
+    """``train`` arguments of a job: resume when the run has a checkpoint, else (re)start it."""
+    learner = _spec_learner(spec)
+    run_dir = run_dir_for(spec["models_out"], spec["env_id"], spec["seed"], learner.name)
+    return dict(
+        algo=learner.algo,
+        safety_filter=learner.safety_filter,
+        timesteps=spec["total"],
+        seed=spec["seed"],
+        out=spec["models_out"],
+        resume=newest_checkpoint(run_dir) is not None,
+        hyperparams_path=spec.get("hyperparams_path"),
+        progress_bar=False,
+    )
+
+
+def _evaluation_env(env_id: str, safety_filter: bool) -> Any:
+    """``make_env(env_id)``, behind :class:`~fts_gym.wrappers.SafetyFilter` when asked."""
+    from fts_gym.evaluation.environments import make_env
+
+    env = make_env(env_id)
+    if not safety_filter:
+        return env
+    from fts_gym.wrappers import SafetyFilter
+
+    return SafetyFilter(env)
+
+
+def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
+    """Train (or reuse / resume / restart) one learner seed, then evaluate it on the paired episodes."""
+    import torch
+
+    from fts_gym.evaluation import evaluate
+    from fts_gym.training.predictor import load_predictor
+
+    torch.set_num_threads(1)
+    env_id, seed = spec["env_id"], spec["seed"]
+    learner = _spec_learner(spec)
+    run_dir = run_dir_for(spec["models_out"], env_id, seed, learner.name)
+    done = final_model(run_dir)
+    if done is not None and done.num_timesteps >= spec["total"]:
+        curve = list(done.state.get("curve", []))
+        wall, steps, resumed_from = float(done.state.get("wall_time", math.nan)), done.num_timesteps, None
+    else:
+        result = train(env_id, **_train_arguments(spec))
+        curve, wall, steps, resumed_from = (
+            result.curve,
+            result.wall_time,
+            result.num_timesteps,
+            result.resumed_from,
+        )
+    name = f"{learner.name}_seed{seed}"
+    predictor = load_predictor(run_dir, name=name)
+    env = _evaluation_env(env_id, learner.safety_filter)
+    try:
+        episodes = evaluate(predictor, env, spec["episodes"], seed=spec["eval_seed"])
+    finally:
+        env.close()
+    run = PolicyRun(env_id, name, learner.name, episodes, seed, steps, curve, wall, str(run_dir))
+    run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
+    return run
+
+
+def expert_job(spec: dict[str, Any]) -> PolicyRun:
+    """Evaluate the expert of one env on the paired episodes (behind the safety filter with ``safety_filter``)."""
+    from fts_gym.evaluation import evaluate, evaluate_expert
+
+    if not spec.get("safety_filter"):
+        episodes = evaluate_expert(spec["env_id"], spec["episodes"], seed=spec["eval_seed"])
+        return PolicyRun(spec["env_id"], "expert", "expert", episodes)
+    from fts_gym import make_expert
+    from fts_gym.wrappers import SafetyFilter
+
+    env = _evaluation_env(spec["env_id"], False)
+    try:
+        expert = make_expert(env)  # built on the env itself; the filter only changes what reaches it
+        episodes = evaluate(expert, SafetyFilter(env), spec["episodes"], seed=spec["eval_seed"])
+    finally:
+        env.close()
+    return PolicyRun(spec["env_id"], EXPERT_FILTER, EXPERT_FILTER, episodes)

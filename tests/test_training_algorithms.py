@@ -1,0 +1,226 @@
+"""The learners beside PPO: SAC (exact resume with its replay buffer), PPO-Lagrangian, PPO + safety filter."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
+from fts_gym.training.compare import plan_comparison, run_comparison
+from fts_gym.training.hyperparams import interpret, load_hyperparams_file
+from fts_gym.training.predictor import load_predictor
+from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
+from fts_gym.training.train import train
+
+LINEAR = "fts_gym/LinearSystem-v0"
+OBSTACLE = "fts_gym/ObstacleReaching-v0"
+TINY_SAC = dict(
+    n_envs=4, learning_starts=64, batch_size=32, buffer_size=2000, policy_kwargs="dict(net_arch=[16])"
+)
+TINY_PPO = dict(n_envs=2, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs="dict(net_arch=[16])")
+
+
+def _same_weights(a: object, b: object) -> bool:
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()  # type: ignore[attr-defined]
+    return sa.keys() == sb.keys() and all(np.array_equal(sa[k].numpy(), sb[k].numpy()) for k in sa)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_hyperparameter_file_covers_every_env_and_is_accepted(algo: str) -> None:
+    from fts_gym import ENV_IDS
+
+    data = load_hyperparams_file(algo=algo)
+    assert sorted(data) == sorted(ENV_IDS)
+    for env_id, raw in data.items():
+        hp = interpret(raw, where=env_id, algo=algo)
+        assert hp.algo == algo and hp.rollout_size >= hp.n_envs
+        if algo == "sac":  # rl-zoo3's sac.yml keys, policy_kwargs as a string
+            assert {"buffer_size", "learning_starts", "train_freq", "gradient_steps"} <= set(raw)
+            assert isinstance(raw["policy_kwargs"], str)
+            assert hp.rollout_size == raw["train_freq"] * raw["n_envs"]
+
+
+def test_parse_learner_and_registry_errors() -> None:
+    assert parse_learner("ppo+filter") == Learner("ppo", True)
+    assert parse_learner("sac").name == "sac"
+    with pytest.raises(ValueError, match="unknown learner 'td3'"):
+        parse_learner("td3")
+    with pytest.raises(ValueError, match="unknown algo 'a2c'"):
+        algorithm("a2c")
+    with pytest.raises(ValueError, match="train_freq"):
+        algorithm("sac").rollout_size({"train_freq": [4, "episode"]}, 2)
+
+
+def test_sac_resumes_bit_for_bit_with_its_replay_buffer(tmp_path: Path) -> None:
+    kwargs = dict(algo="sac", timesteps=256, checkpoint_every=64, hyperparams=TINY_SAC)
+    whole = train(LINEAR, out=tmp_path / "a", **kwargs)  # type: ignore[arg-type]
+    assert whole.run_dir == tmp_path / "a" / "LinearSystem-v0" / "sac" / "seed_0"
+    checkpoints = list_checkpoints(whole.run_dir)
+    assert [c.num_timesteps for c in checkpoints] == [64, 128, 192, 256]
+    for c in checkpoints:  # the buffer is digested with the checkpoint, and readable without pickle
+        assert REPLAY_FILE in c.state["files"]
+        with np.load(c.replay_buffer_path, allow_pickle=False) as data:
+            assert int(data["pos"]) == c.num_timesteps // 4 and data["observations"].shape == (
+                c.num_timesteps // 4,
+                4,
+                2,
+            )
+    # A kill after the second checkpoint: the later checkpoints and the final files are lost.
+    cut = train(LINEAR, out=tmp_path / "b", **kwargs)  # type: ignore[arg-type]
+    for name in ("state.json", "model.zip", "curve.csv"):
+        (cut.run_dir / name).unlink()
+    for steps in (192, 256):
+        shutil.rmtree(cut.run_dir / "checkpoints" / f"step_{steps:010d}")
+    resumed = train(LINEAR, algo="sac", out=tmp_path / "b", resume=True)
+    assert resumed.resumed_from == 128 and resumed.num_timesteps == 256
+    a, b = load_predictor(whole.run_dir), load_predictor(resumed.run_dir)
+    assert type(a.model).__name__ == "SAC" and a.algo == "sac"
+    assert _same_weights(a.model, b.model)
+    assert resumed.curve == whole.curve
+
+
+def test_a_damaged_replay_buffer_invalidates_its_checkpoint(tmp_path: Path) -> None:
+    run = train(LINEAR, algo="sac", timesteps=128, checkpoint_every=64, hyperparams=TINY_SAC, out=tmp_path)
+    path = run.run_dir / "checkpoints" / f"step_{64:010d}" / REPLAY_FILE
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [128]
+
+
+def test_resume_with_another_algo_is_refused(tmp_path: Path) -> None:
+    train(LINEAR, algo="sac", timesteps=64, hyperparams=TINY_SAC, out=tmp_path)
+    config = json.loads((tmp_path / "LinearSystem-v0" / "sac" / "seed_0" / "config.json").read_text())
+    assert config["algo"] == "sac" and config["safety_filter"] is False
+    # Another algo's run lives elsewhere; the same directory under another algo is refused.
+    shutil.copytree(
+        tmp_path / "LinearSystem-v0" / "sac" / "seed_0", tmp_path / "x" / "LinearSystem-v0" / "seed_0"
+    )
+    with pytest.raises(ValueError, match="with algo 'ppo': it is a run of 'sac'"):
+        train(LINEAR, algo="ppo", out=tmp_path / "x", resume=True)
+
+
+def test_vec_env_adapter_passes_the_cost_also_on_done_steps() -> None:
+    from fts_gym.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(OBSTACLE, n_envs=3, seed=5)
+    obs = venv.reset()
+    base = venv.vector_env.unwrapped
+    costs, done_costs = [], []
+    for _ in range(400):
+        # Head for the obstacle: the offset to it is in the state (x - o).
+        toward = -(base.state - base.obstacle)
+        action = np.clip(toward / (np.abs(toward).max(axis=1, keepdims=True) + 1e-12), -1, 1)
+        expected = np.linalg.norm(base.state + base.dt * action * base.action_scale - base.obstacle, axis=1)
+        obs, _, dones, infos = venv.step(action)
+        assert all("cost" in info for info in infos)
+        step_cost = np.array([info["cost"] for info in infos])
+        np.testing.assert_array_equal(step_cost, (expected < base.safe_distance).astype(float))
+        costs.append(step_cost)
+        done_costs += [infos[i]["cost"] for i in np.flatnonzero(dones)]
+    assert np.sum(costs) > 0 and done_costs  # violations seen, and episodes ended
+    venv.close()
+
+
+def test_ppo_lagrangian_trains_through_the_sb3_adapter_on_the_cost() -> None:
+    from fts_gym.sb3 import make_sb3_vec_env
+    from fts_gym.training.lagrangian import PPOLagrangian
+
+    venv = make_sb3_vec_env(OBSTACLE, n_envs=4, seed=0)
+    model = PPOLagrangian(
+        "MlpPolicy", venv, n_steps=128, batch_size=128, n_epochs=1, seed=0, device="cpu", lagrangian_lr=1.0
+    )
+    model.learn(total_timesteps=4 * 128 * 4)
+    ended = [h for h in model.multiplier_history if np.isfinite(h["episode_cost"])]
+    assert ended, "no episode ended in the rollouts"
+    assert any(h["episode_cost"] > 0 for h in ended) or model.ep_cost_buffer
+    # Budget 0: the multiplier moved by exactly lr * (mean episode cost) summed over the rollouts.
+    assert model.multiplier.value == pytest.approx(sum(h["episode_cost"] for h in ended))
+    venv.close()
+
+
+def test_ppo_lagrangian_runs_and_load_predictor_picks_each_class(tmp_path: Path) -> None:
+    from stable_baselines3 import PPO, SAC
+
+    from fts_gym.training.lagrangian import PPOLagrangian
+
+    classes = {"ppo": PPO, "sac": SAC, "ppo_lagrangian": PPOLagrangian}
+    for algo, cls in classes.items():
+        run = train(
+            OBSTACLE,
+            algo=algo,
+            timesteps=64,
+            out=tmp_path,
+            vector=True,
+            hyperparams=TINY_SAC if algo == "sac" else TINY_PPO,
+        )
+        predictor = load_predictor(run.run_dir)
+        assert type(predictor.model) is cls and predictor.algo == algo
+    lagrangian = load_predictor(tmp_path / "ObstacleReaching-v0" / "ppo_lagrangian" / "seed_0").model
+    assert lagrangian.multiplier_history  # the multiplier's record survives saving
+
+
+def test_the_filter_is_refused_on_envs_without_an_obstacle(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="only to envs with the paper's obstacle"):
+        train(LINEAR, safety_filter=True, timesteps=64, out=tmp_path, hyperparams=TINY_PPO)
+    with pytest.raises(ValueError, match="none of envs"):
+        plan_comparison(
+            [LINEAR], seeds=[0], episodes=1, out=tmp_path / "r", models=tmp_path / "m", algos=["ppo+filter"]
+        )
+    assert not (tmp_path / "LinearSystem-v0").exists()
+
+
+def _tiny_hyperparams(root: Path) -> Path:
+    folder = root / "hp"
+    folder.mkdir()
+    for algo, tiny in (("ppo", TINY_PPO), ("sac", TINY_SAC)):
+        data = load_hyperparams_file(algo=algo)
+        for entry in data.values():
+            entry.update(tiny)
+        (folder / f"{algo}.yml").write_text(yaml.safe_dump(data))
+    return folder
+
+
+def test_compare_ppo_sac_and_filtered_rows(tmp_path: Path) -> None:
+    plan = plan_comparison(
+        [LINEAR, OBSTACLE],
+        seeds=[0],
+        episodes=3,
+        timesteps=128,
+        out=tmp_path / "results",
+        models=tmp_path / "models",
+        hyperparams_path=_tiny_hyperparams(tmp_path),
+        algos=["ppo", "sac", "ppo+filter"],
+    )
+    assert plan.filter_envs == [OBSTACLE] and plan.learners == ["ppo", "sac", "ppo+filter"]
+    result = run_comparison(plan)
+    rows = (tmp_path / "results" / "comparison.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    kinds: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for line in rows[1:]:
+        row = dict(zip(header, line.split(",")))
+        kinds.setdefault((row["env_id"], row["kind"]), []).append(row)
+    assert set(kinds) == {
+        (LINEAR, "expert"),
+        (LINEAR, "ppo"),
+        (LINEAR, "sac"),
+        (OBSTACLE, "expert"),
+        (OBSTACLE, "expert+filter"),
+        (OBSTACLE, "ppo"),
+        (OBSTACLE, "sac"),
+        (OBSTACLE, "ppo+filter"),
+    }
+    assert all(len(v) == 3 for v in kinds.values())
+    summaries = result["summaries"]
+    assert {"sac", "sac_seed0", "ppo+filter_seed0"} <= set(summaries[OBSTACLE])
+    # Behind the filter no episode enters the safe distance (an untrained PPO and the expert alike).
+    for kind in ("ppo+filter", "expert+filter"):
+        for row in kinds[(OBSTACLE, kind)]:
+            assert float(row["cost"]) == 0 and float(row["min_clearance"]) >= 0, (kind, row)
