@@ -286,7 +286,7 @@ def test_job_runners_return_results_in_order_and_propagate_errors() -> None:
         (["train", "Nope-v0"], "unknown env id 'Nope-v0'"),
         (["train", "LinearSystem-v0", "--timesteps", "-5"], "--timesteps must be >= 1, got -5"),
         (["train", "LinearSystem-v0", "--timesteps", "lots"], "--timesteps expects a whole number"),
-        (["train", "LinearSystem-v0", "--algo", "sac"], "unknown --algo 'sac'"),
+        (["train", "LinearSystem-v0", "--algo", "td3"], "unknown --algo 'td3'"),
         (["compare", "--envs", "Nope-v0"], "unknown env id 'Nope-v0'"),
         (["compare", "--jobs", "0"], "--jobs must be >= 1"),
         (["compare", "--seeds", "0,x"], "--seeds expects a whole number"),

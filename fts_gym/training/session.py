@@ -110,7 +110,9 @@ def _fresh_model(plan: RunPlan) -> Any:
         )
     except (ValueError, TypeError, AssertionError) as exc:
         venv.close()
-        raise ValueError(f"hyperparameters of {plan.env_id} rejected by {plan.algo}: {exc}") from None
+        raise ValueError(
+            f"hyperparameters of {plan.env_id} rejected by {algorithm(plan.algo).class_name}: {exc}"
+        ) from None
     return model
 
 
