@@ -54,7 +54,8 @@ def _native_vec_env(plan: RunPlan, seed: int) -> Any:
         autoreset_mode=AutoresetMode.SAME_STEP,
         **plan.env_kwargs,
     )
-    adapter = VecEnvAdapter(SafetyFilterVector(native))
+    filtered: Any = SafetyFilterVector(native)  # the adapter steps the wrapper, checks its base
+    adapter = VecEnvAdapter(filtered)
     adapter.seed(seed)
     return VecMonitor(adapter)
 
@@ -123,9 +124,12 @@ REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "don
 def replay_buffer_bytes(buffer: Any) -> bytes:
     """An SB3 ``ReplayBuffer`` as an uncompressed npz of plain arrays (its filled rows, ``pos`` and ``full``)."""
     rows = buffer.buffer_size if buffer.full else buffer.pos
-    arrays = {name: np.ascontiguousarray(getattr(buffer, name)[:rows]) for name in REPLAY_ARRAYS}
+    arrays: dict[str, Any] = {
+        name: np.ascontiguousarray(getattr(buffer, name)[:rows]) for name in REPLAY_ARRAYS
+    }
+    arrays.update(pos=np.int64(buffer.pos), full=np.bool_(buffer.full))
     out = io.BytesIO()
-    np.savez(out, pos=np.int64(buffer.pos), full=np.bool_(buffer.full), **arrays)
+    np.savez(out, **arrays)
     return out.getvalue()
 
 
