@@ -131,6 +131,16 @@ def _learner_specs(
     return specs
 
 
+def _checked_envs(envs: Sequence[str] | None) -> list[str]:
+    from fts_gym import ENV_IDS
+
+    out = list(envs or ENV_IDS)
+    for env_id in out:
+        if env_id not in ENV_IDS:
+            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+    return out
+
+
 def plan_comparison(
     envs: Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
@@ -155,12 +165,7 @@ def plan_comparison(
     ValueError
         Any of them is wrong (the message names it).
     """
-    from fts_gym import ENV_IDS
-
-    envs = list(envs or ENV_IDS)
-    for env_id in envs:
-        if env_id not in ENV_IDS:
-            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+    envs = _checked_envs(envs)
     seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
     _check_counts(seeds, episodes, timesteps, jobs)
@@ -172,12 +177,7 @@ def plan_comparison(
         hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
     )
     learners = _learners(algos, safety_filter, hyperparams_path)
-    filtered = [env_id for env_id in envs if supports_filter(env_id)] if _any_filter(learners) else []
-    if _any_filter(learners) and not filtered:
-        raise ValueError(
-            f"the safety filter (learners {[x.name for x in learners if x.safety_filter]}) applies only to envs "
-            f"with the paper's obstacle (ObstacleReaching); none of envs {envs} has one"
-        )
+    filtered = _filter_envs(envs, learners)
     specs = [
         spec
         for env_id in envs
@@ -192,8 +192,18 @@ def plan_comparison(
     return plan
 
 
-def _any_filter(learners: list[Learner]) -> bool:
-    return any(x.safety_filter for x in learners)
+def _filter_envs(envs: list[str], learners: list[Learner]) -> list[str]:
+    """The envs the filtered learners run on (those with an obstacle); ValueError if they have none."""
+    names = [x.name for x in learners if x.safety_filter]
+    if not names:
+        return []
+    filtered = [env_id for env_id in envs if supports_filter(env_id)]
+    if not filtered:
+        raise ValueError(
+            f"the safety filter (learners {names}) applies only to envs with the paper's obstacle "
+            f"(ObstacleReaching); none of envs {envs} has one"
+        )
+    return filtered
 
 
 def _learners(
