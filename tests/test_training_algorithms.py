@@ -224,3 +224,15 @@ def test_compare_ppo_sac_and_filtered_rows(tmp_path: Path) -> None:
     for kind in ("ppo+filter", "expert+filter"):
         for row in kinds[(OBSTACLE, kind)]:
             assert float(row["cost"]) == 0 and float(row["min_clearance"]) >= 0, (kind, row)
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo_lagrangian"])
+def test_committed_entries_build_their_models(algo: str) -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+
+    for env_id, raw in load_hyperparams_file(algo=algo).items():
+        hp = interpret(raw, where=env_id, algo=algo)
+        venv = make_vec_env(env_id, n_envs=hp.n_envs, seed=0)
+        model = algorithm(algo).training_class()(env=venv, seed=0, device="cpu", **hp.algo_kwargs)
+        assert model.n_envs == hp.n_envs
+        venv.close()
