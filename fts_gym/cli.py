@@ -360,10 +360,11 @@ def _run_figures(args: argparse.Namespace) -> int:
 def _add_train(sub: Any) -> None:
     p = sub.add_parser(
         "train",
-        help="train PPO on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
+        help="train PPO, SAC or PPO-Lagrangian on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
         description=(
-            "Train stable-baselines3 PPO on ENV_ID with the hyperparameters of train/hyperparams/ppo.yml (rl-zoo3 format). "
-            "The run goes to OUT/<env>/seed_<S>: model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
+            "Train stable-baselines3 PPO (or --algo sac / ppo_lagrangian) on ENV_ID with the hyperparameters of "
+            "train/hyperparams/<algo>.yml (rl-zoo3 format). "
+            "The run goes to OUT/<env>/seed_<S> (other learners: OUT/<env>/<learner>/seed_<S>): model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
             "the learning curve. Every file is written atomically; --resume continues from the newest complete "
             "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models contain pickled objects: "
             "resume or load only runs you trust. Needs the 'train' extra."
@@ -493,9 +494,9 @@ def _compare_command(args: argparse.Namespace) -> str:
 def _add_compare(sub: Any) -> None:
     p = sub.add_parser(
         "compare",
-        help="train PPO over several seeds and compare it with the expert on the same initial states",
+        help="train learners (PPO, SAC, ...) over several seeds and compare them with the expert on the same initial states",
         description=(
-            "For each env: train (or reuse) PPO for each seed, evaluate the expert and every PPO seed on the same seeded "
+            "For each env: train (or reuse) every --algos learner for each seed, evaluate the expert and every learner seed on the same seeded "
             "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
             "Jobs run in parallel over --jobs local processes. An interrupted comparison (Ctrl-C, a kill) is resumed "
             "by running the same command again: finished runs are reused, interrupted ones resume from their newest "

@@ -236,3 +236,22 @@ def test_committed_entries_build_their_models(algo: str) -> None:
         model = algorithm(algo).training_class()(env=venv, seed=0, device="cpu", **hp.algo_kwargs)
         assert model.n_envs == hp.n_envs
         venv.close()
+
+
+def test_the_evaluation_env_of_filtered_learners_removes_every_violation() -> None:
+    from fts_gym.evaluation import evaluate
+    from fts_gym.training.compare_jobs import _evaluation_env
+
+    results = {}
+    for filtered in (False, True):
+        env = _evaluation_env(OBSTACLE, filtered)
+        base = env.unwrapped
+
+        def ram(obs: np.ndarray) -> np.ndarray:  # full input straight at the obstacle's centre
+            toward = base.obstacle - base.state
+            return toward / np.abs(toward).max()
+
+        results[filtered] = evaluate(ram, env, 10, seed=1_000_000)
+        env.close()
+    assert all(ep.cost > 0 for ep in results[False])  # the ram does violate without the filter
+    assert all(ep.cost == 0 and ep.min_clearance >= 0 and not ep.collision for ep in results[True])
