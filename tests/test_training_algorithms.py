@@ -130,20 +130,31 @@ def test_vec_env_adapter_passes_the_cost_also_on_done_steps() -> None:
 
 
 def test_ppo_lagrangian_trains_through_the_sb3_adapter_on_the_cost() -> None:
+    """Through the adapter it sees the costs single envs report: the same multiplier, rollout by rollout."""
+    from stable_baselines3.common.env_util import make_vec_env
+
     from fts_gym.sb3 import make_sb3_vec_env
     from fts_gym.training.lagrangian import PPOLagrangian
 
-    venv = make_sb3_vec_env(OBSTACLE, n_envs=4, seed=0)
-    model = PPOLagrangian(
-        "MlpPolicy", venv, n_steps=128, batch_size=128, n_epochs=1, seed=0, device="cpu", lagrangian_lr=1.0
-    )
-    model.learn(total_timesteps=4 * 128 * 4)
-    ended = [h for h in model.multiplier_history if np.isfinite(h["episode_cost"])]
-    assert ended, "no episode ended in the rollouts"
-    assert any(h["episode_cost"] > 0 for h in ended) or model.ep_cost_buffer
-    # Budget 0: the multiplier moved by exactly lr * (mean episode cost) summed over the rollouts.
-    assert model.multiplier.value == pytest.approx(sum(h["episode_cost"] for h in ended))
-    venv.close()
+    # A short episode, a strong input and a wide safe distance: violations within a few rollouts.
+    kw = dict(max_episode_steps=32, action_scale=20.0, safe_distance=4.0)
+    histories = []
+    for venv in (
+        make_sb3_vec_env(OBSTACLE, n_envs=4, seed=0, **kw),
+        make_vec_env(OBSTACLE, n_envs=4, seed=0, env_kwargs=kw),
+    ):
+        model = PPOLagrangian(
+            "MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu", lagrangian_lr=1.0
+        )
+        model.learn(total_timesteps=4 * 64 * 4)
+        histories.append(model.multiplier_history)
+        venv.close()
+    adapter, single = histories
+    assert adapter == single
+    ended = [h["episode_cost"] for h in adapter if np.isfinite(h["episode_cost"])]
+    assert any(c > 0 for c in ended)
+    # Budget 0, lr 1: the multiplier is the running sum of the rollouts' mean episode costs.
+    assert adapter[-1]["multiplier"] == pytest.approx(sum(ended))
 
 
 def test_ppo_lagrangian_runs_and_load_predictor_picks_each_class(tmp_path: Path) -> None:
