@@ -53,9 +53,9 @@ class VecEnvAdapter(VecEnv):
                 f"VecEnvAdapter needs autoreset_mode=AutoresetMode.SAME_STEP, got {base.autoreset_mode}; "
                 "use make_sb3_vec_env(env_id, n_envs) or gym.make_vec(..., autoreset_mode=AutoresetMode.SAME_STEP)"
             )
-        # Step the env as given (vector wrappers such as SafetyFilterVector act); check and query the base.
-        self.vector_env = vector_env
-        self._base = base
+        self.vector_env = base
+        # Reset and step the env as given, so vector wrappers (SafetyFilterVector) act; attributes come from the base.
+        self._stepped: Any = vector_env
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._actions: np.ndarray | None = None
 
@@ -69,7 +69,7 @@ class VecEnvAdapter(VecEnv):
             raise ValueError(
                 "VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)"
             )
-        obs, infos = self.vector_env.reset(seed=seeds, options=options or None)
+        obs, infos = self._stepped.reset(seed=seeds, options=options or None)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -81,7 +81,7 @@ class VecEnvAdapter(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_async must be called before step_wait")
-        obs, rewards, terminated, truncated, info = self.vector_env.step(self._actions)
+        obs, rewards, terminated, truncated, info = self._stepped.step(self._actions)
         self._actions = None
         dones = terminated | truncated
         success = info["is_success"]
@@ -100,7 +100,7 @@ class VecEnvAdapter(VecEnv):
         return np.ascontiguousarray(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
-        self.vector_env.close()
+        self._stepped.close()
 
     # The attribute plumbing SB3 uses (VecNormalize, callbacks, evaluation helpers).
     def _indices(self, indices: VecEnvIndices) -> list[int]:
@@ -111,7 +111,7 @@ class VecEnvAdapter(VecEnv):
         return list(indices)
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self._base, attr_name)
+        value = getattr(self.vector_env, attr_name)
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
@@ -127,7 +127,7 @@ class VecEnvAdapter(VecEnv):
         The sub-envs of a native vector env have no objects of their own: a
         method that would change one sub-env cannot be offered per index.
         """
-        result = getattr(self._base.unwrapped_model, method_name)(*method_args, **method_kwargs)
+        result = getattr(self.vector_env.unwrapped_model, method_name)(*method_args, **method_kwargs)
         return [result for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
