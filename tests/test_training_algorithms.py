@@ -266,3 +266,27 @@ def test_the_evaluation_env_of_filtered_learners_removes_every_violation() -> No
         env.close()
     assert all(ep.cost > 0 for ep in results[False])  # the ram does violate without the filter
     assert all(ep.cost == 0 and ep.min_clearance >= 0 and not ep.collision for ep in results[True])
+
+
+def test_training_behind_the_filter_on_the_native_vector_env_steps_through_it(tmp_path: Path) -> None:
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    from fts_gym.sb3 import VecEnvAdapter
+    from fts_gym.wrappers import SafetyFilterVector
+
+    native = gym.make_vec(
+        OBSTACLE, num_envs=3, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP
+    )
+    venv = VecEnvAdapter(SafetyFilterVector(native))
+    venv.seed(0)
+    venv.reset()
+    base = venv.vector_env
+    for _ in range(300):  # ram the obstacle: behind the filter no step ends inside the safe distance
+        toward = base.obstacle - base.state
+        _, _, _, infos = venv.step(toward / np.abs(toward).max(axis=1, keepdims=True))
+        assert all(info["cost"] == 0 for info in infos)
+    venv.close()
+    run = train(OBSTACLE, safety_filter=True, vector=True, timesteps=64, out=tmp_path, hyperparams=TINY_PPO)
+    assert run.run_dir == tmp_path / "ObstacleReaching-v0" / "ppo+filter" / "seed_0"
+    assert load_predictor(run.run_dir).safety_filter
