@@ -54,6 +54,8 @@ class VecEnvAdapter(VecEnv):
                 "use make_sb3_vec_env(env_id, n_envs) or gym.make_vec(..., autoreset_mode=AutoresetMode.SAME_STEP)"
             )
         self.vector_env = base
+        # Reset and step the env as given, so vector wrappers (SafetyFilterVector) act; attributes come from the base.
+        self._stepped: Any = vector_env
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._actions: np.ndarray | None = None
 
@@ -67,7 +69,7 @@ class VecEnvAdapter(VecEnv):
             raise ValueError(
                 "VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)"
             )
-        obs, infos = self.vector_env.reset(seed=seeds, options=options or None)
+        obs, infos = self._stepped.reset(seed=seeds, options=options or None)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -79,22 +81,26 @@ class VecEnvAdapter(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_async must be called before step_wait")
-        obs, rewards, terminated, truncated, info = self.vector_env.step(self._actions)
+        obs, rewards, terminated, truncated, info = self._stepped.step(self._actions)
         self._actions = None
         dones = terminated | truncated
         success = info["is_success"]
-        infos: list[dict[str, Any]] = [{"is_success": bool(s)} for s in success.tolist()]
+        infos: list[dict[str, Any]] = [
+            {"is_success": bool(s), "cost": float(c)} for s, c in zip(success.tolist(), info["cost"].tolist())
+        ]
         if dones.any():
             final_obs = info["final_obs"]
             final_success = info["final_info"]["is_success"]
+            final_cost = info["final_info"]["cost"]  # the ended step's cost (PPO-Lagrangian reads it)
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 infos[i]["is_success"] = bool(final_success[i])
+                infos[i]["cost"] = float(final_cost[i])
         return np.ascontiguousarray(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
-        self.vector_env.close()
+        self._stepped.close()
 
     # The attribute plumbing SB3 uses (VecNormalize, callbacks, evaluation helpers).
     def _indices(self, indices: VecEnvIndices) -> list[int]:
