@@ -136,7 +136,8 @@ def _single_step_timer(env_id: str, n_steps: int, seed: int = 0) -> Callable[[],
     env = gym.make(env_id)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.2, 1.2, size=(1024,) + env.action_space.shape).astype(env.action_space.dtype)
+    shape = env.action_space.shape or ()
+    actions = rng.uniform(-1.2, 1.2, size=(1024, *shape)).astype(env.action_space.dtype)
     state = {"i": 0}
 
     def step() -> None:

@@ -167,7 +167,7 @@ def make_sb3_vec_env(env_id: str, n_envs: int, seed: int | None = None, **env_kw
         autoreset_mode=AutoresetMode.SAME_STEP,
         **env_kwargs,
     )
-    adapter = VecEnvAdapter(venv)
+    adapter = VecEnvAdapter(venv)  # type: ignore[arg-type]  # make_vec returns the registered FiniteTimeVectorEnv
     if seed is not None:
         adapter.seed(seed)
     return adapter

@@ -14,7 +14,8 @@ changes.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -94,13 +95,15 @@ class Streams:
 
     def snapshot(
         self, indices: Sequence[int] | np.ndarray
-    ) -> tuple[np.ndarray, list[np.random.Generator], list[dict]]:
+    ) -> tuple[np.ndarray, list[np.random.Generator], list[Mapping[str, Any]]]:
         """The current state of the streams ``indices``, for :meth:`restore` (a reset that may fail)."""
         indices = np.asarray(indices, dtype=np.intp)
         generators = self.generators(indices)
         return indices, generators, [g.bit_generator.state for g in generators]
 
-    def restore(self, snapshot: tuple[np.ndarray, list[np.random.Generator], list[dict]]) -> None:
+    def restore(
+        self, snapshot: tuple[np.ndarray, list[np.random.Generator], list[Mapping[str, Any]]]
+    ) -> None:
         """Put the streams back as :meth:`snapshot` found them."""
         indices, generators, states = snapshot
         for i, g, state in zip(indices.tolist(), generators, states):

@@ -123,7 +123,12 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     step finite.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    # The values of the task parameters, read directly on the hot path (set by TaskParameter).
+    _dt: float
+    _action_scale: np.ndarray
+    _goal_tolerance: float
 
     dt = TaskParameter()
     action_scale = TaskParameter()
@@ -211,9 +216,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     # ------------------------------------------------------------------ shared transition
     def _transition(
         self,
-        state: list[Any],
+        state: Any,
         step_index: Any,
-        action: list[Any],
+        action: Any,
         ops: Any,
         splice: Callable[..., tuple[Any, Any]] | None = None,
     ) -> tuple[Any, ...]:
@@ -298,7 +303,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         def undo() -> None:
             self._np_random, self._np_random_seed = rng, seed
             if rng is not None:
-                rng.bit_generator.state = rng_state
+                rng.bit_generator.state = rng_state  # type: ignore[assignment]  # a saved state dict
             self._restore_episode_task(task)
 
         return undo

@@ -88,6 +88,11 @@ class ObstacleReachingEnv(FiniteTimeEnv):
     * v0: initial version.
     """
 
+    _safe_distance: float
+    _obstacle_radius: float
+    _start_radius: float
+    _ray_clearance: float
+
     goal = TaskParameter()
     obstacle = TaskParameter()
     obstacle_radius = TaskParameter()

@@ -84,7 +84,7 @@ class FiniteTimeVectorEnv(VectorEnv):
     """
 
     env_class: ClassVar[type[FiniteTimeEnv]]
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -253,8 +253,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         # Everything that can be rejected is checked before anything changes.
         per_env = self._split_initial_state(initial)
         if per_env is not None and not self._sampler.randomizes_task:
-            for i in indices:
-                self._sampler.validate_initial_state(per_env[i])
+            for index in indices:
+                self._sampler.validate_initial_state(per_env[index])
         reseeded = self._generators_for_seed(seed, indices)
         # A randomized layout is drawn before a given start can be checked against it: keep the streams to undo.
         undo = (

@@ -58,10 +58,10 @@ def canonical_form(a: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     B : ndarray, shape (n, 1)
         The last unit vector.
     """
-    a = np.asarray(a, dtype=np.float64)
-    n = a.shape[0]
+    coefficients = np.asarray(a, dtype=np.float64)
+    n = coefficients.shape[0]
     A = np.eye(n, k=1)
-    A[-1, :] = a
+    A[-1, :] = coefficients
     B = np.zeros((n, 1))
     B[-1, 0] = 1.0
     return A, B
