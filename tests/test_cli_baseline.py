@@ -78,7 +78,8 @@ def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
     assert code == 0, err
     with open(tmp_path / "episodes.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 3 and tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) == 3 and tuple(rows[0]) == (*CSV_COLUMNS, "exact_settling_time")
+    assert all(0.0 < float(r["exact_settling_time"]) <= float(r["settling_time_bound"]) for r in rows)
     assert [int(r["seed"]) for r in rows] == [7, 8, 9]
     assert all(r["success"] == "1" and math.isfinite(float(r["settling_time_bound"])) for r in rows)
     summary = json.loads((tmp_path / "summary.json").read_text())

@@ -40,6 +40,7 @@ from fts_gym.evaluation.comparison import (
 from fts_gym.evaluation.environments import make_expert_env
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.rollouts import evaluate
+from fts_gym.evaluation.settling import episode_settling_times, settling_summary
 from fts_gym.evaluation.statistics import summarize
 
 __all__ = [
@@ -88,16 +89,31 @@ def _csv_row(ep: EpisodeResult) -> dict[str, Any]:
     return {k: (repr(v) if isinstance(v, float) else v) for k, v in ep.as_row().items()}
 
 
-def write_episodes_csv(path: str | os.PathLike[str], episodes: Iterable[EpisodeResult]) -> Path:
+def write_episodes_csv(
+    path: str | os.PathLike[str],
+    episodes: Iterable[EpisodeResult],
+    extra_columns: Mapping[str, Sequence[float]] | None = None,
+) -> Path:
     """Write one row per episode with :data:`CSV_COLUMNS` (atomically: temp file + ``os.replace``).
 
     NaN is written as ``nan``; booleans as 0/1; ``initial_state`` as a JSON list.
+    ``extra_columns`` (name -> one float per episode) are appended after them
+    (``exact_settling_time`` of :func:`run_baseline`); :func:`read_episodes_csv` ignores them.
     """
+    rows = [_csv_row(ep) for ep in episodes]
+    extra = dict(extra_columns or {})
+    for name, values in extra.items():
+        if name in CSV_COLUMNS or len(values) != len(rows):
+            raise ValueError(
+                f"extra column {name!r}: needs a new name and {len(rows)} values, got {len(values)}"
+            )
+        for row, v in zip(rows, values):
+            row[name] = repr(float(v))
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=[*CSV_COLUMNS, *extra], lineterminator="\n")
     writer.writeheader()
-    for ep in episodes:
-        writer.writerow(_csv_row(ep))
+    for row in rows:
+        writer.writerow(row)
     return atomic_write_text(path, buffer.getvalue())
 
 
@@ -143,7 +159,12 @@ def run_baseline(
 
     The episodes run in lock step on the native vector env
     (``evaluate(..., batched=True)``, :data:`BASELINE_BATCH`
-    at a time), with the same results as the single-env path.
+    at a time), with the same results as the single-env path. Besides the
+    metrics, each episode gets its ``exact_settling_time`` (last column of
+    ``episodes.csv``): the continuous-time, unclipped loop's time to zero error from
+    the episode's start (:mod:`fts_gym.evaluation.settling`), which is what
+    ``settling_time_bound`` bounds, unlike ``time_to_goal`` (sampled, clipped loop, time
+    to stay within ``goal_tolerance``).
 
     Parameters
     ----------
@@ -162,7 +183,8 @@ def run_baseline(
     summary : dict
         :func:`~fts_gym.evaluation.statistics.summarize` output; ``metadata``
         records the id, kwargs, gains, seed, horizon and package version, so the
-        run can be repeated.
+        run can be repeated; ``exact_settling_time`` is
+        :func:`~fts_gym.evaluation.settling.settling_summary` (median, range, ratio to the bound).
     """
     from fts_gym import __version__
 
@@ -189,8 +211,10 @@ def run_baseline(
         "fts_gym_version": __version__,
     }
     summary = summarize(episodes, n_boot=n_boot, seed=seed, metadata=metadata)
+    exact, bound = episode_settling_times(env_id, episodes, env_kwargs, gains)  # unclipped, continuous time
+    summary["exact_settling_time"] = settling_summary(exact, bound)
     if out_dir is not None:
-        write_episodes_csv(Path(out_dir) / "episodes.csv", episodes)
+        write_episodes_csv(Path(out_dir) / "episodes.csv", episodes, {"exact_settling_time": list(exact)})
         write_summary_json(Path(out_dir) / "summary.json", summary)
     return episodes, summary
 
