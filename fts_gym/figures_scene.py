@@ -23,25 +23,39 @@ import numpy as np
 SCENE_FIGURE = "fig_barrier_scene.png"
 
 
-def _flow_path(
+def flow_solution(
     expert: Any, goal: np.ndarray, obstacle: np.ndarray, start: np.ndarray, stop: np.ndarray, t_end: float
-) -> np.ndarray:
-    """Continuous-time path of the unclipped law from ``start`` (``solve_ivp``), ending 1e-3 from ``stop``.
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Times and positions of the unclipped law in continuous time from ``start`` (``solve_ivp``).
 
-    ``stop`` is the goal, or the saddle for a start on the ray (the exact flow stays on the ray;
-    rounding would otherwise carry the integrator off the unstable saddle after it arrives).
+    The single integrator :math:`\dot x = u` (eq. ``sin int``) under the expert's physical
+    (unclipped) input, ending 1e-3 from ``stop``: the goal, or the saddle for a start on the
+    ray (the exact flow stays on the ray; rounding would otherwise carry the integrator off
+    the unstable saddle after it arrives).
+
+    Returns
+    -------
+    t : ndarray, shape (K,)
+    x : ndarray, shape (K, 2)
     """
     from scipy.integrate import solve_ivp
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        return expert.physical_action(np.concatenate([x - goal, x - obstacle]))
+        return np.asarray(expert.physical_action(np.concatenate([x - goal, x - obstacle])))
 
     def arrived(t: float, x: np.ndarray) -> float:
         return float(np.linalg.norm(x - stop) - 1e-3)
 
     arrived.terminal = True  # type: ignore[attr-defined]
     sol = solve_ivp(rhs, (0.0, t_end), start, events=arrived, rtol=1e-10, atol=1e-10, max_step=0.05)
-    return np.asarray(sol.y.T)
+    return np.asarray(sol.t), np.asarray(sol.y.T)
+
+
+def _flow_path(
+    expert: Any, goal: np.ndarray, obstacle: np.ndarray, start: np.ndarray, stop: np.ndarray, t_end: float
+) -> np.ndarray:
+    """The positions of :func:`flow_solution`."""
+    return flow_solution(expert, goal, obstacle, start, stop, t_end)[1]
 
 
 def _tube(obstacle: np.ndarray, direction: np.ndarray, radius: float, length: float) -> np.ndarray:
@@ -94,7 +108,7 @@ def scene_figure(
 
     normal = np.array([-direction[1], direction[0]])
     starts = {  # label -> (start, where the exact flow ends)
-        "the origin (the paper's start)": (np.zeros(2), goal),
+        "the origin": (np.zeros(2), goal),
         r"$r$ beside the ray": (saddle + 3.0 * direction + r * normal, goal),
         "on the ray (ends at the saddle)": (saddle + 3.0 * direction, saddle),
     }
