@@ -348,11 +348,11 @@ def settling_bound_figure(
         tol = env.unwrapped.goal_tolerance
     finally:
         env.close()
+    if not np.isfinite([e.settling_time_bound for e in eps]).any():
+        return None
     exact, bound = episode_settling_times(env_id, eps)
     ttg = np.array([e.time_to_goal for e in eps])
     has = np.isfinite(bound)
-    if not has.any():
-        return None
     ok = has & np.isfinite(exact)
     ratio = exact[ok] / bound[ok]
     fig, ax = plt.subplots(figsize=(5.8, 5.4))
