@@ -16,7 +16,8 @@ continuous-time flow) beside the env's **clipped** loop (dashed), with the fract
 saturated steps in the legend. The theorems say the unclipped continuous-time loop reaches
 the goal in finite time (and, for the barrier controller, stays outside ``d_c``); they say
 nothing about the clipped or the sampled loop, and the barrier bound's constant is vacuous
-(:func:`fts_gym.controllers.barrier.paper_settling_time_bound`: about 2.5e8 s from the origin).
+(:func:`fts_gym.controllers.barrier.paper_settling_time_bound`: 1.6e8 s or more from the
+origin, against an exact 5.53 s).
 
 ``fig_tracking_error.png``
     Deviation ``x - x_g``, ``y - y_g`` from ``r_g(t) = [t, cos t]`` against time
