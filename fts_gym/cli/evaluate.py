@@ -1,0 +1,241 @@
+"""``fts-gym`` commands that evaluate and draw: ``envs``, ``rollout``, ``baseline``, ``figures``.
+
+Each subcommand has one ``_add_<name>`` function that declares its arguments
+and one ``_run_<name>`` function that parses them and calls the library; the
+CLI does parsing and dispatch only.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from fts_gym.cli._common import (
+    UsageError,
+    _horizon_option,
+    _int_option,
+    _progress_bar,
+    _resolve_env_ids,
+    check_out_dir,
+    parse_json_object,
+    positive_int,
+    user_errors,
+)
+
+
+# ---------------------------------------------------------------------- envs
+def _add_envs(sub: Any) -> None:
+    p = sub.add_parser(
+        "envs",
+        help="list the registered environment ids",
+        description="List the registered fts_gym environment ids, one per line.",
+    )
+    p.set_defaults(func=_run_envs)
+
+
+def _run_envs(args: argparse.Namespace) -> int:
+    from fts_gym import ENV_IDS
+
+    for env_id in ENV_IDS:
+        print(env_id)
+    return 0
+
+
+# ---------------------------------------------------------------------- rollout
+def _add_rollout(sub: Any) -> None:
+    p = sub.add_parser(
+        "rollout",
+        help="short random-policy rollout of each env (smoke test)",
+        description="Roll out a uniformly random policy for one episode on each env and print a line per env.",
+    )
+    p.add_argument(
+        "--seed", default="0", metavar="S", help="seed of the env reset and the action space (>= 0)"
+    )
+    p.add_argument("--steps", type=positive_int, default=100, help="maximum steps per env")
+    p.set_defaults(func=_run_rollout)
+
+
+def _run_rollout(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from fts_gym import ENV_IDS
+
+    seed = _int_option("--seed", args.seed, 0)
+    for env_id in ENV_IDS:
+        env = gym.make(env_id)
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        total, steps, info = 0.0, 0, dict[str, Any]()
+        for steps in range(1, args.steps + 1):  # noqa: B007 (read after the loop)
+            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            total += float(reward)
+            if terminated or truncated:
+                break
+        print(
+            f"{env_id:32s} steps={steps:4d} return={total:9.3f} final error_norm={info['error_norm']:.3f} t={info['t']:.2f}s"
+        )
+        env.close()
+    return 0
+
+
+# ---------------------------------------------------------------------- baseline
+def _add_baseline(sub: Any) -> None:
+    p = sub.add_parser(
+        "baseline",
+        help="evaluate the paper's expert controller on an env (or all) and write episodes.csv + summary.json",
+        description=(
+            "Run the analytic expert (fts_gym.make_expert) for N seeded episodes, print a table of the metrics "
+            "(median [95% bootstrap CI]) and write episodes.csv and summary.json. Episode i is reset with seed S+i, "
+            "so any policy evaluated with the same seed sees the same initial states."
+        ),
+    )
+    p.add_argument(
+        "env_id",
+        nargs="?",
+        default="all",
+        help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (default)",
+    )
+    p.add_argument("--episodes", default="100", metavar="N", help="episodes per env (default 100)")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of episode 0 (default 0)")
+    p.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="env constructor arguments, e.g. '{\"dt\": 0.02}' (single env only)",
+    )
+    p.add_argument(
+        "--gains",
+        default=None,
+        metavar="JSON",
+        help="expert gains for make_expert, e.g. '{\"alpha\": 0.8}' (single env only)",
+    )
+    p.add_argument(
+        "--horizon",
+        default=None,
+        metavar="SECONDS",
+        help="episode length in seconds (default: the registry's step count)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output directory: DIR for one env (default baselines/results/<short id>), DIR/<short id> for all (default baselines/results)",
+    )
+    p.set_defaults(func=_run_baseline)
+
+
+def _check_baseline_setup(
+    env_ids: list[str],
+    dirs: list[Any],
+    env_kwargs: dict[str, Any] | None,
+    gains: dict[str, Any] | None,
+    horizon: float | None,
+) -> None:
+    """Before any episode: the output directories, the env kwargs and gains (by building each env and expert once), ``horizon >= dt``."""
+    from fts_gym.evaluation import make_expert_env
+
+    for out in dirs:
+        check_out_dir(str(out))
+    for env_id in env_ids:
+        with user_errors():
+            env, _ = make_expert_env(env_id, env_kwargs, gains)
+        dt = float(env.unwrapped.dt)
+        env.close()
+        if horizon is not None and horizon < dt:
+            raise UsageError(
+                f"--horizon must be at least one step dt = {dt:g} s of {env_id}, got {horizon:g}"
+            )
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fts_gym.evaluation import format_table, run_baseline, short_name
+
+    env_ids = _resolve_env_ids(args.env_id)
+    episodes = _int_option("--episodes", args.episodes, 1)
+    seed = _int_option("--seed", args.seed, 0)
+    env_kwargs = parse_json_object(args.env_kwargs, "--env-kwargs") if args.env_kwargs is not None else None
+    gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
+    if len(env_ids) > 1 and (env_kwargs or gains):
+        raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
+    horizon = _horizon_option(args.horizon)
+    if len(env_ids) == 1:
+        dirs = [Path(args.out) if args.out else Path("baselines/results") / short_name(env_ids[0])]
+    else:
+        root = Path(args.out or "baselines/results")
+        dirs = [root / short_name(e) for e in env_ids]
+    _check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
+    bar = _progress_bar(len(env_ids) * episodes)
+    summaries = {}
+    try:
+        for env_id, out in zip(env_ids, dirs):
+            if bar is not None:
+                bar.set_description(short_name(env_id))
+            _, summary = run_baseline(
+                env_id,
+                out,
+                episodes,
+                seed=seed,
+                env_kwargs=env_kwargs,
+                gains=gains,
+                horizon=horizon,
+                progress=(lambda _r: bar.update(1)) if bar is not None else None,
+            )
+            summaries[short_name(env_id)] = summary
+    finally:
+        if bar is not None:
+            bar.close()
+    print(format_table(summaries), end="")
+    for out in dirs:
+        print(f"wrote {out / 'episodes.csv'} and {out / 'summary.json'}")
+    return 0
+
+
+# ---------------------------------------------------------------------- figures
+def _add_figures(sub: Any) -> None:
+    p = sub.add_parser(
+        "figures",
+        help="draw the paper's five simulation figures, settling time vs bound, and a control-period sweep (PNG)",
+        description=(
+            "Reproduce the figures of the paper's Simulations section with the expert controllers, plus one figure "
+            "per env of measured settling time against the theoretical bound and a control-period (dt) sweep. "
+            "Needs matplotlib (extra 'plot')."
+        ),
+    )
+    p.add_argument(
+        "--out",
+        default="baselines/figures",
+        metavar="DIR",
+        help="output directory (default baselines/figures)",
+    )
+    p.add_argument(
+        "--episodes",
+        default="64",
+        metavar="N",
+        help="initial states per env for the bound and sweep figures (default 64)",
+    )
+    p.add_argument("--seed", default="0", metavar="S", help="seed of the sampled initial states (default 0)")
+    p.add_argument(
+        "--only",
+        default="all",
+        choices=["all", "paper", "bounds", "sweep"],
+        help="draw only one group of figures (default all)",
+    )
+    p.set_defaults(func=_run_figures)
+
+
+def _run_figures(args: argparse.Namespace) -> int:
+    episodes = _int_option("--episodes", args.episodes, 1)
+    seed = _int_option("--seed", args.seed, 0)
+    check_out_dir(args.out)
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise UsageError('matplotlib is not installed, run `pip install "fts_gym[plot]"`')
+    from fts_gym import plots
+
+    paths = plots.make_figures(args.out, which=args.only, n_episodes=episodes, seed=seed)
+    for path in paths:
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,354 @@
+"""``fts-gym`` commands that train: ``train`` (one learner, one seed) and ``compare`` (learners against the expert).
+
+Each subcommand has one ``_add_<name>`` function that declares its arguments
+and one ``_run_<name>`` function that parses them and calls
+:mod:`fts_gym.training`; the CLI does parsing and dispatch only. ``compare``
+runs in small steps: parse and check the options, plan the comparison, run it,
+print the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, user_errors
+
+
+# ---------------------------------------------------------------------- train
+def _add_train(sub: Any) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train PPO, SAC or PPO-Lagrangian on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
+        description=(
+            "Train stable-baselines3 PPO (or --algo sac / ppo_lagrangian) on ENV_ID with the hyperparameters of "
+            "train/hyperparams/<algo>.yml (rl-zoo3 format). "
+            "The run goes to OUT/<env>/seed_<S> (other learners: OUT/<env>/<learner>/seed_<S>): model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
+            "the learning curve. Every file is written atomically; --resume continues from the newest complete "
+            "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models contain pickled objects: "
+            "resume or load only runs you trust. Needs the 'train' extra."
+        ),
+    )
+    p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
+    p.add_argument(
+        "--algo",
+        default="ppo",
+        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="train behind the safety filter (ObstacleReaching only); the run goes to OUT/<env>/<algo>+filter/seed_<S>",
+    )
+    p.add_argument(
+        "--timesteps",
+        default=None,
+        metavar="N",
+        help="total env steps (default: n_timesteps of the yml), rounded up to whole rollouts",
+    )
+    p.add_argument("--seed", default="0", metavar="S", help="seed of PPO and the training envs (default 0)")
+    p.add_argument(
+        "--out",
+        default="train/models",
+        metavar="DIR",
+        help="parent directory of the run (default train/models)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run from its newest complete checkpoint",
+    )
+    p.add_argument("--quick", action="store_true", help="small budget (60k steps) for smoke tests")
+    p.add_argument(
+        "--hyperparams",
+        default=None,
+        metavar="YML",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        default=None,
+        metavar="N",
+        help="env steps between checkpoints (default: about 10 per run)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--vector",
+        action="store_true",
+        help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
+    )
+    p.set_defaults(func=_run_train)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    (env_id,) = _resolve_env_ids(args.env_id)
+    from fts_gym.training.algorithms import ALGOS
+
+    if args.algo not in ALGOS:
+        raise UsageError(f"unknown --algo {args.algo!r}; choose one of: {', '.join(ALGOS)}")
+    timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
+    seed = _int_option("--seed", args.seed, 0)
+    every = (
+        None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+    )
+    import torch
+
+    from fts_gym.training.session import start_or_resume
+    from fts_gym.training.train import prepare, stderr_log, train_planned
+
+    torch.set_num_threads(1)
+    with (
+        user_errors()
+    ):  # the checking steps: arguments, run directory, hyperparameters, building env and model
+        plan = prepare(
+            env_id,
+            algo=args.algo,
+            timesteps=timesteps,
+            seed=seed,
+            out=args.out,
+            resume=args.resume,
+            quick=args.quick,
+            hyperparams_path=args.hyperparams,
+            checkpoint_every=every,
+            vector=args.vector,
+            progress_bar=not args.no_progress and sys.stderr.isatty(),
+            safety_filter=args.safety_filter,
+        )
+        session = None if plan.already_done else start_or_resume(plan, stderr_log)
+    result = train_planned(plan, stderr_log, session)
+    stats = (
+        f" (VecNormalize: {result.vecnormalize_path})"
+        if result.vecnormalize_path.is_file()
+        else " (no normalization)"
+    )
+    print(f"{env_id} seed {seed}: {result.num_timesteps} steps; model {result.model_path}{stats}")
+    return 0
+
+
+# ---------------------------------------------------------------------- compare
+def _compare_command(args: argparse.Namespace) -> str:
+    """The ``fts-gym compare`` command line that reproduces ``args`` (recorded in comparison.md)."""
+    parts = ["fts-gym compare"]
+    if args.envs != ["all"]:
+        parts.append("--envs " + " ".join(args.envs))
+    for flag in (
+        "algos",
+        "seeds",
+        "episodes",
+        "timesteps",
+        "jobs",
+        "backend",
+        "address",
+        "out",
+        "models",
+        "hyperparams",
+    ):
+        value = getattr(args, flag)
+        defaults = (
+            ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
+        )
+        if (
+            value is not None
+            and not (flag == "jobs" and value == "1")
+            and not (flag == "backend" and value == "local")
+            and not (flag == "algos" and value == "ppo")
+            and not (flag in ("out", "models") and value in defaults)
+        ):
+            parts.append(f"--{flag} {value}")
+    if args.safety_filter:
+        parts.append("--safety-filter")
+    if args.quick:
+        parts.append("--quick")
+    return " ".join(parts)
+
+
+def _add_compare(sub: Any) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="train learners (PPO, SAC, ...) over several seeds and compare them with the expert on the same initial states",
+        description=(
+            "For each env: train (or reuse) every --algos learner for each seed, evaluate the expert and every learner seed on the same seeded "
+            "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
+            "Jobs run in parallel over --jobs local processes, or as Ray tasks with --backend ray. An interrupted comparison (Ctrl-C, a kill) is resumed "
+            "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
+            "checkpoint, and comparison.json says which. SB3 .zip models in --models contain pickled objects: "
+            "use only model folders you trust. Needs the 'train' and 'plot' extras."
+        ),
+    )
+    p.add_argument(
+        "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
+    )
+    p.add_argument(
+        "--algos",
+        default="ppo",
+        metavar="LIST",
+        help="comma-separated learners: ppo, sac, ppo_lagrangian, each optionally +filter, e.g. ppo,sac,ppo+filter "
+        "(default ppo; +filter learners run on ObstacleReaching only)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="add each learner's +filter variant, and the expert behind the filter (ObstacleReaching only)",
+    )
+    p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="LIST",
+        help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
+    )
+    p.add_argument(
+        "--episodes",
+        default=None,
+        metavar="N",
+        help="evaluation episodes per policy (default 100; 10 with --quick)",
+    )
+    p.add_argument(
+        "--timesteps",
+        default=None,
+        metavar="N",
+        help="training steps per run (default: each env's n_timesteps)",
+    )
+    p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
+    _add_backend_options(p)
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="results directory (default train/results; runs/quick/results with --quick, so a smoke run never overwrites the committed results)",
+    )
+    p.add_argument(
+        "--models",
+        default=None,
+        metavar="DIR",
+        help="trained runs, reused when budget and hyperparameters match (default train/models; runs/quick/models with --quick)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests"
+    )
+    p.add_argument(
+        "--hyperparams",
+        default=None,
+        metavar="YML",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
+    )
+    p.set_defaults(func=_run_compare)
+
+
+def _add_backend_options(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`_runner_options`)."""
+    from fts_gym.training.jobs import BACKENDS
+
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=BACKENDS,
+        help="job runner: 'local' (--jobs local processes, default) or 'ray' (Ray tasks on a local Ray instance "
+        "or the cluster at --address; needs the 'distributed' extra and output folders every node sees)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster address with --backend ray ('auto': the cluster 'ray start' runs on this node; "
+        "default: start a local Ray instance)",
+    )
+
+
+def _runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
+    """``backend`` and ``address`` from ``args``, checked with ``jobs`` (exit 2 with one line when they clash)."""
+    from fts_gym.training.jobs import check_backend
+
+    options = dict(backend=args.backend, address=args.address)
+    with user_errors():
+        check_backend(jobs, **options)
+    return options
+
+
+def _compare_envs(texts: list[str]) -> list[str]:
+    """``--envs``: ids or short names, space- or comma-separated, 'all'; duplicates dropped, order kept."""
+    envs: list[str] = []
+    for text in texts:
+        for name in text.split(","):
+            if name:
+                envs += [e for e in _resolve_env_ids(name) if e not in envs]
+    return envs
+
+
+def _compare_seeds(text: str | None) -> list[int] | None:
+    """``--seeds``: a comma-separated list of integers >= 0, or None for the default."""
+    if text is None:
+        return None
+    seeds = [_int_option("--seeds", s.strip(), 0) for s in text.split(",") if s.strip()]
+    if not seeds:
+        raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {text!r}")
+    return seeds
+
+
+def _compare_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Every ``compare`` option parsed and checked (:class:`UsageError` on the first bad one).
+
+    Fills the default ``args.out`` and ``args.models`` (they depend on ``--quick``)
+    so that the recorded command line names the folders used.
+    """
+    options: dict[str, Any] = dict(envs=_compare_envs(args.envs), seeds=_compare_seeds(args.seeds))
+    options["episodes"] = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
+    options["timesteps"] = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
+    options["jobs"] = _int_option("--jobs", args.jobs, 1)
+    options["runner"] = _runner_options(args, options["jobs"])
+    if args.out is None:
+        args.out = "runs/quick/results" if args.quick else "train/results"
+    if args.models is None:
+        args.models = "runs/quick/models" if args.quick else "train/models"
+    return options
+
+
+def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
+    """The :func:`fts_gym.training.compare.plan_comparison` plan of ``args`` (its errors become :class:`UsageError`)."""
+    from fts_gym.training.compare import plan_comparison
+
+    with user_errors():
+        plan = plan_comparison(
+            options["envs"],
+            seeds=options["seeds"],
+            episodes=options["episodes"],
+            timesteps=options["timesteps"],
+            jobs=options["jobs"],
+            out=args.out,
+            models=args.models,
+            quick=args.quick,
+            hyperparams_path=args.hyperparams,
+            command=_compare_command(args),
+            algos=[a.strip() for a in args.algos.split(",") if a.strip()],
+            safety_filter=args.safety_filter,
+        )
+    plan.backend, plan.address = options["runner"]["backend"], options["runner"]["address"]
+    return plan
+
+
+def _print_compare_summary(result: dict[str, Any], learners: Sequence[str], out: str) -> None:
+    """One line per env: success rate and median time to goal of the expert(s) and each learner."""
+    from pathlib import Path
+
+    for env_id, per_policy in result["summaries"].items():
+        cells = []
+        for name in ("expert", "expert+filter", *learners):
+            if name in per_policy:
+                s = per_policy[name]
+                cells.append(
+                    f"{name} success {100 * s['success_rate']:.0f}% time to goal {s['metrics']['time_to_goal']['median']:.3g} s"
+                )
+        print(f"{env_id:32s} " + "; ".join(cells))
+    print(f"wrote {Path(out) / 'comparison.md'} ({result['wall_time'] / 60:.1f} min)")
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    options = _compare_options(args)
+    plan = _plan_compare(args, options)
+    from fts_gym.training.compare import run_comparison
+    from fts_gym.training.train import stderr_log
+
+    result = run_comparison(plan, log=stderr_log)
+    _print_compare_summary(result, plan.learners, args.out)
+    return 0
