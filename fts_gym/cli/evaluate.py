@@ -196,10 +196,11 @@ def _run_baseline(args: argparse.Namespace) -> int:
 def _add_figures(sub: Any) -> None:
     p = sub.add_parser(
         "figures",
-        help="draw the paper's five simulation figures, settling time vs bound, and a control-period sweep (PNG)",
+        help="draw the paper's simulation figures, exact settling time vs bound, and a control-period sweep (PNG)",
         description=(
-            "Reproduce the figures of the paper's Simulations section with the expert controllers, plus one figure "
-            "per env of measured settling time against the theoretical bound and a control-period (dt) sweep. "
+            "Reproduce the figures of the paper's Simulations section (unclipped law beside the clipped env loop) and "
+            "fig. BF Scene, plus one figure per env of exact settling time against the theoretical bound and a "
+            "control-period (dt) sweep. "
             "Needs matplotlib (extra 'plot')."
         ),
     )
