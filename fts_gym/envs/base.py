@@ -125,8 +125,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
-    # The values of the task parameters, read directly on the hot path (set by TaskParameter).
-    _dt: float
+    _dt: float  # the task parameters' values, read directly on the hot path (set by TaskParameter)
     _action_scale: np.ndarray
     _goal_tolerance: float
 
