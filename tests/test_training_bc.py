@@ -16,11 +16,11 @@ th = pytest.importorskip("torch")
 from fts_gym.datasets import collect_expert_dataset, load_transitions  # noqa: E402
 from fts_gym.training.bc import (  # noqa: E402
     BCResult,
-    Normalization,
     behaviour_cloning,
     censored_log_likelihood,
     evaluate_bc,
 )
+from fts_gym.training.vecnorm import VecNormalizeStats  # noqa: E402
 
 LINEAR = "fts_gym/LinearSystem-v0"
 #: Small rollouts for the warm-start tests (2 envs x 64 steps).
@@ -100,10 +100,10 @@ def test_bc_uses_the_ppo_network_of_the_env(linear_bc):
 def test_save_and_load_round_trip(linear_bc, tmp_path):
     linear_bc.save(tmp_path / "bc")
     assert sorted(p.name for p in (tmp_path / "bc").iterdir()) == [
+        "bc.json",
         "history.json",
         "model.zip",
-        "normalization.json",
-    ]
+    ]  # no vecnormalize.npz: LinearSystem does not normalize
     loaded = BCResult.load(tmp_path / "bc")
     obs = np.random.default_rng(0).normal(size=(16, 2))
     assert np.array_equal(loaded.predictor().predict(obs)[0], linear_bc.predictor().predict(obs)[0])
@@ -112,14 +112,20 @@ def test_save_and_load_round_trip(linear_bc, tmp_path):
         BCResult.load(tmp_path)
 
 
+def _assert_same_stats(a: VecNormalizeStats, b: VecNormalizeStats) -> None:
+    for name in VecNormalizeStats.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
 def test_normalization_statistics_and_round_trip(tmp_path, monkeypatch):
-    """ObstacleReaching normalizes: the statistics are those of the dataset, saved as JSON."""
+    """ObstacleReaching normalizes: the statistics are those of the dataset, saved as a run's vecnormalize.npz."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     dataset = collect_expert_dataset("fts_gym/ObstacleReaching-v0", 2, seed=0)
     result = behaviour_cloning(dataset, epochs=1)
     data = load_transitions(dataset)
     norm = result.normalization
-    assert norm is not None and norm.norm_obs and norm.norm_reward
+    assert isinstance(norm, VecNormalizeStats)
+    assert norm.norm_obs and norm.norm_reward and norm.gamma == 0.99
     assert np.allclose(norm.obs_mean, data.observations.mean(0), rtol=1e-6)
     assert np.allclose(norm.obs_var, data.observations.var(0), rtol=1e-4)
     running = np.concatenate(
@@ -128,14 +134,52 @@ def test_normalization_statistics_and_round_trip(tmp_path, monkeypatch):
             for s, e in ((0, 300), (300, 600))
         ]
     )
-    assert norm.ret_var == pytest.approx(running.var(), rel=1e-4)
+    assert float(norm.ret_var) == pytest.approx(running.var(), rel=1e-4)
+    assert float(norm.ret_mean) == pytest.approx(running.mean(), rel=1e-6)
+    assert norm.obs_count == norm.ret_count == pytest.approx(600, abs=1e-3)  # RunningMeanStd starts at 1e-4
     vecnorm = result.vecnormalize()
     obs = data.observations[:5]
     expected = np.clip((obs - np.array(norm.obs_mean)) / np.sqrt(np.array(norm.obs_var) + 1e-8), -10, 10)
     assert np.allclose(vecnorm.normalize_obs(obs), expected, rtol=1e-6)  # VecNormalize returns float32
+    np.testing.assert_array_equal(norm.normalize_obs(obs), vecnorm.normalize_obs(obs))
+    rewards = np.array([5.0, -7.0, -300.0])
+    scaled = norm.normalize_reward(rewards)
+    assert scaled.dtype == np.float64  # VecNormalize's formula, without its cast to float32
+    np.testing.assert_array_equal(scaled.astype(np.float32), vecnorm.normalize_reward(rewards))
+    assert norm.normalize_reward(rewards)[2] == -10.0  # clipped to clip_reward
     result.save(tmp_path / "bc")
-    assert BCResult.load(tmp_path / "bc").normalization == norm
-    assert isinstance(norm, Normalization)
+    assert sorted(p.name for p in (tmp_path / "bc").iterdir()) == [
+        "bc.json",
+        "history.json",
+        "model.zip",
+        "vecnormalize.npz",
+    ]
+    np.load(tmp_path / "bc" / "vecnormalize.npz", allow_pickle=False).close()  # plain arrays only
+    _assert_same_stats(BCResult.load(tmp_path / "bc").normalization, norm)
+    _assert_same_stats(VecNormalizeStats.load(tmp_path / "bc" / "vecnormalize.npz"), norm)
+    # re-saving a result without normalization into the folder drops the stale statistics
+    BCResult(result.model, None, result.env_id).save(tmp_path / "bc")
+    assert not (tmp_path / "bc" / "vecnormalize.npz").exists()
+    assert BCResult.load(tmp_path / "bc").normalization is None
+
+
+def test_dataset_statistics_are_the_running_statistics_of_its_episodes():
+    """Two episodes by hand: obs statistics over all steps, returns restarted at each episode start."""
+    obs = np.array([[0.0, 1.0], [2.0, 3.0], [4.0, -1.0], [6.0, 5.0]])
+    rewards = np.array([1.0, 2.0, -1.0, 3.0])
+    stats = VecNormalizeStats.from_dataset(obs, rewards, np.array([3, 4]), {"norm_reward": False}, 0.5)
+    returns = np.array([1.0, 0.5 * 1.0 + 2.0, 0.5 * 2.5 - 1.0, 3.0])
+    count = 4 + 1e-4
+    # RunningMeanStd's prior: mean 0, var 1, count 1e-4, merged with the batch (Chan et al.)
+    mean = obs.mean(0) * 4 / count
+    var = (1e-4 + obs.var(0) * 4 + obs.mean(0) ** 2 * 1e-4 * 4 / count) / count
+    np.testing.assert_allclose(stats.obs_mean, mean, rtol=1e-12)
+    np.testing.assert_allclose(stats.obs_var, var, rtol=1e-12)
+    assert float(stats.ret_mean) == pytest.approx(returns.mean() * 4 / count, rel=1e-12)
+    assert stats.obs_count == stats.ret_count == count
+    assert (stats.norm_obs, stats.norm_reward, stats.gamma) == (True, False, 0.5)
+    assert (stats.clip_obs, stats.clip_reward, stats.epsilon) == (10.0, 10.0, 1e-8)
+    np.testing.assert_array_equal(stats.normalize_reward(rewards), rewards)  # norm_reward off: unchanged
 
 
 def test_dagger_aggregates_expert_labelled_rollouts(linear_dataset):

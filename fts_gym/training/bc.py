@@ -30,12 +30,12 @@ untouched.
 
 Observation normalization
 -------------------------
-Where the env's PPO entry normalizes (``normalize`` in ``ppo.yml``), :class:`Normalization`
-holds the statistics ``VecNormalize`` would have after seeing the dataset: SB3's
-``RunningMeanStd`` updated with every observation an episode's steps start from (the reset
-one included, the final one not: ``VecNormalize`` never counts terminal observations) and with
-the running discounted returns :math:`R_t = \gamma R_{t-1} + r_t` (reset at episode
-starts) that ``VecNormalize`` tracks for reward scaling. The policy is fitted on
+Where the env's PPO entry normalizes (``normalize`` in ``ppo.yml``), the result holds the
+statistics ``VecNormalize`` would have after seeing the dataset
+(:meth:`fts_gym.training.vecnorm.VecNormalizeStats.from_dataset`: SB3's ``RunningMeanStd``
+updated with every observation an episode's steps start from, the reset one included, the
+final one not, and with the running discounted returns :math:`R_t = \gamma R_{t-1} + r_t`,
+reset at episode starts, that ``VecNormalize`` tracks for reward scaling). The policy is fitted on
 ``VecNormalize.normalize_obs`` of the observations, and the result is a PPO-compatible
 ``(model, VecNormalize)`` pair, evaluated through
 :class:`fts_gym.training.predictor.NormalizedPredictor` like a trained PPO run.
@@ -49,8 +49,10 @@ observation with the expert's action (``make_expert(env).predict(obs)``), adds t
 training set and refits for ``epochs`` more epochs from the current weights (Ross et al.
 2011). The normalization statistics stay those of the original dataset.
 
-Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``normalization.json``
-and ``history.json``; :meth:`BCResult.load` reads them (no pickle). torch and
+Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``vecnormalize.npz`` (the
+statistics as plain arrays, the file format of a ``fts-gym train`` run; absent without
+normalization), ``bc.json`` (the env id) and ``history.json``; :meth:`BCResult.load` reads them
+(the statistics with ``allow_pickle=False``). torch and
 stable-baselines3 are imported inside the functions.
 """
 
@@ -59,7 +61,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -67,102 +69,10 @@ import numpy as np
 
 from fts_gym.datasets import Transitions, load_transitions
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
+from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
 
-#: ``VecNormalize`` defaults (SB3 2.9) used when the entry does not set them.
-VECNORMALIZE_DEFAULTS = {"clip_obs": 10.0, "clip_reward": 10.0, "epsilon": 1e-8}
-
-
-# ---------------------------------------------------------------------- normalization
-@dataclass
-class Normalization:
-    """``VecNormalize`` statistics computed from a dataset (module docstring).
-
-    Attributes
-    ----------
-    norm_obs, norm_reward : bool
-        Whether observations / rewards are normalized (the env's ``ppo.yml`` entry).
-    obs_mean, obs_var : list of float
-        ``obs_rms`` mean and variance; ``obs_count`` its count.
-    ret_mean, ret_var, ret_count : float
-        ``ret_rms`` of the running discounted returns.
-    clip_obs, clip_reward, epsilon, gamma : float
-        ``VecNormalize`` parameters.
-    """
-
-    norm_obs: bool
-    norm_reward: bool
-    obs_mean: list[float]
-    obs_var: list[float]
-    obs_count: float
-    ret_mean: float
-    ret_var: float
-    ret_count: float
-    clip_obs: float
-    clip_reward: float
-    epsilon: float
-    gamma: float
-
-    @classmethod
-    def from_transitions(cls, data: Transitions, kwargs: dict[str, Any], gamma: float) -> Normalization:
-        """The statistics ``VecNormalize(**kwargs)`` would have after the dataset's episodes."""
-        from stable_baselines3.common.running_mean_std import RunningMeanStd
-
-        options = {**VECNORMALIZE_DEFAULTS, **kwargs}
-        obs_rms = RunningMeanStd(shape=data.observations.shape[1:])
-        obs_rms.update(data.observations)
-        ret_rms = RunningMeanStd(shape=())
-        running, start = [], 0
-        for end in data.episode_ends:
-            acc = 0.0
-            for r in data.rewards[start:end]:
-                acc = acc * gamma + float(r)
-                running.append(acc)
-            start = int(end)
-        ret_rms.update(np.asarray(running))
-        return cls(
-            norm_obs=bool(options.get("norm_obs", True)),
-            norm_reward=bool(options.get("norm_reward", True)),
-            obs_mean=[float(v) for v in obs_rms.mean],
-            obs_var=[float(v) for v in obs_rms.var],
-            obs_count=float(obs_rms.count),
-            ret_mean=float(ret_rms.mean),
-            ret_var=float(ret_rms.var),
-            ret_count=float(ret_rms.count),
-            clip_obs=float(options["clip_obs"]),
-            clip_reward=float(options["clip_reward"]),
-            epsilon=float(options["epsilon"]),
-            gamma=float(gamma),
-        )
-
-    def wrap(self, venv: Any, training: bool = True) -> Any:
-        """Wrap ``venv`` in a ``VecNormalize`` holding these statistics."""
-        from stable_baselines3.common.vec_env import VecNormalize
-
-        wrapped = VecNormalize(
-            venv,
-            training=training,
-            norm_obs=self.norm_obs,
-            norm_reward=self.norm_reward,
-            clip_obs=self.clip_obs,
-            clip_reward=self.clip_reward,
-            gamma=self.gamma,
-            epsilon=self.epsilon,
-        )
-        obs_rms: Any = wrapped.obs_rms
-        obs_rms.mean = np.asarray(self.obs_mean, dtype=np.float64)
-        obs_rms.var = np.asarray(self.obs_var, dtype=np.float64)
-        obs_rms.count = self.obs_count
-        wrapped.ret_rms.mean = np.asarray(self.ret_mean, dtype=np.float64)
-        wrapped.ret_rms.var = np.asarray(self.ret_var, dtype=np.float64)
-        wrapped.ret_rms.count = self.ret_count
-        return wrapped
-
-    def normalize_reward(self, rewards: np.ndarray) -> np.ndarray:
-        """``VecNormalize.normalize_reward`` with these statistics (identity without ``norm_reward``)."""
-        r = np.asarray(rewards, dtype=np.float64)
-        if not self.norm_reward:
-            return r
-        return np.clip(r / np.sqrt(self.ret_var + self.epsilon), -self.clip_reward, self.clip_reward)
+#: File of a saved :class:`BCResult` naming its env.
+META_FILE = "bc.json"
 
 
 # ---------------------------------------------------------------------- the likelihood
@@ -212,8 +122,8 @@ class BCResult:
     ----------
     model : stable_baselines3.PPO
         Built with the env's hyperparameters; ``model.policy`` holds the fitted actor.
-    normalization : Normalization or None
-        ``None`` where the env's PPO entry does not normalize.
+    normalization : VecNormalizeStats or None
+        The dataset's ``VecNormalize`` statistics; ``None`` where the env's PPO entry does not normalize.
     env_id : str
     history : list of dict
         One entry per epoch: ``round`` (0 = the dataset, then DAgger rounds), ``epoch``,
@@ -221,7 +131,7 @@ class BCResult:
     """
 
     model: Any
-    normalization: Normalization | None
+    normalization: VecNormalizeStats | None
     env_id: str
     history: list[dict[str, float]] = field(default_factory=list)
 
@@ -239,17 +149,24 @@ class BCResult:
         """The policy on raw observations: :class:`~fts_gym.training.predictor.NormalizedPredictor`."""
         from fts_gym.training.predictor import NormalizedPredictor
 
-        return NormalizedPredictor(self.model, self.vecnormalize(), name)
+        return NormalizedPredictor(self.model, self.normalization, name)
 
     def save(self, directory: str | os.PathLike[str]) -> Path:
-        """Write ``model.zip``, ``normalization.json`` (``null`` without normalization) and ``history.json``."""
-        from fts_gym._io import atomic_write_json
+        """Write ``model.zip``, ``vecnormalize.npz`` (only with normalization), ``bc.json`` and ``history.json``.
+
+        A ``vecnormalize.npz`` left in ``directory`` by an earlier save is removed when this
+        result has no normalization, so the directory never pairs the model with stale statistics.
+        """
+        from fts_gym._io import atomic_write_bytes, atomic_write_json
 
         path = Path(directory)
         path.mkdir(parents=True, exist_ok=True)
         self.model.save(str(path / "model.zip"))
-        norm = None if self.normalization is None else asdict(self.normalization)
-        atomic_write_json(path / "normalization.json", {"env_id": self.env_id, "normalization": norm})
+        if self.normalization is not None:
+            atomic_write_bytes(path / STATS_FILE, self.normalization.to_bytes())
+        else:
+            (path / STATS_FILE).unlink(missing_ok=True)
+        atomic_write_json(path / META_FILE, {"env_id": self.env_id})
         atomic_write_json(path / "history.json", self.history)
         return path
 
@@ -260,15 +177,16 @@ class BCResult:
         Raises
         ------
         ValueError
-            The directory lacks ``model.zip`` or ``normalization.json``.
+            The directory lacks ``model.zip`` or ``bc.json``, or its ``vecnormalize.npz`` is not
+            a statistics file (:meth:`VecNormalizeStats.load`).
         """
         from stable_baselines3 import PPO
 
         path = Path(directory)
-        if not (path / "model.zip").is_file() or not (path / "normalization.json").is_file():
-            raise ValueError(f"no BC result in {str(path)!r} (expected model.zip and normalization.json)")
-        meta = json.loads((path / "normalization.json").read_text())
-        norm = None if meta["normalization"] is None else Normalization(**meta["normalization"])
+        if not (path / "model.zip").is_file() or not (path / META_FILE).is_file():
+            raise ValueError(f"no BC result in {str(path)!r} (expected model.zip and {META_FILE})")
+        meta = json.loads((path / META_FILE).read_text())
+        norm = VecNormalizeStats.load(path / STATS_FILE) if (path / STATS_FILE).is_file() else None
         history = json.loads((path / "history.json").read_text()) if (path / "history.json").is_file() else []
         return cls(PPO.load(str(path / "model.zip"), device="cpu"), norm, str(meta["env_id"]), history)
 
@@ -296,7 +214,7 @@ def _fit(
     import torch as th
 
     policy = result.model.policy
-    norm = result.vecnormalize()
+    norm = result.normalization
     x = th.as_tensor(norm.normalize_obs(obs) if norm is not None else obs, dtype=th.float32)
     y = th.as_tensor(labels, dtype=th.float32)
     policy.set_training_mode(True)
@@ -424,7 +342,10 @@ def behaviour_cloning(
     hp = interpret(raw_hyperparams(env_id, hyperparams_path), where=f"hyperparameters of {env_id}")
     norm = None
     if hp.normalize is not None:
-        norm = Normalization.from_transitions(dataset, hp.normalize, float(hp.algo_kwargs.get("gamma", 0.99)))
+        gamma = float(hp.algo_kwargs.get("gamma", 0.99))
+        norm = VecNormalizeStats.from_dataset(
+            dataset.observations, dataset.rewards, dataset.episode_ends, hp.normalize, gamma
+        )
     model = make_ppo(env_id, hp, DummyVecEnv([lambda: make_env(env_id)]), seed)
     result = BCResult(model, norm, env_id)
     optimizer = th.optim.Adam(actor_parameters(model.policy), lr=learning_rate)

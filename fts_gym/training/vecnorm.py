@@ -7,6 +7,11 @@ the normalization: the running mean, variance and count of the observations
 ``gamma``, ``epsilon`` and the two switches. They are written with
 :func:`numpy.savez` and read with ``np.load(allow_pickle=False)``, and a
 ``VecNormalize`` is rebuilt from them around a fresh env.
+
+The statistics come either from a live ``VecNormalize`` after training
+(:meth:`VecNormalizeStats.from_vecnormalize`) or from an expert dataset, as the
+values ``VecNormalize`` would hold after seeing its episodes
+(:meth:`VecNormalizeStats.from_dataset`, used by behaviour cloning).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ STATS_FILE = "vecnormalize.npz"
 _ARRAYS = ("obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var", "ret_count")
 _SCALARS = ("clip_obs", "clip_reward", "gamma", "epsilon")
 _FLAGS = ("norm_obs", "norm_reward")
+#: ``VecNormalize`` defaults (SB3 2.9) used when an entry's ``normalize`` keywords do not set them.
+VECNORMALIZE_DEFAULTS = {"clip_obs": 10.0, "clip_reward": 10.0, "epsilon": 1e-8}
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,70 @@ class VecNormalizeStats:
             epsilon=float(vecnorm.epsilon),
             norm_obs=bool(vecnorm.norm_obs),
             norm_reward=bool(vecnorm.norm_reward),
+        )
+
+    @classmethod
+    def from_dataset(
+        cls,
+        observations: np.ndarray,
+        rewards: np.ndarray,
+        episode_ends: np.ndarray,
+        kwargs: dict[str, Any],
+        gamma: float,
+    ) -> VecNormalizeStats:
+        r"""The statistics ``VecNormalize(gamma=gamma, **kwargs)`` would have after a dataset's episodes.
+
+        SB3's ``RunningMeanStd`` updated once with every observation an episode's steps
+        start from (the reset one included, the final one not: ``VecNormalize`` never
+        counts terminal observations), and once with the running discounted returns
+        :math:`R_t = \gamma R_{t-1} + r_t` (reset at episode starts) that ``VecNormalize``
+        tracks for reward scaling.
+
+        Parameters
+        ----------
+        observations : numpy.ndarray, shape (N, n)
+            The observation of every step, episodes concatenated.
+        rewards : numpy.ndarray, shape (N,)
+            The reward of every step.
+        episode_ends : numpy.ndarray of int
+            One past the last step of each episode (increasing, the last one ``N``).
+        kwargs : dict
+            ``VecNormalize`` keywords (the ``normalize`` of a ``ppo.yml`` entry); unset clip
+            limits and ``epsilon`` take :data:`VECNORMALIZE_DEFAULTS`, unset switches ``True``.
+        gamma : float
+            Discount of the running returns.
+
+        Returns
+        -------
+        VecNormalizeStats
+        """
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+        options = {**VECNORMALIZE_DEFAULTS, **kwargs}
+        obs_rms = RunningMeanStd(shape=observations.shape[1:])
+        obs_rms.update(observations)
+        ret_rms = RunningMeanStd(shape=())
+        running, start = [], 0
+        for end in episode_ends:
+            acc = 0.0
+            for r in rewards[start:end]:
+                acc = acc * gamma + float(r)
+                running.append(acc)
+            start = int(end)
+        ret_rms.update(np.asarray(running))
+        return cls(
+            obs_mean=np.array(obs_rms.mean, dtype=np.float64),
+            obs_var=np.array(obs_rms.var, dtype=np.float64),
+            obs_count=float(obs_rms.count),
+            ret_mean=np.array(ret_rms.mean, dtype=np.float64),
+            ret_var=np.array(ret_rms.var, dtype=np.float64),
+            ret_count=float(ret_rms.count),
+            clip_obs=float(options["clip_obs"]),
+            clip_reward=float(options["clip_reward"]),
+            gamma=float(gamma),
+            epsilon=float(options["epsilon"]),
+            norm_obs=bool(options.get("norm_obs", True)),
+            norm_reward=bool(options.get("norm_reward", True)),
         )
 
     def to_bytes(self) -> bytes:
@@ -154,3 +225,14 @@ class VecNormalizeStats:
             return obs
         scaled = (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
         return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def normalize_reward(self, rewards: Any) -> np.ndarray:
+        """``clip(r / sqrt(ret_var + epsilon), -clip_reward, clip_reward)``, the formula of ``VecNormalize.normalize_reward``.
+
+        Kept in float64 (``VecNormalize`` casts its result to float32); the rewards unchanged
+        (as float64) without ``norm_reward``.
+        """
+        r = np.asarray(rewards, dtype=np.float64)
+        if not self.norm_reward:
+            return r
+        return np.clip(r / np.sqrt(self.ret_var + self.epsilon), -self.clip_reward, self.clip_reward)

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -57,6 +57,7 @@ from stable_baselines3 import PPO
 from fts_gym.datasets import Transitions, discounted_returns, load_transitions
 from fts_gym.training.bc import BCResult, policy_log_likelihood
 from fts_gym.training.hyperparams import interpret, raw_hyperparams
+from fts_gym.training.vecnorm import VecNormalizeStats
 
 #: Default initial exploration noise of the warm-started policy (normalized action units).
 DEFAULT_INITIAL_STD = 0.1
@@ -191,13 +192,15 @@ def _fit_critic(
 
 
 def value_targets(
-    model: PPO, data: Transitions, normalization: Any, gamma: float, normalize: Any
+    model: PPO,
+    data: Transitions,
+    normalization: VecNormalizeStats | None,
+    gamma: float,
+    normalize: Callable[[np.ndarray], Any],
 ) -> np.ndarray:
     """Discounted returns of the (normalized) rewards with SB3's bootstrap at truncation (module docstring)."""
-    rewards = (
-        normalization.normalize_reward(data.rewards) if normalization is not None else data.rewards.copy()
-    )
-    rewards = np.asarray(rewards, dtype=np.float64).copy()
+    raw = data.rewards if normalization is None else normalization.normalize_reward(data.rewards)
+    rewards = np.array(raw, dtype=np.float64)  # a copy: the bootstrap is added in place
     truncated = ~data.terminated
     if truncated.any():
         last = th.as_tensor(normalize(data.last_observations[truncated]), dtype=th.float32)
