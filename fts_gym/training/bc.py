@@ -36,7 +36,8 @@ statistics ``VecNormalize`` would have after seeing the dataset
 updated with every observation an episode's steps start from, the reset one included, the
 final one not, and with the running discounted returns :math:`R_t = \gamma R_{t-1} + r_t`,
 reset at episode starts, that ``VecNormalize`` tracks for reward scaling). The policy is fitted on
-``VecNormalize.normalize_obs`` of the observations, and the result is a PPO-compatible
+the normalized observations (``VecNormalizeStats.normalize_obs``, the formula of
+``VecNormalize.normalize_obs``), and the result is a PPO-compatible
 ``(model, VecNormalize)`` pair, evaluated through
 :class:`fts_gym.training.predictor.NormalizedPredictor` like a trained PPO run.
 
