@@ -33,10 +33,10 @@ from fts_gym._text import format_number, short_name
 from fts_gym.evaluation.comparison import (
     PolicyRunLike,
     across_seeds,
-    comparison_markdown,
     comparison_summaries,
     paired_time_ratio,
 )
+from fts_gym.evaluation.comparison_tables import comparison_markdown
 from fts_gym.evaluation.environments import make_expert_env
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.rollouts import evaluate
@@ -313,12 +313,38 @@ def _time_to_goal_boxes(ax: Any, env_id: str, env_runs: Sequence[PolicyRunLike])
         ttg = [ep.time_to_goal for ep in r.episodes if math.isfinite(ep.time_to_goal)]
         missing = len(r.episodes) - len(ttg)
         data.append(ttg if ttg else [math.nan])
-        label = "expert" if r.kind == "expert" else f"PPO s{r.train_seed}"
-        labels.append(label + (f"\n({missing} unsettled)" if missing else ""))
+        labels.append(_plot_label(r) + (f"\n({missing} unsettled)" if missing else ""))
     ax.boxplot(data, showfliers=True)
     ax.set_xticks(range(1, len(labels) + 1), labels, rotation=45, fontsize=7, ha="right")
     ax.set_title(short_name(env_id), fontsize=9)
     ax.set_ylabel("time to goal (s)")
+    ax.grid(alpha=0.3)
+
+
+def _plot_label(run: PolicyRunLike) -> str:
+    """``expert``, a reference policy's name, or ``PPO s0`` / ``SAC s1`` for a learner seed."""
+    from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label
+
+    return run.policy if run.kind in REFERENCE_KINDS else f"{kind_label(run.kind)} s{run.train_seed}"
+
+
+def _limit_ratio_strips(ax: Any, env_id: str, env_runs: Sequence[PolicyRunLike], limits: Any) -> None:
+    """Per policy, the per-episode time to goal / lower bound (box and jittered points; 1 = the limit)."""
+    from fts_gym.evaluation.limits import ratios_to_limit
+
+    data = [ratios_to_limit(r, limits) for r in env_runs]
+    ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
+    gen = np.random.default_rng(0)
+    for i, d in enumerate(data, 1):
+        ax.plot(i + gen.uniform(-0.15, 0.15, len(d)), d, ".", ms=3, alpha=0.5, color="C0")
+    ax.axhline(1.0, color="k", ls="--", lw=1)
+    ax.set_xticks(
+        range(1, len(env_runs) + 1), [_plot_label(r) for r in env_runs], rotation=45, fontsize=7, ha="right"
+    )
+    ax.set_title(short_name(env_id) + ("" if any(data) else " (no bracket)"), fontsize=9)
+    ax.set_ylabel("time to goal / minimum-time lower bound")
+    if any(data):
+        ax.set_yscale("log")
     ax.grid(alpha=0.3)
 
 
@@ -347,8 +373,15 @@ def _learning_curves(top: Any, bottom: Any, env_id: str, env_runs: Sequence[Poli
     top.legend(fontsize=7)
 
 
-def write_plots(runs: Sequence[PolicyRunLike], out: Path) -> list[Path]:
-    """``time_to_goal.png`` and ``learning_curves.png`` (matplotlib, Agg back end)."""
+def write_plots(
+    runs: Sequence[PolicyRunLike], out: Path, limits: Mapping[str, Any] | None = None
+) -> list[Path]:
+    """``time_to_goal.png``, ``learning_curves.png`` and, with ``limits``, ``time_to_limit.png`` (matplotlib, Agg).
+
+    ``limits`` is per env ``{episode: EpisodeLimit}``
+    (:func:`fts_gym.evaluation.limits.resolve_limits`); ``time_to_limit.png`` has a
+    panel per env with each policy's per-episode ratio to the physical limit.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -369,6 +402,15 @@ def write_plots(runs: Sequence[PolicyRunLike], out: Path) -> list[Path]:
     fig.tight_layout()
     files.append(_save_figure(fig, out / "learning_curves.png"))
     plt.close(fig)
+
+    if limits is not None:
+        fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.8), squeeze=False)
+        for ax, env_id in zip(axes[0], envs):
+            env_runs = [r for r in runs if r.env_id == env_id]
+            _limit_ratio_strips(ax, env_id, env_runs, limits.get(env_id))
+        fig.tight_layout()
+        files.append(_save_figure(fig, out / "time_to_limit.png"))
+        plt.close(fig)
     return files
 
 

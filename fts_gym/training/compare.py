@@ -44,6 +44,8 @@ from fts_gym.training.jobs import make_runner
 from fts_gym.training.rundir import final_model, newest_checkpoint, round_to_rollouts, run_dir_for
 from fts_gym.training.train import QUICK_TIMESTEPS, train
 
+#: The expert (kind ``"expert"``) and the reference policies (kind ``"reference"``), in table order.
+REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle")
 #: Seed of episode 0 of every evaluation (far from the training seeds' env seeds).
 EVAL_SEED = 1_000_000
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
@@ -69,6 +71,8 @@ class PolicyRun:
     resumed_from: int | None = None
     #: The finished run was found on disk and only evaluated.
     reused: bool = False
+    #: The oracle's minimum-time brackets (:class:`~fts_gym.evaluation.limits.EpisodeLimit`), one per episode.
+    limits: list[Any] = field(default_factory=list)
 
 
 # ---------------------------------------------------------------------- jobs (top-level: picklable)
@@ -125,11 +129,62 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
 
 
 def expert_job(spec: dict[str, Any]) -> PolicyRun:
-    """Evaluate the expert of one env on the paired episodes."""
-    from fts_gym.evaluation import evaluate_expert
+    """Evaluate the expert or a reference policy (``spec["policy"]``, :data:`REFERENCE_POLICIES`) of one env.
 
-    episodes = evaluate_expert(spec["env_id"], spec["episodes"], seed=spec["eval_seed"])
-    return PolicyRun(spec["env_id"], "expert", "expert", episodes)
+    ``"expert"`` (the paper's gains, kind ``"expert"``), ``"expert_tuned"``
+    (``make_expert(env, gains="tuned")``) and ``"exponential"`` (the LQR baseline,
+    :func:`~fts_gym.controllers.lqr.make_lqr_expert`) run through
+    :func:`fts_gym.evaluation.evaluate` on seeds ``eval_seed + i``; ``"oracle"``
+    is :func:`oracle_job`. The references have kind ``"reference"``.
+    """
+    from fts_gym.evaluation import evaluate, evaluate_expert, make_env
+
+    env_id, policy = spec["env_id"], spec.get("policy", "expert")
+    if policy == "oracle":
+        return oracle_job(spec)
+    if policy == "exponential":
+        from fts_gym.controllers.lqr import make_lqr_expert
+
+        env = make_env(env_id)
+        try:
+            episodes = evaluate(make_lqr_expert(env), env, spec["episodes"], seed=spec["eval_seed"])
+        finally:
+            env.close()
+    else:
+        gains = {"gains": "tuned"} if policy == "expert_tuned" else None
+        episodes = evaluate_expert(env_id, spec["episodes"], seed=spec["eval_seed"], gains=gains)
+    return PolicyRun(env_id, policy, "expert" if policy == "expert" else "reference", episodes)
+
+
+def oracle_job(spec: dict[str, Any]) -> PolicyRun:
+    """Replay each episode's own minimum-time input sequence from its start (one open-loop policy per episode).
+
+    Episode ``i`` is reset with seed ``eval_seed + i`` (as :func:`~fts_gym.evaluation.evaluate`
+    does), its start bracketed by :func:`fts_gym.evaluation.limits.bracket_episodes`, and
+    :class:`~fts_gym.optimal.OraclePolicy` of that bracket run by
+    :func:`~fts_gym.evaluation.run_episode` with the same seed. The brackets come back in
+    :attr:`PolicyRun.limits` (``limits.csv`` is written from them).
+    """
+    from fts_gym.evaluation import make_env, run_episode
+    from fts_gym.evaluation.limits import bracket_episodes
+    from fts_gym.optimal import OraclePolicy
+
+    env_id, first = spec["env_id"], spec["eval_seed"]
+    env = make_env(env_id)
+    try:
+        starts = {}
+        for i in range(spec["episodes"]):
+            env.reset(seed=first + i)
+            starts[i] = (first + i, tuple(float(v) for v in env.unwrapped.state))
+        brackets = bracket_episodes(env_id, starts)
+        episodes = [
+            run_episode(OraclePolicy(result), env, limit.seed, limit.episode) for limit, result in brackets
+        ]
+    finally:
+        env.close()
+    run = PolicyRun(env_id, "oracle", "reference", episodes)
+    run.limits = [limit for limit, _ in brackets]
+    return run
 
 
 # ---------------------------------------------------------------------- compare: plan, run, write
@@ -145,6 +200,8 @@ class ComparePlan:
     out: Path
     specs: list[dict[str, Any]]
     command: str | None = None
+    #: The expert and reference jobs (:func:`expert_job`), in table order.
+    references: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -178,6 +235,29 @@ def _ppo_specs(
     for spec in specs:
         prepare(env_id, **{k: v for k, v in _train_arguments(spec).items() if k != "progress_bar"})
     return specs
+
+
+def reference_policies(env_id: str) -> list[str]:
+    """The expert and the reference policies :func:`plan_comparison` runs on ``env_id`` (:data:`REFERENCE_POLICIES`).
+
+    ``expert_tuned`` where ``baselines/tuned_gains.json`` has a record, ``exponential``
+    (LQR) for LinearSystem and NIntegrator, ``oracle`` where
+    :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking). The
+    alpha = 1 vector-field and barrier laws for the unicycle and the obstacle task
+    are not implemented, so those envs have no exponential row.
+    """
+    from fts_gym import _REGISTRATIONS
+    from fts_gym.evaluation.limits import has_minimum_time
+    from fts_gym.tuned_gains import read_tuned_gains
+
+    policies = ["expert"]
+    if env_id in read_tuned_gains():
+        policies.append("expert_tuned")
+    if _REGISTRATIONS[env_id][0] in ("LinearSystemEnv", "NIntegratorEnv"):
+        policies.append("exponential")
+    if has_minimum_time(env_id):
+        policies.append("oracle")
+    return policies
 
 
 def plan_comparison(
@@ -221,7 +301,12 @@ def plan_comparison(
     specs = [spec for env_id in envs for spec in _ppo_specs(env_id, seeds, common, timesteps, quick, models)]
     # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
     specs.sort(key=lambda s: -s["total"])
-    return ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command)
+    references = [
+        dict(env_id=env_id, policy=policy, episodes=episodes, eval_seed=eval_seed)
+        for env_id in envs
+        for policy in reference_policies(env_id)
+    ]
+    return ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references)
 
 
 def _job_label(run: PolicyRun, label: str) -> str:
@@ -247,9 +332,8 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
             runner.submit(train_and_evaluate_job, spec): f"{spec['env_id']} ppo seed {spec['seed']}"
             for spec in plan.specs
         }
-        for env_id in plan.envs:
-            spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed)
-            futures[runner.submit(expert_job, spec)] = f"{env_id} expert"
+        for spec in plan.references:
+            futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
         for i, future in enumerate(runner.as_completed(futures), 1):
             run = future.result()
             runs.append(run)
@@ -338,6 +422,19 @@ def compare(
 
 
 # ---------------------------------------------------------------------- outputs
+def _table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
+    """Per env (in order of first appearance): expert, references (:data:`REFERENCE_POLICIES`), learners as given."""
+    envs = {env_id: i for i, env_id in enumerate(dict.fromkeys(r.env_id for r in runs))}
+    rank = {policy: i for i, policy in enumerate(REFERENCE_POLICIES)}
+
+    def key(r: PolicyRun) -> tuple[int, int]:
+        return envs[r.env_id], rank.get(r.policy, len(rank)) if r.kind in ("expert", "reference") else len(
+            rank
+        )
+
+    return sorted(runs, key=key)
+
+
 def write_results(
     runs: Sequence[PolicyRun],
     out: str | os.PathLike[str],
@@ -348,13 +445,26 @@ def write_results(
     command: str | None = None,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Write comparison.csv / .json / .md and the plots; return the summaries."""
+    """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
+
+    The runs are put in table order first (per env: the expert, the references in the
+    order of :data:`REFERENCE_POLICIES`, then the learners as given), so the files do not
+    depend on the order the jobs finished in. ``limits.csv`` holds the minimum-time
+    bracket of every episode's start (:func:`fts_gym.evaluation.limits.resolve_limits`:
+    the oracle runs' brackets, else the verified cache, else computed); the ratio to the
+    limit is computed from it for the tables, so ``comparison.csv`` keeps its columns.
+    """
+    from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
+
     say = log or (lambda message: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    summaries = comparison_summaries(runs, eval_seed)
+    runs = _table_order(runs)
+    limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
+    summaries = comparison_summaries(runs, eval_seed, limits=limits)
     files = [
+        out / LIMITS_FILE,
         write_comparison_csv(out / "comparison.csv", runs),
         atomic_write_json(
             out / "comparison.json",
@@ -385,11 +495,11 @@ def write_results(
         ),
         atomic_write_text(
             out / "comparison.md",
-            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command),
+            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command, limits),
         ),
     ]
     try:
-        files += write_plots(runs, out)
+        files += write_plots(runs, out, limits)
     except ImportError as exc:  # matplotlib is an optional extra
         say(f"plots skipped: {exc} (install fts_gym[plot])")
     for f in files:

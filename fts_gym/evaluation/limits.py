@@ -1,0 +1,382 @@
+"""The physical limit of every evaluated episode: the minimum-time bracket of its initial state, cached.
+
+For each env of a comparison and each episode ``i`` (reset seed ``eval_seed + i``),
+:func:`fts_gym.optimal.minimum_time` gives a certified bracket ``lower <= T* <= upper``
+on the least time after which any admissible input keeps the env inside its goal
+tolerance (with the safety constraint). A policy's **ratio to the limit** on that
+episode is ``time_to_goal / lower`` (:func:`ratios_to_limit`): 1 is as fast as
+physically possible, and no policy that keeps the constraints can score below 1.
+
+The brackets are read from the evaluated episodes' own ``initial_state`` (and
+seed: a randomized ObstacleReaching layout is drawn from it) and kept in
+``limits.csv`` beside ``comparison.csv`` (:data:`LIMITS_COLUMNS`). A rerun reuses
+a stored row only after checking that its env, episode, seed and initial state
+are exactly those of the episodes now evaluated (:func:`resolve_limits`); the ratio
+is computed when the reports are built, so ``comparison.csv`` keeps its columns.
+
+Envs without a bracket (ScalarTracking: :func:`~fts_gym.optimal.minimum_time`
+raises ``TypeError``) get rows with ``lower = upper = nan`` and ``method``
+``"unsupported: ..."``; their ratio cells stay empty.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fts_gym._io import atomic_write_text
+
+__all__ = [
+    "LIMITS_COLUMNS",
+    "LIMITS_FILE",
+    "EpisodeLimit",
+    "bracket_episodes",
+    "below_limit",
+    "bracket_sentence",
+    "episode_starts",
+    "has_minimum_time",
+    "limit_ratio_summary",
+    "read_limits",
+    "ratios_to_limit",
+    "resolve_limits",
+    "write_limits",
+]
+
+#: File name of the cache in a results folder.
+LIMITS_FILE = "limits.csv"
+#: Columns of ``limits.csv`` (``initial_state`` a JSON list, floats written by ``repr``).
+LIMITS_COLUMNS = ("env_id", "episode", "seed", "initial_state", "lower", "upper", "method")
+#: Relative slack of :func:`below_limit` (times are multiples of ``dt`` up to rounding).
+BELOW_TOLERANCE = 1e-9
+
+#: ``{episode: (seed, initial_state)}`` of one env.
+Starts = Mapping[int, tuple[int, tuple[float, ...]]]
+
+
+@dataclass(frozen=True)
+class EpisodeLimit:
+    """The minimum-time bracket of one episode's initial state (a row of ``limits.csv``).
+
+    Attributes
+    ----------
+    env_id : str
+    episode, seed : int
+        Episode index and its reset seed.
+    initial_state : tuple of float
+        The physical start the bracket is for.
+    lower, upper : float
+        Seconds (``nan`` when the env has no bracket).
+    method : str
+        :attr:`fts_gym.optimal.MinimumTime.method`, or ``"unsupported: ..."``.
+    """
+
+    env_id: str
+    episode: int
+    seed: int
+    initial_state: tuple[float, ...]
+    lower: float
+    upper: float
+    method: str
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row (floats by ``repr``: the round trip is exact)."""
+        return {
+            "env_id": self.env_id,
+            "episode": self.episode,
+            "seed": self.seed,
+            "initial_state": json.dumps(list(self.initial_state)),
+            "lower": repr(self.lower),
+            "upper": repr(self.upper),
+            "method": self.method,
+        }
+
+
+def has_minimum_time(env_id: str) -> bool:
+    """Whether :func:`fts_gym.optimal.minimum_time` brackets ``env_id`` (its dispatch: every env but ScalarTracking)."""
+    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
+    from fts_gym.evaluation.environments import make_env
+
+    env = make_env(env_id)
+    try:
+        classes = (LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv)
+        return isinstance(env.unwrapped, classes)
+    finally:
+        env.close()
+
+
+def episode_starts(runs: Sequence[Any]) -> dict[str, dict[int, tuple[int, tuple[float, ...]]]]:
+    """Per env, ``{episode: (seed, initial_state)}`` read from the runs' evaluated episodes.
+
+    Raises
+    ------
+    ValueError
+        Two runs of one env disagree on an episode's seed or initial state (they
+        were not evaluated on paired starts).
+    """
+    out: dict[str, dict[int, tuple[int, tuple[float, ...]]]] = {}
+    for run in runs:
+        starts = out.setdefault(run.env_id, {})
+        for ep in run.episodes:
+            start = (int(ep.seed), tuple(float(v) for v in ep.initial_state))
+            known = starts.setdefault(int(ep.episode), start)
+            if known != start:
+                raise ValueError(
+                    f"runs of {run.env_id} disagree on episode {ep.episode}: {run.policy} starts from "
+                    f"seed {start[0]}, state {list(start[1])}; another run from seed {known[0]}, "
+                    f"state {list(known[1])}"
+                )
+    return out
+
+
+def bracket_episodes(env_id: str, starts: Starts) -> list[tuple[EpisodeLimit, Any]]:
+    """Bracket the minimum time of each episode's start: ``[(EpisodeLimit, MinimumTime or None), ...]``.
+
+    The env is reset with the episode's seed first (so a randomized layout is that
+    episode's), then :func:`fts_gym.optimal.minimum_time` runs from its
+    ``initial_state``, each search hinted with the previous answer. For an env
+    without a bracket the rows hold ``nan`` and the second entries are ``None``.
+    """
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.optimal import minimum_time
+
+    env = make_env(env_id)
+    out: list[tuple[EpisodeLimit, Any]] = []
+    hint: int | None = None
+    try:
+        for episode in sorted(starts):
+            seed, x0 = starts[episode]
+            env.reset(seed=int(seed))
+            try:
+                result = minimum_time(env, np.array(x0, dtype=np.float64), hint=hint)
+            except TypeError as exc:  # no bracket for this env (ScalarTracking)
+                row = EpisodeLimit(env_id, episode, seed, x0, math.nan, math.nan, f"unsupported: {exc}")
+                out.append((row, None))
+                continue
+            hint = result.upper_steps if math.isfinite(result.upper) else None
+            row = EpisodeLimit(env_id, episode, seed, x0, result.lower, result.upper, result.method)
+            out.append((row, result))
+    finally:
+        env.close()
+    return out
+
+
+def write_limits(path: str | os.PathLike[str], limits: Iterable[EpisodeLimit]) -> Path:
+    """Write ``limits.csv`` (:data:`LIMITS_COLUMNS`), atomically."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(LIMITS_COLUMNS), lineterminator="\n")
+    writer.writeheader()
+    for limit in limits:
+        writer.writerow(limit.row())
+    return atomic_write_text(path, text.getvalue())
+
+
+def read_limits(path: str | os.PathLike[str]) -> list[EpisodeLimit]:
+    """Read a file written by :func:`write_limits` (plain parsing: numbers, a JSON list, text).
+
+    Raises
+    ------
+    ValueError
+        A missing column or a field that does not parse (the message names the row).
+    """
+    out = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or list(reader.fieldnames) != list(LIMITS_COLUMNS):
+            raise ValueError(f"{path}: columns must be {list(LIMITS_COLUMNS)}, got {reader.fieldnames}")
+        for line, row in enumerate(reader, 2):
+            try:
+                state = json.loads(row["initial_state"])
+                if not isinstance(state, list):
+                    raise ValueError(f"initial_state must be a JSON list, got {row['initial_state']!r}")
+                out.append(
+                    EpisodeLimit(
+                        row["env_id"],
+                        int(row["episode"]),
+                        int(row["seed"]),
+                        tuple(float(v) for v in state),
+                        float(row["lower"]),
+                        float(row["upper"]),
+                        row["method"],
+                    )
+                )
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path}, line {line}: {exc}") from exc
+    return out
+
+
+def _matching(rows: Iterable[EpisodeLimit], env_id: str, starts: Starts) -> dict[int, EpisodeLimit] | None:
+    """The rows of ``env_id`` keyed by episode if they cover exactly ``starts`` (same seeds and states)."""
+    by_episode = {r.episode: r for r in rows if r.env_id == env_id}
+    if set(by_episode) != set(starts):
+        return None
+    for episode, (seed, x0) in starts.items():
+        row = by_episode[episode]
+        if row.seed != seed or row.initial_state != x0:
+            return None
+    return by_episode
+
+
+def resolve_limits(
+    runs: Sequence[Any],
+    out: str | os.PathLike[str],
+    fresh: Iterable[EpisodeLimit] = (),
+    log: Callable[[str], None] | None = None,
+) -> dict[str, dict[int, EpisodeLimit]]:
+    """The bracket of every evaluated episode, from ``fresh`` rows, the cache in ``out``, or computed; write the cache.
+
+    Parameters
+    ----------
+    runs : sequence of PolicyRunLike
+        The evaluated runs (their episodes' seeds and initial states define what is needed).
+    out : path-like
+        Results folder; ``out/limits.csv`` is read if present and rewritten.
+    fresh : iterable of EpisodeLimit
+        Brackets computed in this session (the oracle jobs'); used for an env when they
+        match its starts exactly.
+    log : callable, optional
+        Receives one line per env saying where its brackets came from.
+
+    Returns
+    -------
+    dict
+        ``{env_id: {episode: EpisodeLimit}}`` for every env of ``runs``.
+
+    Notes
+    -----
+    The cache is verified, not trusted: an env's stored rows are used only when
+    their episodes, seeds and initial states are exactly those of ``runs``
+    (a different ``--episodes`` or ``eval_seed`` recomputes that env); an
+    unreadable file is recomputed in full. The cache does not record the
+    ``fts_gym`` version: delete ``limits.csv`` after changing :mod:`fts_gym.optimal`.
+    """
+    say = log or (lambda message: None)
+    path = Path(out) / LIMITS_FILE
+    fresh_rows = list(fresh)
+    cached: list[EpisodeLimit] = []
+    if path.exists():
+        try:
+            cached = read_limits(path)
+        except (OSError, ValueError) as exc:
+            say(f"limits: ignoring {path} ({exc}); recomputing")
+    resolved: dict[str, dict[int, EpisodeLimit]] = {}
+    for env_id, starts in episode_starts(runs).items():
+        rows = _matching(fresh_rows, env_id, starts)
+        source = "from the oracle run"
+        if rows is None:
+            rows, source = _matching(cached, env_id, starts), f"reused from {path}"
+        if rows is None:
+            rows = {r.episode: r for r, _ in bracket_episodes(env_id, starts)}
+            source = "computed"
+        resolved[env_id] = rows
+        say(f"limits: {env_id}: {len(rows)} brackets {source}")
+    write_limits(path, [row for rows in resolved.values() for _, row in sorted(rows.items())])
+    return resolved
+
+
+def ratios_to_limit(run: Any, limits: Mapping[int, EpisodeLimit] | None) -> list[float]:
+    """Per episode ``time_to_goal / lower`` of ``run``, over episodes that settled and have ``lower > 0``.
+
+    An episode counts only if its bracket is for the same seed and initial state;
+    ``lower == 0`` (a start already inside the tolerance) and ``nan`` (no bracket)
+    are left out.
+    """
+    if not limits:
+        return []
+    out = []
+    for ep in run.episodes:
+        limit = limits.get(int(ep.episode))
+        if limit is None or limit.seed != ep.seed or limit.initial_state != tuple(ep.initial_state):
+            continue
+        if math.isfinite(ep.time_to_goal) and math.isfinite(limit.lower) and limit.lower > 0:
+            out.append(ep.time_to_goal / limit.lower)
+    return out
+
+
+def below_limit(
+    runs: Sequence[Any], limits: Mapping[str, Mapping[int, EpisodeLimit]], safe_only: bool = True
+) -> list[dict[str, Any]]:
+    """Episodes whose ``time_to_goal`` is below the bracket's ``lower`` (there should be none).
+
+    Parameters
+    ----------
+    runs : sequence of PolicyRunLike
+    limits : mapping
+        :func:`resolve_limits` output.
+    safe_only : bool
+        Check only episodes with no safety cost and no collision: the bound holds for
+        inputs that keep the constraint, a policy cutting through the safety margin
+        may legitimately be faster.
+
+    Returns
+    -------
+    list of dict
+        ``env_id, policy, episode, time_to_goal, lower`` of each offending episode.
+    """
+    bad = []
+    for run in runs:
+        env_limits = limits.get(run.env_id, {})
+        for ep in run.episodes:
+            limit = env_limits.get(int(ep.episode))
+            if limit is None or not (math.isfinite(ep.time_to_goal) and math.isfinite(limit.lower)):
+                continue
+            if safe_only and (ep.cost > 0 or ep.collision):
+                continue
+            if ep.time_to_goal < limit.lower * (1.0 - BELOW_TOLERANCE):
+                bad.append(
+                    dict(
+                        env_id=run.env_id,
+                        policy=run.policy,
+                        episode=ep.episode,
+                        time_to_goal=ep.time_to_goal,
+                        lower=limit.lower,
+                    )
+                )
+    return bad
+
+
+def limit_ratio_summary(
+    run: Any, limits: Mapping[int, EpisodeLimit] | None, n_boot: int = 2000, seed: int = 0
+) -> dict[str, Any]:
+    """Median of :func:`ratios_to_limit` with its percentile-bootstrap interval: ``{"median", "ci", "n"}``.
+
+    ``median`` is ``nan`` (and ``n`` 0) when no episode has a ratio.
+    """
+    from fts_gym.evaluation.statistics import bootstrap_ci
+
+    ratios = ratios_to_limit(run, limits)
+    if not ratios:
+        return {"median": math.nan, "ci": [math.nan, math.nan], "n": 0}
+    lo, hi = bootstrap_ci(ratios, np.median, n_boot=n_boot, rng=seed)
+    return {"median": float(np.median(ratios)), "ci": [lo, hi], "n": len(ratios)}
+
+
+def bracket_sentence(limits: Mapping[int, EpisodeLimit] | None) -> str:
+    """One line on an env's brackets for comparison.md: methods, median bounds, how many are exact."""
+    rows = list((limits or {}).values())
+    if not rows:
+        return "Physical limit: not computed."
+    if not any(math.isfinite(r.lower) for r in rows):
+        return (
+            f"Physical limit: none ({rows[0].method.removeprefix('unsupported: ')}); ratio cells are empty."
+        )
+    lower = np.array([r.lower for r in rows])
+    upper = np.array([r.upper for r in rows])
+    exact = int(np.sum(lower == upper))
+    finite = np.isfinite(upper) & (upper > 0)
+    gap = float(np.median((upper[finite] - lower[finite]) / upper[finite])) if finite.any() else math.nan
+    methods = "; ".join(sorted({r.method for r in rows}))
+    return (
+        f"Physical limit (minimum-time bracket of each episode's start, `limits.csv`; {methods}): "
+        f"median lower bound {np.median(lower):.4g} s, median upper {np.median(upper):.4g} s; "
+        f"exact (lower = upper) in {exact} of {len(rows)} episodes, median relative gap {100 * gap:.1f}%. "
+        "time / limit = time to goal / lower bound per episode (>= 1 for any policy that keeps the constraints)."
+    )
