@@ -16,7 +16,7 @@ import fts_gym
 from fts_gym import cli
 from fts_gym.evaluation import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.reporting import ID_COLUMNS, paired_time_ratio
-from fts_gym.training.compare import PolicyRun, compare
+from fts_gym.training.compare import PolicyRun, compare, reference_policies
 from fts_gym.training.hyperparams import load_hyperparams_file
 
 SEEDS = (0, 1)
@@ -62,9 +62,10 @@ def test_csv_has_one_row_per_env_policy_episode_on_paired_initial_states(smoke: 
     root, _ = smoke
     rows = _rows(root)
     assert list(rows[0]) == [*ID_COLUMNS, *CSV_COLUMNS]
-    policies = ["expert", *[f"ppo_seed{s}" for s in SEEDS]]
-    assert len(rows) == len(fts_gym.ENV_IDS) * len(policies) * EPISODES
+    n_policies = {e: len(reference_policies(e)) + len(SEEDS) for e in fts_gym.ENV_IDS}
+    assert len(rows) == sum(n_policies.values()) * EPISODES
     for env_id in fts_gym.ENV_IDS:
+        policies = [*reference_policies(env_id), *[f"ppo_seed{s}" for s in SEEDS]]
         env_rows = [r for r in rows if r["env_id"] == env_id]
         assert sorted({r["policy"] for r in env_rows}) == sorted(policies)
         for episode in range(EPISODES):
