@@ -391,11 +391,48 @@ def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) 
     return out
 
 
+# ---------------------------------------------------------------------- minimum-time brackets
+#: The envs whose bracket is an exact LP bisection (:mod:`fts_gym.optimal`), the cases with a cost target.
+LP_ENVS = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0")
+
+
+def bench_limits(env_ids: Sequence[str], n_states: int = 40) -> list[Comparison]:
+    """Initial states per CPU second of :func:`fts_gym.optimal.minimum_time` (LP cases), warm-started against cold.
+
+    :func:`fts_gym.optimal.bench_brackets` on the default resets of seeds ``0 .. n_states - 1``:
+    CPU time of this process, so the rates are per core (target: issue 13's 20 states/s).
+    """
+    from fts_gym.optimal import bench_brackets
+
+    envs = [e for e in env_ids if e in LP_ENVS]
+    rates = bench_brackets(envs, n_states=n_states) if envs else {}
+    out = []
+    for env_id, r in rates.items():
+        ratio = r["warm"] / r["cold"]
+        out.append(
+            Comparison(
+                "limits",
+                f"{env_id} minimum_time, warm (hint)",
+                "same, cold search",
+                n_states,
+                "states/s",
+                r["warm"],
+                r["cold"],
+                ratio,
+                ratio,
+                ratio,
+                ">= 20 states/s per core",
+                1,
+            )
+        )
+    return out
+
+
 @dataclass
 class BenchArgs:
     """Arguments of ``fts-gym bench``."""
 
-    groups: tuple[str, ...] = ("single", "vector", "expert", "ppo")
+    groups: tuple[str, ...] = ("single", "vector", "expert", "limits", "ppo")
     """which parts to run"""
     envs: tuple[str, ...] = fts_gym.ENV_IDS
     """env ids to measure"""
@@ -432,6 +469,9 @@ def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchRepor
         log("batched experts ...")
         report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)
         report.comparisons += bench_evaluation(args.envs, 100, max(2, args.rounds // 3))
+    if "limits" in args.groups:
+        log("minimum-time brackets (LP cases) ...")
+        report.comparisons += bench_limits(args.envs)
     if "ppo" in args.groups:
         log("PPO frames per second ...")
         report.comparisons += bench_ppo(

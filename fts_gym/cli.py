@@ -598,7 +598,7 @@ def _add_bench(sub: Any) -> None:
     p.add_argument(
         "--groups",
         default=",".join(defaults.groups),
-        help="comma-separated subset of single,vector,expert,ppo",
+        help="comma-separated subset of single,vector,expert,limits,ppo",
     )
     p.add_argument("--envs", default=",".join(defaults.envs), help="comma-separated env ids")
     p.add_argument(
@@ -621,9 +621,9 @@ def _run_bench(args: argparse.Namespace) -> int:
     from fts_gym.bench import BenchArgs, run_bench
 
     groups = tuple(g for g in args.groups.split(",") if g)
-    unknown = set(groups) - {"single", "vector", "expert", "ppo"}
+    unknown = set(groups) - {"single", "vector", "expert", "limits", "ppo"}
     if unknown:
-        raise UsageError(f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, ppo")
+        raise UsageError(f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, limits, ppo")
     envs = tuple(check_env_id(e) for e in args.envs.split(",") if e)
     try:
         sizes = tuple(int(v) for v in args.sizes.split(",") if v)
