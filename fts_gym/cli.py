@@ -623,7 +623,9 @@ def _run_bench(args: argparse.Namespace) -> int:
     groups = tuple(g for g in args.groups.split(",") if g)
     unknown = set(groups) - {"single", "vector", "expert", "limits", "ppo"}
     if unknown:
-        raise UsageError(f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, limits, ppo")
+        raise UsageError(
+            f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, limits, ppo"
+        )
     envs = tuple(check_env_id(e) for e in args.envs.split(",") if e)
     try:
         sizes = tuple(int(v) for v in args.sizes.split(",") if v)
