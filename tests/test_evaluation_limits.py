@@ -101,6 +101,17 @@ def test_scalar_tracking_has_no_bracket_and_no_ratio() -> None:
     assert L.ratios_to_limit(run, {r.episode: r for r, _ in rows}) == []
     assert "none" in L.bracket_sentence({r.episode: r for r, _ in rows})
     assert not L.has_minimum_time(SCALAR) and L.has_minimum_time(LINEAR)
+    with pytest.raises(ValueError, match="ScalarTracking-v0' has no minimum-time bracket"):
+        L.oracle_episodes(SCALAR, 2, SEED)
+
+
+def test_the_oracle_replays_each_episodes_own_sequence_and_settles_at_the_upper_bound(
+    expert: PolicyRun,
+) -> None:
+    episodes, rows = L.oracle_episodes(LINEAR, 4, SEED)
+    assert [r.initial_state for r in rows] == [tuple(ep.initial_state) for ep in expert.episodes]
+    assert [ep.time_to_goal for ep in episodes] == [r.upper for r in rows]
+    assert all(ep.success for ep in episodes)
 
 
 def test_unpaired_runs_and_too_fast_episodes_are_reported(expert: PolicyRun) -> None:

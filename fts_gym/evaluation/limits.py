@@ -45,6 +45,7 @@ __all__ = [
     "episode_starts",
     "has_minimum_time",
     "limit_ratio_summary",
+    "oracle_episodes",
     "read_limits",
     "ratios_to_limit",
     "resolve_limits",
@@ -167,6 +168,44 @@ def bracket_episodes(env_id: str, starts: Starts) -> list[tuple[EpisodeLimit, An
     finally:
         env.close()
     return out
+
+
+def oracle_episodes(env_id: str, n_episodes: int, seed: int) -> tuple[list[Any], list[EpisodeLimit]]:
+    """Replay each episode's own minimum-time input sequence from its start: one open-loop policy per episode.
+
+    Episode ``i`` is reset with seed ``seed + i`` (as :func:`~fts_gym.evaluation.evaluate`
+    does), its start bracketed by :func:`bracket_episodes`, and the
+    :class:`~fts_gym.optimal.OraclePolicy` of that bracket run by
+    :func:`~fts_gym.evaluation.run_episode` with the same seed (so the same start and layout).
+
+    Returns
+    -------
+    episodes : list of EpisodeResult
+    limits : list of EpisodeLimit
+        The brackets, one per episode.
+
+    Raises
+    ------
+    ValueError
+        ``env_id`` has no bracket (:func:`has_minimum_time`).
+    """
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.evaluation.rollouts import run_episode
+    from fts_gym.optimal import OraclePolicy
+
+    if not has_minimum_time(env_id):
+        raise ValueError(f"oracle_episodes: env_id {env_id!r} has no minimum-time bracket")
+    env = make_env(env_id)
+    try:
+        starts = {}
+        for i in range(n_episodes):
+            env.reset(seed=seed + i)
+            starts[i] = (seed + i, tuple(float(v) for v in env.unwrapped.state))
+        brackets = bracket_episodes(env_id, starts)
+        episodes = [run_episode(OraclePolicy(result), env, row.seed, row.episode) for row, result in brackets]
+    finally:
+        env.close()
+    return episodes, [row for row, _ in brackets]
 
 
 def write_limits(path: str | os.PathLike[str], limits: Iterable[EpisodeLimit]) -> Path:

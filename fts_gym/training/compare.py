@@ -8,9 +8,17 @@ another job evaluates the expert. Every policy is evaluated with
 of every policy starts from the same initial state (reset seed ``eval_seed + i``)
 and the metrics are those of :mod:`fts_gym.evaluation`, one definition for all.
 
+Beside the paper-gain expert, reference jobs (:data:`REFERENCE_POLICIES`,
+:func:`reference_policies`) evaluate the tuned expert, the LQR baseline (linear
+envs) and the oracle (each episode's own minimum-time input sequence, open loop)
+on the same episodes.
+
 Outputs in ``out``: ``comparison.csv`` (one row per env x policy x episode),
-``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert and
-PPO side by side), ``time_to_goal.png`` and ``learning_curves.png``.
+``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert,
+references and PPO side by side, with the ratio to the physical limit),
+``limits.csv`` (the minimum-time bracket of every episode's start,
+:mod:`fts_gym.evaluation.limits`), ``time_to_goal.png``, ``learning_curves.png``
+and ``time_to_limit.png``.
 """
 
 from __future__ import annotations
@@ -135,13 +143,20 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
     (``make_expert(env, gains="tuned")``) and ``"exponential"`` (the LQR baseline,
     :func:`~fts_gym.controllers.lqr.make_lqr_expert`) run through
     :func:`fts_gym.evaluation.evaluate` on seeds ``eval_seed + i``; ``"oracle"``
-    is :func:`oracle_job`. The references have kind ``"reference"``.
+    replays each episode's own minimum-time sequence
+    (:func:`fts_gym.evaluation.limits.oracle_episodes`) and keeps its brackets in
+    :attr:`PolicyRun.limits`. The references have kind ``"reference"``.
     """
     from fts_gym.evaluation import evaluate, evaluate_expert, make_env
 
     env_id, policy = spec["env_id"], spec.get("policy", "expert")
     if policy == "oracle":
-        return oracle_job(spec)
+        from fts_gym.evaluation.limits import oracle_episodes
+
+        episodes, limits = oracle_episodes(env_id, spec["episodes"], spec["eval_seed"])
+        run = PolicyRun(env_id, policy, "reference", episodes)
+        run.limits = limits
+        return run
     if policy == "exponential":
         from fts_gym.controllers.lqr import make_lqr_expert
 
@@ -154,37 +169,6 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
         gains = {"gains": "tuned"} if policy == "expert_tuned" else None
         episodes = evaluate_expert(env_id, spec["episodes"], seed=spec["eval_seed"], gains=gains)
     return PolicyRun(env_id, policy, "expert" if policy == "expert" else "reference", episodes)
-
-
-def oracle_job(spec: dict[str, Any]) -> PolicyRun:
-    """Replay each episode's own minimum-time input sequence from its start (one open-loop policy per episode).
-
-    Episode ``i`` is reset with seed ``eval_seed + i`` (as :func:`~fts_gym.evaluation.evaluate`
-    does), its start bracketed by :func:`fts_gym.evaluation.limits.bracket_episodes`, and
-    :class:`~fts_gym.optimal.OraclePolicy` of that bracket run by
-    :func:`~fts_gym.evaluation.run_episode` with the same seed. The brackets come back in
-    :attr:`PolicyRun.limits` (``limits.csv`` is written from them).
-    """
-    from fts_gym.evaluation import make_env, run_episode
-    from fts_gym.evaluation.limits import bracket_episodes
-    from fts_gym.optimal import OraclePolicy
-
-    env_id, first = spec["env_id"], spec["eval_seed"]
-    env = make_env(env_id)
-    try:
-        starts = {}
-        for i in range(spec["episodes"]):
-            env.reset(seed=first + i)
-            starts[i] = (first + i, tuple(float(v) for v in env.unwrapped.state))
-        brackets = bracket_episodes(env_id, starts)
-        episodes = [
-            run_episode(OraclePolicy(result), env, limit.seed, limit.episode) for limit, result in brackets
-        ]
-    finally:
-        env.close()
-    run = PolicyRun(env_id, "oracle", "reference", episodes)
-    run.limits = [limit for limit, _ in brackets]
-    return run
 
 
 # ---------------------------------------------------------------------- compare: plan, run, write
