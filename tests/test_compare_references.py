@@ -22,6 +22,7 @@ from fts_gym.evaluation.comparison import learner_kinds
 from fts_gym.evaluation.limits import LIMITS_COLUMNS, LIMITS_FILE, below_limit, read_limits
 from fts_gym.training.compare import plan_comparison, reference_policies, run_jobs, write_results
 from fts_gym.training.hyperparams import load_hyperparams_file
+from fts_gym.tuned_gains import read_tuned_gains
 
 EPISODES = 3
 
@@ -48,13 +49,16 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 
 
 def test_every_env_has_its_reference_rows(tiny: dict[str, Any]) -> None:
+    tuned = read_tuned_gains()  # a tuned row wherever the committed file has gains
     expected = {
         "fts_gym/LinearSystem-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/NIntegrator-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/ObstacleReaching-v0": ["expert", "expert_tuned", "oracle"],
         "fts_gym/UnicycleTracking-v0": ["expert", "expert_tuned", "oracle"],
-        "fts_gym/ScalarTracking-v0": ["expert"],
+        "fts_gym/ScalarTracking-v0": ["expert", "expert_tuned"],
     }
+    expected = {e: [p for p in ps if p != "expert_tuned" or e in tuned] for e, ps in expected.items()}
+    assert len(tuned) >= 4
     assert {e: reference_policies(e) for e in fts_gym.ENV_IDS} == expected
     with open(tiny["plan"].out / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
