@@ -314,7 +314,9 @@ def resolve_limits(
             rows, source = _matching(cached, env_id, starts), f"reused from {path}"
         if rows is None:
             rows = {r.episode: r for r, _ in bracket_episodes(env_id, starts)}
-            source = "computed"
+            source = (
+                "computed" if any(math.isfinite(r.lower) for r in rows.values()) else "empty (no bracket)"
+            )
         resolved[env_id] = rows
         say(f"limits: {env_id}: {len(rows)} brackets {source}")
     write_limits(path, [row for rows in resolved.values() for _, row in sorted(rows.items())])
