@@ -360,17 +360,27 @@ def _run_figures(args: argparse.Namespace) -> int:
 def _add_train(sub: Any) -> None:
     p = sub.add_parser(
         "train",
-        help="train PPO on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
+        help="train PPO, SAC or PPO-Lagrangian on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
         description=(
-            "Train stable-baselines3 PPO on ENV_ID with the hyperparameters of train/hyperparams/ppo.yml (rl-zoo3 format). "
-            "The run goes to OUT/<env>/seed_<S>: model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
+            "Train stable-baselines3 PPO (or --algo sac / ppo_lagrangian) on ENV_ID with the hyperparameters of "
+            "train/hyperparams/<algo>.yml (rl-zoo3 format). "
+            "The run goes to OUT/<env>/seed_<S> (other learners: OUT/<env>/<learner>/seed_<S>): model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
             "the learning curve. Every file is written atomically; --resume continues from the newest complete "
             "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models contain pickled objects: "
             "resume or load only runs you trust. Needs the 'train' extra."
         ),
     )
     p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
-    p.add_argument("--algo", default="ppo", help="algorithm (only ppo is configured)")
+    p.add_argument(
+        "--algo",
+        default="ppo",
+        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="train behind the safety filter (ObstacleReaching only); the run goes to OUT/<env>/<algo>+filter/seed_<S>",
+    )
     p.add_argument(
         "--timesteps",
         default=None,
@@ -394,7 +404,7 @@ def _add_train(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
     )
     p.add_argument(
         "--checkpoint-every",
@@ -413,8 +423,10 @@ def _add_train(sub: Any) -> None:
 
 def _run_train(args: argparse.Namespace) -> int:
     (env_id,) = _resolve_env_ids(args.env_id)
-    if args.algo != "ppo":
-        raise UsageError(f"unknown --algo {args.algo!r}; only 'ppo' is configured")
+    from fts_gym.training.algorithms import ALGOS
+
+    if args.algo not in ALGOS:
+        raise UsageError(f"unknown --algo {args.algo!r}; choose one of: {', '.join(ALGOS)}")
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     seed = _int_option("--seed", args.seed, 0)
     every = (
@@ -441,6 +453,7 @@ def _run_train(args: argparse.Namespace) -> int:
             checkpoint_every=every,
             vector=args.vector,
             progress_bar=not args.no_progress and sys.stderr.isatty(),
+            safety_filter=args.safety_filter,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)
@@ -459,7 +472,18 @@ def _compare_command(args: argparse.Namespace) -> str:
     parts = ["fts-gym compare"]
     if args.envs != ["all"]:
         parts.append("--envs " + " ".join(args.envs))
-    for flag in ("seeds", "episodes", "timesteps", "jobs", "out", "models", "hyperparams"):
+    for flag in (
+        "algos",
+        "seeds",
+        "episodes",
+        "timesteps",
+        "jobs",
+        "backend",
+        "address",
+        "out",
+        "models",
+        "hyperparams",
+    ):
         value = getattr(args, flag)
         defaults = (
             ("runs/quick/results", "runs/quick/models") if args.quick else ("train/results", "train/models")
@@ -467,9 +491,13 @@ def _compare_command(args: argparse.Namespace) -> str:
         if (
             value is not None
             and not (flag == "jobs" and value == "1")
+            and not (flag == "backend" and value == "local")
+            and not (flag == "algos" and value == "ppo")
             and not (flag in ("out", "models") and value in defaults)
         ):
             parts.append(f"--{flag} {value}")
+    if args.safety_filter:
+        parts.append("--safety-filter")
     if args.quick:
         parts.append("--quick")
     return " ".join(parts)
@@ -478,11 +506,11 @@ def _compare_command(args: argparse.Namespace) -> str:
 def _add_compare(sub: Any) -> None:
     p = sub.add_parser(
         "compare",
-        help="train PPO over several seeds and compare it with the expert on the same initial states",
+        help="train learners (PPO, SAC, ...) over several seeds and compare them with the expert on the same initial states",
         description=(
-            "For each env: train (or reuse) PPO for each seed, evaluate the expert and every PPO seed on the same seeded "
+            "For each env: train (or reuse) every --algos learner for each seed, evaluate the expert and every learner seed on the same seeded "
             "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
-            "Jobs run in parallel over --jobs local processes. An interrupted comparison (Ctrl-C, a kill) is resumed "
+            "Jobs run in parallel over --jobs local processes, or as Ray tasks with --backend ray. An interrupted comparison (Ctrl-C, a kill) is resumed "
             "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
             "checkpoint, and comparison.json says which. SB3 .zip models in --models contain pickled objects: "
             "use only model folders you trust. Needs the 'train' and 'plot' extras."
@@ -492,10 +520,22 @@ def _add_compare(sub: Any) -> None:
         "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
     )
     p.add_argument(
+        "--algos",
+        default="ppo",
+        metavar="LIST",
+        help="comma-separated learners: ppo, sac, ppo_lagrangian, each optionally +filter, e.g. ppo,sac,ppo+filter "
+        "(default ppo; +filter learners run on ObstacleReaching only)",
+    )
+    p.add_argument(
+        "--safety-filter",
+        action="store_true",
+        help="add each learner's +filter variant, and the expert behind the filter (ObstacleReaching only)",
+    )
+    p.add_argument(
         "--seeds",
         default=None,
         metavar="LIST",
-        help="comma-separated PPO training seeds (default 0,1,2,3,4; 0,1 with --quick)",
+        help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
     )
     p.add_argument(
         "--episodes",
@@ -510,6 +550,7 @@ def _add_compare(sub: Any) -> None:
         help="training steps per run (default: each env's n_timesteps)",
     )
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
+    _add_backend_options(p)
     p.add_argument(
         "--out",
         default=None,
@@ -529,9 +570,39 @@ def _add_compare(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file (default train/hyperparams/ppo.yml)",
+        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
     )
     p.set_defaults(func=_run_compare)
+
+
+def _add_backend_options(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`_runner_options`)."""
+    from fts_gym.training.jobs import BACKENDS
+
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=BACKENDS,
+        help="job runner: 'local' (--jobs local processes, default) or 'ray' (Ray tasks on a local Ray instance "
+        "or the cluster at --address; needs the 'distributed' extra and output folders every node sees)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster address with --backend ray ('auto': the cluster 'ray start' runs on this node; "
+        "default: start a local Ray instance)",
+    )
+
+
+def _runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
+    """``backend`` and ``address`` from ``args``, checked with ``jobs`` (exit 2 with one line when they clash)."""
+    from fts_gym.training.jobs import check_backend
+
+    options = dict(backend=args.backend, address=args.address)
+    with user_errors():
+        check_backend(jobs, **options)
+    return options
 
 
 def _run_compare(args: argparse.Namespace) -> int:
@@ -548,6 +619,7 @@ def _run_compare(args: argparse.Namespace) -> int:
     episodes = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
     timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
     jobs = _int_option("--jobs", args.jobs, 1)
+    runner_options = _runner_options(args, jobs)
     if args.out is None:
         args.out = "runs/quick/results" if args.quick else "train/results"
     if args.models is None:
@@ -569,11 +641,14 @@ def _run_compare(args: argparse.Namespace) -> int:
             quick=args.quick,
             hyperparams_path=args.hyperparams,
             command=_compare_command(args),
+            algos=[a.strip() for a in args.algos.split(",") if a.strip()],
+            safety_filter=args.safety_filter,
         )
+    plan.backend, plan.address = runner_options["backend"], runner_options["address"]
     result = run_comparison(plan, log=stderr_log)
     for env_id, per_policy in result["summaries"].items():
         cells = []
-        for name in ("expert", "ppo"):
+        for name in ("expert", "expert+filter", *plan.learners):
             if name in per_policy:
                 s = per_policy[name]
                 cells.append(
@@ -658,6 +733,60 @@ def _run_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- tune-expert
+def _add_tune_expert(sub: Any) -> None:
+    import dataclasses
+
+    from fts_gym.tuning import TuneExpertArgs
+
+    p = sub.add_parser(
+        "tune-expert",
+        help="search the theorem's admissible gains for the fastest safe expert (Optuna, resumable SQLite study)",
+        description=(
+            "Tune an expert's gains within the ranges its theorem admits for the smallest median time to goal "
+            "under the env's input bounds, with no unsettled episode and no safety violation allowed, on tuning "
+            "seeds disjoint from the comparison's. The study is stored in SQLite and a rerun resumes it. "
+            "Needs Optuna (extra 'tune')."
+        ),
+    )
+    p.add_argument("env_id", metavar="ENV_ID", help="a registered fts_gym env id")
+    for f in dataclasses.fields(TuneExpertArgs):
+        p.add_argument(
+            "--" + f.name.replace("_", "-"),
+            dest=f.name,
+            default=str(f.default),
+            metavar=f.name.split("_")[-1].upper(),
+            help=f"{f.metadata['help']} (default {f.default!r})",
+        )
+    p.set_defaults(func=_run_tune_expert)
+
+
+def _run_tune_expert(args: argparse.Namespace) -> int:
+    import dataclasses
+    import importlib.util
+
+    from fts_gym.tuning import TuneExpertArgs, tune_expert_main
+
+    env_id = check_env_id(args.env_id)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(TuneExpertArgs):
+        text = getattr(args, f.name)
+        option = "--" + f.name.replace("_", "-")
+        values[f.name] = _int_option(option, text, 0) if f.type in (int, "int") else text
+    tune_args = TuneExpertArgs(**values)
+    if tune_args.output:
+        with user_errors():
+            from fts_gym._io import check_writable_file
+
+            check_writable_file(tune_args.output, "--output")
+    if importlib.util.find_spec("optuna") is None:
+        raise UsageError('Optuna is not installed, run `pip install "fts_gym[tune]"`')
+    with user_errors():
+        record = tune_expert_main(env_id, tune_args)
+    print(json.dumps({k: v for k, v in record.items() if k != "trials"}, indent=2, default=str))
+    return 0
+
+
 COMMANDS: list[Callable[[Any], None]] = [
     _add_envs,
     _add_rollout,
@@ -666,6 +795,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_train,
     _add_compare,
     _add_bench,
+    _add_tune_expert,
 ]
 
 

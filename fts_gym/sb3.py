@@ -54,6 +54,8 @@ class VecEnvAdapter(VecEnv):
                 "use make_sb3_vec_env(env_id, n_envs) or gym.make_vec(..., autoreset_mode=AutoresetMode.SAME_STEP)"
             )
         self.vector_env = base
+        # Reset and step the env as given, so vector wrappers (SafetyFilterVector) act; attributes come from the base.
+        self._stepped: Any = vector_env
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._actions: np.ndarray | None = None
 
@@ -67,7 +69,7 @@ class VecEnvAdapter(VecEnv):
             raise ValueError(
                 "VecEnvAdapter: per-env reset options differ; pass one options dict (its initial_state may hold one row per env)"
             )
-        obs, infos = self.vector_env.reset(seed=seeds, options=options or None)
+        obs, infos = self._stepped.reset(seed=seeds, options=options or None)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -79,22 +81,26 @@ class VecEnvAdapter(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_async must be called before step_wait")
-        obs, rewards, terminated, truncated, info = self.vector_env.step(self._actions)
+        obs, rewards, terminated, truncated, info = self._stepped.step(self._actions)
         self._actions = None
         dones = terminated | truncated
         success = info["is_success"]
-        infos: list[dict[str, Any]] = [{"is_success": bool(s)} for s in success.tolist()]
+        infos: list[dict[str, Any]] = [
+            {"is_success": bool(s), "cost": float(c)} for s, c in zip(success.tolist(), info["cost"].tolist())
+        ]
         if dones.any():
             final_obs = info["final_obs"]
             final_success = info["final_info"]["is_success"]
+            final_cost = info["final_info"]["cost"]  # the ended step's cost (PPO-Lagrangian reads it)
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 infos[i]["is_success"] = bool(final_success[i])
+                infos[i]["cost"] = float(final_cost[i])
         return np.ascontiguousarray(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
-        self.vector_env.close()
+        self._stepped.close()
 
     # The attribute plumbing SB3 uses (VecNormalize, callbacks, evaluation helpers).
     def _indices(self, indices: VecEnvIndices) -> list[int]:
@@ -105,7 +111,16 @@ class VecEnvAdapter(VecEnv):
         return list(indices)
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The attribute of each sub-env in ``indices``.
+
+        A task parameter redrawn per episode (ObstacleReaching's ``goal`` and
+        ``obstacle`` with ``randomize_layout=True``) reads as one row per
+        sub-env on the vector env; each index gets its own row. Everything
+        else is shared by the sub-envs and repeated.
+        """
         value = getattr(self.vector_env, attr_name)
+        if self.vector_env.is_per_episode(attr_name):
+            return [value[i] for i in self._indices(indices)]
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
@@ -152,7 +167,7 @@ def make_sb3_vec_env(env_id: str, n_envs: int, seed: int | None = None, **env_kw
         autoreset_mode=AutoresetMode.SAME_STEP,
         **env_kwargs,
     )
-    adapter = VecEnvAdapter(venv)
+    adapter = VecEnvAdapter(venv)  # type: ignore[arg-type]  # make_vec returns the registered FiniteTimeVectorEnv
     if seed is not None:
         adapter.seed(seed)
     return adapter

@@ -27,8 +27,15 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from fts_gym._validation import (
+    DIVERGENCE_LIMIT,
+    dimension,
+    is_real_array_like,
+    optional_integer,
+    vector_seeds,
+)
 from fts_gym.envs._streams import RandomBatch, Streams
-from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter
+from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter, TaskParameterView
 from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
 from fts_gym.envs.scalar_tracking import ScalarTrackingEnv
@@ -61,9 +68,14 @@ class FiniteTimeVectorEnv(VectorEnv):
     ``reset(options={"initial_state": x})`` takes one state for every sub-env
     (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
     Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
-    Observations are fresh ``(num_envs, obs_dim)`` arrays in Fortran order (one
-    write per component); ``np.ascontiguousarray`` gives C order where a
-    consumer needs it.
+    Observations (of ``reset`` and ``step`` alike) are fresh ``(num_envs, obs_dim)``
+    arrays in Fortran order (one write per component); ``np.ascontiguousarray``
+    gives C order where a consumer needs it.
+
+    A sub-env whose error norm passes
+    :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (an open loop running away)
+    is truncated, with ``info["diverged"]`` True for it (the key is present on
+    the steps where some sub-env diverged), while its values are still finite.
 
     Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on
     the single env and are fixed at construction. Those redrawn every episode
@@ -72,14 +84,14 @@ class FiniteTimeVectorEnv(VectorEnv):
     """
 
     env_class: ClassVar[type[FiniteTimeEnv]]
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "env_class" in cls.__dict__:
             for name in dir(cls.env_class):
                 if isinstance(getattr(cls.env_class, name, None), TaskParameter):
-                    view = _TaskParameterView()
+                    view = TaskParameterView()
                     view.__set_name__(cls, name)
                     setattr(cls, name, view)
 
@@ -92,16 +104,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         **kwargs: Any,
     ) -> None:
         name = f"{type(self).__name__}"
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"{name}: num_envs must be an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"{name}: max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}"
-            )
+        num_envs = dimension(name, "num_envs", num_envs, 1)
+        max_episode_steps = optional_integer(name, "max_episode_steps", max_episode_steps, 1)
         try:
             self.autoreset_mode = (
                 AutoresetMode(autoreset_mode)
@@ -163,6 +167,10 @@ class FiniteTimeVectorEnv(VectorEnv):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         return getattr(self._sampler, name)
 
+    def is_per_episode(self, name: str) -> bool:
+        """Whether the task parameter ``name`` currently reads as one row per sub-env (redrawn per episode)."""
+        return self.env_class.episode_parameter_names.get(name) in self._params
+
     def _task_parameter(self, name: str) -> Any:
         per_episode = self.env_class.episode_parameter_names.get(name)
         if per_episode in self._params:
@@ -218,7 +226,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         columns = [component[indices] for component in self._state]
         obs_c, error, violation, _ = model._measure(columns, 0, ARRAY)
         rows = np.array(columns[: self._batch.state_dim]).T
-        return _rows(obs_c, len(indices)), self._batch._reset_info(rows, error, violation, ARRAY)
+        return _rows(obs_c, len(indices)), self._batch._reset_info_rows(rows, error, violation)
 
     def _splice_restarts(
         self, next_state: list[np.ndarray], k_next: int | np.ndarray
@@ -239,33 +247,14 @@ class FiniteTimeVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        name = type(self).__name__
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        initial = options.pop("initial_state", None)
-        if options:
-            raise ValueError(
-                f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'"
-            )
+        mask, initial = self._reset_request(options)
         n = self.num_envs
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        else:
-            mask = np.asarray(mask)
-            if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
-            if not mask.any():
-                raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
-            if not self._started and not mask.all():
-                raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
         indices = np.flatnonzero(mask)
         # Everything that can be rejected is checked before anything changes.
         per_env = self._split_initial_state(initial)
         if per_env is not None and not self._sampler.randomizes_task:
-            for i in indices:
-                self._sampler.validate_initial_state(per_env[i])
+            for index in indices:
+                self._sampler.validate_initial_state(per_env[index])
         reseeded = self._generators_for_seed(seed, indices)
         # A randomized layout is drawn before a given start can be checked against it: keep the streams to undo.
         undo = (
@@ -276,7 +265,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         if self._started:  # sub-envs not reset keep their observation, a function of their state
             obs = _rows(self._batch._measure(self._state, self._step_index, ARRAY)[0], n)
         else:
-            obs = np.zeros((n, self._batch.obs_dim))
+            obs = np.zeros((n, self._batch.obs_dim), order="F")
         try:
             obs_rows, info_rows = self._reset_many(indices, per_env)
         except ValueError:
@@ -294,6 +283,29 @@ class FiniteTimeVectorEnv(VectorEnv):
         self._started = True
         return obs, infos
 
+    def _reset_request(self, options: Any) -> tuple[np.ndarray, Any]:
+        """The reset options checked: ``(mask of the sub-envs to reset, initial_state option or None)``."""
+        name, n = type(self).__name__, self.num_envs
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        initial = options.pop("initial_state", None)
+        if options:
+            raise ValueError(
+                f"{name}: unknown reset option(s) {sorted(options)}; allowed: 'initial_state', 'reset_mask'"
+            )
+        if mask is None:
+            return np.ones(n, dtype=bool), initial
+        mask = np.asarray(mask)
+        if mask.shape != (n,) or mask.dtype != np.bool_:
+            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
+        if not mask.any():
+            raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
+        if not self._started and not mask.all():
+            raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
+        return mask, initial
+
     def _generators_for_seed(self, seed: Any, indices: np.ndarray) -> dict[int, np.random.Generator]:
         """The new generators of the sub-envs ``indices`` that ``seed`` reseeds (as each single env's ``reset(seed=...)``).
 
@@ -301,17 +313,9 @@ class FiniteTimeVectorEnv(VectorEnv):
         ``None`` per sub-env (``None`` keeps that sub-env's stream, as a single
         env's ``reset(seed=None)`` does), or ``None``.
         """
-        n = self.num_envs
-        if seed is None:
+        seeds = vector_seeds(type(self).__name__, seed, self.num_envs)
+        if seeds is None:
             return {}
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds: list[Any] = [int(seed) + i for i in range(n)]
-        elif isinstance(seed, (list, tuple)) and len(seed) == n:
-            seeds = list(seed)
-        else:
-            raise ValueError(
-                f"{type(self).__name__}: seed must be an int or a list of {n} ints (or None), got {seed!r}"
-            )
         return {int(i): seeding.np_random(seeds[i])[0] for i in indices if seeds[i] is not None}
 
     def _split_initial_state(self, initial: Any) -> list[Any] | None:
@@ -320,6 +324,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         if initial is None:
             return None
         try:
+            if not is_real_array_like(initial):
+                raise ValueError
             arr = np.asarray(initial, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(
@@ -348,19 +354,8 @@ class FiniteTimeVectorEnv(VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
-        a = np.asarray(actions)
+        columns = self._action_columns(actions)
         n = self.num_envs
-        if a.shape != (n, self._batch.action_dim):
-            raise ValueError(
-                f"{type(self).__name__}: actions must have shape {(n, self._batch.action_dim)}, got shape {a.shape}"
-            )
-        # One copy: float64, one contiguous row per action component.
-        columns = a.T.astype(np.float64, order="C")
-        if not np.isfinite(columns).all():
-            bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
-            raise ValueError(
-                f"{type(self).__name__}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}"
-            )
         if self.autoreset_mode is AutoresetMode.DISABLED and self._any_done:
             raise RuntimeError(
                 f"{type(self).__name__}: sub-env(s) {np.flatnonzero(self._done).tolist()} ended; reset them with options={{'reset_mask': mask}}"
@@ -372,16 +367,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         )
         self._state = state
         k = self._step_index = self._spliced_step_index if restarting else self._step_index + 1
-        limit = self.max_episode_steps
-        if isinstance(k, int):  # every sub-env at step k: one comparison, one time
-            truncated = (
-                np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
-            )
-            times = np.empty(n)
-            times.fill(t)
-        else:
-            truncated = k >= limit if limit is not None else np.zeros(n, dtype=bool)
-            times = t
+        truncated, times = self._time_limit(k, t)
         obs = _rows(obs_c, n)
         infos: dict[str, Any] = {
             "t": times,
@@ -404,20 +390,58 @@ class FiniteTimeVectorEnv(VectorEnv):
             terminated[ended] = False
             infos["action_physical"][ended] = 0.0
             infos["saturated"][ended] = False
+        if error.max() > DIVERGENCE_LIMIT:  # an open loop running away: end it while values are finite
+            diverged = error > DIVERGENCE_LIMIT
+            truncated = truncated | diverged
+            infos["diverged"], infos["_diverged"] = diverged, mask.copy()
         done = terminated | truncated
         any_done = bool(done.any())
         if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:
-            final_obs = np.full(n, None, dtype=object)
-            final_info: dict[str, Any] = {}
-            ended = np.flatnonzero(done)
-            for i in ended:
-                final_obs[i] = obs[i].copy()
-                self._store_info(final_info, {key: infos[key][i] for key in INFO_KEYS}, int(i))
-            self._write_resets(ended, obs, infos)
-            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
-            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+            self._same_step_autoreset(done, obs, infos)
         self._done, self._any_done = done, any_done
         return obs, reward, terminated, truncated, infos
+
+    def _action_columns(self, actions: Any) -> np.ndarray:
+        """The actions checked, as float64 with one contiguous row per action component (one copy)."""
+        name, a = type(self).__name__, np.asarray(actions)
+        if a.shape != (self.num_envs, self._batch.action_dim):
+            raise ValueError(
+                f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}"
+            )
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"{name}: actions must be real numbers, got dtype {a.dtype}: {actions!r}")
+        columns = a.T.astype(np.float64, order="C")
+        if not np.isfinite(columns).all():
+            bad = np.flatnonzero(~np.isfinite(columns).all(axis=0))
+            raise ValueError(
+                f"{name}: actions must be finite; sub-env(s) {bad.tolist()} got {a[bad].tolist()}"
+            )
+        return columns
+
+    def _time_limit(self, k: int | np.ndarray, t: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(truncated, info["t"])`` of the sub-envs at step(s) ``k`` (one comparison when all are in step)."""
+        n, limit = self.num_envs, self.max_episode_steps
+        if isinstance(k, int):
+            truncated = (
+                np.ones(n, dtype=bool) if limit is not None and k >= limit else np.zeros(n, dtype=bool)
+            )
+            times = np.empty(n)
+            times.fill(t)
+            return truncated, times
+        return (k >= limit if limit is not None else np.zeros(n, dtype=bool)), t
+
+    def _same_step_autoreset(self, done: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
+        """SAME_STEP: keep the ended sub-envs' last step in ``final_obs``/``final_info``, then reset them in place."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_info: dict[str, Any] = {}
+        ended = np.flatnonzero(done)
+        keys = INFO_KEYS + ("diverged",) if "diverged" in infos else INFO_KEYS
+        for i in ended:
+            final_obs[i] = obs[i].copy()
+            self._store_info(final_info, {key: infos[key][i] for key in keys}, int(i))
+        self._write_resets(ended, obs, infos)
+        infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+        infos["final_info"], infos["_final_info"] = final_info, done.copy()
 
     def _write_resets(self, indices: np.ndarray, obs: np.ndarray, infos: dict[str, Any]) -> None:
         """Reset ``indices`` and overwrite their rows of ``obs`` and ``infos`` in place."""
@@ -428,24 +452,6 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._sampler.close()
-
-
-class _TaskParameterView:
-    """A task parameter on the vector env: read from the single env, not settable."""
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    def __get__(self, venv: Any, owner: type | None = None) -> Any:
-        if venv is None:
-            return self
-        return venv._task_parameter(self.name)
-
-    def __set__(self, venv: Any, value: Any) -> None:
-        raise AttributeError(
-            f"{type(venv).__name__}.{self.name} is fixed at construction (the physics is built from it); "
-            f"make a new env with {self.name}={value!r} instead"
-        )
 
 
 def _rows(components: list[Any], rows: int) -> np.ndarray:

@@ -16,8 +16,9 @@ initial states. For every learner kind the tables show
 The pooled summary of all seeds' episodes (``summaries[env][kind]``) is still
 computed for ``comparison.json`` but not shown: pooling hides a seed that
 never learns. Reference runs (``kind="reference"``: tuned expert, exponential
-baseline, oracle; :data:`REFERENCE_KINDS`) are one run per env, summarized like
-the expert, never as learners. The Markdown tables are built by
+baseline, oracle; and the expert behind the safety filter, ``kind="expert+filter"``;
+:data:`REFERENCE_KINDS`) are one run per env, summarized like the expert, never
+as learners. The Markdown tables are built by
 :mod:`fts_gym.evaluation.comparison_tables`.
 """
 
@@ -33,8 +34,11 @@ from fts_gym.evaluation.statistics import stratified_iqm, summarize
 
 #: Display names of learner kinds (others are shown as given).
 KIND_LABELS = {"ppo": "PPO", "sac": "SAC"}
-#: Kinds that are not learners: the paper-gain expert and the reference policies (one run per env each).
-REFERENCE_KINDS = ("expert", "reference")
+#: Kind of the expert evaluated behind the safety filter (``fts_gym.training.compare_jobs.expert_job``).
+EXPERT_FILTER = "expert+filter"
+#: Kinds that are not learners: the paper-gain expert, the reference policies and the expert behind the
+#: safety filter (one run per env each, summarized like the expert; no seeds, no IQM).
+REFERENCE_KINDS = ("expert", "reference", EXPERT_FILTER)
 #: Per env ``{episode: EpisodeLimit}`` (:func:`fts_gym.evaluation.limits.resolve_limits`).
 Limits = Mapping[str, Mapping[int, Any]]
 
@@ -72,13 +76,13 @@ def kind_label(kind: str) -> str:
 
 
 def learner_kinds(runs: Sequence[PolicyRunLike]) -> list[str]:
-    """The kinds other than :data:`REFERENCE_KINDS` (``"expert"``, ``"reference"``), in order of first appearance."""
+    """The kinds other than :data:`REFERENCE_KINDS` (expert, references, expert+filter), in order of appearance."""
     return list(dict.fromkeys(r.kind for r in runs if r.kind not in REFERENCE_KINDS))
 
 
 def reference_runs(runs: Sequence[PolicyRunLike]) -> list[PolicyRunLike]:
-    """The runs of kind ``"reference"`` (tuned expert, exponential baseline, oracle), in their order."""
-    return [r for r in runs if r.kind == "reference"]
+    """The runs of :data:`REFERENCE_KINDS` but the expert (tuned expert, LQR, oracle, expert+filter), in order."""
+    return [r for r in runs if r.kind in REFERENCE_KINDS and r.kind != "expert"]
 
 
 # ---------------------------------------------------------------------- across seeds

@@ -32,11 +32,12 @@ from fts_gym.evaluation.statistics import INTERVALS, summarize
 
 __all__ = ["REFERENCE_LABELS", "REFERENCES_TEXT", "comparison_markdown"]
 
-#: Display names of the reference policies (``kind="reference"``; others are shown as given).
+#: Display names of the reference policies (``kind="reference"``, ``"expert+filter"``; others are shown as given).
 REFERENCE_LABELS = {
     "expert_tuned": "Expert, tuned gains",
     "exponential": "Exponential (LQR)",
     "oracle": "Oracle (open-loop minimum time)",
+    "expert+filter": "Expert behind the safety filter",
 }
 
 #: The paragraph of comparison.md on the reference rows.
