@@ -13,7 +13,7 @@ import yaml
 pytest.importorskip("stable_baselines3")
 
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
-from fts_gym.training.compare import plan_comparison, run_comparison
+from fts_gym.training.compare import plan_comparison, reference_policies, run_comparison
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file
 from fts_gym.training.predictor import load_predictor
 from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
@@ -220,15 +220,24 @@ def test_compare_ppo_sac_and_filtered_rows(tmp_path: Path) -> None:
         kinds.setdefault((row["env_id"], row["kind"]), []).append(row)
     assert set(kinds) == {
         (LINEAR, "expert"),
+        (LINEAR, "reference"),
         (LINEAR, "ppo"),
         (LINEAR, "sac"),
         (OBSTACLE, "expert"),
+        (OBSTACLE, "reference"),
         (OBSTACLE, "expert+filter"),
         (OBSTACLE, "ppo"),
         (OBSTACLE, "sac"),
         (OBSTACLE, "ppo+filter"),
     }
-    assert all(len(v) == 3 for v in kinds.values())
+    # Every policy (each reference, each learner seed) ran the 3 episodes.
+    policies: dict[tuple[str, str], int] = {}
+    for rows_of_kind in kinds.values():
+        for row in rows_of_kind:
+            policies[(row["env_id"], row["policy"])] = policies.get((row["env_id"], row["policy"]), 0) + 1
+    assert set(policies.values()) == {3}
+    for env_id in (LINEAR, OBSTACLE):
+        assert {row["policy"] for row in kinds[(env_id, "reference")]} == set(reference_policies(env_id)[1:])
     summaries = result["summaries"]
     assert {"sac", "sac_seed0", "ppo+filter_seed0"} <= set(summaries[OBSTACLE])
     # Behind the filter no episode enters the safe distance (an untrained PPO and the expert alike).

@@ -13,11 +13,19 @@ there the expert is also evaluated behind the filter (kind ``"expert+filter"``).
 of every policy starts from the same initial state (reset seed ``eval_seed + i``)
 and the metrics are those of :mod:`fts_gym.evaluation`, one definition for all.
 
+Beside the paper-gain expert, reference jobs (:data:`REFERENCE_POLICIES`,
+:func:`reference_policies`) evaluate the tuned expert, the LQR baseline (linear
+envs) and the oracle (each episode's own minimum-time input sequence, open loop)
+on the same episodes.
+
 The jobs and :class:`PolicyRun`: :mod:`fts_gym.training.compare_jobs`.
 
 Outputs in ``out``: ``comparison.csv`` (one row per env x policy x episode),
-``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert and
-PPO side by side), ``time_to_goal.png`` and ``learning_curves.png``.
+``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert,
+references and PPO side by side, with the ratio to the physical limit),
+``limits.csv`` (the minimum-time bracket of every episode's start,
+:mod:`fts_gym.evaluation.limits`), ``time_to_goal.png``, ``learning_curves.png``
+and ``time_to_limit.png``.
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ from fts_gym._io import (
     json_ready,
     remove_stale_tmp,
 )
+from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
 from fts_gym.evaluation.reporting import (
     comparison_markdown,
     comparison_summaries,
@@ -46,12 +55,13 @@ from fts_gym.evaluation.reporting import (
 )
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
 from fts_gym.training.compare_jobs import (
-    EXPERT_FILTER,
+    REFERENCE_POLICIES,
     PolicyRun,
     _spec_learner,
     _train_arguments,
     expert_job,
     models_dir_for,
+    reference_policies,
     train_and_evaluate_job,
 )
 from fts_gym.training.jobs import check_backend, make_runner
@@ -87,6 +97,8 @@ class ComparePlan:
     learners: list[str] = field(default_factory=lambda: list(DEFAULT_ALGOS))
     #: Envs where the expert is also evaluated behind the safety filter.
     filter_envs: list[str] = field(default_factory=list)
+    #: The expert and reference jobs (:func:`expert_job`), in table order.
+    references: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -190,7 +202,14 @@ def plan_comparison(
     ]
     # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
     specs.sort(key=lambda s: -s["total"])
-    plan = ComparePlan(envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command)
+    references = [
+        dict(env_id=env_id, policy=policy, episodes=episodes, eval_seed=eval_seed)
+        for env_id in envs
+        for policy in reference_policies(env_id)
+    ]
+    plan = ComparePlan(
+        envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references
+    )
     plan.learners, plan.filter_envs = [x.name for x in learners], filtered
     return plan
 
@@ -253,14 +272,11 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
             )
             for spec in plan.specs
         }
-        for env_id in plan.envs:
-            for filtered in (False, True) if env_id in plan.filter_envs else (False,):
-                spec = dict(
-                    env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=filtered
-                )
-                futures[runner.submit(expert_job, spec)] = (
-                    f"{env_id} {EXPERT_FILTER if filtered else 'expert'}"
-                )
+        for spec in plan.references:  # the expert and the reference policies, unfiltered
+            futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
+        for env_id in plan.filter_envs:
+            spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=True)
+            futures[runner.submit(expert_job, spec)] = f"{env_id} {EXPERT_FILTER}"
         for i, future in enumerate(runner.as_completed(futures), 1):
             run = future.result()
             runs.append(run)
@@ -270,7 +286,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
                 f"({time.perf_counter() - started:.0f} s)"
             )
     order = {env_id: i for i, env_id in enumerate(plan.envs)}
-    kinds = {kind: i for i, kind in enumerate(["expert", EXPERT_FILTER, *plan.learners])}
+    kinds = {kind: i for i, kind in enumerate(["expert", "reference", EXPERT_FILTER, *plan.learners])}
     runs.sort(
         key=lambda r: (
             order[r.env_id],
@@ -278,7 +294,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
             -1 if r.train_seed is None else r.train_seed,
         )
     )
-    return runs
+    return _table_order(runs)
 
 
 def run_comparison(plan: ComparePlan, log: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -385,6 +401,17 @@ def compare(
 
 
 # ---------------------------------------------------------------------- outputs
+def _table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
+    """Per env (first appearance): expert, references (:data:`REFERENCE_POLICIES`), expert+filter, learner."""
+    envs = {env_id: i for i, env_id in enumerate(dict.fromkeys(r.env_id for r in runs))}
+    rank = {policy: i for i, policy in enumerate((*REFERENCE_POLICIES, EXPERT_FILTER))}
+
+    def key(r: PolicyRun) -> tuple[int, int]:
+        return envs[r.env_id], rank.get(r.policy, len(rank)) if r.kind in REFERENCE_KINDS else len(rank)
+
+    return sorted(runs, key=key)
+
+
 def write_results(
     runs: Sequence[PolicyRun],
     out: str | os.PathLike[str],
@@ -397,13 +424,27 @@ def write_results(
     backend: str = "local",
     address: str | None = None,
 ) -> dict[str, Any]:
-    """Write comparison.csv / .json / .md and the plots; return the summaries."""
+    """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
+
+    The runs are put in table order first (per env: the expert, the references in the
+    order of :data:`REFERENCE_POLICIES`, the expert behind the safety filter, then the
+    learners as given), so the files do not depend on the order the jobs finished in.
+    ``limits.csv`` holds the minimum-time bracket of every episode's start
+    (:func:`fts_gym.evaluation.limits.resolve_limits`: the oracle runs' brackets, else
+    the verified cache, else computed); the ratio to the limit is computed from it for
+    the tables, so ``comparison.csv`` keeps its columns.
+    """
+    from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
+
     say = log or (lambda message: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    summaries = comparison_summaries(runs, eval_seed)
+    runs = _table_order(runs)
+    limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
+    summaries = comparison_summaries(runs, eval_seed, limits=limits)
     files = [
+        out / LIMITS_FILE,
         write_comparison_csv(out / "comparison.csv", runs),
         atomic_write_json(
             out / "comparison.json",
@@ -434,11 +475,11 @@ def write_results(
         ),
         atomic_write_text(
             out / "comparison.md",
-            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command),
+            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command, limits),
         ),
     ]
     try:
-        files += write_plots(runs, out)
+        files += write_plots(runs, out, limits)
     except ImportError as exc:  # matplotlib is an optional extra
         say(f"plots skipped: {exc} (install fts_gym[plot])")
     for f in files:

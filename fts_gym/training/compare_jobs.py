@@ -1,9 +1,10 @@
 """The jobs of ``fts-gym compare`` (top-level functions with picklable arguments, for any job runner).
 
 :func:`train_and_evaluate_job` trains (or reuses / resumes) one learner seed and
-evaluates it; :func:`expert_job` evaluates the expert, behind the safety filter
-when its spec asks. Both return a :class:`PolicyRun`. The plan that makes the
-specs and the result files: :mod:`fts_gym.training.compare`.
+evaluates it; :func:`expert_job` evaluates the expert (behind the safety filter
+when its spec asks) or a reference policy (:data:`REFERENCE_POLICIES`, those of
+an env: :func:`reference_policies`). Both return a :class:`PolicyRun`. The plan
+that makes the specs and the result files: :mod:`fts_gym.training.compare`.
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.training.algorithms import Learner
 from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
 from fts_gym.training.train import train
 
-#: Kind of the expert's row evaluated behind the safety filter.
-EXPERT_FILTER = "expert+filter"
+#: The policies of :func:`expert_job`: the expert (kind ``"expert"``) and the references
+#: (kind ``"reference"``), in table order.
+REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle")
 
 
 @dataclass
@@ -41,6 +44,8 @@ class PolicyRun:
     resumed_from: int | None = None
     #: The finished run was found on disk and only evaluated.
     reused: bool = False
+    #: The oracle's minimum-time brackets (:class:`~fts_gym.evaluation.limits.EpisodeLimit`), one per episode.
+    limits: list[Any] = field(default_factory=list)
 
 
 def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
@@ -120,14 +125,73 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     return run
 
 
+def reference_policies(env_id: str) -> list[str]:
+    """The expert and the reference policies (:data:`REFERENCE_POLICIES`) compare runs on ``env_id``.
+
+    ``expert_tuned`` where ``baselines/tuned_gains.json`` has a record, ``exponential``
+    (LQR) for LinearSystem and NIntegrator, ``oracle`` where
+    :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking). The
+    alpha = 1 vector-field and barrier laws for the unicycle and the obstacle task
+    are not implemented, so those envs have no exponential row.
+    """
+    from fts_gym import _REGISTRATIONS
+    from fts_gym.evaluation.limits import has_minimum_time
+    from fts_gym.tuned_gains import read_tuned_gains
+
+    policies = ["expert"]
+    if env_id in read_tuned_gains():
+        policies.append("expert_tuned")
+    if _REGISTRATIONS[env_id][0] in ("LinearSystemEnv", "NIntegratorEnv"):
+        policies.append("exponential")
+    if has_minimum_time(env_id):
+        policies.append("oracle")
+    return policies
+
+
 def expert_job(spec: dict[str, Any]) -> PolicyRun:
-    """Evaluate the expert of one env on the paired episodes (behind the safety filter with ``safety_filter``)."""
+    """Evaluate the expert or a reference policy of one env on the paired episodes.
+
+    With ``spec["safety_filter"]`` the paper-gain expert runs behind
+    :class:`~fts_gym.wrappers.SafetyFilter` (kind ``"expert+filter"``). Otherwise
+    ``spec["policy"]`` (:data:`REFERENCE_POLICIES`, default
+    ``"expert"``): ``"expert"`` (the paper's gains, kind ``"expert"``),
+    ``"expert_tuned"`` (``make_expert(env, gains="tuned")``) and ``"exponential"``
+    (the LQR baseline, :func:`~fts_gym.controllers.lqr.make_lqr_expert`) run through
+    :func:`fts_gym.evaluation.evaluate` on seeds ``eval_seed + i``; ``"oracle"``
+    replays each episode's own minimum-time sequence
+    (:func:`fts_gym.evaluation.limits.oracle_episodes`) and keeps its brackets in
+    :attr:`PolicyRun.limits`. The references have kind ``"reference"``.
+    """
+    if spec.get("safety_filter"):
+        return _filtered_expert(spec)
     from fts_gym.evaluation import evaluate, evaluate_expert
 
-    if not spec.get("safety_filter"):
-        episodes = evaluate_expert(spec["env_id"], spec["episodes"], seed=spec["eval_seed"])
-        return PolicyRun(spec["env_id"], "expert", "expert", episodes)
+    env_id, policy = spec["env_id"], spec.get("policy", "expert")
+    if policy == "oracle":
+        from fts_gym.evaluation.limits import oracle_episodes
+
+        episodes, limits = oracle_episodes(env_id, spec["episodes"], spec["eval_seed"])
+        run = PolicyRun(env_id, policy, "reference", episodes)
+        run.limits = limits
+        return run
+    if policy == "exponential":
+        from fts_gym.controllers.lqr import make_lqr_expert
+
+        env = _evaluation_env(env_id, False)
+        try:
+            episodes = evaluate(make_lqr_expert(env), env, spec["episodes"], seed=spec["eval_seed"])
+        finally:
+            env.close()
+    else:
+        gains = {"gains": "tuned"} if policy == "expert_tuned" else None
+        episodes = evaluate_expert(env_id, spec["episodes"], seed=spec["eval_seed"], gains=gains)
+    return PolicyRun(env_id, policy, "expert" if policy == "expert" else "reference", episodes)
+
+
+def _filtered_expert(spec: dict[str, Any]) -> PolicyRun:
+    """The paper-gain expert of ``spec["env_id"]`` behind the safety filter (kind ``"expert+filter"``)."""
     from fts_gym import make_expert
+    from fts_gym.evaluation import evaluate
     from fts_gym.wrappers import SafetyFilter
 
     env = _evaluation_env(spec["env_id"], False)
