@@ -20,6 +20,9 @@ Measured:
   N = 4096 (target >= 1e6), and its speed-up over a per-observation loop.
 * ``ppo``: SB3 PPO frames per second on :class:`fts_gym.sb3.VecEnvAdapter`
   over PPO on ``make_vec_env`` (a ``DummyVecEnv`` of single envs).
+
+Dependencies: everything below the CLI (envs, controllers, evaluation, optimal); torch
+and SB3 only inside the ``ppo`` group.
 """
 
 from fts_gym.bench._core import BenchReport, Comparison, interleave, machine_info

@@ -12,6 +12,9 @@ One class per theorem of Garg & Panagou:
 :func:`exact_settling_time` (module :mod:`fts_gym.controllers.settling`) gives the
 continuous-time time to reach zero error under the unclipped law, the quantity the
 ``settling_time_bound`` methods bound.
+
+Dependencies: :mod:`fts_gym.systems`, :mod:`fts_gym.envs` (to read an env's parameters)
+and :mod:`fts_gym._validation`; nothing from evaluation or training.
 """
 
 from fts_gym.controllers.barrier import (

@@ -21,6 +21,9 @@ UnicycleTracking           heading and speed bound / direct shooting            
 Times are sample times (multiples of ``dt``), as ``time_to_goal`` measures them.
 No torch; the LPs run on HiGHS, through ``highspy`` when it is installed (the
 ``optimal`` extra) and :func:`scipy.optimize.linprog` otherwise.
+
+Dependencies: NumPy, SciPy (HiGHS through ``linprog``; ``highspy`` when installed),
+:mod:`fts_gym.systems`, :mod:`fts_gym.envs` and :mod:`fts_gym.controllers`; no torch.
 """
 
 from __future__ import annotations

@@ -3,6 +3,9 @@
 Each function is written once against an arithmetic back end
 (:data:`SCALAR` for Python floats, :data:`ARRAY` for NumPy batches), so the
 single and vector environments share one implementation of the physics.
+
+Dependencies: NumPy, SciPy and :mod:`fts_gym._validation` only (no gymnasium, nothing
+above this package).
 """
 
 from fts_gym.systems._ops import ARRAY, SCALAR, ArrayOps, ScalarOps, norm, squared_norm
