@@ -91,9 +91,11 @@ def test_compare_on_ray_writes_the_csv_of_the_local_pool(
     assert cli.main(_compare_argv(remote, yml, "--backend", "ray")) == 0
     csv_local = (local / "results" / "comparison.csv").read_bytes()
     assert (remote / "results" / "comparison.csv").read_bytes() == csv_local
-    assert (
-        len(csv_local.splitlines()) == 1 + len(ENVS) * 3 * 3
-    )  # header + envs x (expert, 2 seeds) x episodes
+    from fts_gym.training.compare import reference_policies
+
+    # header + per env (expert and its reference rows, 2 PPO seeds) x 3 episodes
+    policies = sum(len(reference_policies(env_id)) + 2 for env_id in ENVS)
+    assert len(csv_local.splitlines()) == 1 + policies * 3
     recorded = json.loads((remote / "results" / "comparison.json").read_text())["command"]
     assert "--backend ray" in recorded
 
