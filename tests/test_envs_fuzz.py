@@ -15,11 +15,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
+from fts_gym.envs import (
+    LinearSystemEnv,
+    NIntegratorEnv,
+    ObstacleReachingEnv,
+    ScalarTrackingEnv,
+    UnicycleTrackingEnv,
+)
 from fts_gym.envs.vector import (
     LinearSystemVectorEnv,
     NIntegratorVectorEnv,
     ObstacleReachingVectorEnv,
+    ScalarTrackingVectorEnv,
     UnicycleTrackingVectorEnv,
 )
 
@@ -27,12 +34,20 @@ UNI = "fts_gym/UnicycleTracking-v0"
 OBS = "fts_gym/ObstacleReaching-v0"
 NINT = "fts_gym/NIntegrator-v0"
 LIN = "fts_gym/LinearSystem-v0"
-CLASSES = {UNI: UnicycleTrackingEnv, OBS: ObstacleReachingEnv, NINT: NIntegratorEnv, LIN: LinearSystemEnv}
+SCAL = "fts_gym/ScalarTracking-v0"
+CLASSES = {
+    UNI: UnicycleTrackingEnv,
+    OBS: ObstacleReachingEnv,
+    NINT: NIntegratorEnv,
+    LIN: LinearSystemEnv,
+    SCAL: ScalarTrackingEnv,
+}
 VECTOR_CLASSES = {
     UNI: UnicycleTrackingVectorEnv,
     OBS: ObstacleReachingVectorEnv,
     NINT: NIntegratorVectorEnv,
     LIN: LinearSystemVectorEnv,
+    SCAL: ScalarTrackingVectorEnv,
 }
 
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
@@ -108,6 +123,18 @@ PLAUSIBLE: dict[str, dict[str, st.SearchStrategy[Any]]] = {
         "start_spread": POSITIVE,
         "render_mode": st.sampled_from([None, "rgb_array", "video"]),
     },
+    SCAL: {
+        "a": st.one_of(st.floats(-5.0, 5.0), st.floats(-1e6, 1e6)),
+        "b": st.one_of(st.floats(-5.0, 5.0), st.just(0.0)),
+        "amplitude": st.floats(-10.0, 10.0),
+        "frequency": st.floats(-10.0, 10.0),
+        "offset": st.floats(-50.0, 50.0),
+        "dt": st.one_of(POSITIVE, st.floats(1.0, 1e12)),
+        "action_scale": st.one_of(POSITIVE, st.lists(POSITIVE, min_size=1, max_size=2)),
+        "goal_tolerance": POSITIVE,
+        "start_spread": POSITIVE,
+        "render_mode": st.sampled_from([None, "rgb_array", "video"]),
+    },
 }
 VECTOR_KWARGS = {
     "max_episode_steps": st.one_of(st.sampled_from([None, 1, 5, 0, -3]), NONSENSE),
@@ -159,7 +186,19 @@ def actions(draw: Any, shape: tuple[int, ...]) -> tuple[Any, bool]:
         return np.zeros(draw(st.sampled_from([(1,) + shape, shape + (1,), (size + 1,), ()]))), False
     if kind == "complex":
         return np.zeros(shape, dtype=complex), False
-    return draw(NONSENSE), False
+    value = draw(NONSENSE)
+    return value, _is_valid_action(value, shape)
+
+
+def _is_valid_action(value: Any, shape: tuple[int, ...]) -> bool:
+    """Whether a drawn value happens to be a valid action after all (e.g. ``[[0.0]]`` for one sub-env, one input)."""
+    if isinstance(value, (bool, str, dict)) or value is None:
+        return False
+    try:
+        arr = np.asarray(value)
+    except ValueError:
+        return False
+    return arr.dtype.kind in "iuf" and arr.shape == shape and bool(np.all(np.isfinite(arr)))
 
 
 def _names_a_parameter(exc: Exception, names: list[str]) -> bool:
@@ -222,14 +261,14 @@ def _fuzz(env_id: str, vector: bool, data: Any) -> None:
         env.close()
 
 
-@pytest.mark.parametrize("env_id", [UNI, OBS, NINT, LIN])
+@pytest.mark.parametrize("env_id", [UNI, OBS, NINT, LIN, SCAL])
 @settings(max_examples=40)
 @given(data=st.data())
 def test_fuzz_single_env(env_id: str, data: Any) -> None:
     _fuzz(env_id, False, data)
 
 
-@pytest.mark.parametrize("env_id", [UNI, OBS, NINT, LIN])
+@pytest.mark.parametrize("env_id", [UNI, OBS, NINT, LIN, SCAL])
 @settings(max_examples=40)
 @given(data=st.data())
 def test_fuzz_vector_env(env_id: str, data: Any) -> None:

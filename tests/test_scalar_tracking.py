@@ -133,3 +133,9 @@ def test_expert_implements_eq_scrl_u_and_is_bound_to_the_env() -> None:
     assert expert.physical_action([0.0, x_d, x_d_dot])[0] == pytest.approx(
         (0.5 * x_d + x_d_dot) / 4.0, rel=1e-15
     )
+
+
+@pytest.mark.parametrize("name", ["a", "b", "amplitude", "frequency", "offset", "start_spread"])
+def test_parameters_are_bounded_like_every_env(name: str) -> None:
+    with pytest.raises(ValueError, match=rf"{name} .*at most 1e\+30"):
+        gym.make("fts_gym/ScalarTracking-v0", **{name: 1e300})

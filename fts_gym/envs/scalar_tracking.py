@@ -7,15 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import finite_array, positive_float
+from fts_gym._validation import bounded_array, bounded_positive
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, norm
 from fts_gym.systems.scalar import ScalarZOH, sinusoid_reference
 
 
-def _finite_float(owner: str, name: str, value: Any) -> float:
-    return float(finite_array(owner, name, value, ()))
+def _bounded_float(owner: str, name: str, value: Any) -> float:
+    """A real number of magnitude at most 1e30, as every env bounds its parameters."""
+    return float(bounded_array(owner, name, value, ()))
 
 
 class ScalarTrackingEnv(FiniteTimeEnv):
@@ -114,15 +115,15 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         render_mode: str | None = None,
     ) -> None:
         name = type(self).__name__
-        self.a = _finite_float(name, "a", a)
-        b = _finite_float(name, "b", b)
+        self.a = _bounded_float(name, "a", a)
+        b = _bounded_float(name, "b", b)
         if b == 0.0:
             raise ValueError(f"{name}: b must be nonzero (Lemma Sclr FT needs b != 0), got {b!r}")
         self.b = b
-        self.amplitude = _finite_float(name, "amplitude", amplitude)
-        self.frequency = _finite_float(name, "frequency", frequency)
-        self.offset = _finite_float(name, "offset", offset)
-        self.start_spread = positive_float(name, "start_spread", start_spread)
+        self.amplitude = _bounded_float(name, "amplitude", amplitude)
+        self.frequency = _bounded_float(name, "frequency", frequency)
+        self.offset = _bounded_float(name, "offset", offset)
+        self.start_spread = bounded_positive(name, "start_spread", start_spread)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
         if self._a * self._dt > 700.0:  # exp(709.8) is the largest float
             raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")

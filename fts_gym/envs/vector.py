@@ -403,7 +403,11 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     def _action_columns(self, actions: Any) -> np.ndarray:
         """The actions checked, as float64 with one contiguous row per action component (one copy)."""
-        name, a = type(self).__name__, np.asarray(actions)
+        name = type(self).__name__
+        try:
+            a = np.asarray(actions)
+        except ValueError:  # a ragged nesting of lists
+            raise ValueError(f"{name}: actions must be an array of numbers, got {actions!r}") from None
         if a.shape != (self.num_envs, self._batch.action_dim):
             raise ValueError(
                 f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}"
