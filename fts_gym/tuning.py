@@ -13,7 +13,7 @@ Objective and constraint
 A trial evaluates the expert on ``n_episodes`` episodes reset with seeds
 ``tuning_seed + i`` (:func:`fts_gym.evaluation.evaluate_expert`), default
 :data:`TUNING_SEED` ``+ i``: disjoint from the comparison's ``EVAL_SEED + i``
-(:data:`fts_gym.training.compare.EVAL_SEED`), the baselines' ``0 + i`` and the training
+(:data:`fts_gym.evaluation.environments.EVAL_SEED`), the baselines' ``0 + i`` and the training
 env seeds (below ``2.1e6``). Its value is the median time to goal, an unsettled episode
 counted as the episode length (:func:`score_episodes`). The safety constraint is an
 Optuna constraint, not a penalty (``trial.set_constraint`` on Optuna >= 5,
@@ -172,7 +172,8 @@ def _check_int(name: str, value: Any, minimum: int) -> int:
 
 def check_tuning_seeds(tuning_seed: int, n_episodes: int) -> None:
     """Raise ValueError if ``tuning_seed + i``, ``i < n_episodes``, meets the comparison's or the baselines' seeds."""
-    from fts_gym.training.compare import DEFAULT_EPISODES, EVAL_SEED
+    from fts_gym.evaluation.environments import EVAL_EPISODES as DEFAULT_EPISODES
+    from fts_gym.evaluation.environments import EVAL_SEED
 
     reserved = {"comparison": (EVAL_SEED, EVAL_SEED + DEFAULT_EPISODES), "baseline": (0, DEFAULT_EPISODES)}
     for what, (lo, hi) in reserved.items():
@@ -419,7 +420,7 @@ def tune_expert_main(
     import optuna
 
     from fts_gym import ENV_IDS, __version__
-    from fts_gym.training.compare import EVAL_SEED
+    from fts_gym.evaluation.environments import EVAL_SEED
 
     args = TuneExpertArgs() if args is None else args
     if env_id not in ENV_IDS:

@@ -12,6 +12,12 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+#: Reset seed of episode 0 of the comparison's evaluations: episode i of every policy starts from
+#: ``EVAL_SEED + i`` (far from the training seeds' env seeds and the baselines' ``0 + i``).
+EVAL_SEED = 1_000_000
+#: Evaluation episodes per policy in the committed comparison.
+EVAL_EPISODES = 100
+
 
 def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: float | None = None) -> Any:
     """``gym.make(env_id, **env_kwargs)``, optionally with an episode length of ``horizon`` seconds.

@@ -47,6 +47,7 @@ from fts_gym._io import (
     remove_stale_tmp,
 )
 from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
+from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
 from fts_gym.evaluation.reporting import (
     comparison_markdown,
     comparison_summaries,
@@ -68,10 +69,8 @@ from fts_gym.training.jobs import check_backend, make_runner
 from fts_gym.training.rundir import round_to_rollouts
 from fts_gym.training.train import QUICK_TIMESTEPS
 
-#: Seed of episode 0 of every evaluation (far from the training seeds' env seeds).
-EVAL_SEED = 1_000_000
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
-DEFAULT_EPISODES = 100
+DEFAULT_EPISODES = EVAL_EPISODES
 DEFAULT_ALGOS = ("ppo",)
 QUICK_SEEDS = (0, 1)
 QUICK_EPISODES = 10
