@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 # Headless machines (CI, containers) have no display: pygame's dummy video driver
 # lets render_mode="human" open a window that is never shown.
@@ -53,3 +54,16 @@ def make_env():
     yield _make
     for env in made:
         env.close()
+
+
+def write_tiny_hyperparams(path: Path, n_steps: int) -> Path:
+    """The committed ``ppo.yml`` with every env shrunk to 2 envs x ``n_steps`` steps per rollout, one epoch."""
+    import yaml
+
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    data = load_hyperparams_file()
+    for entry in data.values():
+        entry.update(n_envs=2, n_steps=n_steps, batch_size=n_steps, n_epochs=1)
+    path.write_text(yaml.safe_dump(data))
+    return path

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from conftest import write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
@@ -17,7 +17,6 @@ from fts_gym import cli
 from fts_gym.evaluation import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.reporting import ID_COLUMNS, paired_time_ratio
 from fts_gym.training.compare import PolicyRun, compare, reference_policies
-from fts_gym.training.hyperparams import load_hyperparams_file
 
 SEEDS = (0, 1)
 EPISODES = 3
@@ -27,11 +26,7 @@ EPISODES = 3
 def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     """``fts-gym compare`` on every env: 2 seeds x 256 steps, 3 paired episodes, 2 worker processes."""
     root = tmp_path_factory.mktemp("compare")
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
-    yml = root / "tiny.yml"
-    yml.write_text(yaml.safe_dump(data))
+    yml = write_tiny_hyperparams(root / "tiny.yml", n_steps=64)
     argv = [
         "compare",
         "--seeds",

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
+from conftest import write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
@@ -21,7 +21,6 @@ import fts_gym
 from fts_gym.evaluation.comparison import learner_kinds
 from fts_gym.evaluation.limits import LIMITS_COLUMNS, LIMITS_FILE, below_limit, read_limits
 from fts_gym.training.compare import plan_comparison, reference_policies, run_jobs, write_results
-from fts_gym.training.hyperparams import load_hyperparams_file
 from fts_gym.tuned_gains import read_tuned_gains
 
 EPISODES = 3
@@ -30,10 +29,7 @@ EPISODES = 3
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     root = tmp_path_factory.mktemp("references")
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
-    (root / "tiny.yml").write_text(yaml.safe_dump(data))
+    write_tiny_hyperparams(root / "tiny.yml", n_steps=64)
     plan = plan_comparison(
         seeds=[0],
         episodes=EPISODES,

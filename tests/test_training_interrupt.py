@@ -17,12 +17,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
-import yaml
+from conftest import write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
 from fts_gym import cli
-from fts_gym.training.hyperparams import load_hyperparams_file
 from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for
 from fts_gym.training.train import train
 
@@ -35,12 +34,7 @@ SEEDS, EPISODES, COMPARE_STEPS = (0, 1), 2, 256  # 4 checkpoints per seed
 
 @pytest.fixture(scope="module")
 def yml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(n_envs=2, n_steps=32, batch_size=32, n_epochs=1)
-    path = tmp_path_factory.mktemp("hp") / "tiny.yml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny.yml", n_steps=32)
 
 
 def _fingerprint(run_dir: Path) -> dict[str, object]:

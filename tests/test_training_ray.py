@@ -18,11 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
+from conftest import write_tiny_hyperparams
 
 from fts_gym import cli
 from fts_gym.training.compare import PolicyRun, plan_comparison, train_and_evaluate_job
-from fts_gym.training.hyperparams import load_hyperparams_file
 from fts_gym.training.jobs import make_runner
 from fts_gym.training.ray_runner import RayRunner  # imports ray only when a RayRunner is built
 from fts_gym.training.rundir import list_checkpoints, newest_checkpoint, run_dir_for
@@ -49,12 +48,7 @@ def ray_instance() -> Any:
 
 @pytest.fixture(scope="module")
 def yml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(n_envs=2, n_steps=32, batch_size=32, n_epochs=1)
-    path = tmp_path_factory.mktemp("hp") / "tiny.yml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny.yml", n_steps=32)
 
 
 def _compare_argv(root: Path, yml: Path, *backend: str) -> list[str]:
