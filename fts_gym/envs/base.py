@@ -33,14 +33,11 @@ INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical"
 
 
 class TaskParameter:
-    """A task parameter: set once by the constructor, read-only afterwards.
+    """A task parameter: set once by the constructor, read-only afterwards (arrays stored read-only).
 
-    The physics is built from the parameters at construction (float copies of
-    the layout, the matrix exponential, the tabulated reference), so rebinding
-    one later would silently not apply; it raises ``AttributeError`` instead, and
-    arrays are stored read-only. The value lives in the attribute ``_<name>``,
-    which the hot path reads directly (a plain attribute read; the public name
-    goes through this descriptor).
+    The physics is built from the parameters at construction (the layout, the matrix exponential,
+    the tabulated reference), so rebinding one later would silently not apply: it raises
+    ``AttributeError``. The value lives in ``_<name>``, which the hot path reads directly.
     """
 
     def __set_name__(self, owner: type, name: str) -> None:
@@ -116,11 +113,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Episode end (all envs, besides each env's own rules): an episode whose
     ``error_norm`` passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (1e60; an
-    open loop running away, e.g. an unstable plant without a time limit) is
-    truncated, with ``info["diverged"] = True``, while every value is still
-    finite. User-given magnitudes are at most
-    :data:`~fts_gym._validation.MAGNITUDE_LIMIT` (1e30), which keeps that one
-    step finite.
+    open loop running away) is truncated, with ``info["diverged"] = True``, while
+    every value is still finite (user-given magnitudes are at most 1e30).
+
+    Perturbations (every env's ``perturbation`` argument, off by default):
+    :mod:`fts_gym.envs._perturbed` (``_perturbed`` is its runtime, ``None`` when off).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -141,6 +138,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     effort_weight: float = 0.01
     violation_weight: float = 1.0
     collision_penalty: float = 10.0
+    perturbation: Any = None  # the parsed Perturbation (or None); set by each env's constructor
+    _perturbed: Any = None
 
     def __init__(
         self,
@@ -179,13 +178,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         """Everything read off a state at step ``k`` (time ``k dt``), in one pass.
 
-        Returns ``(observation components, error_norm, violation, collision)``:
-        the observation in relative coordinates, the distance to the goal or
-        reference, whether a safety constraint is violated (``cost`` = 1), and
-        whether the episode ends by collision (both ``None`` for an env without
-        a safety constraint). One hook, so that quantities
-        shared by these (the reference at ``t``, the obstacle distance) are
-        computed once per step.
+        Returns ``(observation components, error_norm, violation, collision)``: the
+        observation in relative coordinates, the distance to the goal or reference, whether
+        a safety constraint is violated (``cost`` = 1), and whether the episode ends by
+        collision (both ``None`` without a safety constraint). One hook, so that shared
+        quantities (the reference at ``t``, the obstacle distance) are computed once per step.
         """
         raise NotImplementedError
 
@@ -194,11 +191,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._measure(state, k, ops)[1]
 
     def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
-        """Initial physical states from the documented distribution, one row per stream.
-
-        Written for a batch (each row drawn from its own stream, the rest
-        vectorized); a single env calls it with one stream, its ``np_random``.
-        """
+        """Initial physical states, one row per stream (its own draws; a single env passes its ``np_random``)."""
         raise NotImplementedError
 
     def _check_initial_state(self, state: np.ndarray) -> None:
@@ -227,13 +220,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         between the physics and the measurement: the vector env uses it to
         restart sub-envs in the same pass.
 
-        ``step_index`` is an int, or for :data:`~fts_gym.systems.ARRAY` an int
-        array when the sub-envs are at different steps. Returns ``(next_state,
-        observation, t_next, u, saturated, error, success, cost, reward,
-        terminated)``; each is a Python scalar/list for
-        :data:`~fts_gym.systems.SCALAR` and arrays for :data:`~fts_gym.systems.ARRAY`
-        (``t_next`` is a float, and observation components that do not depend on
-        the state may be floats, when ``step_index`` is an int).
+        ``step_index`` is an int, or for :data:`~fts_gym.systems.ARRAY` an int array when the
+        sub-envs are at different steps. Returns ``(next_state, observation, t_next, u,
+        saturated, error, success, cost, reward, terminated)``: Python scalars/lists for
+        ``SCALAR``, arrays for ``ARRAY`` (``t_next`` is a float, and state-independent
+        observation components may be floats, when ``step_index`` is an int).
         """
         clipped, u, saturated = ops.clip_scale(action, self._scale)
         dt = self._dt
@@ -320,19 +311,29 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         """Draw (or validate) an episode's start: ``(state components, observation components, info)``."""
         state = self._draw_starts(RandomBatch.of(rng), [initial_state])[0][0].tolist()
         obs, error, violation, _ = self._measure(state, 0, SCALAR)
-        return state, obs, self._reset_info(state, error, violation)
+        info = self._reset_info(state, error, violation)
+        if self._perturbed is not None:  # observation noise, infos
+            self._perturbed.on_single_reset(obs, info)
+        return state, obs, info
 
     def _draw_starts(
         self, streams: RandomBatch, initial_states: Sequence[Any] | None
     ) -> tuple[np.ndarray, list[dict[str, list[float]]]]:
+        """:meth:`_draw_task_and_starts`, then a perturbation's per-episode draws (from the same streams)."""
+        starts, params = self._draw_task_and_starts(streams, initial_states)
+        if self._perturbed is not None:
+            params = self._perturbed.draw_episodes(streams, params, len(streams))
+        return starts, params
+
+    def _draw_task_and_starts(
+        self, streams: RandomBatch, initial_states: Sequence[Any] | None
+    ) -> tuple[np.ndarray, list[dict[str, list[float]]]]:
         """Redraw task parameters and initial states for a batch of episodes.
 
-        Returns the internal start states, one row per stream (given
-        ``initial_states`` are validated, ``None`` entries are sampled; ``None``
-        alone samples every row), and each episode's task parameters
-        (:meth:`_episode_parameters`). The single env calls this with one
-        stream and the vector env with one per sub-env being reset, so both
-        front ends draw identical episodes.
+        Returns the internal start states, one row per stream (given ``initial_states`` are
+        validated, ``None`` entries or ``None`` alone are sampled), and each episode's task
+        parameters (:meth:`_episode_parameters`). The single env calls this with one stream,
+        the vector env with one per sub-env being reset: both draw identical episodes.
         """
         k = len(streams)
         if initial_states is None:
@@ -390,11 +391,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         }
 
     def _episode_parameters(self) -> dict[str, list[float]]:
-        """Task parameters redrawn per episode, as component lists (attribute name -> values).
-
-        Empty unless the env randomizes its task; the vector env keeps one value
-        per sub-env for each.
-        """
+        """Task parameters redrawn per episode, as component lists (attribute name -> values; empty if fixed)."""
         return {}
 
     def validate_initial_state(self, initial_state: Any) -> np.ndarray:
@@ -459,6 +456,8 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         diverged = error > DIVERGENCE_LIMIT
         if diverged:  # an open loop running away: end the episode while every value is finite
             info["diverged"] = True
+        if self._perturbed is not None:  # observation noise, infos
+            self._perturbed.on_single_step(obs, info)
         if self._render_human:
             self.render()
         return np.array(obs), reward, collision, diverged, info

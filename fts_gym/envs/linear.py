@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
+from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
@@ -85,12 +86,21 @@ class NIntegratorEnv(_LinearPlantEnv):
 
     ## Arguments
     ``gym.make("fts_gym/NIntegrator-v0", n=4, a=None, target=None, dt=0.05,
-    action_scale=20.0, goal_tolerance=0.05, start_spread=1.0, render_mode=None)``;
+    action_scale=20.0, goal_tolerance=0.05, start_spread=1.0, render_mode=None, perturbation=None)``;
     ``a`` has ``n`` entries, ``target`` is ``x_d`` (any vector; the paper's
     controller needs ``x_d = [x_1^d, 0, ..., 0]`` when ``a != 0``).
 
+    ## Perturbations
+    ``perturbation`` (a :class:`~fts_gym.systems.perturbations.Perturbation`, a dict of its
+    fields or a JSON string; off by default): matched ``x' = A x + B (u + d)`` or unmatched
+    ``x' = A x + B u + d`` with ``d`` held over the period, stepped exactly by the
+    exponential of the matrix augmented with the inputs ``[u, d]``; the mismatch scales
+    ``a`` and the input gain (``B = (1 + delta) e_n``); sensor noise on every observed component; input delay of whole periods. Infos:
+    ``disturbance``, ``observation_noise``, ``mismatch``, ``applied_input``.
+
     ## Version History
-    * v0: initial version.
+    * v0: initial version (perturbations added as an option, off by default: the
+      nominal task is bit for bit unchanged, so no version bump).
     """
 
     a = TaskParameter()
@@ -107,6 +117,7 @@ class NIntegratorEnv(_LinearPlantEnv):
         goal_tolerance: float = 0.05,
         start_spread: float = 1.0,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
         n = dimension(name, "n", n, 1)
@@ -118,6 +129,7 @@ class NIntegratorEnv(_LinearPlantEnv):
         A, B = canonical_form(self.a)
         self._build(A, B, self.target, dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        install_perturbation(self, perturbation)
 
 
 class LinearSystemEnv(_LinearPlantEnv):
@@ -154,10 +166,19 @@ class LinearSystemEnv(_LinearPlantEnv):
 
     ## Arguments
     ``gym.make("fts_gym/LinearSystem-v0", A=None, B=None, random_system_seed=None, n=None,
-    dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None)``
+    dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None, perturbation=None)``
+
+    ## Perturbations
+    ``perturbation`` (a :class:`~fts_gym.systems.perturbations.Perturbation`, a dict of its
+    fields or a JSON string; off by default): matched ``x' = A x + B (u + d)`` or unmatched
+    ``x' = A x + B u + d`` with ``d`` held over the period, stepped exactly by the
+    exponential of the matrix augmented with the inputs ``[u, d]``; the mismatch scales
+    every entry of ``A`` and ``B``; sensor noise on every observed component; input delay of whole periods. Infos:
+    ``disturbance``, ``observation_noise``, ``mismatch``, ``applied_input``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version (perturbations added as an option, off by default: the
+      nominal task is bit for bit unchanged, so no version bump).
     """
 
     A = TaskParameter()
@@ -174,6 +195,7 @@ class LinearSystemEnv(_LinearPlantEnv):
         goal_tolerance: float = 0.05,
         start_spread: float = 2.0,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
         requested_n = optional_integer(name, "n", n, 1)
@@ -205,6 +227,7 @@ class LinearSystemEnv(_LinearPlantEnv):
         self.start_spread = bounded_positive(name, "start_spread", start_spread)
         self._build(A, B, np.zeros(A.shape[0]), dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        install_perturbation(self, perturbation)
 
 
 def random_controllable_pair(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

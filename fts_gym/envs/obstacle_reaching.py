@@ -15,6 +15,7 @@ from fts_gym._validation import (
     dimension,
     real_values,
 )
+from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
@@ -82,10 +83,19 @@ class ObstacleReachingEnv(FiniteTimeEnv):
     ``gym.make("fts_gym/ObstacleReaching-v0", n=2, goal=[10, 20], obstacle=[4, 6],
     obstacle_radius=1.0, safe_distance=2.0, dt=0.05, action_scale=5.0,
     goal_tolerance=0.05, randomize_layout=False, start_center=None, start_radius=2.0,
-    ray_clearance=0.5, render_mode=None)``
+    ray_clearance=0.5, render_mode=None, perturbation=None)``
+
+    ## Perturbations
+    ``perturbation`` (a :class:`~fts_gym.systems.perturbations.Perturbation`, a dict of its
+    fields or a JSON string; off by default): matched ``x' = G (u + d)`` or unmatched
+    ``x' = G u + d`` with ``d`` held over the period (exact: ``x + dt G (u + d)``); the
+    mismatch scales each component's input gain ``G``; sensor noise on the position
+    (the same noise in both offsets); input delay of whole periods. Infos:
+    ``disturbance``, ``observation_noise``, ``mismatch``, ``applied_input``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version (perturbations added as an option, off by default: the
+      nominal task is bit for bit unchanged, so no version bump).
     """
 
     _safe_distance: float
@@ -123,6 +133,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         start_radius: float = 2.0,
         ray_clearance: float = 0.5,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
         n = dimension(name, "n", n, 2)
@@ -156,6 +167,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         self._set_layout(self.goal, self.obstacle)
         self._check_start_region()
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        install_perturbation(self, perturbation)
 
     def _check_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
         gap = float(np.linalg.norm(obstacle - goal))

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._validation import bounded_array, bounded_positive
+from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import SCALAR, norm
@@ -73,11 +74,21 @@ class ScalarTrackingEnv(FiniteTimeEnv):
     ## Arguments
     ``gym.make("fts_gym/ScalarTracking-v0", a=1.0, b=1.0, amplitude=1.0, frequency=1.0,
     offset=0.0, dt=0.05, action_scale=10.0, goal_tolerance=0.05, start_spread=2.0,
-    render_mode=None)``; ``b`` must be nonzero, the others finite (``dt``,
+    render_mode=None, perturbation=None)``; ``b`` must be nonzero, the others finite (``dt``,
     ``action_scale``, ``goal_tolerance``, ``start_spread`` positive).
 
+    ## Perturbations
+    ``perturbation`` (a :class:`~fts_gym.systems.perturbations.Perturbation`, a dict of its
+    fields or a JSON string; off by default): matched ``x' = a x + b (u + d)`` or unmatched
+    ``x' = a x + b u + d`` with ``d`` held over the period (exact closed form,
+    :func:`~fts_gym.systems.perturbations.scalar_coefficients`); the mismatch scales ``a``
+    and ``b``; sensor noise on ``x`` (the error; the reference terms are exact); input
+    delay of whole periods. Infos: ``disturbance``, ``observation_noise``, ``mismatch``,
+    ``applied_input``.
+
     ## Version History
-    * v0: initial version.
+    * v0: initial version (perturbations added as an option, off by default: the
+      nominal task is bit for bit unchanged, so no version bump).
     """
 
     a = TaskParameter()
@@ -113,6 +124,7 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         goal_tolerance: float = 0.05,
         start_spread: float = 2.0,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
         self.a = _bounded_float(name, "a", a)
@@ -128,6 +140,7 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         if self._a * self._dt > 700.0:  # exp(709.8) is the largest float
             raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")
         self._zoh = ScalarZOH(self._a, self._b, self._dt)
+        install_perturbation(self, perturbation)
 
     def reference(self, t: Any, ops: Any = SCALAR) -> tuple[Any, Any]:
         """``(x_d(t), x_d_dot(t))`` at time(s) ``t``."""

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym._validation import bounded_positive
+from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
@@ -67,10 +68,22 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
 
     ## Arguments
     ``gym.make("fts_gym/UnicycleTracking-v0", reference="sinusoid", dt=0.05,
-    action_scale=5.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None)``
+    action_scale=5.0, goal_tolerance=0.05, start_spread=2.0, render_mode=None, perturbation=None)``
+
+    ## Perturbations
+    ``perturbation`` (a :class:`~fts_gym.systems.perturbations.Perturbation`, a dict of its
+    fields or a JSON string; off by default). Matched disturbance ``(d_u, d_omega)`` on the
+    inputs, unmatched ``(d_x, d_y, d_theta)`` on the state derivative; both held over the
+    period, and the step stays exact (the arc for the disturbed turn rate, plus
+    ``dt (d_x, d_y)``). Mismatch: the speed and turn-rate gains, ``u -> (1 + delta_u) u``,
+    ``omega -> (1 + delta_omega) omega``. Sensor noise on ``x, y`` (the error) and the
+    heading (rotating ``cos theta, sin theta``); the reference terms are exact. Input
+    delay of whole periods. Infos: ``disturbance``, ``observation_noise``, ``mismatch``,
+    ``applied_input`` (see :mod:`fts_gym.envs._perturbed`).
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version (perturbations added as an option, off by default: the
+      nominal task is bit for bit unchanged, so no version bump).
     """
 
     reference = TaskParameter()
@@ -91,6 +104,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         goal_tolerance: float = 0.05,
         start_spread: float = 2.0,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         self.reference = make_reference(reference)
         self.start_spread = bounded_positive(type(self).__name__, "start_spread", start_spread)
@@ -99,6 +113,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self._reference_table = ReferenceTable(self.reference, self.dt)
         # |omega| <= action_scale[1] after clipping bounds the half-turn of every step.
         self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
+        install_perturbation(self, perturbation)
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return unicycle_step(

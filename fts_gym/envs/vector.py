@@ -65,22 +65,18 @@ class FiniteTimeVectorEnv(VectorEnv):
 
     Notes
     -----
-    ``reset(options={"initial_state": x})`` takes one state for every sub-env
-    (shape ``(state_dim,)``) or one per sub-env (shape ``(num_envs, state_dim)``).
-    Infos are dicts of arrays with ``_key`` masks, Gymnasium's vector convention.
-    Observations (of ``reset`` and ``step`` alike) are fresh ``(num_envs, obs_dim)``
-    arrays in Fortran order (one write per component); ``np.ascontiguousarray``
-    gives C order where a consumer needs it.
+    ``reset(options={"initial_state": x})`` takes one state for every sub-env (shape
+    ``(state_dim,)``) or one per sub-env (``(num_envs, state_dim)``). Infos are dicts of
+    arrays with ``_key`` masks (Gymnasium's vector convention).
+    Observations (of ``reset`` and ``step``) are fresh ``(num_envs, obs_dim)`` arrays in
+    Fortran order (one write per component; ``np.ascontiguousarray`` gives C order).
 
-    A sub-env whose error norm passes
-    :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (an open loop running away)
-    is truncated, with ``info["diverged"]`` True for it (the key is present on
-    the steps where some sub-env diverged), while its values are still finite.
-
-    Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on
-    the single env and are fixed at construction. Those redrawn every episode
-    (ObstacleReaching's ``goal`` and ``obstacle`` with ``randomize_layout=True``)
-    read as one row per sub-env, shape ``(num_envs, n)``, once the env is reset.
+    A sub-env whose error norm passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` is
+    truncated, with ``info["diverged"]`` True for it (the key is present on the steps where
+    some sub-env diverged), while its values are still finite.
+    Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on the single
+    env, fixed at construction; those redrawn every episode (a randomized layout) read as
+    one row per sub-env, shape ``(num_envs, n)``, once reset. Perturbations: ``_perturbed``.
     """
 
     env_class: ClassVar[type[FiniteTimeEnv]]
@@ -161,8 +157,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         return np.broadcast_to(self._step_index, (self.num_envs,)) * self._sampler.dt
 
     def __getattr__(self, name: str) -> Any:
-        # Other public attributes of the single env (obs_dim, reference(t), ...) read like the single env's.
-        # (Not self.__dict__: touching it would slow every attribute read of this instance.)
+        # Other public attributes (obs_dim, reference(t), ...) read like the single env's (not via __dict__: slower).
         if name.startswith("_"):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         return getattr(self._sampler, name)
@@ -226,7 +221,10 @@ class FiniteTimeVectorEnv(VectorEnv):
         columns = [component[indices] for component in self._state]
         obs_c, error, violation, _ = model._measure(columns, 0, ARRAY)
         rows = np.array(columns[: self._batch.state_dim]).T
-        return _rows(obs_c, len(indices)), self._batch._reset_info_rows(rows, error, violation)
+        obs, info = _rows(obs_c, len(indices)), self._batch._reset_info_rows(rows, error, violation)
+        if self._batch._perturbed is not None:  # observation noise, infos (fts_gym.envs._perturbed)
+            self._batch._perturbed.on_vector_rows(self, obs, info, indices)
+        return obs, info
 
     def _splice_restarts(
         self, next_state: list[np.ndarray], k_next: int | np.ndarray
@@ -381,6 +379,8 @@ class FiniteTimeVectorEnv(VectorEnv):
         mask = np.ones(n, dtype=bool)
         for key in _MASK_KEYS:
             infos[key] = mask.copy()
+        if self._batch._perturbed is not None:  # observation noise, infos (fts_gym.envs._perturbed)
+            self._batch._perturbed.on_vector_rows(self, obs, infos, None)
         reward = np.asarray(reward, dtype=np.float64)
         terminated = np.asarray(terminated, dtype=bool)
 
@@ -439,7 +439,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         final_obs = np.full(self.num_envs, None, dtype=object)
         final_info: dict[str, Any] = {}
         ended = np.flatnonzero(done)
-        keys = INFO_KEYS + ("diverged",) if "diverged" in infos else INFO_KEYS
+        keys = [key for key in infos if not key.startswith("_")]  # INFO_KEYS, diverged, perturbation's
         for i in ended:
             final_obs[i] = obs[i].copy()
             self._store_info(final_info, {key: infos[key][i] for key in keys}, int(i))
