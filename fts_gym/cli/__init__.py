@@ -2,8 +2,8 @@
 
 The CLI does parsing and dispatch only; the work lives in the library. The
 subcommands are grouped by job: :mod:`fts_gym.cli.evaluate` (``envs``,
-``rollout``, ``baseline``, ``figures``), :mod:`fts_gym.cli.learn` (``train``,
-``compare``) and :mod:`fts_gym.cli.tools` (``bench``, ``tune-expert``), with the
+``rollout``, ``baseline``, ``figures``), :mod:`fts_gym.cli.robustness`
+(``robustness``), :mod:`fts_gym.cli.learn` (``train``, ``compare``) and :mod:`fts_gym.cli.tools` (``bench``, ``tune-expert``), with the
 shared errors and option parsers in :mod:`fts_gym.cli._common`; the names other
 code imports from ``fts_gym.cli`` are re-exported here.
 
@@ -55,6 +55,8 @@ from fts_gym.cli.learn import _compare_command as _compare_command
 from fts_gym.cli.learn import _run_compare as _run_compare
 from fts_gym.cli.learn import _run_train as _run_train
 from fts_gym.cli.learn import _runner_options as _runner_options
+from fts_gym.cli.robustness import _add_robustness as _add_robustness
+from fts_gym.cli.robustness import _run_robustness as _run_robustness
 from fts_gym.cli.tools import _add_bench as _add_bench
 from fts_gym.cli.tools import _add_tune_expert as _add_tune_expert
 from fts_gym.cli.tools import _run_bench as _run_bench
@@ -78,6 +80,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_envs,
     _add_rollout,
     _add_baseline,
+    _add_robustness,
     _add_figures,
     _add_train,
     _add_compare,

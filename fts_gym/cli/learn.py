@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, user_errors
+from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, parse_json_object, user_errors
 
 
 # ---------------------------------------------------------------------- train
@@ -79,6 +79,14 @@ def _add_train(sub: Any) -> None:
         action="store_true",
         help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
     )
+    p.add_argument(
+        "--perturbation",
+        default=None,
+        metavar="JSON",
+        help="train on the perturbed env (domain randomization), e.g. "
+        '\'{"mismatch": 0.5, "randomize_mismatch": true}\' (fields of fts_gym.systems.perturbations.Perturbation); '
+        "recorded in the run's config.json",
+    )
     p.set_defaults(func=_run_train)
 
 
@@ -93,6 +101,13 @@ def _run_train(args: argparse.Namespace) -> int:
     every = (
         None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
     )
+    env_kwargs = None
+    if args.perturbation is not None:
+        from fts_gym.systems.perturbations import Perturbation
+
+        with user_errors("--perturbation: "):
+            perturbation = Perturbation.parse("train", parse_json_object(args.perturbation, "--perturbation"))
+        env_kwargs = {"perturbation": perturbation.to_dict()} if perturbation is not None else None
     import torch
 
     from fts_gym.training.session import start_or_resume
@@ -115,6 +130,7 @@ def _run_train(args: argparse.Namespace) -> int:
             vector=args.vector,
             progress_bar=not args.no_progress and sys.stderr.isatty(),
             safety_filter=args.safety_filter,
+            env_kwargs=env_kwargs,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)
