@@ -322,7 +322,7 @@ DEFAULT_SWEEP: dict[str, dict[str, tuple[float, ...]]] = {
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
     },
     "fts_gym/LinearSystem-v0": {
-        "matched_constant": (0.0, 0.5, 1.0, 2.5, 5.0, 10.0),
+        "matched_constant": (0.0, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),
         "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
     },
