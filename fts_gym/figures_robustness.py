@@ -47,33 +47,8 @@ def robustness_figure(record: Mapping[str, Any], path: str | Path) -> Path:
     )
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, kind in enumerate(kinds):
-        for j, (key, ci_key, label) in enumerate(metrics):
-            ax = axes[i][j]
-            for c, policy in enumerate(policies):
-                points = sorted((r for r in rows if r["kind"] == kind and r["policy"] == policy), key=_level)
-                if not points:
-                    continue
-                x = np.array([_level(r) for r in points])
-                y = np.array([_number(r[key]) for r in points])
-                lo = np.array([_number(r[ci_key][0]) for r in points])
-                hi = np.array([_number(r[ci_key][1]) for r in points])
-                color = colors[c % len(colors)]
-                ax.plot(x, y, "o-", color=color, label=policy, markersize=3)
-                ax.fill_between(x, lo, hi, color=color, alpha=0.2, linewidth=0)
-            if key == "residual_error":
-                for c, policy in enumerate(policies):
-                    _theory(ax, rows, kind, policy, colors[c % len(colors)])
-                ax.axhline(float(record["goal_tolerance"]), color="0.3", linewidth=0.8, linestyle=":")
-                ax.set_yscale("symlog", linthresh=max(float(record["goal_tolerance"]) / 10, 1e-6))
-                ax.set_ylim(bottom=0.0)
-            if kind.startswith("matched"):
-                for bound in sorted(set(record["action_scale"])):
-                    ax.axvline(bound, color="0.5", linewidth=0.8, linestyle="-.")
-            ax.set_title(f"{kind}: {label}", fontsize=8)
-            ax.set_xlabel("level", fontsize=8)
-            ax.tick_params(labelsize=7)
-            if key in ("success_rate", "violation_rate"):
-                ax.set_ylim(-0.05, 1.05)
+        for j, metric in enumerate(metrics):
+            _panel(axes[i][j], record, kind, metric, policies, colors)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{record['env_id']}: {record['n_episodes']} paired episodes per point", fontsize=10)
     fig.tight_layout()
@@ -81,6 +56,44 @@ def robustness_figure(record: Mapping[str, Any], path: str | Path) -> Path:
     fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def _panel(
+    ax: Any,
+    record: Mapping[str, Any],
+    kind: str,
+    metric: tuple[str, str, str],
+    policies: list[str],
+    colors: list[str],
+) -> None:
+    """One panel: ``metric`` against the level of ``kind``, a line per policy with its interval shaded."""
+    key, ci_key, label = metric
+    rows = record["rows"]
+    for c, policy in enumerate(policies):
+        points = sorted((r for r in rows if r["kind"] == kind and r["policy"] == policy), key=_level)
+        if not points:
+            continue
+        x = np.array([_level(r) for r in points])
+        color = colors[c % len(colors)]
+        ax.plot(x, [_number(r[key]) for r in points], "o-", color=color, label=policy, markersize=3)
+        lo = [_number(r[ci_key][0]) for r in points]
+        hi = [_number(r[ci_key][1]) for r in points]
+        ax.fill_between(x, lo, hi, color=color, alpha=0.2, linewidth=0)
+    if key == "residual_error":
+        for c, policy in enumerate(policies):
+            _theory(ax, rows, kind, policy, colors[c % len(colors)])
+        tolerance = float(record["goal_tolerance"])
+        ax.axhline(tolerance, color="0.3", linewidth=0.8, linestyle=":")
+        ax.set_yscale("symlog", linthresh=max(tolerance / 10, 1e-6))
+        ax.set_ylim(bottom=0.0)
+    if kind.startswith("matched"):
+        for bound in sorted(set(record["action_scale"])):
+            ax.axvline(bound, color="0.5", linewidth=0.8, linestyle="-.")
+    ax.set_title(f"{kind}: {label}", fontsize=8)
+    ax.set_xlabel("level", fontsize=8)
+    ax.tick_params(labelsize=7)
+    if key in ("success_rate", "violation_rate"):
+        ax.set_ylim(-0.05, 1.05)
 
 
 def _level(row: Mapping[str, Any]) -> float:
