@@ -377,3 +377,34 @@ def write_sweep_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, An
                 cells.append(str(value))
         writer.writerow(cells)
     return atomic_write_text(path, buffer.getvalue())
+
+
+def sweep_markdown(record: Mapping[str, Any]) -> str:
+    """A Markdown table per kind of one env's sweep record: a row per level, a column per policy.
+
+    Each cell is ``success % / median residual error`` (the neighbourhood held over the
+    last fifth of the episode); a ``theory`` column holds the paper-gain expert's
+    predicted neighbourhood where there is one.
+    """
+    rows = record["rows"]
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    lines = [f"### {record['env_id']}", ""]
+    for kind in dict.fromkeys(r["kind"] for r in rows):
+        lines += [f"`{kind}`: {KINDS[kind].description} ({KINDS[kind].unit})", ""]
+        lines.append("| level | " + " | ".join(policies) + " | theory (expert) |")
+        lines.append("|---" * (len(policies) + 2) + "|")
+        for level in dict.fromkeys(r["level"] for r in rows if r["kind"] == kind):
+            at = {r["policy"]: r for r in rows if r["kind"] == kind and r["level"] == level}
+            cells = [
+                f"{100 * at[p]['success_rate']:.0f}% / {_short(at[p]['residual_error'])}" if p in at else "-"
+                for p in policies
+            ]
+            theory = at.get("expert", {}).get("predicted_neighbourhood")
+            cells.append("-" if theory is None or not math.isfinite(theory) else _short(theory))
+            lines.append(f"| {level:g} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _short(value: Any) -> str:
+    return "nan" if value is None or not math.isfinite(float(value)) else f"{float(value):.3g}"

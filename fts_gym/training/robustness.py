@@ -5,7 +5,7 @@ nominal model) and loads the PPO runs found under the models folders
 (:func:`~fts_gym.evaluation.robustness.find_runs`: the nominal ``ppo`` run of the
 lowest seed, and ``ppo_dr[<kind>]`` for a run trained on a perturbed env), runs
 :func:`~fts_gym.evaluation.robustness.sweep` for each kind, and writes
-``<env>.csv``, ``<env>.json`` (rows, command, wall time, machine) and the
+``<env>.csv``, ``<env>.json`` (rows, command, wall time, machine), ``<env>.md`` (a table per kind) and the
 figure ``<env>.png`` (:func:`fts_gym.figures_robustness.robustness_figure`).
 """
 
@@ -20,7 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from fts_gym._text import short_name
-from fts_gym.evaluation.robustness import find_runs, predicted_neighbourhood, sweep, write_sweep_csv
+from fts_gym.evaluation.robustness import (
+    find_runs,
+    predicted_neighbourhood,
+    sweep,
+    sweep_markdown,
+    write_sweep_csv,
+)
 
 
 def sweep_policies(
@@ -67,7 +73,7 @@ def run_robustness(
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, list[Path]]:
     """Run the sweep ``plan`` (env id -> kind -> levels) and write its files under ``out``; return them per env."""
-    from fts_gym._io import atomic_write_json
+    from fts_gym._io import atomic_write_json, atomic_write_text
     from fts_gym.evaluation.environments import make_env
 
     out_dir = Path(out)
@@ -113,6 +119,7 @@ def run_robustness(
             from fts_gym.figures_robustness import robustness_figure
 
             paths.append(robustness_figure(record, out_dir / f"{name}.png"))
+        paths.append(atomic_write_text(out_dir / f"{name}.md", sweep_markdown(record) + "\n"))
         written[env_id] = paths
     return written
 
