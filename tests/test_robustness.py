@@ -181,3 +181,16 @@ def test_train_with_a_perturbation_records_it_and_the_sweep_finds_the_run(tmp_pa
     policies, described = sweep_policies("fts_gym/ScalarTracking-v0", [models])
     assert sorted(policies) == ["expert", "expert_tuned", "ppo_dr[mismatch_random]"]
     assert main(["train", "ScalarTracking-v0", "--perturbation", '{"delay": -1}', "--out", str(models)]) == 2
+
+
+def test_linear_law_stays_inside_its_lyapunov_ultimate_bound() -> None:
+    """Theorem FTS Lin Sys's law under a constant matched d: the held error is inside the (conservative) bound."""
+    env_id = "fts_gym/LinearSystem-v0"
+    env = gym.make(env_id)
+    expert = fts_gym.make_expert(env)
+    bounds = [predicted_neighbourhood(env, expert, "matched_constant", d) for d in (0.0, 0.25, 0.5, 1.0)]
+    assert bounds[0] == 0.0 and bounds == sorted(bounds)
+    for d, bound in zip((0.25, 0.5, 1.0), bounds[1:]):
+        kwargs = {"perturbation": perturbation_for("matched_constant", d).to_dict()}
+        episodes = evaluate(expert, env_id, 10, 0, kwargs, batched=True)
+        assert max(ep.residual_error for ep in episodes) <= bound, d

@@ -145,7 +145,15 @@ def predicted_neighbourhood(env: Any, expert: Any, kind: str, level: float) -> f
     component equal, so :math:`\|d\| = D \sqrt n` too). The ``alpha -> 0`` limit is the gain
     condition :math:`k_e > \|d\|_{\max}` for exact rejection.
 
-    Both hold in continuous time and while the input does not saturate (``u_max``
+    LinearSystem (Theorem ``FTS Lin Sys``, eqs. ``u-FTS``, ``x-a``): with
+    :math:`A_{cl} = A + B K_1`, the expert's :math:`P` and :math:`Q = -(A_{cl}^T P + P A_{cl})`,
+    :math:`V = x^T P x` obeys :math:`\dot V \le -\|x\|\,(\lambda_{min}(Q)\|x\| +
+    2\lambda_{min}(P)\|x\|^\alpha - 2\|P B\|\,\|d\|_{\max})`, negative outside the ball of the
+    root :math:`r^*` of the bracket; the smallest level set of ``V`` holding that ball bounds
+    the error ultimately: :math:`\|x\| \le r^* \sqrt{\lambda_{max}(P)/\lambda_{min}(P)}`
+    (:math:`\|d\|_{\max} = D\sqrt m`). A Lyapunov bound, so conservative.
+
+    All hold in continuous time and while the input does not saturate (``u_max``
     must exceed ``|-a x + \dot x_d| + k |e|^\alpha + D`` resp. the law's magnitude plus
     ``D``); sampling adds the chattering floor the env documents. For the other envs
     and kinds no bound is computed (NaN).
@@ -161,7 +169,31 @@ def predicted_neighbourhood(env: Any, expert: Any, kind: str, level: float) -> f
         x_o = float(np.linalg.norm(base.goal - base.obstacle)) - base.safe_distance + 1.0 / expert.epsilon
         k_e = expert.k1 * (2.0 / x_o) ** expert.alpha
         return float((level * math.sqrt(n) / k_e) ** (1.0 / expert.alpha))
+    if name == "LinearSystemEnv":
+        return _lti_ultimate_bound(expert, level * math.sqrt(base.action_dim))
     return math.nan
+
+
+def _lti_ultimate_bound(expert: Any, d_norm: float) -> float:
+    """The Lyapunov ultimate bound of Theorem FTS Lin Sys's law under ``||d|| <= d_norm`` (see above)."""
+    import scipy.optimize
+
+    if d_norm == 0.0:
+        return 0.0
+    A_cl = expert.A + expert.B @ expert.K1
+    P = expert.P
+    q_min = float(np.linalg.eigvalsh(-(A_cl.T @ P + P @ A_cl))[0])
+    p_eig = np.linalg.eigvalsh(P)
+    drive = 2.0 * float(np.linalg.norm(P @ expert.B, 2)) * d_norm
+
+    def gap(r: float) -> float:
+        return q_min * r + 2.0 * float(p_eig[0]) * r**expert.alpha - drive
+
+    high = 1.0
+    while gap(high) < 0.0:
+        high *= 2.0
+    root = scipy.optimize.brentq(gap, 0.0, high, xtol=1e-14, rtol=1e-12)
+    return float(root * math.sqrt(p_eig[-1] / p_eig[0]))
 
 
 # ---------------------------------------------------------------------- policies
