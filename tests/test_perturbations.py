@@ -316,3 +316,16 @@ def test_perturbation_parses_json_and_round_trips() -> None:
     assert Perturbation(**p.to_dict()) == p
     env = gym.make("fts_gym/ObstacleReaching-v0", perturbation=p)
     assert env.unwrapped.perturbation is p
+
+
+def test_the_perturbation_is_fixed_at_construction_and_reads_on_the_vector_env() -> None:
+    env = gym.make("fts_gym/LinearSystem-v0", perturbation={"delay": 1}).unwrapped
+    with pytest.raises(AttributeError, match="fixed at construction"):
+        env.perturbation = None
+    venv = gym.make_vec(
+        "fts_gym/LinearSystem-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        perturbation='{"noise": "uniform", "noise_scale": 0.1}',
+    )
+    assert venv.perturbation == Perturbation(noise="uniform", noise_scale=0.1)

@@ -129,6 +129,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     dt = TaskParameter()
     action_scale = TaskParameter()
     goal_tolerance = TaskParameter()
+    perturbation = TaskParameter()  # the parsed Perturbation or None (fts_gym.envs._perturbed.install)
 
     state_dim: int
     #: Extra internal state components after the physical ones (carried, not reported).
@@ -138,7 +139,6 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     effort_weight: float = 0.01
     violation_weight: float = 1.0
     collision_penalty: float = 10.0
-    perturbation: Any = None  # the parsed Perturbation (or None); set by each env's constructor
     _perturbed: Any = None
 
     def __init__(

@@ -341,28 +341,33 @@ DEFAULT_SWEEP: dict[str, dict[str, tuple[float, ...]]] = {
         "matched_constant": (0.0, 0.25, 0.5, 1.0, 2.5, 5.0),
         "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
     },
     "fts_gym/ObstacleReaching-v0": {
         "matched_constant": (0.0, 0.25, 0.5, 1.0, 2.5, 5.0),
         "matched_random": (0.0, 0.5, 1.0, 2.5, 5.0),
         "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
     },
     "fts_gym/NIntegrator-v0": {
         "matched_constant": (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0),
         "noise": (0.0, 0.001, 0.003, 0.01, 0.03),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
     },
     "fts_gym/LinearSystem-v0": {
         "matched_constant": (0.0, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),
         "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
     },
     "fts_gym/ScalarTracking-v0": {
         "matched_constant": (0.0, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5),
         "matched_random": (0.0, 0.5, 1.0, 2.5, 5.0, 10.0),
         "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
         "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
     },
 }
 
