@@ -165,7 +165,11 @@ def _plant_for(env: Any, unmatched: bool) -> _Plant:
         return _IntegratorPlant(env, unmatched)
     if name == "ScalarTrackingEnv":
         return _ScalarPlant(env, unmatched)
-    return _LinearPlant(env, unmatched)
+    if name in ("NIntegratorEnv", "LinearSystemEnv"):
+        return _LinearPlant(env, unmatched)
+    raise ValueError(
+        f"{name}: no perturbation model for this env (add a _Plant in fts_gym/envs/_perturbed.py)"
+    )
 
 
 def install(env: Any, perturbation: Any) -> None:
