@@ -26,6 +26,11 @@ Each range is the one the expert validates, made finite where it is open or unbo
   LQR gain); a sample that is not Hurwitz is rejected by the expert (``GainError``) and
   recorded as an infeasible trial, so the searched set is exactly the admissible set
   intersected with the box.
+
+The exponential baselines (``law="exponential"``, :mod:`fts_gym.controllers.exponential`) are
+the same laws at :math:`\alpha = 1`: their space is the same boxes without ``alpha``. The LQR
+baselines of LinearSystem and NIntegrator have no gain space here (their weights stay
+``Q = I``, ``R = I``).
 """
 
 from __future__ import annotations
@@ -99,7 +104,9 @@ def _alpha(low: float) -> GainRange:
     return GainRange("alpha", low + pad, 1.0 - pad, False, low, 1.0, "alpha")
 
 
-def search_space(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> tuple[GainRange, ...]:
+def search_space(
+    env_id: str, env_kwargs: Mapping[str, Any] | None = None, law: str = "finite_time"
+) -> tuple[GainRange, ...]:
     """The searched box of each gain of ``env_id``'s expert (see the module docstring).
 
     Parameters
@@ -108,11 +115,28 @@ def search_space(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> tu
         One of ``fts_gym.ENV_IDS``.
     env_kwargs : mapping, optional
         Constructor arguments (the chain length ``n``, the plant ``A``, ``B``, ``safe_distance``...).
+    law : {"finite_time", "exponential"}
+        The paper's law, or its exponential baseline (the same boxes without ``alpha``).
 
     Returns
     -------
     tuple of GainRange
+
+    Raises
+    ------
+    ValueError
+        An unknown ``law``, or ``law="exponential"`` for LinearSystem or NIntegrator (LQR, not tuned).
     """
+    if law == "exponential":
+        name = env_class_name(env_id, env_kwargs)[0]
+        if name in ("LinearSystemEnv", "NIntegratorEnv"):
+            raise ValueError(
+                f"law: the exponential baseline of {env_id} is the LQR of fts_gym.controllers.lqr "
+                "(weights Q = I, R = I), which has no gain space to tune"
+            )
+        return tuple(r for r in search_space(env_id, env_kwargs) if r.gain != "alpha")
+    if law != "finite_time":
+        raise ValueError(f"law must be 'finite_time' or 'exponential', got {law!r}")
     from fts_gym.controllers import DEFAULT_GAINS, lqr_gain
 
     name, env = env_class_name(env_id, env_kwargs)

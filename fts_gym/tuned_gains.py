@@ -21,6 +21,12 @@ File layout: a JSON object keyed by env id; each record holds
     What reproduces the record.
 ``comparison``
     :func:`compare_gains` on the comparison seeds (paper versus tuned), when it was run.
+``exponential``
+    Optional: a record of the same layout for the exponential baseline of that env
+    (the law with ``alpha = 1``, :mod:`fts_gym.controllers.exponential`), written by
+    ``fts-gym tune-expert ENV_ID --law exponential``; its ``gains`` are
+    ``make_expert(env, law="exponential")`` keywords and its ``comparison`` holds the
+    exponential law at the paper's gains without ``alpha`` (``"paper"``) against the tuned ones.
 """
 
 from __future__ import annotations
@@ -60,13 +66,15 @@ def _number(where: str, value: Any) -> float:
     return float(value)
 
 
-def _validated_gains(env_id: str, gains: Any, where: str) -> dict[str, Any]:
+def _validated_gains(env_id: str, gains: Any, where: str, law: str = "finite_time") -> dict[str, Any]:
     from fts_gym import _REGISTRATIONS
     from fts_gym.controllers import GAIN_NAMES
+    from fts_gym.controllers.exponential import EXPONENTIAL_GAIN_NAMES
 
     if not isinstance(gains, dict) or not gains:
         raise ValueError(f"{where}: gains must be a non-empty JSON object, got {gains!r}")
-    allowed = GAIN_NAMES[_REGISTRATIONS[env_id][0]]
+    names = EXPONENTIAL_GAIN_NAMES if law == "exponential" else GAIN_NAMES
+    allowed = names[_REGISTRATIONS[env_id][0]]
     out: dict[str, Any] = {}
     for name, value in gains.items():
         if name not in allowed:
@@ -81,21 +89,27 @@ def _validated_gains(env_id: str, gains: Any, where: str) -> dict[str, Any]:
     return out
 
 
-def validate_record(env_id: str, record: Any, where: str = "tuned_gains") -> dict[str, Any]:
+def validate_record(
+    env_id: str, record: Any, where: str = "tuned_gains", law: str = "finite_time"
+) -> dict[str, Any]:
     """Check one record's keys and types (not its gain ranges: the expert validates those when built).
+
+    ``law="exponential"`` checks an ``exponential`` sub-record (its gains are those of
+    ``make_expert(env, law="exponential")``); a finite-time record's own ``exponential``
+    sub-record, when present, is checked too.
 
     Raises
     ------
     ValueError
         Naming the record and the offending field.
     """
-    where = f"{where}[{env_id!r}]"
+    where = f"{where}[{env_id!r}]" + ("[exponential]" if law == "exponential" else "")
     if not isinstance(record, dict):
         raise ValueError(f"{where} must be a JSON object, got {record!r}")
     missing = [k for k in RECORD_KEYS if k not in record]
     if missing:
         raise ValueError(f"{where} misses {missing}")
-    _validated_gains(env_id, record["gains"], where)
+    _validated_gains(env_id, record["gains"], where, law)
     _number(f"{where}.best_median_time_to_goal", record["best_median_time_to_goal"])
     n = record["n_trials"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
@@ -109,6 +123,8 @@ def validate_record(env_id: str, record: Any, where: str = "tuned_gains") -> dic
     for key in ("fts_gym_version", "command"):
         if not isinstance(record[key], str):
             raise ValueError(f"{where}.{key} must be a string, got {record[key]!r}")
+    if law == "finite_time" and "exponential" in record:
+        validate_record(env_id, record["exponential"], where.rsplit("[", 1)[0], "exponential")
     return record
 
 
@@ -135,7 +151,9 @@ def read_tuned_gains(path: str | os.PathLike[str] | None = None) -> dict[str, di
     return {k: validate_record(k, v, str(path)) for k, v in data.items()}
 
 
-def load_tuned_gains(env: str, path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+def load_tuned_gains(
+    env: str, path: str | os.PathLike[str] | None = None, law: str = "finite_time"
+) -> dict[str, Any]:
     """The tuned gains of ``env``, as keyword arguments for :func:`fts_gym.make_expert`.
 
     Parameters
@@ -144,6 +162,9 @@ def load_tuned_gains(env: str, path: str | os.PathLike[str] | None = None) -> di
         A registered id (``"fts_gym/NIntegrator-v0"``) or its env class name (``"NIntegratorEnv"``).
     path : path-like, optional
         Default :data:`TUNED_GAINS_PATH` (``baselines/tuned_gains.json`` of the checkout).
+    law : {"finite_time", "exponential"}
+        The finite-time expert's gains, or its exponential baseline's (the record's
+        ``exponential`` entry; keywords for ``make_expert(env, law="exponential")``).
 
     Returns
     -------
@@ -165,21 +186,50 @@ def load_tuned_gains(env: str, path: str | os.PathLike[str] | None = None) -> di
     >>> expert = fts_gym.make_expert("fts_gym/LinearSystem-v0", **load_tuned_gains("fts_gym/LinearSystem-v0"))
     """
     env_id = _env_id_of(env)
-    records = read_tuned_gains(path)
-    if env_id not in records:
-        raise ValueError(
-            f"env: no tuned gains for {env_id!r} in {path or TUNED_GAINS_PATH}; have {sorted(records)}"
-        )
-    return dict(records[env_id]["gains"])
+    record = tuned_record(env_id, path, law)
+    if record is None:
+        what = "tuned gains" if law == "finite_time" else f"tuned {law} gains"
+        raise ValueError(f"env: no {what} for {env_id!r} in {path or TUNED_GAINS_PATH}")
+    return dict(record["gains"])
 
 
-def write_tuned_record(env_id: str, record: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
-    """Validate ``record`` and store it under ``env_id`` in ``path``, keeping the other envs' records."""
+def tuned_record(
+    env_id: str, path: str | os.PathLike[str] | None = None, law: str = "finite_time"
+) -> dict[str, Any] | None:
+    """The validated record of ``env_id`` for ``law`` (``"finite_time"`` or ``"exponential"``), or ``None``."""
+    from fts_gym.controllers.exponential import LAWS
+
+    if law not in LAWS:
+        raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
+    record = read_tuned_gains(path).get(_env_id_of(env_id))
+    if record is not None and law == "exponential":
+        record = record.get("exponential")
+    return record
+
+
+def write_tuned_record(
+    env_id: str, record: Mapping[str, Any], path: str | os.PathLike[str], law: str = "finite_time"
+) -> Path:
+    """Validate ``record`` and store it under ``env_id`` in ``path``, keeping the other records.
+
+    ``law="exponential"`` stores it as the ``exponential`` entry of the env's finite-time
+    record (which must exist: tune the finite-time expert first); a finite-time record
+    keeps the ``exponential`` entry it had.
+    """
     env_id = _env_id_of(env_id)
-    record = validate_record(env_id, json.loads(json.dumps(dict(record))))
+    record = validate_record(env_id, json.loads(json.dumps(dict(record))), law=law)
     target = Path(path)
     data: dict[str, Any] = dict(read_tuned_gains(target)) if target.exists() else {}
-    data[env_id] = record
+    if law == "exponential":
+        if env_id not in data:
+            raise ValueError(
+                f"env: {target} has no finite-time record for {env_id!r} to store the exponential one beside; "
+                f"run `fts-gym tune-expert {env_id}` first"
+            )
+        data[env_id] = {**data[env_id], "exponential": record}
+    else:
+        kept = data.get(env_id, {}).get("exponential")
+        data[env_id] = dict(record) if kept is None else {**record, "exponential": kept}
     return atomic_write_json(target, data)
 
 
@@ -221,6 +271,7 @@ def compare_gains(
     n_episodes: int,
     seed: int,
     env_kwargs: Mapping[str, Any] | None = None,
+    law: str = "finite_time",
 ) -> dict[str, dict[str, float]]:
     """:func:`score_episodes` of the paper's gains and of ``gains`` on the same seeded episodes.
 
@@ -232,6 +283,8 @@ def compare_gains(
     n_episodes, seed : int
         Episode ``i`` is reset with ``seed + i`` for both experts (paired starts).
     env_kwargs : mapping, optional
+    law : {"finite_time", "exponential"}
+        Which law both run (``make_expert(env, law=law)``): "paper" is its default gains.
 
     Returns
     -------
@@ -241,11 +294,15 @@ def compare_gains(
     from fts_gym.evaluation import default_horizon, evaluate_expert
 
     horizon = default_horizon(env_id, env_kwargs)
+    paper = None if law == "finite_time" else {"law": law}
     return {
         "paper": score_episodes(
-            evaluate_expert(env_id, n_episodes, seed=seed, env_kwargs=env_kwargs), horizon
+            evaluate_expert(env_id, n_episodes, seed=seed, env_kwargs=env_kwargs, gains=paper), horizon
         ),
         "tuned": score_episodes(
-            evaluate_expert(env_id, n_episodes, seed=seed, env_kwargs=env_kwargs, gains=dict(gains)), horizon
+            evaluate_expert(
+                env_id, n_episodes, seed=seed, env_kwargs=env_kwargs, gains={**(paper or {}), **gains}
+            ),
+            horizon,
         ),
     }

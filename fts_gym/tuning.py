@@ -41,7 +41,6 @@ an interrupted and resumed study proposes the same gains as an uninterrupted one
 from __future__ import annotations
 
 import json
-import math
 import os
 import warnings
 from collections.abc import Callable, Mapping
@@ -60,87 +59,17 @@ from fts_gym.gain_space import (
     search_space,
 )
 from fts_gym.tuned_gains import TUNED_GAINS_PATH, load_tuned_gains, score_episodes, write_tuned_record
+from fts_gym.tuning_trials import (
+    VALIDATION_CANDIDATES,
+    best_feasible_trial,
+    is_feasible,
+    ranked_feasible_trials,
+    select_validated_trial,
+    trial_constraints,
+)
 
 #: Reset seed of tuning episode 0 (episode ``i`` uses ``TUNING_SEED + i``).
 TUNING_SEED = 500_000_000
-#: Fastest feasible trials re-evaluated on the validation seeds, in order, before giving up.
-VALIDATION_CANDIDATES = 20
-
-
-def _constraints(trial: Any) -> tuple[float]:
-    """Optuna constraint: the number of violating episodes (feasible iff <= 0)."""
-    return (float(trial.user_attrs.get("violations", 1.0)),)
-
-
-def _is_feasible(trial: Any) -> bool:
-    return trial.value is not None and trial.user_attrs.get("violations", 1.0) <= 0.0
-
-
-def ranked_feasible_trials(study: Any) -> list[Any]:
-    """The finished feasible trials, fastest first: by median, then mean, then trial number."""
-    import optuna
-
-    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-    feasible = [t for t in done if _is_feasible(t)]
-    return sorted(
-        feasible, key=lambda t: (t.value, t.user_attrs.get("score", {}).get("mean", math.inf), t.number)
-    )
-
-
-def best_feasible_trial(study: Any) -> Any:
-    """The first of :func:`ranked_feasible_trials`.
-
-    Raises
-    ------
-    ValueError
-        When no finished trial is feasible.
-    """
-    ranked = ranked_feasible_trials(study)
-    if not ranked:
-        raise ValueError(f"study {study.study_name!r}: none of its {len(study.trials)} trials is feasible")
-    return ranked[0]
-
-
-def select_validated_trial(
-    study: Any, validate: Callable[[Any], dict[str, float]], key: str, candidates: int = VALIDATION_CANDIDATES
-) -> tuple[Any, dict[str, float], list[int]]:
-    """The fastest feasible trial that is also feasible on the validation episodes.
-
-    Parameters
-    ----------
-    study : optuna.Study
-    validate : callable
-        ``trial -> score`` (:func:`score_episodes` of the trial's gains on the validation seeds).
-    key : str
-        Names the validation set; scores are cached in the study's ``validation`` attribute
-        under ``"<trial number>@<key>"`` so a rerun does not evaluate them again.
-    candidates : int
-        How many of :func:`ranked_feasible_trials` to try, in order.
-
-    Returns
-    -------
-    trial, score, rejected
-        The chosen trial, its validation score and the numbers of the faster trials that failed validation.
-
-    Raises
-    ------
-    ValueError
-        When none of the first ``candidates`` feasible trials passes.
-    """
-    cache = dict(study.user_attrs.get("validation", {}))
-    rejected: list[int] = []
-    for trial in ranked_feasible_trials(study)[:candidates]:
-        name = f"{trial.number}@{key}"
-        if name not in cache:
-            cache[name] = validate(trial)
-            study.set_user_attr("validation", cache)
-        if cache[name]["violations"] <= 0.0:
-            return trial, cache[name], rejected
-        rejected.append(trial.number)
-    raise ValueError(
-        f"study {study.study_name!r}: none of its {candidates} fastest feasible trials settles safely "
-        f"in every validation episode ({key}); rejected trials {rejected}"
-    )
 
 
 @dataclass
@@ -215,6 +144,7 @@ def tune_expert(
     study_name: str | None = None,
     progress: Callable[[Any], None] | None = None,
     n_validation: int = 0,
+    law: str = "finite_time",
 ) -> TuningResult:
     """Search the admissible gains of ``env_id``'s expert for the smallest median time to goal.
 
@@ -242,6 +172,10 @@ def tune_expert(
         Validation episodes (seeds ``tuning_seed + n_episodes + i``): the result is the fastest
         feasible trial that also settles safely in all of them (:func:`select_validated_trial`);
         0 takes :func:`best_feasible_trial`.
+    law : {"finite_time", "exponential"}
+        The paper's expert, or its exponential baseline (``make_expert(env, law="exponential")``,
+        the same law with ``alpha = 1``; :func:`fts_gym.gain_space.search_space` drops ``alpha``).
+        Default study name ``"tune-expert:<env_id>:exponential"`` for the latter.
 
     Returns
     -------
@@ -263,9 +197,10 @@ def tune_expert(
     sampler_seed = _check_int("sampler_seed", sampler_seed, 0)
     n_validation = _check_int("n_validation", n_validation, 0)
     check_tuning_seeds(tuning_seed, n_episodes + n_validation)
-    space = search_space(env_id, env_kwargs)
+    space = search_space(env_id, env_kwargs, law)
     horizon = default_horizon(env_id, env_kwargs)
-    name = study_name or f"tune-expert:{env_id}"
+    law_gains = {} if law == "finite_time" else {"law": law}  # make_expert keyword
+    name = study_name or f"tune-expert:{env_id}" + (f":{law}" if law_gains else "")
     settings = {
         "env_id": env_id,
         "env_kwargs": dict(env_kwargs or {}),
@@ -273,6 +208,7 @@ def tune_expert(
         "n_episodes": n_episodes,
         "sampler_seed": sampler_seed,
         "space": [r.stored() for r in space],
+        **law_gains,  # absent for the finite-time law, so its stored studies still resume
     }
     settings = json.loads(json.dumps(settings))  # as stored (inf -> Infinity round trip)
 
@@ -285,6 +221,7 @@ def tune_expert(
         gains = gains_from_params(
             {r.name: trial.suggest_float(r.name, r.low, r.high, log=r.log) for r in space}, space
         )
+        gains.update(law_gains)
         try:
             episodes = evaluate_expert(
                 env_id, n_episodes, seed=tuning_seed, env_kwargs=env_kwargs, gains=gains
@@ -301,14 +238,14 @@ def tune_expert(
     previous = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler_kwargs: dict[str, Any] = (
-        {} if hasattr(optuna.trial.Trial, "set_constraint") else {"constraints_func": _constraints}
+        {} if hasattr(optuna.trial.Trial, "set_constraint") else {"constraints_func": trial_constraints}
     )
     try:
         study = _study(study_path, name, settings)
         if not study.trials:  # trial 0: the paper's gains (make_expert's defaults)
             from fts_gym.controllers import make_expert
 
-            paper = make_expert(env_id, env_kwargs=dict(env_kwargs or {})).gains()
+            paper = make_expert(env_id, env_kwargs=dict(env_kwargs or {}), **law_gains).gains()
             study.enqueue_trial(params_from_gains(paper, space), user_attrs={"paper_gains": True})
         while True:
             done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
@@ -329,7 +266,7 @@ def tune_expert(
         first = tuning_seed + n_episodes
 
         def validate(trial: Any) -> dict[str, float]:
-            gains = gains_from_params(trial.params, space)
+            gains = {**gains_from_params(trial.params, space), **law_gains}
             episodes = evaluate_expert(env_id, n_validation, seed=first, env_kwargs=env_kwargs, gains=gains)
             return score_episodes(episodes, horizon)
 
@@ -344,7 +281,7 @@ def tune_expert(
         best_mean_time_to_goal=float(best.user_attrs["score"]["mean"]),
         best_trial=best.number,
         n_trials=len(done),
-        n_feasible=sum(1 for t in done if _is_feasible(t)),
+        n_feasible=sum(1 for t in done if is_feasible(t)),
         tuning_seed=tuning_seed,
         n_episodes=n_episodes,
         sampler_seed=sampler_seed,
@@ -383,6 +320,13 @@ class TuneExpertArgs:
         default="baselines/tuned_gains.json",
         metadata={"help": "JSON file the tuned gains are written into (per env id); empty to skip"},
     )
+    law: str = field(
+        default="finite_time",
+        metadata={
+            "help": "finite_time (the paper's law) or exponential (the same law with alpha = 1, stored as the "
+            "env record's 'exponential' entry)"
+        },
+    )
     verify_episodes: int = field(
         default=100,
         metadata={
@@ -391,9 +335,19 @@ class TuneExpertArgs:
     )
 
 
+def check_law(law: Any) -> str:
+    """Return ``law`` if it is one of :data:`fts_gym.controllers.exponential.LAWS`, else raise ValueError."""
+    from fts_gym.controllers.exponential import LAWS
+
+    if law not in LAWS:
+        raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
+    return str(law)
+
+
 def command_line(env_id: str, args: TuneExpertArgs) -> str:
-    """The ``fts-gym tune-expert`` command that reproduces a run with ``args``."""
-    opts = " ".join(f"--{k.replace('_', '-')} {v if v != '' else repr(v)}" for k, v in asdict(args).items())
+    """The ``fts-gym tune-expert`` command that reproduces a run with ``args`` (``--law`` only when not finite_time)."""
+    fields = {k: v for k, v in asdict(args).items() if not (k == "law" and v == "finite_time")}
+    opts = " ".join(f"--{k.replace('_', '-')} {v if v != '' else repr(v)}" for k, v in fields.items())
     return f"fts-gym tune-expert {env_id} {opts}"
 
 
@@ -426,6 +380,7 @@ def tune_expert_main(
     if env_id not in ENV_IDS:
         raise ValueError(f"env_id must be one of {list(ENV_IDS)}, got {env_id!r}")
     verify = _check_int("verify_episodes", args.verify_episodes, 0)
+    check_law(args.law)
     result = tune_expert(
         env_id,
         args.n_trials,
@@ -435,6 +390,7 @@ def tune_expert_main(
         sampler_seed=args.sampler_seed,
         progress=progress,
         n_validation=args.n_validation,
+        law=args.law,
     )
     record: dict[str, Any] = {
         "gains": result.gains,
@@ -461,10 +417,10 @@ def tune_expert_main(
 
         record["comparison"] = {
             "seeds": {"first": EVAL_SEED, "n_episodes": verify},
-            **compare_gains(env_id, result.gains, verify, EVAL_SEED),
+            **compare_gains(env_id, result.gains, verify, EVAL_SEED, law=args.law),
         }
     if args.output:
-        write_tuned_record(env_id, record, args.output)
+        write_tuned_record(env_id, record, args.output, law=args.law)
     return {**record, "study_name": result.study_name, "study_path": result.study_path, "output": args.output}
 
 
@@ -480,6 +436,7 @@ __all__ = [
     "best_feasible_trial",
     "ranked_feasible_trials",
     "select_validated_trial",
+    "check_law",
     "check_tuning_seeds",
     "command_line",
     "gains_from_params",

@@ -6,7 +6,10 @@ One class per theorem of Garg & Panagou:
 * :class:`BarrierExpert` - Theorem ``BF FTS`` (eqs. ``BF eq``, ``u consens``), ObstacleReaching;
 * :class:`LinearSystemExpert` - Theorem ``FTS Lin Sys`` (eq. ``u-FTS``), LinearSystem;
 * :class:`CanonicalFormExpert` - Theorem ``LT FTS`` (eqs. ``xid exp``, ``LTI FTC``), NIntegrator;
-* :class:`ScalarTrackingExpert` - Lemma ``Sclr FT`` (eq. ``scrl u``), ScalarTracking.
+* :class:`ScalarTrackingExpert` - Lemma ``Sclr FT`` (eq. ``scrl u``), ScalarTracking;
+* the exponential baselines beside them (:mod:`fts_gym.controllers.exponential`): the same
+  laws with ``alpha = 1`` and the LQR of :mod:`fts_gym.controllers.lqr`
+  (``make_expert(env, law="exponential")``).
 
 :func:`make_expert` builds the one for an env with the env's parameters bound;
 :func:`exact_settling_time` (module :mod:`fts_gym.controllers.settling`) gives the
@@ -34,6 +37,12 @@ from fts_gym.controllers.canonical import (
     path_coupling_constant,
     series_sig_power,
 )
+from fts_gym.controllers.exponential import (
+    EXPONENTIAL_GAINS,
+    ExponentialBarrierExpert,
+    ExponentialScalarExpert,
+    ExponentialTrackingExpert,
+)
 from fts_gym.controllers.factory import DEFAULT_GAINS, GAIN_NAMES, make_expert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, lyapunov_matrix
 from fts_gym.controllers.scalar import ScalarTrackingExpert
@@ -55,6 +64,10 @@ __all__ = [
     "CanonicalFormExpert",
     "ScalarTrackingExpert",
     "make_expert",
+    "ExponentialTrackingExpert",
+    "ExponentialBarrierExpert",
+    "ExponentialScalarExpert",
+    "EXPONENTIAL_GAINS",
     "DEFAULT_GAINS",
     "GAIN_NAMES",
     "lqr_gain",

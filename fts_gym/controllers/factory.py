@@ -54,6 +54,7 @@ import numpy as np
 from fts_gym.controllers.barrier import BarrierExpert
 from fts_gym.controllers.base import Expert
 from fts_gym.controllers.canonical import CanonicalFormExpert
+from fts_gym.controllers.exponential import LAWS, make_exponential_expert
 from fts_gym.controllers.lti import LinearSystemExpert
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import TrackingExpert
@@ -151,7 +152,12 @@ def _base_env(env: Any) -> Any:
 
 
 def make_expert(
-    env_or_id: Any, *, env_kwargs: dict[str, Any] | None = None, gains: str = "paper", **overrides: Any
+    env_or_id: Any,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    gains: str = "paper",
+    law: str = "finite_time",
+    **overrides: Any,
 ) -> Expert:
     """Return the paper's controller for an fts_gym env, with the env's parameters bound.
 
@@ -175,6 +181,14 @@ def make_expert(
         ``fts-gym tune-expert`` found within the theorem's ranges for the env's default
         constructor arguments (``baselines/tuned_gains.json``, read by
         :func:`fts_gym.tuned_gains.load_tuned_gains`).
+    law : {"finite_time", "exponential"}
+        ``"finite_time"``: the paper's controller. ``"exponential"``: the exponential
+        baseline beside it (:mod:`fts_gym.controllers.exponential`): the same law with
+        ``alpha = 1`` for UnicycleTracking (gains ``k, k_omega``), ObstacleReaching
+        (``k1, epsilon``) and ScalarTracking (``k``), the discrete-time LQR for
+        LinearSystem and NIntegrator (``Q, R, discrete``); ``gains="paper"`` gives the
+        paper's gains without ``alpha`` (:data:`~fts_gym.controllers.exponential.EXPONENTIAL_GAINS`),
+        ``"tuned"`` the gains ``fts-gym tune-expert ENV_ID --law exponential`` found.
     **overrides
         The controller's gains in the paper's notation, overriding the defaults of
         :data:`DEFAULT_GAINS`: tracking ``k, alpha, k_omega``; obstacle ``k1, alpha,
@@ -184,9 +198,13 @@ def make_expert(
     Returns
     -------
     Expert
-        :class:`TrackingExpert`, :class:`BarrierExpert`, :class:`LinearSystemExpert`
-        or :class:`CanonicalFormExpert`, with ``action_scale`` (and ``safe_distance``,
-        ``n``, ``a``, ``target``, ``A``, ``B``, the reference's ``speed_bound``) taken from the env.
+        With ``law="finite_time"``: :class:`TrackingExpert`, :class:`BarrierExpert`,
+        :class:`LinearSystemExpert`, :class:`CanonicalFormExpert` or :class:`ScalarTrackingExpert`;
+        with ``law="exponential"``: :class:`~fts_gym.controllers.exponential.ExponentialTrackingExpert`,
+        :class:`~fts_gym.controllers.exponential.ExponentialBarrierExpert`,
+        :class:`~fts_gym.controllers.exponential.ExponentialScalarExpert` or
+        :class:`~fts_gym.controllers.lqr.LQRExpert`; with ``action_scale`` (and ``safe_distance``,
+        ``n``, ``a``, ``target``, ``A``, ``B``, ``dt``, the reference's ``speed_bound``) taken from the env.
 
     Raises
     ------
@@ -206,20 +224,22 @@ def make_expert(
     """
     if gains not in ("paper", "tuned"):
         raise ValueError(f"make_expert: gains must be 'paper' or 'tuned', got {gains!r}")
+    if law not in LAWS:
+        raise ValueError(f"make_expert: law must be one of {list(LAWS)}, got {law!r}")
     if isinstance(env_or_id, str):
         env = gym.make(env_or_id, **(env_kwargs or {}))
         try:
-            return _expert_for(_base_env(env), overrides, tuned=gains == "tuned")
+            return _expert_for(_base_env(env), overrides, gains == "tuned", law)
         finally:
             env.close()
     if env_kwargs is not None:
         raise ValueError(
             "make_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs"
         )
-    return _expert_for(_base_env(env_or_id), overrides, tuned=gains == "tuned")
+    return _expert_for(_base_env(env_or_id), overrides, gains == "tuned", law)
 
 
-def _expert_for(env: Any, gains: dict[str, Any], tuned: bool = False) -> Expert:
+def _expert_for(env: Any, gains: dict[str, Any], tuned: bool = False, law: str = "finite_time") -> Expert:
     from fts_gym.envs import (
         LinearSystemEnv,
         NIntegratorEnv,
@@ -232,6 +252,8 @@ def _expert_for(env: Any, gains: dict[str, Any], tuned: bool = False) -> Expert:
     name = next((cls.__name__ for cls in classes if isinstance(env, cls)), None)
     if name is None:
         raise ValueError(f"make_expert: expected an fts_gym env or env id, got {env!r}")
+    if law == "exponential":
+        return make_exponential_expert(env, name, gains, tuned)
     unknown = sorted(set(gains) - set(GAIN_NAMES[name]))
     if unknown:
         raise ValueError(

@@ -35,7 +35,7 @@ import scipy.linalg
 from fts_gym._validation import finite_array
 from fts_gym.controllers.base import Expert, GainError, check_action_scale
 from fts_gym.controllers.lti import lqr_gain
-from fts_gym.systems import canonical_form, zoh_discretize
+from fts_gym.systems import zoh_discretize
 
 
 def _matrix(owner: str, name: str, M: Any, shape: tuple[int, int]) -> np.ndarray:
@@ -201,23 +201,23 @@ def make_lqr_expert(
     """
     import gymnasium as gym
 
-    from fts_gym.controllers.factory import _base_env
+    from fts_gym.controllers.factory import _base_env, make_expert
     from fts_gym.envs import LinearSystemEnv, NIntegratorEnv
 
     if isinstance(env_or_id, str):
         made = gym.make(env_or_id, **(env_kwargs or {}))
-        env = _base_env(made)
-        made.close()
-    elif env_kwargs is not None:
+        try:
+            return make_lqr_expert(made, Q=Q, R=R, discrete=discrete)
+        finally:
+            made.close()
+    if env_kwargs is not None:
         raise ValueError(
             "make_lqr_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs"
         )
-    else:
-        env = _base_env(env_or_id)
-    scale = np.array(env.action_scale, dtype=np.float64)
-    if isinstance(env, NIntegratorEnv):
-        A, B = canonical_form(env.a)
-        return LQRExpert(A, B, env.dt, env.target, "error", Q, R, discrete, scale)
-    if isinstance(env, LinearSystemEnv):
-        return LQRExpert(env.A, env.B, env.dt, None, "state", Q, R, discrete, scale)
-    raise ValueError(f"make_lqr_expert: LQR needs a LinearSystem or NIntegrator env, got {env!r}")
+    env = _base_env(env_or_id)
+    if not isinstance(env, (LinearSystemEnv, NIntegratorEnv)):
+        raise ValueError(f"make_lqr_expert: LQR needs a LinearSystem or NIntegrator env, got {env!r}")
+    expert = make_expert(env, law="exponential", Q=Q, R=R, discrete=discrete)  # one construction
+    if not isinstance(expert, LQRExpert):  # pragma: no cover (make_expert's dispatch for the linear envs)
+        raise TypeError(f"make_lqr_expert: expected an LQRExpert, got {expert!r}")
+    return expert

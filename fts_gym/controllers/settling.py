@@ -333,13 +333,36 @@ def barrier_settling_time(
 
 
 # ---------------------------------------------------------------------- dispatch
+def _exponential_error(expert: Expert, obs: np.ndarray) -> float:
+    """The error norm an exponential baseline drives to zero, read from its observation."""
+    from fts_gym.controllers.lqr import LQRExpert
+
+    if isinstance(expert, LQRExpert):
+        err = obs if expert.observation == "error" else obs - expert.target
+    elif isinstance(expert, TrackingExpert):
+        err = obs[:2]
+    elif isinstance(expert, BarrierExpert):
+        err = obs[: expert.n]
+    else:  # scalar tracking: [e, x_d, x_d_dot]
+        err = obs[:1]
+    return float(np.linalg.norm(err))
+
+
 def exact_settling_time(expert: Expert, observation: Any, **context: Any) -> float:
     """Exact continuous-time settling time of ``expert``'s unclipped closed loop from ``observation``.
 
     ``context``: ``reference`` and ``t0`` for the tracking expert (the env's
     ``reference`` and the episode's start time), ``rtol`` for all. See the module
-    docstring for how each is computed.
+    docstring for how each is computed. The exponential baselines
+    (:mod:`fts_gym.controllers.exponential`, ``alpha = 1``) never reach zero from a nonzero
+    error: ``inf`` (0 from zero error).
     """
+    from fts_gym.controllers.exponential import is_exponential
+
+    if is_exponential(expert):
+        obs = np.asarray(observation, dtype=np.float64)
+        at_goal = _exponential_error(expert, obs) == 0.0
+        return 0.0 if at_goal else math.inf
     if isinstance(expert, CanonicalFormExpert):
         return canonical_settling_time(expert, observation, **context)
     if isinstance(expert, LinearSystemExpert):

@@ -198,7 +198,7 @@ class TrackingExpert(Expert):
         u = F_norm  # eq. path-u
         r_e_dot = u[:, None] * heading - vg
         # d/dt (r_e |r_e|^(alpha-1)) = |r_e|^(alpha-1) (r_e_dot + (alpha-1)(r_hat . r_e_dot) r_hat)
-        regular_r = r_norm > eps
+        regular_r = (r_norm > eps) | (alpha == 1.0)  # alpha = 1 (the exponential baseline): no singular point
         gain = np.where(regular_r, np.where(regular_r, r_norm, 1.0) ** (alpha - 1.0), 0.0)
         if E is not None:
             gain = gain * power_factor
