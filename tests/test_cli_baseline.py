@@ -78,7 +78,8 @@ def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
     assert code == 0, err
     with open(tmp_path / "episodes.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 3 and tuple(rows[0]) == (*CSV_COLUMNS, "exact_settling_time")
+    limit_columns = ("limit_lower", "limit_upper", "ratio_to_limit")
+    assert len(rows) == 3 and tuple(rows[0]) == (*CSV_COLUMNS, "exact_settling_time", *limit_columns)
     assert all(0.0 < float(r["exact_settling_time"]) <= float(r["settling_time_bound"]) for r in rows)
     assert [int(r["seed"]) for r in rows] == [7, 8, 9]
     assert all(r["success"] == "1" and math.isfinite(float(r["settling_time_bound"])) for r in rows)
@@ -88,6 +89,27 @@ def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
     assert summary["metadata"]["env_id"] == LINEAR and summary["metadata"]["seed"] == 7
     assert "LinearSystemExpert" in summary["metadata"]["policy"]
     assert "LinearSystem-v0" in out.splitlines()[0] and "time_to_goal" in out and "summary.json" in out
+    # the reference policies on the same episodes, each with the bracket and the ratio to its lower bound
+    for policy in ("expert_tuned", "exponential", "oracle"):
+        with open(tmp_path / policy / "episodes.csv", newline="") as fh:
+            ref = list(csv.DictReader(fh))
+        assert [r["initial_state"] for r in ref] == [r["initial_state"] for r in rows]
+        assert [r[c] for r in ref for c in limit_columns[:2]] == [
+            r[c] for r in rows for c in limit_columns[:2]
+        ]
+        for r in ref:
+            lower, upper, ratio = (float(r[c]) for c in limit_columns)
+            assert 0.0 < lower <= upper and ratio == float(r["time_to_goal"]) / lower and ratio >= 1.0
+        ref_summary = json.loads((tmp_path / policy / "summary.json").read_text())
+        assert ref_summary["metadata"]["policy"] == policy and ref_summary["below_limit"] == 0
+        assert ref_summary["ratio_to_limit"]["n"] == 3
+    oracle = json.loads((tmp_path / "oracle" / "summary.json").read_text())
+    assert oracle["ratio_to_limit"]["median"] == 1.0  # LP brackets are exact: the oracle meets the limit
+    assert (
+        "LQRExpert"
+        in json.loads((tmp_path / "exponential" / "summary.json").read_text())["metadata"]["controller"]
+    )
+    assert "time / limit" in out and "exponential" in out
 
 
 def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
@@ -114,6 +136,11 @@ def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
     assert "alpha=0.8" in summary["metadata"]["policy"]
     with open(tmp_path / "episodes.csv", newline="") as fh:
         assert {int(r["steps"]) for r in csv.DictReader(fh)} == {100}  # 2 s at dt = 0.02
+    with open(tmp_path / "limits.csv", newline="") as fh:  # the brackets are for the same env (dt = 0.02)
+        lower = [float(r["lower"]) for r in csv.DictReader(fh)]
+    assert len(lower) == 2 and all(abs(t / 0.02 - round(t / 0.02)) < 1e-9 for t in lower)
+    exponential = json.loads((tmp_path / "exponential" / "summary.json").read_text())
+    assert exponential["metadata"]["env_kwargs"] == {"dt": 0.02} and exponential["n_episodes"] == 2
 
 
 def test_baseline_all_writes_one_directory_per_env(capsys, tmp_path) -> None:

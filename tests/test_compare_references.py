@@ -49,9 +49,9 @@ def test_every_env_has_its_reference_rows(tiny: dict[str, Any]) -> None:
     expected = {
         "fts_gym/LinearSystem-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/NIntegrator-v0": ["expert", "expert_tuned", "exponential", "oracle"],
-        "fts_gym/ObstacleReaching-v0": ["expert", "expert_tuned", "oracle"],
-        "fts_gym/UnicycleTracking-v0": ["expert", "expert_tuned", "oracle"],
-        "fts_gym/ScalarTracking-v0": ["expert", "expert_tuned"],
+        "fts_gym/ObstacleReaching-v0": ["expert", "expert_tuned", "exponential", "oracle"],
+        "fts_gym/UnicycleTracking-v0": ["expert", "expert_tuned", "exponential", "oracle"],
+        "fts_gym/ScalarTracking-v0": ["expert", "expert_tuned", "exponential"],
     }
     expected = {e: [p for p in ps if p != "expert_tuned" or e in tuned] for e, ps in expected.items()}
     assert len(tuned) >= 4
@@ -95,12 +95,18 @@ def test_markdown_shows_the_references_and_the_ratio_to_the_limit(tiny: dict[str
     md = (out / "comparison.md").read_text()
     assert "ratio to the physical limit" in md
     linear = md.split("## fts_gym/LinearSystem-v0")[1].split("\n## ")[0]
-    for label in ("| Expert |", "| Expert, tuned gains |", "| Exponential (LQR) |", "| Oracle (open-loop"):
+    for label in (
+        "| Expert |",
+        "| Expert, tuned gains |",
+        "| Exponential (alpha = 1 / LQR) |",
+        "| Oracle (open-loop",
+    ):
         assert label in linear
     oracle = next(line for line in linear.splitlines() if line.startswith("| Oracle"))
     assert "| 1 [1, 1] (3 episodes) |" in oracle  # exact brackets: the oracle is at the limit
     scalar = md.split("## fts_gym/ScalarTracking-v0")[1]
     assert "Physical limit: none" in scalar and "| Oracle" not in scalar
+    assert "| Exponential (alpha = 1 / LQR) |" in scalar  # every env has its exponential row
     assert (out / "time_to_limit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

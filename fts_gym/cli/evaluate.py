@@ -82,10 +82,14 @@ def _run_rollout(args: argparse.Namespace) -> int:
 def _add_baseline(sub: Any) -> None:
     p = sub.add_parser(
         "baseline",
-        help="evaluate the paper's expert controller on an env (or all) and write episodes.csv + summary.json",
+        help="evaluate the paper's expert and its reference policies on an env (or all) with the physical limit",
         description=(
             "Run the analytic expert (fts_gym.make_expert) for N seeded episodes, print a table of the metrics "
-            "(median [95% bootstrap CI]) and write episodes.csv and summary.json. Episode i is reset with seed S+i, "
+            "(median [95% bootstrap CI]) and write episodes.csv and summary.json; then, on the same episodes, the "
+            "tuned expert, the exponential baseline (the same law with alpha = 1, LQR for the linear envs) and the "
+            "oracle (each episode's minimum-time inputs), each into DIR/<policy>/, with a table per env. Every "
+            "episodes.csv has the episode's minimum-time bracket (limit_lower, limit_upper, also in limits.csv) "
+            "and ratio_to_limit = time_to_goal / limit_lower. Episode i is reset with seed S+i, "
             "so any policy evaluated with the same seed sees the same initial states."
         ),
     )
@@ -150,7 +154,8 @@ def _check_baseline_setup(
 def _run_baseline(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from fts_gym.evaluation import format_table, run_baseline, short_name
+    from fts_gym.evaluation import format_table, short_name
+    from fts_gym.evaluation.references import format_policy_table, reference_policies, run_baselines
 
     env_ids = _resolve_env_ids(args.env_id)
     episodes = _int_option("--episodes", args.episodes, 1)
@@ -166,13 +171,14 @@ def _run_baseline(args: argparse.Namespace) -> int:
         root = Path(args.out or "baselines/results")
         dirs = [root / short_name(e) for e in env_ids]
     _check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
-    bar = _progress_bar(len(env_ids) * episodes)
+    closed_loop = sum(len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
+    bar = _progress_bar(closed_loop * episodes)
     summaries = {}
     try:
         for env_id, out in zip(env_ids, dirs):
             if bar is not None:
                 bar.set_description(short_name(env_id))
-            _, summary = run_baseline(
+            summaries[short_name(env_id)] = run_baselines(
                 env_id,
                 out,
                 episodes,
@@ -182,13 +188,19 @@ def _run_baseline(args: argparse.Namespace) -> int:
                 horizon=horizon,
                 progress=(lambda _r: bar.update(1)) if bar is not None else None,
             )
-            summaries[short_name(env_id)] = summary
     finally:
         if bar is not None:
             bar.close()
-    print(format_table(summaries), end="")
+    print(format_table({name: s["expert"] for name, s in summaries.items()}), end="")
+    for name, by_policy in summaries.items():
+        print("\n" + format_policy_table(name, by_policy), end="")
+    print(
+        "policy tables: medians over the episodes; time / limit = time_to_goal / minimum-time lower bound "
+        "(limits.csv); '-' = not defined"
+    )
     for out in dirs:
-        print(f"wrote {out / 'episodes.csv'} and {out / 'summary.json'}")
+        files = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
+        print(f"wrote {out}: {', '.join(files)}")
     return 0
 
 

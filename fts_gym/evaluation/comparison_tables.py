@@ -35,7 +35,7 @@ __all__ = ["REFERENCE_LABELS", "REFERENCES_TEXT", "comparison_markdown"]
 #: Display names of the reference policies (``kind="reference"``, ``"expert+filter"``; others are shown as given).
 REFERENCE_LABELS = {
     "expert_tuned": "Expert, tuned gains",
-    "exponential": "Exponential (LQR)",
+    "exponential": "Exponential (alpha = 1 / LQR)",
     "oracle": "Oracle (open-loop minimum time)",
     "expert+filter": "Expert behind the safety filter",
 }
@@ -44,9 +44,10 @@ REFERENCE_LABELS = {
 REFERENCES_TEXT = (
     "Reference rows, on the same episodes: **Expert** (the paper's gains), **Expert, tuned gains** "
     '(`make_expert(env, gains="tuned")`, `baselines/tuned_gains.json`, tuned on seeds disjoint from these), '
-    "**Exponential (LQR)** (an exponentially stabilizing discrete-time LQR under the same input box; LinearSystem "
-    "and NIntegrator only: the alpha = 1 vector-field and barrier laws of the unicycle and obstacle tasks are not "
-    "implemented, so those envs have no exponential row) and **Oracle** (each episode's own minimum-time input "
+    "**Exponential (alpha = 1 / LQR)** (exponentially stabilizing, under the same input box: the expert's own law "
+    "with alpha = 1 and its gains tuned the same way for UnicycleTracking, ObstacleReaching and ScalarTracking, "
+    '`make_expert(env, law="exponential", gains="tuned")`; a discrete-time LQR for LinearSystem and '
+    "NIntegrator) and **Oracle** (each episode's own minimum-time input "
     "sequence from `fts_gym.optimal.minimum_time`, replayed open loop from that episode's start; none for "
     "ScalarTracking, which has no bracket). Ratio to the physical limit: per episode, time to goal divided by the "
     "certified lower bound on the minimum time from that start (`limits.csv`), median over settled episodes with "

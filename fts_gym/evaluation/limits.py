@@ -40,9 +40,14 @@ __all__ = [
     "LIMITS_FILE",
     "EpisodeLimit",
     "bracket_episodes",
+    "bracket_stats",
+    "limit_summary",
     "below_limit",
     "bracket_sentence",
+    "episode_limit",
+    "episode_ratio",
     "episode_starts",
+    "limit_columns",
     "has_minimum_time",
     "limit_ratio_summary",
     "oracle_episodes",
@@ -101,12 +106,12 @@ class EpisodeLimit:
         }
 
 
-def has_minimum_time(env_id: str) -> bool:
+def has_minimum_time(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> bool:
     """Whether :func:`fts_gym.optimal.minimum_time` brackets ``env_id`` (its dispatch: every env but ScalarTracking)."""
     from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
     from fts_gym.evaluation.environments import make_env
 
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     try:
         classes = (LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv)
         return isinstance(env.unwrapped, classes)
@@ -138,18 +143,24 @@ def episode_starts(runs: Sequence[Any]) -> dict[str, dict[int, tuple[int, tuple[
     return out
 
 
-def bracket_episodes(env_id: str, starts: Starts) -> list[tuple[EpisodeLimit, Any]]:
+def bracket_episodes(
+    env_id: str,
+    starts: Starts,
+    env_kwargs: Mapping[str, Any] | None = None,
+    horizon: float | None = None,
+) -> list[tuple[EpisodeLimit, Any]]:
     """Bracket the minimum time of each episode's start: ``[(EpisodeLimit, MinimumTime or None), ...]``.
 
-    The env is reset with the episode's seed first (so a randomized layout is that
-    episode's), then :func:`fts_gym.optimal.minimum_time` runs from its
+    The env (``make_env(env_id, env_kwargs, horizon)``: the episode length is the
+    bracket's horizon) is reset with the episode's seed first (so a randomized layout
+    is that episode's), then :func:`fts_gym.optimal.minimum_time` runs from its
     ``initial_state``, each search hinted with the previous answer. For an env
     without a bracket the rows hold ``nan`` and the second entries are ``None``.
     """
     from fts_gym.evaluation.environments import make_env
     from fts_gym.optimal import minimum_time
 
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs, horizon)
     out: list[tuple[EpisodeLimit, Any]] = []
     hint: int | None = None
     try:
@@ -170,11 +181,17 @@ def bracket_episodes(env_id: str, starts: Starts) -> list[tuple[EpisodeLimit, An
     return out
 
 
-def oracle_episodes(env_id: str, n_episodes: int, seed: int) -> tuple[list[Any], list[EpisodeLimit]]:
+def oracle_episodes(
+    env_id: str,
+    n_episodes: int,
+    seed: int,
+    env_kwargs: Mapping[str, Any] | None = None,
+    horizon: float | None = None,
+) -> tuple[list[Any], list[EpisodeLimit]]:
     """Replay each episode's own minimum-time input sequence from its start: one open-loop policy per episode.
 
     Episode ``i`` is reset with seed ``seed + i`` (as :func:`~fts_gym.evaluation.evaluate`
-    does), its start bracketed by :func:`bracket_episodes`, and the
+    does) on ``make_env(env_id, env_kwargs, horizon)``, its start bracketed by :func:`bracket_episodes`, and the
     :class:`~fts_gym.optimal.OraclePolicy` of that bracket run by
     :func:`~fts_gym.evaluation.run_episode` with the same seed (so the same start and layout).
 
@@ -193,15 +210,15 @@ def oracle_episodes(env_id: str, n_episodes: int, seed: int) -> tuple[list[Any],
     from fts_gym.evaluation.rollouts import run_episode
     from fts_gym.optimal import OraclePolicy
 
-    if not has_minimum_time(env_id):
+    if not has_minimum_time(env_id, env_kwargs):
         raise ValueError(f"oracle_episodes: env_id {env_id!r} has no minimum-time bracket")
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs, horizon)
     try:
         starts = {}
         for i in range(n_episodes):
             env.reset(seed=seed + i)
             starts[i] = (seed + i, tuple(float(v) for v in env.unwrapped.state))
-        brackets = bracket_episodes(env_id, starts)
+        brackets = bracket_episodes(env_id, starts, env_kwargs, horizon)
         episodes = [run_episode(OraclePolicy(result), env, row.seed, row.episode) for row, result in brackets]
     finally:
         env.close()
@@ -323,23 +340,45 @@ def resolve_limits(
     return resolved
 
 
+def episode_limit(ep: Any, limits: Mapping[int, EpisodeLimit] | None) -> EpisodeLimit | None:
+    """The bracket of episode ``ep`` in ``limits`` if it is for the same seed and initial state, else ``None``."""
+    limit = (limits or {}).get(int(ep.episode))
+    if limit is None or limit.seed != ep.seed or limit.initial_state != tuple(ep.initial_state):
+        return None
+    return limit
+
+
+def episode_ratio(ep: Any, limits: Mapping[int, EpisodeLimit] | None) -> float:
+    """``time_to_goal / lower`` of one episode; ``nan`` when it did not settle, has no matching bracket, or ``lower`` is 0 or ``nan``."""
+    limit = episode_limit(ep, limits)
+    if limit is None or not (
+        math.isfinite(ep.time_to_goal) and math.isfinite(limit.lower) and limit.lower > 0
+    ):
+        return math.nan
+    return float(ep.time_to_goal / limit.lower)
+
+
 def ratios_to_limit(run: Any, limits: Mapping[int, EpisodeLimit] | None) -> list[float]:
-    """Per episode ``time_to_goal / lower`` of ``run``, over episodes that settled and have ``lower > 0``.
+    """Per episode ``time_to_goal / lower`` of ``run`` (:func:`episode_ratio`), over the episodes that have one.
 
     An episode counts only if its bracket is for the same seed and initial state;
     ``lower == 0`` (a start already inside the tolerance) and ``nan`` (no bracket)
     are left out.
     """
-    if not limits:
-        return []
-    out = []
-    for ep in run.episodes:
-        limit = limits.get(int(ep.episode))
-        if limit is None or limit.seed != ep.seed or limit.initial_state != tuple(ep.initial_state):
-            continue
-        if math.isfinite(ep.time_to_goal) and math.isfinite(limit.lower) and limit.lower > 0:
-            out.append(ep.time_to_goal / limit.lower)
-    return out
+    ratios = [episode_ratio(ep, limits) for ep in run.episodes]
+    return [r for r in ratios if math.isfinite(r)]
+
+
+def limit_columns(
+    episodes: Sequence[Any], limits: Mapping[int, EpisodeLimit] | None
+) -> dict[str, list[float]]:
+    """Per-episode columns ``limit_lower``, ``limit_upper`` (seconds) and ``ratio_to_limit`` (:func:`episode_ratio`); ``nan`` where undefined."""
+    matched = [episode_limit(ep, limits) for ep in episodes]
+    return {
+        "limit_lower": [math.nan if m is None else m.lower for m in matched],
+        "limit_upper": [math.nan if m is None else m.upper for m in matched],
+        "ratio_to_limit": [episode_ratio(ep, limits) for ep in episodes],
+    }
 
 
 def below_limit(
@@ -366,7 +405,7 @@ def below_limit(
     for run in runs:
         env_limits = limits.get(run.env_id, {})
         for ep in run.episodes:
-            limit = env_limits.get(int(ep.episode))
+            limit = episode_limit(ep, env_limits)
             if limit is None or not (math.isfinite(ep.time_to_goal) and math.isfinite(limit.lower)):
                 continue
             if safe_only and (ep.cost > 0 or ep.collision):
@@ -400,6 +439,47 @@ def limit_ratio_summary(
     return {"median": float(np.median(ratios)), "ci": [lo, hi], "n": len(ratios)}
 
 
+def bracket_stats(limits: Mapping[int, EpisodeLimit] | None) -> dict[str, Any]:
+    """An env's brackets in numbers: ``n``, ``exact`` (``lower == upper``), ``median_lower``, ``median_upper``, ``median_gap`` (relative to ``upper``), ``methods``."""
+    rows = list((limits or {}).values())
+    lower = np.array([r.lower for r in rows], dtype=np.float64)
+    upper = np.array([r.upper for r in rows], dtype=np.float64)
+    finite = np.isfinite(upper) & (upper > 0) & np.isfinite(lower)
+    return {
+        "n": len(rows),
+        "n_bracketed": int(np.sum(np.isfinite(lower))),
+        "exact": int(np.sum(lower == upper)),
+        "median_lower": float(np.median(lower)) if rows else math.nan,
+        "median_upper": float(np.median(upper)) if rows else math.nan,
+        "median_gap": float(np.median((upper[finite] - lower[finite]) / upper[finite]))
+        if finite.any()
+        else math.nan,
+        "methods": sorted({r.method for r in rows}),
+    }
+
+
+def limit_summary(
+    episodes: Sequence[Any], limits: Mapping[int, EpisodeLimit] | None, n_boot: int = 2000, seed: int = 0
+) -> dict[str, Any]:
+    """What a policy's ``summary.json`` says about the physical limit of its episodes.
+
+    Returns
+    -------
+    dict
+        ``ratio_to_limit`` (:func:`limit_ratio_summary`), ``below_limit`` (the number of safe
+        episodes faster than their certified lower bound, :func:`below_limit`: 0 unless a bound
+        is wrong) and ``limits`` (:func:`bracket_stats` of the brackets).
+    """
+    from types import SimpleNamespace
+
+    run = SimpleNamespace(env_id="", policy="", episodes=list(episodes))
+    return {
+        "ratio_to_limit": limit_ratio_summary(run, limits, n_boot, seed),
+        "below_limit": len(below_limit([run], {"": limits or {}})),
+        "limits": bracket_stats(limits),
+    }
+
+
 def bracket_sentence(limits: Mapping[int, EpisodeLimit] | None) -> str:
     """One line on an env's brackets for comparison.md: methods, median bounds, how many are exact."""
     rows = list((limits or {}).values())
@@ -409,15 +489,10 @@ def bracket_sentence(limits: Mapping[int, EpisodeLimit] | None) -> str:
         return (
             f"Physical limit: none ({rows[0].method.removeprefix('unsupported: ')}); ratio cells are empty."
         )
-    lower = np.array([r.lower for r in rows])
-    upper = np.array([r.upper for r in rows])
-    exact = int(np.sum(lower == upper))
-    finite = np.isfinite(upper) & (upper > 0)
-    gap = float(np.median((upper[finite] - lower[finite]) / upper[finite])) if finite.any() else math.nan
-    methods = "; ".join(sorted({r.method for r in rows}))
+    st = bracket_stats(limits)
     return (
-        f"Physical limit (minimum-time bracket of each episode's start, `limits.csv`; {methods}): "
-        f"median lower bound {np.median(lower):.4g} s, median upper {np.median(upper):.4g} s; "
-        f"exact (lower = upper) in {exact} of {len(rows)} episodes, median relative gap {100 * gap:.1f}%. "
+        f"Physical limit (minimum-time bracket of each episode's start, `limits.csv`; {'; '.join(st['methods'])}): "
+        f"median lower bound {st['median_lower']:.4g} s, median upper {st['median_upper']:.4g} s; "
+        f"exact (lower = upper) in {st['exact']} of {st['n']} episodes, median relative gap {100 * st['median_gap']:.1f}%. "
         "time / limit = time to goal / lower bound per episode (>= 1 for any policy that keeps the constraints)."
     )

@@ -154,6 +154,7 @@ def run_baseline(
     horizon: float | None = None,
     n_boot: int = 2000,
     progress: Callable[[EpisodeResult], None] | None = None,
+    limits: Mapping[int, Any] | None = None,
 ) -> tuple[list[EpisodeResult], dict[str, Any]]:
     """Evaluate the expert of ``env_id`` and write ``episodes.csv`` and ``summary.json`` into ``out_dir``.
 
@@ -176,6 +177,11 @@ def run_baseline(
         See :func:`~fts_gym.evaluation.rollouts.evaluate_expert`.
     n_boot : int
         Bootstrap resamples of :func:`~fts_gym.evaluation.statistics.summarize` (seeded with ``seed``).
+    limits : mapping, optional
+        ``{episode: EpisodeLimit}``, the minimum-time brackets of these episodes
+        (:mod:`fts_gym.evaluation.limits`): adds the columns ``limit_lower``, ``limit_upper``
+        and ``ratio_to_limit`` after ``exact_settling_time`` and ``ratio_to_limit``
+        (:func:`~fts_gym.evaluation.limits.limit_ratio_summary`) to the summary.
 
     Returns
     -------
@@ -213,8 +219,14 @@ def run_baseline(
     summary = summarize(episodes, n_boot=n_boot, seed=seed, metadata=metadata)
     exact, bound = episode_settling_times(env_id, episodes, env_kwargs, gains)  # unclipped, continuous time
     summary["exact_settling_time"] = settling_summary(exact, bound)
+    columns: dict[str, list[float]] = {"exact_settling_time": list(exact)}
+    if limits is not None:
+        from fts_gym.evaluation.limits import limit_columns, limit_summary
+
+        columns.update(limit_columns(episodes, limits))
+        summary.update(limit_summary(episodes, limits, n_boot, seed))
     if out_dir is not None:
-        write_episodes_csv(Path(out_dir) / "episodes.csv", episodes, {"exact_settling_time": list(exact)})
+        write_episodes_csv(Path(out_dir) / "episodes.csv", episodes, columns)
         write_summary_json(Path(out_dir) / "summary.json", summary)
     return episodes, summary
 

@@ -14,9 +14,9 @@ of every policy starts from the same initial state (reset seed ``eval_seed + i``
 and the metrics are those of :mod:`fts_gym.evaluation`, one definition for all.
 
 Beside the paper-gain expert, reference jobs (:data:`REFERENCE_POLICIES`,
-:func:`reference_policies`) evaluate the tuned expert, the LQR baseline (linear
-envs) and the oracle (each episode's own minimum-time input sequence, open loop)
-on the same episodes.
+:func:`reference_policies`) evaluate the tuned expert, the exponential baseline
+(the law with alpha = 1, LQR for the linear envs) and the oracle (each episode's own
+minimum-time input sequence, open loop) on the same episodes.
 
 The jobs and :class:`PolicyRun`: :mod:`fts_gym.training.compare_jobs`.
 

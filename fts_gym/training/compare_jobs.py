@@ -18,13 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from fts_gym.evaluation.comparison import EXPERT_FILTER
+from fts_gym.evaluation.references import REFERENCE_POLICIES, reference_expert, reference_policies
 from fts_gym.training.algorithms import Learner
 from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
 from fts_gym.training.train import train
 
-#: The policies of :func:`expert_job`: the expert (kind ``"expert"``) and the references
-#: (kind ``"reference"``), in table order.
-REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle")
+__all__ = ["REFERENCE_POLICIES", "PolicyRun", "expert_job", "reference_policies", "train_and_evaluate_job"]
 
 
 @dataclass
@@ -125,29 +124,6 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     return run
 
 
-def reference_policies(env_id: str) -> list[str]:
-    """The expert and the reference policies (:data:`REFERENCE_POLICIES`) compare runs on ``env_id``.
-
-    ``expert_tuned`` where ``baselines/tuned_gains.json`` has a record, ``exponential``
-    (LQR) for LinearSystem and NIntegrator, ``oracle`` where
-    :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking). The
-    alpha = 1 vector-field and barrier laws for the unicycle and the obstacle task
-    are not implemented, so those envs have no exponential row.
-    """
-    from fts_gym import _REGISTRATIONS
-    from fts_gym.evaluation.limits import has_minimum_time
-    from fts_gym.tuned_gains import read_tuned_gains
-
-    policies = ["expert"]
-    if env_id in read_tuned_gains():
-        policies.append("expert_tuned")
-    if _REGISTRATIONS[env_id][0] in ("LinearSystemEnv", "NIntegratorEnv"):
-        policies.append("exponential")
-    if has_minimum_time(env_id):
-        policies.append("oracle")
-    return policies
-
-
 def expert_job(spec: dict[str, Any]) -> PolicyRun:
     """Evaluate the expert or a reference policy of one env on the paired episodes.
 
@@ -156,7 +132,8 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
     ``spec["policy"]`` (:data:`REFERENCE_POLICIES`, default
     ``"expert"``): ``"expert"`` (the paper's gains, kind ``"expert"``),
     ``"expert_tuned"`` (``make_expert(env, gains="tuned")``) and ``"exponential"``
-    (the LQR baseline, :func:`~fts_gym.controllers.lqr.make_lqr_expert`) run through
+    (``make_expert(env, law="exponential")``: the law at alpha = 1 with its tuned gains, LQR for
+    the linear envs; :func:`~fts_gym.evaluation.references.reference_expert`) run through
     :func:`fts_gym.evaluation.evaluate` on seeds ``eval_seed + i``; ``"oracle"``
     replays each episode's own minimum-time sequence
     (:func:`fts_gym.evaluation.limits.oracle_episodes`) and keeps its brackets in
@@ -175,11 +152,10 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
         run.limits = limits
         return run
     if policy == "exponential":
-        from fts_gym.controllers.lqr import make_lqr_expert
-
         env = _evaluation_env(env_id, False)
         try:
-            episodes = evaluate(make_lqr_expert(env), env, spec["episodes"], seed=spec["eval_seed"])
+            expert = reference_expert(env, env_id, policy)
+            episodes = evaluate(expert, env, spec["episodes"], seed=spec["eval_seed"])
         finally:
             env.close()
     else:
