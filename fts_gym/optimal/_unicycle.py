@@ -8,11 +8,18 @@ second; the zero-order-hold arcs are such motions, so continuous-time bounds app
 the samples. For a unit direction ``d`` at angle :math:`\varphi`, let :math:`\delta_0 \in
 [0, \pi/2]` be the angle between :math:`\theta_0` and the nearer of :math:`\varphi,
 \varphi + \pi` (the vehicle may reverse). The heading needs :math:`\delta_0 / W` to align,
-so :math:`d^T (r(t) - r_0) \le V \int_0^t \cos(\max(0, \delta_0 - W s))\,ds =: B_d(t)`.
+so :math:`d^T (r(t) - r_0) \le V \int_0^t \cos(\max(0, \delta_0 - W s))\,ds =: B_d(t)`
+(:math:`d^T\dot r = u\cos(\theta - \varphi) \le V\cos\delta(s)` with
+:math:`\delta(s) \ge \max(0, \delta_0 - W s)`, the heading turning at most :math:`W`).
 Being in the tolerance at sample ``k`` (time :math:`t_k`) needs
-:math:`\|r_g(t_k) - r_0\| - \varepsilon \le B_d(t_k)` with ``d`` along
-:math:`r_g(t_k) - r_0`; ``lower`` is one sample after the last ``k`` of the horizon where
-this fails (reach and stay needs it at every later sample).
+:math:`d^T(r_g(t_k) - r_0) - \varepsilon \le B_d(t_k)` for **every** unit ``d`` (the disc's
+nearest point along ``d``); each ``d`` is a necessary condition, so checking any finite set of
+them is still certified. :func:`heading_reach_bound` checks ``d`` along
+:math:`r_g(t_k) - r_0` and :data:`LOWER_BOUND_DIRECTIONS` evenly spaced directions: a direction
+a little off the target that needs more turning can rule a sample out where the target's own
+direction does not (default env, seeds 0..99: one more step on 33 starts). ``lower`` is one
+sample after the last ``k`` of the horizon where this fails (reach and stay needs it at every
+later sample).
 
 Upper bound
 -----------
@@ -47,22 +54,57 @@ def _reference(env: Any, steps: int) -> np.ndarray:
     return np.array([env._reference_at(k, SCALAR)[:2] for k in range(steps + 1)])
 
 
+#: Evenly spaced directions ``d`` checked by :func:`heading_reach_bound` besides the target's own.
+LOWER_BOUND_DIRECTIONS = 360
+
+
+def _reach(delta: np.ndarray, times: np.ndarray, V: float, W: float) -> np.ndarray:
+    r""":math:`B_d(t) = V\int_0^t \cos(\max(0, \delta_0 - W s))\,ds` (broadcast over ``delta`` and ``times``)."""
+    t1 = np.minimum(times, delta / W)
+    return V * ((np.sin(delta) - np.sin(delta - W * t1)) / W + (times - t1))
+
+
+def _turn(theta0: float, phi: np.ndarray) -> np.ndarray:
+    """Angle in [0, pi/2] from ``theta0`` to the nearer of ``phi`` and ``phi + pi``."""
+    return np.abs((theta0 - phi + 0.5 * math.pi) % math.pi - 0.5 * math.pi)
+
+
 def heading_reach_bound(
-    r0: np.ndarray, theta0: float, targets: np.ndarray, times: np.ndarray, V: float, W: float, tol: float
+    r0: np.ndarray,
+    theta0: float,
+    targets: np.ndarray,
+    times: np.ndarray,
+    V: float,
+    W: float,
+    tol: float,
+    directions: int = LOWER_BOUND_DIRECTIONS,
 ) -> np.ndarray:
-    """Whether each target may be within ``tol`` at its time (the necessary condition above)."""
+    """Whether each target may be within ``tol`` at its time (the necessary conditions above).
+
+    ``d`` along each target's direction and ``directions`` evenly spaced unit vectors (0: only the former).
+    """
     w = targets - r0
     dist = np.linalg.norm(w, axis=1)
     phi = np.arctan2(w[:, 1], w[:, 0])
-    delta = np.abs((theta0 - phi + 0.5 * math.pi) % math.pi - 0.5 * math.pi)
-    t1 = np.minimum(times, delta / W)
-    reach = V * ((np.sin(delta) - np.sin(delta - W * t1)) / W + (times - t1))
-    return dist - tol <= reach
+    ok = dist - tol <= _reach(_turn(theta0, phi), times, V, W)
+    if directions:
+        psi = np.linspace(-math.pi, math.pi, directions, endpoint=False)
+        along = w @ np.stack([np.cos(psi), np.sin(psi)])  # d(psi)^T (r_g(t_k) - r0), shape (K, directions)
+        ok &= np.all(along - tol <= _reach(_turn(theta0, psi)[None, :], times[:, None], V, W), axis=1)
+    return ok
 
 
-def lower_bound_steps(x0: np.ndarray, ref: np.ndarray, dt: float, V: float, W: float, tol: float) -> int:
+def lower_bound_steps(
+    x0: np.ndarray,
+    ref: np.ndarray,
+    dt: float,
+    V: float,
+    W: float,
+    tol: float,
+    directions: int = LOWER_BOUND_DIRECTIONS,
+) -> int:
     """One step after the last sample ``k`` of ``ref`` (``r_g(t_k)``) that :func:`heading_reach_bound` rules out."""
-    ok = heading_reach_bound(x0[:2], float(x0[2]), ref, np.arange(len(ref)) * dt, V, W, tol)
+    ok = heading_reach_bound(x0[:2], float(x0[2]), ref, np.arange(len(ref)) * dt, V, W, tol, directions)
     failing = np.flatnonzero(~ok)
     return 0 if failing.size == 0 else int(failing[-1] + 1)
 

@@ -1,0 +1,95 @@
+"""Tuning the exponential baselines (alpha = 1 laws) the same way as the finite-time experts; their committed gains."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import fts_gym
+from fts_gym.controllers import make_expert
+from fts_gym.evaluation.environments import EVAL_SEED
+from fts_gym.tuned_gains import compare_gains, load_tuned_gains, read_tuned_gains, write_tuned_record
+from fts_gym.tuning import params_from_gains, search_space, tune_expert
+
+optuna = pytest.importorskip("optuna")
+
+SCALAR = "fts_gym/ScalarTracking-v0"
+#: The envs whose exponential baseline is the expert's own law at alpha = 1 (tuned); the linear ones use LQR.
+TUNED_EXPONENTIAL = ("fts_gym/UnicycleTracking-v0", "fts_gym/ObstacleReaching-v0", SCALAR)
+
+
+@pytest.mark.parametrize("env_id", TUNED_EXPONENTIAL)
+def test_exponential_space_is_the_finite_time_space_without_alpha(env_id: str) -> None:
+    finite = search_space(env_id)
+    exponential = search_space(env_id, law="exponential")
+    assert [r.name for r in finite if r.name != "alpha"] == [r.name for r in exponential]
+    assert all(r in finite for r in exponential)  # the same boxes
+    paper = make_expert(env_id, law="exponential").gains()
+    for r, value in params_from_gains(paper, exponential).items():
+        box = next(g for g in exponential if g.name == r)
+        assert box.low <= value <= box.high  # the default alpha = 1 gains are searched
+
+
+def test_exponential_space_errors() -> None:
+    with pytest.raises(ValueError, match="LQR"):
+        search_space("fts_gym/NIntegrator-v0", law="exponential")
+    with pytest.raises(ValueError, match="law must be"):
+        search_space(SCALAR, law="linear")
+
+
+def test_tiny_exponential_study_tunes_the_alpha_one_law(tmp_path) -> None:
+    db = tmp_path / "studies.db"
+    result = tune_expert(SCALAR, 3, db, n_episodes=4, law="exponential")
+    assert result.study_name == f"tune-expert:{SCALAR}:exponential" and set(result.gains) == {"k"}
+    study = optuna.load_study(study_name=result.study_name, storage=f"sqlite:///{db}")
+    assert study.trials[0].params == {"k": 2.0}  # trial 0: the default gains of the alpha = 1 law
+    assert study.user_attrs["settings"]["law"] == "exponential"
+    expert = make_expert(SCALAR, law="exponential", **result.gains)
+    assert expert.alpha == 1.0 and expert.k == result.gains["k"]
+    finite = tune_expert(SCALAR, 2, db, n_episodes=4)  # the finite-time study beside it, unaffected
+    assert "law" not in finite.gains and "alpha" in finite.gains
+
+
+def test_exponential_record_is_stored_beside_the_finite_time_one(tmp_path) -> None:
+    records = read_tuned_gains()
+    path = tmp_path / "g.json"
+    finite = {k: v for k, v in records[SCALAR].items() if k != "exponential"}
+    exponential = {**finite, "gains": {"k": 7.5}}
+    with pytest.raises(ValueError, match="no finite-time record"):
+        write_tuned_record(SCALAR, exponential, path, law="exponential")
+    write_tuned_record(SCALAR, finite, path)
+    write_tuned_record(SCALAR, exponential, path, law="exponential")
+    assert load_tuned_gains(SCALAR, path, law="exponential") == {"k": 7.5}
+    assert load_tuned_gains(SCALAR, path) == finite["gains"]
+    write_tuned_record(SCALAR, finite, path)  # rewriting the finite-time record keeps the exponential one
+    assert json.loads(path.read_text())[SCALAR]["exponential"]["gains"] == {"k": 7.5}
+    with pytest.raises(ValueError, match=r"\[exponential\]: unknown gain 'alpha'"):
+        write_tuned_record(SCALAR, {**finite, "gains": {"k": 1.0, "alpha": 0.5}}, path, law="exponential")
+    with pytest.raises(ValueError, match="no tuned exponential gains"):
+        load_tuned_gains("fts_gym/LinearSystem-v0", path, law="exponential")
+    assert (
+        make_expert(SCALAR, law="exponential", gains="tuned").k
+        == load_tuned_gains(SCALAR, law="exponential")["k"]
+    )
+
+
+@pytest.mark.parametrize("env_id", TUNED_EXPONENTIAL)
+def test_committed_exponential_gains_are_tuned_searched_and_not_slower(env_id: str) -> None:
+    record = read_tuned_gains()[env_id]["exponential"]
+    gains = load_tuned_gains(env_id, law="exponential")
+    space = search_space(env_id, law="exponential")
+    for name, value in params_from_gains(gains, space).items():
+        box = next(r for r in space if r.name == name)
+        assert box.low <= value <= box.high
+    assert (
+        record["command"].startswith(f"fts-gym tune-expert {env_id} ")
+        and "--law exponential" in record["command"]
+    )
+    assert record["n_trials"] >= 100 and record["fts_gym_version"] == fts_gym.__version__
+    assert record["validation"]["violations"] == 0
+    full = record["comparison"]  # 100 comparison episodes, the default gains against the tuned ones
+    assert full["seeds"]["first"] == EVAL_SEED
+    assert full["tuned"]["median"] <= full["paper"]["median"] and full["tuned"]["violations"] == 0
+    score = compare_gains(env_id, gains, 20, EVAL_SEED, law="exponential")  # recomputed on 20 of them
+    assert score["tuned"]["median"] <= score["paper"]["median"] and score["tuned"]["unsafe"] == 0
