@@ -151,11 +151,37 @@ def _check_baseline_setup(
             )
 
 
-def _run_baseline(args: argparse.Namespace) -> int:
+def _baseline_dirs(env_ids: list[str], out: str | None) -> list[Any]:
+    """``--out`` for one env, or ``--out/<short id>`` per env (default ``baselines/results``)."""
     from pathlib import Path
 
-    from fts_gym.evaluation import format_table, short_name
-    from fts_gym.evaluation.references import format_policy_table, reference_policies, run_baselines
+    from fts_gym.evaluation import short_name
+
+    if len(env_ids) == 1:
+        return [Path(out) if out else Path("baselines/results") / short_name(env_ids[0])]
+    return [Path(out or "baselines/results") / short_name(e) for e in env_ids]
+
+
+def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> None:
+    """The expert's table across envs, then a policy table per env, then what was written."""
+    from fts_gym.evaluation import format_table
+    from fts_gym.evaluation.references import format_policy_table
+
+    print(format_table({name: s["expert"] for name, s in summaries.items()}), end="")
+    for name, by_policy in summaries.items():
+        print("\n" + format_policy_table(name, by_policy), end="")
+    print(
+        "policy tables: medians over the episodes; time / limit = time_to_goal / minimum-time lower bound "
+        "(limits.csv); '-' = not defined"
+    )
+    for out in dirs:
+        files = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
+        print(f"wrote {out}: {', '.join(files)}")
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from fts_gym.evaluation import short_name
+    from fts_gym.evaluation.references import reference_policies, run_baselines
 
     env_ids = _resolve_env_ids(args.env_id)
     episodes = _int_option("--episodes", args.episodes, 1)
@@ -165,11 +191,7 @@ def _run_baseline(args: argparse.Namespace) -> int:
     if len(env_ids) > 1 and (env_kwargs or gains):
         raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
     horizon = _horizon_option(args.horizon)
-    if len(env_ids) == 1:
-        dirs = [Path(args.out) if args.out else Path("baselines/results") / short_name(env_ids[0])]
-    else:
-        root = Path(args.out or "baselines/results")
-        dirs = [root / short_name(e) for e in env_ids]
+    dirs = _baseline_dirs(env_ids, args.out)
     _check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
     closed_loop = sum(len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
     bar = _progress_bar(closed_loop * episodes)
@@ -191,16 +213,7 @@ def _run_baseline(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    print(format_table({name: s["expert"] for name, s in summaries.items()}), end="")
-    for name, by_policy in summaries.items():
-        print("\n" + format_policy_table(name, by_policy), end="")
-    print(
-        "policy tables: medians over the episodes; time / limit = time_to_goal / minimum-time lower bound "
-        "(limits.csv); '-' = not defined"
-    )
-    for out in dirs:
-        files = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
-        print(f"wrote {out}: {', '.join(files)}")
+    _print_baselines(summaries, dirs)
     return 0
 
 
