@@ -14,8 +14,10 @@ env                        method                                               
 LinearSystem, NIntegrator  LP bisection on the step count (:mod:`._linear`)      exact (``lower == upper``), 40/40
 ObstacleReaching (n = 2)   hull chain in the input-time norm / sequential LPs    39/40 exact, largest gap 1.3 %
                            (:mod:`._obstacle`)
-UnicycleTracking           heading and speed bound / direct shooting             0 to 6 steps, mean 22 %
-                           (:mod:`._unicycle`)
+UnicycleTracking           heading and speed bound / direct shooting             seeds 0..99: 34/100 exact, gap 0
+                           (:mod:`._unicycle`)                                   to 8 steps, median 17 % (24/100
+                                                                                 and 21 % with the target
+                                                                                 direction alone)
 =========================  ====================================================  ================================
 
 Times are sample times (multiples of ``dt``), as ``time_to_goal`` measures them.
