@@ -28,7 +28,9 @@ Singular points (deliberate rules)
 * :math:`\|r_e\| \le` ``singular_threshold`` (default ``1e-12`` m): the exact
   derivative of the field term is infinite unless :math:`\dot r_e = 0`; it is
   taken as 0, its value along the settled motion :math:`r_e \equiv 0`. Then
-  :math:`\dot\varphi_p` is the reference's own heading rate. The field itself,
+  :math:`\dot\varphi_p` is the reference's own heading rate. At :math:`\alpha = 1` (the exponential
+  baseline, :mod:`fts_gym.controllers.exponential`) the derivative is :math:`\dot r_e` everywhere
+  and no rule is needed. The field itself,
   :math:`-k\,\hat r_e\|r_e\|^\alpha`, is continuous with value 0 at :math:`r_e = 0`.
 * :math:`\|F_p\| \le` ``singular_threshold``: the field has no direction. The
   rule is :math:`\varphi_p := \theta` and :math:`\dot\varphi_p := 0`, so
