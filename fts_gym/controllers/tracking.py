@@ -28,7 +28,9 @@ Singular points (deliberate rules)
 * :math:`\|r_e\| \le` ``singular_threshold`` (default ``1e-12`` m): the exact
   derivative of the field term is infinite unless :math:`\dot r_e = 0`; it is
   taken as 0, its value along the settled motion :math:`r_e \equiv 0`. Then
-  :math:`\dot\varphi_p` is the reference's own heading rate. The field itself,
+  :math:`\dot\varphi_p` is the reference's own heading rate. At :math:`\alpha = 1` (the exponential
+  baseline, :mod:`fts_gym.controllers.exponential`) the derivative is :math:`\dot r_e` everywhere
+  and no rule is needed. The field itself,
   :math:`-k\,\hat r_e\|r_e\|^\alpha`, is continuous with value 0 at :math:`r_e = 0`.
 * :math:`\|F_p\| \le` ``singular_threshold``: the field has no direction. The
   rule is :math:`\varphi_p := \theta` and :math:`\dot\varphi_p := 0`, so
@@ -198,7 +200,7 @@ class TrackingExpert(Expert):
         u = F_norm  # eq. path-u
         r_e_dot = u[:, None] * heading - vg
         # d/dt (r_e |r_e|^(alpha-1)) = |r_e|^(alpha-1) (r_e_dot + (alpha-1)(r_hat . r_e_dot) r_hat)
-        regular_r = r_norm > eps
+        regular_r = (r_norm > eps) | (alpha == 1.0)  # alpha = 1 (the exponential baseline): no singular point
         gain = np.where(regular_r, np.where(regular_r, r_norm, 1.0) ** (alpha - 1.0), 0.0)
         if E is not None:
             gain = gain * power_factor
