@@ -95,10 +95,61 @@ def test_interpret_follows_rl_zoo3_conventions() -> None:
     assert interpret({"n_timesteps": 10, "normalize": True}).normalize == {}
     with pytest.raises(ValueError, match="env_wrapper"):
         interpret({"n_timesteps": 10, "env_wrapper": "x"})
+    with pytest.raises(
+        ValueError, match="env_wrapper"
+    ):  # only whitelisted wrappers, never an arbitrary import
+        interpret({"n_timesteps": 10, "env_wrapper": [{"os.system": {"command": "true"}}]})
+    with pytest.raises(ValueError, match="min_reward"):
+        interpret(
+            {"n_timesteps": 10, "env_wrapper": [{"gymnasium.wrappers.ClipReward": {"min_reward": "-1"}}]}
+        )
+    clip = interpret(
+        {"n_timesteps": 10, "env_wrapper": [{"gymnasium.wrappers.ClipReward": {"min_reward": -0.3}}]}
+    )
+    assert clip.env_wrappers == [("gymnasium.wrappers.ClipReward", {"min_reward": -0.3})]
+    assert "env_wrapper" not in clip.algo_kwargs
     with pytest.raises(ValueError, match="learning_rate"):
         interpret({"n_timesteps": 10, "learning_rate": "exp_0.1"})
     with pytest.raises(ValueError, match="policy_kwargs"):
         interpret({"n_timesteps": 10, "policy_kwargs": "dict(net_arch=[64"})
+
+
+def test_env_wrapper_clips_the_training_reward_only(tmp_path: Path) -> None:
+    from fts_gym.training.session import _make_env
+    from fts_gym.training.train import prepare
+
+    wrapped = {"env_wrapper": [{"gymnasium.wrappers.ClipReward": {"min_reward": -0.3}}]}
+    rewards = {}
+    for name, extra in (("raw", {}), ("clipped", wrapped)):
+        plan = prepare(
+            "fts_gym/ScalarTracking-v0", out=tmp_path / name, hyperparams=dict(TINY, normalize=False, **extra)
+        )
+        venv = _make_env(plan, 0, None)
+        venv.reset()
+        collected = []
+        for _ in range(60):  # no input: the unstable plant x' = x runs away (|e| >> 1 after 3 s)
+            _, reward, _, infos = venv.step(np.zeros((plan.hp.n_envs, 1), dtype=np.float32))
+            collected.append(reward)
+        rewards[name] = np.array(collected)
+        assert infos[0]["error_norm"] > 10.0
+        venv.close()
+    assert rewards["raw"].min() < -0.3  # the env's own reward
+    assert rewards["clipped"].min() == pytest.approx(-0.3)  # what the learner sees
+    small = rewards["raw"] > -0.3
+    np.testing.assert_array_equal(
+        rewards["clipped"][small], rewards["raw"][small]
+    )  # unchanged below the clip
+    with pytest.raises(ValueError, match="env_wrapper"):
+        _make_env(
+            prepare(
+                "fts_gym/ScalarTracking-v0",
+                out=tmp_path / "v",
+                hyperparams=dict(TINY, **wrapped),
+                vector=True,
+            ),
+            0,
+            None,
+        )
 
 
 # ---------------------------------------------------------------------- atomic writes

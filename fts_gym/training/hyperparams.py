@@ -16,6 +16,9 @@ Strings are parsed by :func:`parse_expression`, a whitelist (literals,
 ``dict(...)``, ``nn.<Activation>``), never evaluated: a hyperparameter file or a
 run's ``config.json`` cannot run code.
 * ``learning_rate`` / ``clip_range``: a number or ``"lin_<value>"`` (linear decay to 0).
+* ``env_wrapper``: rl-zoo3's list of ``{import path: keyword arguments}`` (or a bare
+  path), applied to each training env; only the wrappers in :data:`ENV_WRAPPERS` are
+  accepted (a reward transform that leaves observations, actions and the task alone).
 """
 
 from __future__ import annotations
@@ -29,7 +32,6 @@ from typing import Any
 
 #: rl-zoo3 keys that fts-gym train does not implement (wrappers and callbacks by import path).
 UNSUPPORTED_KEYS = (
-    "env_wrapper",
     "vec_env_wrapper",
     "frame_stack",
     "callback",
@@ -106,6 +108,9 @@ class Hyperparams:
         Everything else, ready for the algorithm's constructor (``policy`` included).
     algo : str
         The algorithm (:data:`fts_gym.training.algorithms.ALGORITHMS`) the entry is for.
+    env_wrappers : list of (str, dict)
+        rl-zoo3's ``env_wrapper``: ``(import path, keyword arguments)`` pairs from
+        :data:`ENV_WRAPPERS`, applied innermost first to every training env.
     """
 
     raw: dict[str, Any]
@@ -114,6 +119,7 @@ class Hyperparams:
     normalize: dict[str, Any] | None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     algo: str = "ppo"
+    env_wrappers: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
     @property
     def rollout_size(self) -> int:
@@ -270,6 +276,7 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "
         raise ValueError(f"{where}: n_envs must be an integer >= 1, got {n_envs!r}")
     n_timesteps = _n_timesteps(hp, where)
     normalize = _normalize_kwargs(hp, where)
+    env_wrappers = _env_wrappers(hp.pop("env_wrapper", []), where)
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = _policy_kwargs(hp["policy_kwargs"], where)
     for key in SCHEDULE_KEYS:
@@ -296,7 +303,51 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "
         normalize=normalize,
         algo_kwargs=hp,
         algo=algo,
+        env_wrappers=env_wrappers,
     )
+
+
+#: Wrappers an ``env_wrapper`` entry may name -> the keyword arguments each takes (numbers or None).
+#: ``ClipReward`` bounds the training reward (the evaluation env and its metrics are untouched).
+ENV_WRAPPERS: dict[str, tuple[str, ...]] = {"gymnasium.wrappers.ClipReward": ("min_reward", "max_reward")}
+
+
+def _env_wrappers(value: Any, where: str) -> list[tuple[str, dict[str, Any]]]:
+    """rl-zoo3's ``env_wrapper`` (a path, ``{path: kwargs}``, or a list of these) checked against :data:`ENV_WRAPPERS`."""
+    items = value if isinstance(value, list) else [value]
+    wrappers: list[tuple[str, dict[str, Any]]] = []
+    for item in items:
+        name: Any = item if isinstance(item, str) else None
+        kwargs: Any = {} if isinstance(item, str) else None
+        if isinstance(item, dict) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            kwargs = {} if kwargs is None else kwargs
+        if name not in ENV_WRAPPERS or not isinstance(kwargs, dict):
+            raise ValueError(
+                f"{where}: env_wrapper must name wrappers from {sorted(ENV_WRAPPERS)} "
+                f"(as a path or {{path: {{keyword: value}}}}), got {item!r}"
+            )
+        allowed = ENV_WRAPPERS[name]
+        bad = {
+            k: v
+            for k, v in kwargs.items()
+            if k not in allowed
+            or not (v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)))
+        }
+        if bad:
+            raise ValueError(f"{where}: {name} takes numbers for {', '.join(allowed)}, got {bad!r}")
+        wrappers.append((name, dict(kwargs)))
+    return wrappers
+
+
+def apply_env_wrappers(env: Any, wrappers: list[tuple[str, dict[str, Any]]]) -> Any:
+    """``env`` inside the ``env_wrappers`` of :class:`Hyperparams` (innermost first)."""
+    import importlib
+
+    for name, kwargs in wrappers:
+        module, _, cls = name.rpartition(".")
+        env = getattr(importlib.import_module(module), cls)(env, **kwargs)
+    return env
 
 
 def _n_timesteps(hp: dict[str, Any], where: str) -> int:

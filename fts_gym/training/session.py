@@ -10,6 +10,7 @@ and restored at the next segment, which is what makes SAC's resume exact.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import io
 import time
@@ -60,19 +61,34 @@ def _native_vec_env(plan: RunPlan, seed: int) -> Any:
     return VecMonitor(adapter)
 
 
+def _wrap_training_env(env: Any, safety_filter: bool, wrappers: list[tuple[str, dict[str, Any]]]) -> Any:
+    """One training env behind the safety filter (when planned) and the entry's ``env_wrapper`` list."""
+    from fts_gym.training.hyperparams import apply_env_wrappers
+
+    if safety_filter:
+        from fts_gym.wrappers import SafetyFilter
+
+        env = SafetyFilter(env)
+    return apply_env_wrappers(env, wrappers)
+
+
 def _make_env(plan: RunPlan, seed: int, stats: VecNormalizeStats | None) -> Any:
     """SB3 training envs seeded ``seed``: ``make_vec_env`` of single envs or the native vector env, normalized as planned."""
     venv: Any
     if plan.vector:
+        if plan.hp.env_wrappers:
+            raise ValueError(
+                f"env_wrapper {plan.hp.env_wrappers!r} applies to single envs; train without vector"
+            )
         venv = _native_vec_env(plan, seed)
     else:
         from stable_baselines3.common.env_util import make_vec_env
 
         wrapper: Any = None
-        if plan.safety_filter:
-            from fts_gym.wrappers import SafetyFilter
-
-            wrapper = SafetyFilter
+        if plan.safety_filter or plan.hp.env_wrappers:
+            wrapper = functools.partial(
+                _wrap_training_env, safety_filter=plan.safety_filter, wrappers=plan.hp.env_wrappers
+            )
         venv = make_vec_env(
             plan.env_id,
             n_envs=plan.hp.n_envs,
