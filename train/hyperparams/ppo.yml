@@ -77,12 +77,27 @@ fts_gym/LinearSystem-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # Scalar tracking (Lemma Sclr FT): one state, a sinusoidal reference in the observation.
-# Not tuned: the LinearSystem entry's values with a smaller budget; raw observations (all O(1)).
+# Why the untuned entry (LinearSystem's values, 1e5 steps) failed, 0% on every seed: the plant x' = x + u
+# is unstable and the input bounded (|u| <= 10), so once |x| > 10 an episode is lost whatever the
+# policy does, and x then grows as e^t to ~1e4 in the 10 s episode. Those hopeless steps carry rewards
+# ~1e3 times larger than the recoverable ones, dominate the (normalized) advantages, and their
+# advantages are pure noise (no action changes their outcome): PPO's policy random-walked, often to
+# the wrong sign (action rising with the error), while the error grew. Tried at 1e5-2.7e5 steps,
+# all 0%: gamma 0.9 and 0.95; max_grad_norm 1e10 (the value loss does not dominate the clip here);
+# reward normalization (with and without observation normalization; 16 envs; log_std_init -2, -1, 0).
+# What worked: clip the training reward from below at -0.3 (gymnasium.wrappers.ClipReward, rl-zoo3's
+# env_wrapper key; the env, its reward in the evaluation and every metric are unchanged). -0.3 per
+# step is dt * (e + 1) at e ~ 5: every recoverable state keeps its exact reward, the hopeless ones
+# get a constant one. Result (30 deterministic episodes, reset seeds 10000+i): 100% at 5.3e4 steps
+# on seeds 0-4, median time to goal 0.12-0.15 s at 1e5 steps. A clip at -1 was still at 0% at 5e4.
 fts_gym/ScalarTracking-v0:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
   n_steps: 256
   batch_size: 256
   n_epochs: 10
