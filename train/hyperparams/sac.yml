@@ -3,15 +3,28 @@
 # rl-zoo3 itself:
 #   python -m rl_zoo3.train --algo sac --env fts_gym/LinearSystem-v0 --gym-packages fts_gym \
 #       --conf-file train/hyperparams/sac.yml
-# Budget: SB3's SAC runs about 170 env steps/s on one core of the 2-core machine with one gradient step
-# per env step. Here 8 envs share each update (train_freq 1 per env = 8 env steps, gradient_steps 2:
-# 4 env steps per gradient step). Measured on LinearSystem with this entry (2 cores shared with other
-# jobs, load ~6): 362 env steps/s (40k steps in 110 s); with net_arch [256, 256], lr 3e-4, tau 0.005:
-# 228 steps/s. At ~360 steps/s one seed of all five envs (6e5 steps) takes ~28 min, so the full
-# comparison (5 seeds) costs ~2.3 h of one core, ~1.2 h with --jobs 2.
-# NOT TUNED YET: at 40k steps SAC improved LinearSystem's training return from -72 (random) to -9 but
-# reached 0% success (deterministic evaluation, 50 episodes); these budgets are a first plan, not a
-# result (issue 14 item 2 asks for SAC at >= 90% on every seed).
+# Budget: SB3's SAC runs about 170 env steps/s on one core with one gradient step per env step; here
+# 16 envs share each update (train_freq 1 per env = 16 env steps, gradient_steps 2: 8 env steps per
+# gradient step). Under a load of ~10 (other jobs), LinearSystem's entry ran 96k steps in 431 s.
+# How SAC was tuned (issue 14; scratch script, 30 deterministic episodes on reset seeds 10000+i; the
+# machine was shared with ~6 other jobs, load 8-12, so wall times below are not alone-times):
+# - the first plan (lr 1e-3, tau 0.02, gamma 0.99, ent_coef 'auto', 8 envs, gradient_steps 2) reached
+#   0% on LinearSystem at 40k steps, and 0% again at 64k with 16 envs and the training-reward clip
+#   of ppo.yml: the deterministic policy settled at a fixed point off the goal (final error 0.1-0.9,
+#   the same in every episode), with Q(goal) ~ -3 where the true value is ~0.
+# - ent_coef 'auto' starts the temperature at 1, ~100x the per-step reward here (|r| ~ 0.05 near the
+#   goal): 'auto_0.005' starts it at the reward's scale. With that change only: still 0% at 64k
+#   (final error 0.67).
+# - target_entropy -3 per action dimension (SB3's default is -1 per dimension: sigma ~ 0.1 of the
+#   bound, 1 unit of input, so the training data never stayed inside the 0.05 tolerance): final
+#   error 0.06 at 16k, but then drifting off again (0.33 at 32k, 0.82 at 48k): a lazy policy,
+#   actions ~0.1 where PPO saturates.
+# - gamma 0.95 and tau 0.05 on top (these tasks settle in 0.15-0.3 s; Q-learning propagates values
+#   one step per target update, so a 100-step horizon with tau 0.02 is slow to learn): LinearSystem
+#   100% from 4.8e4 steps (0.20-0.25 s to goal, final error 0.01-0.03, seed 0). That is the recipe
+#   below: 16 envs, train_freq 1, gradient_steps 2 (8 env steps per gradient step), [64, 64].
+# - the training-reward clip of ppo.yml (env_wrapper ClipReward) on the unstable plants, for the
+#   same reason as there (bounded Q targets; the hopeless divergent steps get a constant reward).
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
@@ -63,20 +76,27 @@ fts_gym/NIntegrator-v0:
   ent_coef: 'auto'
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
+# Unstable saddle: raw observations (as in ppo.yml), the training-reward clip at -0.3 (e ~ 5).
+# Seed 0: 0% at 1.6e4 and 3.2e4 steps (final error 0.26, 0.051), 100% at 4.8e4, 6.4e4, 8e4, 9.6e4
+# (median time to goal 0.20-0.28 s; PPO 0.15 s, the tuned expert 0.15 s).
 fts_gym/LinearSystem-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e5
+  n_envs: 16
+  n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
   normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  learning_starts: 1000
+  learning_starts: 2000
   train_freq: 1
   gradient_steps: 2
-  gamma: 0.99
-  tau: 0.02
-  ent_coef: 'auto'
+  gamma: 0.95
+  tau: 0.05
+  ent_coef: 'auto_0.005'
+  target_entropy: -6.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 fts_gym/ScalarTracking-v0:
