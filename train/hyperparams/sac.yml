@@ -28,6 +28,8 @@
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
+# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
+# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
 fts_gym/UnicycleTracking-v0:
   n_envs: 8
   n_timesteps: !!float 1.5e5
@@ -44,6 +46,8 @@ fts_gym/UnicycleTracking-v0:
   ent_coef: 'auto'
   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
+# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
+# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 1e5
@@ -60,6 +64,8 @@ fts_gym/ObstacleReaching-v0:
   ent_coef: 'auto'
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
+# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
+# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
 fts_gym/NIntegrator-v0:
   n_envs: 8
   n_timesteps: !!float 1.5e5
@@ -99,18 +105,27 @@ fts_gym/LinearSystem-v0:
   target_entropy: -6.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
+# NOT SETTLED: 0% at 6.4e4 steps (seed 0). LinearSystem's recipe (auto_0.005, target_entropy -3)
+# diverged at 1.6e4-4.8e4 steps (final error 1e4) and ended at 0.35 (6.4e4): the temperature rose
+# from 0.005 to 0.59 (the squashed policy saturates in the lost, clipped states, its entropy falls
+# below the target, and the temperature climbs until the entropy bonus swamps the ~0.05 rewards).
+# A fixed ent_coef 0.002 (this entry): final error 1e4 (1.6e4 steps), 2.4e4 (3.2e4), 0.30 (4.8e4), 0.19 (6.4e4),
+# still falling; the budget here is a guess at what it needs, not a measurement.
 fts_gym/ScalarTracking-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e5
+  n_envs: 16
+  n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'
   normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  learning_starts: 1000
+  learning_starts: 2000
   train_freq: 1
   gradient_steps: 2
-  gamma: 0.99
-  tau: 0.02
-  ent_coef: 'auto'
+  gamma: 0.95
+  tau: 0.05
+  ent_coef: 0.002
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
