@@ -45,11 +45,23 @@ fts_gym/ObstacleReaching-v0:
 # stuck at ~4-5, 0% success up to 1e6 steps); with raw rewards it settles. How long PPO takes to
 # leave the divergent phase varies by seed (0.25e6 to >0.8e6 steps), hence the larger budget,
 # and the smaller initial noise (log_std_init=-1.5) shortens that phase.
+# Issue 14 (seed 4 of the committed run diverged, 0%): the divergent phase is ScalarTracking's
+# problem (see there): hopeless steps with huge rewards whose advantages are noise. The same fix,
+# a clip of the training reward at -0.25 per step (dt (e/5 + 1) at e ~ 20, four times the start
+# error; gymnasium.wrappers.ClipReward), with the rest unchanged. 30 deterministic episodes
+# (reset seeds 10000+i): seed 4 (0% at 2e6 without the clip, final error 0.62) 100% at 1e6 steps
+# (9.4 s to goal, final error 0.048); seed 3 100% at 2e6 (9.45 s); seed 2 100% at 8e5 and 1.2e6
+# (8.3 s at 1.2e6); results for the other seeds:
+# train/README.md. The hypothesis that the value loss starves the policy through the global
+# gradient clip was not the cause on ScalarTracking (max_grad_norm 1e10 changed nothing there).
 fts_gym/NIntegrator-v0:
   n_envs: 16
   n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
   normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.25
   n_steps: 512
   batch_size: 512
   n_epochs: 10
@@ -77,12 +89,27 @@ fts_gym/LinearSystem-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # Scalar tracking (Lemma Sclr FT): one state, a sinusoidal reference in the observation.
-# Not tuned: the LinearSystem entry's values with a smaller budget; raw observations (all O(1)).
+# Why the untuned entry (LinearSystem's values, 1e5 steps) failed, 0% on every seed: the plant x' = x + u
+# is unstable and the input bounded (|u| <= 10), so once |x| > 10 an episode is lost whatever the
+# policy does, and x then grows as e^t to ~1e4 in the 10 s episode. Those hopeless steps carry rewards
+# ~1e3 times larger than the recoverable ones, dominate the (normalized) advantages, and their
+# advantages are pure noise (no action changes their outcome): PPO's policy random-walked, often to
+# the wrong sign (action rising with the error), while the error grew. Tried at 1e5-2.7e5 steps,
+# all 0%: gamma 0.9 and 0.95; max_grad_norm 1e10 (the value loss does not dominate the clip here);
+# reward normalization (with and without observation normalization; 16 envs; log_std_init -2, -1, 0).
+# What worked: clip the training reward from below at -0.3 (gymnasium.wrappers.ClipReward, rl-zoo3's
+# env_wrapper key; the env, its reward in the evaluation and every metric are unchanged). -0.3 per
+# step is dt * (e + 1) at e ~ 5: every recoverable state keeps its exact reward, the hopeless ones
+# get a constant one. Result (30 deterministic episodes, reset seeds 10000+i): 100% at 5.3e4 steps
+# on seeds 0-4, median time to goal 0.12-0.15 s at 1e5 steps. A clip at -1 was still at 0% at 5e4.
 fts_gym/ScalarTracking-v0:
   n_envs: 8
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
   n_steps: 256
   batch_size: 256
   n_epochs: 10
