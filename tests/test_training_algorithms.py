@@ -193,10 +193,43 @@ def _tiny_hyperparams(root: Path) -> Path:
     folder.mkdir()
     for algo, tiny in (("ppo", TINY_PPO), ("sac", TINY_SAC)):
         data = load_hyperparams_file(algo=algo)
+        if algo == "sac":  # the committed file has LinearSystem's settled entry only
+            data = {env_id: dict(data[LINEAR]) for env_id in (LINEAR, OBSTACLE)}
         for entry in data.values():
             entry.update(tiny)
         (folder / f"{algo}.yml").write_text(yaml.safe_dump(data))
     return folder
+
+
+def test_default_learners_run_where_their_file_has_an_entry(tmp_path: Path) -> None:
+    folder = _tiny_hyperparams(tmp_path)
+    sac = yaml.safe_load((folder / "sac.yml").read_text())
+    del sac[OBSTACLE]
+    (folder / "sac.yml").write_text(yaml.safe_dump(sac))
+    lagrangian = load_hyperparams_file(algo="ppo_lagrangian")
+    (folder / "ppo_lagrangian.yml").write_text(yaml.safe_dump(lagrangian))
+    plan = plan_comparison(
+        [LINEAR, OBSTACLE], seeds=[0], out=tmp_path / "r", models=tmp_path / "m", hyperparams_path=folder
+    )
+    jobs = {(s["env_id"], s["algo"], s["safety_filter"]) for s in plan.specs}
+    assert jobs == {
+        (LINEAR, "ppo", False),
+        (LINEAR, "sac", False),
+        (OBSTACLE, "ppo", False),
+        (OBSTACLE, "ppo", True),
+        (OBSTACLE, "ppo_lagrangian", False),
+    }
+    assert sorted(plan.skipped) == [(LINEAR, "ppo_lagrangian"), (OBSTACLE, "sac")]
+    # Asked for explicitly, a learner without an entry is an error naming the file's entries.
+    with pytest.raises(ValueError, match="no hyperparameters for"):
+        plan_comparison(
+            [OBSTACLE],
+            seeds=[0],
+            out=tmp_path / "r",
+            models=tmp_path / "m",
+            hyperparams_path=folder,
+            algos=["sac"],
+        )
 
 
 def test_compare_ppo_sac_and_filtered_rows(tmp_path: Path) -> None:

@@ -169,7 +169,6 @@ def _compare_command(args: argparse.Namespace) -> str:
             value is not None
             and not (flag == "jobs" and value == "1")
             and not (flag == "backend" and value == "local")
-            and not (flag == "algos" and value == "ppo")
             and not (flag in ("out", "models") and value in defaults)
         ):
             parts.append(f"--{flag} {value}")
@@ -198,10 +197,11 @@ def _add_compare(sub: Any) -> None:
     )
     p.add_argument(
         "--algos",
-        default="ppo",
+        default=None,
         metavar="LIST",
         help="comma-separated learners: ppo, sac, ppo_lagrangian, each optionally +filter, e.g. ppo,sac,ppo+filter "
-        "(default ppo; +filter learners run on ObstacleReaching only)",
+        "(+filter learners run on ObstacleReaching only; default ppo,sac,ppo_lagrangian,ppo+filter, each on the envs "
+        "its hyperparameter file has an entry for; ppo with --quick)",
     )
     p.add_argument(
         "--safety-filter",
@@ -336,7 +336,7 @@ def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
             quick=args.quick,
             hyperparams_path=args.hyperparams,
             command=_compare_command(args),
-            algos=[a.strip() for a in args.algos.split(",") if a.strip()],
+            algos=None if args.algos is None else [a.strip() for a in args.algos.split(",") if a.strip()],
             safety_filter=args.safety_filter,
         )
     plan.backend, plan.address = options["runner"]["backend"], options["runner"]["address"]

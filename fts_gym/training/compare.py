@@ -71,7 +71,11 @@ from fts_gym.training.train import QUICK_TIMESTEPS
 
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 DEFAULT_EPISODES = EVAL_EPISODES
-DEFAULT_ALGOS = ("ppo",)
+#: The learners of a comparison run without ``algos``: each on the envs its hyperparameter file has an entry
+#: for (``+filter`` on the envs with an obstacle); see :func:`plan_comparison`.
+DEFAULT_ALGOS = ("ppo", "sac", "ppo_lagrangian", "ppo+filter")
+#: The learners of a ``quick`` smoke comparison, or of one given PPO hyperparameter file, without ``algos``.
+QUICK_ALGOS = ("ppo",)
 QUICK_SEEDS = (0, 1)
 QUICK_EPISODES = 10
 
@@ -94,6 +98,8 @@ class ComparePlan:
     address: str | None = None
     #: Learner kinds in table order (``"ppo"``, ``"sac"``, ``"ppo+filter"``, ...).
     learners: list[str] = field(default_factory=lambda: list(DEFAULT_ALGOS))
+    #: ``(env_id, learner)`` pairs of the default learners left out: no hyperparameter entry for that env.
+    skipped: list[tuple[str, str]] = field(default_factory=list)
     #: Envs where the expert is also evaluated behind the safety filter.
     filter_envs: list[str] = field(default_factory=list)
     #: The expert and reference jobs (:func:`expert_job`), in table order.
@@ -167,7 +173,7 @@ def plan_comparison(
     eval_seed: int = EVAL_SEED,
     hyperparams_path: str | os.PathLike[str] | None = None,
     command: str | None = None,
-    algos: Sequence[str] = DEFAULT_ALGOS,
+    algos: Sequence[str] | None = None,
     safety_filter: bool = False,
 ) -> ComparePlan:
     """Check every argument, output directory, hyperparameter file and run directory; write nothing.
@@ -190,13 +196,22 @@ def plan_comparison(
         eval_seed=eval_seed,
         hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
     )
-    learners = _learners(algos, safety_filter, hyperparams_path)
+    requested = algos is not None
+    one_file = hyperparams_path is not None and not Path(hyperparams_path).is_dir()  # one algo's (PPO's) file
+    learners = _learners(
+        algos if requested else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
+        safety_filter,
+        hyperparams_path,
+    )
     filtered = _filter_envs(envs, learners)
+    pairs = [(e, x) for e in envs for x in learners if not x.safety_filter or e in filtered]
+    # Without explicit algos a learner runs where its file has a (tuned) entry: an untuned SAC or a
+    # PPO-Lagrangian on an env without a cost is left out, and the tables say so.
+    skipped = [] if requested else [(e, x.name) for e, x in pairs if not _has_entry(e, x, hyperparams_path)]
     specs = [
         spec
-        for env_id in envs
-        for learner in learners
-        if not learner.safety_filter or env_id in filtered
+        for env_id, learner in pairs
+        if (env_id, learner.name) not in skipped
         for spec in _learner_specs(env_id, learner, seeds, common, timesteps, quick, models)
     ]
     # Longest jobs first so the pool stays busy; the cheap expert jobs fill the gaps at the end.
@@ -209,8 +224,15 @@ def plan_comparison(
     plan = ComparePlan(
         envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references
     )
-    plan.learners, plan.filter_envs = [x.name for x in learners], filtered
+    plan.learners, plan.filter_envs, plan.skipped = [x.name for x in learners], filtered, skipped
     return plan
+
+
+def _has_entry(env_id: str, learner: Learner, hyperparams_path: str | os.PathLike[str] | None) -> bool:
+    """Whether ``learner``'s hyperparameter file (``hyperparams_path`` or its default) has an entry for ``env_id``."""
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    return env_id in load_hyperparams_file(hyperparams_path, learner.algo)
 
 
 def _filter_envs(envs: list[str], learners: list[Learner]) -> list[str]:
@@ -327,7 +349,7 @@ def compare(
     log: Callable[[str], None] | None = None,
     backend: str = "local",
     address: str | None = None,
-    algos: Sequence[str] = DEFAULT_ALGOS,
+    algos: Sequence[str] | None = None,
     safety_filter: bool = False,
 ) -> dict[str, Any]:
     """Run the expert-versus-learners comparison and write its files into ``out``.
@@ -366,9 +388,12 @@ def compare(
         needs ``jobs=1`` and output paths every Ray node sees.
     address : str, optional
         Ray cluster address (``"auto"``; default: start a local Ray instance).
-    algos : sequence of str
+    algos : sequence of str, optional
         Learners (:func:`~fts_gym.training.algorithms.parse_learner`): ``"ppo"``, ``"sac"``,
-        ``"ppo_lagrangian"``, each optionally ``"+filter"`` (default ``("ppo",)``).
+        ``"ppo_lagrangian"``, each optionally ``"+filter"``; every one runs on every env (an
+        env its file has no entry for is an error). Default :data:`DEFAULT_ALGOS`, each on
+        the envs its hyperparameter file has an entry for (the rest are listed as skipped);
+        :data:`QUICK_ALGOS` with ``quick`` or with one given (PPO) hyperparameter file.
     safety_filter : bool
         Add each learner's ``+filter`` variant. Filtered learners run on the envs with an
         obstacle only (a ValueError if there is none); there the expert is also evaluated

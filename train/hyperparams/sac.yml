@@ -25,62 +25,65 @@
 #   below: 16 envs, train_freq 1, gradient_steps 2 (8 env steps per gradient step), [64, 64].
 # - the training-reward clip of ppo.yml (env_wrapper ClipReward) on the unstable plants, for the
 #   same reason as there (bounded Q targets; the hopeless divergent steps get a constant reward).
+# Only settled entries are live: the untuned ones below are commented out (kept as the starting point),
+# so `fts-gym compare` without --algos runs SAC on LinearSystem only and its tables list SAC as left out
+# elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
 # NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
 # findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
-fts_gym/UnicycleTracking-v0:
-  n_envs: 8
-  n_timesteps: !!float 1.5e5
-  policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=True, norm_reward=False)"
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  learning_starts: 1000
-  train_freq: 1
-  gradient_steps: 2
-  gamma: 0.99
-  tau: 0.02
-  ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
+# fts_gym/UnicycleTracking-v0:
+#   n_envs: 8
+#   n_timesteps: !!float 1.5e5
+#   policy: 'MlpPolicy'
+#   normalize: "dict(norm_obs=True, norm_reward=False)"
+#   learning_rate: !!float 1e-3
+#   buffer_size: 200000
+#   batch_size: 256
+#   learning_starts: 1000
+#   train_freq: 1
+#   gradient_steps: 2
+#   gamma: 0.99
+#   tau: 0.02
+#   ent_coef: 'auto'
+#   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
 # NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
 # findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
-fts_gym/ObstacleReaching-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e5
-  policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=True, norm_reward=False)"
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  learning_starts: 1000
-  train_freq: 1
-  gradient_steps: 2
-  gamma: 0.99
-  tau: 0.02
-  ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+# fts_gym/ObstacleReaching-v0:
+#   n_envs: 8
+#   n_timesteps: !!float 1e5
+#   policy: 'MlpPolicy'
+#   normalize: "dict(norm_obs=True, norm_reward=False)"
+#   learning_rate: !!float 1e-3
+#   buffer_size: 200000
+#   batch_size: 256
+#   learning_starts: 1000
+#   train_freq: 1
+#   gradient_steps: 2
+#   gamma: 0.99
+#   tau: 0.02
+#   ent_coef: 'auto'
+#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
 # findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
-fts_gym/NIntegrator-v0:
-  n_envs: 8
-  n_timesteps: !!float 1.5e5
-  policy: 'MlpPolicy'
-  normalize: false
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  learning_starts: 1000
-  train_freq: 1
-  gradient_steps: 2
-  gamma: 0.99
-  tau: 0.02
-  ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+# fts_gym/NIntegrator-v0:
+#   n_envs: 8
+#   n_timesteps: !!float 1.5e5
+#   policy: 'MlpPolicy'
+#   normalize: false
+#   learning_rate: !!float 1e-3
+#   buffer_size: 200000
+#   batch_size: 256
+#   learning_starts: 1000
+#   train_freq: 1
+#   gradient_steps: 2
+#   gamma: 0.99
+#   tau: 0.02
+#   ent_coef: 'auto'
+#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # Unstable saddle: raw observations (as in ppo.yml), the training-reward clip at -0.3 (e ~ 5).
 # Seed 0: 0% at 1.6e4 and 3.2e4 steps (final error 0.26, 0.051), 100% at 4.8e4, 6.4e4, 8e4, 9.6e4
@@ -111,21 +114,21 @@ fts_gym/LinearSystem-v0:
 # below the target, and the temperature climbs until the entropy bonus swamps the ~0.05 rewards).
 # A fixed ent_coef 0.002 (this entry): final error 1e4 (1.6e4 steps), 2.4e4 (3.2e4), 0.30 (4.8e4), 0.19 (6.4e4),
 # still falling; the budget here is a guess at what it needs, not a measurement.
-fts_gym/ScalarTracking-v0:
-  n_envs: 16
-  n_timesteps: !!float 1.5e5
-  policy: 'MlpPolicy'
-  normalize: false
-  env_wrapper:
-    - gymnasium.wrappers.ClipReward:
-        min_reward: -0.3
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  learning_starts: 2000
-  train_freq: 1
-  gradient_steps: 2
-  gamma: 0.95
-  tau: 0.05
-  ent_coef: 0.002
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+# fts_gym/ScalarTracking-v0:
+#   n_envs: 16
+#   n_timesteps: !!float 1.5e5
+#   policy: 'MlpPolicy'
+#   normalize: false
+#   env_wrapper:
+#     - gymnasium.wrappers.ClipReward:
+#         min_reward: -0.3
+#   learning_rate: !!float 1e-3
+#   buffer_size: 200000
+#   batch_size: 256
+#   learning_starts: 2000
+#   train_freq: 1
+#   gradient_steps: 2
+#   gamma: 0.95
+#   tau: 0.05
+#   ent_coef: 0.002
+#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
