@@ -1,4 +1,4 @@
-"""The committed tuned gains (``baselines/tuned_gains.json``): reading, validating, writing, checking.
+"""The committed tuned gains (``fts_gym/data/tuned_gains.json``): reading, validating, writing, checking.
 
 No Optuna here: :mod:`fts_gym.tuning` produces the records, this module reads them as
 data (JSON, validated field by field; never executed) and compares a tuned expert with
@@ -36,8 +36,8 @@ import numpy as np
 
 from fts_gym._io import atomic_write_json
 
-#: Default location of the committed tuned gains (repository checkout).
-TUNED_GAINS_PATH = Path(__file__).resolve().parent.parent / "baselines" / "tuned_gains.json"
+#: Default location of the committed tuned gains (package data, so a wheel install reads them too).
+TUNED_GAINS_PATH = Path(__file__).resolve().parent / "data" / "tuned_gains.json"
 #: Keys every record must have.
 RECORD_KEYS = ("gains", "best_median_time_to_goal", "n_trials", "seeds", "fts_gym_version", "command")
 
@@ -143,7 +143,7 @@ def load_tuned_gains(env: str, path: str | os.PathLike[str] | None = None) -> di
     env : str
         A registered id (``"fts_gym/NIntegrator-v0"``) or its env class name (``"NIntegratorEnv"``).
     path : path-like, optional
-        Default :data:`TUNED_GAINS_PATH` (``baselines/tuned_gains.json`` of the checkout).
+        Default :data:`TUNED_GAINS_PATH` (``fts_gym/data/tuned_gains.json``, package data).
 
     Returns
     -------

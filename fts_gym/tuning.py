@@ -3,7 +3,7 @@ r"""Tuned experts: the fastest admissible gains of each theorem under the env's 
 :func:`tune_expert` searches the gains each expert class validates (the theorem's
 admissible set) with Optuna's TPE sampler for the smallest median time to goal over
 seeded episodes, keeping every episode settled and safe. The tuned gains are
-committed as data (``baselines/tuned_gains.json``) and read back by
+committed as data (``fts_gym/data/tuned_gains.json``, package data) and read back by
 :func:`load_tuned_gains`; ``make_expert(env, **load_tuned_gains(name))`` builds a tuned expert.
 
 Search space: :mod:`fts_gym.gain_space` (the validated ranges; where open or unbounded, the finite box searched and why).
@@ -380,7 +380,7 @@ class TuneExpertArgs:
         default="runs/tune/studies.db", metadata={"help": "SQLite file holding the Optuna study"}
     )
     output: str = field(
-        default="baselines/tuned_gains.json",
+        default="fts_gym/data/tuned_gains.json",
         metadata={"help": "JSON file the tuned gains are written into (per env id); empty to skip"},
     )
     verify_episodes: int = field(

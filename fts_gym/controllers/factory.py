@@ -173,7 +173,7 @@ def make_expert(
     gains : {"paper", "tuned"}
         The base gains: ``"paper"`` (:data:`DEFAULT_GAINS`) or ``"tuned"``, the gains
         ``fts-gym tune-expert`` found within the theorem's ranges for the env's default
-        constructor arguments (``baselines/tuned_gains.json``, read by
+        constructor arguments (``fts_gym/data/tuned_gains.json``, read by
         :func:`fts_gym.tuned_gains.load_tuned_gains`).
     **overrides
         The controller's gains in the paper's notation, overriding the defaults of

@@ -43,7 +43,7 @@ REFERENCE_LABELS = {
 #: The paragraph of comparison.md on the reference rows.
 REFERENCES_TEXT = (
     "Reference rows, on the same episodes: **Expert** (the paper's gains), **Expert, tuned gains** "
-    '(`make_expert(env, gains="tuned")`, `baselines/tuned_gains.json`, tuned on seeds disjoint from these), '
+    '(`make_expert(env, gains="tuned")`, `fts_gym/data/tuned_gains.json`, tuned on seeds disjoint from these), '
     "**Exponential (LQR)** (an exponentially stabilizing discrete-time LQR under the same input box; LinearSystem "
     "and NIntegrator only: the alpha = 1 vector-field and barrier laws of the unicycle and obstacle tasks are not "
     "implemented, so those envs have no exponential row) and **Oracle** (each episode's own minimum-time input "

@@ -9,8 +9,6 @@ that makes the specs and the result files: :mod:`fts_gym.training.compare`.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -54,8 +52,9 @@ def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, A
     A finished run is reused only when it was trained with exactly these
     hyperparameters and this budget.
     """
-    digest = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    return Path(models) / f"{total}steps-{digest}"
+    from fts_gym.training.export import hyperparams_digest
+
+    return Path(models) / f"{total}steps-{hyperparams_digest(raw)[:8]}"
 
 
 def _spec_learner(spec: dict[str, Any]) -> Learner:
@@ -128,7 +127,7 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
 def reference_policies(env_id: str) -> list[str]:
     """The expert and the reference policies (:data:`REFERENCE_POLICIES`) compare runs on ``env_id``.
 
-    ``expert_tuned`` where ``baselines/tuned_gains.json`` has a record, ``exponential``
+    ``expert_tuned`` where ``fts_gym/data/tuned_gains.json`` has a record, ``exponential``
     (LQR) for LinearSystem and NIntegrator, ``oracle`` where
     :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking). The
     alpha = 1 vector-field and barrier laws for the unicycle and the obstacle task

@@ -83,20 +83,16 @@ def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> 
     The run must be complete: ``state.json`` says done and records the SHA-256
     of both files, which must match (so a model and statistics from different
     steps are never paired). The statistics are plain arrays; ``model.zip`` is
-    SB3's format, which holds pickled objects, so load only trusted runs.
+    SB3's format, whose cloudpickled entries are replaced by trusted objects
+    (:func:`fts_gym.training.safe_load.load_run_model`): nothing in the folder is unpickled.
 
     Raises
     ------
     ValueError
         The directory holds no finished model, its files do not match, or it records an unknown algo.
     """
-    import torch
-
-    from fts_gym.training.algorithms import algorithm
     from fts_gym.training.rundir import final_model
-    from fts_gym.training.vecnorm import VecNormalizeStats
 
-    torch.set_num_threads(1)
     path = Path(run_dir)
     done = final_model(path)
     if done is None:
@@ -104,12 +100,33 @@ def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> 
             f"no finished model in {str(path)!r} (model.zip with a state.json whose digests match; "
             "run or resume `fts-gym train` first)"
         )
-    algo = done.state.get("algo", "ppo")
+    return checkpoint_predictor(path, done, name)
+
+
+def checkpoint_predictor(
+    run_dir: str | os.PathLike[str], checkpoint: Any, name: str | None = None
+) -> NormalizedPredictor:
+    """A verified checkpoint (:class:`~fts_gym.training.rundir.Checkpoint`) of ``run_dir`` as a predictor.
+
+    ``checkpoint`` is one of :func:`~fts_gym.training.rundir.list_checkpoints` or
+    :func:`~fts_gym.training.rundir.final_model` (digests already checked); the model is
+    loaded with the run's ``config.json`` hyperparameters and env spaces, nothing unpickled.
+    """
+    import torch
+
+    from fts_gym.training.algorithms import algorithm
+    from fts_gym.training.safe_load import load_run_model
+    from fts_gym.training.vecnorm import VecNormalizeStats
+
+    torch.set_num_threads(1)
+    path = Path(run_dir)
+    algo = checkpoint.state.get("algo", "ppo")
     try:
-        spec = algorithm(algo)
+        algorithm(algo)
     except ValueError as exc:
         raise ValueError(f"run {str(path)!r}: {exc}") from None
-    model = spec.model_class().load(str(done.model_path), device="cpu")
-    vecnorm = VecNormalizeStats.load(done.vecnormalize_path) if done.vecnormalize_path.is_file() else None
-    filtered = bool(done.state.get("safety_filter", False))
+    model = load_run_model(path, checkpoint.model_path)
+    vecnorm_path = checkpoint.vecnormalize_path
+    vecnorm = VecNormalizeStats.load(vecnorm_path) if vecnorm_path.is_file() else None
+    filtered = bool(checkpoint.state.get("safety_filter", False))
     return NormalizedPredictor(model, vecnorm, name or f"{algo}[{path.name}]", algo, filtered)

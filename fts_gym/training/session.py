@@ -23,6 +23,7 @@ import numpy as np
 from fts_gym._io import atomic_write_json
 from fts_gym.training.algorithms import algorithm
 from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
+from fts_gym.training.safe_load import load_model
 from fts_gym.training.vecnorm import VecNormalizeStats
 
 if TYPE_CHECKING:
@@ -164,7 +165,15 @@ def model_from_checkpoint(plan: RunPlan, checkpoint: Checkpoint) -> Any:
     )
     segment_seed = plan.seed + checkpoint.num_timesteps
     venv = _make_env(plan, segment_seed, stats)
-    model = _training_class(plan).load(str(checkpoint.model_path), env=venv, device="cpu")
+    model = load_model(  # every cloudpickled entry of the zip replaced by a trusted one (never unpickled)
+        checkpoint.model_path,
+        plan.algo,
+        plan.hp,
+        venv.observation_space,
+        venv.action_space,
+        model_class=_training_class(plan),
+        env=venv,
+    )
     if checkpoint.replay_buffer_path.is_file() and getattr(model, "replay_buffer", None) is not None:
         restore_replay_buffer(model.replay_buffer, checkpoint.replay_buffer_path)
     model.num_timesteps = checkpoint.num_timesteps

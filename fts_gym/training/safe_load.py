@@ -1,0 +1,229 @@
+"""Load an SB3 ``model.zip`` without unpickling anything it holds.
+
+SB3 saves a model as a zip: ``data`` (JSON of the constructor arguments and
+attributes; entries that JSON cannot hold are cloudpickled, base64-encoded under
+a ``":serialized:"`` key) and ``*.pth`` files (the weights, loaded by SB3 2.9 with
+``torch.load(..., weights_only=True)``, which refuses anything but tensors and
+plain containers; see ``stable_baselines3/common/save_util.py``,
+``load_from_zip_file``). The only code-running step is the cloudpickle of the
+``":serialized:"`` entries, and SB3 skips it for every key given in
+``custom_objects``.
+
+:func:`safe_custom_objects` reads ``data`` with :mod:`zipfile` and :mod:`json` first
+and supplies every serialized entry from trusted sources: the spaces are those of
+the env (checked against the plain-text shape and bounds beside them in the
+JSON), the policy class is the algorithm's ``policy_aliases`` entry for the
+hyperparameters' ``policy``, the schedules are the interpreted hyperparameters
+(constants, or ``lin_<value>``), the buffer classes SB3's defaults, the
+attributes a load or resume overwrites anyway (``_last_obs``, ``ep_info_buffer``,
+...) ``None``, and PPO-Lagrangian's multiplier is rebuilt from its
+hyperparameters and the (plain JSON) history of its values. A serialized entry
+of any other name raises ``ValueError``: it is never unpickled.
+:func:`load_model` passes them to ``<Algorithm>.load``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from typing import Any
+
+import numpy as np
+
+#: ``data`` attributes that a load (``force_reset``) or a resume replaces before use.
+RESET_ON_LOAD = (
+    "_last_obs",
+    "_last_episode_starts",
+    "_last_original_obs",
+    "ep_info_buffer",
+    "ep_success_buffer",
+    "action_noise",
+)
+#: Buffer classes: ``None`` makes SB3's ``_setup_model`` pick its default (``RolloutBuffer`` / ``ReplayBuffer``).
+DEFAULT_CLASSES = ("rollout_buffer_class", "replay_buffer_class")
+#: Schedules (or their inputs) taken from the interpreted hyperparameters, with SB3's defaults.
+SCHEDULE_DEFAULTS: dict[str, Any] = {"learning_rate": 3e-4, "clip_range": 0.2, "clip_range_vf": None}
+
+
+def zip_data(model_path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``data`` JSON of an SB3 ``model.zip``, parsed (nothing in it is deserialized).
+
+    Raises
+    ------
+    ValueError
+        The file is not a zip or has no readable ``data`` JSON.
+    """
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (OSError, KeyError, zipfile.BadZipFile, UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(
+            f"model {str(model_path)!r} is not an SB3 model zip with a data JSON ({exc})"
+        ) from None
+    if not isinstance(data, dict):
+        raise ValueError(f"model {str(model_path)!r}: its data JSON is not a mapping")
+    return data
+
+
+def serialized_keys(data: dict[str, Any]) -> list[str]:
+    """The entries of a ``data`` JSON that SB3 would cloudpickle-load."""
+    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
+
+
+def _check_space(name: str, saved: dict[str, Any], space: Any, where: str) -> None:
+    """The env's Box must have the shape and bounds the JSON records in plain text beside the pickle."""
+    shape = saved.get("_shape")
+    if shape is None or tuple(shape) != tuple(space.shape):
+        raise ValueError(f"{where}: {name} has shape {shape!r} in the model, {tuple(space.shape)} in the env")
+    for bound in ("low", "high"):
+        text = saved.get(bound)
+        if isinstance(text, str):
+            values = np.array(text.strip("[]").split(), dtype=np.float64).reshape(space.shape)
+            if not np.array_equal(values, np.asarray(getattr(space, bound), dtype=np.float64)):
+                raise ValueError(f"{where}: {name}.{bound} is {text} in the model, not the env's")
+
+
+def _multiplier(data: dict[str, Any], kwargs: dict[str, Any]) -> Any:
+    """PPO-Lagrangian's multiplier from its hyperparameters, at the last value of its JSON history."""
+    from fts_gym.training.lagrangian import DEFAULT_LAGRANGIAN_LR, LagrangeMultiplier
+
+    multiplier = LagrangeMultiplier(
+        kwargs.get("cost_budget", 0.0),
+        kwargs.get("lagrangian_lr", DEFAULT_LAGRANGIAN_LR),
+        kwargs.get("lagrangian_init", 0.0),
+        kwargs.get("lagrangian_upper"),
+    )
+    history = data.get("multiplier_history")
+    if isinstance(history, list) and history:
+        multiplier.value = float(history[-1]["multiplier"])
+    return multiplier
+
+
+def _trusted_value(key: str, data: dict[str, Any], algo_class: Any, hp: Any, spaces: dict[str, Any]) -> Any:
+    """The stand-in of one serialized entry, or ``KeyError`` when there is none."""
+    kwargs = hp.algo_kwargs
+    if key in spaces:
+        return spaces[key]
+    if key == "policy_class":
+        policy = kwargs.get("policy", "MlpPolicy")
+        if not isinstance(policy, str) or policy not in algo_class.policy_aliases:
+            raise KeyError(key)
+        return algo_class.policy_aliases[policy]
+    if key in RESET_ON_LOAD or key in DEFAULT_CLASSES:
+        return None
+    if key == "lr_schedule":  # rebuilt from learning_rate by _setup_model
+        return kwargs.get("learning_rate", SCHEDULE_DEFAULTS["learning_rate"])
+    if key in SCHEDULE_DEFAULTS:
+        return kwargs.get(key, SCHEDULE_DEFAULTS[key])
+    if key == "train_freq":  # SAC's _setup_model converts an int or (k, "step") to TrainFreq
+        return kwargs.get("train_freq", 1)
+    if key == "multiplier":
+        return _multiplier(data, kwargs)
+    raise KeyError(key)
+
+
+def safe_custom_objects(
+    model_path: str | os.PathLike[str],
+    algo: str,
+    hp: Any,
+    observation_space: Any,
+    action_space: Any,
+) -> dict[str, Any]:
+    """``custom_objects`` for ``<Algorithm>.load`` that replace every serialized entry of ``model_path``.
+
+    Parameters
+    ----------
+    model_path : path-like
+        The ``model.zip``.
+    algo : str
+        Its algorithm (:data:`fts_gym.training.algorithms.ALGORITHMS`).
+    hp : Hyperparams
+        The run's interpreted hyperparameters (:func:`fts_gym.training.hyperparams.interpret`).
+    observation_space, action_space : gymnasium.spaces.Box
+        The env's spaces.
+
+    Raises
+    ------
+    ValueError
+        A serialized entry has no trusted stand-in, or a space differs from the model's.
+    """
+    from fts_gym.training.algorithms import algorithm
+
+    where = f"model {str(model_path)!r}"
+    data = zip_data(model_path)
+    algo_class = algorithm(algo).model_class()
+    spaces = {"observation_space": observation_space, "action_space": action_space}
+    objects: dict[str, Any] = {}
+    for key in serialized_keys(data):
+        if key in spaces:
+            _check_space(key, data[key], spaces[key], where)
+        try:
+            objects[key] = _trusted_value(key, data, algo_class, hp, spaces)
+        except KeyError:
+            raise ValueError(
+                f"{where}: serialized entry {key!r} has no trusted replacement; it is not unpickled "
+                "(only models trained by fts-gym train load)"
+            ) from None
+    return objects
+
+
+def load_model(
+    model_path: str | os.PathLike[str],
+    algo: str,
+    hp: Any,
+    observation_space: Any,
+    action_space: Any,
+    model_class: Any | None = None,
+    **load_kwargs: Any,
+) -> Any:
+    """``<Algorithm>.load(model_path, custom_objects=...)`` with nothing of the zip unpickled.
+
+    Parameters
+    ----------
+    model_path, algo, hp, observation_space, action_space
+        As for :func:`safe_custom_objects`.
+    model_class : type, optional
+        The class to load with (default the algorithm's; training uses its budgeted subclass).
+    **load_kwargs
+        Passed to ``load`` (``env``, ``device``, ...).
+    """
+    from fts_gym.training.algorithms import algorithm
+
+    cls = model_class if model_class is not None else algorithm(algo).model_class()
+    objects = safe_custom_objects(model_path, algo, hp, observation_space, action_space)
+    load_kwargs.setdefault("device", "cpu")
+    return cls.load(str(model_path), custom_objects=objects, **load_kwargs)
+
+
+def run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """A run's ``config.json`` (env id, algo, env kwargs, raw hyperparameters); ``ValueError`` if unreadable."""
+    path = os.path.join(os.fspath(run_dir), "config.json")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            config = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"run {os.fspath(run_dir)!r}: config.json is unreadable ({exc})") from None
+    if not isinstance(config, dict) or not isinstance(config.get("hyperparams"), dict):
+        raise ValueError(f"run {os.fspath(run_dir)!r}: config.json has no 'hyperparams' mapping")
+    return config
+
+
+def load_run_model(run_dir: str | os.PathLike[str], model_path: str | os.PathLike[str] | None = None) -> Any:
+    """The model of a run directory (its final ``model.zip``, or ``model_path`` such as a checkpoint's), loaded safely.
+
+    The algorithm, env and hyperparameters are those of the run's ``config.json``.
+    """
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.training.hyperparams import interpret
+
+    config = run_config(run_dir)
+    algo = config.get("algo", "ppo")
+    hp = interpret(config["hyperparams"], where=f"hyperparameters of run {os.fspath(run_dir)!r}", algo=algo)
+    env = make_env(config["env_id"], config.get("env_kwargs") or None)
+    try:
+        spaces = env.observation_space, env.action_space
+    finally:
+        env.close()
+    path = model_path if model_path is not None else os.path.join(os.fspath(run_dir), "model.zip")
+    return load_model(path, algo, hp, *spaces)

@@ -1,0 +1,263 @@
+"""Weights-only exported policies (fts_gym.policies) and the pickle-free loading of run folders."""
+
+from __future__ import annotations
+
+import base64
+import json
+import pathlib
+import pickle
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fts_gym.policies import PretrainedPolicy, load_shipped, shipped_policies
+
+LINEAR = "fts_gym/LinearSystem-v0"
+UNICYCLE = "fts_gym/UnicycleTracking-v0"
+TINY_PPO = dict(n_envs=2, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs="dict(net_arch=[16, 8])")
+TINY_SAC = dict(
+    n_envs=2, learning_starts=32, batch_size=32, buffer_size=500, policy_kwargs="dict(net_arch=[16, 8])"
+)
+
+
+def _spec(**changes: object) -> tuple[dict, dict]:
+    spec = {
+        "format": "fts_gym.policy/1",
+        "env_id": LINEAR,
+        "algo": "ppo",
+        "seed": 0,
+        "num_timesteps": 1,
+        "network": {"layers": [{"weight": "w", "bias": "b", "activation": "tanh"}]},
+        "observation": {"dim": 2, "normalize": None},
+        "action": {"dim": 1, "squash": None, "low": [-1.0], "high": [1.0]},
+    }
+    spec.update(changes)
+    return spec, {"w": np.array([[2.0, -1.0]]), "b": np.array([0.5])}
+
+
+def test_forward_pass_single_and_batched_and_clipping() -> None:
+    spec, weights = _spec()
+    policy = PretrainedPolicy(spec, weights)
+    obs = np.array([[0.1, 0.2], [3.0, -4.0]])
+    expected = np.tanh(obs @ weights["w"].T + weights["b"])
+    batch, state = policy.predict(obs)
+    assert state is None and batch.dtype == np.float32 and batch.shape == (2, 1)
+    np.testing.assert_allclose(batch, expected, rtol=1e-7)
+    single, _ = policy.predict(obs[1])
+    assert single.shape == (1,)
+    np.testing.assert_allclose(single, expected[1], rtol=1e-7)
+    spec, weights = _spec(network={"layers": [{"weight": "w", "bias": "b", "activation": None}]})
+    np.testing.assert_array_equal(PretrainedPolicy(spec, weights).predict(obs)[0], [[0.5], [1.0]])  # clipped
+    squashed, weights = _spec(action={"dim": 1, "squash": "tanh", "low": [-2.0], "high": [4.0]})
+    out = PretrainedPolicy(squashed, weights).predict(obs)[0]
+    np.testing.assert_allclose(out, -2.0 + 3.0 * (np.tanh(expected) + 1.0), rtol=1e-6)
+
+
+def test_observation_normalization_is_vecnormalize_formula() -> None:
+    norm = {"mean": [1.0, -1.0], "var": [4.0, 0.25], "epsilon": 1e-8, "clip": 1.5}
+    spec, weights = _spec(
+        observation={"dim": 2, "normalize": norm},
+        network={"layers": [{"weight": "w", "bias": "b", "activation": None}]},
+    )
+    weights = {"w": np.eye(2), "b": np.zeros(2)}
+    spec["action"] = {"dim": 2, "squash": None, "low": [-9.0, -9.0], "high": [9.0, 9.0]}
+    policy = PretrainedPolicy(spec, weights)
+    obs = np.array([3.0, 9.0])
+    expected = np.clip((obs - norm["mean"]) / np.sqrt(np.array(norm["var"]) + 1e-8), -1.5, 1.5)
+    np.testing.assert_allclose(policy.predict(obs)[0], expected, rtol=1e-7)
+
+
+def test_malformed_specs_and_calls_are_refused() -> None:
+    spec, weights = _spec()
+    with pytest.raises(ValueError, match="format"):
+        PretrainedPolicy(dict(spec, format="other"), weights)
+    with pytest.raises(ValueError, match="activation"):
+        PretrainedPolicy(
+            dict(spec, network={"layers": [{"weight": "w", "bias": "b", "activation": "swish!"}]}), weights
+        )
+    with pytest.raises(ValueError, match="do not fit input width"):
+        PretrainedPolicy(spec, {"w": np.ones((1, 3)), "b": np.zeros(1)})
+    with pytest.raises(ValueError, match="do not hold"):
+        PretrainedPolicy(spec, {"w": weights["w"]})
+    policy = PretrainedPolicy(spec, weights)
+    with pytest.raises(ValueError, match="observation must have shape"):
+        policy.predict(np.zeros(3))
+    with pytest.raises(ValueError, match="deterministic"):
+        policy.predict(np.zeros(2), deterministic=False)
+
+
+# ---------------------------------------------------------------------- export from real runs
+sb3 = pytest.importorskip("stable_baselines3")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from fts_gym.training.train import train
+
+    out = tmp_path_factory.mktemp("runs")
+    ppo = train(UNICYCLE, timesteps=128, out=out, hyperparams=dict(TINY_PPO, normalize=True))
+    sac = train(LINEAR, algo="sac", timesteps=96, out=out, hyperparams=TINY_SAC)
+    return {"ppo": ppo.run_dir, "sac": sac.run_dir}
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_exported_policy_matches_sb3_deterministic_predict(
+    algo: str, runs: dict[str, Path], tmp_path: Path
+) -> None:
+    from fts_gym.training.export import export_run
+    from fts_gym.training.predictor import load_predictor
+
+    path = export_run(runs[algo], tmp_path)
+    assert path.name == f"{algo}_seed0.json" and (tmp_path / f"{algo}_seed0.npz").is_file()
+    spec = json.loads(path.read_text())
+    assert spec["algo"] == algo and spec["action"]["squash"] == ("tanh" if algo == "sac" else None)
+    assert [layer["activation"] for layer in spec["network"]["layers"]] == (
+        ["relu", "relu", None] if algo == "sac" else ["tanh", "tanh", None]
+    )
+    assert (spec["observation"]["normalize"] is not None) == (algo == "ppo")
+    with np.load(tmp_path / f"{algo}_seed0.npz", allow_pickle=False) as data:
+        assert all(data[k].dtype == np.float32 for k in data.files)  # exactly the trained weights
+    policy = PretrainedPolicy.load(path)
+    reference = load_predictor(runs[algo])
+    gen = np.random.default_rng(1)
+    obs = gen.normal(scale=3.0, size=(500, policy.obs_dim))
+    ours, theirs = policy.predict(obs)[0], reference.predict(obs)[0]
+    assert ours.shape == theirs.shape == (500, policy.action_dim)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-5, atol=2e-6)  # float64 here, float32 in torch
+    assert 0.05 < np.mean(np.abs(theirs) < 1.0)  # not all saturated: the comparison sees the network
+    np.testing.assert_allclose(policy.predict(obs[0])[0], reference.predict(obs[0])[0], rtol=1e-5, atol=2e-6)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_exported_policy_gives_the_same_episodes(algo: str, runs: dict[str, Path], tmp_path: Path) -> None:
+    from fts_gym.evaluation import evaluate
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.training.export import export_run
+    from fts_gym.training.predictor import load_predictor
+
+    policy = PretrainedPolicy.load(export_run(runs[algo], tmp_path))
+    env = make_env(policy.env_id)
+    try:
+        ours = evaluate(policy, env, 3, seed=77)
+        theirs = evaluate(load_predictor(runs[algo]), env, 3, seed=77)
+    finally:
+        env.close()
+    for a, b in zip(ours, theirs):
+        assert a.initial_state == b.initial_state and a.success == b.success and a.steps == b.steps
+        assert a.cost == b.cost
+        np.testing.assert_equal(a.time_to_goal, b.time_to_goal)  # equal, or both never settled (nan)
+        np.testing.assert_allclose(a.episode_return, b.episode_return, rtol=1e-4)
+        np.testing.assert_allclose(a.final_error, b.final_error, rtol=1e-3, atol=1e-6)
+
+
+def test_tampered_weights_are_refused(runs: dict[str, Path], tmp_path: Path) -> None:
+    from fts_gym.training.export import export_run
+
+    path = export_run(runs["ppo"], tmp_path)
+    npz = tmp_path / "ppo_seed0.npz"
+    npz.write_bytes(npz.read_bytes() + b"\0")
+    with pytest.raises(ValueError, match="weights_sha256"):
+        PretrainedPolicy.load(path)
+
+
+# ---------------------------------------------------------------------- no pickle from a run folder
+class _Payload:
+    """Unpickling this touches a marker file: it stands for any code a pickle can run."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return (pathlib.Path.touch, (pathlib.Path(self.marker),))
+
+
+def _tamper(model_zip: Path, out: Path, key: str, marker: Path) -> Path:
+    with zipfile.ZipFile(model_zip) as src:
+        files = {name: src.read(name) for name in src.namelist()}
+    data = json.loads(files["data"])
+    evil = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
+    data[key] = {":type:": "<class 'object'>", ":serialized:": evil}
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(out, "w") as dst:
+        for name, content in files.items():
+            dst.writestr(name, content)
+    return out
+
+
+def test_a_malicious_serialized_entry_is_never_unpickled(runs: dict[str, Path], tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.training.hyperparams import interpret
+    from fts_gym.training.safe_load import load_model, serialized_keys, zip_data
+
+    run = runs["ppo"]
+    hp = interpret(json.loads((run / "config.json").read_text())["hyperparams"], algo="ppo")
+    env = make_env(UNICYCLE)
+    spaces = env.observation_space, env.action_space
+    env.close()
+    assert {"policy_class", "observation_space", "clip_range"} <= set(
+        serialized_keys(zip_data(run / "model.zip"))
+    )
+    marker = tmp_path / "pwned"
+    # A known entry (clip_range) carrying the payload: replaced by the hyperparameters' value, never run.
+    evil = _tamper(run / "model.zip", tmp_path / "evil.zip", "clip_range", marker)
+    model = load_model(evil, "ppo", hp, *spaces)
+    assert not marker.exists() and model.clip_range(1.0) == hp.algo_kwargs["clip_range"]
+    # An unknown serialized entry: refused before SB3 sees the file.
+    odd = _tamper(run / "model.zip", tmp_path / "odd.zip", "surprise", marker)
+    with pytest.raises(ValueError, match="'surprise' has no trusted replacement"):
+        load_model(odd, "ppo", hp, *spaces)
+    assert not marker.exists()
+    # The check can fail: a plain SB3 load runs the payload.
+    try:
+        PPO.load(evil, device="cpu")
+    except Exception:  # noqa: BLE001 - whatever the payload returned is no schedule; it has run already
+        pass
+    assert marker.exists()
+
+
+def test_sb3_loads_parameters_weights_only() -> None:
+    import inspect
+
+    from stable_baselines3.common import save_util
+
+    source = inspect.getsource(save_util.load_from_zip_file)
+    assert "weights_only=True" in source
+
+
+def test_a_space_that_differs_from_the_env_is_refused(runs: dict[str, Path]) -> None:
+    from fts_gym.evaluation.environments import make_env
+    from fts_gym.training.hyperparams import interpret
+    from fts_gym.training.safe_load import load_model
+
+    run = runs["ppo"]
+    hp = interpret(json.loads((run / "config.json").read_text())["hyperparams"], algo="ppo")
+    env = make_env(LINEAR)  # 2-dimensional observations, the unicycle run has 4
+    try:
+        with pytest.raises(ValueError, match="observation_space has shape"):
+            load_model(run / "model.zip", "ppo", hp, env.observation_space, env.action_space)
+    finally:
+        env.close()
+
+
+# ---------------------------------------------------------------------- the shipped policies
+def test_shipped_policies_load_without_torch() -> None:
+    code = (
+        "import sys; from fts_gym.policies import load_shipped, shipped_policies; import fts_gym; "
+        "ps = [p for e in fts_gym.ENV_IDS for p in load_shipped(e)]; "
+        "print(len(ps), len(shipped_policies()), 'torch' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out[2] == "False" and out[0] == out[1]
+    for path in shipped_policies():
+        policy = PretrainedPolicy.load(path)
+        assert path.parent.name == policy.env_id.split("/")[-1]
+        assert path.stem == f"{policy.learner}_seed{policy.train_seed}"
+    assert all(p.env_id == LINEAR for p in load_shipped(LINEAR))
