@@ -55,6 +55,7 @@ from fts_gym.cli.learn import _compare_command as _compare_command
 from fts_gym.cli.learn import _run_compare as _run_compare
 from fts_gym.cli.learn import _run_train as _run_train
 from fts_gym.cli.learn import _runner_options as _runner_options
+from fts_gym.cli.pretrained import _add_export as _add_export
 from fts_gym.cli.tools import _add_bench as _add_bench
 from fts_gym.cli.tools import _add_tune_expert as _add_tune_expert
 from fts_gym.cli.tools import _run_bench as _run_bench
@@ -81,6 +82,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_figures,
     _add_train,
     _add_compare,
+    _add_export,
     _add_bench,
     _add_tune_expert,
 ]

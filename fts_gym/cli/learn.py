@@ -27,8 +27,8 @@ def _add_train(sub: Any) -> None:
             "train/hyperparams/<algo>.yml (rl-zoo3 format). "
             "The run goes to OUT/<env>/seed_<S> (other learners: OUT/<env>/<learner>/seed_<S>): model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
             "the learning curve. Every file is written atomically; --resume continues from the newest complete "
-            "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models contain pickled objects: "
-            "resume or load only runs you trust. Needs the 'train' extra."
+            "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models are loaded without unpickling "
+            "their serialized entries (fts_gym.training.safe_load). Needs the 'train' extra."
         ),
     )
     p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
@@ -173,8 +173,8 @@ def _add_compare(sub: Any) -> None:
             "initial states, and write comparison.csv, comparison.json, comparison.md and plots into OUT. "
             "Jobs run in parallel over --jobs local processes, or as Ray tasks with --backend ray. An interrupted comparison (Ctrl-C, a kill) is resumed "
             "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
-            "checkpoint, and comparison.json says which. SB3 .zip models in --models contain pickled objects: "
-            "use only model folders you trust. Needs the 'train' and 'plot' extras."
+            "checkpoint, and comparison.json says which. SB3 .zip models in --models are loaded without unpickling their serialized entries. "
+            "--pretrained evaluates the committed weights-only policies instead of training (a few minutes). Needs the 'train' and 'plot' extras."
         ),
     )
     p.add_argument(
@@ -226,6 +226,12 @@ def _add_compare(sub: Any) -> None:
     )
     p.add_argument(
         "--quick", action="store_true", help="small budget (60k steps, 2 seeds, 10 episodes) for smoke tests"
+    )
+    p.add_argument(
+        "--pretrained",
+        action="store_true",
+        help="no training: evaluate the policies committed in fts_gym/data/policies against the experts "
+        "(results in runs/pretrained unless --out; exit status 1 if a committed policy is below 90%% success)",
     )
     p.add_argument(
         "--hyperparams",
@@ -328,22 +334,24 @@ def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
 
 
 def _print_compare_summary(result: dict[str, Any], learners: Sequence[str], out: str) -> None:
-    """One line per env: success rate and median time to goal of the expert(s) and each learner."""
+    """Per env: success, median time to goal and violation rate of every policy (:func:`~fts_gym.cli.pretrained.summary_lines`)."""
     from pathlib import Path
 
-    for env_id, per_policy in result["summaries"].items():
-        cells = []
-        for name in ("expert", "expert+filter", *learners):
-            if name in per_policy:
-                s = per_policy[name]
-                cells.append(
-                    f"{name} success {100 * s['success_rate']:.0f}% time to goal {s['metrics']['time_to_goal']['median']:.3g} s"
-                )
-        print(f"{env_id:32s} " + "; ".join(cells))
+    from fts_gym.cli.pretrained import _learned_count, below_threshold, status_line, summary_lines
+    from fts_gym.training.compare_pretrained import LEARNED_SUCCESS
+
+    failed = below_threshold(result["summaries"], learners, LEARNED_SUCCESS)
+    for line in summary_lines(result["summaries"], learners, failed, LEARNED_SUCCESS):
+        print(line)
     print(f"wrote {Path(out) / 'comparison.md'} ({result['wall_time'] / 60:.1f} min)")
+    print(status_line(failed, _learned_count(result["summaries"]) - len(failed), LEARNED_SUCCESS))
 
 
 def _run_compare(args: argparse.Namespace) -> int:
+    if args.pretrained:
+        from fts_gym.cli.pretrained import run_compare_pretrained
+
+        return run_compare_pretrained(args)
     options = _compare_options(args)
     plan = _plan_compare(args, options)
     from fts_gym.training.compare import run_comparison

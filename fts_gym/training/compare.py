@@ -18,7 +18,8 @@ Beside the paper-gain expert, reference jobs (:data:`REFERENCE_POLICIES`,
 envs) and the oracle (each episode's own minimum-time input sequence, open loop)
 on the same episodes.
 
-The jobs and :class:`PolicyRun`: :mod:`fts_gym.training.compare_jobs`.
+The jobs and :class:`PolicyRun`: :mod:`fts_gym.training.compare_jobs`; the result files:
+:mod:`fts_gym.training.compare_outputs`; ``--pretrained``: :mod:`fts_gym.training.compare_pretrained`.
 
 Outputs in ``out``: ``comparison.csv`` (one row per env x policy x episode),
 ``comparison.json`` (summaries), ``comparison.md`` (a table per env, expert,
@@ -39,21 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import (
-    atomic_write_json,
-    atomic_write_text,
-    check_writable_dir,
-    json_ready,
-    remove_stale_tmp,
-)
-from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
+from fts_gym._io import check_writable_dir
+from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
-from fts_gym.evaluation.reporting import (
-    comparison_markdown,
-    comparison_summaries,
-    write_comparison_csv,
-    write_plots,
-)
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
 from fts_gym.training.compare_jobs import (
     REFERENCE_POLICIES,
@@ -65,9 +54,28 @@ from fts_gym.training.compare_jobs import (
     reference_policies,
     train_and_evaluate_job,
 )
+from fts_gym.training.compare_outputs import _table_order, write_results
 from fts_gym.training.jobs import check_backend, make_runner
 from fts_gym.training.rundir import round_to_rollouts
 from fts_gym.training.train import QUICK_TIMESTEPS
+
+__all__ = [
+    "DEFAULT_ALGOS",
+    "DEFAULT_EPISODES",
+    "DEFAULT_SEEDS",
+    "EVAL_SEED",
+    "REFERENCE_POLICIES",
+    "ComparePlan",
+    "PolicyRun",
+    "compare",
+    "expert_job",
+    "plan_comparison",
+    "reference_policies",
+    "run_comparison",
+    "run_jobs",
+    "train_and_evaluate_job",
+    "write_results",
+]
 
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 DEFAULT_EPISODES = EVAL_EPISODES
@@ -98,6 +106,8 @@ class ComparePlan:
     filter_envs: list[str] = field(default_factory=list)
     #: The expert and reference jobs (:func:`expert_job`), in table order.
     references: list[dict[str, Any]] = field(default_factory=list)
+    #: The job run on each of ``specs`` (``compare --pretrained``: evaluate a committed policy instead).
+    learner_job: Callable[[dict[str, Any]], PolicyRun] = train_and_evaluate_job
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -266,7 +276,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
     runs: list[PolicyRun] = []
     with make_runner(plan.jobs, plan.backend, plan.address) as runner:
         futures = {
-            runner.submit(train_and_evaluate_job, spec): (
+            runner.submit(plan.learner_job, spec): (
                 f"{spec['env_id']} {_spec_learner(spec).name} seed {spec['seed']}"
             )
             for spec in plan.specs
@@ -296,11 +306,23 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
     return _table_order(runs)
 
 
-def run_comparison(plan: ComparePlan, log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the jobs of a checked plan and write the result files (see :func:`compare`)."""
+def run_comparison(
+    plan: ComparePlan,
+    log: Callable[[str], None] | None = None,
+    keep: Callable[[list[PolicyRun]], tuple[list[PolicyRun], list[dict[str, Any]]]] | None = None,
+) -> dict[str, Any]:
+    """Run the jobs of a checked plan and write the result files (see :func:`compare`).
+
+    ``keep`` (``compare --pretrained``: :func:`~fts_gym.training.compare_pretrained.split_learned`)
+    returns the runs to report and records of those left out (``"did_not_learn"`` in
+    ``comparison.json``, a note in ``comparison.md`` and in the returned dict).
+    """
     started = time.perf_counter()
     runs = run_jobs(plan, log)
-    return write_results(
+    dropped: list[dict[str, Any]] = []
+    if keep is not None:
+        runs, dropped = keep(runs)
+    result = write_results(
         runs,
         plan.out,
         wall_time=time.perf_counter() - started,
@@ -309,7 +331,10 @@ def run_comparison(plan: ComparePlan, log: Callable[[str], None] | None = None) 
         eval_seed=plan.eval_seed,
         command=plan.command,
         log=log,
+        dropped=dropped if keep is not None else None,
     )
+    result["did_not_learn"] = dropped
+    return result
 
 
 def compare(
@@ -397,90 +422,3 @@ def compare(
     check_backend(jobs, backend, address)
     plan.backend, plan.address = backend, address
     return run_comparison(plan, log)
-
-
-# ---------------------------------------------------------------------- outputs
-def _table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
-    """Per env (first appearance): expert, references (:data:`REFERENCE_POLICIES`), expert+filter, learner."""
-    envs = {env_id: i for i, env_id in enumerate(dict.fromkeys(r.env_id for r in runs))}
-    rank = {policy: i for i, policy in enumerate((*REFERENCE_POLICIES, EXPERT_FILTER))}
-
-    def key(r: PolicyRun) -> tuple[int, int]:
-        return envs[r.env_id], rank.get(r.policy, len(rank)) if r.kind in REFERENCE_KINDS else len(rank)
-
-    return sorted(runs, key=key)
-
-
-def write_results(
-    runs: Sequence[PolicyRun],
-    out: str | os.PathLike[str],
-    wall_time: float,
-    seeds: Sequence[int],
-    episodes: int,
-    eval_seed: int,
-    command: str | None = None,
-    log: Callable[[str], None] | None = None,
-    backend: str = "local",
-    address: str | None = None,
-) -> dict[str, Any]:
-    """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
-
-    The runs are put in table order first (per env: the expert, the references in the
-    order of :data:`REFERENCE_POLICIES`, the expert behind the safety filter, then the
-    learners as given), so the files do not depend on the order the jobs finished in.
-    ``limits.csv`` holds the minimum-time bracket of every episode's start
-    (:func:`fts_gym.evaluation.limits.resolve_limits`: the oracle runs' brackets, else
-    the verified cache, else computed); the ratio to the limit is computed from it for
-    the tables, so ``comparison.csv`` keeps its columns.
-    """
-    from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
-
-    say = log or (lambda message: None)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    remove_stale_tmp(out)
-    runs = _table_order(runs)
-    limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
-    summaries = comparison_summaries(runs, eval_seed, limits=limits)
-    files = [
-        out / LIMITS_FILE,
-        write_comparison_csv(out / "comparison.csv", runs),
-        atomic_write_json(
-            out / "comparison.json",
-            json_ready(
-                {
-                    "summaries": summaries,
-                    "wall_time": wall_time,
-                    "seeds": list(seeds),
-                    "episodes": episodes,
-                    "eval_seed": eval_seed,
-                    "command": command,
-                    "training": [
-                        {
-                            "env_id": r.env_id,
-                            "policy": r.policy,
-                            "train_seed": r.train_seed,
-                            "num_timesteps": r.train_timesteps,
-                            "train_wall_time": r.train_wall_time,
-                            "resumed_from": r.resumed_from,
-                            "reused": r.reused,
-                            "curve": r.curve,
-                        }
-                        for r in runs
-                        if r.train_seed is not None
-                    ],
-                }
-            ),
-        ),
-        atomic_write_text(
-            out / "comparison.md",
-            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command, limits),
-        ),
-    ]
-    try:
-        files += write_plots(runs, out, limits)
-    except ImportError as exc:  # matplotlib is an optional extra
-        say(f"plots skipped: {exc} (install fts_gym[plot])")
-    for f in files:
-        say(f"wrote {f}")
-    return {"summaries": summaries, "wall_time": wall_time, "files": [str(f) for f in files]}

@@ -1,0 +1,120 @@
+"""The result files of ``fts-gym compare``: comparison.csv / .json / .md, limits.csv and the plots.
+
+:func:`write_results` puts the runs in table order (:func:`_table_order`) and writes every file;
+:mod:`fts_gym.training.compare` (and ``compare --pretrained``) call it after their jobs.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from fts_gym._io import atomic_write_json, atomic_write_text, json_ready, remove_stale_tmp
+from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
+from fts_gym.evaluation.reporting import (
+    comparison_markdown,
+    comparison_summaries,
+    write_comparison_csv,
+    write_plots,
+)
+from fts_gym.training.compare_jobs import REFERENCE_POLICIES, PolicyRun
+
+
+def _table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
+    """Per env (first appearance): expert, references (:data:`REFERENCE_POLICIES`), expert+filter, learner."""
+    envs = {env_id: i for i, env_id in enumerate(dict.fromkeys(r.env_id for r in runs))}
+    rank = {policy: i for i, policy in enumerate((*REFERENCE_POLICIES, EXPERT_FILTER))}
+
+    def key(r: PolicyRun) -> tuple[int, int]:
+        return envs[r.env_id], rank.get(r.policy, len(rank)) if r.kind in REFERENCE_KINDS else len(rank)
+
+    return sorted(runs, key=key)
+
+
+def write_results(
+    runs: Sequence[PolicyRun],
+    out: str | os.PathLike[str],
+    wall_time: float,
+    seeds: Sequence[int],
+    episodes: int,
+    eval_seed: int,
+    command: str | None = None,
+    log: Callable[[str], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    dropped: Sequence[dict[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
+
+    ``dropped`` (policies left out as not learned, see :func:`run_comparison`) is recorded
+    as ``"did_not_learn"`` in comparison.json and listed at the end of comparison.md.
+
+    The runs are put in table order first (per env: the expert, the references in the
+    order of :data:`REFERENCE_POLICIES`, the expert behind the safety filter, then the
+    learners as given), so the files do not depend on the order the jobs finished in.
+    ``limits.csv`` holds the minimum-time bracket of every episode's start
+    (:func:`fts_gym.evaluation.limits.resolve_limits`: the oracle runs' brackets, else
+    the verified cache, else computed); the ratio to the limit is computed from it for
+    the tables, so ``comparison.csv`` keeps its columns.
+    """
+    from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
+
+    say = log or (lambda message: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_tmp(out)
+    runs = _table_order(runs)
+    limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
+    summaries = comparison_summaries(runs, eval_seed, limits=limits)
+    files = [
+        out / LIMITS_FILE,
+        write_comparison_csv(out / "comparison.csv", runs),
+        atomic_write_json(
+            out / "comparison.json",
+            json_ready(
+                {
+                    "summaries": summaries,
+                    "wall_time": wall_time,
+                    "seeds": list(seeds),
+                    "episodes": episodes,
+                    "eval_seed": eval_seed,
+                    "command": command,
+                    **({} if dropped is None else {"did_not_learn": list(dropped)}),
+                    "training": [
+                        {
+                            "env_id": r.env_id,
+                            "policy": r.policy,
+                            "train_seed": r.train_seed,
+                            "num_timesteps": r.train_timesteps,
+                            "train_wall_time": r.train_wall_time,
+                            "resumed_from": r.resumed_from,
+                            "reused": r.reused,
+                            "curve": r.curve,
+                        }
+                        for r in runs
+                        if r.train_seed is not None
+                    ],
+                }
+            ),
+        ),
+        atomic_write_text(
+            out / "comparison.md",
+            comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command, limits)
+            + _dropped_note(dropped),
+        ),
+    ]
+    try:
+        files += write_plots(runs, out, limits)
+    except ImportError as exc:  # matplotlib is an optional extra
+        say(f"plots skipped: {exc} (install fts_gym[plot])")
+    for f in files:
+        say(f"wrote {f}")
+    return {"summaries": summaries, "wall_time": wall_time, "files": [str(f) for f in files]}
+
+
+def _dropped_note(dropped: Sequence[dict[str, Any]] | None) -> str:
+    from fts_gym.training.compare_pretrained import did_not_learn_note
+
+    return did_not_learn_note(dropped or [])

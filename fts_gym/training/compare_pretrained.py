@@ -1,0 +1,219 @@
+"""``fts-gym compare --pretrained``: the committed policies against the experts, no training.
+
+The policies shipped in ``fts_gym/data/policies`` (:mod:`fts_gym.policies`,
+weights-only, evaluated in NumPy) are evaluated on the comparison's episodes
+(reset seeds ``eval_seed + i``, the initial states every policy shares) beside
+the paper-gain expert and the reference policies of
+:func:`~fts_gym.training.compare_jobs.reference_policies` (tuned expert,
+LQR baseline, oracle), and the result files are those of ``fts-gym compare``
+(:func:`~fts_gym.training.compare.write_results`), written to
+``runs/pretrained`` by default so the committed ``train/results`` stay as they are.
+
+A learned policy whose success rate is below :data:`LEARNED_SUCCESS` is not a
+learned baseline: it is left out of the tables and across-seed statistics and
+listed under ``did_not_learn`` in ``comparison.json`` and in a note of
+``comparison.md`` (:func:`split_learned`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
+from fts_gym.training.compare_jobs import PolicyRun, _evaluation_env
+
+#: Output folder of the pretrained comparison.
+PRETRAINED_OUT = "runs/pretrained"
+#: Minimum success rate (on the comparison's episodes) of a learned baseline.
+LEARNED_SUCCESS = 0.9
+
+
+def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
+    """Evaluate one shipped policy (``spec["path"]``, its JSON file) on the paired episodes.
+
+    Unfiltered policies run batched on the native vector env (one NumPy forward pass
+    per step for all episodes); a policy trained behind the safety filter runs
+    episode by episode behind :class:`~fts_gym.wrappers.SafetyFilter`, as in ``fts-gym compare``.
+    """
+    from fts_gym.evaluation import evaluate
+    from fts_gym.policies import PretrainedPolicy
+
+    policy = PretrainedPolicy.load(spec["path"])
+    if policy.env_id != spec["env_id"]:
+        raise ValueError(f"policy {spec['path']!r} is for {policy.env_id!r}, not {spec['env_id']!r}")
+    if policy.safety_filter:
+        env = _evaluation_env(policy.env_id, True)
+        try:
+            episodes = evaluate(policy, env, spec["episodes"], seed=spec["eval_seed"])
+        finally:
+            env.close()
+    else:
+        episodes = evaluate(policy, policy.env_id, spec["episodes"], seed=spec["eval_seed"], batched=True)
+    run = PolicyRun(
+        policy.env_id, policy.name, policy.learner, episodes, policy.train_seed, policy.num_timesteps
+    )
+    run.run_dir = str(spec["path"])
+    return run
+
+
+def pretrained_specs(
+    envs: Sequence[str], episodes: int, eval_seed: int, root: str | os.PathLike[str] | None = None
+) -> list[dict[str, Any]]:
+    """One :func:`pretrained_job` spec per shipped policy of ``envs``; ``ValueError`` if an env has none."""
+    from fts_gym.policies import PretrainedPolicy, shipped_policies
+
+    specs = []
+    for env_id in envs:
+        paths = shipped_policies(env_id, root)
+        if not paths:
+            raise ValueError(f"no committed policies for {env_id} (run `fts-gym export` to add them)")
+        for path in paths:
+            policy = PretrainedPolicy.load(path)
+            specs.append(
+                dict(
+                    env_id=env_id,
+                    path=str(path),
+                    seed=policy.train_seed,
+                    algo=policy.algo,
+                    safety_filter=policy.safety_filter,
+                    episodes=episodes,
+                    eval_seed=eval_seed,
+                    total=0,
+                )
+            )
+    return specs
+
+
+def plan_pretrained(
+    envs: Sequence[str] | None = None,
+    episodes: int | None = None,
+    jobs: int = 1,
+    out: str | os.PathLike[str] = PRETRAINED_OUT,
+    root: str | os.PathLike[str] | None = None,
+    eval_seed: int = EVAL_SEED,
+    command: str | None = None,
+) -> Any:
+    """A :class:`~fts_gym.training.compare.ComparePlan` whose learner jobs are :func:`pretrained_job`.
+
+    Raises
+    ------
+    ValueError
+        A bad argument, an unwritable ``out``, or an env without committed policies.
+    """
+    from fts_gym._io import check_writable_dir
+    from fts_gym.training.algorithms import parse_learner
+    from fts_gym.training.compare import ComparePlan, _check_counts, _checked_envs
+    from fts_gym.training.compare_jobs import reference_policies
+
+    envs = _checked_envs(envs)
+    episodes = EVAL_EPISODES if episodes is None else episodes
+    _check_counts([0], episodes, None, jobs)
+    check_writable_dir(out, "results directory")
+    specs = pretrained_specs(envs, episodes, eval_seed, root)
+    learners = list(
+        dict.fromkeys(
+            parse_learner(s["algo"] + ("+filter" if s["safety_filter"] else "")).name for s in specs
+        )
+    )
+    references = [
+        dict(env_id=env_id, policy=policy, episodes=episodes, eval_seed=eval_seed)
+        for env_id in envs
+        for policy in reference_policies(env_id)
+    ]
+    seeds = sorted({s["seed"] for s in specs})
+    plan = ComparePlan(
+        envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references
+    )
+    plan.learners = learners
+    plan.filter_envs = sorted({s["env_id"] for s in specs if s["safety_filter"]}, key=envs.index)
+    plan.learner_job = pretrained_job
+    return plan
+
+
+def split_learned(
+    runs: Sequence[PolicyRun], threshold: float = LEARNED_SUCCESS
+) -> tuple[list[PolicyRun], list[dict[str, Any]]]:
+    """``(kept, did_not_learn)``: learner runs below ``threshold`` success moved out, with a record each.
+
+    Reference runs (expert, references, expert+filter) are always kept.
+    """
+    from fts_gym.evaluation.comparison import REFERENCE_KINDS
+
+    kept, dropped = [], []
+    for run in runs:
+        rate = float(np.mean([ep.success for ep in run.episodes])) if run.episodes else 0.0
+        if run.kind in REFERENCE_KINDS or rate >= threshold:
+            kept.append(run)
+        else:
+            dropped.append(
+                {
+                    "env_id": run.env_id,
+                    "policy": run.policy,
+                    "kind": run.kind,
+                    "train_seed": run.train_seed,
+                    "success_rate": rate,
+                    "episodes": len(run.episodes),
+                }
+            )
+    return kept, dropped
+
+
+def did_not_learn_note(dropped: Sequence[dict[str, Any]], threshold: float = LEARNED_SUCCESS) -> str:
+    """The Markdown note listing the policies left out of the tables (empty when there are none)."""
+    if not dropped:
+        return ""
+    items = ", ".join(f"{d['env_id']} {d['policy']} ({100 * d['success_rate']:.0f}%)" for d in dropped)
+    return (
+        f"\n## Did not learn\n\nBelow {100 * threshold:.0f}% success on these episodes, so not shown as learned "
+        f"baselines (left out of the tables and the across-seed statistics): {items}.\n"
+    )
+
+
+def compare_pretrained(
+    envs: Sequence[str] | None = None,
+    episodes: int | None = None,
+    jobs: int = 1,
+    out: str | os.PathLike[str] = PRETRAINED_OUT,
+    root: str | os.PathLike[str] | None = None,
+    eval_seed: int = EVAL_SEED,
+    command: str | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate the committed policies against the experts and write the comparison files into ``out``.
+
+    Parameters
+    ----------
+    envs : sequence of str, optional
+        Env ids (default all).
+    episodes : int, optional
+        Episodes per policy (default :data:`~fts_gym.evaluation.environments.EVAL_EPISODES`).
+    jobs : int
+        Parallel worker processes.
+    out : path-like
+        Results folder (default ``runs/pretrained``).
+    root : path-like, optional
+        Folder of the policies (default the package's, :func:`fts_gym.policies.policies_dir`).
+    eval_seed : int
+        Reset seed of episode 0.
+    command : str, optional
+        The command line, recorded in the results.
+    log : callable, optional
+        Receives one-line progress messages.
+
+    Returns
+    -------
+    dict
+        That of :func:`~fts_gym.training.compare.write_results`, plus ``"did_not_learn"``
+        (:func:`split_learned`) and ``"learners"`` (the learner kinds).
+    """
+    from fts_gym.training.compare import run_comparison
+
+    plan = plan_pretrained(envs, episodes, jobs, out, root, eval_seed, command)
+    result = run_comparison(plan, log, keep=split_learned)
+    result["learners"] = plan.learners
+    return result

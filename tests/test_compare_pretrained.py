@@ -1,0 +1,104 @@
+"""``fts-gym compare --pretrained``: the committed policies against the experts, no training."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fts_gym.cli import main
+from fts_gym.cli.pretrained import summary_lines
+from fts_gym.policies import PretrainedPolicy, policies_dir
+from fts_gym.training.compare_pretrained import LEARNED_SUCCESS, compare_pretrained, split_learned
+
+LINEAR = "fts_gym/LinearSystem-v0"
+
+
+def _failing_copy(root: Path) -> Path:
+    """A policies folder with one learned LinearSystem policy and one whose output is always +1 (never settles)."""
+    src = policies_dir() / "LinearSystem-v0"
+    dst = root / "LinearSystem-v0"
+    dst.mkdir(parents=True)
+    for suffix in (".json", ".npz"):
+        shutil.copy(src / f"ppo_seed0{suffix}", dst / f"ppo_seed0{suffix}")
+    spec = json.loads((src / "ppo_seed0.json").read_text())
+    spec["network"] = {"layers": [{"weight": "w", "bias": "b", "activation": None}]}
+    spec.update(seed=7, weights="ppo_seed7.npz")
+    n, m = spec["observation"]["dim"], spec["action"]["dim"]
+    np.savez(dst / "ppo_seed7.npz", w=np.zeros((m, n)), b=np.full(m, 5.0))
+    import hashlib
+
+    spec["weights_sha256"] = hashlib.sha256((dst / "ppo_seed7.npz").read_bytes()).hexdigest()
+    (dst / "ppo_seed7.json").write_text(json.dumps(spec))
+    assert PretrainedPolicy.load(dst / "ppo_seed7.json").predict(np.zeros(n))[0].tolist() == [1.0] * m
+    return root
+
+
+def test_a_policy_below_90_percent_is_left_out_and_listed(tmp_path: Path) -> None:
+    root = _failing_copy(tmp_path / "policies")
+    result = compare_pretrained([LINEAR], episodes=6, out=tmp_path / "out", root=root)
+    assert [d["policy"] for d in result["did_not_learn"]] == ["ppo_seed7"]
+    assert result["did_not_learn"][0]["success_rate"] < LEARNED_SUCCESS
+    per_policy = result["summaries"][LINEAR]
+    assert "ppo_seed7" not in per_policy and per_policy["ppo_seed0"]["success_rate"] >= LEARNED_SUCCESS
+    assert per_policy["across_seeds"]["ppo"]["success"]["seeds"] == [0]
+    saved = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    assert saved["did_not_learn"][0]["policy"] == "ppo_seed7"
+    md = (tmp_path / "out" / "comparison.md").read_text()
+    assert "## Did not learn" in md and "ppo_seed7" in md
+    lines = summary_lines(result["summaries"], ["ppo"], result["did_not_learn"], LEARNED_SUCCESS)
+    names = [line.split()[0] for line in lines[1:]]
+    assert names[:4] == ["expert", "expert_tuned", "exponential", "oracle"] and names[4] == "PPO"
+    assert all("violation rate" in line for line in lines[1:6])
+    assert lines[-1].startswith("  did not learn") and "ppo_seed7 (0%)" in lines[-1]
+
+
+def test_split_learned_keeps_references_whatever_their_success() -> None:
+    from fts_gym.training.compare_jobs import PolicyRun
+
+    class Ep:
+        def __init__(self, success: bool) -> None:
+            self.success = success
+
+    runs = [
+        PolicyRun(LINEAR, "expert", "expert", [Ep(False)]),
+        PolicyRun(LINEAR, "ppo_seed0", "ppo", [Ep(True)] * 9 + [Ep(False)], train_seed=0),
+        PolicyRun(LINEAR, "ppo_seed1", "ppo", [Ep(True)] * 8 + [Ep(False)] * 2, train_seed=1),
+    ]
+    kept, dropped = split_learned(runs)
+    assert [r.policy for r in kept] == ["expert", "ppo_seed0"]  # 90% stays, 80% goes
+    assert dropped == [
+        {
+            "env_id": LINEAR,
+            "policy": "ppo_seed1",
+            "kind": "ppo",
+            "train_seed": 1,
+            "success_rate": 0.8,
+            "episodes": 10,
+        }
+    ]
+
+
+def test_cli_compare_pretrained_prints_every_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(
+        ["compare", "--pretrained", "--envs", "LinearSystem-v0", "--episodes", "4", "--out", str(tmp_path)]
+    )
+    out = capsys.readouterr().out
+    assert code == 0, out
+    for name in ("expert ", "expert_tuned", "exponential", "oracle", "PPO (5 seeds, IQM)"):
+        assert name in out
+    assert "status: every learned policy (5) reached 90% success" in out
+    assert (tmp_path / "comparison.md").is_file()
+
+
+def test_cli_compare_pretrained_refuses_training_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["compare", "--pretrained", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--seeds apply only to training" in err[0]
