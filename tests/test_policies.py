@@ -261,3 +261,24 @@ def test_shipped_policies_load_without_torch() -> None:
         assert path.parent.name == policy.env_id.split("/")[-1]
         assert path.stem == f"{policy.learner}_seed{policy.train_seed}"
     assert all(p.env_id == LINEAR for p in load_shipped(LINEAR))
+
+
+# ---------------------------------------------------------------------- evaluation learning curve
+def test_checkpoint_success_curve_evaluates_every_checkpoint_deterministically(runs: dict[str, Path]) -> None:
+    from fts_gym.evaluation import evaluate
+    from fts_gym.evaluation.environments import EVAL_SEED
+    from fts_gym.training.checkpoint_eval import CURVE_EVAL_SEED, checkpoint_success_curve
+    from fts_gym.training.predictor import load_predictor
+    from fts_gym.training.rundir import list_checkpoints
+
+    assert CURVE_EVAL_SEED > EVAL_SEED + 10**6  # disjoint from the comparison's episodes
+    curve = checkpoint_success_curve(runs["ppo"], episodes=3)
+    steps = [c.num_timesteps for c in list_checkpoints(runs["ppo"])]
+    assert len(steps) >= 2 and [row["num_timesteps"] for row in curve] == steps
+    assert all(row["episodes"] == 3 and row["eval_seed"] == CURVE_EVAL_SEED for row in curve)
+    final = evaluate(
+        load_predictor(runs["ppo"]), UNICYCLE, 3, seed=CURVE_EVAL_SEED
+    )  # last checkpoint = final model
+    assert curve[-1]["success_rate"] == np.mean([ep.success for ep in final])
+    with pytest.raises(ValueError, match="episodes must be an integer"):
+        checkpoint_success_curve(runs["ppo"], episodes=0)

@@ -372,35 +372,13 @@ def _limit_ratio_strips(ax: Any, env_id: str, env_runs: Sequence[PolicyRunLike],
     ax.grid(alpha=0.3)
 
 
-def _learning_curves(top: Any, bottom: Any, env_id: str, env_runs: Sequence[PolicyRunLike]) -> None:
-    expert = next((r for r in env_runs if r.kind == "expert"), None)
-    for r in env_runs:
-        if r.kind != "ppo" or not r.curve:
-            continue
-        steps = [c["num_timesteps"] for c in r.curve]
-        top.plot(steps, [c["ep_return_mean"] for c in r.curve], lw=1, label=f"PPO s{r.train_seed}")
-        bottom.plot(steps, [c["success_rate"] for c in r.curve], lw=1)
-    if expert is not None:
-        top.axhline(
-            np.mean([ep.episode_return for ep in expert.episodes]), color="k", ls="--", lw=1.2, label="expert"
-        )
-        bottom.axhline(np.mean([ep.success for ep in expert.episodes]), color="k", ls="--", lw=1.2)
-    top.set_title(short_name(env_id), fontsize=9)
-    top.set_yscale("symlog", linthresh=10.0)  # early divergent episodes reach -1e3 and below
-    top.set_ylabel("training episode return\n(mean of last 100, symlog)", fontsize=8)
-    bottom.set_ylabel("training episodes inside the\ntolerance at their end", fontsize=8)
-    bottom.set_xlabel("env steps")
-    bottom.set_ylim(-0.05, 1.05)
-    for ax in (top, bottom):
-        ax.grid(alpha=0.3)
-        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-    top.legend(fontsize=7)
-
-
 def write_plots(
     runs: Sequence[PolicyRunLike], out: Path, limits: Mapping[str, Any] | None = None
 ) -> list[Path]:
     """``time_to_goal.png``, ``learning_curves.png`` and, with ``limits``, ``time_to_limit.png`` (matplotlib, Agg).
+
+    ``learning_curves.png`` (:func:`fts_gym.figures_comparison.learning_curves_figure`) is
+    left out when no run has a training curve (``compare --pretrained``).
 
     ``limits`` is per env ``{episode: EpisodeLimit}``
     (:func:`fts_gym.evaluation.limits.resolve_limits`); ``time_to_limit.png`` has a
@@ -420,12 +398,12 @@ def write_plots(
     files.append(_save_figure(fig, out / "time_to_goal.png"))
     plt.close(fig)
 
-    fig, axes = plt.subplots(2, len(envs), figsize=(4.2 * len(envs), 6.4), squeeze=False)
-    for j, env_id in enumerate(envs):
-        _learning_curves(axes[0][j], axes[1][j], env_id, [r for r in runs if r.env_id == env_id])
-    fig.tight_layout()
-    files.append(_save_figure(fig, out / "learning_curves.png"))
-    plt.close(fig)
+    from fts_gym.figures_comparison import (
+        learning_curves_figure,
+    )  # every learner kind, checkpoint evaluations
+
+    curves = learning_curves_figure(runs, out / "learning_curves.png")
+    files += [] if curves is None else [curves]
 
     if limits is not None:
         fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.8), squeeze=False)

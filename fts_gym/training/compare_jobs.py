@@ -44,6 +44,8 @@ class PolicyRun:
     reused: bool = False
     #: The oracle's minimum-time brackets (:class:`~fts_gym.evaluation.limits.EpisodeLimit`), one per episode.
     limits: list[Any] = field(default_factory=list)
+    #: Deterministic success of each saved checkpoint (:func:`~fts_gym.training.checkpoint_eval.checkpoint_success_curve`).
+    eval_curve: list[dict[str, Any]] = field(default_factory=list)
 
 
 def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
@@ -121,6 +123,9 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
         env.close()
     run = PolicyRun(env_id, name, learner.name, episodes, seed, steps, curve, wall, str(run_dir))
     run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
+    from fts_gym.training.checkpoint_eval import checkpoint_success_curve
+
+    run.eval_curve = checkpoint_success_curve(run_dir)
     return run
 
 

@@ -92,6 +92,7 @@ def write_results(
                             "resumed_from": r.resumed_from,
                             "reused": r.reused,
                             "curve": r.curve,
+                            "eval_curve": r.eval_curve,
                         }
                         for r in runs
                         if r.train_seed is not None
@@ -107,6 +108,9 @@ def write_results(
     ]
     try:
         files += write_plots(runs, out, limits)
+        from fts_gym.figures_comparison import tradeoff_figure
+
+        files.append(tradeoff_figure(runs, out / "time_vs_safety.png"))
     except ImportError as exc:  # matplotlib is an optional extra
         say(f"plots skipped: {exc} (install fts_gym[plot])")
     for f in files:
