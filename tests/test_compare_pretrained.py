@@ -102,3 +102,20 @@ def test_cli_compare_pretrained_refuses_training_options(
     assert main(["compare", "--pretrained", "--seeds", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seeds apply only to training" in err[0]
+
+
+def test_learner_row_names_the_worst_seed_the_iqm_trims() -> None:
+    from fts_gym.cli.pretrained import _learner_row
+
+    def entry(values: list[float], iqm: float) -> dict:
+        return {"iqm": iqm, "per_group": values, "seeds": [0, 1, 2, 3, 4], "n_groups": 5}
+
+    agg = {
+        "success": entry([1.0] * 5, 1.0),
+        "time_to_goal_median": entry([4.0] * 5, 4.0),
+        "violation": entry([0.0, 0.0, 0.0, 0.59, 0.0], 0.0),
+    }
+    row = _learner_row("ppo", agg)
+    assert "PPO (5 seeds, IQM)" in row and "violation rate   0% (seed 3: 59%)" in row
+    agg["violation"] = entry([0.0] * 5, 0.0)
+    assert "seed" not in _learner_row("ppo", agg).split("IQM)")[1]

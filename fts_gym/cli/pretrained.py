@@ -50,12 +50,17 @@ def _learner_row(kind: str, agg: Mapping[str, Any]) -> str:
     from fts_gym.evaluation.comparison import kind_label
 
     n = agg["success"]["n_groups"]
-    return _row(
+    row = _row(
         f"{kind_label(kind)} ({n} seed{'s' if n != 1 else ''}, IQM)",
         agg["success"]["iqm"],
         agg["time_to_goal_median"]["iqm"],
         agg["violation"]["iqm"],
     )
+    worst = max(agg["violation"]["per_group"])
+    if worst > agg["violation"]["iqm"]:  # the IQM trims the extreme seeds: name the worst one
+        seed = agg["violation"]["seeds"][agg["violation"]["per_group"].index(worst)]
+        row += f" (seed {seed}: {_percent(worst)})"
+    return row
 
 
 def below_threshold(

@@ -108,6 +108,8 @@ class ComparePlan:
     references: list[dict[str, Any]] = field(default_factory=list)
     #: The job run on each of ``specs`` (``compare --pretrained``: evaluate a committed policy instead).
     learner_job: Callable[[dict[str, Any]], PolicyRun] = train_and_evaluate_job
+    #: Submit the reference jobs before the learner jobs (when evaluating is all the learners need).
+    references_first: bool = False
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -275,14 +277,16 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
     started = time.perf_counter()
     runs: list[PolicyRun] = []
     with make_runner(plan.jobs, plan.backend, plan.address) as runner:
-        futures = {
-            runner.submit(plan.learner_job, spec): (
-                f"{spec['env_id']} {_spec_learner(spec).name} seed {spec['seed']}"
-            )
-            for spec in plan.specs
-        }
-        for spec in plan.references:  # the expert and the reference policies, unfiltered
-            futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
+        futures: dict[Any, str] = {}
+        if plan.references_first:  # the reference jobs are the long ones (compare --pretrained)
+            for spec in plan.references:
+                futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
+        for spec in plan.specs:
+            label = f"{spec['env_id']} {_spec_learner(spec).name} seed {spec['seed']}"
+            futures[runner.submit(plan.learner_job, spec)] = label
+        if not plan.references_first:  # the expert and the reference policies, unfiltered
+            for spec in plan.references:
+                futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
         for env_id in plan.filter_envs:
             spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=True)
             futures[runner.submit(expert_job, spec)] = f"{env_id} {EXPERT_FILTER}"

@@ -132,6 +132,9 @@ def plan_pretrained(
     plan.learners = learners
     plan.filter_envs = sorted({s["env_id"] for s in specs if s["safety_filter"]}, key=envs.index)
     plan.learner_job = pretrained_job
+    plan.references_first = True
+    # The oracles (minimum-time LPs per episode) are the longest jobs: start them first.
+    plan.references.sort(key=lambda spec: spec["policy"] != "oracle")
     return plan
 
 
