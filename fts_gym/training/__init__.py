@@ -9,7 +9,10 @@ Modules: :mod:`~fts_gym.training.hyperparams` (the rl-zoo3 file, parsed without
 :mod:`~fts_gym.training.vecnorm` (normalization statistics as arrays),
 :mod:`~fts_gym.training.train` (``train``: prepare, start or resume, train,
 finish), :mod:`~fts_gym.training.compare`, :mod:`~fts_gym.training.predictor`,
-:mod:`~fts_gym.training.jobs`. The training function is
+:mod:`~fts_gym.training.jobs`, :mod:`~fts_gym.training.safe_load` (SB3 zips loaded without
+unpickling), :mod:`~fts_gym.training.export` (runs as weights-only policies),
+:mod:`~fts_gym.training.compare_pretrained` (``compare --pretrained``),
+:mod:`~fts_gym.training.checkpoint_eval` (evaluation learning curves). The training function is
 ``fts_gym.training.train.train``; the package does not re-export it, so that
 ``fts_gym.training.train`` is always the module.
 """
