@@ -101,10 +101,17 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("runs")
     ppo = train(UNICYCLE, timesteps=128, out=out, hyperparams=dict(TINY_PPO, normalize=True))
     sac = train(LINEAR, algo="sac", timesteps=96, out=out, hyperparams=TINY_SAC)
-    return {"ppo": ppo.run_dir, "sac": sac.run_dir}
+    lag = train(
+        "fts_gym/ObstacleReaching-v0",
+        algo="ppo_lagrangian",
+        timesteps=128,
+        out=out,
+        hyperparams=dict(TINY_PPO, lagrangian_lr=0.5, lagrangian_init=0.25),
+    )
+    return {"ppo": ppo.run_dir, "sac": sac.run_dir, "ppo_lagrangian": lag.run_dir}
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo_lagrangian"])
 def test_exported_policy_matches_sb3_deterministic_predict(
     algo: str, runs: dict[str, Path], tmp_path: Path
 ) -> None:
@@ -118,7 +125,8 @@ def test_exported_policy_matches_sb3_deterministic_predict(
     assert [layer["activation"] for layer in spec["network"]["layers"]] == (
         ["relu", "relu", None] if algo == "sac" else ["tanh", "tanh", None]
     )
-    assert (spec["observation"]["normalize"] is not None) == (algo == "ppo")
+    assert (spec["observation"]["normalize"] is not None) == (runs[algo] / "vecnormalize.npz").is_file()
+    assert (spec["observation"]["normalize"] is not None) == (algo != "sac")  # SAC's tiny run is unnormalized
     with np.load(tmp_path / f"{algo}_seed0.npz", allow_pickle=False) as data:
         assert all(data[k].dtype == np.float32 for k in data.files)  # exactly the trained weights
     policy = PretrainedPolicy.load(path)
@@ -282,3 +290,14 @@ def test_checkpoint_success_curve_evaluates_every_checkpoint_deterministically(r
     assert curve[-1]["success_rate"] == np.mean([ep.success for ep in final])
     with pytest.raises(ValueError, match="episodes must be an integer"):
         checkpoint_success_curve(runs["ppo"], episodes=0)
+
+
+def test_ppo_lagrangian_multiplier_is_rebuilt_from_its_json_history(runs: dict[str, Path]) -> None:
+    from fts_gym.training.safe_load import load_run_model, serialized_keys, zip_data
+
+    run = runs["ppo_lagrangian"]
+    assert "multiplier" in serialized_keys(zip_data(run / "model.zip"))
+    model = load_run_model(run)
+    history = zip_data(run / "model.zip")["multiplier_history"]
+    assert len(history) == 2 and model.multiplier.value == history[-1]["multiplier"]
+    assert (model.multiplier.budget, model.multiplier.lr) == (0.0, 0.5)
