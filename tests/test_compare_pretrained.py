@@ -119,3 +119,17 @@ def test_learner_row_names_the_worst_seed_the_iqm_trims() -> None:
     assert "PPO (5 seeds, IQM)" in row and "violation rate   0% (seed 3: 59%)" in row
     agg["violation"] = entry([0.0] * 5, 0.0)
     assert "seed" not in _learner_row("ppo", agg).split("IQM)")[1]
+
+
+def test_oracle_chunks_merge_into_the_unchunked_run(tmp_path: Path) -> None:
+    from fts_gym.training.compare_jobs import expert_job
+    from fts_gym.training.compare_pretrained import _chunks, merge_oracle_chunks
+
+    spec = dict(env_id=LINEAR, policy="oracle", episodes=5, eval_seed=1000)
+    chunks = _chunks(spec, 2)
+    assert [(c["episodes"], c["eval_seed"]) for c in chunks] == [(2, 1000), (3, 1002)]
+    whole = expert_job(spec)
+    (merged,) = merge_oracle_chunks([expert_job(c) for c in chunks], eval_seed=1000)
+    assert [ep.episode for ep in merged.episodes] == [0, 1, 2, 3, 4] == [lim.episode for lim in merged.limits]
+    assert [ep.as_row() for ep in merged.episodes] == [ep.as_row() for ep in whole.episodes]
+    assert merged.limits == whole.limits

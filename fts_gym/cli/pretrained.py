@@ -162,10 +162,12 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
     )
     with user_errors():
         plan = plan_pretrained(envs, episodes, jobs, out, command=command)
-    from fts_gym.training.compare import run_comparison
-    from fts_gym.training.compare_pretrained import split_learned
+    import functools
 
-    result = run_comparison(plan, log=stderr_log, keep=split_learned)
+    from fts_gym.training.compare import run_comparison
+    from fts_gym.training.compare_pretrained import _finish
+
+    result = run_comparison(plan, log=stderr_log, keep=functools.partial(_finish, eval_seed=plan.eval_seed))
     dropped = result["did_not_learn"]
     for line in summary_lines(result["summaries"], plan.learners, dropped, LEARNED_SUCCESS):
         print(line)

@@ -133,9 +133,51 @@ def plan_pretrained(
     plan.filter_envs = sorted({s["env_id"] for s in specs if s["safety_filter"]}, key=envs.index)
     plan.learner_job = pretrained_job
     plan.references_first = True
-    # The oracles (minimum-time LPs per episode) are the longest jobs: start them first.
-    plan.references.sort(key=lambda spec: spec["policy"] != "oracle")
+    # The oracles (a minimum-time program per episode) are the longest jobs: split each into one
+    # chunk of episodes per worker and start them first (merge_oracle_chunks joins them again).
+    oracles = [spec for spec in references if spec["policy"] == "oracle"]
+    plan.references = [chunk for spec in oracles for chunk in _chunks(spec, jobs)] + [
+        spec for spec in references if spec["policy"] != "oracle"
+    ]
     return plan
+
+
+def _chunks(spec: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """``spec``'s episodes in up to ``n`` consecutive chunks (episodes ``eval_seed + offset + i``)."""
+    bounds = np.linspace(0, spec["episodes"], min(n, spec["episodes"]) + 1).round().astype(int)
+    return [
+        dict(spec, episodes=int(b - a), eval_seed=spec["eval_seed"] + int(a))
+        for a, b in zip(bounds, bounds[1:])
+    ]
+
+
+def merge_oracle_chunks(runs: Sequence[PolicyRun], eval_seed: int) -> list[PolicyRun]:
+    """One run per env and reference policy: chunks joined, episode ``i`` renumbered to ``seed - eval_seed``."""
+    import dataclasses
+
+    merged: dict[tuple[str, str], PolicyRun] = {}
+    out: list[PolicyRun] = []
+    for run in runs:
+        if run.kind != "reference":
+            out.append(run)
+            continue
+        episodes = [dataclasses.replace(ep, episode=ep.seed - eval_seed) for ep in run.episodes]
+        limits = [dataclasses.replace(lim, episode=lim.seed - eval_seed) for lim in run.limits]
+        key = (run.env_id, run.policy)
+        if key in merged:
+            merged[key].episodes += episodes
+            merged[key].limits += limits
+        else:
+            merged[key] = dataclasses.replace(run, episodes=episodes, limits=limits)
+            out.append(merged[key])
+    for run in merged.values():
+        run.episodes.sort(key=lambda ep: ep.episode)
+        run.limits.sort(key=lambda lim: lim.episode)
+    return out
+
+
+def _finish(runs: list[PolicyRun], eval_seed: int) -> tuple[list[PolicyRun], list[dict[str, Any]]]:
+    return split_learned(merge_oracle_chunks(runs, eval_seed))
 
 
 def split_learned(
@@ -214,9 +256,11 @@ def compare_pretrained(
         That of :func:`~fts_gym.training.compare.write_results`, plus ``"did_not_learn"``
         (:func:`split_learned`) and ``"learners"`` (the learner kinds).
     """
+    import functools
+
     from fts_gym.training.compare import run_comparison
 
     plan = plan_pretrained(envs, episodes, jobs, out, root, eval_seed, command)
-    result = run_comparison(plan, log, keep=split_learned)
+    result = run_comparison(plan, log, keep=functools.partial(_finish, eval_seed=eval_seed))
     result["learners"] = plan.learners
     return result
