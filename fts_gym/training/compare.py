@@ -26,7 +26,8 @@ Outputs in ``out``: ``comparison.csv`` (one row per env x policy x episode),
 references and PPO side by side, with the ratio to the physical limit),
 ``limits.csv`` (the minimum-time bracket of every episode's start,
 :mod:`fts_gym.evaluation.limits`), ``time_to_goal.png``, ``learning_curves.png``
-and ``time_to_limit.png``.
+(with each checkpoint's deterministic success, :mod:`fts_gym.training.checkpoint_eval`),
+``time_to_limit.png`` and ``time_vs_safety.png`` (:mod:`fts_gym.figures_comparison`).
 """
 
 from __future__ import annotations
