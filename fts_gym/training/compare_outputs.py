@@ -121,4 +121,4 @@ def write_results(
 def _dropped_note(dropped: Sequence[dict[str, Any]] | None) -> str:
     from fts_gym.training.compare_pretrained import did_not_learn_note
 
-    return did_not_learn_note(dropped or [])
+    return "" if dropped is None else did_not_learn_note(dropped)

@@ -209,11 +209,16 @@ def split_learned(
 
 
 def did_not_learn_note(dropped: Sequence[dict[str, Any]], threshold: float = LEARNED_SUCCESS) -> str:
-    """The Markdown note listing the policies left out of the tables (empty when there are none)."""
+    """The closing Markdown section of ``compare --pretrained``: what the learned rows are, and who did not learn."""
+    text = (
+        "\n## Committed policies\n\nThe learned rows are the weights-only policies committed in "
+        "`fts_gym/data/policies` (exported from finished training runs by `fts-gym export`), evaluated without "
+        "training; the wall time above is evaluation only.\n"
+    )
     if not dropped:
-        return ""
+        return text + f"\nEvery one of them reached {100 * threshold:.0f}% success on these episodes.\n"
     items = ", ".join(f"{d['env_id']} {d['policy']} ({100 * d['success_rate']:.0f}%)" for d in dropped)
-    return (
+    return text + (
         f"\n## Did not learn\n\nBelow {100 * threshold:.0f}% success on these episodes, so not shown as learned "
         f"baselines (left out of the tables and the across-seed statistics): {items}.\n"
     )
