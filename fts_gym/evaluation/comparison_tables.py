@@ -343,12 +343,12 @@ def comparison_markdown(
     for env_id, per_policy in summaries.items():
         lines += _env_section(env_id, per_policy, runs, eval_seed, limits)
     lines += [
-        "Plots: `time_to_goal.png` (distributions over the paired episodes), `learning_curves.png` "
-        "(mean return and end-of-episode success of the training episodes of each learner seed, i.e. of the "
-        "stochastic policy while it learns, beside the deterministic success of each saved checkpoint on 20 "
-        "episodes disjoint from these, with the expert's level as a dashed line; absent when no learner was "
-        "trained in this run), `time_vs_safety.png` (per policy and seed, median time to goal against the "
-        "violation rate, or the median minimum clearance on ObstacleReaching).",
+        "Plots: `time_to_goal.png` (distributions over the paired episodes), `time_vs_safety.png` (per policy and "
+        "seed, median time to goal against the violation rate, or the median minimum clearance on ObstacleReaching), "
+        "`learning_curves.png` (absent when no learner was trained in this run: mean return and end-of-episode "
+        "success of the training episodes of each learner seed, i.e. of the stochastic policy while it learns, beside "
+        "the success of each saved checkpoint on 20 episodes disjoint from these, with the expert's deterministic "
+        "level as a dashed line; the tables above are for the deterministic policies).",
         *(
             ["", "`time_to_limit.png`: per env, each policy's per-episode time to goal / lower bound."]
             if limits
