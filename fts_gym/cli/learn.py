@@ -174,7 +174,7 @@ def _add_compare(sub: Any) -> None:
             "Jobs run in parallel over --jobs local processes, or as Ray tasks with --backend ray. An interrupted comparison (Ctrl-C, a kill) is resumed "
             "by running the same command again: finished runs are reused, interrupted ones resume from their newest "
             "checkpoint, and comparison.json says which. SB3 .zip models in --models are loaded without unpickling their serialized entries. "
-            "--pretrained evaluates the committed weights-only policies instead of training (a few minutes). Needs the 'train' and 'plot' extras."
+            "--pretrained evaluates the committed weights-only policies instead of training (a few minutes; needs only the 'plot' extra). Training needs the 'train' and 'plot' extras."
         ),
     )
     p.add_argument(
