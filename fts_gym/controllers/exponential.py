@@ -216,7 +216,7 @@ def make_exponential_expert(env: Any, name: str, overrides: dict[str, Any], tune
     overrides : dict
         Gains overriding the defaults (names of :data:`EXPONENTIAL_GAIN_NAMES`).
     tuned : bool
-        Start from the tuned exponential gains (``baselines/tuned_gains.json``) instead of the defaults.
+        Start from the tuned exponential gains (``fts_gym/data/tuned_gains.json``) instead of the defaults.
 
     Raises
     ------

@@ -51,7 +51,7 @@ REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle")
 def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> list[str]:
     """The expert and the reference policies (:data:`REFERENCE_POLICIES`) of ``env_id``.
 
-    ``expert_tuned`` where ``baselines/tuned_gains.json`` has a record; ``exponential``
+    ``expert_tuned`` where ``fts_gym/data/tuned_gains.json`` has a record; ``exponential``
     for every env (each finite-time expert has one); ``oracle`` where
     :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking).
     """
@@ -70,7 +70,7 @@ def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None)
 def reference_expert(env: Any, env_id: str, policy: str) -> Any:
     """The controller of ``policy`` (``"expert"``, ``"expert_tuned"`` or ``"exponential"``) built on ``env``.
 
-    ``"exponential"`` takes the tuned exponential gains where ``baselines/tuned_gains.json``
+    ``"exponential"`` takes the tuned exponential gains where ``fts_gym/data/tuned_gains.json``
     has them (the record's ``exponential`` entry) and the defaults otherwise (the LQR's ``Q = I, R = I``).
 
     Raises

@@ -9,8 +9,6 @@ that makes the specs and the result files: :mod:`fts_gym.training.compare`.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -45,6 +43,8 @@ class PolicyRun:
     reused: bool = False
     #: The oracle's minimum-time brackets (:class:`~fts_gym.evaluation.limits.EpisodeLimit`), one per episode.
     limits: list[Any] = field(default_factory=list)
+    #: Deterministic success of each saved checkpoint (:func:`~fts_gym.training.checkpoint_eval.checkpoint_success_curve`).
+    eval_curve: list[dict[str, Any]] = field(default_factory=list)
 
 
 def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
@@ -53,8 +53,9 @@ def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, A
     A finished run is reused only when it was trained with exactly these
     hyperparameters and this budget.
     """
-    digest = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    return Path(models) / f"{total}steps-{digest}"
+    from fts_gym.training.export import hyperparams_digest
+
+    return Path(models) / f"{total}steps-{hyperparams_digest(raw)[:8]}"
 
 
 def _spec_learner(spec: dict[str, Any]) -> Learner:
@@ -121,6 +122,9 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
         env.close()
     run = PolicyRun(env_id, name, learner.name, episodes, seed, steps, curve, wall, str(run_dir))
     run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
+    from fts_gym.training.checkpoint_eval import checkpoint_success_curve
+
+    run.eval_curve = checkpoint_success_curve(run_dir)
     return run
 
 
