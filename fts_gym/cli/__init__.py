@@ -55,9 +55,9 @@ from fts_gym.cli.learn import _compare_command as _compare_command
 from fts_gym.cli.learn import _run_compare as _run_compare
 from fts_gym.cli.learn import _run_train as _run_train
 from fts_gym.cli.learn import _runner_options as _runner_options
+from fts_gym.cli.pretrained import _add_export as _add_export
 from fts_gym.cli.robustness import _add_robustness as _add_robustness
 from fts_gym.cli.robustness import _run_robustness as _run_robustness
-from fts_gym.cli.pretrained import _add_export as _add_export
 from fts_gym.cli.tools import _add_bench as _add_bench
 from fts_gym.cli.tools import _add_tune_expert as _add_tune_expert
 from fts_gym.cli.tools import _run_bench as _run_bench

@@ -212,7 +212,7 @@ def plan_comparison(
     requested = algos is not None
     one_file = hyperparams_path is not None and not Path(hyperparams_path).is_dir()  # one algo's (PPO's) file
     learners = _learners(
-        algos if requested else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
+        algos if algos is not None else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
         safety_filter,
         hyperparams_path,
     )
