@@ -220,6 +220,10 @@ def test_default_learners_run_where_their_file_has_an_entry(tmp_path: Path) -> N
         (OBSTACLE, "ppo_lagrangian", False),
     }
     assert sorted(plan.skipped) == [(LINEAR, "ppo_lagrangian"), (OBSTACLE, "sac")]
+    from fts_gym.training.compare_outputs import _skipped_note
+
+    note = _skipped_note(plan.skipped)
+    assert "**sac**: ObstacleReaching-v0" in note and "**ppo_lagrangian**: LinearSystem-v0" in note
     # Asked for explicitly, a learner without an entry is an error naming the file's entries.
     with pytest.raises(ValueError, match="no hyperparameters for"):
         plan_comparison(

@@ -359,6 +359,7 @@ def run_comparison(
         command=plan.command,
         log=log,
         dropped=dropped if keep is not None else None,
+        skipped=plan.skipped,
     )
     result["did_not_learn"] = dropped
     return result

@@ -45,11 +45,14 @@ def write_results(
     backend: str = "local",
     address: str | None = None,
     dropped: Sequence[dict[str, Any]] | None = None,
+    skipped: Sequence[tuple[str, str]] = (),
 ) -> dict[str, Any]:
     """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
 
     ``dropped`` (policies left out as not learned, see :func:`run_comparison`) is recorded
-    as ``"did_not_learn"`` in comparison.json and listed at the end of comparison.md.
+    as ``"did_not_learn"`` in comparison.json and listed at the end of comparison.md;
+    ``skipped`` (``(env_id, learner)`` pairs of the default learners with no hyperparameter
+    entry, :attr:`ComparePlan.skipped`) as ``"skipped_learners"`` and a note there too.
 
     The runs are put in table order first (per env: the expert, the references in the
     order of :data:`REFERENCE_POLICIES`, the expert behind the safety filter, then the
@@ -82,6 +85,7 @@ def write_results(
                     "eval_seed": eval_seed,
                     "command": command,
                     **({} if dropped is None else {"did_not_learn": list(dropped)}),
+                    "skipped_learners": [{"env_id": e, "learner": x} for e, x in skipped],
                     "training": [
                         {
                             "env_id": r.env_id,
@@ -103,6 +107,7 @@ def write_results(
         atomic_write_text(
             out / "comparison.md",
             comparison_markdown(runs, summaries, wall_time, seeds, episodes, eval_seed, command, limits)
+            + _skipped_note(skipped)
             + _dropped_note(dropped),
         ),
     ]
@@ -122,3 +127,21 @@ def _dropped_note(dropped: Sequence[dict[str, Any]] | None) -> str:
     from fts_gym.training.compare_pretrained import did_not_learn_note
 
     return "" if dropped is None else did_not_learn_note(dropped)
+
+
+def _skipped_note(skipped: Sequence[tuple[str, str]]) -> str:
+    """A comparison.md section naming the default learners that have no hyperparameter entry for an env."""
+    if not skipped:
+        return ""
+    from fts_gym._text import short_name
+
+    by_learner: dict[str, list[str]] = {}
+    for env_id, learner in skipped:
+        by_learner.setdefault(learner, []).append(short_name(env_id))
+    lines = [f"- **{learner}**: {', '.join(envs)}" for learner, envs in by_learner.items()]
+    return (
+        "\n## Learners left out\n\n"
+        "These learners have no entry for these envs in their hyperparameter file "
+        "(`train/hyperparams/<algo>.yml`: no settled tuning, or no cost to constrain), so the comparison "
+        "did not train them there:\n\n" + "\n".join(lines) + "\n"
+    )
