@@ -243,29 +243,23 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             next_state, k_next = splice(next_state, k_next)
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
+        # e / error_scale + e / (e + goal_tolerance) + effort_weight * effort (a + b == b + a in IEEE 754),
+        # with augmented assignments, which run in place on arrays.
+        tracking_penalty = error / (error + self._goal_tolerance)
+        tracking_penalty += error if self.error_scale == 1.0 else error / self.error_scale  # e / 1 == e
         effort = squared_norm(clipped)
-        tracking_penalty = (
-            error / self.error_scale + error / (error + self._goal_tolerance) + self.effort_weight * effort
-        )
+        effort *= self.effort_weight
+        tracking_penalty += effort
         if violation is None:  # no safety constraint: cost 0, never terminates
             # 0.0 and False shaped as error, on either back end, without a call (error >= 0, finite).
             cost, collision = 0.0 * error, error < 0.0
-            reward = -dt * tracking_penalty
+            tracking_penalty *= -dt
+            reward = tracking_penalty
         else:
             cost, hit = ops.indicators(violation, collision)
             reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
-        return (
-            next_state,
-            obs,
-            t_next,
-            u,
-            saturated,
-            error,
-            error <= self._goal_tolerance,
-            cost,
-            reward,
-            collision,
-        )
+        success = error <= self._goal_tolerance
+        return next_state, obs, t_next, u, saturated, error, success, cost, reward, collision
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
@@ -335,9 +329,11 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         front ends draw identical episodes.
         """
         k = len(streams)
+        params: list[dict[str, list[float]]] = []
+        if initial_states is None and not self.randomizes_task:  # every row sampled (an autoreset)
+            return self._augment(self._sample_initial_states(streams)), params
         if initial_states is None:
             initial_states = [None] * k
-        params: list[dict[str, list[float]]] = []
         if self.randomizes_task:
             starts = np.empty((k, self.state_dim))
             for i, (rng, given) in enumerate(zip(streams.generators(), initial_states)):

@@ -127,8 +127,10 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
         rx, ry, vx, vy, ax, ay = self._reference_at(k, ops)
         ex, ey = state[0] - rx, state[1] - ry
+        squared = ex * ex
+        squared += ey * ey  # in place on arrays
         obs = [ex, ey, state[3], state[4], vx, vy, ax, ay]
-        return obs, ops.sqrt(ex * ex + ey * ey), None, None  # no safety constraint
+        return obs, ops.sqrt_owned(squared), None, None  # no safety constraint
 
     def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
         rx, ry = self._reference_at(0, SCALAR)[:2]

@@ -375,12 +375,11 @@ class FiniteTimeVectorEnv(VectorEnv):
             "error_norm": error,
             "is_success": success,
             "cost": cost,
-            "action_physical": np.array(u).T,
+            "action_physical": np.asarray(u).T,  # a fresh block from clip_scale, or a list of rows
             "saturated": saturated,
         }
-        mask = np.ones(n, dtype=bool)
-        for key in _MASK_KEYS:
-            infos[key] = mask.copy()
+        masks = np.ones((len(_MASK_KEYS) + 1, n), dtype=bool)  # a row per key (the last for "diverged")
+        infos.update(zip(_MASK_KEYS, masks))
         reward = np.asarray(reward, dtype=np.float64)
         terminated = np.asarray(terminated, dtype=bool)
 
@@ -393,7 +392,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         if error.max() > DIVERGENCE_LIMIT:  # an open loop running away: end it while values are finite
             diverged = error > DIVERGENCE_LIMIT
             truncated = truncated | diverged
-            infos["diverged"], infos["_diverged"] = diverged, mask.copy()
+            infos["diverged"], infos["_diverged"] = diverged, masks[-1]
         done = terminated | truncated
         any_done = bool(done.any())
         if self.autoreset_mode is AutoresetMode.SAME_STEP and any_done:

@@ -44,6 +44,7 @@ class ScalarOps:
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
+    sqrt_owned = sqrt  # see ArrayOps.sqrt_owned
 
     @staticmethod
     def sinc(z: float) -> float:
@@ -110,6 +111,11 @@ class ArrayOps:
     sqrt = staticmethod(np.sqrt)
 
     @staticmethod
+    def sqrt_owned(v: np.ndarray) -> np.ndarray:
+        """``sqrt(v)`` written over ``v``, a temporary the caller owns (one allocation fewer)."""
+        return np.sqrt(v, out=v)
+
+    @staticmethod
     def sinc(z: np.ndarray) -> np.ndarray:
         """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
         return ArrayOps.sinc_given_sin(z, np.sin(z))
@@ -125,7 +131,7 @@ class ArrayOps:
     @staticmethod
     def cos_given_sin(z: np.ndarray, sin_z: np.ndarray) -> np.ndarray:
         """``cos(z)`` from ``sin(z)`` where that is accurate (``|z| < pi/4``), else ``cos(z)``."""
-        out = np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        out = ArrayOps.cos_given_small_sin(sin_z)
         wide = ~((z > -QUARTER_TURN) & (z < QUARTER_TURN))
         if wide.any():
             out[wide] = np.cos(z[wide])
@@ -134,22 +140,28 @@ class ArrayOps:
     @staticmethod
     def cos_given_small_sin(sin_z: np.ndarray) -> np.ndarray:
         """``cos(z)`` from ``sin(z)`` for ``z`` known in advance to satisfy ``|z| < pi/4`` (no range test)."""
-        return np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        out = 1.0 - sin_z  # then in place: the same operations as sqrt((1 - s)(1 + s)), one allocation
+        out *= 1.0 + sin_z
+        return np.sqrt(out, out=out)
 
     @staticmethod
     def clip_scale(
         values: list[np.ndarray] | np.ndarray, scale: tuple[float, ...]
-    ) -> tuple[Any, list[np.ndarray], np.ndarray]:
+    ) -> tuple[Any, Any, np.ndarray]:
         """Clip each component to [-1, 1] and multiply by its scale: ``(clipped, scaled, where clipping changed any)``.
 
         ``values`` may be a list of rows or one 2-D array (a row per component),
-        which clips and compares in one ufunc call each instead of one per component.
+        which clips and compares in one ufunc call each instead of one per component;
+        then ``clipped`` and ``scaled`` are 2-D arrays too (a row per component).
         """
         if isinstance(values, np.ndarray):
-            block = values.clip(
-                -1.0, 1.0
-            )  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
-            return block, [c * s for c, s in zip(block, scale)], (block != values).any(axis=0)
+            # One pass, the same values as minimum(maximum(.)); the method has the least overhead.
+            block = values.clip(-1.0, 1.0)
+            scaled = np.empty_like(block)  # one block, so that the caller can report it without a copy
+            for row, c, s in zip(scaled, block, scale):
+                np.multiply(c, s, out=row)
+            changed = block != values
+            return block, scaled, (changed[0] | changed[1] if len(changed) == 2 else changed.any(axis=0))
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
@@ -208,11 +220,12 @@ def subtract_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
 
 def dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
     """``sum_i a_i b_i``, accumulated left to right (not BLAS: the same bits for any batch size)."""
+    total = a[0] * b[0]  # a fresh value, so each += below runs in place on arrays
     if len(a) == 2:
-        return a[0] * b[0] + a[1] * b[1]
-    total = a[0] * b[0]
+        total += a[1] * b[1]
+        return total
     for x, y in zip(a[1:], b[1:], strict=True):
-        total = total + x * y
+        total += x * y
     return total
 
 
@@ -222,14 +235,15 @@ def squared_norm(components: Sequence[Any]) -> Any:
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
     layout) keeps single and vector envs bitwise identical.
     """
+    total = components[0] * components[0]  # a fresh value, so each += below runs in place on arrays
     if len(components) == 2:
-        return components[0] * components[0] + components[1] * components[1]
-    total = components[0] * components[0]
+        total += components[1] * components[1]
+        return total
     for c in components[1:]:
-        total = total + c * c
+        total += c * c
     return total
 
 
 def norm(components: Sequence[Any], ops: Any) -> Any:
     """Euclidean norm of a vector given by its components."""
-    return ops.sqrt(squared_norm(components))
+    return ops.sqrt_owned(squared_norm(components))

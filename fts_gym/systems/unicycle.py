@@ -53,17 +53,26 @@ def unicycle_step(
     list
         ``[x, y, theta, cos(theta), sin(theta)]`` after ``dt``.
     """
+    # Each augmented assignment below updates a temporary that the line before created, so on
+    # arrays it runs in place (a third fewer allocations) and on floats it is the plain operation;
+    # the operations and their order are those of the formulas above (a + b == b + a in IEEE 754).
     turn = omega * dt
     half_turn = 0.5 * turn  # exact (a power of two), so equal to (0.5 omega) dt
     sin_h = ops.sin(half_turn)
     cos_h = ops.cos_given_small_sin(sin_h) if small_turn else ops.cos_given_sin(half_turn, sin_h)
-    cos_mid = cos_theta * cos_h - sin_theta * sin_h
-    sin_mid = sin_theta * cos_h + cos_theta * sin_h
-    chord = u * dt * ops.sinc_given_sin(half_turn, sin_h)
-    return [
-        x + chord * cos_mid,
-        y + chord * sin_mid,
-        theta + turn,
-        cos_mid * cos_h - sin_mid * sin_h,
-        sin_mid * cos_h + cos_mid * sin_h,
-    ]
+    cos_mid = cos_theta * cos_h
+    cos_mid -= sin_theta * sin_h
+    sin_mid = sin_theta * cos_h
+    sin_mid += cos_theta * sin_h
+    chord = u * dt
+    chord *= ops.sinc_given_sin(half_turn, sin_h)
+    x_next = chord * cos_mid
+    x_next += x
+    y_next = chord * sin_mid
+    y_next += y
+    cos_next = cos_mid * cos_h
+    cos_next -= sin_mid * sin_h
+    sin_mid *= cos_h  # sin_mid is not needed after this line
+    sin_mid += cos_mid * sin_h
+    turn += theta  # turn's last use: now the next heading, theta + turn
+    return [x_next, y_next, turn, cos_next, sin_mid]
