@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import sub
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ import numpy as np
 from fts_gym._validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
-from fts_gym.systems import SCALAR, LinearZOH, canonical_form, norm
+from fts_gym.systems import SCALAR, LinearZOH, canonical_form, squared_norm
 
 DEFAULT_A = np.array([[0.0, 1.0], [2.0, -1.0]])
 DEFAULT_B = np.array([[1.0, 0.0], [0.5, 1.0]])
@@ -33,9 +34,8 @@ class _LinearPlantEnv(FiniteTimeEnv):
         return self._zoh.step(state, u)
 
     def _measure(self, state: list[Any], k: Any, ops: Any) -> tuple[list[Any], Any, Any, Any]:
-        error = [x - r for x, r in zip(state, self._target_c)]
-        distance = norm(error, ops)
-        return error, distance, None, None  # no safety constraint
+        error = list(map(sub, state, self._target_c))  # x - r per component (map: the cheapest loop)
+        return error, ops.sqrt_owned(squared_norm(error)), None, None  # the norm; no safety constraint
 
     def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
         # U(-s, s) as s (2 U(0, 1) - 1): Generator.random is the draw a vector env batches.

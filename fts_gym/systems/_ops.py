@@ -74,12 +74,13 @@ class ScalarOps:
 
         One and two components (every default env) are unrolled: this runs once per single-env step.
         """
-        if len(values) == 2:
+        m = len(values)
+        if m == 2:
             a, b = values
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
             cb = -1.0 if b < -1.0 else (1.0 if b > 1.0 else b)
             return [ca, cb], [ca * scale[0], cb * scale[1]], ca != a or cb != b
-        if len(values) == 1:
+        if m == 1:
             a = values[0]
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
             return [ca], [ca * scale[0]], ca != a
@@ -236,11 +237,12 @@ def squared_norm(components: Sequence[Any]) -> Any:
     layout) keeps single and vector envs bitwise identical.
     """
     total = components[0] * components[0]  # a fresh value, so each += below runs in place on arrays
-    if len(components) == 2:
+    n = len(components)
+    if n == 2:
         total += components[1] * components[1]
-        return total
-    for c in components[1:]:
-        total += c * c
+    elif n > 2:
+        for c in components[1:]:
+            total += c * c
     return total
 
 

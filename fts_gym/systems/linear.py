@@ -126,9 +126,9 @@ class LinearZOH:
         values = [*state, *control]
         out = []
         for c0, j0, rest in self._rows:
-            total = c0 * values[j0]
+            total = c0 * values[j0]  # a fresh value: each += runs in place on arrays
             for c, j in rest:
-                total = total + c * values[j]
+                total += c * values[j]
             out.append(total)
         return out
 
