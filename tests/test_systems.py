@@ -350,18 +350,22 @@ def test_built_in_reference_arguments_are_checked(build, match: str) -> None:
 
 @pytest.mark.parametrize("m", [1, 2, 3])
 def test_clip_scale_back_ends_agree(m: int) -> None:
-    """Clipping to [-1, 1], scaling and the saturation flag: the same on floats (unrolled for m <= 2) and arrays."""
+    """Clipping to [-1, 1], its squared norm, scaling and the saturation flag: the same on floats (unrolled for
+    m <= 2) and arrays."""
     rng = np.random.default_rng(m)
     block = rng.uniform(-1.5, 1.5, size=(m, 50))
     block[:, 0] = 0.5  # a row inside the box on every component: not saturated
     block[:, 1] = [-1.0] * m  # exactly on the bound: not saturated either
     scale = tuple(float(s) for s in rng.uniform(1.0, 5.0, size=m))
-    clipped_a, scaled_a, saturated_a = ARRAY.clip_scale(block, scale)
+    effort_a, scaled_a, saturated_a = ARRAY.clip_scale(block, scale)
     assert not saturated_a[0] and not saturated_a[1]
     assert saturated_a.any()
+    clipped = np.clip(block, -1.0, 1.0)
+    assert np.array_equal(effort_a, squared_norm(list(clipped)))
+    assert np.array_equal(scaled_a, clipped * np.array(scale)[:, None])
     for j in range(block.shape[1]):
-        clipped, scaled, saturated = SCALAR.clip_scale(block[:, j].tolist(), scale)
-        assert clipped == [float(c[j]) for c in clipped_a]
+        effort, scaled, saturated = SCALAR.clip_scale(block[:, j].tolist(), scale)
+        assert effort == float(effort_a[j])
         assert scaled == [float(s[j]) for s in scaled_a]
         assert saturated == bool(saturated_a[j]) == bool(np.any(np.abs(block[:, j]) > 1.0))
 

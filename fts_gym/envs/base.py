@@ -27,7 +27,7 @@ from fts_gym._validation import (
     reset_options,
 )
 from fts_gym.envs._streams import RandomBatch
-from fts_gym.systems import SCALAR, squared_norm
+from fts_gym.systems import SCALAR
 
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
 
@@ -235,7 +235,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         (``t_next`` is a float, and observation components that do not depend on
         the state may be floats, when ``step_index`` is an int).
         """
-        clipped, u, saturated = ops.clip_scale(action, self._scale)
+        effort, u, saturated = ops.clip_scale(action, self._scale)  # effort: ||clip(a)||^2
         dt = self._dt
         next_state = self._advance(state, step_index, u, ops)
         k_next = step_index + 1
@@ -247,7 +247,6 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         # with augmented assignments, which run in place on arrays.
         tracking_penalty = error / (error + self._goal_tolerance)
         tracking_penalty += error if self.error_scale == 1.0 else error / self.error_scale  # e / 1 == e
-        effort = squared_norm(clipped)
         effort *= self.effort_weight
         tracking_penalty += effort
         if violation is None:  # no safety constraint: cost 0, never terminates

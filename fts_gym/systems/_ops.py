@@ -69,9 +69,11 @@ class ScalarOps:
         return math.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
-    def clip_scale(values: list[float], scale: tuple[float, ...]) -> tuple[list[float], list[float], bool]:
-        """Clip each value to [-1, 1] and multiply by its scale: ``(clipped, scaled, whether clipping changed any)``.
+    def clip_scale(values: list[float], scale: tuple[float, ...]) -> tuple[float, list[float], bool]:
+        """Clip each value to [-1, 1] and multiply by its scale.
 
+        Returns ``(effort, scaled, whether clipping changed any)``, the effort being
+        :func:`squared_norm` of the clipped values (the reward's ``||a||^2``).
         One and two components (every default env) are unrolled: this runs once per single-env step.
         """
         m = len(values)
@@ -79,13 +81,13 @@ class ScalarOps:
             a, b = values
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
             cb = -1.0 if b < -1.0 else (1.0 if b > 1.0 else b)
-            return [ca, cb], [ca * scale[0], cb * scale[1]], ca != a or cb != b
+            return ca * ca + cb * cb, [ca * scale[0], cb * scale[1]], ca != a or cb != b
         if m == 1:
             a = values[0]
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
-            return [ca], [ca * scale[0]], ca != a
+            return ca * ca, [ca * scale[0]], ca != a
         clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
-        return clipped, [c * s for c, s in zip(clipped, scale)], clipped != values
+        return squared_norm(clipped), [c * s for c, s in zip(clipped, scale)], clipped != values
 
     @staticmethod
     def positive_part(v: float) -> float:
@@ -148,12 +150,12 @@ class ArrayOps:
     @staticmethod
     def clip_scale(
         values: list[np.ndarray] | np.ndarray, scale: tuple[float, ...]
-    ) -> tuple[Any, Any, np.ndarray]:
-        """Clip each component to [-1, 1] and multiply by its scale: ``(clipped, scaled, where clipping changed any)``.
+    ) -> tuple[np.ndarray, Any, np.ndarray]:
+        """Clip each component to [-1, 1] and multiply by its scale: as :meth:`ScalarOps.clip_scale`.
 
         ``values`` may be a list of rows or one 2-D array (a row per component),
         which clips and compares in one ufunc call each instead of one per component;
-        then ``clipped`` and ``scaled`` are 2-D arrays too (a row per component).
+        then ``scaled`` is a 2-D array too (a row per component).
         """
         if isinstance(values, np.ndarray):
             # One pass, the same values as minimum(maximum(.)); the method has the least overhead.
@@ -162,12 +164,13 @@ class ArrayOps:
             for row, c, s in zip(scaled, block, scale):
                 np.multiply(c, s, out=row)
             changed = block != values
-            return block, scaled, (changed[0] | changed[1] if len(changed) == 2 else changed.any(axis=0))
+            saturated = changed[0] | changed[1] if len(changed) == 2 else changed.any(axis=0)
+            return squared_norm(block), scaled, saturated
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
             changed = changed | (c != v)
-        return clipped, [c * s for c, s in zip(clipped, scale)], changed
+        return squared_norm(clipped), [c * s for c, s in zip(clipped, scale)], changed
 
     @staticmethod
     def positive_part(v: np.ndarray) -> np.ndarray:
@@ -230,7 +233,7 @@ def dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
     return total
 
 
-def squared_norm(components: Sequence[Any]) -> Any:
+def squared_norm(components: Sequence[Any] | np.ndarray) -> Any:
     """Sum of squares of the components, accumulated left to right.
 
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
