@@ -256,7 +256,10 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             reward = tracking_penalty
         else:
             cost, hit = ops.indicators(violation, collision)
-            reward = -dt * (tracking_penalty + self.violation_weight * cost) - self.collision_penalty * hit
+            tracking_penalty += self.violation_weight * cost
+            tracking_penalty *= -dt
+            reward = tracking_penalty
+            reward -= self.collision_penalty * hit
         success = error <= self._goal_tolerance
         return next_state, obs, t_next, u, saturated, error, success, cost, reward, collision
 

@@ -24,6 +24,12 @@ method of the back end, so the shared transition (:meth:`fts_gym.envs.base.Finit
 never branches on which back end it runs on. The speed-motivated special
 cases live here, each once, with its reason: the planar (two-component)
 kernels below, and the unrolled clip of one or two action components.
+One more trick is shared by the physics modules: a temporary that a line has
+just created is updated with augmented assignments (``x += y``), which run in
+place on arrays and are the plain operation on floats. The operations and
+their order stay those of the formula (``a + b == b + a`` in IEEE 754), so the
+bits do not change; at ``num_envs = 4096`` a fresh array can cost about as much
+as the arithmetic filling it, so this is a large part of a vector step's speed.
 """
 
 from __future__ import annotations
@@ -209,9 +215,12 @@ def difference(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
 
 
 def add_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
-    """Components of ``x + s v`` (each ``x_i + s * v_i``)."""
+    """Components of ``x + s v`` (each ``x_i + s * v_i``; the planar case adds in place on arrays)."""
     if len(x) == 2:
-        return [x[0] + s * v[0], x[1] + s * v[1]]
+        first, second = s * v[0], s * v[1]
+        first += x[0]
+        second += x[1]
+        return [first, second]
     return [xi + s * vi for xi, vi in zip(x, v, strict=True)]
 
 

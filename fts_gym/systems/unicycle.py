@@ -68,11 +68,16 @@ def unicycle_step(
     chord *= ops.sinc_given_sin(half_turn, sin_h)
     x_next = chord * cos_mid
     x_next += x
-    y_next = chord * sin_mid
-    y_next += y
     cos_next = cos_mid * cos_h
     cos_next -= sin_mid * sin_h
-    sin_mid *= cos_h  # sin_mid is not needed after this line
-    sin_mid += cos_mid * sin_h
-    turn += theta  # turn's last use: now the next heading, theta + turn
-    return [x_next, y_next, turn, cos_next, sin_mid]
+    # The last use of each temporary below overwrites it (on arrays; floats are rebound).
+    y_next = chord
+    y_next *= sin_mid
+    y_next += y
+    sin_next = sin_mid
+    sin_next *= cos_h
+    cos_mid *= sin_h
+    sin_next += cos_mid
+    theta_next = turn
+    theta_next += theta
+    return [x_next, y_next, theta_next, cos_next, sin_next]
