@@ -24,6 +24,12 @@ method of the back end, so the shared transition (:meth:`fts_gym.envs.base.Finit
 never branches on which back end it runs on. The speed-motivated special
 cases live here, each once, with its reason: the planar (two-component)
 kernels below, and the unrolled clip of one or two action components.
+One more trick is shared by the physics modules: a temporary that a line has
+just created is updated with augmented assignments (``x += y``), which run in
+place on arrays and are the plain operation on floats. The operations and
+their order stay those of the formula (``a + b == b + a`` in IEEE 754), so the
+bits do not change; at ``num_envs = 4096`` a fresh array can cost about as much
+as the arithmetic filling it, so this is a large part of a vector step's speed.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ class ScalarOps:
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
+    sqrt_owned = sqrt  # see ArrayOps.sqrt_owned
 
     @staticmethod
     def sinc(z: float) -> float:
@@ -68,22 +75,25 @@ class ScalarOps:
         return math.sqrt((1.0 - sin_z) * (1.0 + sin_z))
 
     @staticmethod
-    def clip_scale(values: list[float], scale: tuple[float, ...]) -> tuple[list[float], list[float], bool]:
-        """Clip each value to [-1, 1] and multiply by its scale: ``(clipped, scaled, whether clipping changed any)``.
+    def clip_scale(values: list[float], scale: tuple[float, ...]) -> tuple[float, list[float], bool]:
+        """Clip each value to [-1, 1] and multiply by its scale.
 
+        Returns ``(effort, scaled, whether clipping changed any)``, the effort being
+        :func:`squared_norm` of the clipped values (the reward's ``||a||^2``).
         One and two components (every default env) are unrolled: this runs once per single-env step.
         """
-        if len(values) == 2:
+        m = len(values)
+        if m == 2:
             a, b = values
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
             cb = -1.0 if b < -1.0 else (1.0 if b > 1.0 else b)
-            return [ca, cb], [ca * scale[0], cb * scale[1]], ca != a or cb != b
-        if len(values) == 1:
+            return ca * ca + cb * cb, [ca * scale[0], cb * scale[1]], ca != a or cb != b
+        if m == 1:
             a = values[0]
             ca = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
-            return [ca], [ca * scale[0]], ca != a
+            return ca * ca, [ca * scale[0]], ca != a
         clipped = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in values]
-        return clipped, [c * s for c, s in zip(clipped, scale)], clipped != values
+        return squared_norm(clipped), [c * s for c, s in zip(clipped, scale)], clipped != values
 
     @staticmethod
     def positive_part(v: float) -> float:
@@ -110,6 +120,11 @@ class ArrayOps:
     sqrt = staticmethod(np.sqrt)
 
     @staticmethod
+    def sqrt_owned(v: np.ndarray) -> np.ndarray:
+        """``sqrt(v)`` written over ``v``, a temporary the caller owns (one allocation fewer)."""
+        return np.sqrt(v, out=v)
+
+    @staticmethod
     def sinc(z: np.ndarray) -> np.ndarray:
         """Unnormalized sinc, ``sin(z) / z`` with the limit 1 at 0."""
         return ArrayOps.sinc_given_sin(z, np.sin(z))
@@ -125,7 +140,7 @@ class ArrayOps:
     @staticmethod
     def cos_given_sin(z: np.ndarray, sin_z: np.ndarray) -> np.ndarray:
         """``cos(z)`` from ``sin(z)`` where that is accurate (``|z| < pi/4``), else ``cos(z)``."""
-        out = np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        out = ArrayOps.cos_given_small_sin(sin_z)
         wide = ~((z > -QUARTER_TURN) & (z < QUARTER_TURN))
         if wide.any():
             out[wide] = np.cos(z[wide])
@@ -134,27 +149,34 @@ class ArrayOps:
     @staticmethod
     def cos_given_small_sin(sin_z: np.ndarray) -> np.ndarray:
         """``cos(z)`` from ``sin(z)`` for ``z`` known in advance to satisfy ``|z| < pi/4`` (no range test)."""
-        return np.sqrt((1.0 - sin_z) * (1.0 + sin_z))
+        out = 1.0 - sin_z  # then in place: the same operations as sqrt((1 - s)(1 + s)), one allocation
+        out *= 1.0 + sin_z
+        return np.sqrt(out, out=out)
 
     @staticmethod
     def clip_scale(
         values: list[np.ndarray] | np.ndarray, scale: tuple[float, ...]
-    ) -> tuple[Any, list[np.ndarray], np.ndarray]:
-        """Clip each component to [-1, 1] and multiply by its scale: ``(clipped, scaled, where clipping changed any)``.
+    ) -> tuple[np.ndarray, Any, np.ndarray]:
+        """Clip each component to [-1, 1] and multiply by its scale: as :meth:`ScalarOps.clip_scale`.
 
         ``values`` may be a list of rows or one 2-D array (a row per component),
-        which clips and compares in one ufunc call each instead of one per component.
+        which clips and compares in one ufunc call each instead of one per component;
+        then ``scaled`` is a 2-D array too (a row per component).
         """
         if isinstance(values, np.ndarray):
-            block = values.clip(
-                -1.0, 1.0
-            )  # one pass, the same values as minimum(maximum(.)); the method has the least overhead
-            return block, [c * s for c, s in zip(block, scale)], (block != values).any(axis=0)
+            # One pass, the same values as minimum(maximum(.)); the method has the least overhead.
+            block = values.clip(-1.0, 1.0)
+            scaled = np.empty_like(block)  # one block, so that the caller can report it without a copy
+            for row, c, s in zip(scaled, block, scale):
+                np.multiply(c, s, out=row)
+            changed = block != values
+            saturated = changed[0] | changed[1] if len(changed) == 2 else changed.any(axis=0)
+            return squared_norm(block), scaled, saturated
         clipped = [np.minimum(np.maximum(v, -1.0), 1.0) for v in values]
         changed = clipped[0] != values[0]
         for c, v in zip(clipped[1:], values[1:]):
             changed = changed | (c != v)
-        return clipped, [c * s for c, s in zip(clipped, scale)], changed
+        return squared_norm(clipped), [c * s for c, s in zip(clipped, scale)], changed
 
     @staticmethod
     def positive_part(v: np.ndarray) -> np.ndarray:
@@ -193,9 +215,12 @@ def difference(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
 
 
 def add_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
-    """Components of ``x + s v`` (each ``x_i + s * v_i``)."""
+    """Components of ``x + s v`` (each ``x_i + s * v_i``; the planar case adds in place on arrays)."""
     if len(x) == 2:
-        return [x[0] + s * v[0], x[1] + s * v[1]]
+        first, second = s * v[0], s * v[1]
+        first += x[0]
+        second += x[1]
+        return [first, second]
     return [xi + s * vi for xi, vi in zip(x, v, strict=True)]
 
 
@@ -208,28 +233,31 @@ def subtract_scaled(x: Sequence[Any], s: Any, v: Sequence[Any]) -> list[Any]:
 
 def dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
     """``sum_i a_i b_i``, accumulated left to right (not BLAS: the same bits for any batch size)."""
+    total = a[0] * b[0]  # a fresh value, so each += below runs in place on arrays
     if len(a) == 2:
-        return a[0] * b[0] + a[1] * b[1]
-    total = a[0] * b[0]
+        total += a[1] * b[1]
+        return total
     for x, y in zip(a[1:], b[1:], strict=True):
-        total = total + x * y
+        total += x * y
     return total
 
 
-def squared_norm(components: Sequence[Any]) -> Any:
+def squared_norm(components: Sequence[Any] | np.ndarray) -> Any:
     """Sum of squares of the components, accumulated left to right.
 
     A fixed order (not ``np.sum``, whose pairwise summation depends on the array
     layout) keeps single and vector envs bitwise identical.
     """
-    if len(components) == 2:
-        return components[0] * components[0] + components[1] * components[1]
-    total = components[0] * components[0]
-    for c in components[1:]:
-        total = total + c * c
+    total = components[0] * components[0]  # a fresh value, so each += below runs in place on arrays
+    n = len(components)
+    if n == 2:
+        total += components[1] * components[1]
+    elif n > 2:
+        for c in components[1:]:
+            total += c * c
     return total
 
 
 def norm(components: Sequence[Any], ops: Any) -> Any:
     """Euclidean norm of a vector given by its components."""
-    return ops.sqrt(squared_norm(components))
+    return ops.sqrt_owned(squared_norm(components))

@@ -53,17 +53,31 @@ def unicycle_step(
     list
         ``[x, y, theta, cos(theta), sin(theta)]`` after ``dt``.
     """
+    # Each augmented assignment below updates a temporary that the line before created, so on
+    # arrays it runs in place (a third fewer allocations) and on floats it is the plain operation;
+    # the operations and their order are those of the formulas above (a + b == b + a in IEEE 754).
     turn = omega * dt
     half_turn = 0.5 * turn  # exact (a power of two), so equal to (0.5 omega) dt
     sin_h = ops.sin(half_turn)
     cos_h = ops.cos_given_small_sin(sin_h) if small_turn else ops.cos_given_sin(half_turn, sin_h)
-    cos_mid = cos_theta * cos_h - sin_theta * sin_h
-    sin_mid = sin_theta * cos_h + cos_theta * sin_h
-    chord = u * dt * ops.sinc_given_sin(half_turn, sin_h)
-    return [
-        x + chord * cos_mid,
-        y + chord * sin_mid,
-        theta + turn,
-        cos_mid * cos_h - sin_mid * sin_h,
-        sin_mid * cos_h + cos_mid * sin_h,
-    ]
+    cos_mid = cos_theta * cos_h
+    cos_mid -= sin_theta * sin_h
+    sin_mid = sin_theta * cos_h
+    sin_mid += cos_theta * sin_h
+    chord = u * dt
+    chord *= ops.sinc_given_sin(half_turn, sin_h)
+    x_next = chord * cos_mid
+    x_next += x
+    cos_next = cos_mid * cos_h
+    cos_next -= sin_mid * sin_h
+    # The last use of each temporary below overwrites it (on arrays; floats are rebound).
+    y_next = chord
+    y_next *= sin_mid
+    y_next += y
+    sin_next = sin_mid
+    sin_next *= cos_h
+    cos_mid *= sin_h
+    sin_next += cos_mid
+    theta_next = turn
+    theta_next += theta
+    return [x_next, y_next, theta_next, cos_next, sin_next]
