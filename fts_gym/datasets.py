@@ -46,10 +46,13 @@ Minari is imported inside the functions (``pip install fts_gym[data]``).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -76,6 +79,58 @@ def dataset_id_for(env_id: str, name: str = "expert", version: int = 0) -> str:
     return f"fts_gym/{env_name}/{name}-v{int(version)}"
 
 
+@contextlib.contextmanager
+def datasets_root(path: str | os.PathLike[str] | None) -> Iterator[None]:
+    """Within the block, Minari reads and writes datasets under ``path`` (``MINARI_DATASETS_PATH``; ``None``: unchanged)."""
+    if path is None:
+        yield
+        return
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(path).resolve())
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | None = None) -> Any:
+    """A Minari dataset from its id (under ``root`` or ``MINARI_DATASETS_PATH``) or from its directory.
+
+    Parameters
+    ----------
+    spec : str or path-like
+        A local Minari id such as ``"fts_gym/NIntegrator/expert-v0"``, or the dataset's own
+        directory (the one holding ``data/``), e.g. ``train/datasets/fts_gym/NIntegrator/expert-v0``.
+    root : path-like, optional
+        Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``).
+
+    Returns
+    -------
+    minari.MinariDataset
+
+    Raises
+    ------
+    ValueError
+        Neither a dataset directory nor a local dataset id.
+    """
+    import minari
+
+    path = Path(spec)
+    if (path / "data").is_dir():
+        return minari.MinariDataset(str(path / "data"))
+    with datasets_root(root):
+        if str(spec) in minari.list_local_datasets():
+            return minari.load_dataset(str(spec))
+        where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
+    raise ValueError(
+        f"dataset {str(spec)!r} is neither a Minari dataset directory (with data/) nor a local dataset id "
+        f"under {where!r} (create one with 'fts-gym collect ENV_ID --episodes N')"
+    )
+
+
 def resolve_gains(env_id: str, gains: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
     """``(source, gains)`` for :func:`fts_gym.make_expert`: the paper's defaults, tuned ones or a mapping.
 
@@ -94,12 +149,9 @@ def resolve_gains(env_id: str, gains: str | Mapping[str, Any]) -> tuple[str, dic
         return "paper", {}
     if gains == "tuned":
         try:
-            from fts_gym.tuning import load_tuned_gains  # type: ignore[import-not-found,unused-ignore]
-        except ImportError:
-            raise ValueError(
-                "gains='tuned': tuned gains not available (fts_gym.tuning.load_tuned_gains is missing); "
-                "use gains='paper'"
-            ) from None
+            from fts_gym.tuned_gains import load_tuned_gains
+        except ImportError:  # pragma: no cover - part of the package
+            raise ValueError("gains='tuned': fts_gym.tuned_gains is missing; use gains='paper'") from None
         return "tuned", dict(load_tuned_gains(env_id))
     raise ValueError(f"gains must be one of {GAIN_SOURCES} or a mapping of gains, got {gains!r}")
 
@@ -190,6 +242,7 @@ def collect_expert_dataset(
     env_kwargs: Mapping[str, Any] | None = None,
     overwrite: bool = False,
     description: str | None = None,
+    root: str | os.PathLike[str] | None = None,
 ) -> Any:
     """Record expert episodes into a local Minari dataset (module docstring: what is recorded).
 
@@ -203,7 +256,7 @@ def collect_expert_dataset(
         First reset seed.
     gains : {"paper", "tuned"} or mapping
         The expert's gains: the defaults of :func:`fts_gym.make_expert`, the tuned ones
-        (:func:`fts_gym.tuning.load_tuned_gains`), or explicit gains.
+        (:func:`fts_gym.tuned_gains.load_tuned_gains`), or explicit gains.
     noise : float, optional
         Standard deviation of the Gaussian perturbation of the executed action
         (normalized units; DART-style: the label stays the clean expert action).
@@ -217,6 +270,9 @@ def collect_expert_dataset(
         Delete an existing local dataset with the same id first.
     description : str, optional
         Dataset description (a default one names the env, expert and noise).
+    root : path-like, optional
+        Minari's datasets root to write under (default: ``MINARI_DATASETS_PATH``, else
+        ``~/.minari/datasets``); the dataset is ``root/<dataset_id>``.
 
     Returns
     -------
@@ -229,7 +285,6 @@ def collect_expert_dataset(
         Unknown env id, bad counts, seeds or noise, unavailable tuned gains, or an
         existing dataset id without ``overwrite``.
     """
-    import minari
 
     import fts_gym
 
@@ -238,10 +293,43 @@ def collect_expert_dataset(
     std = _check_args(n_episodes, seed, noise, noise_seed)
     dataset_id = dataset_id if dataset_id is not None else dataset_id_for(env_id)
     source, expert_gains = resolve_gains(env_id, gains)
+    with datasets_root(root):
+        return _write_dataset(
+            env_id,
+            n_episodes,
+            seed,
+            std,
+            noise_seed,
+            dataset_id,
+            source,
+            expert_gains,
+            env_kwargs,
+            overwrite,
+            description,
+        )
+
+
+def _write_dataset(
+    env_id: str,
+    n_episodes: int,
+    seed: int,
+    std: float,
+    noise_seed: int | None,
+    dataset_id: str,
+    source: str,
+    expert_gains: dict[str, Any],
+    env_kwargs: Mapping[str, Any] | None,
+    overwrite: bool,
+    description: str | None,
+) -> Any:
+    import minari
+
+    import fts_gym
+
     if dataset_id in minari.list_local_datasets():
         if not overwrite:
             raise ValueError(
-                f"dataset_id {dataset_id!r} already exists locally; pass overwrite=True or choose another id"
+                f"dataset_id {dataset_id!r} already exists locally; pass overwrite=True (fts-gym collect --overwrite) or choose another id"
             )
         minari.delete_dataset(dataset_id)
     env = gym.make(env_id, **dict(env_kwargs or {}))
@@ -329,7 +417,7 @@ class Transitions:
 
 
 def load_transitions(dataset: Any) -> Transitions:
-    """Flatten a Minari dataset (object or id) into :class:`Transitions`.
+    """Flatten a Minari dataset (object, id or directory: :func:`open_dataset`) into :class:`Transitions`.
 
     The label is ``infos["expert_action"]`` when the dataset has it (datasets of
     :func:`collect_expert_dataset`), the recorded action otherwise.
@@ -339,10 +427,8 @@ def load_transitions(dataset: Any) -> Transitions:
     ValueError
         The dataset has no episodes or non-flat (``Box``) observations or actions.
     """
-    import minari
-
-    if isinstance(dataset, str):
-        dataset = minari.load_dataset(dataset)
+    if isinstance(dataset, (str, os.PathLike)):
+        dataset = open_dataset(dataset)
     obs, labels, actions, rewards, nxt, ends, term, last = [], [], [], [], [], [], [], []
     total = 0
     for episode in dataset.iterate_episodes():

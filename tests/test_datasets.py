@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
@@ -100,27 +99,86 @@ def test_existing_id_and_bad_arguments(datasets_path):
         collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="best", overwrite=True)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("fts_gym.tuning") is not None, reason="fts_gym.tuning exists")
-def test_tuned_gains_missing_is_a_clear_error(datasets_path):
-    with pytest.raises(ValueError, match="tuned gains not available"):
-        collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="tuned")
-
-
 def test_discounted_returns():
     rewards = np.array([1.0, 2.0, 3.0, -1.0, 4.0])
     got = discounted_returns(rewards, np.array([3, 5]), 0.5)
     assert np.allclose(got, [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3, -1 + 0.5 * 4, 4], rtol=0, atol=0)
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("fts_gym.tuning") is None, reason="fts_gym.tuning not merged yet"
-)
 def test_tuned_gains_are_recorded(datasets_path):
-    from fts_gym.tuning import load_tuned_gains
+    from fts_gym.tuned_gains import load_tuned_gains
 
     dataset = collect_expert_dataset("fts_gym/LinearSystem-v0", 1, gains="tuned")
     meta = dataset.storage.metadata
     assert meta["gains"] == "tuned"
-    assert meta["expert_gains"] == json.loads(
-        json.dumps(_json_value(load_tuned_gains("fts_gym/LinearSystem-v0")))
+    tuned = load_tuned_gains("fts_gym/LinearSystem-v0")
+    assert meta["expert_gains"] == json.loads(json.dumps(_json_value(tuned)))
+    expert = fts_gym.make_expert("fts_gym/LinearSystem-v0", gains="tuned")
+    episode = next(dataset.iterate_episodes())
+    assert np.array_equal(episode.infos[LABEL_KEY][0], expert.predict(episode.observations[0])[0])
+
+
+def test_cli_collect_then_minari_load_and_replay(tmp_path, monkeypatch, capsys):
+    """`fts-gym collect` writes a dataset minari.load_dataset reads; replaying its actions gives its obs and rewards."""
+    from fts_gym import cli
+
+    root = tmp_path / "datasets"
+    argv = ["collect", "ObstacleReaching-v0", "--episodes", "2", "--seed", "5", "--noise", "0.1"]
+    assert cli.main([*argv, "--out", str(root)]) == 0
+    assert "fts_gym/ObstacleReaching/expert-v0 (2 episodes, 600 steps)" in capsys.readouterr().out
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    dataset = minari.load_dataset("fts_gym/ObstacleReaching/expert-v0")
+    meta = dataset.storage.metadata
+    assert meta["env_id"] == "fts_gym/ObstacleReaching-v0" and meta["gains"] == "paper"
+    assert meta["episode_seeds"] == [5, 6] and meta["noise_std"] == 0.1 and meta["noise_seed"] == 5
+    assert meta["fts_gym_version"] == fts_gym.__version__
+    assert '"fts_gym/ObstacleReaching-v0"' in meta["env_spec"]
+    env = dataset.recover_environment()
+    for episode, seed in zip(dataset.iterate_episodes(), meta["episode_seeds"]):
+        obs, _ = env.reset(seed=seed)
+        observations, rewards = [obs], []
+        for action in episode.actions:
+            obs, reward, terminated, truncated, _ = env.step(action)
+            observations.append(obs)
+            rewards.append(reward)
+        assert np.array_equal(np.asarray(observations), episode.observations)
+        assert np.array_equal(np.asarray(rewards), episode.rewards)
+    env.close()
+    # the same command again refuses to overwrite (one line, exit 2); --overwrite replaces it
+    assert cli.main([*argv, "--out", str(root)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert (
+        cli.main(["collect", "ObstacleReaching-v0", "--episodes", "1", "--out", str(root), "--overwrite"])
+        == 0
     )
+    assert minari.load_dataset("fts_gym/ObstacleReaching/expert-v0").total_episodes == 1
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--episodes", "0"], "--episodes must be >= 1"),
+        (["--episodes", "2", "--noise", "-1"], "--noise must be finite and >= 0"),
+        (["--episodes", "2", "--noise", "x"], "--noise expects a number"),
+        (["--episodes", "2", "--seed", "-3"], "--seed must be >= 0"),
+    ],
+)
+def test_cli_collect_bad_arguments_exit_2(tmp_path, capsys, extra, message):
+    from fts_gym import cli
+
+    assert cli.main(["collect", "LinearSystem-v0", *extra, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_open_dataset_by_id_or_directory(tmp_path):
+    from fts_gym.datasets import open_dataset
+
+    collect_expert_dataset("fts_gym/LinearSystem-v0", 2, root=tmp_path)
+    by_id = open_dataset("fts_gym/LinearSystem/expert-v0", root=tmp_path)
+    by_dir = open_dataset(tmp_path / "fts_gym" / "LinearSystem" / "expert-v0")
+    assert by_id.total_steps == by_dir.total_steps == 200
+    np.testing.assert_array_equal(load_transitions(by_dir).labels, load_transitions(by_id).labels)
+    with pytest.raises(ValueError, match="neither a Minari dataset directory"):
+        open_dataset("fts_gym/LinearSystem/other-v0", root=tmp_path)

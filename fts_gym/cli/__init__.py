@@ -3,7 +3,8 @@
 The CLI does parsing and dispatch only; the work lives in the library. The
 subcommands are grouped by job: :mod:`fts_gym.cli.evaluate` (``envs``,
 ``rollout``, ``baseline``, ``figures``), :mod:`fts_gym.cli.learn` (``train``,
-``compare``) and :mod:`fts_gym.cli.tools` (``bench``, ``tune-expert``), with the
+``compare``), :mod:`fts_gym.cli.data` (``collect``) and :mod:`fts_gym.cli.tools`
+(``bench``, ``tune-expert``), with the
 shared errors and option parsers in :mod:`fts_gym.cli._common`; the names other
 code imports from ``fts_gym.cli`` are re-exported here.
 
@@ -39,6 +40,8 @@ from fts_gym.cli._common import _horizon_option as _horizon_option
 from fts_gym.cli._common import _int_option as _int_option
 from fts_gym.cli._common import _progress_bar as _progress_bar
 from fts_gym.cli._common import _resolve_env_ids as _resolve_env_ids
+from fts_gym.cli.data import _add_collect as _add_collect
+from fts_gym.cli.data import _run_collect as _run_collect
 from fts_gym.cli.evaluate import _add_baseline as _add_baseline
 from fts_gym.cli.evaluate import _add_envs as _add_envs
 from fts_gym.cli.evaluate import _add_figures as _add_figures
@@ -81,6 +84,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_figures,
     _add_train,
     _add_compare,
+    _add_collect,
     _add_bench,
     _add_tune_expert,
 ]
