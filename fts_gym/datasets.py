@@ -103,7 +103,8 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
     ----------
     spec : str or path-like
         A local Minari id such as ``"fts_gym/NIntegrator/expert-v0"``, or the dataset's own
-        directory (the one holding ``data/``), e.g. ``train/datasets/fts_gym/NIntegrator/expert-v0``.
+        directory (the one holding ``data/``, or ``data/`` itself), e.g.
+        ``train/datasets/fts_gym/NIntegrator/expert-v0``.
     root : path-like, optional
         Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``).
 
@@ -121,6 +122,8 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
     path = Path(spec)
     if (path / "data").is_dir():
         return minari.MinariDataset(str(path / "data"))
+    if path.name == "data" and (path / "metadata.json").is_file():  # the data directory itself
+        return minari.MinariDataset(str(path))
     with datasets_root(root):
         if str(spec) in minari.list_local_datasets():
             return minari.load_dataset(str(spec))

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, user_errors
+from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, parse_json_object, user_errors
 
 
 # ---------------------------------------------------------------------- train
@@ -79,6 +79,22 @@ def _add_train(sub: Any) -> None:
         action="store_true",
         help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
     )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="bc:DATASET",
+        help="start PPO from the expert cloned on a Minari dataset (a local id such as "
+        "fts_gym/LinearSystem/expert-v0, or a dataset directory): the cloned actor, a critic pre-fitted on "
+        "the expert's returns, a small initial std and a decaying BC regularizer; the run goes to "
+        "OUT/<env>/ppo+bc/seed_<S> (needs the 'data' extra)",
+    )
+    p.add_argument(
+        "--init-options",
+        default=None,
+        metavar="JSON",
+        help="with --init: settings of the warm start as a JSON object, e.g. '{\"bc_coef\": 2.0}' "
+        "(keys: fts_gym.training.teacher_init.WarmStartSettings)",
+    )
     p.set_defaults(func=_run_train)
 
 
@@ -92,6 +108,11 @@ def _run_train(args: argparse.Namespace) -> int:
     seed = _int_option("--seed", args.seed, 0)
     every = (
         None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+    )
+    if args.init_options is not None and args.init is None:
+        raise UsageError("--init-options needs --init bc:DATASET")
+    init_options = (
+        None if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     )
     import torch
 
@@ -115,6 +136,8 @@ def _run_train(args: argparse.Namespace) -> int:
             vector=args.vector,
             progress_bar=not args.no_progress and sys.stderr.isatty(),
             safety_filter=args.safety_filter,
+            init=args.init,
+            init_options=init_options,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)

@@ -281,6 +281,7 @@ def behaviour_cloning(
     dagger_beta: float = 0.5,
     dagger_decay: float = 0.5,
     hyperparams_path: str | os.PathLike[str] | None = None,
+    entry: dict[str, Any] | None = None,
 ) -> BCResult:
     """Fit the env's PPO ``MlpPolicy`` to an expert dataset by clip-aware maximum likelihood (module docstring).
 
@@ -304,6 +305,9 @@ def behaviour_cloning(
         Round ``i`` (from 0) takes the expert's action with probability ``beta * decay**i``.
     hyperparams_path : path-like, optional
         The rl-zoo3 file with the env's PPO entry (default ``train/hyperparams/ppo.yml``).
+    entry : dict, optional
+        The env's raw PPO entry itself (as a run's ``config.json`` records it), instead of reading
+        ``hyperparams_path``.
 
     Returns
     -------
@@ -340,7 +344,8 @@ def behaviour_cloning(
     if env_id is None:
         raise ValueError("env_id is required: the dataset's metadata has no env_id")
     th.set_num_threads(1)
-    hp = interpret(raw_hyperparams(env_id, hyperparams_path), where=f"hyperparameters of {env_id}")
+    raw = dict(entry) if entry is not None else raw_hyperparams(env_id, hyperparams_path)
+    hp = interpret(raw, where=f"hyperparameters of {env_id}")
     norm = None
     if hp.normalize is not None:
         gamma = float(hp.algo_kwargs.get("gamma", 0.99))

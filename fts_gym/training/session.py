@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fts_gym._io import atomic_write_json
-from fts_gym.training.algorithms import algorithm
+from fts_gym.training.algorithms import _budget_class, algorithm
 from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
 from fts_gym.training.vecnorm import VecNormalizeStats
 
@@ -31,7 +31,12 @@ if TYPE_CHECKING:
 
 # ---------------------------------------------------------------------- 2. start or resume
 def _training_class(plan: RunPlan) -> Any:
-    """The plan's algorithm, with schedules that see the whole budget while ``learn`` runs one segment."""
+    """The plan's algorithm, with schedules that see the whole budget while ``learn`` runs one segment.
+
+    A warm-started run (``plan.init``) trains :class:`fts_gym.training.warm_start.PPOFromBC`.
+    """
+    if plan.init is not None:
+        return _budget_class("fts_gym.training.warm_start", "PPOFromBC")
     return algorithm(plan.algo).training_class()
 
 
@@ -101,6 +106,10 @@ def _quiet_logger(model: Any, plan: RunPlan) -> None:
 
 def _fresh_model(plan: RunPlan) -> Any:
     """Envs and PPO for step 0; any complaint about the env kwargs or hyperparameters is a ValueError."""
+    if plan.init is not None:
+        from fts_gym.training.teacher_init import warm_model
+
+        return warm_model(plan, _training_class(plan), lambda stats: _make_env(plan, plan.seed, stats))
     try:
         venv = _make_env(plan, plan.seed, None)
     except (ValueError, TypeError) as exc:
@@ -165,6 +174,8 @@ def model_from_checkpoint(plan: RunPlan, checkpoint: Checkpoint) -> Any:
     segment_seed = plan.seed + checkpoint.num_timesteps
     venv = _make_env(plan, segment_seed, stats)
     model = _training_class(plan).load(str(checkpoint.model_path), env=venv, device="cpu")
+    if plan.init is not None:  # the regularizer's samples are the dataset's, not saved with the model
+        model.set_teacher_data(plan.init.transitions.observations, plan.init.transitions.labels)
     if checkpoint.replay_buffer_path.is_file() and getattr(model, "replay_buffer", None) is not None:
         restore_replay_buffer(model.replay_buffer, checkpoint.replay_buffer_path)
     model.num_timesteps = checkpoint.num_timesteps
@@ -200,6 +211,8 @@ def start_or_resume(plan: RunPlan, log: Callable[[str], None] | None = None) -> 
         model = _fresh_model(plan)
         clear_for_fresh_start(plan.run_dir)
         plan.run_dir.mkdir(parents=True, exist_ok=True)
+        if getattr(model, "bc_result", None) is not None:  # a warm start: its starting point, for evaluation
+            model.bc_result.save(plan.run_dir / "bc")
         atomic_write_json(plan.run_dir / "config.json", dict(plan.base_state, hyperparams=plan.raw))
         say(
             f"{plan.env_id} seed {plan.seed}: training for {plan.total} steps ({plan.hp.n_envs} envs) into {plan.run_dir}"

@@ -55,6 +55,13 @@ from fts_gym.training.rundir import (
     run_dir_for,
     unverified_models,
 )
+from fts_gym.training.teacher_init import (
+    WARM_LEARNER,
+    TeacherInit,
+    check_init,
+    parse_init,
+    teacher_from_record,
+)
 from fts_gym.training.vecnorm import STATS_FILE
 
 __all__ = [
@@ -127,6 +134,7 @@ class RunPlan:
     start: Checkpoint | None
     progress_bar: bool = False
     safety_filter: bool = False
+    init: TeacherInit | None = None
 
     @property
     def learner(self) -> Learner:
@@ -145,6 +153,7 @@ class RunPlan:
             "vector": self.vector,
             "checkpoint_every": self.every,
             "safety_filter": self.safety_filter,
+            **({"init": self.init.record()} if self.init is not None else {}),
         }
 
     @property
@@ -226,6 +235,8 @@ def prepare(
     vector: bool = False,
     progress_bar: bool = False,
     safety_filter: bool = False,
+    init: str | None = None,
+    init_options: dict[str, Any] | None = None,
 ) -> RunPlan:
     """Check the arguments against the run directory and the hyperparameters; write nothing.
 
@@ -246,17 +257,30 @@ def prepare(
         raise TypeError(f"safety_filter must be a bool, got {safety_filter!r}")
     if safety_filter:
         check_filter_env(env_id, env_kwargs)
-    run_dir = run_dir_for(out, env_id, seed, Learner(algo, safety_filter).name)
+    if init is not None and (algo != "ppo" or safety_filter):
+        raise ValueError(
+            f"init applies to PPO without the safety filter, got init={init!r} with algo={algo!r}, "
+            f"safety_filter={safety_filter!r}"
+        )
+    if init is not None:
+        check_init(init, init_options)
+    learner = WARM_LEARNER if init is not None else Learner(algo, safety_filter).name
+    run_dir = run_dir_for(out, env_id, seed, learner)
     check_writable_dir(run_dir, "run directory")
     start = _starting_checkpoint(run_dir, resume)
     recorded: dict[str, Any] = {}
+    teacher = None
     if start is not None:
         recorded = _recorded_settings(run_dir, algo)
         raw, env_kwargs = recorded["hyperparams"], recorded.get("env_kwargs") or env_kwargs
         vector = bool(recorded.get("vector", vector))
+        if init is not None:
+            teacher = teacher_from_record(recorded.get("init"), env_id, init)
     else:
         raw = raw_hyperparams(env_id, hyperparams_path, algo)
         raw.update(hyperparams or {})
+        if init is not None:
+            teacher = parse_init(init, env_id, init_options)
     hp = interpret(raw, where=f"{algo} hyperparameters of {env_id}", algo=algo)
     requested = timesteps or (
         QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps)
@@ -284,6 +308,7 @@ def prepare(
         start,
         progress_bar,
         safety_filter,
+        teacher,
     )
 
 
@@ -322,6 +347,8 @@ def train(
     log: Callable[[str], None] | None = None,
     vector: bool = False,
     safety_filter: bool = False,
+    init: str | None = None,
+    init_options: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train (or resume training) a learner on ``env_id`` and save the model beside its VecNormalize statistics.
 
@@ -366,6 +393,12 @@ def train(
         physics and seeds per sub-env; a resumed run keeps its choice.
     safety_filter : bool
         Train behind the safety filter (ObstacleReaching only; a ValueError elsewhere).
+    init : str, optional
+        ``"bc:<dataset>"``: start PPO from the expert cloned on a Minari dataset (id or
+        directory), :mod:`fts_gym.training.teacher_init`; the run goes to
+        ``out/<env name>/ppo+bc/seed_<seed>``.
+    init_options : dict, optional
+        :class:`~fts_gym.training.teacher_init.WarmStartSettings` fields (a resumed run keeps its own).
 
     Returns
     -------
@@ -398,6 +431,8 @@ def train(
         vector=vector,
         progress_bar=progress_bar,
         safety_filter=safety_filter,
+        init=init,
+        init_options=init_options,
     )
     return train_planned(plan, say)
 

@@ -115,7 +115,7 @@ class PPOFromBC(PPO):
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "bc_observations", "bc_labels"]
+        return [*super()._excluded_save_params(), "bc_observations", "bc_labels", "bc_result"]
 
     def set_teacher_data(self, observations: np.ndarray, labels: np.ndarray) -> None:
         """Raw dataset observations ``(N, n)`` and the expert's labels ``(N, m)`` for the regularizer."""
@@ -287,6 +287,25 @@ def warm_start_ppo(
         bc_coef_min=bc_coef_min,
         **hp.algo_kwargs,
     )
+    return initialize_from_teacher(model, bc_result, data, seed, initial_std, value_epochs, value_rounds)
+
+
+def initialize_from_teacher(
+    model: PPOFromBC,
+    bc_result: BCResult,
+    data: Transitions,
+    seed: int,
+    initial_std: float = DEFAULT_INITIAL_STD,
+    value_epochs: int = 30,
+    value_rounds: int = 3,
+) -> PPOFromBC:
+    """Copy the BC policy into ``model``, set ``log_std``, hand it the teacher data and pre-fit its critic.
+
+    ``model`` is a freshly built :class:`PPOFromBC` (or a subclass, e.g. the budgeted class of
+    ``fts-gym train``) on envs normalized with ``bc_result.normalization`` where it has one; the
+    steps are those of the module docstring. Returns ``model``.
+    """
+    norm = bc_result.normalization
     model.policy.load_state_dict(bc_result.model.policy.state_dict())
     with th.no_grad():
         model.policy.log_std.fill_(math.log(float(initial_std)))
