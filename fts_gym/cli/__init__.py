@@ -3,7 +3,7 @@
 The CLI does parsing and dispatch only; the work lives in the library. The
 subcommands are grouped by job: :mod:`fts_gym.cli.evaluate` (``envs``,
 ``rollout``, ``baseline``, ``figures``), :mod:`fts_gym.cli.learn` (``train``,
-``compare``), :mod:`fts_gym.cli.data` (``collect``) and :mod:`fts_gym.cli.tools`
+``compare``), :mod:`fts_gym.cli.data` (``collect``, ``teachers``) and :mod:`fts_gym.cli.tools`
 (``bench``, ``tune-expert``), with the
 shared errors and option parsers in :mod:`fts_gym.cli._common`; the names other
 code imports from ``fts_gym.cli`` are re-exported here.
@@ -41,7 +41,9 @@ from fts_gym.cli._common import _int_option as _int_option
 from fts_gym.cli._common import _progress_bar as _progress_bar
 from fts_gym.cli._common import _resolve_env_ids as _resolve_env_ids
 from fts_gym.cli.data import _add_collect as _add_collect
+from fts_gym.cli.data import _add_teachers as _add_teachers
 from fts_gym.cli.data import _run_collect as _run_collect
+from fts_gym.cli.data import _run_teachers as _run_teachers
 from fts_gym.cli.evaluate import _add_baseline as _add_baseline
 from fts_gym.cli.evaluate import _add_envs as _add_envs
 from fts_gym.cli.evaluate import _add_figures as _add_figures
@@ -85,6 +87,7 @@ COMMANDS: list[Callable[[Any], None]] = [
     _add_train,
     _add_compare,
     _add_collect,
+    _add_teachers,
     _add_bench,
     _add_tune_expert,
 ]

@@ -104,3 +104,116 @@ def _run_collect(args: argparse.Namespace) -> int:
         f"{dataset.total_steps} steps) to {dataset.spec.data_path}"
     )
     return 0
+
+
+# ---------------------------------------------------------------------- teachers
+def _add_teachers(sub: Any) -> None:
+    p = sub.add_parser(
+        "teachers",
+        help="the experts as teachers: BC, DAgger, PPO from scratch and PPO from BC over seeds (train/results/teachers)",
+        description=(
+            "Per env and seed: behaviour cloning and DAgger on an expert dataset the command collects "
+            "deterministically, PPO from scratch (the finished runs of the comparison under --scratch-models, "
+            "evaluated at every checkpoint, not retrained) and PPO warm-started from BC (fts-gym train --init, "
+            "a tenth of the scratch budget, runs under OUT/models). Reports success, time to goal, safety, and "
+            "env steps and wall time until 90% deterministic success; writes teachers.md, .csv and .json into "
+            "--results. Needs the 'train' and 'data' extras."
+        ),
+    )
+    p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names")
+    p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
+    p.add_argument(
+        "--out", default="runs/teachers", metavar="DIR", help="datasets and warm runs (default runs/teachers)"
+    )
+    p.add_argument(
+        "--results",
+        default="train/results/teachers",
+        metavar="DIR",
+        help="result tables (default train/results/teachers)",
+    )
+    p.add_argument(
+        "--scratch-models",
+        default="train/models",
+        metavar="DIR",
+        help="the comparison's PPO runs (<budget>steps-<hash>/<env>/seed_S; read only; default train/models)",
+    )
+    p.add_argument(
+        "--dataset-episodes", default="50", metavar="N", help="expert episodes per dataset (default 50)"
+    )
+    p.add_argument("--episodes", default="100", metavar="N", help="final evaluation episodes (default 100)")
+    p.add_argument(
+        "--probe-episodes", default="50", metavar="N", help="episodes per checkpoint probe (default 50)"
+    )
+    p.add_argument(
+        "--init-options",
+        default=None,
+        metavar="JSON",
+        help="warm-start settings (fts-gym train --init-options)",
+    )
+    p.set_defaults(func=_run_teachers)
+
+
+def _teachers_command(args: argparse.Namespace) -> str:
+    parts = ["fts-gym teachers"]
+    if args.envs != ["all"]:
+        parts.append("--envs " + " ".join(args.envs))
+    defaults = {
+        "seeds": "0,1,2,3,4",
+        "out": "runs/teachers",
+        "results": "train/results/teachers",
+        "scratch_models": "train/models",
+        "dataset_episodes": "50",
+        "episodes": "100",
+        "probe_episodes": "50",
+        "init_options": None,
+    }
+    for name, default in defaults.items():
+        value = getattr(args, name)
+        if value != default:
+            parts.append(
+                f"--{name.replace('_', '-')} " + (f"'{value}'" if name == "init_options" else str(value))
+            )
+    return " ".join(parts)
+
+
+def _run_teachers(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from fts_gym.cli._common import parse_json_object
+    from fts_gym.cli.learn import _compare_envs, _compare_seeds
+
+    envs = _compare_envs(args.envs)
+    seeds = _compare_seeds(args.seeds)
+    counts = {
+        name: _int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
+        for name in ("dataset_episodes", "episodes", "probe_episodes")
+    }
+    options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
+    check_out_dir(args.out)
+    check_out_dir(args.results, "--results")
+    from fts_gym.training.teacher_init import check_init
+    from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
+    from fts_gym.training.teachers_report import write_study
+    from fts_gym.training.train import stderr_log
+
+    plan = StudyPlan(
+        envs,
+        seeds or [0, 1, 2, 3, 4],
+        Path(args.out),
+        Path(args.results),
+        Path(args.scratch_models),
+        init_options=options,
+        command=_teachers_command(args),
+        **counts,
+    )
+    with user_errors():
+        check_init("bc:dataset", options)
+        for env_id in plan.envs:
+            for seed in plan.seeds:
+                scratch_run_dir(plan, env_id, seed)
+    started = time.perf_counter()
+    records = run_study(plan, stderr_log)
+    paths = write_study(plan, records, time.perf_counter() - started)
+    print(f"wrote {paths['md']} ({(time.perf_counter() - started) / 60:.1f} min)")
+    return 0

@@ -62,6 +62,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -129,12 +130,16 @@ class BCResult:
     history : list of dict
         One entry per epoch: ``round`` (0 = the dataset, then DAgger rounds), ``epoch``,
         ``loss`` (mean negative log-likelihood per sample), ``samples``.
+    wall_time : float
+        Seconds the fit took (DAgger's rollouts included; for the clone of a warm start,
+        :func:`fts_gym.training.teacher_init.warm_model`, also the critic's pre-fit).
     """
 
     model: Any
     normalization: VecNormalizeStats | None
     env_id: str
     history: list[dict[str, float]] = field(default_factory=list)
+    wall_time: float = 0.0
 
     def vecnormalize(self) -> Any | None:
         """A frozen ``VecNormalize`` with the dataset's statistics over one env (``None`` without normalization)."""
@@ -167,7 +172,7 @@ class BCResult:
             atomic_write_bytes(path / STATS_FILE, self.normalization.to_bytes())
         else:
             (path / STATS_FILE).unlink(missing_ok=True)
-        atomic_write_json(path / META_FILE, {"env_id": self.env_id})
+        atomic_write_json(path / META_FILE, {"env_id": self.env_id, "wall_time": self.wall_time})
         atomic_write_json(path / "history.json", self.history)
         return path
 
@@ -189,7 +194,8 @@ class BCResult:
         meta = json.loads((path / META_FILE).read_text())
         norm = VecNormalizeStats.load(path / STATS_FILE) if (path / STATS_FILE).is_file() else None
         history = json.loads((path / "history.json").read_text()) if (path / "history.json").is_file() else []
-        return cls(PPO.load(str(path / "model.zip"), device="cpu"), norm, str(meta["env_id"]), history)
+        model = PPO.load(str(path / "model.zip"), device="cpu")
+        return cls(model, norm, str(meta["env_id"]), history, float(meta.get("wall_time", 0.0)))
 
 
 # ---------------------------------------------------------------------- fitting
@@ -343,6 +349,7 @@ def behaviour_cloning(
         dataset = load_transitions(dataset)
     if env_id is None:
         raise ValueError("env_id is required: the dataset's metadata has no env_id")
+    started = time.perf_counter()
     th.set_num_threads(1)
     raw = dict(entry) if entry is not None else raw_hyperparams(env_id, hyperparams_path)
     hp = interpret(raw, where=f"hyperparameters of {env_id}")
@@ -363,6 +370,7 @@ def behaviour_cloning(
         new_obs, new_labels = _dagger_rollouts(result, dagger_episodes, beta, 10_000 * (k + 1) + seed, rng)
         obs, labels = np.concatenate([obs, new_obs]), np.concatenate([labels, new_labels])
         _fit(result, obs, labels, epochs, batch_size, optimizer, rng, k + 1)
+    result.wall_time = time.perf_counter() - started
     return result
 
 

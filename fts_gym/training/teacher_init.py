@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,6 +199,7 @@ def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
 
     teacher: TeacherInit = plan.init
     s = teacher.settings
+    started = time.perf_counter()
     bc = behaviour_cloning(
         teacher.transitions,
         env_id=plan.env_id,
@@ -221,5 +223,6 @@ def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
     initialize_from_teacher(
         model, bc, teacher.transitions, plan.seed, s.initial_std, s.value_epochs, s.value_rounds
     )
+    bc.wall_time = time.perf_counter() - started  # the clone and the critic's pre-fit
     model.bc_result = bc
     return model
