@@ -23,7 +23,7 @@ def _record(method: str, probes: list[tuple[int, float, float]], env_steps: int 
     return Record(ENV, method, 0, [], env_steps, 0.0, probes)
 
 
-def test_steps_to_target_brackets_scratch_runs_and_not_the_clone() -> None:
+def test_steps_to_target_brackets_run_dirs_and_not_the_clone() -> None:
     scratch = _record("ppo", [(100, 0.2, 1.0), (200, 0.95, 2.0), (300, 0.5, 3.0)])
     assert scratch.steps_to_target() == (100, 200)
     assert scratch.wall_to_target() == 2.0 and scratch.min_after_target() == 0.5
@@ -87,7 +87,7 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     by = {r["method"]: r for r in rows}
     assert by["bc"]["env_steps"] == by["bc"]["dataset_steps"] == "300"
     assert int(by["dagger"]["env_steps"]) == 300 + 3 * 10 * 100  # 3 DAgger rounds of 10 episodes of 100 steps
-    assert by["ppo"]["env_steps"] == "640" and by["ppo"]["scratch_run"].endswith("seed_0")
+    assert by["ppo"]["env_steps"] == "640" and by["ppo"]["run_dir"].endswith("seed_0")
     assert int(by["ppo+bc"]["env_steps"]) == 300 + 2048  # a tenth of 640 steps: one default rollout (8 x 256)
     summary = json.loads((tmp_path / "results" / "teachers.json").read_text())["summary"][ENV]
     assert set(summary["methods"]) == {"bc", "dagger", "ppo", "ppo+bc"}

@@ -131,8 +131,7 @@ class BCResult:
         One entry per epoch: ``round`` (0 = the dataset, then DAgger rounds), ``epoch``,
         ``loss`` (mean negative log-likelihood per sample), ``samples``.
     wall_time : float
-        Seconds the fit took (DAgger's rollouts included; for the clone of a warm start,
-        :func:`fts_gym.training.teacher_init.warm_model`, also the critic's pre-fit).
+        Seconds the fit took (DAgger's rollouts included).
     """
 
     model: Any

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,8 +58,8 @@ class WarmStartSettings:
     bc_learning_rate: float = 1e-3
     dagger_rounds: int = 0
     initial_std: float = 0.1
-    bc_coef: float = 1.0
-    bc_decay: float = 0.9
+    bc_coef: float = 10.0
+    bc_decay: float = 0.97
     bc_coef_min: float = 1e-3
     value_epochs: int = 30
     value_rounds: int = 3
@@ -199,7 +198,6 @@ def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
 
     teacher: TeacherInit = plan.init
     s = teacher.settings
-    started = time.perf_counter()
     bc = behaviour_cloning(
         teacher.transitions,
         env_id=plan.env_id,
@@ -223,6 +221,5 @@ def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
     initialize_from_teacher(
         model, bc, teacher.transitions, plan.seed, s.initial_std, s.value_epochs, s.value_rounds
     )
-    bc.wall_time = time.perf_counter() - started  # the clone and the critic's pre-fit
     model.bc_result = bc
     return model

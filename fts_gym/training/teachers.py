@@ -71,7 +71,6 @@ class StudyPlan:
     dataset_episodes: int = 50
     episodes: int = 100
     probe_episodes: int = 50
-    bc_epochs: int = 50
     dagger_rounds: int = 3
     warm_fraction: float = 0.1
     init_options: dict[str, Any] = field(default_factory=dict)
@@ -90,7 +89,7 @@ class Record:
     wall_time: float
     probes: list[tuple[int, float, float]]  # (env steps, success rate, wall time) per checkpoint
     dataset_steps: int = 0
-    scratch_run: str = ""
+    run_dir: str = ""
 
     def steps_to_target(self) -> tuple[int | None, int | None]:
         """``(lower, upper]`` env steps at which the probe success first reached :data:`TARGET` (``None``: never).
@@ -163,32 +162,34 @@ def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, t
 
 # ---------------------------------------------------------------------- the learners
 def clone_record(
-    plan: StudyPlan, env_id: str, seed: int, dataset: tuple[Path, int, float], dagger: bool
+    plan: StudyPlan,
+    env_id: str,
+    seed: int,
+    dataset: tuple[Path, int, float],
+    dagger: bool,
+    result: Any = None,
 ) -> Record:
-    """BC (or DAgger) on the env's dataset with ``seed``."""
+    """BC (or DAgger) on the env's dataset with ``seed``; ``result``: that BC already fitted.
+
+    The study passes the clone a warm-started run starts from (its ``bc/``, the same
+    :func:`~fts_gym.training.bc.behaviour_cloning` call: same dataset, seed, epochs and PPO entry)
+    instead of fitting it twice.
+    """
     from fts_gym.training.bc import behaviour_cloning
+    from fts_gym.training.teacher_init import WarmStartSettings
 
     path, steps, collect_wall = dataset
-    rounds = plan.dagger_rounds if dagger else 0
-    started = time.perf_counter()
-    result = behaviour_cloning(
-        str(path), env_id=env_id, epochs=plan.bc_epochs, seed=seed, dagger_rounds=rounds
-    )
-    wall = collect_wall + time.perf_counter() - started
+    if result is None:
+        rounds = plan.dagger_rounds if dagger else 0
+        epochs = WarmStartSettings.from_mapping(plan.init_options).bc_epochs  # the warm start's
+        result = behaviour_cloning(str(path), env_id=env_id, epochs=epochs, seed=seed, dagger_rounds=rounds)
+    wall = collect_wall + result.wall_time
     samples = int(max(h["samples"] for h in result.history))  # dataset plus DAgger's visited states
     policy = result.predictor()
     rate = _probe(policy, env_id, plan.probe_episodes)
     method = "dagger" if dagger else "bc"
-    return Record(
-        env_id,
-        method,
-        seed,
-        _final(policy, env_id, plan.episodes),
-        samples,
-        wall,
-        [(samples, rate, wall)],
-        steps,
-    )
+    final = _final(policy, env_id, plan.episodes)
+    return Record(env_id, method, seed, final, samples, wall, [(samples, rate, wall)], steps)
 
 
 def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
@@ -270,15 +271,18 @@ def warm_record(
         log=log,
     )
     clone = BCResult.load(run / "bc")  # step 0: the clone PPO starts from
-    prepared = collect_wall + clone.wall_time  # collection, cloning and the critic's pre-fit
+    checkpoints = list_checkpoints(run)
+    policies = [_checkpoint_policy(c) for c in checkpoints]
+    # collection, cloning and the critic's pre-fit (recorded in the model), before PPO's first step
+    prepared = collect_wall + clone.wall_time + float(policies[0].model.value_prefit_time)
     probes = [(steps, _probe(clone.predictor(), env_id, plan.probe_episodes), prepared)]
     probes += [
         (
             steps + c.num_timesteps,
-            _probe(_checkpoint_policy(c), env_id, plan.probe_episodes),
+            _probe(p, env_id, plan.probe_episodes),
             prepared + float(c.state["wall_time"]),
         )
-        for c in list_checkpoints(run)
+        for c, p in zip(checkpoints, policies)
     ]
     episodes = _final(load_predictor(run), env_id, plan.episodes)
     return Record(
@@ -298,6 +302,8 @@ def run_study(plan: StudyPlan, log: Callable[[str], None] | None = None) -> list
     """Every learner on every env and seed (module docstring); the records in env, method, seed order."""
     import torch
 
+    from fts_gym.training.bc import BCResult
+
     torch.set_num_threads(1)
     say = log or (lambda message: None)
     for env_id in plan.envs:  # fail before any work if a scratch run is missing
@@ -308,10 +314,12 @@ def run_study(plan: StudyPlan, log: Callable[[str], None] | None = None) -> list
     for env_id in plan.envs:
         for seed in plan.seeds:
             started = time.perf_counter()
-            records.append(clone_record(plan, env_id, seed, datasets[env_id], dagger=False))
+            warm = warm_record(plan, env_id, seed, datasets[env_id], lambda m: None)
+            clone = BCResult.load(Path(warm.run_dir) / "bc")
+            records.append(clone_record(plan, env_id, seed, datasets[env_id], dagger=False, result=clone))
             records.append(clone_record(plan, env_id, seed, datasets[env_id], dagger=True))
             records.append(scratch_record(plan, env_id, seed))
-            records.append(warm_record(plan, env_id, seed, datasets[env_id], lambda m: None))
+            records.append(warm)
             say(f"{env_id} seed {seed}: 4 learners in {time.perf_counter() - started:.0f} s")
     order = {m: i for i, m in enumerate(METHODS)}
     return sorted(records, key=lambda r: (list(plan.envs).index(r.env_id), order[r.method], r.seed))

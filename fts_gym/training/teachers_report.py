@@ -42,7 +42,7 @@ CSV_FIELDS = (
     "wall_to_90",
     "min_success_after_90",
     "final_probe_success",
-    "scratch_run",
+    "run_dir",
 )
 
 
@@ -65,7 +65,7 @@ def record_row(r: Record) -> dict[str, Any]:
         "wall_to_90": "" if r.wall_to_target() is None else round(float(r.wall_to_target() or 0.0), 3),
         "min_success_after_90": "" if r.min_after_target() is None else r.min_after_target(),
         "final_probe_success": r.probes[-1][1] if r.probes else "",
-        "scratch_run": r.scratch_run,
+        "run_dir": r.run_dir,
     }
 
 
@@ -200,7 +200,6 @@ def write_study(plan: StudyPlan, records: Sequence[Record], wall_time: float) ->
                 "dataset_episodes": plan.dataset_episodes,
                 "episodes": plan.episodes,
                 "probe_episodes": plan.probe_episodes,
-                "bc_epochs": plan.bc_epochs,
                 "dagger_rounds": plan.dagger_rounds,
                 "warm_fraction": plan.warm_fraction,
                 "init_options": plan.init_options,

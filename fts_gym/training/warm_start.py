@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -112,6 +113,8 @@ class PPOFromBC(PPO):
         self.bc_labels: np.ndarray | None = None
         #: Mean squared error of the critic's pre-fit, last epoch (set by :func:`warm_start_ppo`).
         self.value_prefit_loss = math.nan
+        #: Seconds the critic's pre-fit took (set by :func:`initialize_from_teacher`; saved with the model).
+        self.value_prefit_time = math.nan
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
@@ -317,9 +320,11 @@ def initialize_from_teacher(
 
     gamma = float(model.gamma)
     inputs = normalize(data.observations)
+    started = time.perf_counter()
     for round_index in range(value_rounds):
         targets = value_targets(model, data, norm, gamma, normalize)
         model.value_prefit_loss = _fit_critic(
             model, inputs, targets, value_epochs, int(model.batch_size), 1e-3, seed + round_index
         )
+    model.value_prefit_time = time.perf_counter() - started
     return model
