@@ -213,7 +213,7 @@ def _run_teachers(args: argparse.Namespace) -> int:
             for seed in plan.seeds:
                 scratch_run_dir(plan, env_id, seed)
     started = time.perf_counter()
-    records = run_study(plan, stderr_log)
+    records = run_study(plan, stderr_log, lambda done: write_study(plan, done, time.perf_counter() - started))
     paths = write_study(plan, records, time.perf_counter() - started)
     print(f"wrote {paths['md']} ({(time.perf_counter() - started) / 60:.1f} min)")
     return 0

@@ -298,8 +298,16 @@ def warm_record(
     )
 
 
-def run_study(plan: StudyPlan, log: Callable[[str], None] | None = None) -> list[Record]:
-    """Every learner on every env and seed (module docstring); the records in env, method, seed order."""
+def run_study(
+    plan: StudyPlan,
+    log: Callable[[str], None] | None = None,
+    env_done: Callable[[list[Record]], object] | None = None,
+) -> list[Record]:
+    """Every learner on every env and seed (module docstring); the records in env, method, seed order.
+
+    ``env_done`` receives the records so far after each env (the CLI writes the tables then, so
+    an interrupted study keeps its finished envs).
+    """
     import torch
 
     from fts_gym.training.bc import BCResult
@@ -321,5 +329,11 @@ def run_study(plan: StudyPlan, log: Callable[[str], None] | None = None) -> list
             records.append(scratch_record(plan, env_id, seed))
             records.append(warm)
             say(f"{env_id} seed {seed}: 4 learners in {time.perf_counter() - started:.0f} s")
+        if env_done is not None:
+            env_done(_ordered(plan, records))
+    return _ordered(plan, records)
+
+
+def _ordered(plan: StudyPlan, records: list[Record]) -> list[Record]:
     order = {m: i for i, m in enumerate(METHODS)}
     return sorted(records, key=lambda r: (list(plan.envs).index(r.env_id), order[r.method], r.seed))
