@@ -261,3 +261,10 @@ def test_regularizer_keeps_the_policy_near_the_teacher(linear_bc, linear_dataset
         model.learn(4 * model.n_steps * model.n_envs)
         drift[coef] = float(np.abs(model.predict(obs, deterministic=True)[0] - teacher).mean())
     assert drift[10.0] < drift[0.0], drift
+
+
+def test_bc_reads_a_dataset_directory_given_relative_to_the_cwd(tmp_path, monkeypatch):
+    collect_expert_dataset(LINEAR, 1, root=tmp_path / "datasets")
+    monkeypatch.chdir(tmp_path)
+    result = behaviour_cloning("datasets/fts_gym/LinearSystem/expert-v0", epochs=1)
+    assert result.env_id == LINEAR and result.history[0]["samples"] == 100.0

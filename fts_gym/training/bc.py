@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.datasets import Transitions, load_transitions
+from fts_gym.datasets import Transitions, load_transitions, open_dataset
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
 
@@ -292,8 +292,9 @@ def behaviour_cloning(
 
     Parameters
     ----------
-    dataset : minari.MinariDataset, str or Transitions
-        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id), or its
+    dataset : minari.MinariDataset, str, path-like or Transitions
+        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id or directory,
+        :func:`fts_gym.datasets.open_dataset`), or its
         :class:`~fts_gym.datasets.Transitions` (then ``env_id`` is required).
     env_id : str, optional
         Default: the dataset's ``env_id`` metadata.
@@ -340,10 +341,8 @@ def behaviour_cloning(
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= upper):
             raise ValueError(f"{name} must be a number in [0, {upper}], got {value!r}")
     if not isinstance(dataset, Transitions):
-        if isinstance(dataset, str):
-            import minari
-
-            dataset = minari.load_dataset(dataset)
+        if isinstance(dataset, (str, os.PathLike)):
+            dataset = open_dataset(dataset)
         env_id = env_id or dataset.storage.metadata.get("env_id")
         dataset = load_transitions(dataset)
     if env_id is None:
