@@ -187,6 +187,8 @@ def test_dagger_aggregates_expert_labelled_rollouts(linear_dataset):
     samples = sorted({(h["round"], h["samples"]) for h in result.history})
     # 2000 dataset steps, then 3 episodes of 100 steps per round
     assert samples == [(0, 2000.0), (1, 2300.0), (2, 2600.0)]
+    short = behaviour_cloning(linear_dataset, epochs=2, dagger_rounds=2, dagger_episodes=1, dagger_epochs=1)
+    assert [h["round"] for h in short.history] == [0, 0, 1, 2]  # each refit: dagger_epochs epochs
 
 
 def test_bad_arguments(linear_dataset):

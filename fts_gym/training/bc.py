@@ -47,8 +47,8 @@ With ``dagger_rounds = K``, after the fit on the dataset each round rolls out th
 policy (at every step the expert's action with probability :math:`\beta_i = \beta_0
 \cdot \text{decay}^i`, else the learner's deterministic action), labels every visited
 observation with the expert's action (``make_expert(env).predict(obs)``), adds them to the
-training set and refits for ``epochs`` more epochs from the current weights (Ross et al.
-2011). The normalization statistics stay those of the original dataset.
+training set and refits for ``dagger_epochs`` (default ``epochs``) more epochs from the current
+weights (Ross et al. 2011). The normalization statistics stay those of the original dataset.
 
 Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``vecnormalize.npz`` (the
 statistics as plain arrays, the file format of a ``fts-gym train`` run; absent without
@@ -283,6 +283,7 @@ def behaviour_cloning(
     seed: int = 0,
     dagger_rounds: int = 0,
     dagger_episodes: int = 10,
+    dagger_epochs: int | None = None,
     dagger_beta: float = 0.5,
     dagger_decay: float = 0.5,
     hyperparams_path: str | os.PathLike[str] | None = None,
@@ -307,6 +308,8 @@ def behaviour_cloning(
         DAgger rounds after the fit (0 = plain behaviour cloning).
     dagger_episodes : int
         Episodes rolled out per round.
+    dagger_epochs : int, optional
+        Epochs of each round's refit (from the current weights); default ``epochs``.
     dagger_beta, dagger_decay : float
         Round ``i`` (from 0) takes the expert's action with probability ``beta * decay**i``.
     hyperparams_path : path-like, optional
@@ -333,6 +336,7 @@ def behaviour_cloning(
     batch_size = _check_count("batch_size", batch_size, 1)
     dagger_rounds = _check_count("dagger_rounds", dagger_rounds, 0)
     dagger_episodes = _check_count("dagger_episodes", dagger_episodes, 1)
+    refit = epochs if dagger_epochs is None else _check_count("dagger_epochs", dagger_epochs, 1)
     for name, value, upper in (
         ("learning_rate", learning_rate, math.inf),
         ("dagger_beta", dagger_beta, 1.0),
@@ -367,7 +371,7 @@ def behaviour_cloning(
         beta = dagger_beta * dagger_decay**k
         new_obs, new_labels = _dagger_rollouts(result, dagger_episodes, beta, 10_000 * (k + 1) + seed, rng)
         obs, labels = np.concatenate([obs, new_obs]), np.concatenate([labels, new_labels])
-        _fit(result, obs, labels, epochs, batch_size, optimizer, rng, k + 1)
+        _fit(result, obs, labels, refit, batch_size, optimizer, rng, k + 1)
     result.wall_time = time.perf_counter() - started
     return result
 

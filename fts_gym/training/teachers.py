@@ -5,7 +5,8 @@ For each env and training seed, :func:`run_study` measures four learners:
 ``bc``
     :func:`~fts_gym.training.bc.behaviour_cloning` of the env's expert dataset.
 ``dagger``
-    The same with ``dagger_rounds`` DAgger rounds (the expert relabels the learner's states).
+    The same with ``dagger_rounds`` DAgger rounds of 10 episodes (the expert relabels the
+    learner's states), each refitting ``dagger_epochs`` epochs from the current weights.
 ``ppo``
     PPO from scratch: the runs of the committed comparison (``fts-gym compare``, read only from
     ``scratch_models``), not retrained; each of their checkpoints is evaluated.
@@ -72,6 +73,7 @@ class StudyPlan:
     episodes: int = 100
     probe_episodes: int = 50
     dagger_rounds: int = 3
+    dagger_epochs: int = 10
     warm_fraction: float = 0.1
     init_options: dict[str, Any] = field(default_factory=dict)
     command: str = ""
@@ -182,7 +184,14 @@ def clone_record(
     if result is None:
         rounds = plan.dagger_rounds if dagger else 0
         epochs = WarmStartSettings.from_mapping(plan.init_options).bc_epochs  # the warm start's
-        result = behaviour_cloning(str(path), env_id=env_id, epochs=epochs, seed=seed, dagger_rounds=rounds)
+        result = behaviour_cloning(
+            str(path),
+            env_id=env_id,
+            epochs=epochs,
+            seed=seed,
+            dagger_rounds=rounds,
+            dagger_epochs=plan.dagger_epochs,
+        )
     wall = collect_wall + result.wall_time
     samples = int(max(h["samples"] for h in result.history))  # dataset plus DAgger's visited states
     policy = result.predictor()

@@ -201,6 +201,7 @@ def write_study(plan: StudyPlan, records: Sequence[Record], wall_time: float) ->
                 "episodes": plan.episodes,
                 "probe_episodes": plan.probe_episodes,
                 "dagger_rounds": plan.dagger_rounds,
+                "dagger_epochs": plan.dagger_epochs,
                 "warm_fraction": plan.warm_fraction,
                 "init_options": plan.init_options,
                 "target": TARGET,
