@@ -69,24 +69,36 @@ def record_row(r: Record) -> dict[str, Any]:
     }
 
 
-def _summary(records: Sequence[Record]) -> dict[str, Any]:
-    success = [[float(ep.success) for ep in r.episodes] for r in records]
-    ttg = [[ep.time_to_goal for ep in r.episodes] for r in records]
+def _median_or_nan(values: Sequence[float]) -> float:
+    return float(np.median(values)) if len(values) else math.nan
+
+
+def _reach_summary(records: Sequence[Record]) -> dict[str, Any]:
+    """Steps and wall time to 90% per seed, and their medians over the seeds that got there."""
     reached = [r.steps_to_target() for r in records]
     uppers = [u for _, u in reached if u is not None]
     walls = [w for w in (r.wall_to_target() for r in records) if w is not None]
     return {
-        "seeds": [r.seed for r in records],
-        "success": rate_summary([ep.success for r in records for ep in r.episodes]),
-        "success_iqm": stratified_iqm(success, np.mean),
-        "time_to_goal_iqm": stratified_iqm(ttg, np.nanmedian),
-        "violation": rate_summary([ep.cost > 0 for r in records for ep in r.episodes]),
         "seeds_reaching_90": len(uppers),
         "steps_to_90": [u for _, u in reached],
         "steps_to_90_lower": [lo for lo, _ in reached],
-        "steps_to_90_median": float(np.median(uppers)) if uppers else math.nan,
-        "wall_to_90_median": float(np.median(walls)) if walls else math.nan,
-        "env_steps_median": float(np.median([r.env_steps for r in records])),
+        "steps_to_90_median": _median_or_nan(uppers),
+        "wall_to_90_median": _median_or_nan(walls),
+        "env_steps_median": _median_or_nan([r.env_steps for r in records]),
+    }
+
+
+def _summary(records: Sequence[Record]) -> dict[str, Any]:
+    episodes = [ep for r in records for ep in r.episodes]
+    return {
+        "seeds": [r.seed for r in records],
+        "success": rate_summary([ep.success for ep in episodes]),
+        "success_iqm": stratified_iqm([[float(ep.success) for ep in r.episodes] for r in records], np.mean),
+        "time_to_goal_iqm": stratified_iqm(
+            [[ep.time_to_goal for ep in r.episodes] for r in records], np.nanmedian
+        ),
+        "violation": rate_summary([ep.cost > 0 for ep in episodes]),
+        **_reach_summary(records),
     }
 
 
