@@ -198,6 +198,30 @@ def _recorded_settings(run_dir: Path, algo: str) -> dict[str, Any]:
     return config
 
 
+def _learner_name(algo: str, safety_filter: bool, init: str | None, options: dict[str, Any] | None) -> str:
+    """The run's learner (its directory level): ``ppo+bc`` for a warm start (checked), else the algo's."""
+    if init is None:
+        return Learner(algo, safety_filter).name
+    if algo != "ppo" or safety_filter:
+        raise ValueError(
+            f"init applies to PPO without the safety filter, got init={init!r} with algo={algo!r}, "
+            f"safety_filter={safety_filter!r}"
+        )
+    check_init(init, options)
+    return WARM_LEARNER
+
+
+def _teacher(
+    env_id: str, init: str | None, options: dict[str, Any] | None, recorded: dict[str, Any] | None
+) -> TeacherInit | None:
+    """The warm start of a run: read from ``init`` (fresh) or from the resumed run's ``config.json``."""
+    if init is None:
+        return None
+    if recorded is not None:
+        return teacher_from_record(recorded.get("init"), env_id, init)
+    return parse_init(init, env_id, options)
+
+
 def _starting_checkpoint(run_dir: Path, resume: bool) -> Checkpoint | None:
     """The checkpoint to continue from (``None``: fresh start), or the reason the directory cannot be used."""
     start = newest_checkpoint(run_dir)
@@ -257,30 +281,19 @@ def prepare(
         raise TypeError(f"safety_filter must be a bool, got {safety_filter!r}")
     if safety_filter:
         check_filter_env(env_id, env_kwargs)
-    if init is not None and (algo != "ppo" or safety_filter):
-        raise ValueError(
-            f"init applies to PPO without the safety filter, got init={init!r} with algo={algo!r}, "
-            f"safety_filter={safety_filter!r}"
-        )
-    if init is not None:
-        check_init(init, init_options)
-    learner = WARM_LEARNER if init is not None else Learner(algo, safety_filter).name
+    learner = _learner_name(algo, safety_filter, init, init_options)
     run_dir = run_dir_for(out, env_id, seed, learner)
     check_writable_dir(run_dir, "run directory")
     start = _starting_checkpoint(run_dir, resume)
     recorded: dict[str, Any] = {}
-    teacher = None
     if start is not None:
         recorded = _recorded_settings(run_dir, algo)
         raw, env_kwargs = recorded["hyperparams"], recorded.get("env_kwargs") or env_kwargs
         vector = bool(recorded.get("vector", vector))
-        if init is not None:
-            teacher = teacher_from_record(recorded.get("init"), env_id, init)
     else:
         raw = raw_hyperparams(env_id, hyperparams_path, algo)
         raw.update(hyperparams or {})
-        if init is not None:
-            teacher = parse_init(init, env_id, init_options)
+    teacher = _teacher(env_id, init, init_options, recorded if start is not None else None)
     hp = interpret(raw, where=f"{algo} hyperparameters of {env_id}", algo=algo)
     requested = timesteps or (
         QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps)
