@@ -41,6 +41,9 @@ def test_tenth_check() -> None:
     assert tenth_check(_record("ppo+bc", [(150, 0.9, 0.0)]), scratch) == "bracket"  # <= 2000 / 10 only
     assert tenth_check(_record("ppo+bc", [(250, 0.9, 0.0)]), scratch) == "no"
     assert tenth_check(_record("ppo+bc", [(10, 0.5, 0.0)]), scratch) == "no"  # never reached
+    with_dataset = Record(ENV, "ppo+bc", 0, [], 0, 0.0, [(150, 0.9, 0.0)], dataset_steps=60)
+    assert tenth_check(with_dataset, scratch) == "bracket"
+    assert tenth_check(with_dataset, scratch, count_dataset=False) == "yes"  # 90 PPO steps <= 1000 / 10
     never = _record("ppo", [(1000, 0.0, 1.0)], env_steps=3000)
     assert (
         tenth_check(_record("ppo+bc", [(300, 0.9, 0.0)]), never) == "yes"
@@ -95,3 +98,14 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     assert "## LinearSystem-v0" in (tmp_path / "results" / "teachers.md").read_text()
     # a missing scratch run is a one-line error before any work
     assert cli.main([*argv[:4], "1", *argv[5:]]) == 2
+
+
+def test_dataset_episodes_option() -> None:
+    from fts_gym.cli import UsageError
+    from fts_gym.cli.data import _dataset_episodes
+
+    assert _dataset_episodes("50") == (50, {})
+    assert _dataset_episodes("50,ObstacleReaching-v0=100") == (50, {"fts_gym/ObstacleReaching-v0": 100})
+    for bad in ("50,ObstacleReaching-v0", "x", "50,Nope-v0=3", "50,LinearSystem-v0=0"):
+        with pytest.raises(UsageError):
+            _dataset_episodes(bad)

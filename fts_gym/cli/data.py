@@ -153,6 +153,19 @@ def _add_teachers(sub: Any) -> None:
     p.set_defaults(func=_run_teachers)
 
 
+def _dataset_episodes(text: str) -> tuple[int, dict[str, int]]:
+    """``--dataset-episodes``: ``N[,ENV=N...]`` -> ``(N, {env id: N})``."""
+    default, *rest = [part.strip() for part in text.split(",")]
+    per_env = {}
+    for part in rest:
+        name, sep, count = part.partition("=")
+        if not sep:
+            raise UsageError(f"--dataset-episodes expects N[,ENV=N...], got {text!r}")
+        (env_id,) = _resolve_env_ids(name)
+        per_env[env_id] = _int_option("--dataset-episodes", count, 1)
+    return _int_option("--dataset-episodes", default, 1), per_env
+
+
 def _teachers_command(args: argparse.Namespace) -> str:
     parts = ["fts-gym teachers"]
     if args.envs != ["all"]:
@@ -162,7 +175,7 @@ def _teachers_command(args: argparse.Namespace) -> str:
         "out": "runs/teachers",
         "results": "train/results/teachers",
         "scratch_models": "train/models",
-        "dataset_episodes": "50",
+        "dataset_episodes": "50,ObstacleReaching-v0=100",
         "episodes": "100",
         "probe_episodes": "50",
         "init_options": None,
@@ -187,8 +200,9 @@ def _run_teachers(args: argparse.Namespace) -> int:
     seeds = _compare_seeds(args.seeds)
     counts = {
         name: _int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
-        for name in ("dataset_episodes", "episodes", "probe_episodes")
+        for name in ("episodes", "probe_episodes")
     }
+    counts["dataset_episodes"], per_env = _dataset_episodes(args.dataset_episodes)
     options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     check_out_dir(args.out)
     check_out_dir(args.results, "--results")
@@ -205,6 +219,7 @@ def _run_teachers(args: argparse.Namespace) -> int:
         Path(args.scratch_models),
         init_options=options,
         command=_teachers_command(args),
+        dataset_episodes_for=per_env,
         **counts,
     )
     with user_errors():

@@ -70,6 +70,13 @@ class StudyPlan:
     results: Path = Path("train/results/teachers")
     scratch_models: Path = Path("train/models")
     dataset_episodes: int = 50
+    #: Per-env exceptions to ``dataset_episodes`` (ObstacleReaching: 50 episodes clone to 50% success).
+    dataset_episodes_for: dict[str, int] = field(default_factory=lambda: {"fts_gym/ObstacleReaching-v0": 100})
+
+    def episodes_of(self, env_id: str) -> int:
+        """Dataset episodes of ``env_id``."""
+        return int(self.dataset_episodes_for.get(env_id, self.dataset_episodes))
+
     episodes: int = 100
     probe_episodes: int = 50
     dagger_rounds: int = 3
@@ -152,12 +159,12 @@ def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, t
     for env_id in plan.envs:
         started = time.perf_counter()
         dataset = collect_expert_dataset(
-            env_id, plan.dataset_episodes, seed=DATASET_SEED, root=root, overwrite=True
+            env_id, plan.episodes_of(env_id), seed=DATASET_SEED, root=root, overwrite=True
         )
         wall = time.perf_counter() - started
         found[env_id] = (root / dataset_id_for(env_id), int(dataset.total_steps), wall)
         log(
-            f"{env_id}: dataset of {plan.dataset_episodes} episodes ({dataset.total_steps} steps) in {wall:.1f} s"
+            f"{env_id}: dataset of {plan.episodes_of(env_id)} episodes ({dataset.total_steps} steps) in {wall:.1f} s"
         )
     return found
 

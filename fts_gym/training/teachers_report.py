@@ -102,9 +102,11 @@ def _summary(records: Sequence[Record]) -> dict[str, Any]:
     }
 
 
-def tenth_check(warm: Record, scratch: Record) -> str:
-    """``yes``, ``bracket`` or ``no`` (module docstring)."""
+def tenth_check(warm: Record, scratch: Record, count_dataset: bool = True) -> str:
+    """``yes``, ``bracket`` or ``no`` (module docstring); ``count_dataset=False``: PPO's own steps only."""
     _, warm_steps = warm.steps_to_target()
+    if warm_steps is not None and not count_dataset:
+        warm_steps -= warm.dataset_steps
     lower, upper = scratch.steps_to_target()
     if warm_steps is None:
         return "no"
@@ -126,12 +128,14 @@ def summarize_study(records: Sequence[Record]) -> dict[str, Any]:
             if any(r.method == m for r in rows)
         }
         by_seed = {(r.method, r.seed): r for r in rows}
-        tenth = {
-            str(seed): tenth_check(by_seed[("ppo+bc", seed)], by_seed[("ppo", seed)])
+        pairs = [
+            (str(seed), by_seed[("ppo+bc", seed)], by_seed[("ppo", seed)])
             for seed in sorted({r.seed for r in rows})
             if ("ppo+bc", seed) in by_seed and ("ppo", seed) in by_seed
-        }
-        out[env_id] = {"methods": methods, "tenth": tenth}
+        ]
+        tenth = {seed: tenth_check(warm, scratch) for seed, warm, scratch in pairs}
+        tenth_ppo = {seed: tenth_check(warm, scratch, count_dataset=False) for seed, warm, scratch in pairs}
+        out[env_id] = {"methods": methods, "tenth": tenth, "tenth_ppo_steps_only": tenth_ppo}
     return out
 
 
@@ -154,6 +158,11 @@ def _steps(summary: dict[str, Any]) -> str:
     return "; ".join(cells)
 
 
+def _exceptions(plan: StudyPlan) -> str:
+    found = [f"{short_name(e)}: {n}" for e, n in plan.dataset_episodes_for.items() if e in plan.envs]
+    return ", ".join(found) if found else "no exceptions"
+
+
 def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -> str:
     """teachers.md: one table per env, then the tenth check."""
     lines = [
@@ -163,7 +172,7 @@ def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -
         f"final evaluation: {plan.episodes} deterministic episodes per seed on the comparison's seeds "
         f"(1_000_000 + i); steps to 90%: first checkpoint whose {plan.probe_episodes} deterministic probe "
         f"episodes (seeds 2_000_000 + i) reach {100 * TARGET:.0f}% success. Datasets: {plan.dataset_episodes} "
-        "expert episodes per env (reset seeds 0 + i, no noise), collected by the command itself. "
+        f"expert episodes per env ({_exceptions(plan)}; reset seeds 0 + i, no noise), collected by the command itself. "
         "PPO from scratch = the committed comparison's runs (train/models), evaluated, not retrained; "
         "its steps to 90% are brackets (previous checkpoint, checkpoint] at its ~10% checkpoint spacing. "
         "PPO from BC: fts-gym train --init bc:<dataset> for a tenth of the scratch budget, a checkpoint "
@@ -186,7 +195,13 @@ def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -
                 f"| {_steps(s)} | {s['wall_to_90_median']:.1f} | {s['env_steps_median']:.0f} |"
             )
         tenth = ", ".join(f"seed {k}: {v}" for k, v in entry["tenth"].items())
-        lines += ["", f"PPO from BC at 90% within a tenth of PPO from scratch's steps: {tenth}.", ""]
+        only = ", ".join(f"seed {k}: {v}" for k, v in entry["tenth_ppo_steps_only"].items())
+        lines += [
+            "",
+            f"PPO from BC at 90% within a tenth of PPO from scratch's steps, the dataset's steps counted: {tenth}; "
+            f"PPO's own steps only: {only}.",
+            "",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -209,7 +224,7 @@ def write_study(plan: StudyPlan, records: Sequence[Record], wall_time: float) ->
             "wall_time": wall_time,
             "settings": {
                 "seeds": list(plan.seeds),
-                "dataset_episodes": plan.dataset_episodes,
+                "dataset_episodes": {env: plan.episodes_of(env) for env in plan.envs},
                 "episodes": plan.episodes,
                 "probe_episodes": plan.probe_episodes,
                 "dagger_rounds": plan.dagger_rounds,
