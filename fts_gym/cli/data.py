@@ -138,7 +138,11 @@ def _add_teachers(sub: Any) -> None:
         help="the comparison's PPO runs (<budget>steps-<hash>/<env>/seed_S; read only; default train/models)",
     )
     p.add_argument(
-        "--dataset-episodes", default="50", metavar="N", help="expert episodes per dataset (default 50)"
+        "--dataset-episodes",
+        default="50,ObstacleReaching-v0=100",
+        metavar="SPEC",
+        help="expert episodes per dataset: N, then ENV=N exceptions, comma-separated (default "
+        "50,ObstacleReaching-v0=100: 50 ObstacleReaching episodes clone to 50%% success)",
     )
     p.add_argument("--episodes", default="100", metavar="N", help="final evaluation episodes (default 100)")
     p.add_argument(
