@@ -140,7 +140,7 @@ def resolve_gains(env_id: str, gains: str | Mapping[str, Any]) -> tuple[str, dic
     Raises
     ------
     ValueError
-        ``gains`` is an unknown string, or ``"tuned"`` while :mod:`fts_gym.tuning` is missing.
+        ``gains`` is an unknown string, or ``"tuned"`` without a tuned record for the env.
     TypeError
         ``gains`` is neither a string nor a mapping.
     """
