@@ -187,6 +187,8 @@ def test_dagger_aggregates_expert_labelled_rollouts(linear_dataset):
     samples = sorted({(h["round"], h["samples"]) for h in result.history})
     # 2000 dataset steps, then 3 episodes of 100 steps per round
     assert samples == [(0, 2000.0), (1, 2300.0), (2, 2600.0)]
+    short = behaviour_cloning(linear_dataset, epochs=2, dagger_rounds=2, dagger_episodes=1, dagger_epochs=1)
+    assert [h["round"] for h in short.history] == [0, 0, 1, 2]  # each refit: dagger_epochs epochs
 
 
 def test_bad_arguments(linear_dataset):
@@ -261,3 +263,10 @@ def test_regularizer_keeps_the_policy_near_the_teacher(linear_bc, linear_dataset
         model.learn(4 * model.n_steps * model.n_envs)
         drift[coef] = float(np.abs(model.predict(obs, deterministic=True)[0] - teacher).mean())
     assert drift[10.0] < drift[0.0], drift
+
+
+def test_bc_reads_a_dataset_directory_given_relative_to_the_cwd(tmp_path, monkeypatch):
+    collect_expert_dataset(LINEAR, 1, root=tmp_path / "datasets")
+    monkeypatch.chdir(tmp_path)
+    result = behaviour_cloning("datasets/fts_gym/LinearSystem/expert-v0", epochs=1)
+    assert result.env_id == LINEAR and result.history[0]["samples"] == 100.0

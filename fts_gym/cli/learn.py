@@ -87,6 +87,22 @@ def _add_train(sub: Any) -> None:
         '\'{"mismatch": 0.5, "randomize_mismatch": true}\' (fields of fts_gym.systems.perturbations.Perturbation); '
         "recorded in the run's config.json",
     )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="bc:DATASET",
+        help="start PPO from the expert cloned on a Minari dataset (a local id such as "
+        "fts_gym/LinearSystem/expert-v0, or a dataset directory): the cloned actor, a critic pre-fitted on "
+        "the expert's returns, a small initial std and a decaying BC regularizer; the run goes to "
+        "OUT/<env>/ppo+bc/seed_<S> (needs the 'data' extra)",
+    )
+    p.add_argument(
+        "--init-options",
+        default=None,
+        metavar="JSON",
+        help="with --init: settings of the warm start as a JSON object, e.g. '{\"bc_coef\": 2.0}' "
+        "(keys: fts_gym.training.teacher_init.WarmStartSettings)",
+    )
     p.set_defaults(func=_run_train)
 
 
@@ -108,6 +124,11 @@ def _run_train(args: argparse.Namespace) -> int:
         with user_errors("--perturbation: "):
             perturbation = Perturbation.parse("train", parse_json_object(args.perturbation, "--perturbation"))
         env_kwargs = {"perturbation": perturbation.to_dict()} if perturbation is not None else None
+    if args.init_options is not None and args.init is None:
+        raise UsageError("--init-options needs --init bc:DATASET")
+    init_options = (
+        None if args.init_options is None else parse_json_object(args.init_options, "--init-options")
+    )
     import torch
 
     from fts_gym.training.session import start_or_resume
@@ -131,6 +152,8 @@ def _run_train(args: argparse.Namespace) -> int:
             progress_bar=not args.no_progress and sys.stderr.isatty(),
             safety_filter=args.safety_filter,
             env_kwargs=env_kwargs,
+            init=args.init,
+            init_options=init_options,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)

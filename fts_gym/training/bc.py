@@ -47,8 +47,8 @@ With ``dagger_rounds = K``, after the fit on the dataset each round rolls out th
 policy (at every step the expert's action with probability :math:`\beta_i = \beta_0
 \cdot \text{decay}^i`, else the learner's deterministic action), labels every visited
 observation with the expert's action (``make_expert(env).predict(obs)``), adds them to the
-training set and refits for ``epochs`` more epochs from the current weights (Ross et al.
-2011). The normalization statistics stay those of the original dataset.
+training set and refits for ``dagger_epochs`` (default ``epochs``) more epochs from the current
+weights (Ross et al. 2011). The normalization statistics stay those of the original dataset.
 
 Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``vecnormalize.npz`` (the
 statistics as plain arrays, the file format of a ``fts-gym train`` run; absent without
@@ -62,13 +62,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fts_gym.datasets import Transitions, load_transitions
+from fts_gym.datasets import Transitions, load_transitions, open_dataset
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
 
@@ -129,12 +130,15 @@ class BCResult:
     history : list of dict
         One entry per epoch: ``round`` (0 = the dataset, then DAgger rounds), ``epoch``,
         ``loss`` (mean negative log-likelihood per sample), ``samples``.
+    wall_time : float
+        Seconds the fit took (DAgger's rollouts included).
     """
 
     model: Any
     normalization: VecNormalizeStats | None
     env_id: str
     history: list[dict[str, float]] = field(default_factory=list)
+    wall_time: float = 0.0
 
     def vecnormalize(self) -> Any | None:
         """A frozen ``VecNormalize`` with the dataset's statistics over one env (``None`` without normalization)."""
@@ -167,7 +171,7 @@ class BCResult:
             atomic_write_bytes(path / STATS_FILE, self.normalization.to_bytes())
         else:
             (path / STATS_FILE).unlink(missing_ok=True)
-        atomic_write_json(path / META_FILE, {"env_id": self.env_id})
+        atomic_write_json(path / META_FILE, {"env_id": self.env_id, "wall_time": self.wall_time})
         atomic_write_json(path / "history.json", self.history)
         return path
 
@@ -189,7 +193,8 @@ class BCResult:
         meta = json.loads((path / META_FILE).read_text())
         norm = VecNormalizeStats.load(path / STATS_FILE) if (path / STATS_FILE).is_file() else None
         history = json.loads((path / "history.json").read_text()) if (path / "history.json").is_file() else []
-        return cls(PPO.load(str(path / "model.zip"), device="cpu"), norm, str(meta["env_id"]), history)
+        model = PPO.load(str(path / "model.zip"), device="cpu")
+        return cls(model, norm, str(meta["env_id"]), history, float(meta.get("wall_time", 0.0)))
 
 
 # ---------------------------------------------------------------------- fitting
@@ -278,16 +283,19 @@ def behaviour_cloning(
     seed: int = 0,
     dagger_rounds: int = 0,
     dagger_episodes: int = 10,
+    dagger_epochs: int | None = None,
     dagger_beta: float = 0.5,
     dagger_decay: float = 0.5,
     hyperparams_path: str | os.PathLike[str] | None = None,
+    entry: dict[str, Any] | None = None,
 ) -> BCResult:
     """Fit the env's PPO ``MlpPolicy`` to an expert dataset by clip-aware maximum likelihood (module docstring).
 
     Parameters
     ----------
-    dataset : minari.MinariDataset, str or Transitions
-        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id), or its
+    dataset : minari.MinariDataset, str, path-like or Transitions
+        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id or directory,
+        :func:`fts_gym.datasets.open_dataset`), or its
         :class:`~fts_gym.datasets.Transitions` (then ``env_id`` is required).
     env_id : str, optional
         Default: the dataset's ``env_id`` metadata.
@@ -300,10 +308,15 @@ def behaviour_cloning(
         DAgger rounds after the fit (0 = plain behaviour cloning).
     dagger_episodes : int
         Episodes rolled out per round.
+    dagger_epochs : int, optional
+        Epochs of each round's refit (from the current weights); default ``epochs``.
     dagger_beta, dagger_decay : float
         Round ``i`` (from 0) takes the expert's action with probability ``beta * decay**i``.
     hyperparams_path : path-like, optional
         The rl-zoo3 file with the env's PPO entry (default ``train/hyperparams/ppo.yml``).
+    entry : dict, optional
+        The env's raw PPO entry itself (as a run's ``config.json`` records it), instead of reading
+        ``hyperparams_path``.
 
     Returns
     -------
@@ -323,6 +336,7 @@ def behaviour_cloning(
     batch_size = _check_count("batch_size", batch_size, 1)
     dagger_rounds = _check_count("dagger_rounds", dagger_rounds, 0)
     dagger_episodes = _check_count("dagger_episodes", dagger_episodes, 1)
+    refit = epochs if dagger_epochs is None else _check_count("dagger_epochs", dagger_epochs, 1)
     for name, value, upper in (
         ("learning_rate", learning_rate, math.inf),
         ("dagger_beta", dagger_beta, 1.0),
@@ -331,16 +345,16 @@ def behaviour_cloning(
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= upper):
             raise ValueError(f"{name} must be a number in [0, {upper}], got {value!r}")
     if not isinstance(dataset, Transitions):
-        if isinstance(dataset, str):
-            import minari
-
-            dataset = minari.load_dataset(dataset)
+        if isinstance(dataset, (str, os.PathLike)):
+            dataset = open_dataset(dataset)
         env_id = env_id or dataset.storage.metadata.get("env_id")
         dataset = load_transitions(dataset)
     if env_id is None:
         raise ValueError("env_id is required: the dataset's metadata has no env_id")
+    started = time.perf_counter()
     th.set_num_threads(1)
-    hp = interpret(raw_hyperparams(env_id, hyperparams_path), where=f"hyperparameters of {env_id}")
+    raw = dict(entry) if entry is not None else raw_hyperparams(env_id, hyperparams_path)
+    hp = interpret(raw, where=f"hyperparameters of {env_id}")
     norm = None
     if hp.normalize is not None:
         gamma = float(hp.algo_kwargs.get("gamma", 0.99))
@@ -357,7 +371,8 @@ def behaviour_cloning(
         beta = dagger_beta * dagger_decay**k
         new_obs, new_labels = _dagger_rollouts(result, dagger_episodes, beta, 10_000 * (k + 1) + seed, rng)
         obs, labels = np.concatenate([obs, new_obs]), np.concatenate([labels, new_labels])
-        _fit(result, obs, labels, epochs, batch_size, optimizer, rng, k + 1)
+        _fit(result, obs, labels, refit, batch_size, optimizer, rng, k + 1)
+    result.wall_time = time.perf_counter() - started
     return result
 
 

@@ -55,6 +55,13 @@ from fts_gym.training.rundir import (
     run_dir_for,
     unverified_models,
 )
+from fts_gym.training.teacher_init import (
+    WARM_LEARNER,
+    TeacherInit,
+    check_init,
+    parse_init,
+    teacher_from_record,
+)
 from fts_gym.training.vecnorm import STATS_FILE
 
 __all__ = [
@@ -127,6 +134,7 @@ class RunPlan:
     start: Checkpoint | None
     progress_bar: bool = False
     safety_filter: bool = False
+    init: TeacherInit | None = None
 
     @property
     def learner(self) -> Learner:
@@ -145,6 +153,7 @@ class RunPlan:
             "vector": self.vector,
             "checkpoint_every": self.every,
             "safety_filter": self.safety_filter,
+            **({"init": self.init.record()} if self.init is not None else {}),
         }
 
     @property
@@ -189,6 +198,30 @@ def _recorded_settings(run_dir: Path, algo: str) -> dict[str, Any]:
     return config
 
 
+def _learner_name(algo: str, safety_filter: bool, init: str | None, options: dict[str, Any] | None) -> str:
+    """The run's learner (its directory level): ``ppo+bc`` for a warm start (checked), else the algo's."""
+    if init is None:
+        return Learner(algo, safety_filter).name
+    if algo != "ppo" or safety_filter:
+        raise ValueError(
+            f"init applies to PPO without the safety filter, got init={init!r} with algo={algo!r}, "
+            f"safety_filter={safety_filter!r}"
+        )
+    check_init(init, options)
+    return WARM_LEARNER
+
+
+def _teacher(
+    env_id: str, init: str | None, options: dict[str, Any] | None, recorded: dict[str, Any] | None
+) -> TeacherInit | None:
+    """The warm start of a run: read from ``init`` (fresh) or from the resumed run's ``config.json``."""
+    if init is None:
+        return None
+    if recorded is not None:
+        return teacher_from_record(recorded.get("init"), env_id, init)
+    return parse_init(init, env_id, options)
+
+
 def _starting_checkpoint(run_dir: Path, resume: bool) -> Checkpoint | None:
     """The checkpoint to continue from (``None``: fresh start), or the reason the directory cannot be used."""
     start = newest_checkpoint(run_dir)
@@ -226,6 +259,8 @@ def prepare(
     vector: bool = False,
     progress_bar: bool = False,
     safety_filter: bool = False,
+    init: str | None = None,
+    init_options: dict[str, Any] | None = None,
 ) -> RunPlan:
     """Check the arguments against the run directory and the hyperparameters; write nothing.
 
@@ -246,7 +281,8 @@ def prepare(
         raise TypeError(f"safety_filter must be a bool, got {safety_filter!r}")
     if safety_filter:
         check_filter_env(env_id, env_kwargs)
-    run_dir = run_dir_for(out, env_id, seed, Learner(algo, safety_filter).name)
+    learner = _learner_name(algo, safety_filter, init, init_options)
+    run_dir = run_dir_for(out, env_id, seed, learner)
     check_writable_dir(run_dir, "run directory")
     start = _starting_checkpoint(run_dir, resume)
     recorded: dict[str, Any] = {}
@@ -257,6 +293,7 @@ def prepare(
     else:
         raw = raw_hyperparams(env_id, hyperparams_path, algo)
         raw.update(hyperparams or {})
+    teacher = _teacher(env_id, init, init_options, recorded if start is not None else None)
     hp = interpret(raw, where=f"{algo} hyperparameters of {env_id}", algo=algo)
     requested = timesteps or (
         QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps)
@@ -284,6 +321,7 @@ def prepare(
         start,
         progress_bar,
         safety_filter,
+        teacher,
     )
 
 
@@ -322,6 +360,8 @@ def train(
     log: Callable[[str], None] | None = None,
     vector: bool = False,
     safety_filter: bool = False,
+    init: str | None = None,
+    init_options: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train (or resume training) a learner on ``env_id`` and save the model beside its VecNormalize statistics.
 
@@ -366,6 +406,12 @@ def train(
         physics and seeds per sub-env; a resumed run keeps its choice.
     safety_filter : bool
         Train behind the safety filter (ObstacleReaching only; a ValueError elsewhere).
+    init : str, optional
+        ``"bc:<dataset>"``: start PPO from the expert cloned on a Minari dataset (id or
+        directory), :mod:`fts_gym.training.teacher_init`; the run goes to
+        ``out/<env name>/ppo+bc/seed_<seed>``.
+    init_options : dict, optional
+        :class:`~fts_gym.training.teacher_init.WarmStartSettings` fields (a resumed run keeps its own).
 
     Returns
     -------
@@ -398,6 +444,8 @@ def train(
         vector=vector,
         progress_bar=progress_bar,
         safety_filter=safety_filter,
+        init=init,
+        init_options=init_options,
     )
     return train_planned(plan, say)
 

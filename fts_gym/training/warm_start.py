@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -112,10 +113,12 @@ class PPOFromBC(PPO):
         self.bc_labels: np.ndarray | None = None
         #: Mean squared error of the critic's pre-fit, last epoch (set by :func:`warm_start_ppo`).
         self.value_prefit_loss = math.nan
+        #: Seconds the critic's pre-fit took (set by :func:`initialize_from_teacher`; saved with the model).
+        self.value_prefit_time = math.nan
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "bc_observations", "bc_labels"]
+        return [*super()._excluded_save_params(), "bc_observations", "bc_labels", "bc_result"]
 
     def set_teacher_data(self, observations: np.ndarray, labels: np.ndarray) -> None:
         """Raw dataset observations ``(N, n)`` and the expert's labels ``(N, m)`` for the regularizer."""
@@ -287,6 +290,25 @@ def warm_start_ppo(
         bc_coef_min=bc_coef_min,
         **hp.algo_kwargs,
     )
+    return initialize_from_teacher(model, bc_result, data, seed, initial_std, value_epochs, value_rounds)
+
+
+def initialize_from_teacher(
+    model: PPOFromBC,
+    bc_result: BCResult,
+    data: Transitions,
+    seed: int,
+    initial_std: float = DEFAULT_INITIAL_STD,
+    value_epochs: int = 30,
+    value_rounds: int = 3,
+) -> PPOFromBC:
+    """Copy the BC policy into ``model``, set ``log_std``, hand it the teacher data and pre-fit its critic.
+
+    ``model`` is a freshly built :class:`PPOFromBC` (or a subclass, e.g. the budgeted class of
+    ``fts-gym train``) on envs normalized with ``bc_result.normalization`` where it has one; the
+    steps are those of the module docstring. Returns ``model``.
+    """
+    norm = bc_result.normalization
     model.policy.load_state_dict(bc_result.model.policy.state_dict())
     with th.no_grad():
         model.policy.log_std.fill_(math.log(float(initial_std)))
@@ -298,9 +320,11 @@ def warm_start_ppo(
 
     gamma = float(model.gamma)
     inputs = normalize(data.observations)
+    started = time.perf_counter()
     for round_index in range(value_rounds):
         targets = value_targets(model, data, norm, gamma, normalize)
         model.value_prefit_loss = _fit_critic(
             model, inputs, targets, value_epochs, int(model.batch_size), 1e-3, seed + round_index
         )
+    model.value_prefit_time = time.perf_counter() - started
     return model

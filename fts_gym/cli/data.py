@@ -1,0 +1,238 @@
+"""``fts-gym`` commands of the experts as teachers: ``collect`` (a Minari dataset) and ``teachers`` (the study).
+
+Each subcommand has one ``_add_<name>`` function that declares its arguments
+and one ``_run_<name>`` function that parses them and calls
+:mod:`fts_gym.datasets` or :mod:`fts_gym.training.teachers`; the CLI does
+parsing and dispatch only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, check_out_dir, user_errors
+
+
+# ---------------------------------------------------------------------- collect
+def _add_collect(sub: Any) -> None:
+    p = sub.add_parser(
+        "collect",
+        help="record expert episodes into a local Minari dataset (fts_gym/<env>/expert-v0)",
+        description=(
+            "Roll out the env's analytic expert (fts_gym.make_expert) for --episodes episodes, episode i reset "
+            "with seed S + i, and write them as a Minari dataset with the id fts_gym/<Name>/expert-v0 under "
+            "--out (Minari's datasets root: MINARI_DATASETS_PATH, else ~/.minari/datasets). The executed "
+            "actions are recorded as actions, the expert's clean action in infos/expert_action (the label for "
+            "behaviour cloning); --noise perturbs the executed actions (DART). The metadata holds the env "
+            "spec, gains, seeds and the fts_gym version; minari.load_dataset and recover_environment work on "
+            "it. Needs the 'data' extra."
+        ),
+    )
+    p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
+    p.add_argument("--episodes", required=True, metavar="N", help="number of episodes (>= 1)")
+    p.add_argument("--seed", default="0", metavar="S", help="reset seed of the first episode (default 0)")
+    p.add_argument(
+        "--gains",
+        default="paper",
+        choices=("paper", "tuned"),
+        help="the expert's gains: the paper's defaults or the tuned ones of baselines/tuned_gains.json",
+    )
+    p.add_argument(
+        "--noise",
+        default=None,
+        metavar="SIGMA",
+        help="std of Gaussian noise added to the executed action (normalized units; labels stay clean)",
+    )
+    p.add_argument(
+        "--noise-seed", default=None, metavar="S", help="seed of the noise generator (default: --seed)"
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="Minari datasets root to write under (default: MINARI_DATASETS_PATH, else ~/.minari/datasets)",
+    )
+    p.add_argument(
+        "--dataset-id", default=None, metavar="ID", help="Minari id (default fts_gym/<Name>/expert-v0)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset with the same id")
+    p.set_defaults(func=_run_collect)
+
+
+def _noise_option(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise UsageError(f"--noise expects a number, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise UsageError(f"--noise must be finite and >= 0, got {text!r}")
+    return value
+
+
+def _run_collect(args: argparse.Namespace) -> int:
+    (env_id,) = _resolve_env_ids(args.env_id)
+    episodes = _int_option("--episodes", args.episodes, 1)
+    seed = _int_option("--seed", args.seed, 0)
+    noise = _noise_option(args.noise)
+    noise_seed = None if args.noise_seed is None else _int_option("--noise-seed", args.noise_seed, 0)
+    if args.out is not None:
+        check_out_dir(args.out)
+    try:
+        import minari  # noqa: F401
+    except ImportError:
+        raise UsageError("collect needs Minari: pip install 'fts_gym[data]'") from None
+    from fts_gym.datasets import collect_expert_dataset
+
+    with user_errors():
+        dataset = collect_expert_dataset(
+            env_id,
+            episodes,
+            seed=seed,
+            gains=args.gains,
+            noise=noise,
+            dataset_id=args.dataset_id,
+            noise_seed=noise_seed,
+            overwrite=args.overwrite,
+            root=args.out,
+        )
+    print(
+        f"{env_id}: wrote dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps) to {dataset.spec.data_path}"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------------- teachers
+def _add_teachers(sub: Any) -> None:
+    p = sub.add_parser(
+        "teachers",
+        help="the experts as teachers: BC, DAgger, PPO from scratch and PPO from BC over seeds (train/results/teachers)",
+        description=(
+            "Per env and seed: behaviour cloning and DAgger on an expert dataset the command collects "
+            "deterministically, PPO from scratch (the finished runs of the comparison under --scratch-models, "
+            "evaluated at every checkpoint, not retrained) and PPO warm-started from BC (fts-gym train --init, "
+            "a tenth of the scratch budget, runs under OUT/models). Reports success, time to goal, safety, and "
+            "env steps and wall time until 90% deterministic success; writes teachers.md, .csv and .json into "
+            "--results. Needs the 'train' and 'data' extras."
+        ),
+    )
+    p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names")
+    p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
+    p.add_argument(
+        "--out", default="runs/teachers", metavar="DIR", help="datasets and warm runs (default runs/teachers)"
+    )
+    p.add_argument(
+        "--results",
+        default="train/results/teachers",
+        metavar="DIR",
+        help="result tables (default train/results/teachers)",
+    )
+    p.add_argument(
+        "--scratch-models",
+        default="train/models",
+        metavar="DIR",
+        help="the comparison's PPO runs (<budget>steps-<hash>/<env>/seed_S; read only; default train/models)",
+    )
+    p.add_argument(
+        "--dataset-episodes",
+        default="50,ObstacleReaching-v0=100",
+        metavar="SPEC",
+        help="expert episodes per dataset: N, then ENV=N exceptions, comma-separated (default "
+        "50,ObstacleReaching-v0=100: 50 ObstacleReaching episodes clone to 50%% success)",
+    )
+    p.add_argument("--episodes", default="100", metavar="N", help="final evaluation episodes (default 100)")
+    p.add_argument(
+        "--probe-episodes", default="50", metavar="N", help="episodes per checkpoint probe (default 50)"
+    )
+    p.add_argument(
+        "--init-options",
+        default=None,
+        metavar="JSON",
+        help="warm-start settings (fts-gym train --init-options)",
+    )
+    p.set_defaults(func=_run_teachers)
+
+
+def _dataset_episodes(text: str) -> tuple[int, dict[str, int]]:
+    """``--dataset-episodes``: ``N[,ENV=N...]`` -> ``(N, {env id: N})``."""
+    default, *rest = [part.strip() for part in text.split(",")]
+    per_env = {}
+    for part in rest:
+        name, sep, count = part.partition("=")
+        if not sep:
+            raise UsageError(f"--dataset-episodes expects N[,ENV=N...], got {text!r}")
+        (env_id,) = _resolve_env_ids(name)
+        per_env[env_id] = _int_option("--dataset-episodes", count, 1)
+    return _int_option("--dataset-episodes", default, 1), per_env
+
+
+def _teachers_command(args: argparse.Namespace) -> str:
+    parts = ["fts-gym teachers"]
+    if args.envs != ["all"]:
+        parts.append("--envs " + " ".join(args.envs))
+    defaults = {
+        "seeds": "0,1,2,3,4",
+        "out": "runs/teachers",
+        "results": "train/results/teachers",
+        "scratch_models": "train/models",
+        "dataset_episodes": "50,ObstacleReaching-v0=100",
+        "episodes": "100",
+        "probe_episodes": "50",
+        "init_options": None,
+    }
+    for name, default in defaults.items():
+        value = getattr(args, name)
+        if value != default:
+            parts.append(
+                f"--{name.replace('_', '-')} " + (f"'{value}'" if name == "init_options" else str(value))
+            )
+    return " ".join(parts)
+
+
+def _run_teachers(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from fts_gym.cli._common import parse_json_object
+    from fts_gym.cli.learn import _compare_envs, _compare_seeds
+
+    envs = _compare_envs(args.envs)
+    seeds = _compare_seeds(args.seeds)
+    counts = {
+        name: _int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
+        for name in ("episodes", "probe_episodes")
+    }
+    counts["dataset_episodes"], per_env = _dataset_episodes(args.dataset_episodes)
+    options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
+    check_out_dir(args.out)
+    check_out_dir(args.results, "--results")
+    from fts_gym.training.teacher_init import check_init
+    from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
+    from fts_gym.training.teachers_report import write_study
+    from fts_gym.training.train import stderr_log
+
+    plan = StudyPlan(
+        envs,
+        seeds or [0, 1, 2, 3, 4],
+        Path(args.out),
+        Path(args.results),
+        Path(args.scratch_models),
+        init_options=options,
+        command=_teachers_command(args),
+        dataset_episodes_for=per_env,
+        **counts,
+    )
+    with user_errors():
+        check_init("bc:dataset", options)
+        for env_id in plan.envs:
+            for seed in plan.seeds:
+                scratch_run_dir(plan, env_id, seed)
+    started = time.perf_counter()
+    records = run_study(plan, stderr_log, lambda done: write_study(plan, done, time.perf_counter() - started))
+    paths = write_study(plan, records, time.perf_counter() - started)
+    print(f"wrote {paths['md']} ({(time.perf_counter() - started) / 60:.1f} min)")
+    return 0
