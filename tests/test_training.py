@@ -120,7 +120,7 @@ def test_env_wrapper_clips_the_training_reward_only(tmp_path: Path) -> None:
 
     wrapped = {"env_wrapper": [{"gymnasium.wrappers.ClipReward": {"min_reward": -0.3}}]}
     rewards = {}
-    for name, extra in (("raw", {}), ("clipped", wrapped)):
+    for name, extra in (("raw", {"env_wrapper": []}), ("clipped", wrapped)):  # raw: not the entry's clip
         plan = prepare(
             "fts_gym/ScalarTracking-v0", out=tmp_path / name, hyperparams=dict(TINY, normalize=False, **extra)
         )

@@ -33,11 +33,12 @@ def _same_weights(a: object, b: object) -> bool:
 
 
 @pytest.mark.parametrize("algo", ALGOS)
-def test_every_hyperparameter_file_covers_every_env_and_is_accepted(algo: str) -> None:
+def test_every_hyperparameter_file_is_accepted_and_ppo_covers_every_env(algo: str) -> None:
     from fts_gym import ENV_IDS
 
     data = load_hyperparams_file(algo=algo)
-    assert sorted(data) == sorted(ENV_IDS)
+    # PPO has an entry per env; SAC and PPO-Lagrangian only where settled (or where there is a cost).
+    assert sorted(data) == sorted(ENV_IDS) if algo == "ppo" else data and set(data) <= set(ENV_IDS)
     for env_id, raw in data.items():
         hp = interpret(raw, where=env_id, algo=algo)
         assert hp.algo == algo and hp.rollout_size >= hp.n_envs
@@ -165,12 +166,12 @@ def test_ppo_lagrangian_runs_and_load_predictor_picks_each_class(tmp_path: Path)
     classes = {"ppo": PPO, "sac": SAC, "ppo_lagrangian": PPOLagrangian}
     for algo, cls in classes.items():
         run = train(
-            OBSTACLE,
+            LINEAR if algo == "sac" else OBSTACLE,  # sac.yml has LinearSystem's settled entry only
             algo=algo,
             timesteps=64,
             out=tmp_path,
             vector=True,
-            hyperparams=TINY_SAC if algo == "sac" else TINY_PPO,
+            hyperparams=dict(TINY_SAC, env_wrapper=[]) if algo == "sac" else TINY_PPO,  # vector: no wrappers
         )
         predictor = load_predictor(run.run_dir)
         assert type(predictor.model) is cls and predictor.algo == algo

@@ -216,6 +216,8 @@ def plan_comparison(
         safety_filter,
         hyperparams_path,
     )
+    if algos is None and not any(supports_filter(e) for e in envs):  # no obstacle: no default +filter learner
+        learners = [x for x in learners if not x.safety_filter]
     filtered = _filter_envs(envs, learners)
     pairs = [(e, x) for e in envs for x in learners if not x.safety_filter or e in filtered]
     # Without explicit algos a learner runs where its file has a (tuned) entry: an untuned SAC or a
