@@ -136,7 +136,7 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
 
     given = [f"--{name}" for name in TRAINING_OPTIONS if getattr(args, name) is not None]
     given += [flag for flag, on in (("--quick", args.quick), ("--safety-filter", args.safety_filter)) if on]
-    if args.algos != "ppo":
+    if args.algos is not None:
         given.append("--algos")
     if args.backend != "local":
         given.append("--backend")
@@ -197,7 +197,13 @@ def _add_export(sub: Any) -> None:
     p.add_argument(
         "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
     )
-    p.add_argument("--algos", default="ppo", metavar="LIST", help="comma-separated learners (default ppo)")
+    p.add_argument(
+        "--algos",
+        default="ppo,sac,ppo_lagrangian,ppo+filter",  # fts_gym.training.compare.DEFAULT_ALGOS
+        metavar="LIST",
+        help="comma-separated learners (default ppo,sac,ppo_lagrangian,ppo+filter: those of `fts-gym compare`; "
+        "a learner without an entry or a finished run for an env is skipped there)",
+    )
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
     p.add_argument(
         "--hyperparams",
