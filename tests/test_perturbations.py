@@ -9,7 +9,6 @@ import scipy.integrate
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import fts_gym
-from fts_gym.envs._streams import ARRAY_DRAW_MIN
 from fts_gym.systems.perturbations import Perturbation
 
 EVERYTHING = {
@@ -219,11 +218,11 @@ def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
 
 
 # Every case on 3 sub-envs in both autoreset modes; the cheap ones (no matrix exponential per episode)
-# also on enough sub-envs that the streams are drawn on arrays (fts_gym.envs._streams).
+# also on 130 sub-envs, so that many restart in the same step.
 VECTOR_CASES = [
     (env_id, p, 3, mode) for env_id, p in CASES for mode in AutoresetMode if mode.value != "Disabled"
 ] + [
-    (env_id, p, ARRAY_DRAW_MIN + 2, AutoresetMode.NEXT_STEP)
+    (env_id, p, 130, AutoresetMode.NEXT_STEP)
     for env_id, p in CASES
     if "Linear" not in env_id and "NIntegrator" not in env_id
 ]

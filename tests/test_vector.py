@@ -8,7 +8,6 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import fts_gym
-from fts_gym.envs._streams import ARRAY_DRAW_MIN
 from fts_gym.envs.vector import FiniteTimeVectorEnv
 
 # Variants: the registered defaults plus kwargs that exercise other code paths
@@ -56,9 +55,7 @@ def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=lambda m: m.value)
-@pytest.mark.parametrize(
-    "n", [1, 7, ARRAY_DRAW_MIN + 3]
-)  # the last: resets of that many sub-envs take the batched-stream path
+@pytest.mark.parametrize("n", [1, 7, 131])  # the last: many sub-envs reset and autoreset together
 @pytest.mark.parametrize(
     "env_id,kwargs", CASES, ids=lambda v: v if isinstance(v, str) else ",".join(v) or "default"
 )

@@ -13,9 +13,6 @@ Measured:
 * ``vector``: env-steps per second of each native vector env over Gymnasium's
   ``CartPoleVectorEnv`` (target >= 1.0 at N = 4096) and over a
   ``SyncVectorEnv`` of the same env (target >= 20).
-* ``streams`` (run with ``vector``): episodes' env-steps per second of a native
-  vector env at the largest N with the batched PCG64 streams over the same env
-  calling each sub-env's Generator (issue 10: kept while it buys >= 15%).
 * ``expert``: observations per second of each expert's batched ``predict`` at
   N = 4096 (target >= 1e6), and its speed-up over a per-observation loop.
 * ``ppo``: SB3 PPO frames per second on :class:`fts_gym.sb3.VecEnvAdapter`
@@ -26,7 +23,7 @@ and SB3 only inside the ``ppo`` group.
 """
 
 from fts_gym.bench._core import BenchReport, Comparison, interleave, machine_info
-from fts_gym.bench.envs import bench_single, bench_streams, bench_vector
+from fts_gym.bench.envs import bench_single, bench_vector
 from fts_gym.bench.policies import bench_evaluation, bench_experts, bench_limits, bench_ppo
 from fts_gym.bench.runner import BenchArgs, run_bench
 
@@ -39,7 +36,6 @@ __all__ = [
     "bench_limits",
     "bench_ppo",
     "bench_single",
-    "bench_streams",
     "bench_vector",
     "interleave",
     "machine_info",

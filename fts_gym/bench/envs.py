@@ -1,4 +1,4 @@
-"""Env groups of ``fts-gym bench``: wrapped single-env steps, native vector envs, batched streams."""
+"""Env groups of ``fts-gym bench``: wrapped single-env steps and native vector envs."""
 
 from __future__ import annotations
 
@@ -134,65 +134,4 @@ def bench_vector(
                         max(2, rounds // 4),
                     )
                 )
-    return out
-
-
-def bench_streams(env_ids: Sequence[str], n: int, rounds: int) -> list[Comparison]:
-    """What the batched PCG64 streams (:mod:`fts_gym.envs._streams`) buy a native vector env at size ``n``.
-
-    Two copies of each env, one drawing its autoresets with the batched
-    streams and one calling every sub-env's Generator; a round times full
-    resets of all ``n`` sub-envs on each and blocks of steps (the fastest of each). The rate compared is
-    episodes' env-steps per second, an episode being one reset plus the
-    registered episode length of steps, so the ratio is what the streams add
-    to the vector-env ratios.
-    """
-    from fts_gym.envs import _streams
-
-    out = []
-    default, never = _streams.ARRAY_DRAW_MIN, 1 << 62
-    for env_id in env_ids:
-        steps = gym.spec(env_id).max_episode_steps or 1000
-        envs = {}
-        for mode in (default, never):
-            _streams.ARRAY_DRAW_MIN = mode
-            envs[mode] = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-            envs[mode].reset(seed=0)
-        _streams.ARRAY_DRAW_MIN = default
-        actions = _box_actions(envs[default], np.random.default_rng(0))
-        everyone = np.arange(n)
-
-        def rate(mode: int, envs: dict[int, Any] = envs) -> Callable[[], float]:
-            def run() -> float:
-                _streams.ARRAY_DRAW_MIN = mode
-                try:
-                    # The fastest of three resets and of four blocks of steps: one reset is a few ms,
-                    # which a busy machine's scheduler alone can double.
-                    reset = min(
-                        _time_steps(lambda: envs[mode]._reset_many(everyone, None), 1) for _ in range(3)
-                    )
-                    step = min(_time_steps(lambda: envs[mode].step(actions), 10) for _ in range(4)) / 10
-                finally:
-                    _streams.ARRAY_DRAW_MIN = default
-                return n * steps / (reset + steps * step)
-
-            return run
-
-        c, r, ratio, lo, hi = interleave(rate(default), rate(never), rounds, higher_is_better=True)
-        out.append(
-            Comparison(
-                "streams",
-                env_id,
-                "one Generator call per sub-env",
-                n,
-                "steps/s",
-                c,
-                r,
-                ratio,
-                lo,
-                hi,
-                ">= 1.15 to keep _streams",
-                rounds,
-            )
-        )
     return out

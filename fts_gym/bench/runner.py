@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import fts_gym
 from fts_gym.bench._core import BenchReport, machine_info
-from fts_gym.bench.envs import bench_single, bench_streams, bench_vector
+from fts_gym.bench.envs import bench_single, bench_vector
 from fts_gym.bench.policies import bench_evaluation, bench_experts, bench_limits, bench_ppo
 
 
@@ -48,7 +48,6 @@ def run_bench(args: BenchArgs, log: Callable[[str], None] = print) -> BenchRepor
         report.comparisons += bench_vector(
             args.envs, args.sizes, args.rounds, args.vector_steps, args.sync_sizes
         )
-        report.comparisons += bench_streams(args.envs, max(args.sizes), args.rounds)
     if "expert" in args.groups:
         log("batched experts ...")
         report.comparisons += bench_experts(args.envs, args.expert_batch, args.rounds)

@@ -7,9 +7,9 @@
   ``_transition`` run on the :data:`~fts_gym.systems.ARRAY` back end, one ufunc
   per operation over all sub-envs;
 * a *sampler*, whose ``_draw_starts`` draws the starts of the sub-envs being
-  reset, each from that sub-env's own PCG64 stream
-  (:class:`~fts_gym.envs._streams.Streams`: the same draws as a single env's
-  ``np_random``, computed for many sub-envs at once).
+  reset, each from that sub-env's own ``numpy.random.Generator``
+  (:class:`~fts_gym.envs._streams.Streams`: the same calls, so the same draws,
+  as a single env's ``np_random``).
 
 So physics, reward, info, validation and initial-state distributions have one
 implementation. Sub-env ``i`` reset with ``seed`` uses ``seed + i``, exactly as
