@@ -11,6 +11,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
@@ -67,3 +68,21 @@ def write_tiny_hyperparams(path: Path, n_steps: int) -> Path:
         entry.update(n_envs=2, n_steps=n_steps, batch_size=n_steps, n_epochs=1)
     path.write_text(yaml.safe_dump(data))
     return path
+
+
+def assert_infos_equal(a: dict, b: dict, where: str) -> None:
+    """Two info dicts (a native vector env's and a reference's) hold the same keys, dtypes and bits."""
+    assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
+    for key in b:
+        if key == "final_obs":
+            for x, y in zip(a[key], b[key]):
+                assert (x is None and y is None) or np.array_equal(x, y), (where, key)
+        elif isinstance(b[key], dict):
+            assert_infos_equal(a[key], b[key], f"{where}/{key}")
+        else:
+            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), (
+                where,
+                key,
+                a[key],
+                b[key],
+            )

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import scipy.integrate
+from conftest import assert_infos_equal
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import fts_gym
@@ -200,23 +201,6 @@ def test_seeded_draws_are_reproducible_and_differ_across_seeds() -> None:
     assert not np.array_equal(a[-1], c[-1])
 
 
-def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
-    assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
-    for key in b:
-        if key == "final_obs":
-            for x, y in zip(a[key], b[key]):
-                assert (x is None and y is None) or np.array_equal(x, y), (where, key)
-        elif isinstance(b[key], dict):
-            _assert_infos_equal(a[key], b[key], f"{where}/{key}")
-        else:
-            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), (
-                where,
-                key,
-                a[key],
-                b[key],
-            )
-
-
 # Every case on 3 sub-envs in both autoreset modes; the cheap ones (no matrix exponential per episode)
 # also on 130 sub-envs, so that many restart in the same step.
 VECTOR_CASES = [
@@ -251,14 +235,14 @@ def test_vector_env_draws_and_steps_like_single_envs(
     obs_a, info_a = native.reset(seed=21)
     obs_b, info_b = sync.reset(seed=21)
     assert np.array_equal(obs_a, obs_b)
-    _assert_infos_equal(info_a, info_b, "reset")
+    assert_infos_equal(info_a, info_b, "reset")
     rng = np.random.default_rng(9)
     for k in range(13):
         actions = rng.uniform(-1.5, 1.5, size=native.action_space.shape)
         out_a, out_b = native.step(actions), sync.step(actions)
         for x, y, name in zip(out_a[:4], out_b[:4], ("obs", "reward", "terminated", "truncated")):
             assert x.dtype == y.dtype and np.array_equal(x, y), (k, name, x, y)
-        _assert_infos_equal(out_a[4], out_b[4], f"step {k}")
+        assert_infos_equal(out_a[4], out_b[4], f"step {k}")
 
 
 def test_the_expert_keeps_the_nominal_model() -> None:

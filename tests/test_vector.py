@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import assert_infos_equal
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import fts_gym
@@ -37,23 +38,6 @@ def _pair(env_id: str, n: int, mode: AutoresetMode, kwargs: dict, max_steps: int
     return native, sync
 
 
-def _assert_infos_equal(a: dict, b: dict, where: str) -> None:
-    assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
-    for key in b:
-        if key == "final_obs":
-            for x, y in zip(a[key], b[key]):
-                assert (x is None and y is None) or np.array_equal(x, y), (where, key)
-        elif isinstance(b[key], dict):
-            _assert_infos_equal(a[key], b[key], f"{where}/{key}")
-        else:
-            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), (
-                where,
-                key,
-                a[key],
-                b[key],
-            )
-
-
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=lambda m: m.value)
 @pytest.mark.parametrize("n", [1, 7, 131])  # the last: many sub-envs reset and autoreset together
 @pytest.mark.parametrize(
@@ -67,7 +51,7 @@ def test_vector_env_is_bitwise_equal_to_single_envs(
     obs_a, info_a = native.reset(seed=11)
     obs_b, info_b = sync.reset(seed=11)
     assert np.array_equal(obs_a, obs_b)
-    _assert_infos_equal(info_a, info_b, "reset")
+    assert_infos_equal(info_a, info_b, "reset")
     rng = np.random.default_rng(5)
     ends = 0
     for k in range(25):
@@ -76,7 +60,7 @@ def test_vector_env_is_bitwise_equal_to_single_envs(
         out_a, out_b = native.step(actions), sync.step(actions)
         for x, y, name in zip(out_a[:4], out_b[:4], ("obs", "reward", "terminated", "truncated")):
             assert x.dtype == y.dtype and np.array_equal(x, y), (k, name, x, y)
-        _assert_infos_equal(out_a[4], out_b[4], f"step {k}")
+        assert_infos_equal(out_a[4], out_b[4], f"step {k}")
         ends += int(np.sum(out_b[2] | out_b[3]))
     assert ends >= n * 3  # the comparison went through several autoresets
     # A second seeded reset restarts both identically.
@@ -352,7 +336,7 @@ def test_seed_list_with_none_keeps_those_streams_like_sync() -> None:
     sync.reset(seed=1)
     a, b = native.reset(seed=[None, 5, None, 6]), sync.reset(seed=[None, 5, None, 6])
     assert np.array_equal(a[0], b[0])
-    _assert_infos_equal(a[1], b[1], "reset")
+    assert_infos_equal(a[1], b[1], "reset")
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"randomize_layout": True}])
