@@ -209,20 +209,7 @@ def plan_comparison(
         eval_seed=eval_seed,
         hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
     )
-    requested = algos is not None
-    one_file = hyperparams_path is not None and not Path(hyperparams_path).is_dir()  # one algo's (PPO's) file
-    learners = _learners(
-        algos if algos is not None else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
-        safety_filter,
-        hyperparams_path,
-    )
-    if algos is None and not any(supports_filter(e) for e in envs):  # no obstacle: no default +filter learner
-        learners = [x for x in learners if not x.safety_filter]
-    filtered = _filter_envs(envs, learners)
-    pairs = [(e, x) for e in envs for x in learners if not x.safety_filter or e in filtered]
-    # Without explicit algos a learner runs where its file has a (tuned) entry: an untuned SAC or a
-    # PPO-Lagrangian on an env without a cost is left out, and the tables say so.
-    skipped = [] if requested else [(e, x.name) for e, x in pairs if not _has_entry(e, x, hyperparams_path)]
+    learners, filtered, pairs, skipped = _learner_pairs(envs, algos, quick, safety_filter, hyperparams_path)
     specs = [
         spec
         for env_id, learner in pairs
@@ -241,6 +228,37 @@ def plan_comparison(
     )
     plan.learners, plan.filter_envs, plan.skipped = [x.name for x in learners], filtered, skipped
     return plan
+
+
+def _learner_pairs(
+    envs: list[str],
+    algos: Sequence[str] | None,
+    quick: bool,
+    safety_filter: bool,
+    hyperparams_path: str | os.PathLike[str] | None,
+) -> tuple[list[Learner], list[str], list[tuple[str, Learner]], list[tuple[str, str]]]:
+    """``(learners, filter envs, (env, learner) pairs, skipped (env, learner name) pairs)`` of a comparison.
+
+    Without ``algos`` the learners are :data:`DEFAULT_ALGOS` (:data:`QUICK_ALGOS` with ``quick``
+    or one given PPO file), each on the envs its hyperparameter file has an entry for; the
+    pairs without one are returned as skipped.
+    """
+    one_file = hyperparams_path is not None and not Path(hyperparams_path).is_dir()  # one algo's (PPO's) file
+    learners = _learners(
+        algos if algos is not None else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
+        safety_filter,
+        hyperparams_path,
+    )
+    if algos is None and not any(supports_filter(e) for e in envs):  # no obstacle: no default +filter learner
+        learners = [x for x in learners if not x.safety_filter]
+    filtered = _filter_envs(envs, learners)
+    pairs = [(e, x) for e in envs for x in learners if not x.safety_filter or e in filtered]
+    # Without explicit algos a learner runs where its file has a (tuned) entry: an untuned SAC or a
+    # PPO-Lagrangian on an env without a cost is left out, and the tables say so.
+    skipped = (
+        [] if algos is not None else [(e, x.name) for e, x in pairs if not _has_entry(e, x, hyperparams_path)]
+    )
+    return learners, filtered, pairs, skipped
 
 
 def _has_entry(env_id: str, learner: Learner, hyperparams_path: str | os.PathLike[str] | None) -> bool:
