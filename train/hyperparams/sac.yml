@@ -31,22 +31,38 @@
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
-# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
-# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
+# NOT SETTLED (issue 14, seed 0, 30 deterministic episodes per checkpoint of 2.5e4 steps; loaded
+# machine, 375-450 s per 2e5-step run). The entry below (LinearSystem's recipe with normalized
+# observations as in ppo.yml, gamma 0.97, [128, 128], lr lin_1e-3), 2e5 steps: 0% at 2.5e4 and 5e4,
+# then flickering (100% at 7.5e4, 1.25e5 and 1.5e5, but with time to goal 9.85-9.95 s of the 10 s
+# episode; 0% at 1e5, 1.75e5 and 2e5, final error 0.074 at 2e5). The deterministic closed loop
+# tracks, but loosely: the error wanders between 0.02 and 0.18 along the reference (the policy
+# drives in reverse, u ~ -1.3 m/s), so success is whether the last steps happen to fall inside
+# 0.05. The critic is nearly flat: along that trajectory min(Q1, Q2) over the whole action box
+# [-1, 1]^2 varies by 0.06-0.15 around -1.3 (~ -0.04 / (1 - gamma), the mean per-step reward over
+# the horizon): the action's effect on the value is not resolved.
+# Tried on top: lin_2e-3 with gamma 0.98: training return -6.5 at 2e5 (-7.8 above), deterministic
+# 0% at every checkpoint but 1e5 (final error 0.024 there, 0.07-0.11 from 1.25e5 on); batch 1024
+# with [256, 256] nets ran more than 2x slower per update and was stopped after 3 min. PPO takes
+# 5e5 steps x 10 epochs here; 2.5e4 gradient steps (2e5 env steps, 16 envs, 2 gradient steps per
+# vector step) were what the CPU allowed per seed, and the training return was still improving at
+# the end. Next to try, with more CPU: more gradient steps per env step and a wider critic
+# (SB3's SAC defaults: [256, 256], one gradient step per env step).
 # fts_gym/UnicycleTracking-v0:
-#   n_envs: 8
-#   n_timesteps: !!float 1.5e5
+#   n_envs: 16
+#   n_timesteps: !!float 2e5
 #   policy: 'MlpPolicy'
 #   normalize: "dict(norm_obs=True, norm_reward=False)"
-#   learning_rate: !!float 1e-3
-#   buffer_size: 200000
+#   learning_rate: lin_1e-3
+#   buffer_size: 300000
 #   batch_size: 256
-#   learning_starts: 1000
+#   learning_starts: 2000
 #   train_freq: 1
 #   gradient_steps: 2
-#   gamma: 0.99
-#   tau: 0.02
-#   ent_coef: 'auto'
+#   gamma: 0.97
+#   tau: 0.05
+#   ent_coef: 'auto_0.005'
+#   target_entropy: -6.0
 #   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
 # NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
@@ -67,22 +83,32 @@
 #   ent_coef: 'auto'
 #   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
-# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
-# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
+# NOT SETTLED (issue 14, seed 0, 30 deterministic episodes per checkpoint of 2.5e4 steps): LinearSystem's
+# recipe with a longer horizon for the slow chain (gamma 0.99, tau 0.02, target_entropy -3 for the one
+# input, lr lin_1e-3) and ppo.yml's training-reward clip at -0.25, at 2.5e5 steps (388 s on the loaded
+# machine): 0% at every checkpoint. The divergent phase ends by ~7.5e4 (median final error 186 at
+# 2.5e4, 50 at 5e4, then 3.7-9.6), but the policy then only stops the chain, at a fixed point off the
+# target (final error 8.1-9.6 in every episode from 2e5 on): the stage PPO also went through, which PPO
+# needs 2e6 steps and the clip to leave on every seed. Not pursued further (no CPU for runs of that
+# length x 5 seeds); the values below are that run's.
 # fts_gym/NIntegrator-v0:
-#   n_envs: 8
-#   n_timesteps: !!float 1.5e5
+#   n_envs: 16
+#   n_timesteps: !!float 2.5e5
 #   policy: 'MlpPolicy'
 #   normalize: false
-#   learning_rate: !!float 1e-3
-#   buffer_size: 200000
+#   env_wrapper:
+#     - gymnasium.wrappers.ClipReward:
+#         min_reward: -0.25
+#   learning_rate: lin_1e-3
+#   buffer_size: 300000
 #   batch_size: 256
-#   learning_starts: 1000
+#   learning_starts: 2000
 #   train_freq: 1
 #   gradient_steps: 2
 #   gamma: 0.99
 #   tau: 0.02
-#   ent_coef: 'auto'
+#   ent_coef: 'auto_0.005'
+#   target_entropy: -3.0
 #   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # Unstable saddle: raw observations (as in ppo.yml), the training-reward clip at -0.3 (e ~ 5).
