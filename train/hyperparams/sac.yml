@@ -46,8 +46,11 @@
 # with [256, 256] nets ran more than 2x slower per update and was stopped after 3 min. PPO takes
 # 5e5 steps x 10 epochs here; 2.5e4 gradient steps (2e5 env steps, 16 envs, 2 gradient steps per
 # vector step) were what the CPU allowed per seed, and the training return was still improving at
-# the end. Next to try, with more CPU: more gradient steps per env step and a wider critic
-# (SB3's SAC defaults: [256, 256], one gradient step per env step).
+# the end. More gradient steps do help: 8 envs with gradient_steps 4 (5e4 gradient steps in 1e5 env
+# steps, 793 s loaded): training return -5.8 at 8.2e4 (-7.8 above), the deterministic error band
+# along the reference 0.006-0.09 (0.02-0.18 above), yet still across the tolerance: 100% at 5e4
+# and 6.25e4 (time to goal 9.9-10 s), 0% at 7.5e4-1e5 (final error 0.050-0.057). Next, with more
+# CPU: more gradient steps again (SB3's default of one per env step) and a wider critic.
 # fts_gym/UnicycleTracking-v0:
 #   n_envs: 16
 #   n_timesteps: !!float 2e5
