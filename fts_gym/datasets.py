@@ -106,7 +106,9 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
         directory (the one holding ``data/``, or ``data/`` itself), e.g.
         ``train/datasets/fts_gym/NIntegrator/expert-v0``.
     root : path-like, optional
-        Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``).
+        Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else
+        ``~/.minari/datasets``, then the datasets committed with the package,
+        :data:`fts_gym.dataset_files.COMMITTED_ROOT`).
 
     Returns
     -------
@@ -128,6 +130,10 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
         if str(spec) in minari.list_local_datasets():
             return minari.load_dataset(str(spec))
         where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
+    from fts_gym.dataset_files import committed_data_dir
+
+    if root is None and (committed := committed_data_dir(str(spec))) is not None:
+        return minari.MinariDataset(str(committed))
     raise ValueError(
         f"dataset {str(spec)!r} is neither a Minari dataset directory (with data/) nor a local dataset id "
         f"under {where!r} (create one with 'fts-gym collect ENV_ID --episodes N')"
@@ -191,9 +197,12 @@ def _check_args(n_episodes: Any, seed: Any, noise: Any, noise_seed: Any) -> floa
 
 
 def _record_episode(
-    env: Any, expert: Any, index: int, seed: int, std: float, rng: np.random.Generator
+    env: Any, expert: Any, index: int, seed: int, std: float, rng: np.random.Generator, compact: bool = False
 ) -> Any:
-    """One episode as the ``minari.data_collector.EpisodeBuffer`` that ``DataCollector`` would build."""
+    """One episode as the ``minari.data_collector.EpisodeBuffer`` that ``DataCollector`` would build.
+
+    ``compact``: of the infos, only the label is kept.
+    """
     from minari.data_collector import EpisodeBuffer
 
     def label(obs: np.ndarray) -> np.ndarray:
@@ -203,7 +212,8 @@ def _record_episode(
 
     obs, info = env.reset(seed=seed)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
-    infos: dict[str, list[Any]] = {key: [value] for key, value in info.items()}
+    kept = () if compact else tuple(info)
+    infos: dict[str, list[Any]] = {key: [info[key]] for key in kept}
     infos[LABEL_KEY] = [label(obs)]
     done = False
     while not done:
@@ -217,8 +227,8 @@ def _record_episode(
         rewards.append(float(reward))
         terminations.append(bool(terminated))
         truncations.append(bool(truncated))
-        for key, value in info.items():
-            infos[key].append(value)
+        for key in kept:
+            infos[key].append(info[key])
         infos[LABEL_KEY].append(label(obs))
         done = bool(terminated or truncated)
     return EpisodeBuffer(
@@ -246,6 +256,7 @@ def collect_expert_dataset(
     overwrite: bool = False,
     description: str | None = None,
     root: str | os.PathLike[str] | None = None,
+    compact: bool = False,
 ) -> Any:
     """Record expert episodes into a local Minari dataset (module docstring: what is recorded).
 
@@ -276,6 +287,9 @@ def collect_expert_dataset(
     root : path-like, optional
         Minari's datasets root to write under (default: ``MINARI_DATASETS_PATH``, else
         ``~/.minari/datasets``); the dataset is ``root/<dataset_id>``.
+    compact : bool
+        Keep only the label among the infos and gzip the HDF5 arrays
+        (:func:`fts_gym.dataset_files.compress_hdf5`): the form of the committed datasets.
 
     Returns
     -------
@@ -309,6 +323,7 @@ def collect_expert_dataset(
             env_kwargs,
             overwrite,
             description,
+            compact,
         )
 
 
@@ -324,6 +339,7 @@ def _write_dataset(
     env_kwargs: Mapping[str, Any] | None,
     overwrite: bool,
     description: str | None,
+    compact: bool = False,
 ) -> Any:
     import minari
 
@@ -340,7 +356,7 @@ def _write_dataset(
         expert = fts_gym.make_expert(env, **expert_gains)
         rng = np.random.default_rng(seed if noise_seed is None else noise_seed)
         seeds = [int(seed) + i for i in range(int(n_episodes))]
-        buffers = [_record_episode(env, expert, i, s, std, rng) for i, s in enumerate(seeds)]
+        buffers = [_record_episode(env, expert, i, s, std, rng, compact) for i, s in enumerate(seeds)]
         metadata = {
             "fts_gym_version": fts_gym.__version__,
             "env_id": env_id,
@@ -354,6 +370,7 @@ def _write_dataset(
             "noise_seed": None if std == 0.0 else int(seed if noise_seed is None else noise_seed),
             "action_label": f"infos/{LABEL_KEY}",
             "actions_recorded": "executed" if std > 0.0 else "executed (= expert action, no noise)",
+            "compact": bool(compact),
         }
         text = description or (
             f"{n_episodes} episodes of fts_gym's {type(expert).__name__} ({source} gains) on {env_id}"
@@ -378,6 +395,10 @@ def _write_dataset(
                 observation_space=env.observation_space,
                 action_space=env.action_space,
             )
+        if compact:
+            from fts_gym.dataset_files import compress_hdf5
+
+            metadata["dataset_size"] = round(compress_hdf5(dataset.spec.data_path) / 1e6, 1)
         dataset.storage.update_metadata(metadata)
     finally:
         env.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -182,3 +183,68 @@ def test_open_dataset_by_id_or_directory(tmp_path):
     np.testing.assert_array_equal(load_transitions(by_dir).labels, load_transitions(by_id).labels)
     with pytest.raises(ValueError, match="neither a Minari dataset directory"):
         open_dataset("fts_gym/LinearSystem/other-v0", root=tmp_path)
+
+
+def test_compact_dataset_keeps_the_data_and_only_the_label(tmp_path):
+    """compact=True: the same observations, actions, labels and rewards, only the label among the infos, gzip arrays."""
+    import h5py
+
+    full = collect_expert_dataset("fts_gym/ObstacleReaching-v0", 2, seed=4, noise=0.2, root=tmp_path / "a")
+    small = collect_expert_dataset(
+        "fts_gym/ObstacleReaching-v0", 2, seed=4, noise=0.2, root=tmp_path / "b", compact=True
+    )
+    a, b = load_transitions(full), load_transitions(small)
+    for name in ("observations", "labels", "actions", "rewards", "episode_ends", "terminated"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert small.storage.metadata["compact"] is True and full.storage.metadata["compact"] is False
+    episode = next(small.iterate_episodes())
+    assert set(episode.infos) == {LABEL_KEY} and episode.observations.dtype == np.float64
+    files = [Path(d.spec.data_path) / "main_data.hdf5" for d in (full, small)]
+    with h5py.File(files[1]) as f:
+        assert f["episode_0/observations"].compression == "gzip"
+    assert files[1].stat().st_size < files[0].stat().st_size / 2
+    # the same collection writes the same bytes (no modification times)
+    again = collect_expert_dataset(
+        "fts_gym/ObstacleReaching-v0", 2, seed=4, noise=0.2, root=tmp_path / "c", compact=True
+    )
+    assert (Path(again.spec.data_path) / "main_data.hdf5").read_bytes() == files[1].read_bytes()
+
+
+def test_committed_datasets_are_found_by_id_and_replay(tmp_path, monkeypatch):
+    """Every env's committed dataset opens by its id with an empty MINARI_DATASETS_PATH, and replays exactly."""
+    from fts_gym.dataset_files import COMMITTED_ROOT
+    from fts_gym.datasets import open_dataset
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    for env_id in fts_gym.ENV_IDS:
+        dataset = open_dataset(dataset_id_for(env_id))
+        meta = dataset.storage.metadata
+        assert meta["env_id"] == env_id and meta["compact"] is True and meta["noise_std"] >= 0.0
+        assert Path(dataset.spec.data_path).is_relative_to(COMMITTED_ROOT)
+        assert (Path(dataset.spec.data_path) / "main_data.hdf5").stat().st_size < 2_000_000
+    env = dataset.recover_environment()
+    episode = next(dataset.iterate_episodes())
+    obs, _ = env.reset(seed=meta["episode_seeds"][0])
+    for t, action in enumerate(episode.actions):
+        assert np.array_equal(obs, episode.observations[t])
+        obs, reward, *_ = env.step(action)
+        assert reward == episode.rewards[t]
+    env.close()
+
+
+def test_cli_collect_all_with_per_env_episodes(tmp_path, capsys):
+    from fts_gym import cli
+
+    argv = ["collect", "all", "--episodes", "1,LinearSystem-v0=2", "--compact", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.count("wrote dataset") == len(fts_gym.ENV_IDS)
+    assert "fts_gym/LinearSystem/expert-v0 (2 episodes, 200 steps)" in out
+    assert "fts_gym/NIntegrator/expert-v0 (1 episodes, 300 steps)" in out
+    assert (
+        cli.main(["collect", "all", "--episodes", "1", "--dataset-id", "x/y-v0", "--out", str(tmp_path)]) == 2
+    )
+    assert (
+        cli.main(["collect", "LinearSystem-v0", "--episodes", "1,NIntegrator-v0=2", "--out", str(tmp_path)])
+        == 2
+    )

@@ -104,7 +104,15 @@ def test_save_and_load_round_trip(linear_bc, tmp_path):
         "history.json",
         "model.zip",
     ]  # no vecnormalize.npz: LinearSystem does not normalize
-    loaded = BCResult.load(tmp_path / "bc")
+    import cloudpickle
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("BCResult.load unpickled an entry of model.zip")
+
+    with pytest.MonkeyPatch.context() as mp:  # nothing of the zip is unpickled (safe_load)
+        mp.setattr(cloudpickle, "loads", refuse)
+        loaded = BCResult.load(tmp_path / "bc")
+    assert loaded.hyperparams == linear_bc.hyperparams is not None
     obs = np.random.default_rng(0).normal(size=(16, 2))
     assert np.array_equal(loaded.predictor().predict(obs)[0], linear_bc.predictor().predict(obs)[0])
     assert loaded.history == json.loads((tmp_path / "bc" / "history.json").read_text())
@@ -270,3 +278,44 @@ def test_bc_reads_a_dataset_directory_given_relative_to_the_cwd(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     result = behaviour_cloning("datasets/fts_gym/LinearSystem/expert-v0", epochs=1)
     assert result.env_id == LINEAR and result.history[0]["samples"] == 100.0
+
+
+def test_warm_start_defaults_are_those_of_train_init():
+    """One set of defaults: warm_start_ppo, PPOFromBC and fts-gym train --init (WarmStartSettings)."""
+    import inspect
+
+    from fts_gym.training.teacher_init import WarmStartSettings
+    from fts_gym.training.warm_start import PPOFromBC, warm_start_ppo
+
+    settings = WarmStartSettings()
+    assert (settings.bc_coef, settings.bc_decay) == (10.0, 0.97)
+    for function, names in (
+        (
+            warm_start_ppo,
+            ("initial_std", "bc_coef", "bc_decay", "bc_coef_min", "value_epochs", "value_rounds"),
+        ),
+        (PPOFromBC.__init__, ("bc_coef", "bc_decay", "bc_coef_min")),
+    ):
+        parameters = inspect.signature(function).parameters
+        for name in names:
+            assert parameters[name].default == getattr(settings, name), (function.__name__, name)
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        LINEAR,
+        pytest.param("fts_gym/ObstacleReaching-v0", marks=pytest.mark.slow),
+        pytest.param("fts_gym/UnicycleTracking-v0", marks=pytest.mark.slow),
+        pytest.param("fts_gym/NIntegrator-v0", marks=pytest.mark.slow),
+        pytest.param("fts_gym/ScalarTracking-v0", marks=pytest.mark.slow),
+    ],
+)
+def test_bc_on_the_committed_dataset_reaches_90_percent(env_id):
+    """The committed dataset (fts_gym/data/datasets), default BC settings: >= 90% of 20 evaluation episodes."""
+    from fts_gym.dataset_files import COMMITTED_ROOT
+    from fts_gym.datasets import dataset_id_for
+
+    result = behaviour_cloning(COMMITTED_ROOT / dataset_id_for(env_id), seed=1)
+    assert result.env_id == env_id and len(result.history) == 100  # the default epochs
+    assert np.mean([e.success for e in evaluate_bc(result, 20)]) >= 0.9

@@ -58,6 +58,10 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     yml = write_tiny_hyperparams(tmp_path / "tiny.yml", n_steps=32)
     scratch = tmp_path / "scratch" / "640steps-test"
     train(ENV, timesteps=640, seed=0, out=scratch, hyperparams_path=yml, checkpoint_every=320)
+    datasets = tmp_path / "datasets"
+    assert (
+        cli.main(["collect", "LinearSystem-v0", "--episodes", "3", "--compact", "--out", str(datasets)]) == 0
+    )
     argv = [
         "teachers",
         "--envs",
@@ -70,8 +74,8 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
         str(tmp_path / "results"),
         "--scratch-models",
         str(tmp_path / "scratch"),
-        "--dataset-episodes",
-        "3",
+        "--datasets",
+        str(datasets),
         "--episodes",
         "4",
         "--probe-episodes",
@@ -96,16 +100,41 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     assert set(summary["methods"]) == {"bc", "dagger", "ppo", "ppo+bc"}
     assert summary["methods"]["bc"]["success"]["n"] == 4
     assert "## LinearSystem-v0" in (tmp_path / "results" / "teachers.md").read_text()
-    # a missing scratch run is a one-line error before any work
+    summary_meta = json.loads((tmp_path / "results" / "teachers.json").read_text())
+    assert summary_meta["settings"]["dataset_sizes"] == {ENV: [3, 300]}
+    # a missing scratch run, or a missing dataset, is a one-line error before any work
     assert cli.main([*argv[:4], "1", *argv[5:]]) == 2
+    assert cli.main([*argv, "--datasets", str(tmp_path / "none")]) == 2
+
+
+def test_study_checks_each_dataset_against_its_recollection(tmp_path: Path) -> None:
+    """The study re-collects a dataset from its metadata: equal data passes, an edited file is refused."""
+    import h5py
+
+    from fts_gym.datasets import collect_expert_dataset
+    from fts_gym.training.teachers import StudyPlan, collect_datasets
+
+    root = tmp_path / "datasets"
+    collect_expert_dataset(ENV, 3, seed=7, noise=0.1, root=root, compact=True)
+    plan = StudyPlan([ENV], out=tmp_path / "runs", datasets=root)
+    (path, steps, wall), *_ = collect_datasets(plan, lambda m: None).values()
+    assert path == root / "fts_gym/LinearSystem/expert-v0" and steps == 300 and wall > 0
+    assert plan.dataset_sizes == {ENV: (3, 300)}
+    with h5py.File(path / "data" / "main_data.hdf5", "r+") as f:
+        f["episode_1/rewards"][0] += 1.0
+    with pytest.raises(ValueError, match="differs from the collection"):
+        collect_datasets(plan, lambda m: None)
 
 
 def test_dataset_episodes_option() -> None:
     from fts_gym.cli import UsageError
     from fts_gym.cli.data import _dataset_episodes
 
-    assert _dataset_episodes("50") == (50, {})
-    assert _dataset_episodes("50,ObstacleReaching-v0=100") == (50, {"fts_gym/ObstacleReaching-v0": 100})
+    assert _dataset_episodes("50", "--episodes") == (50, {})
+    assert _dataset_episodes("50,ObstacleReaching-v0=100", "--episodes") == (
+        50,
+        {"fts_gym/ObstacleReaching-v0": 100},
+    )
     for bad in ("50,ObstacleReaching-v0", "x", "50,Nope-v0=3", "50,LinearSystem-v0=0"):
         with pytest.raises(UsageError):
-            _dataset_episodes(bad)
+            _dataset_episodes(bad, "--episodes")

@@ -30,8 +30,16 @@ def _add_collect(sub: Any) -> None:
             "it. Needs the 'data' extra."
         ),
     )
-    p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
-    p.add_argument("--episodes", required=True, metavar="N", help="number of episodes (>= 1)")
+    p.add_argument(
+        "env_id",
+        help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (one dataset per env)",
+    )
+    p.add_argument(
+        "--episodes",
+        required=True,
+        metavar="N",
+        help="number of episodes (>= 1); with 'all', N[,ENV=N...] sets per-env exceptions",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="reset seed of the first episode (default 0)")
     p.add_argument(
         "--gains",
@@ -58,6 +66,11 @@ def _add_collect(sub: Any) -> None:
         "--dataset-id", default=None, metavar="ID", help="Minari id (default fts_gym/<Name>/expert-v0)"
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset with the same id")
+    p.add_argument(
+        "--compact",
+        action="store_true",
+        help="keep only the label among the infos and gzip the arrays (the committed datasets' form)",
+    )
     p.set_defaults(func=_run_collect)
 
 
@@ -74,8 +87,12 @@ def _noise_option(text: str | None) -> float | None:
 
 
 def _run_collect(args: argparse.Namespace) -> int:
-    (env_id,) = _resolve_env_ids(args.env_id)
-    episodes = _int_option("--episodes", args.episodes, 1)
+    env_ids = _resolve_env_ids(args.env_id)
+    default, per_env = _dataset_episodes(args.episodes, "--episodes")
+    if len(env_ids) > 1 and args.dataset_id is not None:
+        raise UsageError("--dataset-id names one dataset; give one env id, not 'all'")
+    if len(env_ids) == 1 and per_env and set(per_env) != set(env_ids):
+        raise UsageError(f"--episodes {args.episodes!r} names envs other than {env_ids[0]}")
     seed = _int_option("--seed", args.seed, 0)
     noise = _noise_option(args.noise)
     noise_seed = None if args.noise_seed is None else _int_option("--noise-seed", args.noise_seed, 0)
@@ -87,22 +104,24 @@ def _run_collect(args: argparse.Namespace) -> int:
         raise UsageError("collect needs Minari: pip install 'fts_gym[data]'") from None
     from fts_gym.datasets import collect_expert_dataset
 
-    with user_errors():
-        dataset = collect_expert_dataset(
-            env_id,
-            episodes,
-            seed=seed,
-            gains=args.gains,
-            noise=noise,
-            dataset_id=args.dataset_id,
-            noise_seed=noise_seed,
-            overwrite=args.overwrite,
-            root=args.out,
+    for env_id in env_ids:
+        with user_errors():
+            dataset = collect_expert_dataset(
+                env_id,
+                per_env.get(env_id, default),
+                seed=seed,
+                gains=args.gains,
+                noise=noise,
+                dataset_id=args.dataset_id,
+                noise_seed=noise_seed,
+                overwrite=args.overwrite,
+                root=args.out,
+                compact=args.compact,
+            )
+        print(
+            f"{env_id}: wrote dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
+            f"{dataset.total_steps} steps) to {dataset.spec.data_path}"
         )
-    print(
-        f"{env_id}: wrote dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
-        f"{dataset.total_steps} steps) to {dataset.spec.data_path}"
-    )
     return 0
 
 
@@ -112,8 +131,8 @@ def _add_teachers(sub: Any) -> None:
         "teachers",
         help="the experts as teachers: BC, DAgger, PPO from scratch and PPO from BC over seeds (train/results/teachers)",
         description=(
-            "Per env and seed: behaviour cloning and DAgger on an expert dataset the command collects "
-            "deterministically, PPO from scratch (the finished runs of the comparison under --scratch-models, "
+            "Per env and seed: behaviour cloning and DAgger on the env's committed expert dataset "
+            "(--datasets), PPO from scratch (the finished runs of the comparison under --scratch-models, "
             "evaluated at every checkpoint, not retrained) and PPO warm-started from BC (fts-gym train --init, "
             "a tenth of the scratch budget, runs under OUT/models). Reports success, time to goal, safety, and "
             "env steps and wall time until 90% deterministic success; writes teachers.md, .csv and .json into "
@@ -138,11 +157,11 @@ def _add_teachers(sub: Any) -> None:
         help="the comparison's PPO runs (<budget>steps-<hash>/<env>/seed_S; read only; default train/models)",
     )
     p.add_argument(
-        "--dataset-episodes",
-        default="50,ObstacleReaching-v0=100",
-        metavar="SPEC",
-        help="expert episodes per dataset: N, then ENV=N exceptions, comma-separated (default "
-        "50,ObstacleReaching-v0=100: 50 ObstacleReaching episodes clone to 50%% success)",
+        "--datasets",
+        default=None,
+        metavar="DIR",
+        help="Minari datasets root with each env's fts_gym/<Name>/expert-v0 (default: the committed ones, "
+        "fts_gym/data/datasets); each is checked against a re-collection from its metadata",
     )
     p.add_argument("--episodes", default="100", metavar="N", help="final evaluation episodes (default 100)")
     p.add_argument(
@@ -157,17 +176,17 @@ def _add_teachers(sub: Any) -> None:
     p.set_defaults(func=_run_teachers)
 
 
-def _dataset_episodes(text: str) -> tuple[int, dict[str, int]]:
-    """``--dataset-episodes``: ``N[,ENV=N...]`` -> ``(N, {env id: N})``."""
+def _dataset_episodes(text: str, option: str) -> tuple[int, dict[str, int]]:
+    """``--episodes``: ``N[,ENV=N...]`` -> ``(N, {env id: N})``."""
     default, *rest = [part.strip() for part in text.split(",")]
     per_env = {}
     for part in rest:
         name, sep, count = part.partition("=")
         if not sep:
-            raise UsageError(f"--dataset-episodes expects N[,ENV=N...], got {text!r}")
+            raise UsageError(f"{option} expects N[,ENV=N...], got {text!r}")
         (env_id,) = _resolve_env_ids(name)
-        per_env[env_id] = _int_option("--dataset-episodes", count, 1)
-    return _int_option("--dataset-episodes", default, 1), per_env
+        per_env[env_id] = _int_option(option, count, 1)
+    return _int_option(option, default, 1), per_env
 
 
 def _teachers_command(args: argparse.Namespace) -> str:
@@ -179,7 +198,7 @@ def _teachers_command(args: argparse.Namespace) -> str:
         "out": "runs/teachers",
         "results": "train/results/teachers",
         "scratch_models": "train/models",
-        "dataset_episodes": "50,ObstacleReaching-v0=100",
+        "datasets": None,
         "episodes": "100",
         "probe_episodes": "50",
         "init_options": None,
@@ -206,10 +225,10 @@ def _run_teachers(args: argparse.Namespace) -> int:
         name: _int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
         for name in ("episodes", "probe_episodes")
     }
-    counts["dataset_episodes"], per_env = _dataset_episodes(args.dataset_episodes)
     options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     check_out_dir(args.out)
     check_out_dir(args.results, "--results")
+    from fts_gym.datasets import dataset_id_for, open_dataset
     from fts_gym.training.teacher_init import check_init
     from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
     from fts_gym.training.teachers_report import write_study
@@ -223,14 +242,17 @@ def _run_teachers(args: argparse.Namespace) -> int:
         Path(args.scratch_models),
         init_options=options,
         command=_teachers_command(args),
-        dataset_episodes_for=per_env,
-        **counts,
+        episodes=counts["episodes"],
+        probe_episodes=counts["probe_episodes"],
     )
+    if args.datasets is not None:
+        plan.datasets = Path(args.datasets)
     with user_errors():
         check_init("bc:dataset", options)
         for env_id in plan.envs:
             for seed in plan.seeds:
                 scratch_run_dir(plan, env_id, seed)
+            open_dataset(Path(plan.datasets) / dataset_id_for(env_id))  # each env's dataset is there
     started = time.perf_counter()
     records = run_study(plan, stderr_log, lambda done: write_study(plan, done, time.perf_counter() - started))
     paths = write_study(plan, records, time.perf_counter() - started)

@@ -26,7 +26,10 @@ exactly ``policy.evaluate_actions``' log-probability; for a saturated label it a
 the clipped action saturate too, instead of pulling :math:`\mu` back to the bound. The fit
 maximizes the mean of :math:`\ell` over the dataset (Adam, minibatches) over the actor's
 parameters (``mlp_extractor.policy_net``, ``action_net``, ``log_std``); the critic is
-untouched.
+untouched. The learning rate decays linearly from ``learning_rate`` to 0 over each fit (the
+dataset's, and each DAgger refit): the policy's fixed point near the goal is set by the last
+steps' noise, and with a constant rate that noise alone put ObstacleReaching clones 0.08-0.12 m
+off the goal, past its 0.05 m tolerance, on some seeds (``train/README.md``).
 
 Observation normalization
 -------------------------
@@ -52,8 +55,10 @@ weights (Ross et al. 2011). The normalization statistics stay those of the origi
 
 Saving: :meth:`BCResult.save` writes ``model.zip`` (``PPO.save``), ``vecnormalize.npz`` (the
 statistics as plain arrays, the file format of a ``fts-gym train`` run; absent without
-normalization), ``bc.json`` (the env id) and ``history.json``; :meth:`BCResult.load` reads them
-(the statistics with ``allow_pickle=False``). torch and
+normalization), ``bc.json`` (the env id and the raw PPO entry) and ``history.json``;
+:meth:`BCResult.load` reads them without unpickling anything (the model with
+:func:`fts_gym.training.safe_load.load_model` on that entry, the statistics with
+``allow_pickle=False``). torch and
 stable-baselines3 are imported inside the functions.
 """
 
@@ -132,6 +137,10 @@ class BCResult:
         ``loss`` (mean negative log-likelihood per sample), ``samples``.
     wall_time : float
         Seconds the fit took (DAgger's rollouts included).
+    hyperparams : dict or None
+        The raw PPO entry the model was built with (saved in ``bc.json``; :meth:`load` rebuilds
+        the model from it without unpickling anything). ``None``: the env's entry in
+        ``train/hyperparams/ppo.yml``.
     """
 
     model: Any
@@ -139,6 +148,7 @@ class BCResult:
     env_id: str
     history: list[dict[str, float]] = field(default_factory=list)
     wall_time: float = 0.0
+    hyperparams: dict[str, Any] | None = None
 
     def vecnormalize(self) -> Any | None:
         """A frozen ``VecNormalize`` with the dataset's statistics over one env (``None`` without normalization)."""
@@ -171,7 +181,8 @@ class BCResult:
             atomic_write_bytes(path / STATS_FILE, self.normalization.to_bytes())
         else:
             (path / STATS_FILE).unlink(missing_ok=True)
-        atomic_write_json(path / META_FILE, {"env_id": self.env_id, "wall_time": self.wall_time})
+        meta = {"env_id": self.env_id, "wall_time": self.wall_time, "hyperparams": self.hyperparams}
+        atomic_write_json(path / META_FILE, meta)
         atomic_write_json(path / "history.json", self.history)
         return path
 
@@ -185,7 +196,8 @@ class BCResult:
             The directory lacks ``model.zip`` or ``bc.json``, or its ``vecnormalize.npz`` is not
             a statistics file (:meth:`VecNormalizeStats.load`).
         """
-        from stable_baselines3 import PPO
+        from fts_gym.evaluation import make_env
+        from fts_gym.training.safe_load import load_model
 
         path = Path(directory)
         if not (path / "model.zip").is_file() or not (path / META_FILE).is_file():
@@ -193,8 +205,16 @@ class BCResult:
         meta = json.loads((path / META_FILE).read_text())
         norm = VecNormalizeStats.load(path / STATS_FILE) if (path / STATS_FILE).is_file() else None
         history = json.loads((path / "history.json").read_text()) if (path / "history.json").is_file() else []
-        model = PPO.load(str(path / "model.zip"), device="cpu")
-        return cls(model, norm, str(meta["env_id"]), history, float(meta.get("wall_time", 0.0)))
+        env_id = str(meta["env_id"])
+        raw = meta.get("hyperparams")
+        raw = dict(raw) if isinstance(raw, dict) else raw_hyperparams(env_id)
+        hp = interpret(raw, where=f"hyperparameters of the BC result in {str(path)!r}")
+        env = make_env(env_id)
+        try:  # nothing of the zip is unpickled (fts_gym.training.safe_load)
+            model = load_model(path / "model.zip", "ppo", hp, env.observation_space, env.action_space)
+        finally:
+            env.close()
+        return cls(model, norm, env_id, history, float(meta.get("wall_time", 0.0)), raw)
 
 
 # ---------------------------------------------------------------------- fitting
@@ -216,6 +236,7 @@ def _fit(
     optimizer: Any,
     rng: np.random.Generator,
     round_index: int,
+    learning_rate: float,
 ) -> None:
     import torch as th
 
@@ -224,15 +245,20 @@ def _fit(
     x = th.as_tensor(norm.normalize_obs(obs) if norm is not None else obs, dtype=th.float32)
     y = th.as_tensor(labels, dtype=th.float32)
     policy.set_training_mode(True)
+    per_epoch = -(-len(x) // batch_size)
+    total_steps, step = epochs * per_epoch, 0
     for epoch in range(epochs):
         order = th.as_tensor(rng.permutation(len(x)))
         total = 0.0
         for start in range(0, len(x), batch_size):
             idx = order[start : start + batch_size]
             loss = -policy_log_likelihood(policy, x[idx], y[idx]).mean()
+            for group in optimizer.param_groups:  # linear decay to 0 over the fit (module docstring)
+                group["lr"] = learning_rate * (1.0 - step / total_steps)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
+            step += 1
             total += float(loss.item()) * len(idx)
         result.history.append(
             {"round": round_index, "epoch": epoch, "loss": total / len(x), "samples": float(len(x))}
@@ -277,7 +303,7 @@ def behaviour_cloning(
     dataset: Any,
     *,
     env_id: str | None = None,
-    epochs: int = 50,
+    epochs: int = 100,
     batch_size: int = 256,
     learning_rate: float = 1e-3,
     seed: int = 0,
@@ -362,16 +388,16 @@ def behaviour_cloning(
             dataset.observations, dataset.rewards, dataset.episode_ends, hp.normalize, gamma
         )
     model = make_ppo(env_id, hp, DummyVecEnv([lambda: make_env(env_id)]), seed)
-    result = BCResult(model, norm, env_id)
+    result = BCResult(model, norm, env_id, hyperparams=raw)
     optimizer = th.optim.Adam(actor_parameters(model.policy), lr=learning_rate)
     rng = np.random.default_rng(seed)
     obs, labels = dataset.observations, dataset.labels
-    _fit(result, obs, labels, epochs, batch_size, optimizer, rng, 0)
+    _fit(result, obs, labels, epochs, batch_size, optimizer, rng, 0, learning_rate)
     for k in range(dagger_rounds):
         beta = dagger_beta * dagger_decay**k
         new_obs, new_labels = _dagger_rollouts(result, dagger_episodes, beta, 10_000 * (k + 1) + seed, rng)
         obs, labels = np.concatenate([obs, new_obs]), np.concatenate([labels, new_labels])
-        _fit(result, obs, labels, refit, batch_size, optimizer, rng, k + 1)
+        _fit(result, obs, labels, refit, batch_size, optimizer, rng, k + 1, learning_rate)
     result.wall_time = time.perf_counter() - started
     return result
 

@@ -54,7 +54,7 @@ class WarmStartSettings:
         The critic's pre-fit on the expert's returns.
     """
 
-    bc_epochs: int = 50
+    bc_epochs: int = 100
     bc_learning_rate: float = 1e-3
     dagger_rounds: int = 0
     initial_std: float = 0.1

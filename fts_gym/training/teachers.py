@@ -15,10 +15,13 @@ For each env and training seed, :func:`run_study` measures four learners:
     (``warm_fraction``) of the scratch budget, a checkpoint after every rollout; the clone it
     starts from (``bc/``) is its step 0.
 
-The datasets are collected by the study itself, deterministically
-(:func:`fts_gym.datasets.collect_expert_dataset`, episode ``i`` reset with seed
-:data:`DATASET_SEED` ``+ i``, no noise), into ``out/datasets`` (not committed: they are rebuilt
-bit for bit by the same command).
+The learners are trained on the committed datasets (``datasets``, default
+:data:`fts_gym.dataset_files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
+also re-collects each one into ``out/datasets`` from its own metadata (episode seeds, gains,
+noise, compact form; :func:`fts_gym.datasets.collect_expert_dataset`): that checks the
+committed file is what its recorded collection produces (observations, labels, actions and
+rewards equal, else ``ValueError``) and measures the collection's wall time, which counts in
+the wall time to 90%.
 
 Two evaluations, on disjoint seeds, both deterministic:
 
@@ -48,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.dataset_files import COMMITTED_ROOT
 from fts_gym.evaluation.environments import EVAL_SEED
 
 #: Success rate that counts as "learned".
@@ -69,14 +73,10 @@ class StudyPlan:
     out: Path = Path("runs/teachers")
     results: Path = Path("train/results/teachers")
     scratch_models: Path = Path("train/models")
-    dataset_episodes: int = 50
-    #: Per-env exceptions to ``dataset_episodes`` (ObstacleReaching: 50 episodes clone to 50% success).
-    dataset_episodes_for: dict[str, int] = field(default_factory=lambda: {"fts_gym/ObstacleReaching-v0": 100})
-
-    def episodes_of(self, env_id: str) -> int:
-        """Dataset episodes of ``env_id``."""
-        return int(self.dataset_episodes_for.get(env_id, self.dataset_episodes))
-
+    #: Minari datasets root holding each env's ``fts_gym/<Name>/expert-v0``.
+    datasets: Path = COMMITTED_ROOT
+    #: ``{env: (episodes, steps)}`` of each dataset, filled in by :func:`collect_datasets`.
+    dataset_sizes: dict[str, tuple[int, int]] = field(default_factory=dict)
     episodes: int = 100
     probe_episodes: int = 50
     dagger_rounds: int = 3
@@ -138,33 +138,68 @@ def _final(policy: Any, env_id: str, n: int) -> list[Any]:
     return evaluate(policy, env_id, n, seed=EVAL_SEED, batched=True)
 
 
-def _checkpoint_policy(checkpoint: Any) -> Any:
-    from stable_baselines3 import PPO
+def _checkpoint_policy(run: Path, checkpoint: Any) -> Any:
+    """A checkpoint of ``run`` as a predictor, nothing unpickled (:func:`~fts_gym.training.predictor.checkpoint_predictor`)."""
+    from fts_gym.training.predictor import checkpoint_predictor
 
-    from fts_gym.training.predictor import NormalizedPredictor
-    from fts_gym.training.vecnorm import VecNormalizeStats
-
-    model = PPO.load(str(checkpoint.model_path), device="cpu")
-    path = checkpoint.vecnormalize_path
-    return NormalizedPredictor(model, VecNormalizeStats.load(path) if path.is_file() else None)
+    return checkpoint_predictor(run, checkpoint)
 
 
 # ---------------------------------------------------------------------- datasets
-def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, tuple[Path, int, float]]:
-    """Collect each env's dataset into ``out/datasets``: ``{env: (dataset directory, steps, wall time)}``."""
-    from fts_gym.datasets import collect_expert_dataset, dataset_id_for
+def _same_data(a: Any, b: Any) -> bool:
+    return all(
+        np.array_equal(getattr(a, name), getattr(b, name))
+        for name in ("observations", "labels", "actions", "rewards", "episode_ends")
+    )
 
-    root = plan.out / "datasets"
+
+def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, tuple[Path, int, float]]:
+    """Each env's dataset under ``plan.datasets``, checked by re-collection: ``{env: (directory, steps, wall time)}``.
+
+    Raises
+    ------
+    ValueError
+        A dataset is missing, or differs from the collection its metadata records (module docstring).
+    """
+    from fts_gym.datasets import (
+        GAIN_SOURCES,
+        collect_expert_dataset,
+        dataset_id_for,
+        load_transitions,
+        open_dataset,
+    )
+
     found = {}
     for env_id in plan.envs:
+        path = Path(plan.datasets) / dataset_id_for(env_id)
+        committed = open_dataset(path)
+        meta = committed.storage.metadata
+        seeds = list(meta["episode_seeds"])
         started = time.perf_counter()
-        dataset = collect_expert_dataset(
-            env_id, plan.episodes_of(env_id), seed=DATASET_SEED, root=root, overwrite=True
+        again = collect_expert_dataset(
+            env_id,
+            len(seeds),
+            seed=int(meta["seed"]),
+            gains=meta["gains"] if meta["gains"] in GAIN_SOURCES else dict(meta["expert_gains"]),
+            noise=float(meta["noise_std"]) or None,
+            noise_seed=meta["noise_seed"],
+            env_kwargs=meta.get("env_kwargs") or None,
+            root=plan.out / "datasets",
+            overwrite=True,
+            compact=bool(meta.get("compact", False)),
         )
         wall = time.perf_counter() - started
-        found[env_id] = (root / dataset_id_for(env_id), int(dataset.total_steps), wall)
+        if seeds != [int(meta["seed"]) + i for i in range(len(seeds))] or not _same_data(
+            load_transitions(committed), load_transitions(again)
+        ):
+            raise ValueError(
+                f"dataset {str(path)!r} differs from the collection its metadata records; regenerate it "
+                "with the collect command of train/README.md"
+            )
+        found[env_id] = (path, int(committed.total_steps), wall)
+        plan.dataset_sizes[env_id] = (len(seeds), int(committed.total_steps))
         log(
-            f"{env_id}: dataset of {plan.episodes_of(env_id)} episodes ({dataset.total_steps} steps) in {wall:.1f} s"
+            f"{env_id}: dataset {str(path)!r}, {len(seeds)} episodes ({committed.total_steps} steps), re-collected in {wall:.1f} s"
         )
     return found
 
@@ -211,6 +246,9 @@ def clone_record(
 def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
     """The comparison's PPO run of ``env_id`` and ``seed`` under ``scratch_models`` (``<budget>steps-<hash>/<env>/seed_S``).
 
+    Only the comparison's ``<budget>steps-<hash>`` folders are searched (other studies' runs
+    beside them, e.g. ``dr_mismatch/``, are not PPO from scratch).
+
     Raises
     ------
     ValueError
@@ -220,7 +258,9 @@ def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
     from fts_gym.training.rundir import final_model
 
     found = [
-        p for p in sorted(plan.scratch_models.glob(f"*/{short_name(env_id)}/seed_{seed}")) if final_model(p)
+        p
+        for p in sorted(plan.scratch_models.glob(f"*steps-*/{short_name(env_id)}/seed_{seed}"))
+        if final_model(p)
     ]
     if len(found) != 1:
         raise ValueError(
@@ -238,7 +278,7 @@ def scratch_record(plan: StudyPlan, env_id: str, seed: int) -> Record:
     probes = [
         (
             c.num_timesteps,
-            _probe(_checkpoint_policy(c), env_id, plan.probe_episodes),
+            _probe(_checkpoint_policy(run, c), env_id, plan.probe_episodes),
             float(c.state["wall_time"]),
         )
         for c in list_checkpoints(run)
@@ -288,7 +328,7 @@ def warm_record(
     )
     clone = BCResult.load(run / "bc")  # step 0: the clone PPO starts from
     checkpoints = list_checkpoints(run)
-    policies = [_checkpoint_policy(c) for c in checkpoints]
+    policies = [_checkpoint_policy(run, c) for c in checkpoints]
     # collection, cloning and the critic's pre-fit (recorded in the model), before PPO's first step
     prepared = collect_wall + clone.wall_time + float(policies[0].model.value_prefit_time)
     probes = [(steps, _probe(clone.predictor(), env_id, plan.probe_episodes), prepared)]

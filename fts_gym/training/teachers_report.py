@@ -158,9 +158,19 @@ def _steps(summary: dict[str, Any]) -> str:
     return "; ".join(cells)
 
 
-def _exceptions(plan: StudyPlan) -> str:
-    found = [f"{short_name(e)}: {n}" for e, n in plan.dataset_episodes_for.items() if e in plan.envs]
-    return ", ".join(found) if found else "no exceptions"
+def _where(path: Path) -> str:
+    """``path``, relative to the package's parent where it lies inside it (the committed datasets)."""
+    from fts_gym.dataset_files import COMMITTED_ROOT
+
+    try:
+        return str(Path(path).resolve().relative_to(COMMITTED_ROOT.parents[2]))
+    except ValueError:
+        return str(path)
+
+
+def _datasets(plan: StudyPlan) -> str:
+    sizes = [f"{short_name(e)} {n} episodes ({steps} steps)" for e, (n, steps) in plan.dataset_sizes.items()]
+    return ", ".join(sizes) if sizes else "none read"
 
 
 def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -> str:
@@ -171,8 +181,8 @@ def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -
         f"Command: `{plan.command}` ({wall_time / 60:.1f} min). Seeds {', '.join(map(str, plan.seeds))}; "
         f"final evaluation: {plan.episodes} deterministic episodes per seed on the comparison's seeds "
         f"(1_000_000 + i); steps to 90%: first checkpoint whose {plan.probe_episodes} deterministic probe "
-        f"episodes (seeds 2_000_000 + i) reach {100 * TARGET:.0f}% success. Datasets: {plan.dataset_episodes} "
-        f"expert episodes per env ({_exceptions(plan)}; reset seeds 0 + i, no noise), collected by the command itself. "
+        f"episodes (seeds 2_000_000 + i) reach {100 * TARGET:.0f}% success. Datasets (`{_where(plan.datasets)}`, checked against "
+        f"a re-collection from their metadata): {_datasets(plan)}. "
         "PPO from scratch = the committed comparison's runs (train/models), evaluated, not retrained; "
         "its steps to 90% are brackets (previous checkpoint, checkpoint] at its ~10% checkpoint spacing. "
         "PPO from BC: fts-gym train --init bc:<dataset> for a tenth of the scratch budget, a checkpoint "
@@ -224,7 +234,8 @@ def write_study(plan: StudyPlan, records: Sequence[Record], wall_time: float) ->
             "wall_time": wall_time,
             "settings": {
                 "seeds": list(plan.seeds),
-                "dataset_episodes": {env: plan.episodes_of(env) for env in plan.envs},
+                "datasets": _where(plan.datasets),
+                "dataset_sizes": {env: list(size) for env, size in plan.dataset_sizes.items()},
                 "episodes": plan.episodes,
                 "probe_episodes": plan.probe_episodes,
                 "dagger_rounds": plan.dagger_rounds,

@@ -26,9 +26,11 @@ PPO's loss on every minibatch becomes
 with :math:`L^{\mathrm{BC}}` the BC loss (mean clip-aware negative log-likelihood of the
 expert's labels, :func:`fts_gym.training.bc.policy_log_likelihood`) on a minibatch of
 ``bc_batch_size`` dataset samples drawn afresh for each PPO minibatch, and :math:`k` the
-number of PPO updates (rollouts) done so far: :math:`\lambda_0` = ``bc_coef`` (default 1),
-:math:`d` = ``bc_decay`` (default 0.9 per rollout: 0.35 after 10 rollouts, 0.005 after 50),
-switched off once below ``bc_coef_min`` (1e-3). This is DAPG's decaying demonstration term
+number of PPO updates (rollouts) done so far: :math:`\lambda_0` = ``bc_coef`` (default 10),
+:math:`d` = ``bc_decay`` (default 0.97 per rollout: 7.4 after 10 rollouts, 2.2 after 50),
+switched off once below ``bc_coef_min`` (1e-3). The defaults, here and in ``fts-gym train
+--init``, are one set: :class:`fts_gym.training.teacher_init.WarmStartSettings` (measured in
+``train/README.md``). This is DAPG's decaying demonstration term
 (Rajeswaran et al. 2018, without its advantage weighting).
 
 How it enters SB3's ``PPO.train`` without copying it: for the duration of each
@@ -58,10 +60,13 @@ from stable_baselines3 import PPO
 from fts_gym.datasets import Transitions, discounted_returns, load_transitions
 from fts_gym.training.bc import BCResult, policy_log_likelihood
 from fts_gym.training.hyperparams import interpret, raw_hyperparams
+from fts_gym.training.teacher_init import WarmStartSettings
 from fts_gym.training.vecnorm import VecNormalizeStats
 
+#: The warm start's defaults (one set, shared with ``fts-gym train --init``).
+DEFAULTS = WarmStartSettings()
 #: Default initial exploration noise of the warm-started policy (normalized action units).
-DEFAULT_INITIAL_STD = 0.1
+DEFAULT_INITIAL_STD = DEFAULTS.initial_std
 
 
 class PPOFromBC(PPO):
@@ -93,9 +98,9 @@ class PPOFromBC(PPO):
         policy: Any,
         env: Any,
         *,
-        bc_coef: float = 1.0,
-        bc_decay: float = 0.9,
-        bc_coef_min: float = 1e-3,
+        bc_coef: float = DEFAULTS.bc_coef,
+        bc_decay: float = DEFAULTS.bc_decay,
+        bc_coef_min: float = DEFAULTS.bc_coef_min,
         bc_batch_size: int = 256,
         **kwargs: Any,
     ) -> None:
@@ -220,11 +225,11 @@ def warm_start_ppo(
     *,
     seed: int = 0,
     initial_std: float = DEFAULT_INITIAL_STD,
-    bc_coef: float = 1.0,
-    bc_decay: float = 0.9,
-    bc_coef_min: float = 1e-3,
-    value_epochs: int = 30,
-    value_rounds: int = 3,
+    bc_coef: float = DEFAULTS.bc_coef,
+    bc_decay: float = DEFAULTS.bc_decay,
+    bc_coef_min: float = DEFAULTS.bc_coef_min,
+    value_epochs: int = DEFAULTS.value_epochs,
+    value_rounds: int = DEFAULTS.value_rounds,
     hyperparams_path: str | os.PathLike[str] | None = None,
     hyperparams: Mapping[str, Any] | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
@@ -299,8 +304,8 @@ def initialize_from_teacher(
     data: Transitions,
     seed: int,
     initial_std: float = DEFAULT_INITIAL_STD,
-    value_epochs: int = 30,
-    value_rounds: int = 3,
+    value_epochs: int = DEFAULTS.value_epochs,
+    value_rounds: int = DEFAULTS.value_rounds,
 ) -> PPOFromBC:
     """Copy the BC policy into ``model``, set ``log_std``, hand it the teacher data and pre-fit its critic.
 
