@@ -142,7 +142,10 @@ def _add_teachers(sub: Any) -> None:
     p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names")
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
     p.add_argument(
-        "--out", default="runs/teachers", metavar="DIR", help="datasets and warm runs (default runs/teachers)"
+        "--out",
+        default="runs/teachers",
+        metavar="DIR",
+        help="the datasets' re-collections and the warm runs (default runs/teachers)",
     )
     p.add_argument(
         "--results",

@@ -27,9 +27,9 @@ the clipped action saturate too, instead of pulling :math:`\mu` back to the boun
 maximizes the mean of :math:`\ell` over the dataset (Adam, minibatches) over the actor's
 parameters (``mlp_extractor.policy_net``, ``action_net``, ``log_std``); the critic is
 untouched. The learning rate decays linearly from ``learning_rate`` to 0 over each fit (the
-dataset's, and each DAgger refit): the policy's fixed point near the goal is set by the last
-steps' noise, and with a constant rate that noise alone put ObstacleReaching clones 0.08-0.12 m
-off the goal, past its 0.05 m tolerance, on some seeds (``train/README.md``).
+dataset's, and each DAgger refit), so the final weights do not hang on the last minibatches'
+noise; its effect alone was not isolated. What made ObstacleReaching's clones precise enough
+was the data (DART noise in the committed datasets, ``train/README.md``).
 
 Observation normalization
 -------------------------

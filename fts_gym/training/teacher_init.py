@@ -18,8 +18,9 @@ dataset recorded in ``config.json`` (``init``). A resumed warm-started run is th
 uninterrupted one, bit for bit, as for plain runs. The cloned policy is saved beside the run in
 ``bc/`` (:meth:`fts_gym.training.bc.BCResult.save`), so the starting point can be evaluated.
 
-The dataset is a local Minari id (under ``MINARI_DATASETS_PATH``) or a dataset directory
-(:func:`fts_gym.datasets.open_dataset`). This module imports neither torch nor Minari at import.
+The dataset is a local Minari id (under ``MINARI_DATASETS_PATH``, else one of the datasets
+committed with the package, e.g. ``bc:fts_gym/ObstacleReaching/expert-v0``,
+:mod:`fts_gym.dataset_files`) or a dataset directory (:func:`fts_gym.datasets.open_dataset`). This module imports neither torch nor Minari at import.
 """
 
 from __future__ import annotations
