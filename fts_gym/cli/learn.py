@@ -91,8 +91,9 @@ def _add_train(sub: Any) -> None:
         "--init",
         default=None,
         metavar="bc:DATASET",
-        help="start PPO from the expert cloned on a Minari dataset (a local id such as "
-        "fts_gym/LinearSystem/expert-v0, or a dataset directory): the cloned actor, a critic pre-fitted on "
+        help="start PPO from the expert cloned on a Minari dataset (an id such as "
+        "fts_gym/LinearSystem/expert-v0: a local Minari dataset, else the one committed in "
+        "fts_gym/data/datasets; or a dataset directory): the cloned actor, a critic pre-fitted on "
         "the expert's returns, a small initial std and a decaying BC regularizer; the run goes to "
         "OUT/<env>/ppo+bc/seed_<S> (needs the 'data' extra)",
     )
