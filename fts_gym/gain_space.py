@@ -11,9 +11,21 @@ Each range is the one the expert validates, made finite where it is open or unbo
   bound of the theorem: the factory's notes already find failures inside it at both ends
   under the same input bounds (``k = 3`` diverges from saturation on NIntegrator,
   ``k1 = 2`` does not arrive within the episode on ObstacleReaching), so the optimum
-  lies inside. The tuned ObstacleReaching ``k1`` (98.9) sits at the upper edge; measured on
-  the 40 tuning seeds with its ``alpha`` and ``epsilon``, ``k1 = 300`` already settles in none
-  (the clipped input chatters at saturation), and the same holds for 3 x the tuned LinearSystem ``K1``;
+  lies inside. Two exceptions, both measured on the 40 tuning seeds:
+
+  - the barrier gain ``k1`` of ObstacleReaching is searched over :math:`[g_0/10, 100 g_0]`
+    (:data:`BARRIER_K1_SPAN`): in the decade the tuned ``k1`` of both laws sat at the upper edge
+    (98.9 finite-time, 99.9 at alpha = 1), and the theorem admits any ``k1 > 0``; with the other
+    tuned gains fixed, the finite-time law still settles everywhere at ``k1 = 200`` and in no
+    episode from 250 on, the alpha = 1 law up to 250 and in none at 300 (the clipped input
+    chatters at saturation), so the optimum lies inside the wider box;
+  - the scalar gain ``k`` of ScalarTracking keeps the decade, whose upper edge ``20`` is
+    :math:`1/dt`: the held loop :math:`e_{k+1} \approx (1 - k\,dt)\,e_k` is dead-beat there,
+    and larger gains are slower (median 0.15 s at ``k = 22`` and 25 against 0.125 s at 20, both
+    laws) and from ``k = 40`` on settle in none of the episodes. That edge is the sampled loop's
+    optimum, not a bound of Lemma ``Sclr FT`` (which admits any ``k > 0``);
+
+  3 x the tuned LinearSystem ``K1`` settles in none either;
 * ``epsilon`` of Theorem ``BF FTS``, validated as :math:`\epsilon > 1/d_c`: the same
   decade around the default ``1e4``, which lies inside (its effect is nil from the default
   starts, see :mod:`fts_gym.controllers.barrier`);
@@ -28,9 +40,20 @@ Each range is the one the expert validates, made finite where it is open or unbo
   intersected with the box.
 
 The exponential baselines (``law="exponential"``, :mod:`fts_gym.controllers.exponential`) are
-the same laws at :math:`\alpha = 1`: their space is the same boxes without ``alpha``. The LQR
-baselines of LinearSystem and NIntegrator have no gain space here (their weights stay
-``Q = I``, ``R = I``).
+the same laws at :math:`\alpha = 1`: their space is the same boxes without ``alpha``. For
+LinearSystem and NIntegrator the exponential baseline is the discrete-time LQR
+(:mod:`fts_gym.controllers.lqr`), and what is searched is its design: :math:`Q = \mathrm{diag}(q)`,
+:math:`R = I` (``Q`` and ``R`` scaled together give the same gain, so ``R = I`` fixes only the
+scale), each :math:`q_i` (Optuna names ``q_1 .. q_n``, the ``Q`` entry ``(i, i)``) log-uniform over
+:data:`LQR_WEIGHT_BOX`. The admissible set is :math:`q_i > 0` (:math:`Q \succeq 0`; positive entries
+also make the pair :math:`(A, Q^{1/2})` observable); the box is a choice, measured on the 40 tuning
+seeds with ``Q = q I``: it holds the untuned design ``Q = I`` (trial 0), reaches designs too slow
+for the episode at its lower end (``q = 1e-2``: median time to goal 2.78 s on LinearSystem against
+1.9 s for ``Q = I``; 36 of 40 NIntegrator episodes unsettled after 15 s) and the cheap-control
+limit under ``R = I`` at its upper end (the median no longer changes above ``q = 1e4`` on
+LinearSystem, 0.15 s, and ``1e3`` on NIntegrator, 7.8 s); its relative weights let the search
+trade the coordinates against each other (on NIntegrator some diagonal designs are faster than
+any ``q I``, others diverge from saturation).
 """
 
 from __future__ import annotations
@@ -47,6 +70,10 @@ import numpy as np
 GAIN_SPAN = 10.0
 #: Fraction of the width of alpha's open interval left out at each end.
 ALPHA_MARGIN = 0.02
+#: Upper end of the ObstacleReaching ``k1`` box as a multiple of the paper's value (see the module docstring).
+BARRIER_K1_SPAN = 100.0
+#: Log-uniform box of each LQR state weight ``q_i`` (``Q = diag(q)``, ``R = I``), see the module docstring.
+LQR_WEIGHT_BOX = (1e-2, 1e6)
 
 
 @dataclass(frozen=True)
@@ -94,9 +121,9 @@ def env_class_name(env_id: str, env_kwargs: Mapping[str, Any] | None) -> tuple[s
     return type(env.unwrapped).__name__, env.unwrapped
 
 
-def _positive(gain: str, default: float, index: tuple[int, ...] = ()) -> GainRange:
+def _positive(gain: str, default: float, index: tuple[int, ...] = (), up: float = GAIN_SPAN) -> GainRange:
     name = gain + "".join(f"_{i + 1}" for i in index)
-    return GainRange(name, default / GAIN_SPAN, default * GAIN_SPAN, True, 0.0, math.inf, gain, index)
+    return GainRange(name, default / GAIN_SPAN, default * up, True, 0.0, math.inf, gain, index)
 
 
 def _alpha(low: float) -> GainRange:
@@ -116,7 +143,8 @@ def search_space(
     env_kwargs : mapping, optional
         Constructor arguments (the chain length ``n``, the plant ``A``, ``B``, ``safe_distance``...).
     law : {"finite_time", "exponential"}
-        The paper's law, or its exponential baseline (the same boxes without ``alpha``).
+        The paper's law, or its exponential baseline (the same boxes without ``alpha``; the LQR
+        weights ``q_i`` for LinearSystem and NIntegrator).
 
     Returns
     -------
@@ -125,14 +153,15 @@ def search_space(
     Raises
     ------
     ValueError
-        An unknown ``law``, or ``law="exponential"`` for LinearSystem or NIntegrator (LQR, not tuned).
+        An unknown ``law``.
     """
     if law == "exponential":
-        name = env_class_name(env_id, env_kwargs)[0]
-        if name in ("LinearSystemEnv", "NIntegratorEnv"):
-            raise ValueError(
-                f"law: the exponential baseline of {env_id} is the LQR of fts_gym.controllers.lqr "
-                "(weights Q = I, R = I), which has no gain space to tune"
+        name, env = env_class_name(env_id, env_kwargs)
+        if name in ("LinearSystemEnv", "NIntegratorEnv"):  # the LQR's weights Q = diag(q), R = I
+            low, high = LQR_WEIGHT_BOX
+            return tuple(
+                GainRange(f"q_{i + 1}", low, high, True, 0.0, math.inf, "Q", (i, i))
+                for i in range(env.state_dim)
             )
         return tuple(r for r in search_space(env_id, env_kwargs) if r.gain != "alpha")
     if law != "finite_time":
@@ -146,7 +175,7 @@ def search_space(
     if name == "ObstacleReachingEnv":
         eps = _positive("epsilon", g["epsilon"])  # validated as epsilon > 1 / d_c
         eps = dataclasses.replace(eps, admissible_low=1.0 / env.safe_distance)
-        return (_positive("k1", g["k1"]), _alpha(0.0), eps)
+        return (_positive("k1", g["k1"], up=BARRIER_K1_SPAN), _alpha(0.0), eps)
     if name == "ScalarTrackingEnv":
         return (_positive("k", g["k"]), _alpha(0.0))
     if name == "NIntegratorEnv":

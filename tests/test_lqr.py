@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-import fts_gym  # noqa: F401
+import fts_gym
 from fts_gym.controllers.base import GainError
-from fts_gym.controllers.lqr import LQRExpert, discrete_lqr_gain, make_lqr_expert
+from fts_gym.controllers.lqr import LQRExpert, check_lqr_weights, discrete_lqr_gain, dlqr, make_lqr_expert
 from fts_gym.controllers.lti import lqr_gain
 from fts_gym.evaluation import run_episode
 from fts_gym.systems import canonical_form, zoh_discretize
@@ -102,3 +102,76 @@ def test_errors_name_the_problem() -> None:
         LQRExpert(np.eye(2), np.eye(2), dt=0.1, Q=np.eye(3))
     with pytest.raises(GainError, match="Riccati"):  # uncontrollable unstable mode
         LQRExpert(np.diag([1.0, 2.0]), [[1.0], [0.0]], dt=0.1)
+
+
+def _dare_residual(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Left minus right side of the discrete Riccati equation, written out (not scipy's solver)."""
+    G = R + Bd.T @ S @ Bd
+    return Ad.T @ S @ Ad - Ad.T @ S @ Bd @ np.linalg.solve(G, Bd.T @ S @ Ad) + Q - S
+
+
+@pytest.mark.parametrize("env_id", ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"])
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
+def test_dlqr_of_the_env_designs_solves_the_riccati_equation(env_id: str, gains: str) -> None:
+    expert = fts_gym.make_expert(env_id, law="exponential", gains=gains)
+    Ad, Bd = zoh_discretize(expert.A, expert.B, expert.dt)
+    K, S, E = dlqr(Ad, Bd, expert.Q, expert.R)
+    assert all(isinstance(a, np.ndarray) for a in (K, S, E))
+    scale = max(1.0, float(np.abs(S).max()))
+    np.testing.assert_allclose(_dare_residual(Ad, Bd, expert.Q, expert.R, S), 0.0, atol=1e-9 * scale)
+    np.testing.assert_allclose(S, S.T, atol=1e-9 * scale)
+    assert np.linalg.eigvalsh(0.5 * (S + S.T))[0] > 0.0  # Q > 0: the cost-to-go is positive definite
+    np.testing.assert_array_equal(K, expert.K)  # the expert runs this design
+    np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(Ad + Bd @ K)))
+    assert np.max(np.abs(E)) < 1.0
+    # optimality: K minimizes the one-step Bellman right-hand side (its gradient in u vanishes)
+    np.testing.assert_allclose((expert.R + Bd.T @ S @ Bd) @ K + Bd.T @ S @ Ad, 0.0, atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize(
+    ("Q", "R", "match"),
+    [
+        (
+            np.array([[1.0, 0.5], [0.0, 1.0]]),
+            None,
+            r"Q must be symmetric, got \[\[1\.0, 0\.5\], \[0\.0, 1\.0\]\]",
+        ),
+        (
+            np.diag([1.0, -2.0]),
+            None,
+            r"Q must be positive semidefinite, got \[\[1\.0, 0\.0\], \[0\.0, -2\.0\]\] \(smallest eigenvalue -2\.0\)",
+        ),
+        (
+            None,
+            np.zeros((2, 2)),
+            r"R must be positive definite, got \[\[0\.0, 0\.0\], \[0\.0, 0\.0\]\] \(smallest eigenvalue 0\.0\)",
+        ),
+        (
+            None,
+            np.diag([1.0, -1e-3]),
+            r"R must be positive definite, got \[\[1\.0, 0\.0\], \[0\.0, -0\.001\]\]",
+        ),
+        (
+            None,
+            [[1.0, 2.0], [2.0, 1.0]],
+            r"R must be positive definite, got \[\[1\.0, 2\.0\], \[2\.0, 1\.0\]\]",
+        ),
+    ],
+)
+def test_bad_weights_raise_a_gain_error_quoting_the_value(Q, R, match: str) -> None:
+    with pytest.raises(GainError, match=match):
+        check_lqr_weights("owner", Q, R, 2, 2)
+    with pytest.raises(GainError, match=match):
+        LQRExpert(np.eye(2), np.eye(2), dt=0.1, Q=Q, R=R)
+    with pytest.raises(GainError, match=match):
+        fts_gym.make_expert("fts_gym/LinearSystem-v0", law="exponential", Q=Q, R=R)
+
+
+def test_weights_of_wrong_shape_or_not_finite_raise_a_value_error_naming_them() -> None:
+    with pytest.raises(ValueError, match=r"dlqr: Q must be a finite array of shape \(2, 2\), got \[\[nan"):
+        dlqr(np.eye(2), np.eye(2), [[float("nan"), 0.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match=r"R must be a finite array of shape \(1, 1\), got \[1.0, 2.0\]"):
+        fts_gym.make_expert("fts_gym/NIntegrator-v0", law="exponential", R=[1.0, 2.0])
+    # a semidefinite Q is an LQR weight (zero weight on a coordinate) and is accepted
+    Q, R = check_lqr_weights("owner", np.diag([1.0, 0.0]), None, 2, 1)
+    np.testing.assert_array_equal(R, np.eye(1))

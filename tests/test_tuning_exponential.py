@@ -4,22 +4,27 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import fts_gym
 from fts_gym.controllers import make_expert
 from fts_gym.evaluation.environments import EVAL_SEED
 from fts_gym.tuned_gains import compare_gains, load_tuned_gains, read_tuned_gains, write_tuned_record
-from fts_gym.tuning import params_from_gains, search_space, tune_expert
+from fts_gym.tuning import TUNING_SEED, gains_from_params, params_from_gains, search_space, tune_expert
 
 optuna = pytest.importorskip("optuna")
 
 SCALAR = "fts_gym/ScalarTracking-v0"
-#: The envs whose exponential baseline is the expert's own law at alpha = 1 (tuned); the linear ones use LQR.
-TUNED_EXPONENTIAL = ("fts_gym/UnicycleTracking-v0", "fts_gym/ObstacleReaching-v0", SCALAR)
+#: The envs whose exponential baseline is the expert's own law at alpha = 1; the linear ones use LQR.
+ALPHA_ONE = ("fts_gym/UnicycleTracking-v0", "fts_gym/ObstacleReaching-v0", SCALAR)
+#: The envs whose exponential baseline is the LQR, its weights Q = diag(q), R = I tuned.
+LQR_ENVS = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0")
+#: Every env has a tuned exponential baseline.
+TUNED_EXPONENTIAL = (*ALPHA_ONE, *LQR_ENVS)
 
 
-@pytest.mark.parametrize("env_id", TUNED_EXPONENTIAL)
+@pytest.mark.parametrize("env_id", ALPHA_ONE)
 def test_exponential_space_is_the_finite_time_space_without_alpha(env_id: str) -> None:
     finite = search_space(env_id)
     exponential = search_space(env_id, law="exponential")
@@ -31,9 +36,22 @@ def test_exponential_space_is_the_finite_time_space_without_alpha(env_id: str) -
         assert box.low <= value <= box.high  # the default alpha = 1 gains are searched
 
 
+@pytest.mark.parametrize("env_id", LQR_ENVS)
+def test_lqr_space_is_the_diagonal_state_weight_holding_the_untuned_design(env_id: str) -> None:
+    space = search_space(env_id, law="exponential")
+    n = make_expert(env_id).obs_dim
+    assert [r.name for r in space] == [f"q_{i + 1}" for i in range(n)]
+    assert all(r.gain == "Q" and r.index == (i, i) and r.log for i, r in enumerate(space))
+    assert all(0.0 == r.admissible_low < r.low <= 1.0 <= r.high < r.admissible_high for r in space)
+    untuned = make_expert(env_id, law="exponential").gains()  # Q = I, R = I: trial 0 of the study
+    assert params_from_gains(untuned, space) == {r.name: 1.0 for r in space}
+    gains = gains_from_params({r.name: 10.0 ** (i - 1) for i, r in enumerate(space)}, space)
+    np.testing.assert_array_equal(gains["Q"], np.diag([10.0 ** (i - 1) for i in range(n)]))
+    expert = make_expert(env_id, law="exponential", **gains)  # R stays I
+    np.testing.assert_array_equal(expert.R, np.eye(expert.R.shape[0]))
+
+
 def test_exponential_space_errors() -> None:
-    with pytest.raises(ValueError, match="LQR"):
-        search_space("fts_gym/NIntegrator-v0", law="exponential")
     with pytest.raises(ValueError, match="law must be"):
         search_space(SCALAR, law="linear")
 
@@ -93,3 +111,19 @@ def test_committed_exponential_gains_are_tuned_searched_and_not_slower(env_id: s
     assert full["tuned"]["median"] <= full["paper"]["median"] and full["tuned"]["violations"] == 0
     score = compare_gains(env_id, gains, 20, EVAL_SEED, law="exponential")  # recomputed on 20 of them
     assert score["tuned"]["median"] <= score["paper"]["median"] and score["tuned"]["unsafe"] == 0
+
+
+@pytest.mark.parametrize("env_id", LQR_ENVS)
+def test_tuned_lqr_is_at_least_as_fast_as_the_identity_weights_on_the_tuning_seeds(env_id: str) -> None:
+    record = read_tuned_gains()[env_id]["exponential"]
+    seeds = record["seeds"]
+    assert seeds["tuning_seed"] == TUNING_SEED and seeds["n_episodes"] == 40
+    score = compare_gains(
+        env_id, record["gains"], seeds["n_episodes"], seeds["tuning_seed"], law="exponential"
+    )
+    assert score["paper"]["violations"] == 0 and score["tuned"]["violations"] == 0
+    assert score["tuned"]["median"] <= score["paper"]["median"]  # paper = Q = I, R = I, trial 0 of the study
+    assert score["tuned"]["median"] == pytest.approx(record["best_median_time_to_goal"], abs=1e-12)
+    expert = make_expert(env_id, law="exponential", gains="tuned")
+    np.testing.assert_array_equal(expert.Q, np.asarray(record["gains"]["Q"]))
+    assert not np.array_equal(expert.K, make_expert(env_id, law="exponential").K)

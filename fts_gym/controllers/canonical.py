@@ -84,7 +84,17 @@ derivatives :math:`\propto |e_i|^{\alpha - k}` become large, and the origin of t
 sampled loop is not stable for every admissible ``alpha``: measured on the 4-state
 env (``dt = 0.05``, input bound 20), ``k = 1, alpha = 0.85`` reaches ~1e-7 and then
 leaves the goal on a limit cycle (11 of 200 starts end outside the 0.05
-tolerance), while ``alpha = 0.95`` stays at ~1e-10. Saturation destabilizes the
+tolerance), while ``alpha = 0.95`` stays at ~1e-10. The tuned gains
+(``gains="tuned"``, ``alpha = 0.916``) sit between the two: run for 60 s from the 100 baseline
+starts (seeds 0..99), 32 episodes leave the tolerance again in bursts (none with the paper's
+gains), each from a sample where ``|e_1|`` is between 1.3e-12 and 3.4e-9, just above the
+singular-point threshold, so the exact higher derivatives of
+:math:`\mathrm{sig}(e_1)^\alpha` are used and command an input of 1 to 20 (not a saturation
+or a start-region effect: it happens after the loop has settled to ~1e-7); within the 15 s
+episode only seed 56's burst (at 14.85 s) is still outside the tolerance at the end. A threshold
+of ``1e-9`` removes every burst (0 of 100 over 60 s, median time to goal unchanged) but raises
+the paper gains' final error from 7.1e-11 to 1.8e-8 in every episode, so the default stays.
+Saturation destabilizes the
 chain: ``k = 3`` diverges from the default starts, and the defaults diverge in 7 of
 300 starts from ``start_spread = 3``.
 """

@@ -23,7 +23,9 @@ the same input bounds (``Box(-1, 1)`` times ``action_scale``, clipped by :meth:`
   (:class:`ExponentialScalarExpert`).
 * LinearSystem and NIntegrator: the LQR state feedback of :mod:`fts_gym.controllers.lqr`
   (their finite-time laws have no single exponent whose value 1 gives a stabilizing linear law
-  with the same structure; LQR is the standard exponential reference).
+  with the same structure; LQR is the standard exponential reference). Its default weights are
+  ``Q = I``, ``R = I``; tuned, :math:`Q = \mathrm{diag}(q)` with ``R = I``
+  (:func:`fts_gym.gain_space.search_space`).
 
 None of them reaches its goal in finite time: from a nonzero error the continuous-time
 error is positive at every time (:func:`fts_gym.controllers.settling.exact_settling_time`
@@ -51,7 +53,8 @@ from fts_gym.controllers.tracking import SINGULAR_THRESHOLD, TrackingExpert
 LAWS = ("finite_time", "exponential")
 
 #: Default gains of the exponential laws per env class name: the paper's gains without ``alpha``
-#: (:data:`~fts_gym.controllers.factory.DEFAULT_GAINS`); the LQR weights for the linear envs.
+#: (:data:`~fts_gym.controllers.factory.DEFAULT_GAINS`); the LQR weights for the linear envs
+#: (``None``: identities; ``gains="tuned"`` replaces ``Q`` by the tuned diagonal weight).
 EXPONENTIAL_GAINS: dict[str, dict[str, Any]] = {
     "UnicycleTrackingEnv": {"k": 2.0, "k_omega": 5.0},
     "ObstacleReachingEnv": {"k1": 10.0, "epsilon": 1e4},

@@ -187,8 +187,9 @@ def make_expert(
         ``alpha = 1`` for UnicycleTracking (gains ``k, k_omega``), ObstacleReaching
         (``k1, epsilon``) and ScalarTracking (``k``), the discrete-time LQR for
         LinearSystem and NIntegrator (``Q, R, discrete``); ``gains="paper"`` gives the
-        paper's gains without ``alpha`` (:data:`~fts_gym.controllers.exponential.EXPONENTIAL_GAINS`),
-        ``"tuned"`` the gains ``fts-gym tune-expert ENV_ID --law exponential`` found.
+        paper's gains without ``alpha`` (:data:`~fts_gym.controllers.exponential.EXPONENTIAL_GAINS`;
+        the LQR's ``Q = I``, ``R = I``), ``"tuned"`` the gains ``fts-gym tune-expert ENV_ID --law
+        exponential`` found (for the LQR the weight ``Q = diag(q)``, with ``R = I``).
     **overrides
         The controller's gains in the paper's notation, overriding the defaults of
         :data:`DEFAULT_GAINS`: tracking ``k, alpha, k_omega``; obstacle ``k1, alpha,

@@ -20,7 +20,13 @@ Two gains:
 * ``discrete=False``: the continuous-time gain (:func:`~fts_gym.controllers.lti.lqr_gain`,
   :func:`scipy.linalg.solve_continuous_are`), applied through the hold.
 
-Weights are in physical units, ``Q = I`` and ``R = I`` by default. :meth:`Expert.predict`
+Weights are in physical units, ``Q = I`` and ``R = I`` by default; :func:`check_lqr_weights`
+admits any symmetric :math:`Q \succeq 0` and :math:`R \succ 0` (the conditions of the LQR
+problem; stabilizability and detectability are left to the Riccati solver). The tuned baseline
+(``make_expert(env, law="exponential", gains="tuned")``) uses :math:`Q = \mathrm{diag}(q)`,
+:math:`R = I` with the ``q_i`` that ``fts-gym tune-expert ENV_ID --law exponential`` found
+(:func:`fts_gym.gain_space.search_space`): scaling ``Q`` and ``R`` together leaves the gain
+unchanged, so ``R = I`` loses nothing for one input. :meth:`Expert.predict`
 saturates the input at ``action_scale`` like every policy; saturation can break the
 stability of an open-loop unstable plant from far away (as for the finite-time experts).
 """
@@ -48,12 +54,106 @@ def _matrix(owner: str, name: str, M: Any, shape: tuple[int, int]) -> np.ndarray
     return arr
 
 
-def discrete_lqr_gain(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> np.ndarray:
-    r"""Discrete-time LQR gain in the convention :math:`u_k = K x_k`.
+#: Relative tolerance of the symmetry and definiteness checks of :func:`check_lqr_weights`.
+WEIGHT_RTOL = 1e-12
 
+
+def check_lqr_weights(owner: str, Q: Any, R: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(Q, R)`` as float64 arrays, checked to be LQR weights: :math:`Q = Q^T \succeq 0`, :math:`R = R^T \succ 0`.
+
+    Parameters
+    ----------
+    owner : str
+        Named in the messages.
+    Q : array_like, shape (n, n), or None
+        State weight (None: identity).
+    R : array_like, shape (m, m), or None
+        Input weight (None: identity).
+    n, m : int
+        State and input dimensions.
+
+    Returns
+    -------
+    Q, R : ndarray
+
+    Raises
+    ------
+    ValueError
+        A wrong shape or a non-finite entry (quoting the value).
+    GainError
+        ``Q`` not symmetric positive semidefinite or ``R`` not symmetric positive definite
+        (quoting the value and its smallest eigenvalue).
+    """
+    Q_arr = np.eye(n) if Q is None else _matrix(owner, "Q", Q, (n, n))
+    R_arr = np.eye(m) if R is None else _matrix(owner, "R", R, (m, m))
+    for name, M, strict in (("Q", Q_arr, False), ("R", R_arr, True)):
+        scale = max(1.0, float(np.max(np.abs(M))))
+        if np.max(np.abs(M - M.T)) > WEIGHT_RTOL * scale:
+            raise GainError(f"{owner}: {name} must be symmetric, got {M.tolist()!r}")
+        low = float(np.linalg.eigvalsh(0.5 * (M + M.T))[0])
+        if (low <= 0.0) if strict else (low < -WEIGHT_RTOL * scale):
+            what = "positive definite" if strict else "positive semidefinite"
+            raise GainError(
+                f"{owner}: {name} must be {what}, got {M.tolist()!r} (smallest eigenvalue {low!r})"
+            )
+    return Q_arr, R_arr
+
+
+def dlqr(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Discrete-time LQR design: gain, Riccati solution and closed-loop eigenvalues, as plain arrays.
+
+    Minimizes :math:`\sum_k x_k^T Q x_k + u_k^T R u_k` subject to :math:`x_{k+1} = A_d x_k + B_d u_k`.
     ``S`` solves the discrete algebraic Riccati equation
     :math:`S = A_d^T S A_d - A_d^T S B_d (R + B_d^T S B_d)^{-1} B_d^T S A_d + Q`
-    (:func:`scipy.linalg.solve_discrete_are`) and :math:`K = -(R + B_d^T S B_d)^{-1} B_d^T S A_d`.
+    (:func:`scipy.linalg.solve_discrete_are`), :math:`K = -(R + B_d^T S B_d)^{-1} B_d^T S A_d`.
+    Like python-control's ``dlqr``, it returns ``(K, S, E)``, but in this package's convention
+    :math:`u_k = K x_k` (python-control's gain is :math:`-K`).
+
+    Parameters
+    ----------
+    Ad : array_like, shape (n, n)
+    Bd : array_like, shape (n, m)
+    Q : array_like, shape (n, n), optional
+        State weight, symmetric positive semidefinite (default identity).
+    R : array_like, shape (m, m), optional
+        Input weight, symmetric positive definite (default identity).
+
+    Returns
+    -------
+    K : ndarray, shape (m, n)
+    S : ndarray, shape (n, n)
+        The stabilizing solution of the Riccati equation (the cost-to-go :math:`x^T S x`).
+    E : ndarray, shape (n,)
+        Eigenvalues of :math:`A_d + B_d K` (inside the unit circle).
+
+    Raises
+    ------
+    GainError
+        Weights that are not LQR weights (:func:`check_lqr_weights`), or no stabilizing Riccati solution.
+    ValueError
+        If a shape is wrong or an entry is not finite.
+    """
+    Ad = np.asarray(Ad, dtype=np.float64)
+    if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1]:
+        raise ValueError(f"dlqr: Ad must be square, got shape {Ad.shape}")
+    n = Ad.shape[0]
+    Bd = np.asarray(Bd, dtype=np.float64)
+    if Bd.ndim != 2 or Bd.shape[0] != n:
+        raise ValueError(f"dlqr: Bd must have shape ({n}, m), got shape {Bd.shape}")
+    Q, R = check_lqr_weights("dlqr", Q, R, n, Bd.shape[1])
+    try:
+        S = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise GainError(
+            f"dlqr: no stabilizing Riccati solution for Ad={Ad.tolist()}, Bd={Bd.tolist()}, "
+            f"Q={Q.tolist()}, R={R.tolist()}: {exc}"
+        ) from exc
+    K = -np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+    return K, S, np.linalg.eigvals(Ad + Bd @ K)
+
+
+def discrete_lqr_gain(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> np.ndarray:
+    r"""Discrete-time LQR gain in the convention :math:`u_k = K x_k` (the ``K`` of :func:`dlqr`).
 
     Parameters
     ----------
@@ -71,27 +171,11 @@ def discrete_lqr_gain(Ad: Any, Bd: Any, Q: Any = None, R: Any = None) -> np.ndar
     Raises
     ------
     GainError
-        If the Riccati equation has no stabilizing solution.
+        Bad weights, or no stabilizing Riccati solution.
     ValueError
         If a shape is wrong or an entry is not finite.
     """
-    Ad = np.asarray(Ad, dtype=np.float64)
-    if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1]:
-        raise ValueError(f"discrete_lqr_gain: Ad must be square, got shape {Ad.shape}")
-    n = Ad.shape[0]
-    Bd = np.asarray(Bd, dtype=np.float64)
-    if Bd.ndim != 2 or Bd.shape[0] != n:
-        raise ValueError(f"discrete_lqr_gain: Bd must have shape ({n}, m), got shape {Bd.shape}")
-    m = Bd.shape[1]
-    Q = np.eye(n) if Q is None else _matrix("discrete_lqr_gain", "Q", Q, (n, n))
-    R = np.eye(m) if R is None else _matrix("discrete_lqr_gain", "R", R, (m, m))
-    try:
-        S = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise GainError(
-            f"discrete_lqr_gain: no stabilizing Riccati solution for Ad={Ad.tolist()}, Bd={Bd.tolist()}: {exc}"
-        ) from exc
-    return -np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+    return dlqr(Ad, Bd, Q, R)[0]
 
 
 class LQRExpert(Expert):
@@ -116,7 +200,8 @@ class LQRExpert(Expert):
     Raises
     ------
     GainError
-        No stabilizing Riccati solution, or a target that no constant input holds.
+        Weights that are not LQR weights (:func:`check_lqr_weights`), no stabilizing Riccati
+        solution, or a target that no constant input holds.
     ValueError
         A wrong shape, a non-finite entry, a non-positive ``dt``, or an unknown ``observation``.
     """
@@ -149,8 +234,7 @@ class LQRExpert(Expert):
         x_d = np.zeros(n) if target is None else finite_array(name, "target", target, (n,))
         self.A, self.B, self.dt, self.target = A_arr, B_arr, float(dt), x_d
         self.discrete, self.observation = bool(discrete), observation
-        self.Q = np.eye(n) if Q is None else _matrix(name, "Q", Q, (n, n))
-        self.R = np.eye(m) if R is None else _matrix(name, "R", R, (m, m))
+        self.Q, self.R = check_lqr_weights(name, Q, R, n, m)
         if self.discrete:
             Ad, Bd = zoh_discretize(A_arr, B_arr, self.dt)
             self.K = discrete_lqr_gain(Ad, Bd, self.Q, self.R)
@@ -168,7 +252,8 @@ class LQRExpert(Expert):
         self._KT = self.K.T.copy()
 
     def gains(self) -> dict[str, Any]:
-        return {"K": self.K.tolist(), "discrete": self.discrete}
+        """The design (weights ``Q``, ``R``, ``discrete``) and the resulting gain ``K``."""
+        return {"Q": self.Q.tolist(), "R": self.R.tolist(), "discrete": self.discrete, "K": self.K.tolist()}
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
         error = obs if self.observation == "error" else obs - self.target
