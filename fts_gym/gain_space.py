@@ -21,8 +21,9 @@ Each range is the one the expert validates, made finite where it is open or unbo
     chatters at saturation), so the optimum lies inside the wider box;
   - the scalar gain ``k`` of ScalarTracking keeps the decade, whose upper edge ``20`` is
     :math:`1/dt`: the held loop :math:`e_{k+1} \approx (1 - k\,dt)\,e_k` is dead-beat there,
-    and larger gains are slower (median 0.15 s at ``k = 22`` and 25 against 0.125 s at 20, both
-    laws) and from ``k = 40`` on settle in none of the episodes. That edge is the sampled loop's
+    and larger gains are slower (finite-time law: median 0.15 s at ``k = 22`` and 25 against
+    0.125 s at 20; alpha = 1 law: mean 0.129 s at 22 and median 0.15 s at 25 against 0.120 s and
+    0.125 s at 20) and from ``k = 40`` on settle in none of the episodes. That edge is the sampled loop's
     optimum, not a bound of Lemma ``Sclr FT`` (which admits any ``k > 0``);
 
   3 x the tuned LinearSystem ``K1`` settles in none either;
