@@ -45,9 +45,10 @@ REFERENCES_TEXT = (
     "Reference rows, on the same episodes: **Expert** (the paper's gains), **Expert, tuned gains** "
     '(`make_expert(env, gains="tuned")`, `fts_gym/data/tuned_gains.json`, tuned on seeds disjoint from these), '
     "**Exponential (alpha = 1 / LQR)** (exponentially stabilizing, under the same input box: the expert's own law "
-    "with alpha = 1 and its gains tuned the same way for UnicycleTracking, ObstacleReaching and ScalarTracking, "
-    '`make_expert(env, law="exponential", gains="tuned")`; a discrete-time LQR for LinearSystem and '
-    "NIntegrator) and **Oracle** (each episode's own minimum-time input "
+    "with alpha = 1 for UnicycleTracking, ObstacleReaching and ScalarTracking, a discrete-time LQR with weights "
+    "Q = diag(q), R = I for LinearSystem and NIntegrator, its gains or weights tuned the same way, "
+    '`make_expert(env, law="exponential", gains="tuned")`) and **Oracle** '
+    "(each episode's own minimum-time input "
     "sequence from `fts_gym.optimal.minimum_time`, replayed open loop from that episode's start; none for "
     "ScalarTracking, which has no bracket). Ratio to the physical limit: per episode, time to goal divided by the "
     "certified lower bound on the minimum time from that start (`limits.csv`), median over settled episodes with "

@@ -10,7 +10,8 @@ on the same seeded episodes as the expert:
 ``exponential``
     The exponential baseline (``make_expert(env, law="exponential")``,
     :mod:`fts_gym.controllers.exponential`): the same law at ``alpha = 1`` with its tuned gains
-    (UnicycleTracking, ObstacleReaching, ScalarTracking), the LQR for LinearSystem and NIntegrator.
+    (UnicycleTracking, ObstacleReaching, ScalarTracking), the LQR with its tuned weights for
+    LinearSystem and NIntegrator.
 ``oracle``
     Each episode's own minimum-time input sequence, replayed open loop
     (:func:`~fts_gym.evaluation.limits.oracle_episodes`); every env but ScalarTracking.
