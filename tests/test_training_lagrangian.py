@@ -126,6 +126,15 @@ def test_combined_advantage_formula():
         combine_advantages(adv_r, adv_c[:2], 1.0)
 
 
+def test_combined_advantage_without_centring_the_cost():
+    adv_r = np.array([1.0, -2.0, 4.0], dtype=np.float32)
+    adv_c = np.array([0.0, 3.0, 1.0], dtype=np.float32)
+    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
+    out = combine_advantages(adv_r, adv_c, 0.5, normalize=True, center_cost=False)
+    np.testing.assert_allclose(out, (zr - 0.5 * adv_c) / 1.5, rtol=1e-6)
+    assert out[0] == np.float32(zr[0] / np.float32(1.5))  # no cost follows: the reward's term alone
+
+
 # ---------------------------------------------------------------------- training end to end
 def _near_obstacle_env(n_envs: int = 2, seed: int = 0):
     """Short episodes starting next to the obstacle: an untrained policy enters d_c often."""
@@ -192,9 +201,13 @@ def test_multiplier_falls_when_the_budget_is_generous(tmp_path):
     assert values[-1] == 0.0
 
 
-def test_combined_advantage_is_what_ppo_trains_on(tmp_path):
-    """After a rollout, the buffer's advantages are combine_advantages(SB3's A_r, cost GAE, lambda)."""
-    model = _model(tmp_path, lagrangian_init=0.7)
+@pytest.mark.parametrize("cost_gae_lambda", [None, 1.0, 0.5])
+def test_combined_advantage_is_what_ppo_trains_on(tmp_path, cost_gae_lambda):
+    """After a rollout, the buffer's advantages are combine_advantages(SB3's A_r, cost GAE, lambda).
+
+    The cost GAE runs with ``cost_gae_lambda`` (PPO's ``gae_lambda`` when None).
+    """
+    model = _model(tmp_path, lagrangian_init=0.7, cost_gae_lambda=cost_gae_lambda)
     _, callback = model._setup_learn(128 * 2, None)
     model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
     adv_r = model.rollout_buffer.advantages.copy()
@@ -209,10 +222,42 @@ def test_combined_advantage_is_what_ppo_trains_on(tmp_path):
         model._cost_values(model._last_obs),
         model._last_episode_starts,
         model.gamma,
-        model.gae_lambda,
+        model.gae_lambda if cost_gae_lambda is None else cost_gae_lambda,
     )
     lam = model.multiplier.value
     np.testing.assert_array_equal(model.rollout_buffer.advantages, combine_advantages(adv_r, adv_c, lam))
+    if cost_gae_lambda is not None:  # and it is not the gae_lambda (0.95) one
+        other, _ = gae_advantages(
+            model._step_costs,
+            cost_values,
+            model.rollout_buffer.episode_starts,
+            model._cost_values(model._last_obs),
+            model._last_episode_starts,
+            model.gamma,
+            model.gae_lambda,
+        )
+        assert not np.array_equal(combine_advantages(adv_r, other, lam), model.rollout_buffer.advantages)
+
+
+def test_cost_gae_lambda_one_is_the_discounted_cost_to_go_minus_the_baseline():
+    """lambda_c = 1: A_c[t] = sum_k gamma^k c[t+k] (to the episode's end) - V_c(s_t), whatever V_c is."""
+    rng = np.random.default_rng(1)
+    costs = (rng.random((6, 1)) < 0.5).astype(np.float32)
+    values = rng.normal(size=(6, 1)).astype(np.float32)
+    starts = np.array([[1], [0], [0], [1], [0], [0]])
+    adv, _ = gae_advantages(costs, values, starts, np.zeros(1), np.array([True]), 0.9, 1.0)
+    to_go = np.zeros(6)
+    for t in range(6):
+        end = 3 if t < 3 else 6
+        to_go[t] = sum(0.9 ** (k - t) * costs[k, 0] for k in range(t, end))
+    np.testing.assert_allclose(adv[:, 0], to_go - values[:, 0], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [1.5, -0.1])
+def test_cost_gae_lambda_outside_unit_interval_is_rejected(bad):
+    env = gym.make("fts_gym/ObstacleReaching-v0")
+    with pytest.raises(ValueError, match="cost_gae_lambda"):
+        PPOLagrangian("MlpPolicy", env, cost_gae_lambda=bad)
 
 
 def test_step_costs_are_the_env_costs(tmp_path):
@@ -267,3 +312,39 @@ def test_bad_cost_key_type():
     env = gym.make("fts_gym/ObstacleReaching-v0")
     with pytest.raises(TypeError, match="cost_key"):
         PPOLagrangian("MlpPolicy", env, cost_key=3)
+
+
+def test_cost_to_go_advantage_is_what_ppo_trains_on(tmp_path):
+    """cost_advantage="to_go": A_c is the discounted raw cost-to-go within the rollout, uncentred, no critic."""
+    model = _model(tmp_path, lagrangian_init=0.7, cost_advantage="to_go")
+    _, callback = model._setup_learn(128 * 2, None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    adv_r = model.rollout_buffer.advantages.copy()
+    model._prepare_cost_update()
+    raw = model._raw_step_costs.astype(np.float64)
+    starts = model.rollout_buffer.episode_starts
+    assert raw.sum() > 0 and set(np.unique(raw)) <= {0.0, 1.0}  # the env's costs, no bootstrap
+    to_go = np.zeros_like(raw)
+    for env in range(model.n_envs):
+        running = 0.0
+        for t in reversed(range(model.n_steps)):
+            if t + 1 < model.n_steps and starts[t + 1, env]:
+                running = 0.0
+            running = raw[t, env] + model.gamma * running
+            to_go[t, env] = running
+    lam = model.multiplier.value
+    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
+    np.testing.assert_allclose(
+        model.rollout_buffer.advantages, (zr - lam * to_go) / (1 + lam), rtol=1e-5, atol=1e-6
+    )
+    free = to_go == 0.0
+    assert free.any()
+    np.testing.assert_array_equal(
+        model.rollout_buffer.advantages[free], combine_advantages(adv_r, np.zeros_like(adv_r), lam)[free]
+    )
+
+
+def test_unknown_cost_advantage_is_rejected():
+    env = gym.make("fts_gym/ObstacleReaching-v0")
+    with pytest.raises(ValueError, match="cost_advantage.*'mc'"):
+        PPOLagrangian("MlpPolicy", env, cost_advantage="mc")

@@ -59,6 +59,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 #: Default step size of the multiplier (OmniSafe's default ``lambda_lr``).
 DEFAULT_LAGRANGIAN_LR = 0.035
 
+#: The cost advantages :class:`PPOLagrangian` can train on (its ``cost_advantage``).
+COST_ADVANTAGES = ("gae", "to_go")
+
 
 def _nonnegative(name: str, value: Any, allow_none: bool = False) -> float | None:
     if value is None and allow_none:
@@ -167,7 +170,11 @@ def gae_advantages(
 
 
 def combine_advantages(
-    reward_advantages: np.ndarray, cost_advantages: np.ndarray, multiplier: float, normalize: bool = True
+    reward_advantages: np.ndarray,
+    cost_advantages: np.ndarray,
+    multiplier: float,
+    normalize: bool = True,
+    center_cost: bool = True,
 ) -> np.ndarray:
     r"""OmniSafe's PPO-Lag surrogate advantage :math:`(A_r - \lambda A_c) / (1 + \lambda)`.
 
@@ -178,8 +185,11 @@ def combine_advantages(
     multiplier : float
         :math:`\lambda \ge 0`.
     normalize : bool
-        Standardize :math:`A_r` (mean 0, std 1, ``+1e-8`` as SB3) and centre :math:`A_c`
-        over the whole array first.
+        Standardize :math:`A_r` (mean 0, std 1, ``+1e-8`` as SB3) and, with ``center_cost``,
+        centre :math:`A_c` over the whole array first.
+    center_cost : bool
+        Centre :math:`A_c` when normalizing (OmniSafe); off for the cost-to-go advantage,
+        which is exactly 0 on every step no cost follows (module docstring).
 
     Returns
     -------
@@ -193,7 +203,8 @@ def combine_advantages(
         )
     if normalize:
         adv_r = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
-        adv_c = adv_c - adv_c.mean()
+        if center_cost:
+            adv_c = adv_c - adv_c.mean()
     lam = np.float32(multiplier)
     return ((adv_r - lam * adv_c) / (1 + lam)).astype(np.float32)
 
@@ -243,8 +254,19 @@ class PPOLagrangian(PPO):
         Upper clamp of the multiplier (none by default).
     cost_key : str
         The info key holding the step cost (default ``"cost"``).
+    cost_advantage : {"gae", "to_go"}
+        :math:`A_c`: ``"gae"`` (default, OmniSafe) the GAE of the costs with the cost critic,
+        centred; ``"to_go"`` the discounted cost-to-go within the rollout,
+        :math:`\\sum_{k \\ge 0} \\gamma^k c_{t+k}` up to the episode's or the rollout's end, not
+        centred: no critic, so exactly 0 on every step no cost follows (module docstring).
+        The critic is trained either way (its loss is logged).
     cost_vf_learning_rate : float, optional
         Learning rate of the cost critic (default: PPO's initial learning rate).
+    cost_gae_lambda : float, optional
+        GAE parameter of the cost advantage, in [0, 1] (OmniSafe's ``lam_c``; default:
+        PPO's ``gae_lambda``). 1 makes :math:`A_c` the discounted cost-to-go minus
+        :math:`V_c(s)`, a state-only baseline, so errors of :math:`V_c` add variance but
+        no bias to the policy gradient (module docstring).
     **kwargs
         Everything else :class:`stable_baselines3.PPO` takes.
 
@@ -273,6 +295,8 @@ class PPOLagrangian(PPO):
         lagrangian_upper: float | None = None,
         cost_key: str = "cost",
         cost_vf_learning_rate: float | None = None,
+        cost_gae_lambda: float | None = None,
+        cost_advantage: str = "gae",
         **kwargs: Any,
     ) -> None:
         if not isinstance(cost_key, str):
@@ -282,6 +306,16 @@ class PPOLagrangian(PPO):
         self.cost_vf_learning_rate = _nonnegative(
             "PPOLagrangian: cost_vf_learning_rate", cost_vf_learning_rate, allow_none=True
         )
+        self.cost_gae_lambda = _nonnegative(
+            "PPOLagrangian: cost_gae_lambda", cost_gae_lambda, allow_none=True
+        )
+        if self.cost_gae_lambda is not None and self.cost_gae_lambda > 1.0:
+            raise ValueError(f"PPOLagrangian: cost_gae_lambda must be in [0, 1], got {cost_gae_lambda!r}")
+        if cost_advantage not in COST_ADVANTAGES:
+            raise ValueError(
+                f"PPOLagrangian: cost_advantage must be one of {', '.join(COST_ADVANTAGES)}, got {cost_advantage!r}"
+            )
+        self.cost_advantage = cost_advantage
         self.multiplier_history: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
 
@@ -298,6 +332,7 @@ class PPOLagrangian(PPO):
         lr = self.cost_vf_learning_rate if self.cost_vf_learning_rate is not None else self.lr_schedule(1.0)
         self.cost_critic_optimizer = th.optim.Adam(self.cost_critic.parameters(), lr=lr, eps=1e-5)
         self._step_costs = np.zeros((self.n_steps, self.n_envs), dtype=np.float32)
+        self._raw_step_costs = np.zeros((self.n_steps, self.n_envs), dtype=np.float32)
         self._episode_cost_sums = np.zeros(self.n_envs)
         self._rollout_episode_costs: list[float] = []
         self.ep_cost_buffer: deque[float] = deque(maxlen=self._stats_window_size)
@@ -310,6 +345,7 @@ class PPOLagrangian(PPO):
         return [
             *super()._excluded_save_params(),
             "_step_costs",
+            "_raw_step_costs",
             "_episode_cost_sums",
             "_rollout_episode_costs",
             "ep_cost_buffer",
@@ -336,6 +372,7 @@ class PPOLagrangian(PPO):
             ) from None
         self._episode_cost_sums += costs
         step_costs = costs.astype(np.float32)
+        self._raw_step_costs[self.rollout_buffer.pos] = step_costs
         for idx in np.flatnonzero(dones):
             self._rollout_episode_costs.append(float(self._episode_cost_sums[idx]))
             self.ep_cost_buffer.append(float(self._episode_cost_sums[idx]))
@@ -365,8 +402,20 @@ class PPOLagrangian(PPO):
             self._cost_values(self._last_obs),
             self._last_episode_starts,
             self.gamma,
-            self.gae_lambda,
+            self.gae_lambda if self.cost_gae_lambda is None else self.cost_gae_lambda,
         )
+        if self.cost_advantage == "to_go":
+            # Discounted cost-to-go within the rollout: GAE with lambda_c = 1, V_c = 0 and no bootstrap.
+            zeros = np.zeros_like(self._raw_step_costs)
+            cost_adv, _ = gae_advantages(
+                self._raw_step_costs,
+                zeros,
+                buffer.episode_starts,
+                zeros[0],
+                self._last_episode_starts,
+                self.gamma,
+                1.0,
+            )
         episode_cost = (
             float(np.mean(self._rollout_episode_costs)) if self._rollout_episode_costs else float("nan")
         )
@@ -381,7 +430,11 @@ class PPOLagrangian(PPO):
             }
         )
         buffer.advantages = combine_advantages(
-            buffer.advantages, cost_adv, self.multiplier.value, normalize=self.normalize_advantage
+            buffer.advantages,
+            cost_adv,
+            self.multiplier.value,
+            normalize=self.normalize_advantage,
+            center_cost=self.cost_advantage == "gae",
         )
         self.logger.record("train/lagrange_multiplier", self.multiplier.value)
         self.logger.record("train/ep_cost_rollout", episode_cost)
