@@ -135,6 +135,28 @@ def test_combined_advantage_without_centring_the_cost():
     assert out[0] == np.float32(zr[0] / np.float32(1.5))  # no cost follows: the reward's term alone
 
 
+def test_rescaled_combined_advantage_has_unit_scale_and_ignores_lambda_without_costs():
+    rng = np.random.default_rng(2)
+    adv_r = rng.normal(3.0, 5.0, 64).astype(np.float32)
+    adv_c = np.zeros(64, dtype=np.float32)
+    adv_c[[5, 6, 7]] = [2.0, 1.0, 0.5]
+    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
+    for lam in (0.0, 2.0, 20.0):
+        out = combine_advantages(adv_r, adv_c, lam, center_cost=False, rescale=True)
+        plain = (zr - lam * adv_c) / (1 + lam)
+        np.testing.assert_allclose(out, plain / plain.std(), rtol=1e-5)
+        assert out.std() == pytest.approx(1.0, rel=1e-5)
+    # no cost in the rollout: the standardized reward advantage, whatever lambda is
+    for lam in (0.5, 20.0):
+        np.testing.assert_allclose(
+            combine_advantages(adv_r, np.zeros(64), lam, rescale=True), zr, rtol=1e-5, atol=1e-6
+        )
+    # a larger lambda gives the costly steps more weight relative to the reward's
+    w2 = combine_advantages(adv_r, adv_c, 2.0, center_cost=False, rescale=True)
+    w20 = combine_advantages(adv_r, adv_c, 20.0, center_cost=False, rescale=True)
+    assert w20[5] < w2[5] and abs(w20[0]) < abs(w2[0])
+
+
 # ---------------------------------------------------------------------- training end to end
 def _near_obstacle_env(n_envs: int = 2, seed: int = 0):
     """Short episodes starting next to the obstacle: an untrained policy enters d_c often."""
@@ -348,3 +370,25 @@ def test_unknown_cost_advantage_is_rejected():
     env = gym.make("fts_gym/ObstacleReaching-v0")
     with pytest.raises(ValueError, match="cost_advantage.*'mc'"):
         PPOLagrangian("MlpPolicy", env, cost_advantage="mc")
+    with pytest.raises(TypeError, match="rescale_advantage"):
+        PPOLagrangian("MlpPolicy", env, rescale_advantage=1)
+
+
+def test_rescaled_advantage_is_what_ppo_trains_on(tmp_path):
+    model = _model(tmp_path, lagrangian_init=3.0, cost_advantage="to_go", rescale_advantage=True)
+    _, callback = model._setup_learn(128 * 2, None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    adv_r = model.rollout_buffer.advantages.copy()
+    model._prepare_cost_update()
+    to_go, _ = gae_advantages(
+        model._raw_step_costs,
+        np.zeros_like(adv_r),
+        model.rollout_buffer.episode_starts,
+        np.zeros(model.n_envs),
+        model._last_episode_starts,
+        model.gamma,
+        1.0,
+    )
+    expected = combine_advantages(adv_r, to_go, model.multiplier.value, center_cost=False, rescale=True)
+    np.testing.assert_array_equal(model.rollout_buffer.advantages, expected)
+    assert model.rollout_buffer.advantages.std() == pytest.approx(1.0, rel=1e-5)

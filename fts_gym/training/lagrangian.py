@@ -175,6 +175,7 @@ def combine_advantages(
     multiplier: float,
     normalize: bool = True,
     center_cost: bool = True,
+    rescale: bool = False,
 ) -> np.ndarray:
     r"""OmniSafe's PPO-Lag surrogate advantage :math:`(A_r - \lambda A_c) / (1 + \lambda)`.
 
@@ -190,6 +191,11 @@ def combine_advantages(
     center_cost : bool
         Centre :math:`A_c` when normalizing (OmniSafe); off for the cost-to-go advantage,
         which is exactly 0 on every step no cost follows (module docstring).
+    rescale : bool
+        Divide the result by its standard deviation over the whole array (``+1e-8``), so
+        every rollout's surrogate advantage has unit scale whatever :math:`\lambda` and the
+        costs are; :math:`\lambda` then sets only the cost's weight relative to the
+        reward's (the :math:`1/(1+\lambda)` factor cancels).
 
     Returns
     -------
@@ -206,7 +212,10 @@ def combine_advantages(
         if center_cost:
             adv_c = adv_c - adv_c.mean()
     lam = np.float32(multiplier)
-    return ((adv_r - lam * adv_c) / (1 + lam)).astype(np.float32)
+    out = ((adv_r - lam * adv_c) / (1 + lam)).astype(np.float32)
+    if rescale:
+        out = (out / (out.std() + np.float32(1e-8))).astype(np.float32)
+    return out
 
 
 class CostCritic(th.nn.Module):
@@ -260,6 +269,9 @@ class PPOLagrangian(PPO):
         :math:`\\sum_{k \\ge 0} \\gamma^k c_{t+k}` up to the episode's or the rollout's end, not
         centred: no critic, so exactly 0 on every step no cost follows (module docstring).
         The critic is trained either way (its loss is logged).
+    rescale_advantage : bool
+        Rescale each rollout's combined advantage to unit standard deviation
+        (:func:`combine_advantages` ``rescale``; off by default, as OmniSafe).
     cost_vf_learning_rate : float, optional
         Learning rate of the cost critic (default: PPO's initial learning rate).
     cost_gae_lambda : float, optional
@@ -297,6 +309,7 @@ class PPOLagrangian(PPO):
         cost_vf_learning_rate: float | None = None,
         cost_gae_lambda: float | None = None,
         cost_advantage: str = "gae",
+        rescale_advantage: bool = False,
         **kwargs: Any,
     ) -> None:
         if not isinstance(cost_key, str):
@@ -316,6 +329,9 @@ class PPOLagrangian(PPO):
                 f"PPOLagrangian: cost_advantage must be one of {', '.join(COST_ADVANTAGES)}, got {cost_advantage!r}"
             )
         self.cost_advantage = cost_advantage
+        if not isinstance(rescale_advantage, bool):
+            raise TypeError(f"PPOLagrangian: rescale_advantage must be a bool, got {rescale_advantage!r}")
+        self.rescale_advantage = rescale_advantage
         self.multiplier_history: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
 
@@ -435,6 +451,7 @@ class PPOLagrangian(PPO):
             self.multiplier.value,
             normalize=self.normalize_advantage,
             center_cost=self.cost_advantage == "gae",
+            rescale=self.rescale_advantage,
         )
         self.logger.record("train/lagrange_multiplier", self.multiplier.value)
         self.logger.record("train/ep_cost_rollout", episode_cost)
