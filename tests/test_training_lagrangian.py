@@ -44,6 +44,35 @@ def test_multiplier_with_zero_budget_only_grows_and_upper_clamps():
     assert lam.update(3.0) == 1.0  # clamped at upper
 
 
+def test_adam_multiplier_is_torch_adam_on_the_lagrange_loss():
+    """optimizer="adam": torch.optim.Adam on -lambda (J_c - d), clamped at 0 after each step (as OmniSafe)."""
+    import torch as th
+
+    costs = [5.0, 3.0, 0.0, 0.0, 0.2, 2.5] + [0.0] * 40  # up, down, up, then down to the clamp
+    lam = LagrangeMultiplier(budget=1.0, lr=0.1, init=0.05, optimizer="adam")
+    param = th.nn.Parameter(th.tensor(0.05, dtype=th.float64))
+    opt = th.optim.Adam([param], lr=0.1)
+    for cost in costs:
+        opt.zero_grad()
+        (-param * (cost - 1.0)).backward()
+        opt.step()
+        param.data.clamp_(0.0)
+        assert lam.update(cost) == pytest.approx(param.item(), rel=1e-12, abs=1e-15)
+    assert lam.value == 0.0
+
+
+def test_adam_multiplier_rises_above_budget_and_falls_below():
+    lam = LagrangeMultiplier(budget=1.0, lr=0.1, optimizer="adam")
+    rising = [lam.update(3.0) for _ in range(5)]  # lr per step while the cost stays above the budget
+    np.testing.assert_allclose(np.diff([0.0, *rising]), 0.1, rtol=1e-6)
+    big = np.diff([rising[-1], *[lam.update(50.0) for _ in range(3)]])
+    assert np.all((big > 0) & (big <= 0.1 + 1e-12))  # at most lr per step, whatever the violation's size
+    falling = [lam.update(0.0) for _ in range(150)]  # below the budget: momentum, then down to 0
+    peak = int(np.argmax(falling))
+    assert peak < 40 and all(b < a for a, b in zip(falling[peak:], falling[peak + 1 :]) if a > 0)
+    assert falling[-1] == 0.0
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error"),
     [
@@ -52,6 +81,7 @@ def test_multiplier_with_zero_budget_only_grows_and_upper_clamps():
         ({"init": -0.1}, ValueError),
         ({"upper": True}, TypeError),
         ({"budget": "0"}, TypeError),
+        ({"optimizer": "rmsprop"}, ValueError),
     ],
 )
 def test_multiplier_rejects_bad_arguments(kwargs, error):
@@ -124,37 +154,6 @@ def test_combined_advantage_formula():
     np.testing.assert_allclose(normed, (zr - 0.5 * (adv_c - adv_c.mean())) / 1.5, rtol=1e-6)
     with pytest.raises(ValueError, match=r"\(3,\).*\(2,\)"):
         combine_advantages(adv_r, adv_c[:2], 1.0)
-
-
-def test_combined_advantage_without_centring_the_cost():
-    adv_r = np.array([1.0, -2.0, 4.0], dtype=np.float32)
-    adv_c = np.array([0.0, 3.0, 1.0], dtype=np.float32)
-    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
-    out = combine_advantages(adv_r, adv_c, 0.5, normalize=True, center_cost=False)
-    np.testing.assert_allclose(out, (zr - 0.5 * adv_c) / 1.5, rtol=1e-6)
-    assert out[0] == np.float32(zr[0] / np.float32(1.5))  # no cost follows: the reward's term alone
-
-
-def test_rescaled_combined_advantage_has_unit_scale_and_ignores_lambda_without_costs():
-    rng = np.random.default_rng(2)
-    adv_r = rng.normal(3.0, 5.0, 64).astype(np.float32)
-    adv_c = np.zeros(64, dtype=np.float32)
-    adv_c[[5, 6, 7]] = [2.0, 1.0, 0.5]
-    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
-    for lam in (0.0, 2.0, 20.0):
-        out = combine_advantages(adv_r, adv_c, lam, center_cost=False, rescale=True)
-        plain = (zr - lam * adv_c) / (1 + lam)
-        np.testing.assert_allclose(out, plain / plain.std(), rtol=1e-5)
-        assert out.std() == pytest.approx(1.0, rel=1e-5)
-    # no cost in the rollout: the standardized reward advantage, whatever lambda is
-    for lam in (0.5, 20.0):
-        np.testing.assert_allclose(
-            combine_advantages(adv_r, np.zeros(64), lam, rescale=True), zr, rtol=1e-5, atol=1e-6
-        )
-    # a larger lambda gives the costly steps more weight relative to the reward's
-    w2 = combine_advantages(adv_r, adv_c, 2.0, center_cost=False, rescale=True)
-    w20 = combine_advantages(adv_r, adv_c, 20.0, center_cost=False, rescale=True)
-    assert w20[5] < w2[5] and abs(w20[0]) < abs(w2[0])
 
 
 # ---------------------------------------------------------------------- training end to end
@@ -336,59 +335,17 @@ def test_bad_cost_key_type():
         PPOLagrangian("MlpPolicy", env, cost_key=3)
 
 
-def test_cost_to_go_advantage_is_what_ppo_trains_on(tmp_path):
-    """cost_advantage="to_go": A_c is the discounted raw cost-to-go within the rollout, uncentred, no critic."""
-    model = _model(tmp_path, lagrangian_init=0.7, cost_advantage="to_go")
-    _, callback = model._setup_learn(128 * 2, None)
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
-    adv_r = model.rollout_buffer.advantages.copy()
-    model._prepare_cost_update()
-    raw = model._raw_step_costs.astype(np.float64)
-    starts = model.rollout_buffer.episode_starts
-    assert raw.sum() > 0 and set(np.unique(raw)) <= {0.0, 1.0}  # the env's costs, no bootstrap
-    to_go = np.zeros_like(raw)
-    for env in range(model.n_envs):
-        running = 0.0
-        for t in reversed(range(model.n_steps)):
-            if t + 1 < model.n_steps and starts[t + 1, env]:
-                running = 0.0
-            running = raw[t, env] + model.gamma * running
-            to_go[t, env] = running
-    lam = model.multiplier.value
-    zr = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
-    np.testing.assert_allclose(
-        model.rollout_buffer.advantages, (zr - lam * to_go) / (1 + lam), rtol=1e-5, atol=1e-6
-    )
-    free = to_go == 0.0
-    assert free.any()
-    np.testing.assert_array_equal(
-        model.rollout_buffer.advantages[free], combine_advantages(adv_r, np.zeros_like(adv_r), lam)[free]
-    )
+def test_adam_state_round_trips_through_the_history(tmp_path):
+    """With Adam, the history's last entry restores the multiplier and its moments (the weights-only load)."""
+    from fts_gym.training.safe_load import _multiplier
 
-
-def test_unknown_cost_advantage_is_rejected():
-    env = gym.make("fts_gym/ObstacleReaching-v0")
-    with pytest.raises(ValueError, match="cost_advantage.*'mc'"):
-        PPOLagrangian("MlpPolicy", env, cost_advantage="mc")
-    with pytest.raises(TypeError, match="rescale_advantage"):
-        PPOLagrangian("MlpPolicy", env, rescale_advantage=1)
-
-
-def test_rescaled_advantage_is_what_ppo_trains_on(tmp_path):
-    model = _model(tmp_path, lagrangian_init=3.0, cost_advantage="to_go", rescale_advantage=True)
-    _, callback = model._setup_learn(128 * 2, None)
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
-    adv_r = model.rollout_buffer.advantages.copy()
-    model._prepare_cost_update()
-    to_go, _ = gae_advantages(
-        model._raw_step_costs,
-        np.zeros_like(adv_r),
-        model.rollout_buffer.episode_starts,
-        np.zeros(model.n_envs),
-        model._last_episode_starts,
-        model.gamma,
-        1.0,
-    )
-    expected = combine_advantages(adv_r, to_go, model.multiplier.value, center_cost=False, rescale=True)
-    np.testing.assert_array_equal(model.rollout_buffer.advantages, expected)
-    assert model.rollout_buffer.advantages.std() == pytest.approx(1.0, rel=1e-5)
+    model = _model(tmp_path, lagrangian_optimizer="adam")  # lagrangian_lr 0.05
+    model.learn(total_timesteps=1024)
+    entry = model.multiplier_history[-1]
+    assert entry["adam_t"] >= 1 and entry["multiplier"] == model.multiplier.value > 0
+    kwargs = {"lagrangian_optimizer": "adam", "lagrangian_lr": 0.05}
+    restored = _multiplier({"multiplier_history": model.multiplier_history}, kwargs)
+    assert restored.value == model.multiplier.value and restored.adam_state == model.multiplier.adam_state
+    assert restored.update(2.0) == model.multiplier.update(2.0)  # and it continues identically
+    sgd = _multiplier({"multiplier_history": [{"multiplier": 1.5}]}, {})
+    assert sgd.value == 1.5 and sgd.optimizer == "sgd"

@@ -59,8 +59,8 @@ from stable_baselines3.common.utils import obs_as_tensor
 #: Default step size of the multiplier (OmniSafe's default ``lambda_lr``).
 DEFAULT_LAGRANGIAN_LR = 0.035
 
-#: The cost advantages :class:`PPOLagrangian` can train on (its ``cost_advantage``).
-COST_ADVANTAGES = ("gae", "to_go")
+#: The multiplier's optimizers (:class:`LagrangeMultiplier` ``optimizer``).
+MULTIPLIER_OPTIMIZERS = ("sgd", "adam")
 
 
 def _nonnegative(name: str, value: Any, allow_none: bool = False) -> float | None:
@@ -87,6 +87,9 @@ class LagrangeMultiplier:
         Initial value, >= 0.
     upper : float, optional
         Upper clamp :math:`\lambda_{\max}` (none by default).
+    optimizer : {"sgd", "adam"}
+        The step rule (:meth:`update`): plain gradient steps (default) or Adam, OmniSafe's
+        default ``lambda_optimizer``.
     """
 
     def __init__(
@@ -95,7 +98,14 @@ class LagrangeMultiplier:
         lr: float = DEFAULT_LAGRANGIAN_LR,
         init: float = 0.0,
         upper: float | None = None,
+        optimizer: str = "sgd",
     ) -> None:
+        if optimizer not in MULTIPLIER_OPTIMIZERS:
+            raise ValueError(
+                f"LagrangeMultiplier: optimizer must be one of {', '.join(MULTIPLIER_OPTIMIZERS)}, got {optimizer!r}"
+            )
+        self.optimizer = optimizer
+        self.adam_state = [0.0, 0.0, 0.0]  # first and second moment, step count
         self.budget = _nonnegative("LagrangeMultiplier: budget", budget)
         self.lr = _nonnegative("LagrangeMultiplier: lr", lr)
         self.upper = _nonnegative("LagrangeMultiplier: upper", upper, allow_none=True)
@@ -104,16 +114,45 @@ class LagrangeMultiplier:
         self.value = value if self.upper is None else min(value, self.upper)
 
     def update(self, mean_episode_cost: float) -> float:
-        r""":math:`\lambda \leftarrow \mathrm{clip}(\lambda + \eta_\lambda (\bar J_c - d), 0, \lambda_{\max})`; returns the new value."""
+        r"""One step on :math:`-\lambda (\bar J_c - d)`, clamped to :math:`[0, \lambda_{\max}]`; returns the new value.
+
+        SGD: :math:`\lambda \leftarrow \lambda + \eta_\lambda (\bar J_c - d)`. Adam (torch's
+        ``Adam`` with its defaults, :math:`\beta = (0.9, 0.999)`, :math:`\epsilon = 10^{-8}`), on
+        the gradient :math:`g = -(\bar J_c - d)`: :math:`m \leftarrow \beta_1 m + (1 - \beta_1) g`,
+        :math:`v \leftarrow \beta_2 v + (1 - \beta_2) g^2`, :math:`\lambda \leftarrow \lambda -
+        \eta_\lambda \hat m / (\sqrt{\hat v} + \epsilon)` with the bias-corrected moments: a step
+        of about :math:`\eta_\lambda` per update whatever the size of the violation.
+        """
         cost = float(mean_episode_cost)
         if not np.isfinite(cost):
             raise ValueError(
                 f"LagrangeMultiplier.update: mean_episode_cost must be finite, got {mean_episode_cost!r}"
             )
         assert self.budget is not None and self.lr is not None
-        value = max(0.0, self.value + self.lr * (cost - self.budget))
+        if self.optimizer == "sgd":
+            value = max(0.0, self.value + self.lr * (cost - self.budget))
+        else:
+            grad = -(cost - self.budget)
+            m, v, t = self.adam_state
+            m, v, t = 0.9 * m + 0.1 * grad, 0.999 * v + 0.001 * grad * grad, t + 1.0
+            self.adam_state = [m, v, t]
+            m_hat, v_hat = m / (1.0 - 0.9**t), v / (1.0 - 0.999**t)
+            value = max(0.0, self.value - self.lr * m_hat / (np.sqrt(v_hat) + 1e-8))
         self.value = value if self.upper is None else min(value, self.upper)
         return self.value
+
+    def state(self) -> dict[str, float]:
+        """The value and, for Adam, its moments and step count: what :meth:`restore` takes back."""
+        out = {"multiplier": self.value}
+        if self.optimizer == "adam":
+            out.update(zip(("adam_m", "adam_v", "adam_t"), self.adam_state))
+        return out
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Set the value (and Adam's moments, when present) from :meth:`state` or a ``multiplier_history`` entry."""
+        self.value = float(state["multiplier"])
+        if self.optimizer == "adam" and "adam_t" in state:
+            self.adam_state = [float(state["adam_m"]), float(state["adam_v"]), float(state["adam_t"])]
 
 
 def gae_advantages(
@@ -174,8 +213,6 @@ def combine_advantages(
     cost_advantages: np.ndarray,
     multiplier: float,
     normalize: bool = True,
-    center_cost: bool = True,
-    rescale: bool = False,
 ) -> np.ndarray:
     r"""OmniSafe's PPO-Lag surrogate advantage :math:`(A_r - \lambda A_c) / (1 + \lambda)`.
 
@@ -186,16 +223,8 @@ def combine_advantages(
     multiplier : float
         :math:`\lambda \ge 0`.
     normalize : bool
-        Standardize :math:`A_r` (mean 0, std 1, ``+1e-8`` as SB3) and, with ``center_cost``,
-        centre :math:`A_c` over the whole array first.
-    center_cost : bool
-        Centre :math:`A_c` when normalizing (OmniSafe); off for the cost-to-go advantage,
-        which is exactly 0 on every step no cost follows (module docstring).
-    rescale : bool
-        Divide the result by its standard deviation over the whole array (``+1e-8``), so
-        every rollout's surrogate advantage has unit scale whatever :math:`\lambda` and the
-        costs are; :math:`\lambda` then sets only the cost's weight relative to the
-        reward's (the :math:`1/(1+\lambda)` factor cancels).
+        Standardize :math:`A_r` (mean 0, std 1, ``+1e-8`` as SB3) and centre :math:`A_c`
+        over the whole array first.
 
     Returns
     -------
@@ -209,13 +238,9 @@ def combine_advantages(
         )
     if normalize:
         adv_r = (adv_r - adv_r.mean()) / (adv_r.std() + 1e-8)
-        if center_cost:
-            adv_c = adv_c - adv_c.mean()
+        adv_c = adv_c - adv_c.mean()
     lam = np.float32(multiplier)
-    out = ((adv_r - lam * adv_c) / (1 + lam)).astype(np.float32)
-    if rescale:
-        out = (out / (out.std() + np.float32(1e-8))).astype(np.float32)
-    return out
+    return ((adv_r - lam * adv_c) / (1 + lam)).astype(np.float32)
 
 
 class CostCritic(th.nn.Module):
@@ -261,17 +286,10 @@ class PPOLagrangian(PPO):
         The multiplier's initial value (default 0).
     lagrangian_upper : float, optional
         Upper clamp of the multiplier (none by default).
+    lagrangian_optimizer : {"sgd", "adam"}
+        The multiplier's step rule (:meth:`LagrangeMultiplier.update`; default ``"sgd"``).
     cost_key : str
         The info key holding the step cost (default ``"cost"``).
-    cost_advantage : {"gae", "to_go"}
-        :math:`A_c`: ``"gae"`` (default, OmniSafe) the GAE of the costs with the cost critic,
-        centred; ``"to_go"`` the discounted cost-to-go within the rollout,
-        :math:`\\sum_{k \\ge 0} \\gamma^k c_{t+k}` up to the episode's or the rollout's end, not
-        centred: no critic, so exactly 0 on every step no cost follows (module docstring).
-        The critic is trained either way (its loss is logged).
-    rescale_advantage : bool
-        Rescale each rollout's combined advantage to unit standard deviation
-        (:func:`combine_advantages` ``rescale``; off by default, as OmniSafe).
     cost_vf_learning_rate : float, optional
         Learning rate of the cost critic (default: PPO's initial learning rate).
     cost_gae_lambda : float, optional
@@ -288,7 +306,9 @@ class PPOLagrangian(PPO):
         The learned multiplier (``multiplier.value``).
     multiplier_history : list of dict
         One entry per update: ``num_timesteps``, ``episode_cost`` (the :math:`\\bar J_c`
-        used, NaN if no episode ended) and ``multiplier`` (after the update).
+        used, NaN if no episode ended) and ``multiplier`` (after the update); with Adam also
+        its moments and step count (``adam_m``, ``adam_v``, ``adam_t``), so a weights-only
+        load (:mod:`fts_gym.training.safe_load`) resumes the multiplier exactly.
 
     Notes
     -----
@@ -305,16 +325,17 @@ class PPOLagrangian(PPO):
         lagrangian_lr: float = DEFAULT_LAGRANGIAN_LR,
         lagrangian_init: float = 0.0,
         lagrangian_upper: float | None = None,
+        lagrangian_optimizer: str = "sgd",
         cost_key: str = "cost",
         cost_vf_learning_rate: float | None = None,
         cost_gae_lambda: float | None = None,
-        cost_advantage: str = "gae",
-        rescale_advantage: bool = False,
         **kwargs: Any,
     ) -> None:
         if not isinstance(cost_key, str):
             raise TypeError(f"PPOLagrangian: cost_key must be a str, got {cost_key!r}")
-        self.multiplier = LagrangeMultiplier(cost_budget, lagrangian_lr, lagrangian_init, lagrangian_upper)
+        self.multiplier = LagrangeMultiplier(
+            cost_budget, lagrangian_lr, lagrangian_init, lagrangian_upper, lagrangian_optimizer
+        )
         self.cost_key = cost_key
         self.cost_vf_learning_rate = _nonnegative(
             "PPOLagrangian: cost_vf_learning_rate", cost_vf_learning_rate, allow_none=True
@@ -324,14 +345,6 @@ class PPOLagrangian(PPO):
         )
         if self.cost_gae_lambda is not None and self.cost_gae_lambda > 1.0:
             raise ValueError(f"PPOLagrangian: cost_gae_lambda must be in [0, 1], got {cost_gae_lambda!r}")
-        if cost_advantage not in COST_ADVANTAGES:
-            raise ValueError(
-                f"PPOLagrangian: cost_advantage must be one of {', '.join(COST_ADVANTAGES)}, got {cost_advantage!r}"
-            )
-        self.cost_advantage = cost_advantage
-        if not isinstance(rescale_advantage, bool):
-            raise TypeError(f"PPOLagrangian: rescale_advantage must be a bool, got {rescale_advantage!r}")
-        self.rescale_advantage = rescale_advantage
         self.multiplier_history: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
 
@@ -348,7 +361,6 @@ class PPOLagrangian(PPO):
         lr = self.cost_vf_learning_rate if self.cost_vf_learning_rate is not None else self.lr_schedule(1.0)
         self.cost_critic_optimizer = th.optim.Adam(self.cost_critic.parameters(), lr=lr, eps=1e-5)
         self._step_costs = np.zeros((self.n_steps, self.n_envs), dtype=np.float32)
-        self._raw_step_costs = np.zeros((self.n_steps, self.n_envs), dtype=np.float32)
         self._episode_cost_sums = np.zeros(self.n_envs)
         self._rollout_episode_costs: list[float] = []
         self.ep_cost_buffer: deque[float] = deque(maxlen=self._stats_window_size)
@@ -361,7 +373,6 @@ class PPOLagrangian(PPO):
         return [
             *super()._excluded_save_params(),
             "_step_costs",
-            "_raw_step_costs",
             "_episode_cost_sums",
             "_rollout_episode_costs",
             "ep_cost_buffer",
@@ -388,7 +399,6 @@ class PPOLagrangian(PPO):
             ) from None
         self._episode_cost_sums += costs
         step_costs = costs.astype(np.float32)
-        self._raw_step_costs[self.rollout_buffer.pos] = step_costs
         for idx in np.flatnonzero(dones):
             self._rollout_episode_costs.append(float(self._episode_cost_sums[idx]))
             self.ep_cost_buffer.append(float(self._episode_cost_sums[idx]))
@@ -420,18 +430,6 @@ class PPOLagrangian(PPO):
             self.gamma,
             self.gae_lambda if self.cost_gae_lambda is None else self.cost_gae_lambda,
         )
-        if self.cost_advantage == "to_go":
-            # Discounted cost-to-go within the rollout: GAE with lambda_c = 1, V_c = 0 and no bootstrap.
-            zeros = np.zeros_like(self._raw_step_costs)
-            cost_adv, _ = gae_advantages(
-                self._raw_step_costs,
-                zeros,
-                buffer.episode_starts,
-                zeros[0],
-                self._last_episode_starts,
-                self.gamma,
-                1.0,
-            )
         episode_cost = (
             float(np.mean(self._rollout_episode_costs)) if self._rollout_episode_costs else float("nan")
         )
@@ -442,7 +440,7 @@ class PPOLagrangian(PPO):
             {
                 "num_timesteps": float(self.num_timesteps),
                 "episode_cost": episode_cost,
-                "multiplier": self.multiplier.value,
+                **self.multiplier.state(),
             }
         )
         buffer.advantages = combine_advantages(
@@ -450,8 +448,6 @@ class PPOLagrangian(PPO):
             cost_adv,
             self.multiplier.value,
             normalize=self.normalize_advantage,
-            center_cost=self.cost_advantage == "gae",
-            rescale=self.rescale_advantage,
         )
         self.logger.record("train/lagrange_multiplier", self.multiplier.value)
         self.logger.record("train/ep_cost_rollout", episode_cost)

@@ -93,10 +93,11 @@ def _multiplier(data: dict[str, Any], kwargs: dict[str, Any]) -> Any:
         kwargs.get("lagrangian_lr", DEFAULT_LAGRANGIAN_LR),
         kwargs.get("lagrangian_init", 0.0),
         kwargs.get("lagrangian_upper"),
+        kwargs.get("lagrangian_optimizer", "sgd"),
     )
     history = data.get("multiplier_history")
     if isinstance(history, list) and history:
-        multiplier.value = float(history[-1]["multiplier"])
+        multiplier.restore(history[-1])
     return multiplier
 
 

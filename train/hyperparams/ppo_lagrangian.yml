@@ -9,9 +9,35 @@
 # runs PPO-Lagrangian on ObstacleReaching only (`--algos ppo_lagrangian --envs <other>` says so).
 
 # Offsets of up to ~25 m: observation normalization matters here.
+# Issue 14 (the committed 3e5-step runs: success 100, 0, 0, 100, 100%, violations 13, 27, 0, 0, 46%):
+# the only change is the budget, 3e5 -> 6e5 steps. Why (diagnosis on the failing seeds, 30
+# deterministic episodes on reset seeds 10000+i, 3e5 steps unless said):
+# - seeds 1 and 2 did not fail on the constraint but on precision: their checkpoints' final error
+#   was still falling at 3e5 (seed 2: 0.34, 0.17, 0.14, 0.14, 0.074 from 1.8e5 to 3e5; seed 1:
+#   0.38, 0.080, 0.10, 0.075, 0.061), parked one tolerance away. PPO-Lagrangian learns the
+#   precision later than PPO (PPO's seeds 1, 2 crossed 0.05 at 1.8e5-2.2e5) and its exploration
+#   noise shrinks more slowly (final log_std -1.4 to -1.75 on the failing seeds, -2 for PPO).
+#   A rerun of seed 1 to 6e5 steps (lagrangian_lr 0.035) settled on every checkpoint from 3e5 on
+#   (final error 0.006-0.016), with violations 13-47%.
+# - The multiplier (budget 0, plain gradient steps) rises in the first ~20 rollouts, when
+#   episodes cost 5-15 steps, to 1.2-2.7, then creeps up to 2-5 (7 at 6e5) on the residual
+#   violations of the stochastic policy; it never falls (a budget of 0 cannot be undershot).
+# - A faster multiplier (lagrangian_lr 0.2) removed the violations (0% on seeds 1 and 4) but the
+#   multiplier jumped to 7-15 in the first 15 rollouts, the exploration noise stopped shrinking
+#   (log_std stays near -1.1, -0.8 with the cost-to-go advantage) and the final error stayed at
+#   0.05-0.23 (0% success on seed 4; seed 1 oscillating around the tolerance) with each of:
+#   a linear learning-rate decay, the combined advantage rescaled to unit scale per rollout, the
+#   cost GAE with lambda_c = 1 (cost_gae_lambda), the uncentred discounted cost-to-go as A_c.
+#   With log_std_init -2 it collapsed (multiplier 68, final error 9 m).
+# - cost_gae_lambda 1 at lagrangian_lr 0.035: seeds 2 and 4 settled (violations 0% and 57%),
+#   seed 1 oscillated (0.155, 0.038, 0.086 at the last three checkpoints; violations 20-30%);
+#   Adam on the multiplier (lagrangian_optimizer adam, OmniSafe's default; lr 0.1, with
+#   cost_gae_lambda 1) on seed 4: settled, violations 67%. Neither is used: no better than this.
+# So this learner trades safety for precision at any multiplier speed tried; its violation
+# rates are reported as measured (train/README.md), beside PPO + filter's 0.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 6e5
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_steps: 256
@@ -25,4 +51,3 @@ fts_gym/ObstacleReaching-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
   cost_budget: 0.0
   lagrangian_lr: 0.035
-
