@@ -32,12 +32,20 @@ is :math:`(A_r - \lambda A_c)/(1 + \lambda)`; with advantage normalization on, :
 is standardized over the whole rollout and :math:`A_c` only centred (OmniSafe's
 ``standardized_rew_adv`` / ``standardized_cost_adv``), and SB3's per-minibatch
 normalization is switched off so the :math:`1/(1+\lambda)` scaling survives.
-Differences: plain SGD on :math:`\lambda` (the update rule above; OmniSafe defaults to
-Adam), initial multiplier 0, and the cost GAE uses the reward's ``gamma`` and
-``gae_lambda``. The code is written here against SB3's ``PPO``, not copied.
+Differences, each an option: the multiplier's step is plain SGD (the rule above) unless
+``lagrangian_optimizer="adam"`` (OmniSafe's default ``lambda_optimizer``, steps of about
+:math:`\eta_\lambda` whatever the violation's size); it starts at ``lagrangian_init`` (0;
+OmniSafe 0.001); the cost GAE uses the reward's ``gamma`` and ``gae_lambda`` unless
+``cost_gae_lambda`` (OmniSafe's ``lam_c``; 1 removes the critic's bias from :math:`A_c`);
+the costs are not normalized (OmniSafe's ``cost_normalize``). The code is written here
+against SB3's ``PPO``, not copied.
 
 With a budget of 0 the multiplier can only grow (:math:`\bar J_c \ge 0`): it stops
-growing once the episodes are cost-free and then keeps weighting the cost term.
+growing once the episodes are cost-free and then keeps weighting the cost term. On
+ObstacleReaching the constraint binds the *stochastic* training policy, and a multiplier
+fast enough to remove the violations there also kept the exploration noise from shrinking
+and the policy from settling within the tolerance: what was measured and tried is in
+``train/hyperparams/ppo_lagrangian.yml``.
 
 Infos: the training env must report the step's cost in ``info[cost_key]``; SB3's
 ``make_vec_env`` of single fts_gym envs does. Import cost: this module imports torch

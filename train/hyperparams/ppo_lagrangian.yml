@@ -19,6 +19,8 @@
 #   noise shrinks more slowly (final log_std -1.4 to -1.75 on the failing seeds, -2 for PPO).
 #   A rerun of seed 1 to 6e5 steps (lagrangian_lr 0.035) settled on every checkpoint from 3e5 on
 #   (final error 0.006-0.016), with violations 13-47%.
+# - Not the cost critic's noise: in cost-free rollouts std(lambda A_c)/(1 + lambda) was 0.002-0.015
+#   against the reward term's 1/(1 + lambda) = 0.2-0.35.
 # - The multiplier (budget 0, plain gradient steps) rises in the first ~20 rollouts, when
 #   episodes cost 5-15 steps, to 1.2-2.7, then creeps up to 2-5 (7 at 6e5) on the residual
 #   violations of the stochastic policy; it never falls (a budget of 0 cannot be undershot).
@@ -26,9 +28,10 @@
 #   multiplier jumped to 7-15 in the first 15 rollouts, the exploration noise stopped shrinking
 #   (log_std stays near -1.1, -0.8 with the cost-to-go advantage) and the final error stayed at
 #   0.05-0.23 (0% success on seed 4; seed 1 oscillating around the tolerance) with each of:
-#   a linear learning-rate decay, the combined advantage rescaled to unit scale per rollout, the
-#   cost GAE with lambda_c = 1 (cost_gae_lambda), the uncentred discounted cost-to-go as A_c.
-#   With log_std_init -2 it collapsed (multiplier 68, final error 9 m).
+#   a linear learning-rate decay, the cost GAE with lambda_c = 1 (cost_gae_lambda), and two
+#   variants tried in code and then removed: the combined advantage rescaled to unit scale per
+#   rollout, and the uncentred discounted cost-to-go (no critic) as A_c. With the cost-to-go and
+#   log_std_init -2 it collapsed (multiplier 68, final error 9 m).
 # - cost_gae_lambda 1 at lagrangian_lr 0.035: seeds 2 and 4 settled (violations 0% and 57%),
 #   seed 1 oscillated (0.155, 0.038, 0.086 at the last three checkpoints; violations 20-30%);
 #   Adam on the multiplier (lagrangian_optimizer adam, OmniSafe's default; lr 0.1, with
