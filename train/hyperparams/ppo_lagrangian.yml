@@ -19,8 +19,8 @@
 #   noise shrinks more slowly (final log_std -1.4 to -1.75 on the failing seeds, -2 for PPO).
 #   A rerun of seed 1 to 6e5 steps (lagrangian_lr 0.035) settled on every checkpoint from 3e5 on
 #   (final error 0.006-0.016), with violations 13-47%.
-# - Not the cost critic's noise: in cost-free rollouts std(lambda A_c)/(1 + lambda) was 0.002-0.015
-#   against the reward term's 1/(1 + lambda) = 0.2-0.35.
+# - Not the cost critic's noise at this multiplier speed: in the cost-free rollouts of the seed-1
+#   rerun std(lambda A_c)/(1 + lambda) was 0.002-0.015 against the reward term's 1/(1 + lambda) ~ 0.35.
 # - The multiplier (budget 0, plain gradient steps) rises in the first ~20 rollouts, when
 #   episodes cost 5-15 steps, to 1.2-2.7, then creeps up to 2-5 (7 at 6e5) on the residual
 #   violations of the stochastic policy; it never falls (a budget of 0 cannot be undershot).
@@ -37,7 +37,9 @@
 #   Adam on the multiplier (lagrangian_optimizer adam, OmniSafe's default; lr 0.1, with
 #   cost_gae_lambda 1) on seed 4: settled, violations 67%. Neither is used: no better than this.
 # So this learner trades safety for precision at any multiplier speed tried; its violation
-# rates are reported as measured (train/README.md), beside PPO + filter's 0.
+# rates are reported as measured, beside PPO + filter's 0. This entry, 5 seeds, the comparison's
+# 100 episodes: success 100% on every seed, time to goal 4.1, 4.5, 4.2, 4.2, 4.6 s, violations
+# 0, 33, 4, 0, 9% of episodes, final multiplier 1.2, 7.1, 3.6, 5.6, 8.3 (train/README.md).
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 6e5
