@@ -44,6 +44,35 @@ def test_multiplier_with_zero_budget_only_grows_and_upper_clamps():
     assert lam.update(3.0) == 1.0  # clamped at upper
 
 
+def test_adam_multiplier_is_torch_adam_on_the_lagrange_loss():
+    """optimizer="adam": torch.optim.Adam on -lambda (J_c - d), clamped at 0 after each step (as OmniSafe)."""
+    import torch as th
+
+    costs = [5.0, 3.0, 0.0, 0.0, 0.2, 2.5] + [0.0] * 40  # up, down, up, then down to the clamp
+    lam = LagrangeMultiplier(budget=1.0, lr=0.1, init=0.05, optimizer="adam")
+    param = th.nn.Parameter(th.tensor(0.05, dtype=th.float64))
+    opt = th.optim.Adam([param], lr=0.1)
+    for cost in costs:
+        opt.zero_grad()
+        (-param * (cost - 1.0)).backward()
+        opt.step()
+        param.data.clamp_(0.0)
+        assert lam.update(cost) == pytest.approx(param.item(), rel=1e-12, abs=1e-15)
+    assert lam.value == 0.0
+
+
+def test_adam_multiplier_rises_above_budget_and_falls_below():
+    lam = LagrangeMultiplier(budget=1.0, lr=0.1, optimizer="adam")
+    rising = [lam.update(3.0) for _ in range(5)]  # lr per step while the cost stays above the budget
+    np.testing.assert_allclose(np.diff([0.0, *rising]), 0.1, rtol=1e-6)
+    big = np.diff([rising[-1], *[lam.update(50.0) for _ in range(3)]])
+    assert np.all((big > 0) & (big <= 0.1 + 1e-12))  # at most lr per step, whatever the violation's size
+    falling = [lam.update(0.0) for _ in range(150)]  # below the budget: momentum, then down to 0
+    peak = int(np.argmax(falling))
+    assert peak < 40 and all(b < a for a, b in zip(falling[peak:], falling[peak + 1 :]) if a > 0)
+    assert falling[-1] == 0.0
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error"),
     [
@@ -52,6 +81,7 @@ def test_multiplier_with_zero_budget_only_grows_and_upper_clamps():
         ({"init": -0.1}, ValueError),
         ({"upper": True}, TypeError),
         ({"budget": "0"}, TypeError),
+        ({"optimizer": "rmsprop"}, ValueError),
     ],
 )
 def test_multiplier_rejects_bad_arguments(kwargs, error):
@@ -192,9 +222,13 @@ def test_multiplier_falls_when_the_budget_is_generous(tmp_path):
     assert values[-1] == 0.0
 
 
-def test_combined_advantage_is_what_ppo_trains_on(tmp_path):
-    """After a rollout, the buffer's advantages are combine_advantages(SB3's A_r, cost GAE, lambda)."""
-    model = _model(tmp_path, lagrangian_init=0.7)
+@pytest.mark.parametrize("cost_gae_lambda", [None, 1.0, 0.5])
+def test_combined_advantage_is_what_ppo_trains_on(tmp_path, cost_gae_lambda):
+    """After a rollout, the buffer's advantages are combine_advantages(SB3's A_r, cost GAE, lambda).
+
+    The cost GAE runs with ``cost_gae_lambda`` (PPO's ``gae_lambda`` when None).
+    """
+    model = _model(tmp_path, lagrangian_init=0.7, cost_gae_lambda=cost_gae_lambda)
     _, callback = model._setup_learn(128 * 2, None)
     model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
     adv_r = model.rollout_buffer.advantages.copy()
@@ -209,10 +243,42 @@ def test_combined_advantage_is_what_ppo_trains_on(tmp_path):
         model._cost_values(model._last_obs),
         model._last_episode_starts,
         model.gamma,
-        model.gae_lambda,
+        model.gae_lambda if cost_gae_lambda is None else cost_gae_lambda,
     )
     lam = model.multiplier.value
     np.testing.assert_array_equal(model.rollout_buffer.advantages, combine_advantages(adv_r, adv_c, lam))
+    if cost_gae_lambda is not None:  # and it is not the gae_lambda (0.95) one
+        other, _ = gae_advantages(
+            model._step_costs,
+            cost_values,
+            model.rollout_buffer.episode_starts,
+            model._cost_values(model._last_obs),
+            model._last_episode_starts,
+            model.gamma,
+            model.gae_lambda,
+        )
+        assert not np.array_equal(combine_advantages(adv_r, other, lam), model.rollout_buffer.advantages)
+
+
+def test_cost_gae_lambda_one_is_the_discounted_cost_to_go_minus_the_baseline():
+    """lambda_c = 1: A_c[t] = sum_k gamma^k c[t+k] (to the episode's end) - V_c(s_t), whatever V_c is."""
+    rng = np.random.default_rng(1)
+    costs = (rng.random((6, 1)) < 0.5).astype(np.float32)
+    values = rng.normal(size=(6, 1)).astype(np.float32)
+    starts = np.array([[1], [0], [0], [1], [0], [0]])
+    adv, _ = gae_advantages(costs, values, starts, np.zeros(1), np.array([True]), 0.9, 1.0)
+    to_go = np.zeros(6)
+    for t in range(6):
+        end = 3 if t < 3 else 6
+        to_go[t] = sum(0.9 ** (k - t) * costs[k, 0] for k in range(t, end))
+    np.testing.assert_allclose(adv[:, 0], to_go - values[:, 0], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [1.5, -0.1])
+def test_cost_gae_lambda_outside_unit_interval_is_rejected(bad):
+    env = gym.make("fts_gym/ObstacleReaching-v0")
+    with pytest.raises(ValueError, match="cost_gae_lambda"):
+        PPOLagrangian("MlpPolicy", env, cost_gae_lambda=bad)
 
 
 def test_step_costs_are_the_env_costs(tmp_path):
@@ -267,3 +333,19 @@ def test_bad_cost_key_type():
     env = gym.make("fts_gym/ObstacleReaching-v0")
     with pytest.raises(TypeError, match="cost_key"):
         PPOLagrangian("MlpPolicy", env, cost_key=3)
+
+
+def test_adam_state_round_trips_through_the_history(tmp_path):
+    """With Adam, the history's last entry restores the multiplier and its moments (the weights-only load)."""
+    from fts_gym.training.safe_load import _multiplier
+
+    model = _model(tmp_path, lagrangian_optimizer="adam")  # lagrangian_lr 0.05
+    model.learn(total_timesteps=1024)
+    entry = model.multiplier_history[-1]
+    assert entry["adam_t"] >= 1 and entry["multiplier"] == model.multiplier.value > 0
+    kwargs = {"lagrangian_optimizer": "adam", "lagrangian_lr": 0.05}
+    restored = _multiplier({"multiplier_history": model.multiplier_history}, kwargs)
+    assert restored.value == model.multiplier.value and restored.adam_state == model.multiplier.adam_state
+    assert restored.update(2.0) == model.multiplier.update(2.0)  # and it continues identically
+    sgd = _multiplier({"multiplier_history": [{"multiplier": 1.5}]}, {})
+    assert sgd.value == 1.5 and sgd.optimizer == "sgd"

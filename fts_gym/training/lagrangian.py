@@ -32,12 +32,20 @@ is :math:`(A_r - \lambda A_c)/(1 + \lambda)`; with advantage normalization on, :
 is standardized over the whole rollout and :math:`A_c` only centred (OmniSafe's
 ``standardized_rew_adv`` / ``standardized_cost_adv``), and SB3's per-minibatch
 normalization is switched off so the :math:`1/(1+\lambda)` scaling survives.
-Differences: plain SGD on :math:`\lambda` (the update rule above; OmniSafe defaults to
-Adam), initial multiplier 0, and the cost GAE uses the reward's ``gamma`` and
-``gae_lambda``. The code is written here against SB3's ``PPO``, not copied.
+Differences, each an option: the multiplier's step is plain SGD (the rule above) unless
+``lagrangian_optimizer="adam"`` (OmniSafe's default ``lambda_optimizer``, steps of about
+:math:`\eta_\lambda` whatever the violation's size); it starts at ``lagrangian_init`` (0;
+OmniSafe 0.001); the cost GAE uses the reward's ``gamma`` and ``gae_lambda`` unless
+``cost_gae_lambda`` (OmniSafe's ``lam_c``; 1 removes the critic's bias from :math:`A_c`);
+the costs are not normalized (OmniSafe's ``cost_normalize``). The code is written here
+against SB3's ``PPO``, not copied.
 
 With a budget of 0 the multiplier can only grow (:math:`\bar J_c \ge 0`): it stops
-growing once the episodes are cost-free and then keeps weighting the cost term.
+growing once the episodes are cost-free and then keeps weighting the cost term. On
+ObstacleReaching the constraint binds the *stochastic* training policy, and a multiplier
+fast enough to remove the violations there also kept the exploration noise from shrinking
+and the policy from settling within the tolerance: what was measured and tried is in
+``train/hyperparams/ppo_lagrangian.yml``.
 
 Infos: the training env must report the step's cost in ``info[cost_key]``; SB3's
 ``make_vec_env`` of single fts_gym envs does. Import cost: this module imports torch
@@ -58,6 +66,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 
 #: Default step size of the multiplier (OmniSafe's default ``lambda_lr``).
 DEFAULT_LAGRANGIAN_LR = 0.035
+
+#: The multiplier's optimizers (:class:`LagrangeMultiplier` ``optimizer``).
+MULTIPLIER_OPTIMIZERS = ("sgd", "adam")
 
 
 def _nonnegative(name: str, value: Any, allow_none: bool = False) -> float | None:
@@ -84,6 +95,9 @@ class LagrangeMultiplier:
         Initial value, >= 0.
     upper : float, optional
         Upper clamp :math:`\lambda_{\max}` (none by default).
+    optimizer : {"sgd", "adam"}
+        The step rule (:meth:`update`): plain gradient steps (default) or Adam, OmniSafe's
+        default ``lambda_optimizer``.
     """
 
     def __init__(
@@ -92,7 +106,14 @@ class LagrangeMultiplier:
         lr: float = DEFAULT_LAGRANGIAN_LR,
         init: float = 0.0,
         upper: float | None = None,
+        optimizer: str = "sgd",
     ) -> None:
+        if optimizer not in MULTIPLIER_OPTIMIZERS:
+            raise ValueError(
+                f"LagrangeMultiplier: optimizer must be one of {', '.join(MULTIPLIER_OPTIMIZERS)}, got {optimizer!r}"
+            )
+        self.optimizer = optimizer
+        self.adam_state = [0.0, 0.0, 0.0]  # first and second moment, step count
         self.budget = _nonnegative("LagrangeMultiplier: budget", budget)
         self.lr = _nonnegative("LagrangeMultiplier: lr", lr)
         self.upper = _nonnegative("LagrangeMultiplier: upper", upper, allow_none=True)
@@ -101,16 +122,45 @@ class LagrangeMultiplier:
         self.value = value if self.upper is None else min(value, self.upper)
 
     def update(self, mean_episode_cost: float) -> float:
-        r""":math:`\lambda \leftarrow \mathrm{clip}(\lambda + \eta_\lambda (\bar J_c - d), 0, \lambda_{\max})`; returns the new value."""
+        r"""One step on :math:`-\lambda (\bar J_c - d)`, clamped to :math:`[0, \lambda_{\max}]`; returns the new value.
+
+        SGD: :math:`\lambda \leftarrow \lambda + \eta_\lambda (\bar J_c - d)`. Adam (torch's
+        ``Adam`` with its defaults, :math:`\beta = (0.9, 0.999)`, :math:`\epsilon = 10^{-8}`), on
+        the gradient :math:`g = -(\bar J_c - d)`: :math:`m \leftarrow \beta_1 m + (1 - \beta_1) g`,
+        :math:`v \leftarrow \beta_2 v + (1 - \beta_2) g^2`, :math:`\lambda \leftarrow \lambda -
+        \eta_\lambda \hat m / (\sqrt{\hat v} + \epsilon)` with the bias-corrected moments: a step
+        of about :math:`\eta_\lambda` per update whatever the size of the violation.
+        """
         cost = float(mean_episode_cost)
         if not np.isfinite(cost):
             raise ValueError(
                 f"LagrangeMultiplier.update: mean_episode_cost must be finite, got {mean_episode_cost!r}"
             )
         assert self.budget is not None and self.lr is not None
-        value = max(0.0, self.value + self.lr * (cost - self.budget))
+        if self.optimizer == "sgd":
+            value = max(0.0, self.value + self.lr * (cost - self.budget))
+        else:
+            grad = -(cost - self.budget)
+            m, v, t = self.adam_state
+            m, v, t = 0.9 * m + 0.1 * grad, 0.999 * v + 0.001 * grad * grad, t + 1.0
+            self.adam_state = [m, v, t]
+            m_hat, v_hat = m / (1.0 - 0.9**t), v / (1.0 - 0.999**t)
+            value = max(0.0, self.value - self.lr * m_hat / (np.sqrt(v_hat) + 1e-8))
         self.value = value if self.upper is None else min(value, self.upper)
         return self.value
+
+    def state(self) -> dict[str, float]:
+        """The value and, for Adam, its moments and step count: what :meth:`restore` takes back."""
+        out = {"multiplier": self.value}
+        if self.optimizer == "adam":
+            out.update(zip(("adam_m", "adam_v", "adam_t"), self.adam_state))
+        return out
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Set the value (and Adam's moments, when present) from :meth:`state` or a ``multiplier_history`` entry."""
+        self.value = float(state["multiplier"])
+        if self.optimizer == "adam" and "adam_t" in state:
+            self.adam_state = [float(state["adam_m"]), float(state["adam_v"]), float(state["adam_t"])]
 
 
 def gae_advantages(
@@ -167,7 +217,10 @@ def gae_advantages(
 
 
 def combine_advantages(
-    reward_advantages: np.ndarray, cost_advantages: np.ndarray, multiplier: float, normalize: bool = True
+    reward_advantages: np.ndarray,
+    cost_advantages: np.ndarray,
+    multiplier: float,
+    normalize: bool = True,
 ) -> np.ndarray:
     r"""OmniSafe's PPO-Lag surrogate advantage :math:`(A_r - \lambda A_c) / (1 + \lambda)`.
 
@@ -241,10 +294,17 @@ class PPOLagrangian(PPO):
         The multiplier's initial value (default 0).
     lagrangian_upper : float, optional
         Upper clamp of the multiplier (none by default).
+    lagrangian_optimizer : {"sgd", "adam"}
+        The multiplier's step rule (:meth:`LagrangeMultiplier.update`; default ``"sgd"``).
     cost_key : str
         The info key holding the step cost (default ``"cost"``).
     cost_vf_learning_rate : float, optional
         Learning rate of the cost critic (default: PPO's initial learning rate).
+    cost_gae_lambda : float, optional
+        GAE parameter of the cost advantage, in [0, 1] (OmniSafe's ``lam_c``; default:
+        PPO's ``gae_lambda``). 1 makes :math:`A_c` the discounted cost-to-go minus
+        :math:`V_c(s)`, a state-only baseline, so errors of :math:`V_c` add variance but
+        no bias to the policy gradient (module docstring).
     **kwargs
         Everything else :class:`stable_baselines3.PPO` takes.
 
@@ -254,7 +314,9 @@ class PPOLagrangian(PPO):
         The learned multiplier (``multiplier.value``).
     multiplier_history : list of dict
         One entry per update: ``num_timesteps``, ``episode_cost`` (the :math:`\\bar J_c`
-        used, NaN if no episode ended) and ``multiplier`` (after the update).
+        used, NaN if no episode ended) and ``multiplier`` (after the update); with Adam also
+        its moments and step count (``adam_m``, ``adam_v``, ``adam_t``), so a weights-only
+        load (:mod:`fts_gym.training.safe_load`) resumes the multiplier exactly.
 
     Notes
     -----
@@ -271,17 +333,26 @@ class PPOLagrangian(PPO):
         lagrangian_lr: float = DEFAULT_LAGRANGIAN_LR,
         lagrangian_init: float = 0.0,
         lagrangian_upper: float | None = None,
+        lagrangian_optimizer: str = "sgd",
         cost_key: str = "cost",
         cost_vf_learning_rate: float | None = None,
+        cost_gae_lambda: float | None = None,
         **kwargs: Any,
     ) -> None:
         if not isinstance(cost_key, str):
             raise TypeError(f"PPOLagrangian: cost_key must be a str, got {cost_key!r}")
-        self.multiplier = LagrangeMultiplier(cost_budget, lagrangian_lr, lagrangian_init, lagrangian_upper)
+        self.multiplier = LagrangeMultiplier(
+            cost_budget, lagrangian_lr, lagrangian_init, lagrangian_upper, lagrangian_optimizer
+        )
         self.cost_key = cost_key
         self.cost_vf_learning_rate = _nonnegative(
             "PPOLagrangian: cost_vf_learning_rate", cost_vf_learning_rate, allow_none=True
         )
+        self.cost_gae_lambda = _nonnegative(
+            "PPOLagrangian: cost_gae_lambda", cost_gae_lambda, allow_none=True
+        )
+        if self.cost_gae_lambda is not None and self.cost_gae_lambda > 1.0:
+            raise ValueError(f"PPOLagrangian: cost_gae_lambda must be in [0, 1], got {cost_gae_lambda!r}")
         self.multiplier_history: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
 
@@ -365,7 +436,7 @@ class PPOLagrangian(PPO):
             self._cost_values(self._last_obs),
             self._last_episode_starts,
             self.gamma,
-            self.gae_lambda,
+            self.gae_lambda if self.cost_gae_lambda is None else self.cost_gae_lambda,
         )
         episode_cost = (
             float(np.mean(self._rollout_episode_costs)) if self._rollout_episode_costs else float("nan")
@@ -377,11 +448,14 @@ class PPOLagrangian(PPO):
             {
                 "num_timesteps": float(self.num_timesteps),
                 "episode_cost": episode_cost,
-                "multiplier": self.multiplier.value,
+                **self.multiplier.state(),
             }
         )
         buffer.advantages = combine_advantages(
-            buffer.advantages, cost_adv, self.multiplier.value, normalize=self.normalize_advantage
+            buffer.advantages,
+            cost_adv,
+            self.multiplier.value,
+            normalize=self.normalize_advantage,
         )
         self.logger.record("train/lagrange_multiplier", self.multiplier.value)
         self.logger.record("train/ep_cost_rollout", episode_cost)
