@@ -108,27 +108,40 @@ fts_gym/LinearSystem-v0:
   target_entropy: -6.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
-# NOT SETTLED: 0% at 6.4e4 steps (seed 0). LinearSystem's recipe (auto_0.005, target_entropy -3)
-# diverged at 1.6e4-4.8e4 steps (final error 1e4) and ended at 0.35 (6.4e4): the temperature rose
-# from 0.005 to 0.59 (the squashed policy saturates in the lost, clipped states, its entropy falls
-# below the target, and the temperature climbs until the entropy bonus swamps the ~0.05 rewards).
-# A fixed ent_coef 0.002 (this entry): final error 1e4 (1.6e4 steps), 2.4e4 (3.2e4), 0.30 (4.8e4), 0.19 (6.4e4),
-# still falling; the budget here is a guess at what it needs, not a measurement.
-# fts_gym/ScalarTracking-v0:
-#   n_envs: 16
-#   n_timesteps: !!float 1.5e5
-#   policy: 'MlpPolicy'
-#   normalize: false
-#   env_wrapper:
-#     - gymnasium.wrappers.ClipReward:
-#         min_reward: -0.3
-#   learning_rate: !!float 1e-3
-#   buffer_size: 200000
-#   batch_size: 256
-#   learning_starts: 2000
-#   train_freq: 1
-#   gradient_steps: 2
-#   gamma: 0.95
-#   tau: 0.05
-#   ent_coef: 0.002
-#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+# Unstable plant x' = x + u with |u| <= 10: the same training-reward clip at -0.3 as in ppo.yml (the early,
+# lost episodes diverge to |x| ~ 1e5). Issue 14's first attempts (seed 0, 30 deterministic episodes on reset
+# seeds 10000+i), all with LinearSystem's recipe otherwise:
+# - auto_0.005 with target_entropy -3: final error 0.35 at 6.4e4 steps; the temperature climbed to 0.59 (in
+#   the lost, clipped states the squashed policy saturates, its entropy falls below the target).
+# - fixed ent_coef 0.002, gamma 0.95: final error 0.084 at 1.5e5 steps (the same in every episode: a limit
+#   cycle off the reference). With buffer_size 20000 (the divergent early data leave the buffer once the
+#   policy holds the state): "100%" from 7.7e4 steps but only by being inside the tolerance at t = 10 s
+#   (median time to goal 9.2-9.65 s): the error wandered +-0.1 around the reference.
+# - gamma 0.8, ent_coef 0.0005: the divergent phase ended at 2.9e4 steps instead of 4.8e4, tracking still
+#   +-0.1 (time to goal 8.9-10 s). Diagnosis (critic and actor of these runs along an episode): Q(s, .) was
+#   nearly flat in the action (0.01-0.02 between the best and the policy's action where the true difference
+#   is ~0.05-0.1) and the actor lacked the feedback on the error (a = -0.12 where the one-step deadbeat
+#   input is +0.05). The reward is a function of the next error only and the input can move the error
+#   by up to 0.5 per step, so the greedy (one-step) policy is already the time-optimal one here: a short
+#   horizon loses nothing, and it shrinks the state-value part of Q (~r / (1 - gamma)) against the
+#   action-dependent part.
+# - gamma 0.5, ent_coef 0.0002 (this entry): 100% from 9.6e3 steps (no divergent phase), tracking from
+#   5.8e4 steps (median time to goal 0.23-0.33 s at 5.8e4-9.6e4, final error 0.01-0.036).
+fts_gym/ScalarTracking-v0:
+  n_envs: 16
+  n_timesteps: !!float 9.6e4
+  policy: 'MlpPolicy'
+  normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
+  learning_rate: !!float 1e-3
+  buffer_size: 20000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.5
+  tau: 0.05
+  ent_coef: 0.0002
+  policy_kwargs: "dict(net_arch=[64, 64])"
