@@ -26,8 +26,8 @@
 # - the training-reward clip of ppo.yml (env_wrapper ClipReward) on the unstable plants, for the
 #   same reason as there (bounded Q targets; the hopeless divergent steps get a constant reward).
 # Only settled entries are live: the untuned ones below are commented out (kept as the starting point),
-# so `fts-gym compare` without --algos runs SAC on LinearSystem only and its tables list SAC as left out
-# elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
+# so `fts-gym compare` without --algos runs SAC on LinearSystem and ScalarTracking only and its tables
+# list SAC as left out elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
@@ -49,23 +49,44 @@
 #   ent_coef: 'auto'
 #   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
-# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
-# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
+# NOT SETTLED (issue 14, sac1): seed 0 learns with the entry below at 3.2e5 steps; seeds 1-4 were not all
+# trained and evaluated in the session (see train/README.md, "How SAC ... were tuned", for how far they got).
+# Observations normalized (offsets up to ~25 m), as in ppo.yml. What was tried on seed 0 (30 deterministic
+# episodes, reset seeds 10000+i):
+# - LinearSystem's recipe (gamma 0.98, auto_0.005, target_entropy -6): 0% at 9.6e4, every episode stopped
+#   at the same point behind the obstacle (error 13.2 = |tau - o| - d_c).
+# - gamma 0.99, auto_0.1, target_entropy -4: the temperature fell to 2e-4 by 6.4e4 steps, the policy
+#   stopped at a point (error 15.6, its mean action exactly 0 there), and from 9.6e4 steps it drove
+#   into the obstacle instead: with gamma 0.99 a collision (penalty 10, then the episode ends) is worth
+#   about as much as standing still (-0.05 (1 + e/10) / (1 - gamma) ~ -12), so the critic saw no
+#   difference. gamma 0.98 (standing still ~ -6, the goal path ~ -4) removes that.
+# - gamma 0.98 with 8-step returns (n_steps 8), auto_0.1 or a fixed ent_coef 0.01: 0% at 1.6e5, stopped
+#   at error 9-16 with one offset component near 0 and the other untouched.
+# Diagnosis (critic along an episode): far from the goal the reward is -0.05 (1 + e/10) per step, so one
+# step of full speed changes it by ~1%; the critic's action dependence there was 0.01-0.02 (expected
+# ~0.06), and where Q is flat the squashed Gaussian's entropy term pulls the mean to 0: the policy
+# stops. What helps is exploration that stays (a fixed ent_coef, not 'auto', so sigma stays ~0.3-0.6
+# where Q is flat) and a longer budget: ent_coef 0.003 (below: 16 envs, 2 gradient steps per vector step,
+# gamma 0.98, tau 0.02, no reward clip):
+# error 12.5 (1.6e4), 8.5 (4.8e4-1.1e5), 1.36 (1.6e5), 0.25-0.06 (1.76e5-2.72e5, 100% only at 2.24e5),
+# then 100% at 2.88e5, 3.04e5 and 3.2e5 (median time to goal 4.05-4.1 s, the physical limit's median
+# is 4.05 s; violation rate 0; final error 0.01-0.02). That run was resumed at 1.6e5 (other segment
+# boundaries than a fresh 3.2e5 run); ent_coef 0.001 was still at error 16 at 1.3e5.
 # fts_gym/ObstacleReaching-v0:
-#   n_envs: 8
-#   n_timesteps: !!float 1e5
+#   n_envs: 16
+#   n_timesteps: !!float 3.2e5
 #   policy: 'MlpPolicy'
 #   normalize: "dict(norm_obs=True, norm_reward=False)"
 #   learning_rate: !!float 1e-3
 #   buffer_size: 200000
 #   batch_size: 256
-#   learning_starts: 1000
+#   learning_starts: 2000
 #   train_freq: 1
 #   gradient_steps: 2
-#   gamma: 0.99
+#   gamma: 0.98
 #   tau: 0.02
-#   ent_coef: 'auto'
-#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+#   ent_coef: 0.003
+#   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
 # findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
