@@ -49,8 +49,10 @@
 #   ent_coef: 'auto'
 #   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
-# NOT SETTLED (issue 14, sac1): seed 0 learns with the entry below at 3.2e5 steps; seeds 1-4 were not all
-# trained and evaluated in the session (see train/README.md, "How SAC ... were tuned", for how far they got).
+# NOT SETTLED (issue 14, sac1): with the entry below only seed 0 of 5 learns at 3.2e5 steps (the comparison's
+# 100 episodes: seed 0 100%, 4.25 s to goal, violation rate 0; seeds 1-4 0%, final error 13.6, 1.18, 4.47,
+# 15.3, no violations). Resumed to 4.8e5: seed 2 100% from 3.84e5; seeds 1, 3, 4 still 0% (error
+# 12.1, 3.58, 13.5, shrinking slowly). More in train/README.md ("How SAC ... were tuned").
 # Observations normalized (offsets up to ~25 m), as in ppo.yml. What was tried on seed 0 (30 deterministic
 # episodes, reset seeds 10000+i):
 # - LinearSystem's recipe (gamma 0.98, auto_0.005, target_entropy -6): 0% at 9.6e4, every episode stopped
@@ -70,8 +72,9 @@
 # gamma 0.98, tau 0.02, no reward clip):
 # error 12.5 (1.6e4), 8.5 (4.8e4-1.1e5), 1.36 (1.6e5), 0.25-0.06 (1.76e5-2.72e5, 100% only at 2.24e5),
 # then 100% at 2.88e5, 3.04e5 and 3.2e5 (median time to goal 4.05-4.1 s, the physical limit's median
-# is 4.05 s; violation rate 0; final error 0.01-0.02). That run was resumed at 1.6e5 (other segment
-# boundaries than a fresh 3.2e5 run); ent_coef 0.001 was still at error 16 at 1.3e5.
+# is 4.05 s; violation rate 0; final error 0.01-0.02). That run was resumed at 1.6e5; the fresh 3.2e5
+# run of the comparison: 0.04-0.09 at 1.6e5-2.56e5, 100% at 2.88e5 and 3.2e5. ent_coef 0.001 was still
+# at error 16 at 1.3e5.
 # fts_gym/ObstacleReaching-v0:
 #   n_envs: 16
 #   n_timesteps: !!float 3.2e5
