@@ -26,8 +26,8 @@
 # - the training-reward clip of ppo.yml (env_wrapper ClipReward) on the unstable plants, for the
 #   same reason as there (bounded Q targets; the hopeless divergent steps get a constant reward).
 # Only settled entries are live: the untuned ones below are commented out (kept as the starting point),
-# so `fts-gym compare` without --algos runs SAC on LinearSystem only and its tables list SAC as left out
-# elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
+# so `fts-gym compare` without --algos runs SAC on LinearSystem and ScalarTracking only and its tables
+# list SAC as left out elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
@@ -68,23 +68,47 @@
 #   target_entropy: -6.0
 #   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
-# NOT TUNED (no CPU left for it in issue 14's session): the first plan's values; the LinearSystem
-# findings above (ent_coef, target_entropy, gamma/tau) are the first things to try here.
+# NOT SETTLED (issue 14, sac1): with the entry below only seed 0 of 5 learns at 3.2e5 steps (the comparison's
+# 100 episodes: seed 0 100%, 4.25 s to goal, violation rate 0; seeds 1-4 0%, final error 13.6, 1.18, 4.47,
+# 15.3, no violations). Resumed to 4.8e5: seed 2 100% from 3.84e5; seeds 1, 3, 4 still 0% (error
+# 12.1, 3.58, 13.5, shrinking slowly). More in train/README.md ("How SAC ... were tuned").
+# Observations normalized (offsets up to ~25 m), as in ppo.yml. What was tried on seed 0 (30 deterministic
+# episodes, reset seeds 10000+i):
+# - LinearSystem's recipe (gamma 0.98, auto_0.005, target_entropy -6): 0% at 9.6e4, every episode stopped
+#   at the same point behind the obstacle (error 13.2 = |tau - o| - d_c).
+# - gamma 0.99, auto_0.1, target_entropy -4: the temperature fell to 2e-4 by 6.4e4 steps, the policy
+#   stopped at a point (error 15.6, its mean action exactly 0 there), and from 9.6e4 steps it drove
+#   into the obstacle instead: with gamma 0.99 a collision (penalty 10, then the episode ends) is worth
+#   about as much as standing still (-0.05 (1 + e/10) / (1 - gamma) ~ -12), so the critic saw no
+#   difference. gamma 0.98 (standing still ~ -6, the goal path ~ -4) removes that.
+# - gamma 0.98 with 8-step returns (n_steps 8), auto_0.1 or a fixed ent_coef 0.01: 0% at 1.6e5, stopped
+#   at error 9-16 with one offset component near 0 and the other untouched.
+# Diagnosis (critic along an episode): far from the goal the reward is -0.05 (1 + e/10) per step, so one
+# step of full speed changes it by ~1%; the critic's action dependence there was 0.01-0.02 (expected
+# ~0.06), and where Q is flat the squashed Gaussian's entropy term pulls the mean to 0: the policy
+# stops. What helps is exploration that stays (a fixed ent_coef, not 'auto', so sigma stays ~0.3-0.6
+# where Q is flat) and a longer budget: ent_coef 0.003 (below: 16 envs, 2 gradient steps per vector step,
+# gamma 0.98, tau 0.02, no reward clip):
+# error 12.5 (1.6e4), 8.5 (4.8e4-1.1e5), 1.36 (1.6e5), 0.25-0.06 (1.76e5-2.72e5, 100% only at 2.24e5),
+# then 100% at 2.88e5, 3.04e5 and 3.2e5 (median time to goal 4.05-4.1 s, the physical limit's median
+# is 4.05 s; violation rate 0; final error 0.01-0.02). That run was resumed at 1.6e5; the fresh 3.2e5
+# run of the comparison: 0.04-0.09 at 1.6e5-2.56e5, 100% at 2.88e5 and 3.2e5. ent_coef 0.001 was still
+# at error 16 at 1.3e5.
 # fts_gym/ObstacleReaching-v0:
-#   n_envs: 8
-#   n_timesteps: !!float 1e5
+#   n_envs: 16
+#   n_timesteps: !!float 3.2e5
 #   policy: 'MlpPolicy'
 #   normalize: "dict(norm_obs=True, norm_reward=False)"
 #   learning_rate: !!float 1e-3
 #   buffer_size: 200000
 #   batch_size: 256
-#   learning_starts: 1000
+#   learning_starts: 2000
 #   train_freq: 1
 #   gradient_steps: 2
-#   gamma: 0.99
+#   gamma: 0.98
 #   tau: 0.02
-#   ent_coef: 'auto'
-#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+#   ent_coef: 0.003
+#   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # NOT SETTLED (issue 14, seed 0, 30 deterministic episodes per checkpoint of 2.5e4 steps): LinearSystem's
 # recipe with a longer horizon for the slow chain (gamma 0.99, tau 0.02, target_entropy -3 for the one
@@ -149,27 +173,40 @@ fts_gym/LinearSystem-v0:
   target_entropy: -6.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
-# NOT SETTLED: 0% at 6.4e4 steps (seed 0). LinearSystem's recipe (auto_0.005, target_entropy -3)
-# diverged at 1.6e4-4.8e4 steps (final error 1e4) and ended at 0.35 (6.4e4): the temperature rose
-# from 0.005 to 0.59 (the squashed policy saturates in the lost, clipped states, its entropy falls
-# below the target, and the temperature climbs until the entropy bonus swamps the ~0.05 rewards).
-# A fixed ent_coef 0.002 (this entry): final error 1e4 (1.6e4 steps), 2.4e4 (3.2e4), 0.30 (4.8e4), 0.19 (6.4e4),
-# still falling; the budget here is a guess at what it needs, not a measurement.
-# fts_gym/ScalarTracking-v0:
-#   n_envs: 16
-#   n_timesteps: !!float 1.5e5
-#   policy: 'MlpPolicy'
-#   normalize: false
-#   env_wrapper:
-#     - gymnasium.wrappers.ClipReward:
-#         min_reward: -0.3
-#   learning_rate: !!float 1e-3
-#   buffer_size: 200000
-#   batch_size: 256
-#   learning_starts: 2000
-#   train_freq: 1
-#   gradient_steps: 2
-#   gamma: 0.95
-#   tau: 0.05
-#   ent_coef: 0.002
-#   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+# Unstable plant x' = x + u with |u| <= 10: the same training-reward clip at -0.3 as in ppo.yml (the early,
+# lost episodes diverge to |x| ~ 1e5). Issue 14's first attempts (seed 0, 30 deterministic episodes on reset
+# seeds 10000+i), all with LinearSystem's recipe otherwise:
+# - auto_0.005 with target_entropy -3: final error 0.35 at 6.4e4 steps; the temperature climbed to 0.59 (in
+#   the lost, clipped states the squashed policy saturates, its entropy falls below the target).
+# - fixed ent_coef 0.002, gamma 0.95: final error 0.084 at 1.5e5 steps (the same in every episode: a limit
+#   cycle off the reference). With buffer_size 20000 (the divergent early data leave the buffer once the
+#   policy holds the state): "100%" from 7.7e4 steps but only by being inside the tolerance at t = 10 s
+#   (median time to goal 9.2-9.65 s): the error wandered +-0.1 around the reference.
+# - gamma 0.8, ent_coef 0.0005: the divergent phase ended at 2.9e4 steps instead of 4.8e4, tracking still
+#   +-0.1 (time to goal 8.9-10 s). Diagnosis (critic and actor of these runs along an episode): Q(s, .) was
+#   nearly flat in the action (0.01-0.02 between the best and the policy's action where the true difference
+#   is ~0.05-0.1) and the actor lacked the feedback on the error (a = -0.12 where the one-step deadbeat
+#   input is +0.05). The reward is a function of the next error only and the input can move the error
+#   by up to 0.5 per step, so the greedy (one-step) policy is already the time-optimal one here: a short
+#   horizon loses nothing, and it shrinks the state-value part of Q (~r / (1 - gamma)) against the
+#   action-dependent part.
+# - gamma 0.5, ent_coef 0.0002 (this entry): 100% from 9.6e3 steps (no divergent phase), tracking from
+#   5.8e4 steps (median time to goal 0.23-0.33 s at 5.8e4-9.6e4, final error 0.01-0.036).
+fts_gym/ScalarTracking-v0:
+  n_envs: 16
+  n_timesteps: !!float 9.6e4
+  policy: 'MlpPolicy'
+  normalize: false
+  env_wrapper:
+    - gymnasium.wrappers.ClipReward:
+        min_reward: -0.3
+  learning_rate: !!float 1e-3
+  buffer_size: 20000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.5
+  tau: 0.05
+  ent_coef: 0.0002
+  policy_kwargs: "dict(net_arch=[64, 64])"
