@@ -167,6 +167,30 @@ def test_statistics_round_trip_exactly_and_normalize_as_vecnormalize_does() -> N
     rebuilt.close()
 
 
+def test_reward_only_normalization_round_trips(tmp_path: Path) -> None:
+    """``normalize: dict(norm_obs=False, norm_reward=True)``: SB3 keeps no obs_rms, the statistics still save."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(make_vec_env("fts_gym/LinearSystem-v0", n_envs=2, seed=0), norm_obs=False, gamma=0.9)
+    venv.reset()
+    for _ in range(10):
+        venv.step(np.ones((2, 2)))
+    stats = VecNormalizeStats.from_vecnormalize(venv)
+    (tmp_path / "s.npz").write_bytes(stats.to_bytes())
+    loaded = VecNormalizeStats.load(tmp_path / "s.npz")
+    assert (loaded.norm_obs, loaded.norm_reward) == (False, True)
+    obs = np.array([[3.0, -40.0], [0.5, 1.0]])
+    np.testing.assert_array_equal(loaded.normalize_obs(obs), obs)
+    rebuilt = loaded.wrap(make_vec_env("fts_gym/LinearSystem-v0", n_envs=2, seed=0))
+    np.testing.assert_array_equal(rebuilt.normalize_obs(obs), venv.normalize_obs(obs))
+    rewards = np.array([-0.5, -7.0])
+    np.testing.assert_array_equal(rebuilt.normalize_reward(rewards), venv.normalize_reward(rewards))
+    assert loaded.ret_count == venv.ret_rms.count > 1
+    venv.close()
+    rebuilt.close()
+
+
 # ---------------------------------------------------------------------- item 6: a finished run is one unit
 def test_final_files_from_different_steps_are_never_paired(tmp_path: Path) -> None:
     """What a kill while the final files were rewritten could leave: state and statistics of step 256,

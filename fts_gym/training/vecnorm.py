@@ -69,12 +69,19 @@ class VecNormalizeStats:
     @classmethod
     def from_vecnormalize(cls, vecnorm: Any) -> VecNormalizeStats:
         """Copy the statistics of a live ``VecNormalize`` (Box observations only)."""
-        if not isinstance(vecnorm.obs_rms.mean, np.ndarray):
+        obs_rms = getattr(vecnorm, "obs_rms", None)
+        if obs_rms is None:
+            # norm_obs=False: SB3 keeps no observation statistics; store the unused identity ones
+            # (RunningMeanStd's initial values) so every file has the same fields.
+            from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+            obs_rms = RunningMeanStd(shape=vecnorm.observation_space.shape)
+        if not isinstance(obs_rms.mean, np.ndarray):
             raise TypeError("VecNormalize statistics of dict observations are not supported")
         return cls(
-            obs_mean=np.array(vecnorm.obs_rms.mean, dtype=np.float64),
-            obs_var=np.array(vecnorm.obs_rms.var, dtype=np.float64),
-            obs_count=float(vecnorm.obs_rms.count),
+            obs_mean=np.array(obs_rms.mean, dtype=np.float64),
+            obs_var=np.array(obs_rms.var, dtype=np.float64),
+            obs_count=float(obs_rms.count),
             ret_mean=np.array(vecnorm.ret_rms.mean, dtype=np.float64),
             ret_var=np.array(vecnorm.ret_rms.var, dtype=np.float64),
             ret_count=float(vecnorm.ret_rms.count),
@@ -212,8 +219,9 @@ class VecNormalizeStats:
             gamma=self.gamma,
             epsilon=self.epsilon,
         )
-        vecnorm.obs_rms.mean, vecnorm.obs_rms.var = self.obs_mean.copy(), self.obs_var.copy()
-        vecnorm.obs_rms.count = self.obs_count
+        if self.norm_obs:  # with norm_obs=False, VecNormalize has no obs_rms
+            vecnorm.obs_rms.mean, vecnorm.obs_rms.var = self.obs_mean.copy(), self.obs_var.copy()
+            vecnorm.obs_rms.count = self.obs_count
         vecnorm.ret_rms.mean, vecnorm.ret_rms.var = self.ret_mean.copy(), self.ret_var.copy()
         vecnorm.ret_rms.count = self.ret_count
         return vecnorm
