@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -87,12 +88,15 @@ def test_cli_compare_pretrained_prints_every_policy(
 ) -> None:
     code = main(
         ["compare", "--pretrained", "--envs", "ScalarTracking-v0", "--episodes", "4", "--out", str(tmp_path)]
-    )  # every committed ScalarTracking policy learned (LinearSystem's SAC seed 2 did not: exit 1 there)
+    )  # every committed ScalarTracking policy learned (PPO and SAC, 5 seeds each)
     out = capsys.readouterr().out
     assert code == 0, out
-    for name in ("expert ", "expert_tuned", "exponential", "PPO (5 seeds, IQM)"):
+    for name in ("expert ", "expert_tuned", "exponential", "PPO (5 seeds, IQM)", "SAC (5 seeds, IQM)"):
         assert name in out
-    assert "status: every learned policy (5) reached 90% success" in out
+    committed = files("fts_gym").joinpath("data", "policies", "ScalarTracking-v0")
+    n_policies = sum(1 for entry in committed.iterdir() if entry.name.endswith(".json"))
+    assert n_policies == 10
+    assert f"status: every learned policy ({n_policies}) reached 90% success" in out
     assert (tmp_path / "comparison.md").is_file()
 
 
