@@ -236,27 +236,24 @@ def test_combined_advantage_is_what_ppo_trains_on(tmp_path, cost_gae_lambda):
     assert not np.array_equal(model.rollout_buffer.advantages, adv_r)
     obs = model.rollout_buffer.observations
     cost_values = model._cost_values(obs.reshape(-1, obs.shape[-1])).reshape(model.n_steps, model.n_envs)
-    adv_c, _ = gae_advantages(
-        model._step_costs,
-        cost_values,
-        model.rollout_buffer.episode_starts,
-        model._cost_values(model._last_obs),
-        model._last_episode_starts,
-        model.gamma,
-        model.gae_lambda if cost_gae_lambda is None else cost_gae_lambda,
-    )
-    lam = model.multiplier.value
-    np.testing.assert_array_equal(model.rollout_buffer.advantages, combine_advantages(adv_r, adv_c, lam))
-    if cost_gae_lambda is not None:  # and it is not the gae_lambda (0.95) one
-        other, _ = gae_advantages(
+
+    def cost_advantages(lambda_c: float) -> np.ndarray:
+        adv_c, _ = gae_advantages(
             model._step_costs,
             cost_values,
             model.rollout_buffer.episode_starts,
             model._cost_values(model._last_obs),
             model._last_episode_starts,
             model.gamma,
-            model.gae_lambda,
+            lambda_c,
         )
+        return adv_c
+
+    lam = model.multiplier.value
+    expected = cost_advantages(model.gae_lambda if cost_gae_lambda is None else cost_gae_lambda)
+    np.testing.assert_array_equal(model.rollout_buffer.advantages, combine_advantages(adv_r, expected, lam))
+    if cost_gae_lambda is not None:  # and it is not the gae_lambda (0.95) one
+        other = cost_advantages(model.gae_lambda)
         assert not np.array_equal(combine_advantages(adv_r, other, lam), model.rollout_buffer.advantages)
 
 
