@@ -45,7 +45,7 @@ def _add_collect(sub: Any) -> None:
         "--gains",
         default="paper",
         choices=("paper", "tuned"),
-        help="the expert's gains: the paper's defaults or the tuned ones of baselines/tuned_gains.json",
+        help="the expert's gains: the paper's defaults or the tuned ones of fts_gym/data/tuned_gains.json",
     )
     p.add_argument(
         "--noise",
