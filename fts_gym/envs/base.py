@@ -234,25 +234,41 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             next_state, k_next = splice(next_state, k_next)
         t_next = k_next * dt
         obs, error, violation, collision = self._measure(next_state, k_next, ops)
-        # e / error_scale + e / (e + goal_tolerance) + effort_weight * effort (a + b == b + a in IEEE 754),
-        # with augmented assignments, which run in place on arrays.
-        tracking_penalty = error / (error + self._goal_tolerance)
-        tracking_penalty += error if self.error_scale == 1.0 else error / self.error_scale  # e / 1 == e
+        # tracking penalty + effort_weight * effort (a + b == b + a in IEEE 754), with augmented assignments,
+        # which run in place on arrays.
+        penalty = self.tracking_penalty(error)
         effort *= self.effort_weight
-        tracking_penalty += effort
+        penalty += effort
         if violation is None:  # no safety constraint: cost 0, never terminates
             # 0.0 and False shaped as error, on either back end, without a call (error >= 0, finite).
             cost, collision = 0.0 * error, error < 0.0
-            tracking_penalty *= -dt
-            reward = tracking_penalty
+            penalty *= -dt
+            reward = penalty
         else:
             cost, hit = ops.indicators(violation, collision)
-            tracking_penalty += self.violation_weight * cost
-            tracking_penalty *= -dt
-            reward = tracking_penalty
+            penalty += self.violation_weight * cost
+            penalty *= -dt
+            reward = penalty
             reward -= self.collision_penalty * hit
         success = error <= self._goal_tolerance
         return next_state, obs, t_next, u, saturated, error, success, cost, reward, collision
+
+    def tracking_penalty(self, error: Any) -> Any:
+        """The reward's error terms per second, ``e / error_scale + e / (e + goal_tolerance)``.
+
+        Parameters
+        ----------
+        error : float or numpy.ndarray
+            ``error_norm`` values (float64, >= 0).
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The penalty, of ``error``'s shape (a new array for an array).
+        """
+        penalty = error / (error + self._goal_tolerance)
+        penalty += error if self.error_scale == 1.0 else error / self.error_scale  # e / 1 == e
+        return penalty
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(

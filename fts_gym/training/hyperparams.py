@@ -277,6 +277,7 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "
     n_timesteps = _n_timesteps(hp, where)
     normalize = _normalize_kwargs(hp, where)
     env_wrappers = _env_wrappers(hp.pop("env_wrapper", []), where)
+    _check_shaping_discount(env_wrappers, hp.get("gamma", 0.99), where)
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = _policy_kwargs(hp["policy_kwargs"], where)
     for key in SCHEDULE_KEYS:
@@ -308,8 +309,12 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "
 
 
 #: Wrappers an ``env_wrapper`` entry may name -> the keyword arguments each takes (numbers or None).
-#: ``ClipReward`` bounds the training reward (the evaluation env and its metrics are untouched).
-ENV_WRAPPERS: dict[str, tuple[str, ...]] = {"gymnasium.wrappers.ClipReward": ("min_reward", "max_reward")}
+#: ``ClipReward`` bounds the training reward, ``PotentialShaping`` adds potential-based shaping on the
+#: tracking error (its ``gamma`` must be the entry's); the evaluation env and its metrics are untouched.
+ENV_WRAPPERS: dict[str, tuple[str, ...]] = {
+    "gymnasium.wrappers.ClipReward": ("min_reward", "max_reward"),
+    "fts_gym.wrappers.PotentialShaping": ("gamma", "error_weight", "penalty_weight", "max_error"),
+}
 
 
 def _env_wrappers(value: Any, where: str) -> list[tuple[str, dict[str, Any]]]:
@@ -338,6 +343,15 @@ def _env_wrappers(value: Any, where: str) -> list[tuple[str, dict[str, Any]]]:
             raise ValueError(f"{where}: {name} takes numbers for {', '.join(allowed)}, got {bad!r}")
         wrappers.append((name, dict(kwargs)))
     return wrappers
+
+
+def _check_shaping_discount(wrappers: list[tuple[str, dict[str, Any]]], gamma: Any, where: str) -> None:
+    """Potential-based shaping keeps the optimal policies only for the learner's own discount."""
+    for name, kwargs in wrappers:
+        if name.endswith("PotentialShaping") and kwargs.get("gamma") != gamma:
+            raise ValueError(
+                f"{where}: PotentialShaping gamma {kwargs.get('gamma')!r} must equal the entry's gamma {gamma!r}"
+            )
 
 
 def apply_env_wrappers(env: Any, wrappers: list[tuple[str, dict[str, Any]]]) -> Any:
