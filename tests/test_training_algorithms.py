@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 from pathlib import Path
@@ -166,7 +167,7 @@ def test_ppo_lagrangian_runs_and_load_predictor_picks_each_class(tmp_path: Path)
     classes = {"ppo": PPO, "sac": SAC, "ppo_lagrangian": PPOLagrangian}
     for algo, cls in classes.items():
         run = train(
-            LINEAR if algo == "sac" else OBSTACLE,  # sac.yml has LinearSystem's settled entry only
+            LINEAR if algo == "sac" else OBSTACLE,  # sac.yml's LinearSystem entry, as before
             algo=algo,
             timesteps=64,
             out=tmp_path,
@@ -194,7 +195,7 @@ def _tiny_hyperparams(root: Path) -> Path:
     folder.mkdir()
     for algo, tiny in (("ppo", TINY_PPO), ("sac", TINY_SAC)):
         data = load_hyperparams_file(algo=algo)
-        if algo == "sac":  # the committed file has LinearSystem's settled entry only
+        if algo == "sac":  # LinearSystem's committed entry on both envs
             data = {env_id: dict(data[LINEAR]) for env_id in (LINEAR, OBSTACLE)}
         for entry in data.values():
             entry.update(tiny)
@@ -288,11 +289,17 @@ def test_compare_ppo_sac_and_filtered_rows(tmp_path: Path) -> None:
 def test_committed_entries_build_their_models(algo: str) -> None:
     from stable_baselines3.common.env_util import make_vec_env
 
+    from fts_gym.training.hyperparams import apply_env_wrappers
+
     for env_id, raw in load_hyperparams_file(algo=algo).items():
         hp = interpret(raw, where=env_id, algo=algo)
-        venv = make_vec_env(env_id, n_envs=hp.n_envs, seed=0)
+        wrap = functools.partial(apply_env_wrappers, wrappers=hp.env_wrappers)  # e.g. the reward shaping
+        venv = make_vec_env(env_id, n_envs=hp.n_envs, seed=0, wrapper_class=wrap)
         model = algorithm(algo).training_class()(env=venv, seed=0, device="cpu", **hp.algo_kwargs)
         assert model.n_envs == hp.n_envs
+        venv.reset()
+        _, rewards, _, _ = venv.step(np.zeros((hp.n_envs, *venv.action_space.shape), dtype=np.float32))
+        assert np.isfinite(rewards).all()
         venv.close()
 
 

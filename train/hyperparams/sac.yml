@@ -26,13 +26,23 @@
 # - the training-reward clip of ppo.yml (env_wrapper ClipReward) on the unstable plants, for the
 #   same reason as there (bounded Q targets; the hopeless divergent steps get a constant reward).
 # Only settled entries are live: the untuned ones below are commented out (kept as the starting point),
-# so `fts-gym compare` without --algos runs SAC on LinearSystem and ScalarTracking only and its tables
+# so `fts-gym compare` without --algos runs SAC on the envs with a live entry only and its tables
 # list SAC as left out elsewhere; `--algos sac --envs <env>` on such an env fails with the file's list of entries.
 # normalize: observations only where PPO normalizes them (the same reasons as in ppo.yml); SAC's
 # rewards are never normalized (its entropy temperature adapts to their scale).
 
-# NOT SETTLED (issue 14, seed 0, 30 deterministic episodes per checkpoint of 2.5e4 steps; loaded
-# machine, 375-450 s per 2e5-step run). The entry below (LinearSystem's recipe with normalized
+# Issue 14, session 6: settled by potential-based reward shaping (fts_gym.wrappers.PotentialShaping, a
+# training-only env_wrapper like ClipReward: the env, its reward and every metric are unchanged; Ng et al.
+# 1999: the shaped MDP has the same optimal policies for the learner's gamma). Potential -w_p p(e), with p the
+# reward's error terms per second and w_p = dt / (1 - gamma) = 0.05 / 0.03: the shaped step reward is then
+# w_p (p(e) - p(e')) less the effort term, so the critic learns only what an action does to the error,
+# not the value (~ -1.3) of tracking, which drowned it below (the critic was flat in the action). Seed 0, 30
+# deterministic episodes per 2e4-step checkpoint, the rest of the entry unchanged: 100% at 2e4 but at
+# 9.85 s (inside the tolerance only at the end), 0% at 4e4 (final error 0.059), then 100% at every
+# checkpoint from 6e4 (8.35 s to goal at 6e4, 6.65 s at 1.2e5, 0.60-0.62 s from 1.4e5 on; final error
+# 0.003-0.02). Per-seed results of the committed run: train/README.md.
+# Before (not settled; loaded
+# machine, 375-450 s per 2e5-step run). This entry without the shaping (LinearSystem's recipe with normalized
 # observations as in ppo.yml, gamma 0.97, [128, 128], lr lin_1e-3), 2e5 steps: 0% at 2.5e4 and 5e4,
 # then flickering (100% at 7.5e4, 1.25e5 and 1.5e5, but with time to goal 9.85-9.95 s of the 10 s
 # episode; 0% at 1e5, 1.75e5 and 2e5, final error 0.074 at 2e5). The deterministic closed loop
@@ -51,24 +61,39 @@
 # along the reference 0.006-0.09 (0.02-0.18 above), yet still across the tolerance: 100% at 5e4
 # and 6.25e4 (time to goal 9.9-10 s), 0% at 7.5e4-1e5 (final error 0.050-0.057). Next, with more
 # CPU: more gradient steps again (SB3's default of one per env step) and a wider critic.
-# fts_gym/UnicycleTracking-v0:
-#   n_envs: 16
-#   n_timesteps: !!float 2e5
-#   policy: 'MlpPolicy'
-#   normalize: "dict(norm_obs=True, norm_reward=False)"
-#   learning_rate: lin_1e-3
-#   buffer_size: 300000
-#   batch_size: 256
-#   learning_starts: 2000
-#   train_freq: 1
-#   gradient_steps: 2
-#   gamma: 0.97
-#   tau: 0.05
-#   ent_coef: 'auto_0.005'
-#   target_entropy: -6.0
-#   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
+fts_gym/UnicycleTracking-v0:
+  n_envs: 16
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper:
+    - fts_gym.wrappers.PotentialShaping:
+        gamma: 0.97
+        penalty_weight: 1.6667
+  learning_rate: lin_1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.97
+  tau: 0.05
+  ent_coef: 'auto_0.005'
+  target_entropy: -6.0
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 
-# NOT SETTLED (issue 14, sac1): with the entry below only seed 0 of 5 learns at 3.2e5 steps (the comparison's
+# Issue 14, session 6: settled by potential-based shaping (PotentialShaping, see UnicycleTracking above) on the
+# error itself, -0.2 e (error_weight 0.2 reward per metre; standing still stays a loss, -0.05 - 0.001 e per
+# step, and a collision stays 7 worse than the path around): the critic now starts out knowing that nearer
+# the goal is better, where the entry below had Q flat in the action far from the goal and the policy
+# stopped behind the obstacle. The same entry otherwise. Seeds 1 and 3 (0% without shaping; 30
+# deterministic episodes per 3.2e4-step checkpoint): seed 1 100% from 1.6e5 on (4.1-4.2 s to goal; 0.053
+# error and 83% violations at 1.28e5 on the way), seed 3 100% from 6.4e4 on (4.03-4.15 s), no violation
+# at any checkpoint after. The penalty potential of UnicycleTracking (w_p = dt / (1 - gamma) = 2.5) was
+# worse here (seed 1: 100% at 2.24e5-2.88e5, then 0% at 3.2e5, final error 0.79): its steep part inside
+# the tolerance makes step rewards of ~0.7 next to -0.05 elsewhere.
+# Before (not settled,
+# sac1): without the shaping only seed 0 of 5 learns at 3.2e5 steps (the comparison's
 # 100 episodes: seed 0 100%, 4.25 s to goal, violation rate 0; seeds 1-4 0%, final error 13.6, 1.18, 4.47,
 # 15.3, no violations). Resumed to 4.8e5: seed 2 100% from 3.84e5; seeds 1, 3, 4 still 0% (error
 # 12.1, 3.58, 13.5, shrinking slowly). More in train/README.md ("How SAC ... were tuned").
@@ -94,21 +119,25 @@
 # is 4.05 s; violation rate 0; final error 0.01-0.02). That run was resumed at 1.6e5; the fresh 3.2e5
 # run of the comparison: 0.04-0.09 at 1.6e5-2.56e5, 100% at 2.88e5 and 3.2e5. ent_coef 0.001 was still
 # at error 16 at 1.3e5.
-# fts_gym/ObstacleReaching-v0:
-#   n_envs: 16
-#   n_timesteps: !!float 3.2e5
-#   policy: 'MlpPolicy'
-#   normalize: "dict(norm_obs=True, norm_reward=False)"
-#   learning_rate: !!float 1e-3
-#   buffer_size: 200000
-#   batch_size: 256
-#   learning_starts: 2000
-#   train_freq: 1
-#   gradient_steps: 2
-#   gamma: 0.98
-#   tau: 0.02
-#   ent_coef: 0.003
-#   policy_kwargs: "dict(net_arch=[64, 64])"
+fts_gym/ObstacleReaching-v0:
+  n_envs: 16
+  n_timesteps: !!float 3.2e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper:
+    - fts_gym.wrappers.PotentialShaping:
+        gamma: 0.98
+        error_weight: 0.2
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 2
+  gamma: 0.98
+  tau: 0.02
+  ent_coef: 0.003
+  policy_kwargs: "dict(net_arch=[64, 64])"
 
 # NOT SETTLED (issue 14, seed 0, 30 deterministic episodes per checkpoint of 2.5e4 steps): LinearSystem's
 # recipe with a longer horizon for the slow chain (gamma 0.99, tau 0.02, target_entropy -3 for the one
