@@ -147,6 +147,12 @@ fts_gym/ObstacleReaching-v0:
 # target (final error 8.1-9.6 in every episode from 2e5 on): the stage PPO also went through, which PPO
 # needs 2e6 steps and the clip to leave on every seed. Not pursued further (no CPU for runs of that
 # length x 5 seeds); the values below are that run's.
+# Session 6: the reward shaping that settled UnicycleTracking and ObstacleReaching (error or penalty potential,
+# capped at e = 20), with 1e5-5e5 buffers, 0.5-1 gradient steps per env step, [256, 256] nets, target_entropy
+# -6, gamma 0.95-0.995, 4-step returns, up to 1e6 steps: 0% at every checkpoint of seed 0 (best median
+# final error 0.057). The deterministic policy reaches the tolerance and then drifts out: near the target
+# its action is ~1e-4 of the bound while the critic's argmax is +0.6, min(Q1, Q2) varying by 0.17 over the
+# whole action box (the action gap of one 0.05 s step is within the critic's error). Details: train/README.md.
 # fts_gym/NIntegrator-v0:
 #   n_envs: 16
 #   n_timesteps: !!float 2.5e5
