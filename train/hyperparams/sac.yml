@@ -146,23 +146,30 @@ fts_gym/ObstacleReaching-v0:
 # 2.5e4, 50 at 5e4, then 3.7-9.6), but the policy then only stops the chain, at a fixed point off the
 # target (final error 8.1-9.6 in every episode from 2e5 on): the stage PPO also went through, which PPO
 # needs 2e6 steps and the clip to leave on every seed. Not pursued further (no CPU for runs of that
-# length x 5 seeds); the values below are that run's.
+# length x 5 seeds); that run: 2.5e5 steps, no shaping, buffer 3e5, otherwise the entry below.
 # Session 6: the reward shaping that settled UnicycleTracking and ObstacleReaching (error or penalty potential,
 # capped at e = 20), with 1e5-5e5 buffers, 0.5-1 gradient steps per env step, [256, 256] nets, target_entropy
 # -6, gamma 0.95-0.995, 4-step returns, up to 1e6 steps: 0% at every checkpoint of seed 0 (best median
 # final error 0.057). The deterministic policy reaches the tolerance and then drifts out: near the target
 # its action is ~1e-4 of the bound while the critic's argmax is +0.6, min(Q1, Q2) varying by 0.17 over the
-# whole action box (the action gap of one 0.05 s step is within the critic's error). Details: train/README.md.
+# whole action box (the action gap of one 0.05 s step is within the critic's error). At PPO's budget of 2e6
+# steps (error_weight 0.5, cap 20, buffer 1e5, lin_1e-3 decaying to 0 over the run): seed 0 100% at 2e6
+# (0% at 1.8e6), seed 1 100% at 1.6e6-2e6, seed 2 0% at 1.8e6 and 2e6 (final error 0.198): not settled
+# (seeds 3 and 4 not run). The entry below is that one. Details: train/README.md.
 # fts_gym/NIntegrator-v0:
 #   n_envs: 16
-#   n_timesteps: !!float 2.5e5
+#   n_timesteps: !!float 2e6
 #   policy: 'MlpPolicy'
 #   normalize: false
 #   env_wrapper:
 #     - gymnasium.wrappers.ClipReward:
 #         min_reward: -0.25
+#     - fts_gym.wrappers.PotentialShaping:
+#         gamma: 0.99
+#         error_weight: 0.5
+#         max_error: 20.0
 #   learning_rate: lin_1e-3
-#   buffer_size: 300000
+#   buffer_size: 100000
 #   batch_size: 256
 #   learning_starts: 2000
 #   train_freq: 1
