@@ -348,7 +348,7 @@ def _env_wrappers(value: Any, where: str) -> list[tuple[str, dict[str, Any]]]:
 def _check_shaping_discount(wrappers: list[tuple[str, dict[str, Any]]], gamma: Any, where: str) -> None:
     """Potential-based shaping keeps the optimal policies only for the learner's own discount."""
     for name, kwargs in wrappers:
-        if name.endswith("PotentialShaping") and kwargs.get("gamma") != gamma:
+        if name == "fts_gym.wrappers.PotentialShaping" and kwargs.get("gamma") != gamma:
             raise ValueError(
                 f"{where}: PotentialShaping gamma {kwargs.get('gamma')!r} must equal the entry's gamma {gamma!r}"
             )

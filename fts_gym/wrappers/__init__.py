@@ -4,7 +4,7 @@ What lives here: wrappers that change what a policy's action does or what it
 sees, without touching the physics, e.g. the safety filter
 (:mod:`fts_gym.wrappers.safety_filter`: the nearest input whose next sampled
 state stays in the paper's safe set ``||x - o|| >= d_c``), for the single env and
-the native vector env), and potential-based reward shaping for training
+the native vector env, and potential-based reward shaping for training
 (:mod:`fts_gym.wrappers.shaping`, which keeps the optimal policies).
 
 Dependencies: this package may import only :mod:`fts_gym.systems`,
