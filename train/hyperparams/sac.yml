@@ -154,8 +154,9 @@ fts_gym/ObstacleReaching-v0:
 # its action is ~1e-4 of the bound while the critic's argmax is +0.6, min(Q1, Q2) varying by 0.17 over the
 # whole action box (the action gap of one 0.05 s step is within the critic's error). At PPO's budget of 2e6
 # steps (error_weight 0.5, cap 20, buffer 1e5, lin_1e-3 decaying to 0 over the run): seed 0 100% at 2e6
-# (0% at 1.8e6), seed 1 100% at 1.6e6-2e6, seed 2 0% at 1.8e6 and 2e6 (final error 0.198): not settled
-# (seeds 3 and 4 not run). The entry below is that one. Details: train/README.md.
+# (0% at 1.8e6), seed 1 100% at 1.6e6-2e6, seed 2 0% at 1.8e6 and 2e6 (final error 0.198), seed 3 100% at
+# 1.8e6 and 0% at 2e6 (0.073), seed 4 0% at 1.8e6 and 100% at 2e6 (0.044): not settled (3 of 5 seeds). The
+# entry below is that one. Details: train/README.md.
 # fts_gym/NIntegrator-v0:
 #   n_envs: 16
 #   n_timesteps: !!float 2e6
