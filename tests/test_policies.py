@@ -301,3 +301,120 @@ def test_ppo_lagrangian_multiplier_is_rebuilt_from_its_json_history(runs: dict[s
     history = zip_data(run / "model.zip")["multiplier_history"]
     assert len(history) == 2 and model.multiplier.value == history[-1]["multiplier"]
     assert (model.multiplier.budget, model.multiplier.lr) == (0.0, 0.5)
+
+
+# ---------------------------------------------------------------------- which checkpoint is evaluated
+def _curve(successes: dict[int, float]) -> list[dict]:
+    return [
+        {"num_timesteps": steps, "success_rate": rate, "episodes": 20, "eval_seed": 0}
+        for steps, rate in successes.items()
+    ]
+
+
+def test_select_checkpoint_takes_the_latest_of_the_best() -> None:
+    from fts_gym.training.checkpoint_eval import select_checkpoint
+
+    assert select_checkpoint(_curve({10: 0.0, 20: 1.0, 30: 0.95, 40: 1.0, 50: 0.0})) == 40
+    assert select_checkpoint(_curve({50: 1.0, 10: 1.0, 30: 0.2})) == 50  # order of the rows does not matter
+    assert (
+        select_checkpoint(_curve({10: 0.3, 20: 0.1})) == 10
+    )  # the best, even if nothing succeeds everywhere
+    assert select_checkpoint(_curve({10: 0.0, 20: 0.0})) == 20  # all tied: the final one
+    assert select_checkpoint(_curve({10: 1.0, 20: 0.0}), "final") is None
+    assert select_checkpoint([]) is None
+    with pytest.raises(ValueError, match="'best'"):
+        select_checkpoint([], "best")
+
+
+def _steps(run: Path) -> list[int]:
+    from fts_gym.training.rundir import list_checkpoints
+
+    steps = [c.num_timesteps for c in list_checkpoints(run)]
+    assert len(steps) >= 2
+    return steps
+
+
+def test_selected_checkpoint_is_the_final_model_unless_an_earlier_one_is_better(
+    runs: dict[str, Path],
+) -> None:
+    from fts_gym.training.checkpoint_eval import selected_checkpoint
+
+    run = runs["ppo"]
+    first, *_, last = _steps(run)
+    earlier = selected_checkpoint(run, _curve({first: 1.0, last: 0.5}))
+    assert earlier.num_timesteps == first and earlier.path.parent.name == "checkpoints"
+    assert selected_checkpoint(run, _curve({first: 1.0, last: 1.0})).path == run  # tie: the final model
+    assert selected_checkpoint(run, _curve({first: 1.0, last: 0.5}), "final").path == run
+    with pytest.raises(ValueError, match="checkpoint at 7 steps"):
+        selected_checkpoint(run, _curve({7: 1.0, last: 0.0}))
+
+
+def _prefer_first_checkpoint(monkeypatch: pytest.MonkeyPatch, run: Path) -> int:
+    """Make the validation curve of ``run`` favour its first checkpoint (the real one is 0% everywhere at 128 steps)."""
+    from fts_gym.training import checkpoint_eval
+
+    first, *_, last = _steps(run)
+    monkeypatch.setattr(
+        checkpoint_eval, "checkpoint_success_curve", lambda run_dir, *a, **k: _curve({first: 1.0, last: 0.0})
+    )
+    return first
+
+
+def test_export_writes_the_selected_checkpoint_with_its_own_statistics(
+    runs: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fts_gym.training.export import export_run
+    from fts_gym.training.predictor import checkpoint_predictor, load_predictor
+    from fts_gym.training.rundir import list_checkpoints
+
+    run = runs["ppo"]
+    first = _prefer_first_checkpoint(monkeypatch, run)
+    spec_path = export_run(run, tmp_path / "selected")
+    spec = json.loads(spec_path.read_text())
+    final = json.loads(export_run(run, tmp_path / "final", checkpoint="final").read_text())
+    assert spec["num_timesteps"] == first < spec["trained_timesteps"] == final["num_timesteps"]
+    assert (
+        spec["checkpoint"]["selection"] == "validation"
+        and spec["checkpoint"]["final_validation_success"] == 0.0
+    )
+    assert final["checkpoint"] == {"selection": "final", "eval_curve": [], "final_validation_success": None}
+    assert spec["source"]["run"].endswith(f"checkpoints/step_{first:010d}")
+    assert spec["observation"] != final["observation"]  # the checkpoint's own running statistics
+    checkpoint = next(c for c in list_checkpoints(run) if c.num_timesteps == first)
+    policy = PretrainedPolicy.load(spec_path)
+    obs = np.random.default_rng(3).normal(scale=3.0, size=(200, policy.obs_dim))
+    assert policy.num_timesteps == first and policy.trained_timesteps == spec["trained_timesteps"]
+    np.testing.assert_allclose(
+        policy.predict(obs)[0], checkpoint_predictor(run, checkpoint).predict(obs)[0], rtol=1e-5, atol=2e-6
+    )
+    assert not np.allclose(policy.predict(obs)[0], load_predictor(run).predict(obs)[0])
+    with pytest.raises(ValueError, match="'newest'"):
+        export_run(run, tmp_path / "bad", checkpoint="newest")
+
+
+def test_compare_job_evaluates_the_selected_checkpoint(
+    runs: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fts_gym.evaluation import evaluate
+    from fts_gym.evaluation.comparison_tables import _checkpoint_cell
+    from fts_gym.training.compare_jobs import train_and_evaluate_job
+    from fts_gym.training.predictor import checkpoint_predictor
+    from fts_gym.training.rundir import final_model, list_checkpoints
+
+    run = runs["ppo"]
+    first = _prefer_first_checkpoint(monkeypatch, run)
+    total = final_model(run).num_timesteps
+    spec = dict(
+        env_id=UNICYCLE, seed=0, total=total, models_out=str(run.parent.parent), algo="ppo", safety_filter=False,
+        episodes=2, eval_seed=55, hyperparams_path=None,
+    )  # fmt: skip
+    selected = train_and_evaluate_job(dict(spec, checkpoint="validation"))
+    final = train_and_evaluate_job(dict(spec, checkpoint="final"))
+    assert selected.reused and selected.train_timesteps == final.train_timesteps == total
+    assert (selected.evaluated_timesteps, final.evaluated_timesteps) == (first, total)
+    checkpoint = next(c for c in list_checkpoints(run) if c.num_timesteps == first)
+    expected = evaluate(checkpoint_predictor(run, checkpoint), UNICYCLE, 2, seed=55)
+    assert [ep.final_error for ep in selected.episodes] == [ep.final_error for ep in expected]
+    assert [ep.final_error for ep in selected.episodes] != [ep.final_error for ep in final.episodes]
+    assert _checkpoint_cell(final) == f"{total} (final)"
+    assert _checkpoint_cell(selected) == f"{first} (best on validation; final model: 0% on validation)"

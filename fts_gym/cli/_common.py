@@ -4,7 +4,7 @@
 :func:`user_errors` (turns a library ``ValueError``/``TypeError`` of a checking
 step into one), :func:`check_out_dir`, the argparse types
 (:func:`non_negative_int`, :func:`positive_int`), the parsers of integer,
-``--horizon`` and JSON options, env-id resolution and the progress bar. Like
+``--horizon`` and JSON options, env-id resolution, the progress bar and ``--checkpoint``. Like
 the rest of :mod:`fts_gym.cli`, this does parsing and dispatch only; the work
 lives in the library.
 """
@@ -133,3 +133,17 @@ def _progress_bar(total: int) -> Any:
     if not tty and total < 1000:
         return None
     return tqdm(total=total, unit="ep", file=sys.stderr, mininterval=0.2 if tty else 10.0, leave=False)
+
+
+def _add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
+    """``--checkpoint`` of ``compare`` and ``export``: which checkpoint of each run (``checkpoint_eval.select_checkpoint``)."""
+    from fts_gym.training.checkpoint_eval import CHECKPOINT_SELECTIONS
+
+    p.add_argument(
+        "--checkpoint",
+        default="validation",
+        choices=CHECKPOINT_SELECTIONS,
+        help=f"which checkpoint of each learner run to {verb}: 'validation' (default; the latest with the highest "
+        "deterministic success on the learning curve's 20 validation episodes, disjoint from the compared ones; "
+        "the final model when it is among the best) or 'final' (the final model)",
+    )

@@ -14,7 +14,14 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, parse_json_object, user_errors
+from fts_gym.cli._common import (
+    UsageError,
+    _add_checkpoint_option,
+    _int_option,
+    _resolve_env_ids,
+    parse_json_object,
+    user_errors,
+)
 
 
 # ---------------------------------------------------------------------- train
@@ -198,6 +205,8 @@ def _compare_command(args: argparse.Namespace) -> str:
             parts.append(f"--{flag} {value}")
     if args.safety_filter:
         parts.append("--safety-filter")
+    if args.checkpoint != "validation":
+        parts.append(f"--checkpoint {args.checkpoint}")
     if args.quick:
         parts.append("--quick")
     return " ".join(parts)
@@ -238,6 +247,7 @@ def _add_compare(sub: Any) -> None:
         metavar="LIST",
         help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
     )
+    _add_checkpoint_option(p, "evaluate")
     p.add_argument(
         "--episodes",
         default=None,
@@ -368,6 +378,7 @@ def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
             command=_compare_command(args),
             algos=None if args.algos is None else [a.strip() for a in args.algos.split(",") if a.strip()],
             safety_filter=args.safety_filter,
+            checkpoint=args.checkpoint,
         )
     plan.backend, plan.address = options["runner"]["backend"], options["runner"]["address"]
     return plan

@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, user_errors
+from fts_gym.cli._common import UsageError, _add_checkpoint_option, _int_option, user_errors
 
 #: Exit status of ``compare --pretrained`` when a committed policy did not learn.
 EXIT_DID_NOT_LEARN = 1
@@ -140,6 +140,8 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
         given.append("--algos")
     if args.backend != "local":
         given.append("--backend")
+    if args.checkpoint != "validation":
+        given.append("--checkpoint")  # the committed policies are the checkpoints `fts-gym export` picked
     if given:
         raise UsageError(
             f"--pretrained evaluates the committed policies; {', '.join(given)} apply only to training"
@@ -185,7 +187,8 @@ def _add_export(sub: Any) -> None:
             "For every env, learner (--algos) and seed, take the finished run that `fts-gym compare` at the default "
             "budget would reuse (MODELS/<steps>steps-<hyperparameter digest>/...) and write its deterministic actor as "
             "<learner>_seed<k>.json + .npz into OUT/<EnvName>/ (default: the package's fts_gym/data/policies, read by "
-            "`fts-gym compare --pretrained`). The models are read without unpickling anything. Needs the 'train' extra."
+            "`fts-gym compare --pretrained`): by default the checkpoint `fts-gym compare` evaluates (--checkpoint). "
+            "The models are read without unpickling anything. Needs the 'train' extra."
         ),
     )
     p.add_argument(
@@ -205,6 +208,7 @@ def _add_export(sub: Any) -> None:
         "a learner without an entry or a finished run for an env is skipped there)",
     )
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
+    _add_checkpoint_option(p, "export")
     p.add_argument(
         "--hyperparams",
         default=None,
@@ -229,7 +233,16 @@ def _run_export(args: argparse.Namespace) -> int:
     with user_errors():
         for a in algos:
             parse_learner(a)
-        written = export_models(args.models, args.out, envs, algos, seeds or [], args.hyperparams, log=print)
+        written = export_models(
+            args.models,
+            args.out,
+            envs,
+            algos,
+            seeds or [],
+            args.hyperparams,
+            log=print,
+            checkpoint=args.checkpoint,
+        )
     if not written:
         raise UsageError(f"no finished run in {args.models!r} matches the default budget and hyperparameters")
     print(f"exported {len(written)} policies")

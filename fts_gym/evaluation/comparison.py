@@ -56,6 +56,16 @@ class PolicyRunLike(Protocol):
     train_wall_time: float | None
 
 
+def final_validation_success(eval_curve: Sequence[Mapping[str, Any]]) -> float | None:
+    """Validation success of the most trained checkpoint of an evaluation curve (``None`` if it is empty).
+
+    ``eval_curve`` is :func:`fts_gym.training.checkpoint_eval.checkpoint_success_curve`'s list.
+    """
+    if not eval_curve:
+        return None
+    return float(max(eval_curve, key=lambda row: int(row["num_timesteps"]))["success_rate"])
+
+
 def paired_time_ratio(ppo_runs: Sequence[PolicyRunLike], expert: PolicyRunLike) -> list[float]:
     """Per-episode ``time_to_goal(learner) / time_to_goal(expert)`` over pairs where both settled in positive time."""
     by_episode = {ep.episode: ep for ep in expert.episodes}

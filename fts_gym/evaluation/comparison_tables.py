@@ -23,6 +23,7 @@ from fts_gym.evaluation.comparison import (
     Limits,
     PolicyRunLike,
     across_seeds,
+    final_validation_success,
     kind_label,
     learner_kinds,
     paired_time_ratio,
@@ -248,11 +249,24 @@ def _metric_table(view: _EnvView) -> list[str]:
     ]
     training: tuple[tuple[str, Callable[[PolicyRunLike], str]], ...] = (
         ("training steps", lambda r: "-" if r.train_timesteps is None else str(r.train_timesteps)),
+        ("evaluated checkpoint (steps)", _checkpoint_cell),
         ("train wall time (s)", lambda r: format_number(r.train_wall_time)),
     )
     for label, fn in training:
         lines.append(f"| {label} | " + " | ".join("-" if r is None else fn(r) for r in runs) + " |")
     return lines + [""]
+
+
+def _checkpoint_cell(run: PolicyRunLike) -> str:
+    """The evaluated checkpoint's steps; when it is not the final model, the final model's validation success too."""
+    evaluated = getattr(run, "evaluated_timesteps", None)
+    if evaluated is None:
+        return "-"
+    if evaluated == run.train_timesteps:
+        return f"{evaluated} (final)"
+    final = final_validation_success(getattr(run, "eval_curve", None) or [])
+    final_text = "" if final is None else f"; final model: {100 * final:.0f}% on validation"
+    return f"{evaluated} (best on validation{final_text})"
 
 
 def _ratio_lines(view: _EnvView) -> list[str]:

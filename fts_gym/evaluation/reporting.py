@@ -313,7 +313,8 @@ def read_comparison(results: str | os.PathLike[str]) -> tuple[list[dict[str, Any
     runs : list of dict
         Per env x policy, in file order, the fields of
         ``fts_gym.training.compare.PolicyRun`` (``env_id, policy, kind, episodes,
-        train_seed, train_timesteps, curve, train_wall_time``): ``PolicyRun(**run)``.
+        train_seed, train_timesteps, curve, train_wall_time``, and for learners
+        ``eval_curve, evaluated_timesteps``): ``PolicyRun(**run)``.
     settings : dict
         ``comparison.json`` without its summaries (``wall_time, seeds, episodes,
         eval_seed, command, training``).
@@ -338,6 +339,9 @@ def read_comparison(results: str | os.PathLike[str]) -> tuple[list[dict[str, Any
                     "curve": list(record.get("curve", [])),
                     "train_wall_time": record.get("train_wall_time"),
                 }
+                if record:  # a learner: its checkpoint evaluation and the checkpoint evaluated
+                    runs[key]["eval_curve"] = list(record.get("eval_curve", []))
+                    runs[key]["evaluated_timesteps"] = record.get("evaluated_timesteps")
             runs[key]["episodes"].append(_episode_from_row(row))
     return list(runs.values()), settings
 

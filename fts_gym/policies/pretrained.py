@@ -7,7 +7,10 @@ writes it) is two files:
 ``<name>.json``
     ``format`` (:data:`FORMAT`), ``env_id``, ``algo``, ``learner`` (``"ppo"``,
     ``"sac"``, ``"ppo+filter"``, ...), ``safety_filter``, ``seed``,
-    ``num_timesteps``, ``hyperparams`` (the raw rl-zoo3 entry) and
+    ``num_timesteps`` (the exported checkpoint's steps), optionally ``trained_timesteps``
+    (the run's budget, when the exported checkpoint is an earlier one) and ``checkpoint``
+    (how it was picked, :func:`fts_gym.training.checkpoint_eval.select_checkpoint`),
+    ``hyperparams`` (the raw rl-zoo3 entry) and
     ``hyperparams_sha256``, ``weights`` (the npz file name) and
     ``weights_sha256``, and
 
@@ -118,6 +121,7 @@ class PretrainedPolicy:
         self.safety_filter = bool(spec.get("safety_filter", False))
         self.train_seed = int(spec["seed"])
         self.num_timesteps = int(spec["num_timesteps"])
+        self.trained_timesteps = int(spec.get("trained_timesteps", self.num_timesteps))
         self.name = name or f"{self.learner}_seed{self.train_seed}"
         self.obs_dim = int(spec["observation"]["dim"])
         self._norm = _normalization(spec["observation"], self.obs_dim)

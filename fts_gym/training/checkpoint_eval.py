@@ -6,11 +6,19 @@ Training success (``curve.csv``) counts the stochastic training episodes;
 deterministically on a fixed set of episodes, reset seeds ``CURVE_EVAL_SEED + i``,
 disjoint from the comparison's (``EVAL_SEED + i``), the tuning's and the
 training envs'. Unfiltered learners run batched on the native vector env.
+
+These episodes are also the validation set of the comparison's model selection
+(:func:`select_checkpoint`, rl-zoo3's "best model" convention): ``fts-gym compare``
+and ``fts-gym export`` evaluate the latest checkpoint with the highest validation
+success, which is the final model whenever the final model is among the best, and
+the tables name the checkpoint and the final model's validation success beside it.
+``checkpoint="final"`` evaluates the final model whatever its validation success.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +28,8 @@ import numpy as np
 CURVE_EVAL_SEED = 900_000_000
 #: Episodes per checkpoint.
 CURVE_EPISODES = 20
+#: Which checkpoint of a run the comparison evaluates (:func:`select_checkpoint`).
+CHECKPOINT_SELECTIONS = ("validation", "final")
 
 
 def checkpoint_success_curve(
@@ -62,3 +72,57 @@ def checkpoint_success_curve(
             }
         )
     return rows
+
+
+def _check_selection(selection: str) -> None:
+    if selection not in CHECKPOINT_SELECTIONS:
+        raise ValueError(f"checkpoint selection must be one of {CHECKPOINT_SELECTIONS}, got {selection!r}")
+
+
+def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = "validation") -> int | None:
+    """Steps of the checkpoint to evaluate: the latest one with the highest validation success.
+
+    ``eval_curve`` is :func:`checkpoint_success_curve`'s list (any order). Ties go to
+    the most trained checkpoint, so a run whose final checkpoint is among the best keeps
+    its final model. ``None`` (evaluate the final model) when the curve is empty or
+    ``selection`` is ``"final"``.
+
+    Raises
+    ------
+    ValueError
+        ``selection`` is not one of :data:`CHECKPOINT_SELECTIONS`.
+    """
+    _check_selection(selection)
+    if selection == "final" or not eval_curve:
+        return None
+    best = max(eval_curve, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))
+    return int(best["num_timesteps"])
+
+
+def selected_checkpoint(
+    run_dir: str | os.PathLike[str], eval_curve: Sequence[Mapping[str, Any]], selection: str = "validation"
+) -> Any:
+    """The :class:`~fts_gym.training.rundir.Checkpoint` of ``run_dir`` that :func:`select_checkpoint` picks.
+
+    The final model when the pick is the final step (the same weights as its last
+    checkpoint), when nothing is picked, or when ``selection`` is ``"final"``.
+
+    Raises
+    ------
+    ValueError
+        The run has no finished model, or the picked checkpoint is no longer on disk intact.
+    """
+    from fts_gym.training.rundir import final_model, list_checkpoints
+
+    done = final_model(run_dir)
+    if done is None:
+        raise ValueError(f"no finished model in {str(run_dir)!r}")
+    steps = select_checkpoint(eval_curve, selection)
+    if steps is None or steps == done.num_timesteps:
+        return done
+    for checkpoint in list_checkpoints(run_dir):
+        if checkpoint.num_timesteps == steps:
+            return checkpoint
+    raise ValueError(
+        f"checkpoint at {steps} steps of {str(run_dir)!r} is missing or its digests do not match"
+    )

@@ -45,6 +45,7 @@ from fts_gym._io import check_writable_dir
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
+from fts_gym.training.checkpoint_eval import select_checkpoint
 from fts_gym.training.compare_jobs import (
     REFERENCE_POLICIES,
     PolicyRun,
@@ -188,6 +189,7 @@ def plan_comparison(
     command: str | None = None,
     algos: Sequence[str] | None = None,
     safety_filter: bool = False,
+    checkpoint: str = "validation",
 ) -> ComparePlan:
     """Check every argument, output directory, hyperparameter file and run directory; write nothing.
 
@@ -202,12 +204,14 @@ def plan_comparison(
     seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
     _check_counts(seeds, episodes, timesteps, jobs)
+    select_checkpoint([], checkpoint)  # a bad selection name fails before any output is checked
     check_writable_dir(out, "results directory")
     check_writable_dir(models, "models directory")
     common = dict(
         episodes=episodes,
         eval_seed=eval_seed,
         hyperparams_path=None if hyperparams_path is None else str(hyperparams_path),
+        checkpoint=checkpoint,
     )
     learners, filtered, pairs, skipped = _learner_pairs(envs, algos, quick, safety_filter, hyperparams_path)
     specs = [
@@ -402,6 +406,7 @@ def compare(
     address: str | None = None,
     algos: Sequence[str] | None = None,
     safety_filter: bool = False,
+    checkpoint: str = "validation",
 ) -> dict[str, Any]:
     """Run the expert-versus-learners comparison and write its files into ``out``.
 
@@ -449,6 +454,12 @@ def compare(
         Add each learner's ``+filter`` variant. Filtered learners run on the envs with an
         obstacle only (a ValueError if there is none); there the expert is also evaluated
         behind the filter (``"expert+filter"``).
+    checkpoint : {"validation", "final"}
+        Which checkpoint of each learner run is evaluated
+        (:func:`~fts_gym.training.checkpoint_eval.select_checkpoint`): ``"validation"``, the
+        latest with the highest deterministic success on the evaluation curve's episodes
+        (disjoint from the compared ones; the final model when it is among the best), or
+        ``"final"``, the final model.
 
     Returns
     -------
@@ -469,6 +480,7 @@ def compare(
         command,
         algos,
         safety_filter,
+        checkpoint,
     )
     check_backend(jobs, backend, address)
     plan.backend, plan.address = backend, address

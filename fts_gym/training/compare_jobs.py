@@ -45,6 +45,8 @@ class PolicyRun:
     limits: list[Any] = field(default_factory=list)
     #: Deterministic success of each saved checkpoint (:func:`~fts_gym.training.checkpoint_eval.checkpoint_success_curve`).
     eval_curve: list[dict[str, Any]] = field(default_factory=list)
+    #: Steps of the checkpoint evaluated (:func:`~fts_gym.training.checkpoint_eval.select_checkpoint`; ``None``: not a learner).
+    evaluated_timesteps: int | None = None
 
 
 def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
@@ -91,11 +93,17 @@ def _evaluation_env(env_id: str, safety_filter: bool) -> Any:
 
 
 def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
-    """Train (or reuse / resume / restart) one learner seed, then evaluate it on the paired episodes."""
+    """Train (or reuse / resume / restart) one learner seed, then evaluate it on the paired episodes.
+
+    The checkpoint evaluated is ``spec["checkpoint"]``'s pick (default ``"validation"``: the
+    latest with the highest success on the evaluation curve's episodes, which are disjoint from
+    the paired ones; :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`).
+    """
     import torch
 
     from fts_gym.evaluation import evaluate
-    from fts_gym.training.predictor import load_predictor
+    from fts_gym.training.checkpoint_eval import checkpoint_success_curve, selected_checkpoint
+    from fts_gym.training.predictor import checkpoint_predictor
 
     torch.set_num_threads(1)
     env_id, seed = spec["env_id"], spec["seed"]
@@ -114,7 +122,9 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
             result.resumed_from,
         )
     name = f"{learner.name}_seed{seed}"
-    predictor = load_predictor(run_dir, name=name)
+    eval_curve = checkpoint_success_curve(run_dir)
+    chosen = selected_checkpoint(run_dir, eval_curve, spec.get("checkpoint", "validation"))
+    predictor = checkpoint_predictor(run_dir, chosen, name=name)
     env = _evaluation_env(env_id, learner.safety_filter)
     try:
         episodes = evaluate(predictor, env, spec["episodes"], seed=spec["eval_seed"])
@@ -122,9 +132,7 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
         env.close()
     run = PolicyRun(env_id, name, learner.name, episodes, seed, steps, curve, wall, str(run_dir))
     run.resumed_from, run.reused = resumed_from, done is not None and resumed_from is None
-    from fts_gym.training.checkpoint_eval import checkpoint_success_curve
-
-    run.eval_curve = checkpoint_success_curve(run_dir)
+    run.eval_curve, run.evaluated_timesteps = eval_curve, chosen.num_timesteps
     return run
 
 

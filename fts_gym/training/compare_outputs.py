@@ -97,6 +97,7 @@ def write_results(
                             "reused": r.reused,
                             "curve": r.curve,
                             "eval_curve": r.eval_curve,
+                            "evaluated_timesteps": r.evaluated_timesteps,
                         }
                         for r in runs
                         if r.train_seed is not None

@@ -55,9 +55,10 @@ def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
     else:
         episodes = evaluate(policy, policy.env_id, spec["episodes"], seed=spec["eval_seed"], batched=True)
     run = PolicyRun(
-        policy.env_id, policy.name, policy.learner, episodes, policy.train_seed, policy.num_timesteps
+        policy.env_id, policy.name, policy.learner, episodes, policy.train_seed, policy.trained_timesteps
     )
-    run.run_dir = str(spec["path"])
+    run.run_dir, run.evaluated_timesteps = str(spec["path"]), policy.num_timesteps
+    run.eval_curve = list(policy.spec.get("checkpoint", {}).get("eval_curve", []))
     return run
 
 

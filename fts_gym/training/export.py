@@ -1,6 +1,7 @@
 """Export finished training runs as weights-only policies (:mod:`fts_gym.policies`): ``fts-gym export``.
 
-:func:`export_run` loads a run's final model safely
+:func:`export_run` loads the checkpoint of a run that ``fts-gym compare`` evaluates
+(:func:`fts_gym.training.checkpoint_eval.select_checkpoint`) safely
 (:func:`fts_gym.training.safe_load.load_run_model`, nothing unpickled), reads
 its deterministic actor (PPO and PPO-Lagrangian: the Gaussian mean network
 ``mlp_extractor.policy_net`` then ``action_net``; SAC: ``actor.latent_pi`` then
@@ -102,10 +103,10 @@ def actor_network(model: Any, algo: str) -> tuple[list[dict[str, Any]], dict[str
     raise ValueError(f"algo {algo!r} cannot be exported; choose ppo, sac or ppo_lagrangian")
 
 
-def _observation_block(run_dir: Path, dim: int) -> dict[str, Any]:
-    from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
+def _observation_block(path: Path, dim: int) -> dict[str, Any]:
+    """The observation statistics in ``path`` (a ``vecnormalize.npz``) as the policy file's block."""
+    from fts_gym.training.vecnorm import VecNormalizeStats
 
-    path = run_dir / STATS_FILE
     if not path.is_file():
         return {"dim": dim, "normalize": None}
     stats = VecNormalizeStats.load(path)
@@ -134,8 +135,17 @@ def policy_file_stem(learner: str, seed: int) -> str:
     return f"{learner}_seed{seed}"
 
 
-def export_run(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Path:
-    """Export the finished model of ``run_dir`` into ``out_dir`` as ``<learner>_seed<k>.json`` + ``.npz``.
+def export_run(
+    run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], checkpoint: str = "validation"
+) -> Path:
+    """Export the checkpoint of ``run_dir`` that ``fts-gym compare`` evaluates as ``<learner>_seed<k>.json`` + ``.npz``.
+
+    ``checkpoint`` is the selection of :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`
+    (``"validation"``: the latest checkpoint with the highest success on the evaluation
+    curve's episodes, the final model when it is among the best; ``"final"``: the final
+    model). The JSON records the pick: ``num_timesteps`` (the exported checkpoint's steps),
+    ``trained_timesteps`` (the run's) and ``checkpoint`` (the selection, the evaluation curve
+    it was made on and the final model's validation success).
 
     Returns
     -------
@@ -150,7 +160,13 @@ def export_run(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
     import stable_baselines3
 
     from fts_gym._version import __version__
+    from fts_gym.evaluation.comparison import final_validation_success
     from fts_gym.training.algorithms import Learner
+    from fts_gym.training.checkpoint_eval import (
+        checkpoint_success_curve,
+        select_checkpoint,
+        selected_checkpoint,
+    )
     from fts_gym.training.rundir import final_model
     from fts_gym.training.safe_load import load_run_model, run_config
 
@@ -158,10 +174,13 @@ def export_run(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
     done = final_model(path)
     if done is None:
         raise ValueError(f"no finished model in {str(path)!r} (state.json done with matching digests)")
+    select_checkpoint([], checkpoint)  # the selection's name is checked before any evaluation
+    eval_curve = checkpoint_success_curve(path) if checkpoint == "validation" else []
+    chosen = selected_checkpoint(path, eval_curve, checkpoint)
     config = run_config(path)
     algo = config.get("algo", "ppo")
     learner = Learner(algo, bool(config.get("safety_filter", False))).name
-    model = load_run_model(path)
+    model = load_run_model(path, chosen.model_path)
     layers, arrays, squash = actor_network(model, algo)
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]
@@ -176,11 +195,19 @@ def export_run(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
         "learner": learner,
         "safety_filter": bool(config.get("safety_filter", False)),
         "seed": int(config["seed"]),
-        "num_timesteps": int(done.num_timesteps),
+        "num_timesteps": int(chosen.num_timesteps),
+        "trained_timesteps": int(done.num_timesteps),
+        "checkpoint": {
+            "selection": checkpoint,
+            "eval_curve": eval_curve,
+            "final_validation_success": final_validation_success(eval_curve),
+        },
         "hyperparams": config["hyperparams"],
         "hyperparams_sha256": hyperparams_digest(config["hyperparams"]),
         "network": {"layers": layers},
-        "observation": _observation_block(path, int(np.prod(model.observation_space.shape))),
+        "observation": _observation_block(
+            chosen.vecnormalize_path, int(np.prod(model.observation_space.shape))
+        ),
         "action": {
             "dim": int(np.prod(space.shape)),
             "squash": squash,
@@ -190,7 +217,7 @@ def export_run(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
         "weights": f"{stem}.npz",
         "weights_sha256": hashlib.sha256(weights).hexdigest(),
         "exported_with": {"fts_gym": __version__, "stable_baselines3": stable_baselines3.__version__},
-        "source": {"run": _run_label(path), "model_sha256": done.state["files"]["model.zip"]},
+        "source": {"run": _run_label(chosen.path), "model_sha256": chosen.state["files"]["model.zip"]},
     }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -244,8 +271,11 @@ def export_models(
     seeds: Sequence[int] = (0, 1, 2, 3, 4),
     hyperparams_path: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = None,
+    checkpoint: str = "validation",
 ) -> list[Path]:
     """Export the runs of :func:`default_run_dirs` into ``out/<EnvName>/`` (default the package data folder).
+
+    ``checkpoint``: which checkpoint of each run (:func:`export_run`).
 
     Returns
     -------
@@ -259,7 +289,7 @@ def export_models(
     written = []
     for run_dir in default_run_dirs(models, envs, algos, seeds, hyperparams_path):
         config = json.loads((run_dir / "config.json").read_text(encoding="utf-8"))
-        path = export_run(run_dir, root / short_name(config["env_id"]))
+        path = export_run(run_dir, root / short_name(config["env_id"]), checkpoint)
         say(f"exported {run_dir} -> {path}")
         written.append(path)
     return written
