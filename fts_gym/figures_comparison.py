@@ -4,7 +4,8 @@
   episode return and, below it, success against env steps for every learner
   kind and seed: the stochastic training episodes' success (thin) beside the
   deterministic evaluation success of each saved checkpoint (markers; the
-  ``eval_curve`` of a run, :func:`fts_gym.training.checkpoint_eval.checkpoint_success_curve`).
+  ``eval_curve`` of a run, :func:`fts_gym.training.checkpoint_eval.checkpoint_success_curve`),
+  with a ring on the checkpoint evaluated when validation picked an earlier one than the last.
 * :func:`tradeoff_figure` (``time_vs_safety.png``): per env, the median time to
   goal of each policy and seed against its violation rate (ObstacleReaching: the
   median minimum clearance ``min ||x - o|| - d_c``), experts, references and
@@ -100,6 +101,16 @@ def _column(rows: Sequence[dict[str, Any]], key: str) -> list[float]:
     return [math.nan if row.get(key) is None else float(row[key]) for row in rows]
 
 
+def _mark_earlier_checkpoint(
+    ax: Any, evals: Sequence[dict[str, Any]], evaluated: int | None, color: str
+) -> None:
+    """Ring the checkpoint the comparison evaluated when it is not the last one (validation selection)."""
+    last = max(int(row["num_timesteps"]) for row in evals)
+    row = next((row for row in evals if int(row["num_timesteps"]) == evaluated), None)
+    if row is not None and evaluated != last:
+        ax.plot([evaluated], [float(row["success_rate"])], "o", ms=9, mfc="none", mew=1.5, color=color)
+
+
 def _curve_panels(
     top: Any, bottom: Any, env_id: str, env_runs: Sequence[Any], colors: dict[str, str]
 ) -> None:
@@ -129,6 +140,7 @@ def _curve_panels(
                 lw=1.2,
                 color=color,
             )
+            _mark_earlier_checkpoint(bottom, evals, getattr(r, "evaluated_timesteps", None), color)
     expert = next((r for r in env_runs if r.kind == "expert"), None)
     if expert is not None:
         expert_return = float(np.mean([ep.episode_return for ep in expert.episodes]))

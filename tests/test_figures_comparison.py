@@ -118,3 +118,17 @@ def test_tradeoff_has_one_point_per_policy_and_seed_and_names_those_that_never_s
     assert "never settle: PPO seed 2" in ax.get_title()
     plt.close(fig)
     assert tradeoff_figure(runs, tmp_path / "t.png").stat().st_size > 1000
+
+
+def test_learning_curves_ring_an_earlier_evaluated_checkpoint_only() -> None:
+    import matplotlib.pyplot as plt
+
+    runs = _runs()
+    learners = [r for r in runs if r.eval_curve]
+    learners[0].evaluated_timesteps = 200000  # validation picked an earlier checkpoint
+    learners[1].evaluated_timesteps = 400000  # the final one: no ring
+    fig, (top, bottom) = plt.subplots(2, 1)
+    _curve_panels(top, bottom, OBSTACLE, runs, _learner_colors(runs))
+    rings = [line for line in bottom.get_lines() if line.get_markerfacecolor() == "none"]
+    assert len(rings) == 1 and list(rings[0].get_xdata()) == [200000] and list(rings[0].get_ydata()) == [1.0]
+    plt.close(fig)

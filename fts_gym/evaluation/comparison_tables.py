@@ -257,6 +257,16 @@ def _metric_table(view: _EnvView) -> list[str]:
     return lines + [""]
 
 
+#: How the evaluated checkpoint of a learner seed was picked (``fts_gym.training.checkpoint_eval.select_checkpoint``).
+CHECKPOINT_TEXT = (
+    "Each learner seed is evaluated at the checkpoint its row *evaluated checkpoint (steps)* names. By default "
+    "(`--checkpoint validation`, rl-zoo3's best model) that is the latest saved checkpoint with the highest "
+    "deterministic success on 20 validation episodes (the learning curve's, reset seeds disjoint from the "
+    "episodes above); it is the final model whenever the final model is among the best, and otherwise the row "
+    "gives the final model's validation success too. With `--checkpoint final` it is the final model."
+)
+
+
 def _checkpoint_cell(run: PolicyRunLike) -> str:
     """The evaluated checkpoint's steps; when it is not the final model, the final model's validation success too."""
     evaluated = getattr(run, "evaluated_timesteps", None)
@@ -352,6 +362,8 @@ def comparison_markdown(
         "Time to goal = settling time (reach the goal tolerance and stay until the episode ends), over settled "
         "episodes; time / expert = median over the episodes where both settled of the paired per-episode "
         "ratio (< 1: faster than the expert).",
+        "",
+        CHECKPOINT_TEXT,
         "",
     ]
     if any(r.kind == "reference" for r in runs):
