@@ -101,14 +101,22 @@ def _column(rows: Sequence[dict[str, Any]], key: str) -> list[float]:
     return [math.nan if row.get(key) is None else float(row[key]) for row in rows]
 
 
-def _mark_earlier_checkpoint(
-    ax: Any, evals: Sequence[dict[str, Any]], evaluated: int | None, color: str
-) -> None:
+def _evaluated_earlier(run: Any) -> dict[str, Any] | None:
+    """The evaluation-curve row of the checkpoint the comparison evaluated, if it is not the last one."""
+    evals = getattr(run, "eval_curve", None) or []
+    evaluated = getattr(run, "evaluated_timesteps", None)
+    if not evals or evaluated == max(int(row["num_timesteps"]) for row in evals):
+        return None
+    return next((row for row in evals if int(row["num_timesteps"]) == evaluated), None)
+
+
+def _mark_earlier_checkpoint(ax: Any, run: Any, color: str) -> None:
     """Ring the checkpoint the comparison evaluated when it is not the last one (validation selection)."""
-    last = max(int(row["num_timesteps"]) for row in evals)
-    row = next((row for row in evals if int(row["num_timesteps"]) == evaluated), None)
-    if row is not None and evaluated != last:
-        ax.plot([evaluated], [float(row["success_rate"])], "o", ms=9, mfc="none", mew=1.5, color=color)
+    row = _evaluated_earlier(run)
+    if row is not None:
+        ax.plot(
+            [row["num_timesteps"]], [float(row["success_rate"])], "o", ms=9, mfc="none", mew=1.5, color=color
+        )
 
 
 def _curve_panels(
@@ -140,7 +148,7 @@ def _curve_panels(
                 lw=1.2,
                 color=color,
             )
-            _mark_earlier_checkpoint(bottom, evals, getattr(r, "evaluated_timesteps", None), color)
+            _mark_earlier_checkpoint(bottom, r, color)
     expert = next((r for r in env_runs if r.kind == "expert"), None)
     if expert is not None:
         expert_return = float(np.mean([ep.episode_return for ep in expert.episodes]))
@@ -177,7 +185,14 @@ def learning_curves_figure(runs: Sequence[Any], path: Path) -> Path | None:
         Line2D([], [], color="0.4", marker="o", ms=3, lw=1.2, label="checkpoint evaluation (deterministic)"),
         Line2D([], [], color="k", ls="--", lw=1.2, label="expert"),
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    if any(_evaluated_earlier(r) for r in runs):
+        handles.append(
+            Line2D(
+                [], [], color="0.4", marker="o", ms=9, mfc="none", mew=1.5, ls="none",
+                label="evaluated checkpoint, when not the last (best on validation)",
+            )
+        )  # fmt: skip
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     written = _save(fig, path)
     plt.close(fig)
