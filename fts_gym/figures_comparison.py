@@ -105,7 +105,10 @@ def _evaluated_earlier(run: Any) -> dict[str, Any] | None:
     """The evaluation-curve row of the checkpoint the comparison evaluated, if it is not the last one."""
     evals = getattr(run, "eval_curve", None) or []
     evaluated = getattr(run, "evaluated_timesteps", None)
-    if not evals or evaluated == max(int(row["num_timesteps"]) for row in evals):
+    if not evals or evaluated is None:
+        return None
+    final = getattr(run, "train_timesteps", None) or max(int(row["num_timesteps"]) for row in evals)
+    if evaluated == final:
         return None
     return next((row for row in evals if int(row["num_timesteps"]) == evaluated), None)
 

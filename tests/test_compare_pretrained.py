@@ -137,3 +137,46 @@ def test_oracle_chunks_merge_into_the_unchunked_run(tmp_path: Path) -> None:
     assert [ep.episode for ep in merged.episodes] == [0, 1, 2, 3, 4] == [lim.episode for lim in merged.limits]
     assert [ep.as_row() for ep in merged.episodes] == [ep.as_row() for ep in whole.episodes]
     assert merged.limits == whole.limits
+
+
+def test_pretrained_job_reports_the_exported_checkpoint(tmp_path: Path) -> None:
+    from fts_gym.evaluation.comparison_tables import _checkpoint_cell
+    from fts_gym.training.compare_pretrained import pretrained_job
+
+    nint = "fts_gym/NIntegrator-v0"
+    path = policies_dir() / "NIntegrator-v0" / "sac_seed2.json"  # validation picked 8e5 of its 2e6 steps
+    spec = dict(env_id=nint, episodes=2, eval_seed=1_000_000, path=str(path))
+    run = pretrained_job(spec)
+    assert (run.evaluated_timesteps, run.train_timesteps) == (800_000, 2_000_000)
+    assert _checkpoint_cell(run) == "800000 (best on validation; final model: 0% on validation)"
+    old = json.loads(path.read_text())  # a file exported before the selection: its final model
+    for key in ("trained_timesteps", "checkpoint"):
+        del old[key]
+    old["num_timesteps"] = 2_000_000
+    shutil.copy(path.with_suffix(".npz"), tmp_path / "sac_seed2.npz")
+    (tmp_path / "sac_seed2.json").write_text(json.dumps(old))
+    run = pretrained_job(dict(spec, path=str(tmp_path / "sac_seed2.json")))
+    assert (run.evaluated_timesteps, run.train_timesteps) == (2_000_000, 2_000_000)
+    assert _checkpoint_cell(run) == "2000000 (final)"
+
+
+def test_cli_compare_pretrained_refuses_a_checkpoint_selection(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["compare", "--pretrained", "--checkpoint", "final", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--checkpoint does not apply to --pretrained" in err[0]
+    assert not any(tmp_path.iterdir())
+
+
+def test_compare_command_records_a_non_default_checkpoint_selection() -> None:
+    from fts_gym.cli import build_parser
+    from fts_gym.cli.learn import _compare_command
+
+    parser = build_parser()
+    assert "--checkpoint" not in _compare_command(parser.parse_args(["compare"]))
+    assert _compare_command(parser.parse_args(["compare", "--checkpoint", "final"])).endswith(
+        "--checkpoint final"
+    )
+    with pytest.raises(SystemExit):
+        parser.parse_args(["compare", "--checkpoint", "best"])

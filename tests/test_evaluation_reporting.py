@@ -146,3 +146,25 @@ def test_read_comparison_gives_back_the_runs(tmp_path: Path, runs: list[Run]) ->
     assert [e.effort for e in back[2].episodes] == [e.effort for e in runs[2].episodes]
     write_comparison_csv(tmp_path / "again.csv", back)  # byte for byte the same file
     assert (tmp_path / "again.csv").read_bytes() == (tmp_path / "comparison.csv").read_bytes()
+
+
+def test_read_comparison_keeps_the_evaluated_checkpoint(tmp_path: Path, runs: list[Run]) -> None:
+    from fts_gym.evaluation.comparison_tables import _checkpoint_cell
+
+    write_comparison_csv(tmp_path / "comparison.csv", runs)
+    curve = [{"num_timesteps": 256, "success_rate": 1.0}, {"num_timesteps": 512, "success_rate": 0.25}]
+    training = [
+        {"env_id": LINEAR, "policy": runs[1].policy, "num_timesteps": 512, "evaluated_timesteps": 256, "eval_curve": curve},
+        {"env_id": LINEAR, "policy": runs[2].policy, "num_timesteps": 512},  # written before the selection existed
+    ]  # fmt: skip
+    (tmp_path / "comparison.json").write_text(json.dumps({"summaries": {}, "training": training}))
+    back = [Run(**r) for r in read_comparison(tmp_path)[0]]
+    assert back[0].evaluated_timesteps is None and back[0].eval_curve == []  # the expert
+    assert (back[1].evaluated_timesteps, back[1].eval_curve) == (256, curve)
+    assert (back[2].evaluated_timesteps, back[2].eval_curve) == (512, [])
+    back[1].train_timesteps = back[2].train_timesteps = 512
+    assert _checkpoint_cell(back[0]) == "-"
+    assert _checkpoint_cell(back[1]) == "256 (best on validation; final model: 25% on validation)"
+    assert _checkpoint_cell(back[2]) == "512 (final)"
+    back[2].evaluated_timesteps = 256  # an earlier checkpoint without a curve to quote
+    assert _checkpoint_cell(back[2]) == "256 (best on validation)"

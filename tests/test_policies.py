@@ -360,14 +360,15 @@ def _prefer_first_checkpoint(monkeypatch: pytest.MonkeyPatch, run: Path) -> int:
     return first
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])  # SAC's checkpoints also hold a replay buffer
 def test_export_writes_the_selected_checkpoint_with_its_own_statistics(
-    runs: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    algo: str, runs: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from fts_gym.training.export import export_run
     from fts_gym.training.predictor import checkpoint_predictor, load_predictor
     from fts_gym.training.rundir import list_checkpoints
 
-    run = runs["ppo"]
+    run = runs[algo]
     first = _prefer_first_checkpoint(monkeypatch, run)
     spec_path = export_run(run, tmp_path / "selected")
     spec = json.loads(spec_path.read_text())
@@ -379,7 +380,8 @@ def test_export_writes_the_selected_checkpoint_with_its_own_statistics(
     )
     assert final["checkpoint"] == {"selection": "final", "eval_curve": [], "final_validation_success": None}
     assert spec["source"]["run"].endswith(f"checkpoints/step_{first:010d}")
-    assert spec["observation"] != final["observation"]  # the checkpoint's own running statistics
+    if algo == "ppo":  # normalized: the checkpoint's own running statistics
+        assert spec["observation"] != final["observation"]
     checkpoint = next(c for c in list_checkpoints(run) if c.num_timesteps == first)
     policy = PretrainedPolicy.load(spec_path)
     obs = np.random.default_rng(3).normal(scale=3.0, size=(200, policy.obs_dim))
@@ -418,3 +420,22 @@ def test_compare_job_evaluates_the_selected_checkpoint(
     assert [ep.final_error for ep in selected.episodes] != [ep.final_error for ep in final.episodes]
     assert _checkpoint_cell(final) == f"{total} (final)"
     assert _checkpoint_cell(selected) == f"{first} (best on validation; final model: 0% on validation)"
+
+
+def test_checkpoint_success_curve_ends_with_the_final_model(runs: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    from fts_gym.training.checkpoint_eval import checkpoint_success_curve, selected_checkpoint
+    from fts_gym.training.rundir import final_model, list_checkpoints
+
+    run = tmp_path / "run"
+    shutil.copytree(runs["ppo"], run)
+    *_, last = list_checkpoints(run)
+    final = final_model(run).num_timesteps
+    assert last.num_timesteps == final
+    last.model_path.write_bytes(b"damaged")  # the final model's copy no longer verifies
+    assert list_checkpoints(run)[-1].num_timesteps < final
+    curve = checkpoint_success_curve(run, episodes=2)
+    assert curve[-1]["num_timesteps"] == final  # evaluated from the final model itself
+    past = [*curve, {"num_timesteps": final + 64, "success_rate": 1.0}]  # a resume past the final model
+    assert selected_checkpoint(run, past).path == run

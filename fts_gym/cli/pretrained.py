@@ -141,7 +141,11 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
     if args.backend != "local":
         given.append("--backend")
     if args.checkpoint != "validation":
-        given.append("--checkpoint")  # the committed policies are the checkpoints `fts-gym export` picked
+        raise UsageError(
+            "--checkpoint does not apply to --pretrained: the committed policies are the checkpoints "
+            '`fts-gym export` picked (each file\'s "checkpoint" block); export others with '
+            "`fts-gym export --checkpoint final --out DIR`"
+        )
     if given:
         raise UsageError(
             f"--pretrained evaluates the committed policies; {', '.join(given)} apply only to training"

@@ -341,7 +341,10 @@ def read_comparison(results: str | os.PathLike[str]) -> tuple[list[dict[str, Any
                 }
                 if record:  # a learner: its checkpoint evaluation and the checkpoint evaluated
                     runs[key]["eval_curve"] = list(record.get("eval_curve", []))
-                    runs[key]["evaluated_timesteps"] = record.get("evaluated_timesteps")
+                    # Files written before the checkpoint selection evaluated the final model.
+                    runs[key]["evaluated_timesteps"] = record.get(
+                        "evaluated_timesteps", record.get("num_timesteps")
+                    )
             runs[key]["episodes"].append(_episode_from_row(row))
     return list(runs.values()), settings
 

@@ -7,9 +7,9 @@ writes it) is two files:
 ``<name>.json``
     ``format`` (:data:`FORMAT`), ``env_id``, ``algo``, ``learner`` (``"ppo"``,
     ``"sac"``, ``"ppo+filter"``, ...), ``safety_filter``, ``seed``,
-    ``num_timesteps`` (the exported checkpoint's steps), optionally ``trained_timesteps``
-    (the run's budget, when the exported checkpoint is an earlier one) and ``checkpoint``
-    (how it was picked, :func:`fts_gym.training.checkpoint_eval.select_checkpoint`),
+    ``num_timesteps`` (the exported checkpoint's steps), ``trained_timesteps`` (the final
+    model's steps; files exported before session 7 lack it and exported the final model) and
+    ``checkpoint`` (how it was picked, :func:`fts_gym.training.checkpoint_eval.select_checkpoint`),
     ``hyperparams`` (the raw rl-zoo3 entry) and
     ``hyperparams_sha256``, ``weights`` (the npz file name) and
     ``weights_sha256``, and

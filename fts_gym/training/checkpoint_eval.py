@@ -37,6 +37,11 @@ def checkpoint_success_curve(
 ) -> list[dict[str, Any]]:
     """``[{"num_timesteps", "success_rate", "episodes", "eval_seed"}, ...]``, one per checkpoint, oldest first.
 
+    In a finished run the curve ends with the final model: checkpoints past it (a resume to a
+    larger budget that was interrupted) are left out, and the final model is evaluated as a row
+    of its own when no intact checkpoint has its steps (its normally identical copy is missing
+    or fails its digests), so :func:`select_checkpoint` always compares against the final model.
+
     Raises
     ------
     ValueError
@@ -45,15 +50,21 @@ def checkpoint_success_curve(
     from fts_gym.evaluation import evaluate
     from fts_gym.training.compare_jobs import _evaluation_env
     from fts_gym.training.predictor import checkpoint_predictor
-    from fts_gym.training.rundir import list_checkpoints
+    from fts_gym.training.rundir import final_model, list_checkpoints
     from fts_gym.training.safe_load import run_config
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     path = Path(run_dir)
     env_id = run_config(path)["env_id"]
+    candidates = list_checkpoints(path)
+    done = final_model(path)
+    if done is not None:
+        candidates = [c for c in candidates if c.num_timesteps <= done.num_timesteps]
+        if not candidates or candidates[-1].num_timesteps != done.num_timesteps:
+            candidates.append(done)
     rows = []
-    for checkpoint in list_checkpoints(path):
+    for checkpoint in candidates:
         predictor = checkpoint_predictor(path, checkpoint)
         if predictor.safety_filter:
             env = _evaluation_env(env_id, True)
@@ -104,8 +115,9 @@ def selected_checkpoint(
 ) -> Any:
     """The :class:`~fts_gym.training.rundir.Checkpoint` of ``run_dir`` that :func:`select_checkpoint` picks.
 
-    The final model when the pick is the final step (the same weights as its last
-    checkpoint), when nothing is picked, or when ``selection`` is ``"final"``.
+    Rows past the final model's steps are ignored. The final model when the pick is the final
+    step (the same weights as its last checkpoint), when nothing is picked, or when
+    ``selection`` is ``"final"``.
 
     Raises
     ------
@@ -117,7 +129,8 @@ def selected_checkpoint(
     done = final_model(run_dir)
     if done is None:
         raise ValueError(f"no finished model in {str(run_dir)!r}")
-    steps = select_checkpoint(eval_curve, selection)
+    rows = [row for row in eval_curve if int(row["num_timesteps"]) <= done.num_timesteps]
+    steps = select_checkpoint(rows, selection)
     if steps is None or steps == done.num_timesteps:
         return done
     for checkpoint in list_checkpoints(run_dir):

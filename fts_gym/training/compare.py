@@ -118,6 +118,8 @@ class ComparePlan:
     learner_job: Callable[[dict[str, Any]], PolicyRun] = train_and_evaluate_job
     #: Submit the reference jobs before the learner jobs (when evaluating is all the learners need).
     references_first: bool = False
+    #: Which checkpoint of each learner run is evaluated (``select_checkpoint``; ``"exported"``: ``--pretrained``).
+    checkpoint: str = "validation"
 
 
 def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
@@ -231,6 +233,7 @@ def plan_comparison(
         envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references
     )
     plan.learners, plan.filter_envs, plan.skipped = [x.name for x in learners], filtered, skipped
+    plan.checkpoint = checkpoint
     return plan
 
 
@@ -384,6 +387,7 @@ def run_comparison(
         log=log,
         dropped=dropped if keep is not None else None,
         skipped=plan.skipped,
+        checkpoint=plan.checkpoint,
     )
     result["did_not_learn"] = dropped
     return result

@@ -46,13 +46,16 @@ def write_results(
     address: str | None = None,
     dropped: Sequence[dict[str, Any]] | None = None,
     skipped: Sequence[tuple[str, str]] = (),
+    checkpoint: str | None = None,
 ) -> dict[str, Any]:
     """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
 
     ``dropped`` (policies left out as not learned, see :func:`run_comparison`) is recorded
     as ``"did_not_learn"`` in comparison.json and listed at the end of comparison.md;
     ``skipped`` (``(env_id, learner)`` pairs of the default learners with no hyperparameter
-    entry, :attr:`ComparePlan.skipped`) as ``"skipped_learners"`` and a note there too.
+    entry, :attr:`ComparePlan.skipped`) as ``"skipped_learners"`` and a note there too;
+    ``checkpoint`` (:attr:`ComparePlan.checkpoint`, which checkpoint of each learner run was
+    evaluated) as ``"checkpoint"``.
 
     The runs are put in table order first (per env: the expert, the references in the
     order of :data:`REFERENCE_POLICIES`, the expert behind the safety filter, then the
@@ -84,6 +87,7 @@ def write_results(
                     "episodes": episodes,
                     "eval_seed": eval_seed,
                     "command": command,
+                    "checkpoint": checkpoint,
                     **({} if dropped is None else {"did_not_learn": list(dropped)}),
                     "skipped_learners": [{"env_id": e, "learner": x} for e, x in skipped],
                     "training": [

@@ -130,7 +130,7 @@ def plan_pretrained(
     plan = ComparePlan(
         envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references
     )
-    plan.learners = learners
+    plan.learners, plan.checkpoint = learners, "exported"  # each policy file records its own selection
     plan.filter_envs = sorted({s["env_id"] for s in specs if s["safety_filter"]}, key=envs.index)
     plan.learner_job = pretrained_job
     plan.references_first = True

@@ -3,7 +3,9 @@
 :func:`run_robustness` builds, per env, the paper-gain and tuned experts (on the
 nominal model) and loads the PPO runs found under the models folders
 (:func:`~fts_gym.evaluation.robustness.find_runs`: the nominal ``ppo`` run of the
-lowest seed, and ``ppo_dr[<kind>]`` for a run trained on a perturbed env), runs
+lowest seed, and ``ppo_dr[<kind>]`` for a run trained on a perturbed env; each run's
+final model, which for every committed PPO run is also the checkpoint ``fts-gym compare``
+evaluates, :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`), runs
 :func:`~fts_gym.evaluation.robustness.sweep` for each kind, and writes
 ``<env>.csv``, ``<env>.json`` (rows, command, wall time, machine), ``<env>.md`` (a table per kind) and the
 figure ``<env>.png`` (:func:`fts_gym.figures_robustness.robustness_figure`).

@@ -9,7 +9,9 @@ For each env and training seed, :func:`run_study` measures four learners:
     learner's states), each refitting ``dagger_epochs`` epochs from the current weights.
 ``ppo``
     PPO from scratch: the runs of the committed comparison (``fts-gym compare``, read only from
-    ``scratch_models``), not retrained; each of their checkpoints is evaluated.
+    ``scratch_models``), not retrained; each of their checkpoints is evaluated, and the final
+    episodes are the final model's (for every committed PPO run also the checkpoint
+    ``fts-gym compare`` evaluates, :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`).
 ``ppo+bc``
     ``fts-gym train --init bc:<dataset>`` (:mod:`fts_gym.training.teacher_init`) for a tenth
     (``warm_fraction``) of the scratch budget, a checkpoint after every rollout; the clone it
