@@ -56,7 +56,12 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def atomic_write_json(
-    path: str | os.PathLike[str], value: Any, *, sort_keys: bool = True, null_nonfinite: bool = False
+    path: str | os.PathLike[str],
+    value: Any,
+    *,
+    sort_keys: bool = True,
+    null_nonfinite: bool = False,
+    compact: bool = False,
 ) -> Path:
     """Write ``json_ready(value)`` as indented JSON (2 spaces, final newline) to ``path`` atomically.
 
@@ -72,10 +77,14 @@ def atomic_write_json(
         Write NaN and +-inf as ``null`` (strict JSON, for result files read by
         other tools); with ``False`` they are written as Python's ``json`` does
         (``NaN``, ``Infinity``), which it reads back as floats (run state files).
+    compact : bool
+        One line without spaces instead of indented (large result files tracked in git,
+        such as ``comparison.json`` with its learning curves: 1.8 MB instead of 3.2 MB).
     """
     text = json.dumps(
         json_ready(value, null_nonfinite=null_nonfinite),
-        indent=2,
+        indent=None if compact else 2,
+        separators=(",", ":") if compact else None,
         sort_keys=sort_keys,
         allow_nan=not null_nonfinite,
     )

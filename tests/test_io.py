@@ -79,3 +79,13 @@ def test_atomic_write_json_modes(tmp_path: Path) -> None:
     assert text.index('"b"') < text.index('"a"') and "NaN" not in text
     assert json.loads(text) == {"b": None, "a": [1, 2]}
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
+
+
+def test_atomic_write_json_compact_is_one_line_with_the_same_value(tmp_path: Path) -> None:
+    value = {"curve": [{"n": i, "x": i / 3} for i in range(50)], "name": "a b"}
+    indented = atomic_write_json(tmp_path / "i.json", value).read_text()
+    compact = atomic_write_json(tmp_path / "c.json", value, compact=True).read_text()
+    assert (
+        compact.count("\n") == 1 and compact.endswith("}\n") and ", " not in compact and ": " not in compact
+    )
+    assert json.loads(compact) == json.loads(indented) and len(compact) < 0.8 * len(indented)

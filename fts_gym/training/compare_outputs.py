@@ -108,6 +108,7 @@ def write_results(
                     ],
                 }
             ),
+            compact=True,  # the per-rollout learning curves make it megabytes
         ),
         atomic_write_text(
             out / "comparison.md",
