@@ -8,7 +8,7 @@ writes it) is two files:
     ``format`` (:data:`FORMAT`), ``env_id``, ``algo``, ``learner`` (``"ppo"``,
     ``"sac"``, ``"ppo+filter"``, ...), ``safety_filter``, ``seed``,
     ``num_timesteps`` (the exported checkpoint's steps), ``trained_timesteps`` (the final
-    model's steps; files exported before session 7 lack it and exported the final model) and
+    model's steps; files exported before the checkpoint selection lack it: they hold the final model) and
     ``checkpoint`` (how it was picked, :func:`fts_gym.training.checkpoint_eval.select_checkpoint`),
     ``hyperparams`` (the raw rl-zoo3 entry) and
     ``hyperparams_sha256``, ``weights`` (the npz file name) and

@@ -85,7 +85,8 @@ def checkpoint_success_curve(
     return rows
 
 
-def _check_selection(selection: str) -> None:
+def check_checkpoint_selection(selection: str) -> None:
+    """``ValueError`` naming the value unless ``selection`` is one of :data:`CHECKPOINT_SELECTIONS`."""
     if selection not in CHECKPOINT_SELECTIONS:
         raise ValueError(f"checkpoint selection must be one of {CHECKPOINT_SELECTIONS}, got {selection!r}")
 
@@ -103,7 +104,7 @@ def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = 
     ValueError
         ``selection`` is not one of :data:`CHECKPOINT_SELECTIONS`.
     """
-    _check_selection(selection)
+    check_checkpoint_selection(selection)
     if selection == "final" or not eval_curve:
         return None
     best = max(eval_curve, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))

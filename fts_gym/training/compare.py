@@ -45,7 +45,7 @@ from fts_gym._io import check_writable_dir
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
-from fts_gym.training.checkpoint_eval import select_checkpoint
+from fts_gym.training.checkpoint_eval import check_checkpoint_selection
 from fts_gym.training.compare_jobs import (
     REFERENCE_POLICIES,
     PolicyRun,
@@ -206,7 +206,7 @@ def plan_comparison(
     seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
     _check_counts(seeds, episodes, timesteps, jobs)
-    select_checkpoint([], checkpoint)  # a bad selection name fails before any output is checked
+    check_checkpoint_selection(checkpoint)  # before any output is checked
     check_writable_dir(out, "results directory")
     check_writable_dir(models, "models directory")
     common = dict(

@@ -163,8 +163,8 @@ def export_run(
     from fts_gym.evaluation.comparison import final_validation_success
     from fts_gym.training.algorithms import Learner
     from fts_gym.training.checkpoint_eval import (
+        check_checkpoint_selection,
         checkpoint_success_curve,
-        select_checkpoint,
         selected_checkpoint,
     )
     from fts_gym.training.rundir import final_model
@@ -174,7 +174,7 @@ def export_run(
     done = final_model(path)
     if done is None:
         raise ValueError(f"no finished model in {str(path)!r} (state.json done with matching digests)")
-    select_checkpoint([], checkpoint)  # the selection's name is checked before any evaluation
+    check_checkpoint_selection(checkpoint)  # before any evaluation
     eval_curve = checkpoint_success_curve(path) if checkpoint == "validation" else []
     chosen = selected_checkpoint(path, eval_curve, checkpoint)
     config = run_config(path)
