@@ -100,12 +100,20 @@ def test_cli_compare_pretrained_prints_every_policy(
     assert (tmp_path / "comparison.md").is_file()
 
 
-def test_cli_compare_pretrained_refuses_training_options(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [
+        (["--seeds", "0"], "--seeds apply only to training"),
+        (["--checkpoint", "final"], "--checkpoint does not apply to --pretrained"),
+    ],
+)
+def test_cli_compare_pretrained_refuses_options_that_do_not_apply(
+    option: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["compare", "--pretrained", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    assert main(["compare", "--pretrained", *option, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--seeds apply only to training" in err[0]
+    assert len(err) == 1 and message in err[0]
+    assert not any(tmp_path.iterdir())  # refused before anything is written
 
 
 def test_learner_row_names_the_worst_seed_the_iqm_trims() -> None:
@@ -158,15 +166,6 @@ def test_pretrained_job_reports_the_exported_checkpoint(tmp_path: Path) -> None:
     run = pretrained_job(dict(spec, path=str(tmp_path / "sac_seed2.json")))
     assert (run.evaluated_timesteps, run.train_timesteps) == (2_000_000, 2_000_000)
     assert _checkpoint_cell(run) == "2000000 (final)"
-
-
-def test_cli_compare_pretrained_refuses_a_checkpoint_selection(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main(["compare", "--pretrained", "--checkpoint", "final", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--checkpoint does not apply to --pretrained" in err[0]
-    assert not any(tmp_path.iterdir())
 
 
 def test_compare_command_records_a_non_default_checkpoint_selection() -> None:
