@@ -155,7 +155,7 @@ def test_baseline_all_writes_one_directory_per_env(capsys, tmp_path) -> None:
 
 
 def test_figures_command_writes_every_png(capsys, tmp_path) -> None:
-    from fts_gym.plots import PAPER_FIGURES
+    from fts_gym.benchmark.plots import PAPER_FIGURES
 
     code, out, err = run(capsys, "figures", "--episodes", "2", "--out", str(tmp_path))
     assert code == 0, err

@@ -148,7 +148,7 @@ def test_oracle_chunks_merge_into_the_unchunked_run(tmp_path: Path) -> None:
 
 
 def test_pretrained_job_reports_the_exported_checkpoint(tmp_path: Path) -> None:
-    from fts_gym.evaluation.comparison_tables import _checkpoint_cell
+    from fts_gym.benchmark.comparison_tables import _checkpoint_cell
     from fts_gym.training.compare_pretrained import pretrained_job
 
     nint = "fts_gym/NIntegrator-v0"

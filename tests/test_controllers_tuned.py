@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.tuned_gains import load_tuned_gains
+from fts_gym.tasks.tuned_gains import load_tuned_gains
 
 
 @pytest.mark.parametrize(

@@ -1,11 +1,11 @@
-"""The controllers check their arguments with fts_gym/_validation.py: bools and numeric strings are refused."""
+"""The controllers check their arguments with fts_gym/core/validation.py: bools and numeric strings are refused."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from fts_gym._validation import positive_real, real_array, real_float
+from fts_gym.core.validation import positive_real, real_array, real_float
 from fts_gym.controllers import (
     BarrierExpert,
     CanonicalFormExpert,

@@ -184,7 +184,7 @@ def test_an_unstable_open_loop_is_truncated_before_values_overflow() -> None:
     """The default saddle without a time limit gave a NaN reward at step 7084; now it ends, flagged."""
     k, info = _run_open_loop(LinearSystemEnv(), 8000)
     assert 0 < k < 7084 and info.get("diverged") is True
-    assert info["error_norm"] > fts_gym._validation.DIVERGENCE_LIMIT
+    assert info["error_norm"] > fts_gym.core.validation.DIVERGENCE_LIMIT
 
 
 def test_the_vector_env_truncates_a_diverging_sub_env() -> None:

@@ -1,4 +1,4 @@
-"""Tests of fts_gym.evaluation.reporting: the expert-versus-PPO files built from runs (no training needed)."""
+"""Tests of fts_gym.benchmark.reporting: the expert-versus-PPO files built from runs (no training needed)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from fts_gym.evaluation import CSV_COLUMNS, evaluate, summarize
-from fts_gym.evaluation.reporting import (
+from fts_gym.benchmark.reporting import (
     ID_COLUMNS,
     across_seeds,
     comparison_markdown,
@@ -149,7 +149,7 @@ def test_read_comparison_gives_back_the_runs(tmp_path: Path, runs: list[Run]) ->
 
 
 def test_read_comparison_keeps_the_evaluated_checkpoint(tmp_path: Path, runs: list[Run]) -> None:
-    from fts_gym.evaluation.comparison_tables import _checkpoint_cell
+    from fts_gym.benchmark.comparison_tables import _checkpoint_cell
 
     write_comparison_csv(tmp_path / "comparison.csv", runs)
     curve = [{"num_timesteps": 256, "success_rate": 1.0}, {"num_timesteps": 512, "success_rate": 0.25}]

@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from fts_gym.evaluation.metrics import EpisodeResult
-from fts_gym.figures_comparison import (
+from fts_gym.benchmark.figures_comparison import (
     _curve_panels,
     _learner_colors,
     _tradeoff_panel,

@@ -1,4 +1,4 @@
-"""The fig:BF Scene figure (fts_gym.figures_scene): the working domain of Theorem BF FTS and the excluded ray."""
+"""The fig:BF Scene figure (fts_gym.benchmark.figures_scene): the working domain of Theorem BF FTS and the excluded ray."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from matplotlib.path import Path as MplPath
 
 import fts_gym
 from fts_gym.controllers import barrier_gradient, saddle_point
-from fts_gym.figures_scene import SCENE_FIGURE, _flow_path, _tube, scene_figure
+from fts_gym.benchmark.figures_scene import SCENE_FIGURE, _flow_path, _tube, scene_figure
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of fts_gym._io: the one JSON conversion and the atomic JSON writer."""
+"""Tests of fts_gym.core.io: the one JSON conversion and the atomic JSON writer."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fts_gym._io import atomic_write_json, json_ready
+from fts_gym.core.io import atomic_write_json, json_ready
 
 
 def test_json_ready_converts_numpy_scalars_and_arrays_to_python_types() -> None:

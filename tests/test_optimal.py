@@ -11,8 +11,8 @@ import pytest
 import fts_gym
 from fts_gym.evaluation import run_episode
 from fts_gym.optimal import MinimumTime, OraclePolicy, bench_brackets, minimum_time, minimum_times
-from fts_gym.optimal._obstacle import arc_time, hull_chain_time, time_norm
-from fts_gym.optimal._unicycle import _objective, _reference, lower_bound_steps
+from fts_gym.optimal.obstacle import arc_time, hull_chain_time, time_norm
+from fts_gym.optimal.unicycle import _objective, _reference, lower_bound_steps
 
 
 def _default_start(env_id: str, seed: int, **kwargs: object) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The unicycle's certified lower bound (fts_gym.optimal._unicycle): every direction is a necessary condition."""
+"""The unicycle's certified lower bound (fts_gym.optimal.unicycle): every direction is a necessary condition."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import scipy.optimize
 
 import fts_gym
 from fts_gym.evaluation import run_episode
-from fts_gym.optimal._unicycle import _objective, _reference, lower_bound_steps
+from fts_gym.optimal.unicycle import _objective, _reference, lower_bound_steps
 
 
 def _setup(seed: int) -> tuple[object, np.ndarray, np.ndarray, float, float, float, float]:

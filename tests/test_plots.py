@@ -1,4 +1,4 @@
-"""The figures of fts_gym.plots: unclipped versus clipped runs, exact settling times, and that they draw."""
+"""The figures of fts_gym.benchmark.plots: unclipped versus clipped runs, exact settling times, and that they draw."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from fts_gym import plots  # noqa: E402
-from fts_gym.figures_scene import SCENE_FIGURE  # noqa: E402
+from fts_gym.benchmark.figures_scene import SCENE_FIGURE  # noqa: E402
 
 
 def test_unclipped_runs_never_saturate_and_clipped_obstacle_does() -> None:

@@ -12,7 +12,7 @@ import pytest
 import fts_gym
 from fts_gym.cli import main
 from fts_gym.evaluation import evaluate
-from fts_gym.evaluation.robustness import (
+from fts_gym.experiments.robustness import (
     DEFAULT_SWEEP,
     KINDS,
     find_runs,
@@ -156,7 +156,7 @@ def test_train_with_a_perturbation_records_it_and_the_sweep_finds_the_run(tmp_pa
     pytest.importorskip("stable_baselines3")
     from conftest import write_tiny_hyperparams
 
-    from fts_gym.training.robustness import sweep_policies
+    from fts_gym.experiments.robustness_run import sweep_policies
 
     yml = write_tiny_hyperparams(tmp_path / "tiny.yml", n_steps=32)
     models = tmp_path / "models"

@@ -1,4 +1,4 @@
-"""Tests of fts_gym._text: the env-name helper and the number formatter."""
+"""Tests of fts_gym.core.text: the env-name helper and the number formatter."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fts_gym import ENV_IDS
-from fts_gym._text import format_number, short_name
+from fts_gym.core.text import format_number, short_name
 
 
 def test_short_name_drops_the_namespace_only() -> None:

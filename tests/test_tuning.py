@@ -14,12 +14,12 @@ import pytest
 import fts_gym
 from fts_gym.controllers import GainError, lqr_gain, make_expert
 from fts_gym.training.compare import DEFAULT_EPISODES, DEFAULT_SEEDS, EVAL_SEED
-from fts_gym.tuned_gains import (
+from fts_gym.tasks.tuned_gains import (
     compare_gains,
     read_tuned_gains,
     write_tuned_record,
 )
-from fts_gym.tuning import (
+from fts_gym.benchmark.tuning import (
     TUNING_SEED,
     TuneExpertArgs,
     best_feasible_trial,
@@ -304,6 +304,6 @@ def test_tuned_gains_file_is_validated(tmp_path) -> None:
 
 
 def test_import_pulls_neither_optuna_nor_torch() -> None:
-    code = "import sys, fts_gym.tuning, fts_gym.tuned_gains; print(sorted({'optuna', 'torch'} & set(sys.modules)))"
+    code = "import sys, fts_gym.benchmark.tuning, fts_gym.tasks.tuned_gains; print(sorted({'optuna', 'torch'} & set(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

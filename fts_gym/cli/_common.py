@@ -57,7 +57,7 @@ def user_errors(what: str = "") -> Any:
 
 def check_out_dir(path: str, option: str = "--out") -> None:
     """:class:`UsageError` unless ``path`` is or can become a writable directory (nothing is created)."""
-    from fts_gym._io import check_writable_dir
+    from fts_gym.core.io import check_writable_dir
 
     with user_errors():
         check_writable_dir(path, option)

@@ -2,7 +2,7 @@
 
 Each subcommand has one ``_add_<name>`` function that declares its arguments
 and one ``_run_<name>`` function that parses them and calls
-:mod:`fts_gym.datasets` or :mod:`fts_gym.training.teachers`; the CLI does
+:mod:`fts_gym.experiments.datasets` or :mod:`fts_gym.training.teachers`; the CLI does
 parsing and dispatch only.
 """
 
@@ -102,7 +102,7 @@ def _run_collect(args: argparse.Namespace) -> int:
         import minari  # noqa: F401
     except ImportError:
         raise UsageError("collect needs Minari: pip install 'fts_gym[data]'") from None
-    from fts_gym.datasets import collect_expert_dataset
+    from fts_gym.experiments.datasets import collect_expert_dataset
 
     for env_id in env_ids:
         with user_errors():
@@ -231,7 +231,7 @@ def _run_teachers(args: argparse.Namespace) -> int:
     options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     check_out_dir(args.out)
     check_out_dir(args.results, "--results")
-    from fts_gym.datasets import dataset_id_for, open_dataset
+    from fts_gym.experiments.datasets import dataset_id_for, open_dataset
     from fts_gym.training.teacher_init import check_init
     from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
     from fts_gym.training.teachers_report import write_study

@@ -165,7 +165,7 @@ def _baseline_dirs(env_ids: list[str], out: str | None) -> list[Any]:
 def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> None:
     """The expert's table across envs, then a policy table per env, then what was written."""
     from fts_gym.evaluation import format_table
-    from fts_gym.evaluation.references import format_policy_table
+    from fts_gym.benchmark.references import format_policy_table
 
     print(format_table({name: s["expert"] for name, s in summaries.items()}), end="")
     for name, by_policy in summaries.items():
@@ -181,7 +181,7 @@ def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> N
 
 def _run_baseline(args: argparse.Namespace) -> int:
     from fts_gym.evaluation import short_name
-    from fts_gym.evaluation.references import reference_policies, run_baselines
+    from fts_gym.benchmark.references import reference_policies, run_baselines
 
     env_ids = _resolve_env_ids(args.env_id)
     episodes = _int_option("--episodes", args.episodes, 1)

@@ -1,8 +1,8 @@
 """``fts-gym robustness``: experts and learned policies under growing perturbations (parsing and printing only).
 
-The work is :func:`fts_gym.training.robustness.run_robustness`; the kinds and the
-default sweep are :data:`fts_gym.evaluation.robustness.KINDS` and
-:data:`~fts_gym.evaluation.robustness.DEFAULT_SWEEP`.
+The work is :func:`fts_gym.experiments.robustness_run.run_robustness`; the kinds and the
+default sweep are :data:`fts_gym.experiments.robustness.KINDS` and
+:data:`~fts_gym.experiments.robustness.DEFAULT_SWEEP`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, check
 
 
 def _add_robustness(sub: Any) -> None:
-    from fts_gym.evaluation.robustness import KINDS
+    from fts_gym.experiments.robustness import KINDS
 
     p = sub.add_parser(
         "robustness",
@@ -37,7 +37,7 @@ def _add_robustness(sub: Any) -> None:
     p.add_argument(
         "--default-sweep",
         action="store_true",
-        help="the committed sweep of fts_gym.evaluation.robustness.DEFAULT_SWEEP (instead of KIND and levels)",
+        help="the committed sweep of fts_gym.experiments.robustness.DEFAULT_SWEEP (instead of KIND and levels)",
     )
     p.add_argument("--episodes", default="100", metavar="N", help="paired episodes per point (default 100)")
     p.add_argument("--seed", default="0", metavar="S", help="episode i is reset with seed S + i (default 0)")
@@ -68,7 +68,7 @@ def _levels(texts: list[str]) -> list[float]:
 
 
 def _plan(args: argparse.Namespace, env_ids: list[str]) -> dict[str, dict[str, list[float]]]:
-    from fts_gym.evaluation.robustness import DEFAULT_SWEEP, KINDS, perturbation_for
+    from fts_gym.experiments.robustness import DEFAULT_SWEEP, KINDS, perturbation_for
 
     if args.default_sweep:
         if args.perturbation is not None or args.levels is not None:
@@ -99,7 +99,7 @@ def _run_robustness(args: argparse.Namespace) -> int:
             raise UsageError(
                 "the figures need matplotlib (pip install 'fts_gym[plot]'), or pass --no-figures"
             ) from None
-    from fts_gym.training.robustness import run_robustness
+    from fts_gym.experiments.robustness_run import run_robustness
 
     command = (
         "fts-gym robustness " + " ".join(shlex.quote(a) for a in sys.argv[1:][1:]) if sys.argv[1:] else ""

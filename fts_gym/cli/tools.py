@@ -2,7 +2,7 @@
 
 Each subcommand has one ``_add_<name>`` function that declares its arguments
 and one ``_run_<name>`` function that parses them and calls
-:mod:`fts_gym.bench` or :mod:`fts_gym.tuning`; the CLI does parsing and
+:mod:`fts_gym.benchmark.bench` or :mod:`fts_gym.benchmark.tuning`; the CLI does parsing and
 dispatch only.
 """
 
@@ -18,7 +18,7 @@ from fts_gym.cli._common import UsageError, _int_option, check_env_id, positive_
 
 # ---------------------------------------------------------------------- bench
 def _add_bench(sub: Any) -> None:
-    from fts_gym.bench import BenchArgs
+    from fts_gym.benchmark.bench import BenchArgs
 
     defaults = BenchArgs()
     p = sub.add_parser(
@@ -49,8 +49,8 @@ def _add_bench(sub: Any) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from fts_gym._io import atomic_write_text
-    from fts_gym.bench import BenchArgs, run_bench
+    from fts_gym.core.io import atomic_write_text
+    from fts_gym.benchmark.bench import BenchArgs, run_bench
 
     groups = tuple(g for g in args.groups.split(",") if g)
     unknown = set(groups) - {"single", "vector", "expert", "limits", "ppo"}
@@ -65,7 +65,7 @@ def _run_bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if not sizes or min(sizes) < 1:
         raise UsageError(f"--sizes must be integers >= 1, got {args.sizes!r}")
-    from fts_gym._io import check_writable_file
+    from fts_gym.core.io import check_writable_file
 
     with user_errors():
         check_writable_file(args.out, "--out")
@@ -94,7 +94,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 def _add_tune_expert(sub: Any) -> None:
     import dataclasses
 
-    from fts_gym.tuning import TuneExpertArgs
+    from fts_gym.benchmark.tuning import TuneExpertArgs
 
     p = sub.add_parser(
         "tune-expert",
@@ -122,7 +122,7 @@ def _run_tune_expert(args: argparse.Namespace) -> int:
     import dataclasses
     import importlib.util
 
-    from fts_gym.tuning import TuneExpertArgs, tune_expert_main
+    from fts_gym.benchmark.tuning import TuneExpertArgs, tune_expert_main
 
     env_id = check_env_id(args.env_id)
     values: dict[str, Any] = {}
@@ -133,7 +133,7 @@ def _run_tune_expert(args: argparse.Namespace) -> int:
     tune_args = TuneExpertArgs(**values)
     if tune_args.output:
         with user_errors():
-            from fts_gym._io import check_writable_file
+            from fts_gym.core.io import check_writable_file
 
             check_writable_file(tune_args.output, "--output")
     if importlib.util.find_spec("optuna") is None:

@@ -11,13 +11,13 @@ One class per theorem of Garg & Panagou:
   laws with ``alpha = 1`` and the LQR of :mod:`fts_gym.controllers.lqr`
   (``make_expert(env, law="exponential")``).
 
-:func:`make_expert` builds the one for an env with the env's parameters bound;
-:func:`exact_settling_time` (module :mod:`fts_gym.controllers.settling`) gives the
+:func:`fts_gym.make_expert` builds the one for an env from its task record, with the env's
+parameters bound; :func:`exact_settling_time` (module :mod:`fts_gym.controllers.settling`) gives the
 continuous-time time to reach zero error under the unclipped law, the quantity the
 ``settling_time_bound`` methods bound.
 
-Dependencies: :mod:`fts_gym.systems`, :mod:`fts_gym.envs` (to read an env's parameters)
-and :mod:`fts_gym._validation`; nothing from evaluation or training.
+Dependencies: :mod:`fts_gym.systems` and :mod:`fts_gym.core`; an expert is given the
+env's parameters, it never reads an env itself; nothing from evaluation or training.
 """
 
 from fts_gym.controllers.barrier import (
@@ -38,12 +38,11 @@ from fts_gym.controllers.canonical import (
     series_sig_power,
 )
 from fts_gym.controllers.exponential import (
-    EXPONENTIAL_GAINS,
     ExponentialBarrierExpert,
     ExponentialScalarExpert,
     ExponentialTrackingExpert,
 )
-from fts_gym.controllers.factory import DEFAULT_GAINS, GAIN_NAMES, make_expert
+from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, lyapunov_matrix
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.settling import (
@@ -63,13 +62,10 @@ __all__ = [
     "LinearSystemExpert",
     "CanonicalFormExpert",
     "ScalarTrackingExpert",
-    "make_expert",
+    "LQRExpert",
     "ExponentialTrackingExpert",
     "ExponentialBarrierExpert",
     "ExponentialScalarExpert",
-    "EXPONENTIAL_GAINS",
-    "DEFAULT_GAINS",
-    "GAIN_NAMES",
     "lqr_gain",
     "lyapunov_matrix",
     "barrier_value",

@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import dimension
+from fts_gym.core.validation import dimension
 from fts_gym.controllers.base import (
     Expert,
     check_action_scale,

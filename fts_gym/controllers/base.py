@@ -33,11 +33,11 @@ ones bit for bit. The other public methods (``virtual_errors``, ``lyapunov``,
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from fts_gym._validation import positive_real, real_array, real_float
+from fts_gym.core.validation import positive_real, real_array, real_float
 
 
 class GainError(ValueError):
@@ -57,10 +57,14 @@ class Expert:
         Length of one observation.
     action_scale : ndarray, shape (m,)
         Physical input per unit of normalized action (the env's ``action_scale``).
+    finite_time : bool
+        Class attribute: ``True`` for the paper's finite-time laws, ``False`` for the
+        exponential baselines, which never reach zero error from a nonzero one.
     """
 
     obs_dim: int
     action_scale: np.ndarray
+    finite_time: ClassVar[bool] = True
 
     # ------------------------------------------------------------------ public API
     def predict(
@@ -277,7 +281,7 @@ def _as_gain_error(exc: ValueError) -> GainError:
 def check_alpha(owner: str, alpha: Any, low: float = 0.0) -> float:
     """Return ``alpha`` as a float in ``(low, 1)`` or raise :class:`GainError` quoting it.
 
-    ``alpha`` must be a real number (:func:`fts_gym._validation.real_float`: no bool, no string).
+    ``alpha`` must be a real number (:func:`fts_gym.core.validation.real_float`: no bool, no string).
     """
     try:
         a = real_float(owner, "alpha", alpha)
@@ -291,7 +295,7 @@ def check_alpha(owner: str, alpha: Any, low: float = 0.0) -> float:
 def check_positive(owner: str, name: str, value: Any) -> float:
     """Return ``value`` as a finite float > 0 or raise :class:`GainError` quoting it.
 
-    :func:`fts_gym._validation.positive_real` (no bool, no string), as a :class:`GainError`.
+    :func:`fts_gym.core.validation.positive_real` (no bool, no string), as a :class:`GainError`.
     """
     try:
         return positive_real(owner, name, value)
@@ -302,7 +306,7 @@ def check_positive(owner: str, name: str, value: Any) -> float:
 def check_action_scale(owner: str, action_scale: Any, m: int) -> np.ndarray:
     """Broadcast ``action_scale`` to a positive float array of shape ``(m,)``.
 
-    :func:`fts_gym._validation.real_array` (no bool, no string), then the shape and the sign.
+    :func:`fts_gym.core.validation.real_array` (no bool, no string), then the shape and the sign.
     """
     arr = real_array(owner, "action_scale", action_scale)
     if arr.ndim == 0:

@@ -25,17 +25,17 @@ the same input bounds (``Box(-1, 1)`` times ``action_scale``, clipped by :meth:`
   (their finite-time laws have no single exponent whose value 1 gives a stabilizing linear law
   with the same structure; LQR is the standard exponential reference). Its default weights are
   ``Q = I``, ``R = I``; tuned, :math:`Q = \mathrm{diag}(q)` with ``R = I``
-  (:func:`fts_gym.gain_space.search_space`).
+  (:func:`fts_gym.controllers.gain_space.search_space`).
 
 None of them reaches its goal in finite time: from a nonzero error the continuous-time
 error is positive at every time (:func:`fts_gym.controllers.settling.exact_settling_time`
 returns ``inf``), which is the difference the benchmark measures. They report no
 ``settling_time_bound``.
 
-:func:`make_exponential_expert` builds one for an env (``make_expert(env, law="exponential")``);
-their default gains are the paper's gains without ``alpha`` (:data:`EXPONENTIAL_GAINS`) and
+``make_expert(env, law="exponential")`` builds one for an env from its task record; their
+default gains are the paper's gains without ``alpha`` and
 ``gains="tuned"`` reads the gains ``fts-gym tune-expert ENV_ID --law exponential`` found
-(:func:`fts_gym.tuned_gains.load_tuned_gains` with ``law="exponential"``).
+(:func:`fts_gym.tasks.tuned_gains.load_tuned_gains` with ``law="exponential"``).
 """
 
 from __future__ import annotations
@@ -48,23 +48,6 @@ from fts_gym.controllers.barrier import BarrierExpert
 from fts_gym.controllers.base import Expert, safe_norm
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import SINGULAR_THRESHOLD, TrackingExpert
-
-#: The law names of :func:`fts_gym.make_expert` (``law=``).
-LAWS = ("finite_time", "exponential")
-
-#: Default gains of the exponential laws per env class name: the paper's gains without ``alpha``
-#: (:data:`~fts_gym.controllers.factory.DEFAULT_GAINS`); the LQR weights for the linear envs
-#: (``None``: identities; ``gains="tuned"`` replaces ``Q`` by the tuned diagonal weight).
-EXPONENTIAL_GAINS: dict[str, dict[str, Any]] = {
-    "UnicycleTrackingEnv": {"k": 2.0, "k_omega": 5.0},
-    "ObstacleReachingEnv": {"k1": 10.0, "epsilon": 1e4},
-    "ScalarTrackingEnv": {"k": 2.0},
-    "NIntegratorEnv": {"Q": None, "R": None, "discrete": True},
-    "LinearSystemEnv": {"Q": None, "R": None, "discrete": True},
-}
-#: Gain names accepted with ``law="exponential"`` per env class name.
-EXPONENTIAL_GAIN_NAMES: dict[str, tuple[str, ...]] = {name: tuple(g) for name, g in EXPONENTIAL_GAINS.items()}
-
 
 def _no_bound(expert: Expert, observation: Any) -> float | None | np.ndarray:
     """No finite settling time: ``None`` for one observation, ``nan`` for a batch."""
@@ -96,6 +79,8 @@ class ExponentialTrackingExpert(TrackingExpert):
     GainError
         ``k`` or ``k_omega`` not a finite number > 0.
     """
+
+    finite_time = False
 
     def __init__(
         self,
@@ -138,6 +123,8 @@ class ExponentialBarrierExpert(BarrierExpert):
     ValueError
         ``epsilon <= 1 / safe_distance``.
     """
+
+    finite_time = False
 
     def __init__(
         self,
@@ -187,6 +174,8 @@ class ExponentialScalarExpert(ScalarTrackingExpert):
         ``k`` not a finite number > 0.
     """
 
+    finite_time = False
+
     def __init__(self, a: float, b: float, k: float = 2.0, action_scale: Any = 1.0) -> None:
         super().__init__(a, b, k, 0.5, action_scale)
         self.alpha = 1.0
@@ -197,60 +186,3 @@ class ExponentialScalarExpert(ScalarTrackingExpert):
     def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         """None (a batch: ``nan``): the exponential law has no finite settling time."""
         return _no_bound(self, observation)
-
-
-def is_exponential(expert: Any) -> bool:
-    """Whether ``expert`` is one of the exponential baselines (the alpha = 1 laws or LQR)."""
-    from fts_gym.controllers.lqr import LQRExpert
-
-    kinds = (ExponentialTrackingExpert, ExponentialBarrierExpert, ExponentialScalarExpert, LQRExpert)
-    return isinstance(expert, kinds)
-
-
-def make_exponential_expert(env: Any, name: str, overrides: dict[str, Any], tuned: bool = False) -> Expert:
-    """The exponential baseline for the unwrapped fts_gym env ``env`` of class ``name`` (``make_expert(law="exponential")``).
-
-    Parameters
-    ----------
-    env : FiniteTimeEnv
-        The unwrapped env (its ``action_scale``, plant and layout are bound).
-    name : str
-        Its class name (a key of :data:`EXPONENTIAL_GAINS`).
-    overrides : dict
-        Gains overriding the defaults (names of :data:`EXPONENTIAL_GAIN_NAMES`).
-    tuned : bool
-        Start from the tuned exponential gains (``fts_gym/data/tuned_gains.json``) instead of the defaults.
-
-    Raises
-    ------
-    ValueError
-        An unknown gain name, or ``tuned`` without a tuned record for the env.
-    GainError
-        A gain outside its range.
-    """
-    unknown = sorted(set(overrides) - set(EXPONENTIAL_GAIN_NAMES[name]))
-    if unknown:
-        raise ValueError(
-            f"make_expert: unknown gain(s) {unknown} for {name} with law='exponential'; "
-            f"allowed: {list(EXPONENTIAL_GAIN_NAMES[name])}"
-        )
-    base = EXPONENTIAL_GAINS[name]
-    if tuned:
-        from fts_gym.tuned_gains import load_tuned_gains
-
-        base = {**base, **load_tuned_gains(name, law="exponential")}
-    g = {**base, **overrides}
-    scale = np.array(env.action_scale, dtype=np.float64)
-    if name == "UnicycleTrackingEnv":
-        return ExponentialTrackingExpert(action_scale=scale, speed_bound=env.reference.speed_bound, **g)
-    if name == "ObstacleReachingEnv":
-        return ExponentialBarrierExpert(env.safe_distance, action_scale=scale, n=env.state_dim, **g)
-    if name == "ScalarTrackingEnv":
-        return ExponentialScalarExpert(env.a, env.b, action_scale=scale, **g)
-    from fts_gym.controllers.lqr import LQRExpert
-    from fts_gym.systems import canonical_form
-
-    if name == "NIntegratorEnv":
-        A, B = canonical_form(env.a)
-        return LQRExpert(A, B, env.dt, env.target, "error", g["Q"], g["R"], g["discrete"], scale)
-    return LQRExpert(env.A, env.B, env.dt, None, "state", g["Q"], g["R"], g["discrete"], scale)

@@ -25,7 +25,7 @@ admits any symmetric :math:`Q \succeq 0` and :math:`R \succ 0` (the conditions o
 problem; stabilizability and detectability are left to the Riccati solver). The tuned baseline
 (``make_expert(env, law="exponential", gains="tuned")``) uses :math:`Q = \mathrm{diag}(q)`,
 :math:`R = I` with the ``q_i`` that ``fts-gym tune-expert ENV_ID --law exponential`` found
-(:func:`fts_gym.gain_space.search_space`): scaling ``Q`` and ``R`` together leaves the gain
+(:func:`fts_gym.controllers.gain_space.search_space`): scaling ``Q`` and ``R`` together leaves the gain
 unchanged, so ``R = I`` loses nothing for one input. :meth:`Expert.predict`
 saturates the input at ``action_scale`` like every policy; saturation can break the
 stability of an open-loop unstable plant from far away (as for the finite-time experts).
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from fts_gym._validation import finite_array
+from fts_gym.core.validation import finite_array
 from fts_gym.controllers.base import Expert, GainError, check_action_scale
 from fts_gym.controllers.lti import lqr_gain
 from fts_gym.systems import zoh_discretize
@@ -206,6 +206,8 @@ class LQRExpert(Expert):
         A wrong shape, a non-finite entry, a non-positive ``dt``, or an unknown ``observation``.
     """
 
+    finite_time = False
+
     def __init__(
         self,
         A: Any,
@@ -258,51 +260,3 @@ class LQRExpert(Expert):
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
         error = obs if self.observation == "error" else obs - self.target
         return self.u_eq + error @ self._KT
-
-
-def make_lqr_expert(
-    env_or_id: Any,
-    *,
-    env_kwargs: dict[str, Any] | None = None,
-    Q: Any = None,
-    R: Any = None,
-    discrete: bool = True,
-) -> LQRExpert:
-    """The LQR baseline for a LinearSystem or NIntegrator env, with its plant, ``dt`` and input bounds bound.
-
-    Parameters
-    ----------
-    env_or_id : gymnasium.Env or str
-        An fts_gym linear env (wrapped or not) or its id.
-    env_kwargs : dict, optional
-        Constructor arguments for an id only.
-    Q, R, discrete
-        As for :class:`LQRExpert`.
-
-    Raises
-    ------
-    ValueError
-        Not a LinearSystem or NIntegrator env, or ``env_kwargs`` with an env object.
-    """
-    import gymnasium as gym
-
-    from fts_gym.controllers.factory import _base_env, make_expert
-    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv
-
-    if isinstance(env_or_id, str):
-        made = gym.make(env_or_id, **(env_kwargs or {}))
-        try:
-            return make_lqr_expert(made, Q=Q, R=R, discrete=discrete)
-        finally:
-            made.close()
-    if env_kwargs is not None:
-        raise ValueError(
-            "make_lqr_expert: env_kwargs is only allowed with an env id; got an env object and env_kwargs"
-        )
-    env = _base_env(env_or_id)
-    if not isinstance(env, (LinearSystemEnv, NIntegratorEnv)):
-        raise ValueError(f"make_lqr_expert: LQR needs a LinearSystem or NIntegrator env, got {env!r}")
-    expert = make_expert(env, law="exponential", Q=Q, R=R, discrete=discrete)  # one construction
-    if not isinstance(expert, LQRExpert):  # pragma: no cover (make_expert's dispatch for the linear envs)
-        raise TypeError(f"make_lqr_expert: expected an LQRExpert, got {expert!r}")
-    return expert

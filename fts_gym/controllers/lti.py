@@ -35,12 +35,15 @@ the default saddle plant although the bound is finite for all.
 
 from __future__ import annotations
 
+import math
+
 from typing import Any
 
 import numpy as np
+import scipy.optimize
 import scipy.linalg
 
-from fts_gym._validation import real_array
+from fts_gym.core.validation import real_array
 from fts_gym.controllers.base import (
     Expert,
     GainError,
@@ -56,7 +59,7 @@ from fts_gym.controllers.base import (
 
 
 def _square(owner: str, name: str, M: Any, n: int | None = None) -> np.ndarray:
-    """``M`` as a finite real square matrix (of size ``n``), by :func:`fts_gym._validation.real_array`."""
+    """``M`` as a finite real square matrix (of size ``n``), by :func:`fts_gym.core.validation.real_array`."""
     arr = real_array(owner, name, M)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or (n is not None and arr.shape[0] != n):
         want = f"({n}, {n})" if n is not None else "square"
@@ -201,3 +204,31 @@ class LinearSystemExpert(Expert):
         obs, single = self._as_batch(observation)
         V0 = np.einsum("ij,jk,ik->i", obs, self.P, obs)
         return self._bounds_out(bhat_settling_time(V0, self.c, self.beta), single)
+
+
+def ultimate_bound(expert: Any, d_norm: float) -> float:
+    r"""The Lyapunov ultimate bound of Theorem ``FTS Lin Sys``'s law under a disturbance ``||d|| <= d_norm``.
+
+    With :math:`A_{cl} = A + B K_1`, the expert's :math:`P` and :math:`Q = -(A_{cl}^T P + P A_{cl})`,
+    :math:`V = x^T P x` obeys :math:`\dot V \le -\|x\|\,(\lambda_{min}(Q)\|x\| +
+    2\lambda_{min}(P)\|x\|^\alpha - 2\|P B\|\,\|d\|)`, negative outside the ball of the root
+    :math:`r^*` of the bracket; the smallest level set of ``V`` holding that ball bounds the error
+    ultimately: :math:`\|x\| \le r^* \sqrt{\lambda_{max}(P)/\lambda_{min}(P)}`. Conservative.
+    """
+
+    if d_norm == 0.0:
+        return 0.0
+    A_cl = expert.A + expert.B @ expert.K1
+    P = expert.P
+    q_min = float(np.linalg.eigvalsh(-(A_cl.T @ P + P @ A_cl))[0])
+    p_eig = np.linalg.eigvalsh(P)
+    drive = 2.0 * float(np.linalg.norm(P @ expert.B, 2)) * d_norm
+
+    def gap(r: float) -> float:
+        return q_min * r + 2.0 * float(p_eig[0]) * r**expert.alpha - drive
+
+    high = 1.0
+    while gap(high) < 0.0:
+        high *= 2.0
+    root = scipy.optimize.brentq(gap, 0.0, high, xtol=1e-14, rtol=1e-12)
+    return float(root * math.sqrt(p_eig[-1] / p_eig[0]))

@@ -58,10 +58,11 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fts_gym._validation import positive_real, real_array
+from fts_gym.core.validation import positive_real, real_array
 from fts_gym.controllers.barrier import BarrierExpert, barrier_gradient
 from fts_gym.controllers.base import Expert
 from fts_gym.controllers.canonical import CanonicalFormExpert
+from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.lti import LinearSystemExpert
 from fts_gym.controllers.tracking import TrackingExpert
 
@@ -335,8 +336,6 @@ def barrier_settling_time(
 # ---------------------------------------------------------------------- dispatch
 def _exponential_error(expert: Expert, obs: np.ndarray) -> float:
     """The error norm an exponential baseline drives to zero, read from its observation."""
-    from fts_gym.controllers.lqr import LQRExpert
-
     if isinstance(expert, LQRExpert):
         err = obs if expert.observation == "error" else obs - expert.target
     elif isinstance(expert, TrackingExpert):
@@ -357,9 +356,7 @@ def exact_settling_time(expert: Expert, observation: Any, **context: Any) -> flo
     (:mod:`fts_gym.controllers.exponential`, ``alpha = 1``) never reach zero from a nonzero
     error: ``inf`` (0 from zero error).
     """
-    from fts_gym.controllers.exponential import is_exponential
-
-    if is_exponential(expert):
+    if not expert.finite_time:
         obs = np.asarray(observation, dtype=np.float64)
         at_goal = _exponential_error(expert, obs) == 0.0
         return 0.0 if at_goal else math.inf

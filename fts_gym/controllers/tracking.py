@@ -87,7 +87,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import real_float
+from fts_gym.core.validation import real_float
 from fts_gym.controllers.base import (
     Expert,
     bhat_settling_time,

@@ -46,7 +46,7 @@ from fts_gym.systems.perturbations import (
 )
 
 
-class _Plant:
+class PerturbedPlant:
     """How one env's plant is perturbed: its parameters, the coefficients they give, its step, its sensors."""
 
     #: Parameters the mismatch scales (their count is the number of relative errors drawn).
@@ -73,7 +73,7 @@ class _Plant:
     noise_of_obs: tuple[int | None, ...] = ()
 
 
-class _LinearPlant(_Plant):
+class LinearPlant(PerturbedPlant):
     """NIntegrator (``a`` and the input gain) and LinearSystem (``A`` and ``B``): ``x+ = Ad x + Bd u + Ed d``."""
 
     def __init__(self, env: Any, unmatched: bool) -> None:
@@ -99,7 +99,7 @@ class _LinearPlant(_Plant):
         return dense_affine_step(c, [*state, *u, *d], self.n)
 
 
-class _ScalarPlant(_Plant):
+class ScalarPlant(PerturbedPlant):
     """ScalarTracking: ``a`` and ``b`` (Lemma Sclr FT's plant); the sensor measures ``x``."""
 
     count = 2
@@ -115,7 +115,7 @@ class _ScalarPlant(_Plant):
         return [c[0] * state[0] + c[1] * u[0] + c[2] * d[0]]
 
 
-class _IntegratorPlant(_Plant):
+class IntegratorPlant(PerturbedPlant):
     """ObstacleReaching: ``x' = G (u + d)`` (matched) or ``G u + d``, ``G`` the per-component input gains."""
 
     def __init__(self, env: Any, unmatched: bool) -> None:
@@ -133,7 +133,7 @@ class _IntegratorPlant(_Plant):
         return [x + dt * (g * (ui + di)) for x, g, ui, di in zip(state, c, u, d)]
 
 
-class _UnicyclePlant(_Plant):
+class UnicyclePlant(PerturbedPlant):
     """UnicycleTracking: speed and turn-rate gains; sensors measure ``x, y`` and the heading."""
 
     count = 2
@@ -157,37 +157,25 @@ class _UnicyclePlant(_Plant):
         obs[3] = s * cn + c * sn
 
 
-def _plant_for(env: Any, unmatched: bool) -> _Plant:
-    name = type(env).__name__
-    if name == "UnicycleTrackingEnv":
-        return _UnicyclePlant(env, unmatched)
-    if name == "ObstacleReachingEnv":
-        return _IntegratorPlant(env, unmatched)
-    if name == "ScalarTrackingEnv":
-        return _ScalarPlant(env, unmatched)
-    if name in ("NIntegratorEnv", "LinearSystemEnv"):
-        return _LinearPlant(env, unmatched)
-    raise ValueError(
-        f"{name}: no perturbation model for this env (add a _Plant in fts_gym/envs/_perturbed.py)"
-    )
+def install(env: Any, perturbation: Any, plant: type[PerturbedPlant]) -> None:
+    """Parse ``perturbation`` (see :meth:`Perturbation.parse`) and set ``env._perturbed`` (``None`` if off).
 
-
-def install(env: Any, perturbation: Any) -> None:
-    """Parse ``perturbation`` (see :meth:`Perturbation.parse`) and set ``env._perturbed`` (``None`` if off)."""
+    ``plant`` is the env's :class:`PerturbedPlant`: how its parameters, step and sensors are perturbed.
+    """
     owner = type(env).__name__
     parsed = Perturbation.parse(owner, perturbation)
     env.perturbation = parsed
-    env._perturbed = None if parsed is None or parsed.is_off else PerturbedEnv(env, parsed)
+    env._perturbed = None if parsed is None or parsed.is_off else PerturbedEnv(env, parsed, plant)
 
 
 class PerturbedEnv:
     """The perturbation runtime of one env instance (see the module docstring)."""
 
-    def __init__(self, env: Any, perturbation: Perturbation) -> None:
+    def __init__(self, env: Any, perturbation: Perturbation, plant: type[PerturbedPlant]) -> None:
         self.env, self.p = env, perturbation
         owner = type(env).__name__
         unmatched = perturbation.channel == "unmatched"
-        self.plant = _plant_for(env, unmatched)
+        self.plant = plant(env, unmatched)
         self.physical = env.state_dim
         self.width = env.state_dim + env.hidden_dim  # the nominal internal state (physical + carried)
         self.m = env.action_dim

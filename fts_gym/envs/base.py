@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fts_gym._validation import (
+from fts_gym.core.validation import (
     DIVERGENCE_LIMIT,
     MAGNITUDE_LIMIT,
     action_scale_vector,
@@ -55,7 +55,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     what ``time_to_goal`` measures. Both only reshape the same task.
 
     Episode end (all envs, besides each env's own rules): an episode whose
-    ``error_norm`` passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` (1e60; an
+    ``error_norm`` passes :data:`~fts_gym.core.validation.DIVERGENCE_LIMIT` (1e60; an
     open loop running away) is truncated, with ``info["diverged"] = True``, while
     every value is still finite (user-given magnitudes are at most 1e30).
 

@@ -8,10 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
+from fts_gym.core.validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
+from fts_gym.envs._perturbed import LinearPlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.envs.vector import FiniteTimeVectorEnv
 from fts_gym.systems import SCALAR, LinearZOH, canonical_form, squared_norm
 
 DEFAULT_A = np.array([[0.0, 1.0], [2.0, -1.0]])
@@ -129,7 +131,7 @@ class NIntegratorEnv(_LinearPlantEnv):
         A, B = canonical_form(self.a)
         self._build(A, B, self.target, dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
-        install_perturbation(self, perturbation)
+        install_perturbation(self, perturbation, LinearPlant)
 
 
 class LinearSystemEnv(_LinearPlantEnv):
@@ -227,7 +229,7 @@ class LinearSystemEnv(_LinearPlantEnv):
         self.start_spread = bounded_positive(name, "start_spread", start_spread)
         self._build(A, B, np.zeros(A.shape[0]), dt)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
-        install_perturbation(self, perturbation)
+        install_perturbation(self, perturbation, LinearPlant)
 
 
 def random_controllable_pair(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -250,3 +252,15 @@ def random_controllable_pair(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]
     q = q * np.sign(np.diag(r))
     B = q @ np.diag(rng.uniform(0.5, 2.0, size=n))
     return A, B
+
+
+class NIntegratorVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`NIntegratorEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = NIntegratorEnv
+
+
+class LinearSystemVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`LinearSystemEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = LinearSystemEnv

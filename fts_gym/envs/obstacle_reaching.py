@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from fts_gym._validation import (
+from fts_gym.core.validation import (
     boolean,
     bounded_array,
     bounded_nonnegative,
@@ -15,9 +15,11 @@ from fts_gym._validation import (
     dimension,
     real_values,
 )
+from fts_gym.envs._perturbed import IntegratorPlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.envs.vector import FiniteTimeVectorEnv
 from fts_gym.systems import ARRAY, SCALAR, single_integrator_step, squared_norm
 from fts_gym.systems._ops import add_scaled, difference, dot, subtract_scaled
 
@@ -167,7 +169,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         self._set_layout(self.goal, self.obstacle)
         self._check_start_region()
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
-        install_perturbation(self, perturbation)
+        install_perturbation(self, perturbation, IntegratorPlant)
 
     def _check_layout(self, goal: np.ndarray, obstacle: np.ndarray) -> None:
         gap = float(np.linalg.norm(obstacle - goal))
@@ -394,3 +396,9 @@ def _pad(values: list[float], n: int) -> np.ndarray:
     out = np.zeros(n)
     out[: len(values)] = values
     return out
+
+
+class ObstacleReachingVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`ObstacleReachingEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = ObstacleReachingEnv

@@ -7,10 +7,12 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import bounded_array, bounded_positive
+from fts_gym.core.validation import bounded_array, bounded_positive
+from fts_gym.envs._perturbed import ScalarPlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.envs.vector import FiniteTimeVectorEnv
 from fts_gym.systems import SCALAR, norm
 from fts_gym.systems.scalar import ScalarZOH, sinusoid_reference
 
@@ -140,7 +142,7 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         if self._a * self._dt > 700.0:  # exp(709.8) is the largest float
             raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")
         self._zoh = ScalarZOH(self._a, self._b, self._dt)
-        install_perturbation(self, perturbation)
+        install_perturbation(self, perturbation, ScalarPlant)
 
     def reference(self, t: Any, ops: Any = SCALAR) -> tuple[Any, Any]:
         """``(x_d(t), x_d_dot(t))`` at time(s) ``t``."""
@@ -174,3 +176,9 @@ class ScalarTrackingEnv(FiniteTimeEnv):
             "obstacle": None,
             "text": f"t={t:5.2f}s  |x-x_d|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
+
+
+class ScalarTrackingVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`ScalarTrackingEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = ScalarTrackingEnv

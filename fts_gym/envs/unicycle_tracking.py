@@ -9,10 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import bounded_positive
+from fts_gym.core.validation import bounded_positive
+from fts_gym.envs._perturbed import UnicyclePlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.envs.vector import FiniteTimeVectorEnv
 from fts_gym.systems import ARRAY, SCALAR, Reference, make_reference, unicycle_step
 from fts_gym.systems._ops import QUARTER_TURN
 
@@ -113,7 +115,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
         self._reference_table = ReferenceTable(self.reference, self.dt)
         # |omega| <= action_scale[1] after clipping bounds the half-turn of every step.
         self._small_turn = 0.5 * (self._scale[1] * self.dt) < QUARTER_TURN
-        install_perturbation(self, perturbation)
+        install_perturbation(self, perturbation, UnicyclePlant)
 
     def _advance(self, state: list[Any], k: Any, u: list[Any], ops: Any) -> list[Any]:
         return unicycle_step(
@@ -247,3 +249,9 @@ class ReferenceTable:
         self._columns[:, old:new] = block
         self._rows.frombytes(np.ascontiguousarray(block.T).tobytes())
         self._count = new
+
+
+class UnicycleTrackingVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`UnicycleTrackingEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = UnicycleTrackingEnv

@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fts_gym._validation import (
+from fts_gym.core.validation import (
     DIVERGENCE_LIMIT,
     dimension,
     is_real_array_like,
@@ -36,10 +36,6 @@ from fts_gym._validation import (
 )
 from fts_gym.envs._streams import RandomBatch, Streams
 from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter, TaskParameterView
-from fts_gym.envs.linear import LinearSystemEnv, NIntegratorEnv
-from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
-from fts_gym.envs.scalar_tracking import ScalarTrackingEnv
-from fts_gym.envs.unicycle_tracking import UnicycleTrackingEnv
 from fts_gym.systems import ARRAY
 
 _MASK_KEYS = tuple("_" + key for key in INFO_KEYS)
@@ -71,7 +67,7 @@ class FiniteTimeVectorEnv(VectorEnv):
     Observations (of ``reset`` and ``step``) are fresh ``(num_envs, obs_dim)`` arrays in
     Fortran order (one write per component; ``np.ascontiguousarray`` gives C order).
 
-    A sub-env whose error norm passes :data:`~fts_gym._validation.DIVERGENCE_LIMIT` is
+    A sub-env whose error norm passes :data:`~fts_gym.core.validation.DIVERGENCE_LIMIT` is
     truncated, with ``info["diverged"]`` True for it (the key is present on the steps where
     some sub-env diverged), while its values are still finite.
     Task parameters (``dt``, ``action_scale``, ``goal``, ``A``, ...) read as on the single
@@ -468,32 +464,3 @@ def _rows(components: list[Any], rows: int) -> np.ndarray:
         block[j] = component
     return block.T
 
-
-class UnicycleTrackingVectorEnv(FiniteTimeVectorEnv):
-    """Vector version of :class:`~fts_gym.envs.UnicycleTrackingEnv` (same kwargs)."""
-
-    env_class = UnicycleTrackingEnv
-
-
-class ObstacleReachingVectorEnv(FiniteTimeVectorEnv):
-    """Vector version of :class:`~fts_gym.envs.ObstacleReachingEnv` (same kwargs)."""
-
-    env_class = ObstacleReachingEnv
-
-
-class NIntegratorVectorEnv(FiniteTimeVectorEnv):
-    """Vector version of :class:`~fts_gym.envs.NIntegratorEnv` (same kwargs)."""
-
-    env_class = NIntegratorEnv
-
-
-class LinearSystemVectorEnv(FiniteTimeVectorEnv):
-    """Vector version of :class:`~fts_gym.envs.LinearSystemEnv` (same kwargs)."""
-
-    env_class = LinearSystemEnv
-
-
-class ScalarTrackingVectorEnv(FiniteTimeVectorEnv):
-    """Native vector env of :class:`~fts_gym.envs.scalar_tracking.ScalarTrackingEnv`."""
-
-    env_class = ScalarTrackingEnv

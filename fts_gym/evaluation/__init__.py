@@ -49,17 +49,17 @@ Imports
 -------
 Dependencies point one way: systems <- envs <- wrappers <- controllers <-
 optimal/evaluation <- training <- cli. This package imports NumPy, the
-low helpers :mod:`fts_gym._io` and :mod:`fts_gym._text`, and (inside functions)
+low helpers :mod:`fts_gym.core.io` and :mod:`fts_gym.core.text`, and (inside functions)
 gymnasium, the env registry and :func:`fts_gym.make_expert`; never
-:mod:`fts_gym.training`, :mod:`fts_gym.plots` or :mod:`fts_gym.cli`.
+:mod:`fts_gym.training`, :mod:`fts_gym.benchmark.plots` or :mod:`fts_gym.cli`.
 Inside it: environments, metrics <- rollouts <- batched (which ``evaluate``
 imports when called), statistics <- comparison <- reporting. matplotlib is
-imported only inside :func:`~fts_gym.evaluation.reporting.write_plots`.
+imported only inside :func:`~fts_gym.benchmark.reporting.write_plots`.
 """
 
 from __future__ import annotations
 
-from fts_gym._text import short_name
+from fts_gym.core.text import short_name
 from fts_gym.evaluation.batched import iter_batches, run_batch
 from fts_gym.evaluation.comparison import across_seeds, comparison_summaries, paired_time_ratio
 from fts_gym.evaluation.environments import (
@@ -79,7 +79,7 @@ from fts_gym.evaluation.metrics import (
     settling_time,
     total_variation_rate,
 )
-from fts_gym.evaluation.reporting import (
+from fts_gym.benchmark.reporting import (
     format_table,
     read_episodes_csv,
     run_baseline,

@@ -19,7 +19,7 @@ never learns. Reference runs (``kind="reference"``: tuned expert, exponential
 baseline, oracle; and the expert behind the safety filter, ``kind="expert+filter"``;
 :data:`REFERENCE_KINDS`) are one run per env, summarized like the expert, never
 as learners. The Markdown tables are built by
-:mod:`fts_gym.evaluation.comparison_tables`.
+:mod:`fts_gym.benchmark.comparison_tables`.
 """
 
 from __future__ import annotations

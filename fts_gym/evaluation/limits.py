@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import atomic_write_text
+from fts_gym.core.io import atomic_write_text
 
 __all__ = [
     "LIMITS_COLUMNS",

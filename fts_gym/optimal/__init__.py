@@ -11,11 +11,11 @@ itself. ``upper`` is achieved by the returned actions when replayed in the env, 
 =========================  ====================================================  ================================
 env                        method                                                bracket (40 / 12 default starts)
 =========================  ====================================================  ================================
-LinearSystem, NIntegrator  LP bisection on the step count (:mod:`._linear`)      exact (``lower == upper``), 40/40
+LinearSystem, NIntegrator  LP bisection on the step count (:mod:`.linear`)      exact (``lower == upper``), 40/40
 ObstacleReaching (n = 2)   hull chain in the input-time norm / sequential LPs    39/40 exact, largest gap 1.3 %
-                           (:mod:`._obstacle`)
+                           (:mod:`.obstacle`)
 UnicycleTracking           heading and speed bound / direct shooting             seeds 0..99: 34/100 exact, gap 0
-                           (:mod:`._unicycle`)                                   to 8 steps, median 17 % (24/100
+                           (:mod:`.unicycle`)                                   to 8 steps, median 17 % (24/100
                                                                                  and 21 % with the target
                                                                                  direction alone)
 =========================  ====================================================  ================================
@@ -25,7 +25,8 @@ No torch; the LPs run on HiGHS, through ``highspy`` when it is installed (the
 ``optimal`` extra) and :func:`scipy.optimize.linprog` otherwise.
 
 Dependencies: NumPy, SciPy (HiGHS through ``linprog``; ``highspy`` when installed),
-:mod:`fts_gym.systems`, :mod:`fts_gym.envs` and :mod:`fts_gym.controllers`; no torch.
+:mod:`fts_gym.systems`, :mod:`fts_gym.envs` and :mod:`fts_gym.controllers`; no torch. Which
+bracket an env has is its task record's ``minimum_time`` (:mod:`fts_gym.envs.registry`).
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.optimal._common import MinimumTime, Replay, check_initial_state, replay, resolve_env
+from fts_gym.envs.registry import task_of
+from fts_gym.optimal.common import MinimumTime, Replay, check_initial_state, replay, resolve_env
 
 __all__ = [
     "MinimumTime",
@@ -92,23 +94,12 @@ def minimum_time(
     >>> r.lower == r.upper
     True
     """
-    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
-
     env, horizon = resolve_env(env_or_id, env_kwargs)
     x0 = check_initial_state(env, initial_state)
-    if isinstance(env, (LinearSystemEnv, NIntegratorEnv)):
-        from fts_gym.optimal._linear import linear_bracket
-
-        return linear_bracket(env, x0, horizon, hint=hint, backend=backend)
-    if isinstance(env, ObstacleReachingEnv):
-        from fts_gym.optimal._obstacle import obstacle_bracket
-
-        return obstacle_bracket(env, x0, horizon)
-    if isinstance(env, UnicycleTrackingEnv):
-        from fts_gym.optimal._unicycle import unicycle_bracket
-
-        return unicycle_bracket(env, x0, horizon)
-    raise TypeError(f"minimum_time: no bracket for {type(env).__name__}")
+    bracket = task_of(env).minimum_time
+    if bracket is None:
+        raise TypeError(f"minimum_time: no bracket for {type(env).__name__} (its task record has no minimum_time)")
+    return bracket(env, x0, horizon, hint=hint, backend=backend)
 
 
 def minimum_times(
@@ -205,7 +196,7 @@ class OraclePolicy:
 
 
 def bench_brackets(
-    env_ids: Sequence[str] = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"),
+    env_ids: Sequence[str],
     n_states: int = 40,
     seed: int = 0,
     backend: str = "auto",

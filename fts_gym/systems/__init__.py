@@ -4,7 +4,7 @@ Each function is written once against an arithmetic back end
 (:data:`SCALAR` for Python floats, :data:`ARRAY` for NumPy batches), so the
 single and vector environments share one implementation of the physics.
 
-Dependencies: NumPy, SciPy and :mod:`fts_gym._validation` only (no gymnasium, nothing
+Dependencies: NumPy, SciPy and :mod:`fts_gym.core.validation` only (no gymnasium, nothing
 above this package).
 """
 

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from fts_gym._validation import MAGNITUDE_LIMIT
+from fts_gym.core.validation import MAGNITUDE_LIMIT
 
 
 def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +93,7 @@ class LinearZOH:
     ------
     ValueError
         If ``Ad = e^{A dt}`` or ``Bd`` has an entry that is not finite or exceeds
-        :data:`~fts_gym._validation.MAGNITUDE_LIMIT` (the plant grows too much
+        :data:`~fts_gym.core.validation.MAGNITUDE_LIMIT` (the plant grows too much
         within one period to be stepped in float64).
     """
 

@@ -36,7 +36,7 @@ part off) runs its nominal code, bit for bit.
 
 Nothing here draws random numbers: the envs draw and pass the values
 (:mod:`fts_gym.envs._perturbed`). Dependencies: NumPy, SciPy,
-:mod:`fts_gym._validation` and this package.
+:mod:`fts_gym.core.validation` and this package.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import (
+from fts_gym.core.validation import (
     MAGNITUDE_LIMIT,
     _is_real_scalar,
     boolean,
@@ -273,7 +273,7 @@ def perturbed_linear_coefficients(
     ------
     ValueError
         If the step has a non-finite entry or one above
-        :data:`~fts_gym._validation.MAGNITUDE_LIMIT`.
+        :data:`~fts_gym.core.validation.MAGNITUDE_LIMIT`.
     """
     n = A.shape[0]
     E = np.eye(n) if unmatched else B

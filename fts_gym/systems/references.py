@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import MAGNITUDE_LIMIT, bounded_array, bounded_positive
+from fts_gym.core.validation import MAGNITUDE_LIMIT, bounded_array, bounded_positive
 
 ReferenceFn = Callable[[float], "tuple[Any, Any, Any]"]
 

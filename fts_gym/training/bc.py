@@ -2,7 +2,7 @@ r"""Behaviour cloning (and DAgger) of the paper's experts into stable-baselines3
 
 :func:`behaviour_cloning` fits the policy PPO would train for the env (``MlpPolicy`` with the
 env's ``policy_kwargs`` from ``train/hyperparams/ppo.yml``, built by constructing that PPO
-model) to an expert dataset (:mod:`fts_gym.datasets`) by maximum likelihood of the expert's
+model) to an expert dataset (:mod:`fts_gym.experiments.datasets`) by maximum likelihood of the expert's
 actions, so the weights can be handed to PPO unchanged (:mod:`fts_gym.training.warm_start`).
 
 The likelihood is clip-aware
@@ -74,7 +74,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.datasets import Transitions, load_transitions, open_dataset
+from fts_gym.experiments.datasets import Transitions, load_transitions, open_dataset
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
 
@@ -172,7 +172,7 @@ class BCResult:
         A ``vecnormalize.npz`` left in ``directory`` by an earlier save is removed when this
         result has no normalization, so the directory never pairs the model with stale statistics.
         """
-        from fts_gym._io import atomic_write_bytes, atomic_write_json
+        from fts_gym.core.io import atomic_write_bytes, atomic_write_json
 
         path = Path(directory)
         path.mkdir(parents=True, exist_ok=True)
@@ -320,9 +320,9 @@ def behaviour_cloning(
     Parameters
     ----------
     dataset : minari.MinariDataset, str, path-like or Transitions
-        A dataset of :func:`fts_gym.datasets.collect_expert_dataset` (or its id or directory,
-        :func:`fts_gym.datasets.open_dataset`), or its
-        :class:`~fts_gym.datasets.Transitions` (then ``env_id`` is required).
+        A dataset of :func:`fts_gym.experiments.datasets.collect_expert_dataset` (or its id or directory,
+        :func:`fts_gym.experiments.datasets.open_dataset`), or its
+        :class:`~fts_gym.experiments.datasets.Transitions` (then ``env_id`` is required).
     env_id : str, optional
         Default: the dataset's ``env_id`` metadata.
     epochs, batch_size, learning_rate : int, int, float

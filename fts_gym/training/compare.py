@@ -27,7 +27,7 @@ references and PPO side by side, with the ratio to the physical limit),
 ``limits.csv`` (the minimum-time bracket of every episode's start,
 :mod:`fts_gym.evaluation.limits`), ``time_to_goal.png``, ``learning_curves.png``
 (with each checkpoint's deterministic success, :mod:`fts_gym.training.checkpoint_eval`),
-``time_to_limit.png`` and ``time_vs_safety.png`` (:mod:`fts_gym.figures_comparison`).
+``time_to_limit.png`` and ``time_vs_safety.png`` (:mod:`fts_gym.benchmark.figures_comparison`).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import check_writable_dir
+from fts_gym.core.io import check_writable_dir
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from fts_gym.evaluation.comparison import EXPERT_FILTER
-from fts_gym.evaluation.references import REFERENCE_POLICIES, reference_expert, reference_policies
+from fts_gym.benchmark.references import REFERENCE_POLICIES, reference_expert, reference_policies
 from fts_gym.training.algorithms import Learner
 from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
 from fts_gym.training.train import train
@@ -145,7 +145,7 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
     ``"expert"``): ``"expert"`` (the paper's gains, kind ``"expert"``),
     ``"expert_tuned"`` (``make_expert(env, gains="tuned")``) and ``"exponential"``
     (``make_expert(env, law="exponential")``: the law at alpha = 1 with its tuned gains, LQR for
-    the linear envs; :func:`~fts_gym.evaluation.references.reference_expert`) run through
+    the linear envs; :func:`~fts_gym.benchmark.references.reference_expert`) run through
     :func:`fts_gym.evaluation.evaluate` on seeds ``eval_seed + i``; ``"oracle"``
     replays each episode's own minimum-time sequence
     (:func:`fts_gym.evaluation.limits.oracle_episodes`) and keeps its brackets in

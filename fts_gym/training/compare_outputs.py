@@ -11,9 +11,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fts_gym._io import atomic_write_json, atomic_write_text, json_ready, remove_stale_tmp
+from fts_gym.core.io import atomic_write_json, atomic_write_text, json_ready, remove_stale_tmp
 from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
-from fts_gym.evaluation.reporting import (
+from fts_gym.benchmark.reporting import (
     comparison_markdown,
     comparison_summaries,
     write_comparison_csv,
@@ -119,7 +119,7 @@ def write_results(
     ]
     try:
         files += write_plots(runs, out, limits)
-        from fts_gym.figures_comparison import tradeoff_figure
+        from fts_gym.benchmark.figures_comparison import tradeoff_figure
 
         files.append(tradeoff_figure(runs, out / "time_vs_safety.png"))
     except ImportError as exc:  # matplotlib is an optional extra
@@ -139,7 +139,7 @@ def _skipped_note(skipped: Sequence[tuple[str, str]]) -> str:
     """A comparison.md section naming the default learners that have no hyperparameter entry for an env."""
     if not skipped:
         return ""
-    from fts_gym._text import short_name
+    from fts_gym.core.text import short_name
 
     by_learner: dict[str, list[str]] = {}
     for env_id, learner in skipped:

@@ -106,7 +106,7 @@ def plan_pretrained(
     ValueError
         A bad argument, an unwritable ``out``, or an env without committed policies.
     """
-    from fts_gym._io import check_writable_dir
+    from fts_gym.core.io import check_writable_dir
     from fts_gym.training.algorithms import parse_learner
     from fts_gym.training.compare import ComparePlan, _check_counts, _checked_envs
     from fts_gym.training.compare_jobs import reference_policies

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import atomic_write_bytes, atomic_write_json
-from fts_gym._text import short_name
+from fts_gym.core.io import atomic_write_bytes, atomic_write_json
+from fts_gym.core.text import short_name
 from fts_gym.policies.pretrained import FORMAT, PretrainedPolicy
 
 

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fts_gym._io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir, remove_stale_tmp
-from fts_gym._text import short_name
+from fts_gym.core.io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir, remove_stale_tmp
+from fts_gym.core.text import short_name
 from fts_gym.training.vecnorm import STATS_FILE
 
 CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")

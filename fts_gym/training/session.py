@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fts_gym._io import atomic_write_json
+from fts_gym.core.io import atomic_write_json
 from fts_gym.training.algorithms import _budget_class, algorithm
 from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
 from fts_gym.training.safe_load import load_model

@@ -20,7 +20,7 @@ uninterrupted one, bit for bit, as for plain runs. The cloned policy is saved be
 
 The dataset is a local Minari id (under ``MINARI_DATASETS_PATH``, else one of the datasets
 committed with the package, e.g. ``bc:fts_gym/ObstacleReaching/expert-v0``,
-:mod:`fts_gym.dataset_files`) or a dataset directory (:func:`fts_gym.datasets.open_dataset`). This module imports neither torch nor Minari at import.
+:mod:`fts_gym.experiments.dataset_files`) or a dataset directory (:func:`fts_gym.experiments.datasets.open_dataset`). This module imports neither torch nor Minari at import.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fts_gym.datasets import Transitions
+from fts_gym.experiments.datasets import Transitions
 
 #: Prefix of an ``init`` spec (the only kind so far).
 INIT_PREFIX = "bc:"
@@ -156,7 +156,7 @@ def parse_init(spec: Any, env_id: str, options: dict[str, Any] | None = None) ->
         import minari  # noqa: F401
     except ImportError:
         raise ValueError("init 'bc:...' needs Minari: pip install 'fts_gym[data]'") from None
-    from fts_gym.datasets import load_transitions, open_dataset
+    from fts_gym.experiments.datasets import load_transitions, open_dataset
 
     dataset = open_dataset(spec[len(INIT_PREFIX) :])
     recorded = dataset.storage.metadata.get("env_id")

@@ -18,9 +18,9 @@ For each env and training seed, :func:`run_study` measures four learners:
     starts from (``bc/``) is its step 0.
 
 The learners are trained on the committed datasets (``datasets``, default
-:data:`fts_gym.dataset_files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
+:data:`fts_gym.experiments.dataset_files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
 also re-collects each one into ``out/datasets`` from its own metadata (episode seeds, gains,
-noise, compact form; :func:`fts_gym.datasets.collect_expert_dataset`): that checks the
+noise, compact form; :func:`fts_gym.experiments.datasets.collect_expert_dataset`): that checks the
 committed file is what its recorded collection produces (observations, labels, actions and
 rewards equal, else ``ValueError``) and measures the collection's wall time, which counts in
 the wall time to 90%.
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.dataset_files import COMMITTED_ROOT
+from fts_gym.experiments.dataset_files import COMMITTED_ROOT
 from fts_gym.evaluation.environments import EVAL_SEED
 
 #: Success rate that counts as "learned".
@@ -163,7 +163,7 @@ def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, t
     ValueError
         A dataset is missing, or differs from the collection its metadata records (module docstring).
     """
-    from fts_gym.datasets import (
+    from fts_gym.experiments.datasets import (
         GAIN_SOURCES,
         collect_expert_dataset,
         dataset_id_for,
@@ -256,7 +256,7 @@ def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
     ValueError
         No such finished run, or more than one.
     """
-    from fts_gym._text import short_name
+    from fts_gym.core.text import short_name
     from fts_gym.training.rundir import final_model
 
     found = [

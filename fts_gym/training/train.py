@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._io import check_writable_dir
+from fts_gym.core.io import check_writable_dir
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, check_filter_env
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
 from fts_gym.training.rundir import (

@@ -57,7 +57,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 
-from fts_gym.datasets import Transitions, discounted_returns, load_transitions
+from fts_gym.experiments.datasets import Transitions, discounted_returns, load_transitions
 from fts_gym.training.bc import BCResult, policy_log_likelihood
 from fts_gym.training.hyperparams import interpret, raw_hyperparams
 from fts_gym.training.teacher_init import WarmStartSettings

@@ -77,8 +77,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorActionWrapper, VectorEnv
 
-from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
-from fts_gym.envs.vector import ObstacleReachingVectorEnv
+from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv, ObstacleReachingVectorEnv
 
 #: Default backoff (metres) added to ``d_c`` in the half-space, against float64 rounding of the env's step.
 DEFAULT_MARGIN = 1e-9

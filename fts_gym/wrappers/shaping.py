@@ -44,7 +44,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from fts_gym._validation import bounded_nonnegative
+from fts_gym.core.validation import bounded_nonnegative
 from fts_gym.envs.base import FiniteTimeEnv
 
 

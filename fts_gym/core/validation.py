@@ -1,0 +1,258 @@
+"""Argument validation: the one set of checks used by systems, envs (single and vector) and controllers.
+
+Every check raises ``ValueError`` naming the owner (the class or function
+checking) and the parameter, and quoting the offending value. Numbers are
+real numbers only: bools, numeric strings and complex values are refused, not
+converted. Magnitudes are bounded (:data:`MAGNITUDE_LIMIT`) so that the envs
+never overflow from finite input. This module imports only NumPy.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+#: Characters of a value quoted in an error message before it is cut short.
+QUOTE_LIMIT = 200
+
+
+def quoted(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)``, cut to ``limit`` characters with the total length said, for error messages.
+
+    A huge input (a 15 MB list) must not become a 15 MB error line.
+    """
+    try:
+        text = repr(value)
+    except Exception:  # a broken __repr__ must not hide the error being reported
+        text = f"<{type(value).__name__} object>"
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
+def positive_float(owner: str, name: str, value: Any) -> float:
+    """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it.
+
+    Only real numbers are numbers here: a bool, a string (``"0.05"``) or a
+    complex number is refused, not converted.
+    """
+    if not _is_real_scalar(value):
+        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """Return ``value`` as a float64 array of ``shape`` with finite entries, or raise ``ValueError``.
+
+    Integers and floats only: bools (also inside lists), strings, complex
+    numbers and ragged or object input are refused, not converted.
+    """
+    if _holds_bool_or_text(value):
+        kind = (
+            "a number or an array of numbers"
+            if isinstance(value, (bool, np.bool_))
+            else "an array of numbers"
+        )
+        raise ValueError(f"{owner}: {name} must be {kind}, got {value!r}")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}")
+    arr = np.array(raw, dtype=np.float64)
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+    return arr
+
+
+def _is_real_scalar(value: Any) -> bool:
+    """Whether ``value`` is one int or float (a NumPy scalar or 0-d array too), not a bool, string or complex."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return True
+    return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+
+
+def _holds_bool_or_text(value: Any) -> bool:
+    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return True
+    return isinstance(value, (list, tuple)) and any(_holds_bool_or_text(v) for v in value)
+
+
+def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
+    """Broadcast ``action_scale`` (a scalar or one value per action component) to shape ``(m,)``."""
+    arr = finite_array(owner, "action_scale", value)
+    if arr.ndim == 0:
+        arr = np.full(action_dim, float(arr))
+    if arr.shape != (action_dim,):
+        raise ValueError(
+            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {value!r}"
+        )
+    if np.any(arr <= 0.0):
+        raise ValueError(f"{owner}: action_scale entries must be > 0, got {value!r}")
+    _check_magnitude(owner, "action_scale", arr, value, MAGNITUDE_LIMIT)
+    return arr
+
+
+def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
+    """Return ``value`` as an int >= ``minimum``, or raise ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+# ---------------------------------------------------------------------- magnitudes, integers, flags, actions
+#: The largest magnitude accepted for a user-given state, position, scale, period or tolerance.
+#: Sums and products of a few such numbers, and squared norms of vectors of them, stay far inside
+#: the float64 range (about 1.8e308), so the envs never compute an overflow from finite input;
+#: an open loop that grows past :data:`DIVERGENCE_LIMIT` ends its episode first.
+MAGNITUDE_LIMIT = 1e30
+#: An episode whose error norm passes this ends (truncated, ``info["diverged"] = True``): one more
+#: step from there with inputs bounded by :data:`MAGNITUDE_LIMIT` still gives finite values.
+DIVERGENCE_LIMIT = 1e60
+
+
+def _check_magnitude(owner: str, name: str, arr: np.ndarray, value: Any, limit: float) -> None:
+    if arr.size and float(np.max(np.abs(arr))) > limit:
+        raise ValueError(f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {value!r}")
+
+
+def bounded_array(
+    owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None, limit: float = MAGNITUDE_LIMIT
+) -> np.ndarray:
+    """:func:`finite_array` whose entries are at most ``limit`` in magnitude (default :data:`MAGNITUDE_LIMIT`)."""
+    arr = finite_array(owner, name, value, shape)
+    _check_magnitude(owner, name, arr, value, limit)
+    return arr
+
+
+def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
+    """:func:`positive_float` that is at most ``limit`` (default :data:`MAGNITUDE_LIMIT`)."""
+    v = positive_float(owner, name, value)
+    if v > limit:
+        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {value!r}")
+    return v
+
+
+def bounded_nonnegative(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
+    """A real number in ``[0, limit]`` (no bool, no string), or raise ``ValueError`` quoting it."""
+    if not _is_real_scalar(value) or not 0.0 <= float(value) <= limit:
+        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {value!r}")
+    return float(value)
+
+
+def optional_integer(owner: str, name: str, value: Any, minimum: int) -> int | None:
+    """``None``, or :func:`dimension` (an int >= ``minimum``, not a bool)."""
+    return None if value is None else dimension(owner, name, value, minimum)
+
+
+def boolean(owner: str, name: str, value: Any) -> bool:
+    """A Python or NumPy bool (not a number, not a string), or raise ``ValueError`` quoting it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{owner}: {name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def real_values(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as float64 of exactly ``shape``: real numbers only, no reshaping, no complex cast.
+
+    For actions, whose shape is part of the contract: ``(1, 2)`` is not an
+    action of shape ``(2,)``. Non-finite entries are left to the caller.
+
+    Raises
+    ------
+    ValueError
+        For bools, strings, complex numbers or objects, and for any other shape.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {value!r}") from None
+    if raw.dtype.kind not in "iuf" or _holds_bool_or_text(value):
+        raise ValueError(f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {value!r}")
+    if raw.shape != shape:
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {value!r}")
+    return raw.astype(np.float64, copy=False)
+
+
+def is_real_array_like(value: Any) -> bool:
+    """Whether ``value`` is a number or a (nested) sequence/array of ints and floats only.
+
+    Bools (also inside lists), strings, complex numbers and objects are not:
+    NumPy would convert them to float silently.
+    """
+    if _holds_bool_or_text(value):
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):  # ragged input
+        return False
+
+
+def vector_seeds(owner: str, seed: Any, num_envs: int) -> list[int | None] | None:
+    """The per-sub-env seeds of a vector env's ``reset(seed=...)``.
+
+    ``seed`` is ``None``, an int >= 0 (sub-env ``i`` gets ``seed + i``, as
+    :class:`gymnasium.vector.SyncVectorEnv`) or a list of ``num_envs`` ints >= 0
+    or ``None``; bools and strings are refused.
+    """
+    message = f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {seed!r}"
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
+        return [int(seed) + i for i in range(num_envs)]
+    if isinstance(seed, (list, tuple)) and len(seed) == num_envs:
+        if all(
+            s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, (bool, np.bool_)) and s >= 0)
+            for s in seed
+        ):
+            return [None if s is None else int(s) for s in seed]
+    raise ValueError(message)
+
+
+def reset_options(owner: str, options: Any) -> Any:
+    """Return the ``initial_state`` option (or None); reject unknown option keys."""
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ValueError(f"{owner}: reset options must be a dict, got {options!r}")
+    unknown = set(options) - {"initial_state"}
+    if unknown:
+        raise ValueError(
+            f"{owner}: unknown reset option(s) {sorted(unknown)}; the only option is 'initial_state'"
+        )
+    return options.get("initial_state")
+
+
+# ---------------------------------------------------------------------- names the controllers use
+def real_float(owner: str, name: str, value: Any) -> float:
+    """Return ``value`` as a finite float; refuse bools, strings, complex numbers and arrays of more than one entry.
+
+    Raises
+    ------
+    ValueError
+        Quoting ``value`` and naming ``name``.
+    """
+    if not _is_real_scalar(value):
+        raise ValueError(f"{owner}: {name} must be a real number (not a bool or a string), got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+    return v
+
+
+#: A finite float > 0 (the same check the envs use).
+positive_real = positive_float
+#: A float64 array of finite real numbers, optionally of a given shape (the same check the envs use).
+real_array = finite_array

@@ -1,0 +1,1 @@
+"""Studies built on the benchmark: robustness sweeps, expert datasets and demonstrations."""

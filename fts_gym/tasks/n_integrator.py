@@ -1,0 +1,81 @@
+r"""The NIntegrator task: a chain of integrators in canonical form (Theorem ``LT FTS``).
+
+Expert gains (``n = 4``) ``k = 2, alpha = 0.95``: time to goal <= 6.6 s for all of 1000 starts,
+then the error stays at ~1e-10 (checked to 120 s). Exact settling time 13.3-14.2 s, 0.846-0.856
+of the corrected bound (from the origin 13.87 s against 16.31 s): with ``alpha = 0.95`` going
+from error 0.05 to 0 takes about 8 s, which is why the time to goal (about 0.39 of the bound)
+says little about the bound. The input bound of 20 makes larger gains unstable (``k = 3``
+diverges from saturation) and ``alpha`` near ``(n-1)/n`` excites the singular derivatives so
+that the sampled loop leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end
+outside the tolerance, limit cycle up to 0.6). For long chains the default ``alpha`` is at
+least ``1 - 1/(2n)``, to stay inside Theorem ``LT FTS``'s ``((n-1)/n, 1)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from fts_gym.controllers.canonical import CanonicalFormExpert
+from fts_gym.controllers.gain_space import GainRange, alpha_range, lqr_weight_ranges, positive_range
+from fts_gym.controllers.lqr import LQRExpert
+from fts_gym.core.data import data_path
+from fts_gym.envs.linear import NIntegratorEnv, NIntegratorVectorEnv
+from fts_gym.envs.registry import ExpertLaw, TaskRecord
+from fts_gym.optimal.common import MinimumTime
+from fts_gym.optimal.linear import linear_bracket
+from fts_gym.systems import canonical_form
+
+PAPER_GAINS = {"k": 2.0, "alpha": 0.95}
+#: The LQR baseline's weights (``None``: identities) and its discretization.
+LQR_GAINS = {"Q": None, "R": None, "discrete": True}
+
+
+def paper_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> CanonicalFormExpert:
+    """Theorem ``LT FTS``'s law for the env's chain, its target and input bounds."""
+    scale = np.array(env.action_scale, dtype=np.float64)
+    if "alpha" not in overrides:  # keep the default inside ((n-1)/n, 1) for long chains
+        gains = {**gains, "alpha": max(gains["alpha"], 1.0 - 0.5 / env.state_dim)}
+    return CanonicalFormExpert(env.a, env.target, action_scale=scale, **gains)
+
+
+def lqr_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> LQRExpert:
+    """The discrete-time LQR of the canonical-form plant, on the error to the target."""
+    scale = np.array(env.action_scale, dtype=np.float64)
+    A, B = canonical_form(env.a)
+    return LQRExpert(A, B, env.dt, env.target, "error", gains["Q"], gains["R"], gains["discrete"], scale)
+
+
+def search_space(env: Any) -> tuple[GainRange, ...]:
+    """The decade around each chain gain ``k_i``; ``alpha`` in ``((n-1)/n, 1)``."""
+    n = env.state_dim
+    return (*(positive_range("k", PAPER_GAINS["k"], (i,)) for i in range(n)), alpha_range((n - 1) / n))
+
+
+def minimum_time(env: Any, x0: np.ndarray, horizon_steps: int, **options: Any) -> MinimumTime:
+    """LP bisection on the step count: exact."""
+    return linear_bracket(env, x0, horizon_steps, **options)
+
+
+TASK = TaskRecord(
+    id="fts_gym/NIntegrator-v0",
+    env_class=NIntegratorEnv,
+    vector_env_class=NIntegratorVectorEnv,
+    max_episode_steps=300,
+    experts={
+        "finite_time": ExpertLaw(paper_expert, PAPER_GAINS, search_space),
+        "exponential": ExpertLaw(lqr_expert, LQR_GAINS, lambda env: lqr_weight_ranges(env.state_dim)),
+    },
+    minimum_time=minimum_time,
+    hyperparams=data_path("hyperparams", "NIntegrator-v0.yml"),
+    robustness_sweep={
+        "matched_constant": (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0),
+        "noise": (0.0, 0.001, 0.003, 0.01, 0.03),
+        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
+    },
+    color="tab:green",
+    description="chain of n integrators in canonical form (Theorem LT FTS)",
+)
