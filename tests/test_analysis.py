@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fts_gym.analysis import necessary_condition, settling_time, sufficient_condition
+from fts_gym.analysis import necessary_condition, settling_time_function, sufficient_condition
 
 
 def power_field(k: float, alpha: float):
@@ -37,18 +37,18 @@ def test_power_field_satisfies_both_conditions_with_exact_settling_time(k: float
     assert nsc.alpha == pytest.approx(alpha, abs=2e-6) and nsc.alpha >= alpha
     assert nsc.k == pytest.approx(k, rel=1e-5) and nsc.k <= k
     for p in (2.5, 1.0, 1e-3, -0.7, -40.0):
-        r = settling_time(h, p)
+        r = settling_time_function(h, p)
         assert r.converged
         assert r.T == pytest.approx(abs(p) ** (1 - alpha) / (k * (1 - alpha)), rel=1e-9)
         assert r.tail_rate == pytest.approx(1 - alpha, rel=1e-6)
-    assert settling_time(h, 0.0).T == 0.0
+    assert settling_time_function(h, 0.0).T == 0.0
 
 
 def test_scalar_only_callables_are_accepted() -> None:
     h = lambda x: -math.copysign(abs(x) ** 0.5, x)  # noqa: E731  (math: raises on arrays)
     assert necessary_condition(h).holds
     assert sufficient_condition(h).found
-    assert settling_time(h, 4.0).T == pytest.approx(4.0, rel=1e-9)
+    assert settling_time_function(h, 4.0).T == pytest.approx(4.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("x0", [1.5, 2.0, 10.0])
@@ -65,7 +65,7 @@ def test_paper_counterexample_satisfies_nc_but_is_not_finite_time(x0: float) -> 
     assert np.all(np.diff(nc.quotients_left) < 0)
     nsc = sufficient_condition(h)
     assert not nsc.found and nsc.k is None and nsc.alpha is None
-    r = settling_time(h, 1.0)
+    r = settling_time_function(h, 1.0)
     assert not r.converged and r.T == math.inf
     # the partial integral (L = ln(1/|y|) from 0 to ln(1e300)) is the closed form
     # int dL / (2 sqrt(ln x0 + L)) = sqrt(c + L_end) - sqrt(c)
@@ -83,7 +83,7 @@ def test_lipschitz_fields_fail_nc_and_nsc_and_diverge() -> None:
     ):
         assert not necessary_condition(h).holds
         assert not sufficient_condition(h).found
-        r = settling_time(h, 0.5)
+        r = settling_time_function(h, 0.5)
         assert not r.converged and r.T == math.inf
 
 
@@ -93,13 +93,13 @@ def test_one_sided_and_non_stable_fields() -> None:
     nc = necessary_condition(h)
     assert nc.holds_right and not nc.holds_left and not nc.holds
     assert not sufficient_condition(h).found
-    assert settling_time(h, 1.0).T == pytest.approx(2.0, rel=1e-9)
-    assert settling_time(h, -1.0).T == math.inf
+    assert settling_time_function(h, 1.0).T == pytest.approx(2.0, rel=1e-9)
+    assert settling_time_function(h, -1.0).T == math.inf
     # x h(x) > 0 somewhere: not even stable
     unstable = lambda x: np.where(np.asarray(x) > 0.5, 1.0, -np.sign(x) * np.abs(x) ** 0.5)  # noqa: E731
     nsc = sufficient_condition(unstable)
     assert not nsc.found and "x h(x) < 0 fails" in nsc.reason
-    assert settling_time(unstable, 0.9).T == math.inf
+    assert settling_time_function(unstable, 0.9).T == math.inf
 
 
 def test_log_corrected_power_is_finite_time_and_nsc_needs_a_larger_exponent() -> None:
@@ -117,7 +117,7 @@ def test_log_corrected_power_is_finite_time_and_nsc_needs_a_larger_exponent() ->
     assert nsc.k >= 0.999 * math.exp(d * L_star) / (L_star + math.log(2.0))  # and is not needlessly small
     x = np.geomspace(1.0, 1e-300, 20001)
     assert np.all(-h(x) >= nsc.k * x**nsc.alpha * (1 - 1e-12))
-    r = settling_time(h, 1.0)
+    r = settling_time_function(h, 1.0)
     # T = int_0^1 ln(2/y) y^-0.6 dy = (ln 2 / 0.4 + 1 / 0.4^2)
     assert r.converged and r.T == pytest.approx(math.log(2) / 0.4 + 1 / 0.16, rel=1e-8)
 
@@ -129,7 +129,7 @@ def test_argument_validation() -> None:
     with pytest.raises(ValueError, match="decades"):
         sufficient_condition(h, decades=0)
     with pytest.raises(ValueError, match="finite"):
-        settling_time(h, math.inf)
+        settling_time_function(h, math.inf)
 
 
 # ---------------------------------------------------------------- issue 12: the four counterexamples
@@ -147,7 +147,7 @@ def log_field(power: float, x0: float = 1.0):
 @pytest.mark.parametrize("p", [0.5, 0.1, -0.5])
 def test_log_squared_field_is_finite_time_with_exact_settling_time(p: float) -> None:
     """(1) h = -y ln^2(1/|y|): T = int_0^p dy / (y ln^2(1/y)) = 1/ln(1/p) (1.443 at 0.5, 0.434 at 0.1)."""
-    r = settling_time(log_field(2.0), p)
+    r = settling_time_function(log_field(2.0), p)
     assert r.converged
     assert r.T == pytest.approx(1.0 / math.log(1.0 / abs(p)), rel=1e-10)
     assert r.tail_power == pytest.approx(2.0, rel=1e-9)
@@ -157,12 +157,12 @@ def test_log_squared_field_is_finite_time_with_exact_settling_time(p: float) -> 
 
 def test_log_power_1_5_field_is_finite_time_with_exact_settling_time() -> None:
     """(1) h = -y ln^1.5(1/|y|): T = int_0^p dy / (y ln^1.5(1/y)) = 2 / sqrt(ln(1/p)) = 2.40224 at p = 0.5."""
-    r = settling_time(log_field(1.5), 0.5)
+    r = settling_time_function(log_field(1.5), 0.5)
     assert r.converged
     assert r.T == pytest.approx(2.0 / math.sqrt(math.log(2.0)), rel=1e-10)
     assert r.T == pytest.approx(2.402, abs=5e-4)
     # a shifted logarithm is not of the model family: exact to the quadrature, extrapolated tail approximate
-    shifted = settling_time(log_field(2.0, x0=2.0), 0.5)
+    shifted = settling_time_function(log_field(2.0, x0=2.0), 0.5)
     assert shifted.converged and shifted.T == pytest.approx(1.0 / math.log(4.0), rel=1e-4)
     # both are slower than every power law: Theorem NC holds, Theorem NSC finds no certificate
     for power in (1.5, 2.0):
@@ -187,7 +187,7 @@ def test_oscillating_field_settling_time_and_necessary_condition() -> None:
     )
     assert ref == pytest.approx(1.38574, abs=5e-6)
     for p in (1.0, -1.0):
-        r = settling_time(oscillating, p)
+        r = settling_time_function(oscillating, p)
         assert r.converged and r.T == pytest.approx(ref, rel=1e-9)
     nc = necessary_condition(oscillating)
     assert not np.all(np.diff(nc.quotients_right) < 0)  # the quotient is not monotone ...
@@ -213,7 +213,7 @@ def test_oscillating_field_gets_a_true_sufficient_certificate() -> None:
 @pytest.mark.parametrize("p", [2e8, 1e12, -3.3e200, 1.7e308])
 def test_settling_time_for_large_initial_conditions(p: float) -> None:
     """(4) The old code overflowed for |p| above about 1.8e8; T = 2 sqrt(|p|) for h = -sign(x)|x|^0.5."""
-    r = settling_time(power_field(1.0, 0.5), p)
+    r = settling_time_function(power_field(1.0, 0.5), p)
     assert r.converged and r.T == pytest.approx(2.0 * math.sqrt(abs(p)), rel=1e-12)
 
 
@@ -262,4 +262,4 @@ def test_heading_error_of_the_tracking_expert_satisfies_both_scalar_conditions()
     assert nc.holds and nc.slope_left == pytest.approx(-k_w * nc.probes[-1] ** (alpha - 1), rel=1e-12)
     nsc = sufficient_condition(h)
     assert nsc.found and nsc.alpha == pytest.approx(alpha, abs=2e-6) and nsc.k == pytest.approx(k_w, rel=1e-5)
-    assert settling_time(h, th0).T == pytest.approx(T, rel=1e-10)
+    assert settling_time_function(h, th0).T == pytest.approx(T, rel=1e-10)

@@ -178,7 +178,7 @@ def test_figures_command_writes_every_png(capsys, tmp_path) -> None:
 
 
 def test_progress_bar_only_on_a_terminal_or_for_long_runs() -> None:
-    assert cli._progress_bar(100) is None  # pytest's stderr is not a terminal
-    bar = cli._progress_bar(5000)
+    assert cli.progress_bar(100) is None  # pytest's stderr is not a terminal
+    bar = cli.progress_bar(5000)
     assert bar is not None and bar.total == 5000
     bar.close()

@@ -170,11 +170,11 @@ def test_pretrained_job_reports_the_exported_checkpoint(tmp_path: Path) -> None:
 
 def test_compare_command_records_a_non_default_checkpoint_selection() -> None:
     from fts_gym.cli import build_parser
-    from fts_gym.cli.learn import _compare_command
+    from fts_gym.cli.learn import compare_command
 
     parser = build_parser()
-    assert "--checkpoint" not in _compare_command(parser.parse_args(["compare"]))
-    assert _compare_command(parser.parse_args(["compare", "--checkpoint", "final"])).endswith(
+    assert "--checkpoint" not in compare_command(parser.parse_args(["compare"]))
+    assert compare_command(parser.parse_args(["compare", "--checkpoint", "final"])).endswith(
         "--checkpoint final"
     )
     with pytest.raises(SystemExit):

@@ -1,4 +1,4 @@
-"""Expert datasets in Minari's format (fts_gym.experiments.datasets)."""
+"""Expert datasets in Minari's format (fts_gym.datasets.collection)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.experiments.datasets import (
+from fts_gym.datasets.collection import (
     LABEL_KEY,
     _json_value,
     collect_expert_dataset,
@@ -174,7 +174,7 @@ def test_cli_collect_bad_arguments_exit_2(tmp_path, capsys, extra, message):
 
 
 def test_open_dataset_by_id_or_directory(tmp_path):
-    from fts_gym.experiments.datasets import open_dataset
+    from fts_gym.datasets.collection import open_dataset
 
     collect_expert_dataset("fts_gym/LinearSystem-v0", 2, root=tmp_path)
     by_id = open_dataset("fts_gym/LinearSystem/expert-v0", root=tmp_path)
@@ -212,8 +212,8 @@ def test_compact_dataset_keeps_the_data_and_only_the_label(tmp_path):
 
 def test_committed_datasets_are_found_by_id_and_replay(tmp_path, monkeypatch):
     """Every env's committed dataset opens by its id with an empty MINARI_DATASETS_PATH, and replays exactly."""
-    from fts_gym.experiments.dataset_files import COMMITTED_ROOT
-    from fts_gym.experiments.datasets import open_dataset
+    from fts_gym.datasets.files import COMMITTED_ROOT
+    from fts_gym.datasets.collection import open_dataset
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     for env_id in fts_gym.ENV_IDS:

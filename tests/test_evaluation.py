@@ -10,20 +10,8 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.evaluation import (
-    CSV_COLUMNS,
-    METRICS,
-    CallablePolicy,
-    as_predictor,
-    bootstrap_ci,
-    evaluate,
-    format_table,
-    read_episodes_csv,
-    settling_time,
-    summarize,
-    write_episodes_csv,
-    write_summary_json,
-)
+from fts_gym.evaluation import CSV_COLUMNS, METRICS, CallablePolicy, as_predictor, bootstrap_ci, evaluate, time_to_goal, summarize
+from fts_gym.benchmark.reporting import format_table, read_episodes_csv, write_episodes_csv, write_summary_json
 
 LINEAR = "fts_gym/LinearSystem-v0"
 OBSTACLE = "fts_gym/ObstacleReaching-v0"
@@ -45,16 +33,16 @@ def ftc_closed_form_time(r0: float, tol: float, lam: float, alpha: float) -> flo
 # ---------------------------------------------------------------------- settling time
 def test_settling_time_definition() -> None:
     t = [0.0, 1.0, 2.0, 3.0, 4.0]
-    assert settling_time(t, [0.01, 0.01, 0.01, 0.01, 0.01], 0.05) == 0.0  # t=0 counts
-    assert settling_time(t, [1.0, 0.5, 0.04, 0.03, 0.02], 0.05) == 2.0
+    assert time_to_goal(t, [0.01, 0.01, 0.01, 0.01, 0.01], 0.05) == 0.0  # t=0 counts
+    assert time_to_goal(t, [1.0, 0.5, 0.04, 0.03, 0.02], 0.05) == 2.0
     assert (
-        settling_time(t, [1.0, 0.04, 0.2, 0.03, 0.05], 0.05) == 3.0
+        time_to_goal(t, [1.0, 0.04, 0.2, 0.03, 0.05], 0.05) == 3.0
     )  # left and came back: the last entry counts
-    assert math.isnan(settling_time(t, [1.0, 0.01, 0.01, 0.01, 0.06], 0.05))  # leaves at the end
-    assert math.isnan(settling_time(t, [1.0, 0.01, 0.01, 0.01, math.nan], 0.05))
-    assert math.isnan(settling_time(t, [1.0] * 5, 0.05))
+    assert math.isnan(time_to_goal(t, [1.0, 0.01, 0.01, 0.01, 0.06], 0.05))  # leaves at the end
+    assert math.isnan(time_to_goal(t, [1.0, 0.01, 0.01, 0.01, math.nan], 0.05))
+    assert math.isnan(time_to_goal(t, [1.0] * 5, 0.05))
     with pytest.raises(ValueError, match="same nonzero length"):
-        settling_time([0.0, 1.0], [0.1], 0.05)
+        time_to_goal([0.0, 1.0], [0.1], 0.05)
 
 
 # ---------------------------------------------------------------------- pairing
@@ -184,7 +172,7 @@ def test_trajectory_shapes_and_consistency() -> None:
     assert tr.t[0] == 0.0 and tr.t[-1] == pytest.approx(ep.duration)
     np.testing.assert_allclose(tr.error, np.linalg.norm(tr.state, axis=1))
     assert ep.episode_return == pytest.approx(tr.reward.sum())
-    assert ep.time_to_goal == settling_time(tr.t, tr.error, 0.05)
+    assert ep.time_to_goal == time_to_goal(tr.t, tr.error, 0.05)
 
 
 def test_closed_form_settling_time_with_a_callable_controller() -> None:

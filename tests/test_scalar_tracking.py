@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import fts_gym
-from fts_gym.analysis import settling_time
+from fts_gym.analysis import settling_time_function
 from fts_gym.controllers import GainError, ScalarTrackingExpert
 from fts_gym.systems import zoh_discretize
 from fts_gym.systems.scalar import ScalarZOH
@@ -66,7 +66,7 @@ def test_continuous_closed_loop_error_follows_the_lemma_and_settles_at_the_bound
     assert T == pytest.approx(abs(e0) ** (1 - alpha) / (k * (1 - alpha)), rel=1e-14)
     # the same number from Haimo's integral of the error field (fts_gym.analysis), independently
     field = lambda e: -k * np.sign(e) * np.abs(e) ** alpha  # noqa: E731
-    assert settling_time(field, e0).T == pytest.approx(T, rel=1e-10)
+    assert settling_time_function(field, e0).T == pytest.approx(T, rel=1e-10)
 
     a, b = env.unwrapped.a, env.unwrapped.b
 

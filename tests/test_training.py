@@ -20,7 +20,8 @@ pytest.importorskip("stable_baselines3")
 import fts_gym
 from fts_gym import _io, cli
 from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
-from fts_gym.training.jobs import LocalProcessRunner, SerialRunner, make_runner
+from fts_gym.training.jobs import LocalProcessRunner, SerialRunner
+from fts_gym.training.backends import make_runner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor
 from fts_gym.training.train import list_checkpoints, newest_checkpoint, run_dir_for, train
 from fts_gym.training.vecnorm import VecNormalizeStats

@@ -305,11 +305,11 @@ def test_committed_entries_build_their_models(algo: str) -> None:
 
 def test_the_evaluation_env_of_filtered_learners_removes_every_violation() -> None:
     from fts_gym.evaluation import evaluate
-    from fts_gym.training.compare_jobs import _evaluation_env
+    from fts_gym.training.checkpoint_eval import evaluation_env
 
     results = {}
     for filtered in (False, True):
-        env = _evaluation_env(OBSTACLE, filtered)
+        env = evaluation_env(OBSTACLE, filtered)
         base = env.unwrapped
 
         def ram(obs: np.ndarray) -> np.ndarray:  # full input straight at the obstacle's centre

@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("minari")
 th = pytest.importorskip("torch")
 
-from fts_gym.experiments.datasets import collect_expert_dataset, load_transitions  # noqa: E402
+from fts_gym.datasets.collection import collect_expert_dataset, load_transitions  # noqa: E402
 from fts_gym.training.bc import (  # noqa: E402
     BCResult,
     behaviour_cloning,
@@ -44,7 +44,7 @@ def linear_bc(linear_dataset):
 
 def test_import_training_and_bc_do_not_import_torch():
     code = (
-        "import sys, fts_gym.training, fts_gym.training.bc, fts_gym.experiments.datasets; "
+        "import sys, fts_gym.training, fts_gym.training.bc, fts_gym.datasets.collection; "
         "print('torch' in sys.modules, 'stable_baselines3' in sys.modules, 'minari' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -313,8 +313,8 @@ def test_warm_start_defaults_are_those_of_train_init():
 )
 def test_bc_on_the_committed_dataset_reaches_90_percent(env_id):
     """The committed dataset (fts_gym/data/datasets), default BC settings: >= 90% of 20 evaluation episodes."""
-    from fts_gym.experiments.dataset_files import COMMITTED_ROOT
-    from fts_gym.experiments.datasets import dataset_id_for
+    from fts_gym.datasets.files import COMMITTED_ROOT
+    from fts_gym.datasets.collection import dataset_id_for
 
     result = behaviour_cloning(COMMITTED_ROOT / dataset_id_for(env_id), seed=1)
     assert result.env_id == env_id and len(result.history) == 100  # the default epochs

@@ -111,7 +111,7 @@ def test_study_checks_each_dataset_against_its_recollection(tmp_path: Path) -> N
     """The study re-collects a dataset from its metadata: equal data passes, an edited file is refused."""
     import h5py
 
-    from fts_gym.experiments.datasets import collect_expert_dataset
+    from fts_gym.datasets.collection import collect_expert_dataset
     from fts_gym.training.teachers import StudyPlan, collect_datasets
 
     root = tmp_path / "datasets"

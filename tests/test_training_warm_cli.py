@@ -15,7 +15,7 @@ pytest.importorskip("minari")
 pytest.importorskip("stable_baselines3")
 
 from fts_gym import cli  # noqa: E402
-from fts_gym.experiments.datasets import collect_expert_dataset, load_transitions  # noqa: E402
+from fts_gym.datasets.collection import collect_expert_dataset, load_transitions  # noqa: E402
 from fts_gym.training.rundir import list_checkpoints, run_dir_for  # noqa: E402
 from fts_gym.training.train import train  # noqa: E402
 

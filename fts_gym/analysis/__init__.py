@@ -11,7 +11,7 @@ from fts_gym.analysis.conditions import (
     necessary_condition,
     sufficient_condition,
 )
-from fts_gym.analysis.settling_time import SettlingTimeResult, settling_time
+from fts_gym.analysis.settling_time import SettlingTimeResult, settling_time_function
 
 __all__ = [
     "NecessaryConditionResult",
@@ -19,5 +19,5 @@ __all__ = [
     "SettlingTimeResult",
     "necessary_condition",
     "sufficient_condition",
-    "settling_time",
+    "settling_time_function",
 ]

@@ -4,7 +4,7 @@ r"""Numerical checks of the paper's scalar finite-time results for :math:`\dot x
   :math:`\partial h/\partial x|_0 = -\infty`, checked from both sides.
 * :func:`sufficient_condition` - Theorem ``NSC`` (label ``nec suf cond``): find
   :math:`k > 0`, :math:`0 < \alpha < 1` with :math:`\mathrm{sign}(x)h(x) \le -k|x|^\alpha` on a domain.
-* :func:`settling_time` - Haimo's settling-time function :math:`T(p) = \int_p^0 dy/h(y)`,
+* :func:`settling_time_function` - Haimo's settling-time function :math:`T(p) = \int_p^0 dy/h(y)`,
   finite for every ``p`` exactly when the origin is finite-time stable (with :math:`x h(x) < 0`).
 
 All three work in the log coordinate :math:`L = \ln(1/|x|)` and probe ``h`` over many
@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fts_gym.analysis.fields import ScalarField, evaluate_field, probe_points
-from fts_gym.analysis.settling_time import SettlingTimeResult, settling_time
 
 
 # ---------------------------------------------------------------------- Theorem NC
@@ -327,4 +326,3 @@ def sufficient_condition(
     alpha = max(exponent, 0.0) + exponent_tol
     k = _certificate_k(h, L, sides, log_m, alpha)
     return SufficientConditionResult(True, k, alpha, domain, "", windows, limit)
-

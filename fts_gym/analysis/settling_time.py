@@ -14,7 +14,7 @@ from fts_gym.analysis.fields import ScalarField, evaluate_field
 # ---------------------------------------------------------------------- Haimo's T(p)
 @dataclass(frozen=True)
 class SettlingTimeResult:
-    r"""Outcome of :func:`settling_time`.
+    r"""Outcome of :func:`settling_time_function`.
 
     Attributes
     ----------
@@ -101,7 +101,7 @@ class _NotReached(Exception):
         self.y, self.hy = y, hy
 
 
-def settling_time(
+def settling_time_function(
     h: ScalarField,
     p: float,
     y_min: float = 1e-300,
@@ -157,15 +157,17 @@ def settling_time(
 
     p = float(p)
     if not math.isfinite(p):
-        raise ValueError(f"settling_time: p must be finite, got {p!r}")
+        raise ValueError(f"settling_time_function: p must be finite, got {p!r}")
     if not (math.isfinite(y_min) and 0.0 < y_min < 1e-20):
-        raise ValueError(f"settling_time: y_min must be a finite number in (0, 1e-20), got {y_min!r}")
+        raise ValueError(
+            f"settling_time_function: y_min must be a finite number in (0, 1e-20), got {y_min!r}"
+        )
     if p == 0.0:
         return SettlingTimeResult(p, 0.0, True, 0.0, 0.0, math.inf)
     sign, L0, L_end = math.copysign(1.0, p), -math.log(abs(p)), -math.log(y_min)
     if L_end - L0 < 40.0:
         raise ValueError(
-            f"settling_time: |p| = {abs(p)!r} is too close to y_min = {y_min!r} to judge the tail"
+            f"settling_time_function: |p| = {abs(p)!r} is too close to y_min = {y_min!r} to judge the tail"
         )
 
     def g(ell: np.ndarray) -> np.ndarray:

@@ -29,7 +29,8 @@ from fts_gym.evaluation.comparison import (
     paired_time_ratio,
     reference_runs,
 )
-from fts_gym.evaluation.statistics import INTERVALS, summarize
+from fts_gym.evaluation.limits import bracket_sentence, limit_ratio_summary
+from fts_gym.evaluation.statistics import INTERVALS, bootstrap_ci, summarize
 
 __all__ = ["REFERENCE_LABELS", "REFERENCES_TEXT", "comparison_markdown"]
 
@@ -81,7 +82,6 @@ def _time_to_goal(summary: Mapping[str, Any]) -> str:
 
 
 def _seed_ratio(run: PolicyRunLike, expert: PolicyRunLike | None, seed: int) -> str:
-    from fts_gym.evaluation.statistics import bootstrap_ci
 
     ratios = paired_time_ratio([run], expert) if expert is not None else []
     if not ratios:
@@ -163,7 +163,6 @@ class _EnvView:
 
     def limit_cell(self, run: PolicyRunLike) -> str:
         """Median per-episode time to goal / lower bound of ``run`` with its interval (``-`` without limits)."""
-        from fts_gym.evaluation.limits import limit_ratio_summary
 
         if not self.limits:
             return "-"
@@ -317,7 +316,6 @@ def _env_section(
     eval_seed: int,
     limits: Limits | None = None,
 ) -> list[str]:
-    from fts_gym.evaluation.limits import bracket_sentence
 
     env_limits = None if limits is None else limits.get(env_id)
     view = _EnvView([r for r in runs if r.env_id == env_id], per_policy, eval_seed, env_limits)

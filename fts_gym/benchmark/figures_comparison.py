@@ -27,6 +27,7 @@ import numpy as np
 
 from fts_gym.core.io import atomic_write_bytes
 from fts_gym.core.text import short_name
+from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label, learner_kinds
 
 #: Markers of the one-per-env policies (anything else of a reference kind: ``"P"``).
 REFERENCE_MARKERS = {
@@ -91,7 +92,6 @@ def _return_axis(ax: Any, values: Sequence[float]) -> None:
 
 
 def _learner_colors(runs: Sequence[Any]) -> dict[str, str]:
-    from fts_gym.evaluation.comparison import learner_kinds
 
     return {kind: LEARNER_COLORS[i % len(LEARNER_COLORS)] for i, kind in enumerate(learner_kinds(runs))}
 
@@ -125,7 +125,6 @@ def _mark_earlier_checkpoint(ax: Any, run: Any, color: str) -> None:
 def _curve_panels(
     top: Any, bottom: Any, env_id: str, env_runs: Sequence[Any], colors: dict[str, str]
 ) -> None:
-    from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label
 
     returns: list[float] = []
     seen: set[str] = set()
@@ -215,7 +214,6 @@ def _median_time(episodes: Sequence[Any]) -> float:
 
 def _run_list(runs: Sequence[Any]) -> str:
     """``"oracle, PPO seeds 0, 4"``: reference policies by name, learner seeds grouped by kind."""
-    from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label
 
     names = [r.policy for r in runs if r.kind in REFERENCE_KINDS]
     kinds = dict.fromkeys(r.kind for r in runs if r.kind not in REFERENCE_KINDS)
@@ -226,7 +224,6 @@ def _run_list(runs: Sequence[Any]) -> str:
 
 
 def _tradeoff_panel(ax: Any, env_id: str, env_runs: Sequence[Any], colors: dict[str, str]) -> None:
-    from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label
 
     never = []
     seen: set[str] = set()

@@ -19,6 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.benchmark.figure_files import pyplot, save_figure
+from fts_gym.controllers import barrier_gradient, saddle_point
+from fts_gym.evaluation import make_env
+from fts_gym.tasks.experts import make_expert
+
 #: File name of the figure in ``baselines/figures``.
 SCENE_FIGURE = "fig_barrier_scene.png"
 
@@ -68,7 +73,10 @@ def _tube(obstacle: np.ndarray, direction: np.ndarray, radius: float, length: fl
 
 
 def scene_figure(
-    out_dir: str | Path, env_kwargs: dict[str, Any] | None = None, ray_radius: float | None = None
+    out_dir: str | Path,
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    ray_radius: float | None = None,
 ) -> Path:
     r"""Draw ``fig:BF Scene`` for an ObstacleReaching layout and write ``fig_barrier_scene.png``.
 
@@ -76,6 +84,8 @@ def scene_figure(
     ----------
     out_dir : str or Path
         Directory of the PNG (created if needed).
+    env_id : str
+        The obstacle task's id (the paper's barrier scene).
     env_kwargs : dict, optional
         ObstacleReaching constructor arguments (default layout: :math:`\tau = [10, 20]`,
         :math:`o = [4, 6]`, :math:`d_c = 2`, obstacle radius 1; planar only).
@@ -88,16 +98,11 @@ def scene_figure(
     Path
         The written file.
     """
-    import fts_gym
-    from fts_gym.controllers import barrier_gradient, saddle_point
-    from fts_gym.envs import ObstacleReachingEnv
-    from fts_gym.benchmark.plots import _pyplot, _save
-
-    plt = _pyplot()
-    env = ObstacleReachingEnv(**(env_kwargs or {}))
+    plt = pyplot()
+    env = make_env(env_id, env_kwargs).unwrapped
     if env.state_dim != 2:
         raise ValueError(f"scene_figure: the scene is planar, got n = {env.state_dim}")
-    expert = fts_gym.make_expert(env)
+    expert = make_expert(env)
     goal, obstacle = np.asarray(env.goal, dtype=np.float64), np.asarray(env.obstacle, dtype=np.float64)
     d_c, eps = float(env.safe_distance), float(expert.epsilon)
     r = float(env.ray_clearance if ray_radius is None else ray_radius)
@@ -183,4 +188,4 @@ def scene_figure(
         r"grey: streamlines of $-\nabla B$; paths: unclipped law, continuous time", fontsize=10,
     )  # fmt: skip
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=7.2, frameon=False)
-    return _save(fig, Path(out_dir) / SCENE_FIGURE)
+    return save_figure(fig, Path(out_dir) / SCENE_FIGURE)

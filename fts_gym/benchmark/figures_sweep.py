@@ -12,7 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.evaluation import default_horizon, evaluate, make_expert_env, short_name
+from fts_gym.benchmark.figure_files import pyplot, save_figure
+from fts_gym.benchmark.reporting import write_summary_json
+from fts_gym.envs.registry import get_task, task_ids
+from fts_gym.evaluation import default_horizon, evaluate, make_expert_env, short_name, summarize
 
 #: Control periods of the sweep (seconds).
 SWEEP_DTS = (0.01, 0.02, 0.05, 0.1, 0.2)
@@ -30,11 +33,9 @@ def dt_sweep(
     "residual_error", "chattering", "saturation"}, ...]}`` (medians over the paired episodes;
     ``time_to_goal`` over the settled ones).
     """
-    import fts_gym
-    from fts_gym.evaluation import summarize
 
     out: dict[str, list[dict[str, Any]]] = {}
-    for env_id in env_ids or fts_gym.ENV_IDS:
+    for env_id in env_ids or task_ids():
         horizon = default_horizon(env_id)
         rows = []
         for dt in dts:
@@ -69,15 +70,13 @@ def dt_sweep_figure(
 
     The numbers behind the figure go to ``dt_sweep.json`` next to it.
     """
-    from fts_gym.benchmark.plots import ENV_COLORS, _pyplot, _save
-
-    plt = _pyplot()
+    plt = pyplot()
     data = dt_sweep(dts, n_episodes, seed)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), sharex=True)
     (a_succ, a_ttg), (a_res, a_chat) = axes
     for env_id, rows in data.items():
         dt = np.array([r["dt"] for r in rows])
-        kw = {"color": ENV_COLORS.get(env_id), "marker": "o", "label": short_name(env_id)}
+        kw = {"color": get_task(env_id).color, "marker": "o", "label": short_name(env_id)}
         a_succ.plot(dt, [100 * r["success_rate"] for r in rows], **kw)
         ttg = np.array([r["time_to_goal"] for r in rows])
         ci = np.array([r["time_to_goal_ci"] for r in rows], dtype=float)
@@ -106,9 +105,8 @@ def dt_sweep_figure(
     a_res.legend(handles=[tol_line], fontsize=8, loc="upper left")
     fig.suptitle(f"Experts under sampling: {n_episodes} paired initial states per point (seed {seed})")
     fig.tight_layout()
-    from fts_gym.evaluation import write_summary_json
 
     write_summary_json(
         Path(out_dir) / "dt_sweep.json", {"n_episodes": n_episodes, "seed": seed, "results": data}
     )
-    return _save(fig, Path(out_dir) / "dt_sweep.png")
+    return save_figure(fig, Path(out_dir) / "dt_sweep.png")

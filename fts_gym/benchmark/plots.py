@@ -55,6 +55,10 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.benchmark.figure_files import pyplot, save_figure
+from fts_gym.benchmark.figures_scene import flow_solution, scene_figure
+from fts_gym.benchmark.figures_sweep import SWEEP_DTS, dt_sweep, dt_sweep_figure
+from fts_gym.envs.registry import get_task, task_ids
 from fts_gym.evaluation import (
     EpisodeResult,
     Trajectory,
@@ -63,7 +67,8 @@ from fts_gym.evaluation import (
     run_episode,
     short_name,
 )
-from fts_gym.benchmark.figures_sweep import SWEEP_DTS, dt_sweep, dt_sweep_figure
+from fts_gym.evaluation.settling import episode_settling_times, settling_summary
+from fts_gym.tasks.experts import make_expert
 
 TRACKING = "fts_gym/UnicycleTracking-v0"
 OBSTACLE = "fts_gym/ObstacleReaching-v0"
@@ -89,32 +94,6 @@ PAPER_FIGURES = (
     "fig_obstacle_path.png",
     "fig_nintegrator_states.png",
 )
-
-ENV_COLORS = {
-    TRACKING: "tab:blue",
-    OBSTACLE: "tab:red",
-    NINTEGRATOR: "tab:green",
-    LINEAR: "tab:purple",
-    SCALAR: "tab:brown",
-}
-
-
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - the plot extra is part of the test extra
-        raise ImportError('matplotlib is not installed, run `pip install "fts_gym[plot]"`') from exc
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    _pyplot().close(fig)
-    return path
 
 
 def _trajectory(ep: EpisodeResult) -> Trajectory:
@@ -160,7 +139,6 @@ def _loop_labels(clipped: EpisodeResult, unclipped_settling: float) -> tuple[str
 
 def _exact_settling(env_id: str, ep: EpisodeResult) -> float:
     """Exact continuous-time settling time of the unclipped law from ``ep``'s start."""
-    from fts_gym.evaluation.settling import episode_settling_times
 
     return float(episode_settling_times(env_id, [ep])[0][0])
 
@@ -178,7 +156,7 @@ def fig_tracking(out_dir: Path) -> list[Path]:
 
     Solid: the paper's law unclipped (:func:`unclipped_rollout`); dashed: the env's clipped loop.
     """
-    plt = _pyplot()
+    plt = pyplot()
     ep, env = expert_rollout(TRACKING, TRACKING_START)
     ep_u, _ = unclipped_rollout(TRACKING, TRACKING_START)
     lab_u, lab_c = _loop_labels(ep, _exact_settling(TRACKING, ep))
@@ -199,7 +177,7 @@ def fig_tracking(out_dir: Path) -> list[Path]:
     )
     ax.legend(fontsize=7.5, ncol=2)
     ax.grid(alpha=0.3)
-    paths = [_save(fig, out_dir / PAPER_FIGURES[0])]
+    paths = [save_figure(fig, out_dir / PAPER_FIGURES[0])]
 
     fig, ax = plt.subplots(figsize=(7, 4.4))
     tr, tr_u = _trajectory(ep), _trajectory(ep_u)
@@ -215,16 +193,14 @@ def fig_tracking(out_dir: Path) -> list[Path]:
     ax.set_title("Actual and desired trajectories")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out_dir / PAPER_FIGURES[1]))
+    paths.append(save_figure(fig, out_dir / PAPER_FIGURES[1]))
     return paths
 
 
 def _obstacle_runs(env: Any) -> list[dict[str, Any]]:
     """Per start: the continuous-time unclipped path (times, positions) and the env's clipped episode."""
-    import fts_gym
-    from fts_gym.benchmark.figures_scene import flow_solution
 
-    expert = fts_gym.make_expert(env)
+    expert = make_expert(env)
     goal, obstacle = np.asarray(env.goal, dtype=np.float64), np.asarray(env.obstacle, dtype=np.float64)
     runs = []
     for name, start in (("origin", OBSTACLE_START), ("near the safe disc", OBSTACLE_NEAR_START)):
@@ -244,7 +220,7 @@ def fig_obstacle(out_dir: Path) -> list[Path]:
     unclipped loop is useless near the disc: its first step from clearance 0.1 jumps about
     13 m even at ``dt = 0.001``) and the env's clipped loop.
     """
-    plt = _pyplot()
+    plt = pyplot()
     env = make_expert_env(OBSTACLE)[0].unwrapped
     goal, obstacle = env.goal, env.obstacle
     runs = _obstacle_runs(env)
@@ -263,7 +239,7 @@ def fig_obstacle(out_dir: Path) -> list[Path]:
     ax.set_title(r"Distance from the goal $\tau = [10, 20]$ (barrier-function controller)", fontsize=10)
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, frameon=False)
     ax.grid(alpha=0.3)
-    paths = [_save(fig, out_dir / PAPER_FIGURES[2])]
+    paths = [save_figure(fig, out_dir / PAPER_FIGURES[2])]
 
     fig, ax = plt.subplots(figsize=(6.2, 8.2))
     ax.add_patch(plt.Circle(obstacle, env.obstacle_radius, color="tab:red", alpha=0.8,
@@ -288,7 +264,7 @@ def fig_obstacle(out_dir: Path) -> list[Path]:
     )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), fontsize=7.5, frameon=False)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out_dir / PAPER_FIGURES[3]))
+    paths.append(save_figure(fig, out_dir / PAPER_FIGURES[3]))
     return paths
 
 
@@ -297,7 +273,7 @@ def fig_nintegrator(out_dir: Path) -> list[Path]:
 
     Solid: the paper's law unclipped (:func:`unclipped_rollout`); dashed: the env's clipped loop.
     """
-    plt = _pyplot()
+    plt = pyplot()
     ep, env = expert_rollout(NINTEGRATOR, NINTEGRATOR_START)
     ep_u, _ = unclipped_rollout(NINTEGRATOR, NINTEGRATOR_START)
     exact = _exact_settling(NINTEGRATOR, ep)
@@ -316,15 +292,14 @@ def fig_nintegrator(out_dir: Path) -> list[Path]:
     ax.set_title(r"States of the 4-state canonical system, target $x_d = [5, 0, 0, 0]$", fontsize=10)
     ax.legend(ncol=2, fontsize=7.5)
     ax.grid(alpha=0.3)
-    return [_save(fig, out_dir / PAPER_FIGURES[4])]
+    return [save_figure(fig, out_dir / PAPER_FIGURES[4])]
 
 
 def paper_figures(out_dir: str | Path) -> list[Path]:
     """The five figures of the paper's Simulations section and ``fig:BF Scene`` (see the module docstring)."""
-    from fts_gym.benchmark.figures_scene import scene_figure
 
     out = Path(out_dir)
-    return fig_tracking(out) + fig_obstacle(out) + fig_nintegrator(out) + [scene_figure(out)]
+    return fig_tracking(out) + fig_obstacle(out) + fig_nintegrator(out) + [scene_figure(out, OBSTACLE)]
 
 
 # ---------------------------------------------------------------------- settling time vs bound
@@ -339,9 +314,8 @@ def settling_bound_figure(
     drawn beside it as hollow markers; it is not comparable with the bound.
     Returns None (no figure) when the expert has no bound for any of the states.
     """
-    from fts_gym.evaluation.settling import episode_settling_times, settling_summary
 
-    plt = _pyplot()
+    plt = pyplot()
     env, expert = make_expert_env(env_id)
     try:
         eps = evaluate(expert, env, n_episodes, seed=seed)
@@ -364,7 +338,7 @@ def settling_bound_figure(
     )
     top *= 1.05
     ax.plot([0, top], [0, top], "k--", lw=1, label="= bound")
-    color = ENV_COLORS.get(env_id, "tab:blue")
+    color = get_task(env_id).color
     ax.scatter(
         bound[ok],
         exact[ok],
@@ -403,14 +377,13 @@ def settling_bound_figure(
     ax.set_ylim(0, top)
     ax.legend(fontsize=7.5, loc="lower right")
     ax.grid(alpha=0.3)
-    return _save(fig, Path(out_dir) / f"settling_vs_bound_{short_name(env_id)}.png")
+    return save_figure(fig, Path(out_dir) / f"settling_vs_bound_{short_name(env_id)}.png")
 
 
 def settling_bound_figures(out_dir: str | Path, n_episodes: int = 64, seed: int = 0) -> list[Path]:
     """:func:`settling_bound_figure` for every env whose expert has a bound."""
-    import fts_gym
 
-    paths = [settling_bound_figure(e, out_dir, n_episodes, seed) for e in fts_gym.ENV_IDS]
+    paths = [settling_bound_figure(e, out_dir, n_episodes, seed) for e in task_ids()]
     return [p for p in paths if p is not None]
 
 

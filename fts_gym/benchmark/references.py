@@ -35,7 +35,23 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import fts_gym.evaluation as evaluation
+from fts_gym._version import __version__
+from fts_gym.benchmark.reporting import write_episodes_csv, write_summary_json
+from fts_gym.core.text import format_number
+from fts_gym.evaluation.environments import make_env
+from fts_gym.evaluation.limits import (
+    has_minimum_time,
+    limit_columns,
+    limit_summary,
+    oracle_episodes,
+    write_limits,
+)
 from fts_gym.evaluation.metrics import EpisodeResult
+from fts_gym.evaluation.rollouts import evaluate
+from fts_gym.evaluation.statistics import summarize
+from fts_gym.tasks.experts import make_expert
+from fts_gym.tasks.tuned_gains import read_tuned_gains, tuned_record
 
 __all__ = [
     "REFERENCE_POLICIES",
@@ -56,8 +72,6 @@ def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None)
     for every env (each finite-time expert has one); ``oracle`` where
     :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking).
     """
-    from fts_gym.evaluation.limits import has_minimum_time
-    from fts_gym.tasks.tuned_gains import read_tuned_gains
 
     policies = ["expert"]
     if env_id in read_tuned_gains():
@@ -79,8 +93,6 @@ def reference_expert(env: Any, env_id: str, policy: str) -> Any:
     ValueError
         Another policy name.
     """
-    from fts_gym import make_expert
-    from fts_gym.tasks.tuned_gains import tuned_record
 
     if policy == "expert":
         return make_expert(env)
@@ -95,8 +107,6 @@ def reference_expert(env: Any, env_id: str, policy: str) -> Any:
 def _write_policy(
     out: Path, episodes: list[EpisodeResult], summary: dict[str, Any], limits: Mapping[int, Any] | None
 ) -> None:
-    from fts_gym.evaluation.limits import limit_columns
-    from fts_gym.benchmark.reporting import write_episodes_csv, write_summary_json
 
     out.mkdir(parents=True, exist_ok=True)
     write_episodes_csv(out / "episodes.csv", episodes, limit_columns(episodes, limits))
@@ -139,12 +149,6 @@ def run_baselines(
         :func:`reference_policies`); each summary has ``ratio_to_limit``, ``below_limit``
         and ``limits`` (:func:`~fts_gym.evaluation.limits.limit_summary`).
     """
-    import fts_gym.evaluation as evaluation  # its run_baseline, so that a patched one is used
-    from fts_gym import __version__
-    from fts_gym.evaluation.environments import make_env
-    from fts_gym.evaluation.limits import limit_summary, oracle_episodes, write_limits
-    from fts_gym.evaluation.rollouts import evaluate
-    from fts_gym.evaluation.statistics import summarize
 
     policies = reference_policies(env_id, env_kwargs)
     limits: dict[int, Any] | None = None
@@ -205,7 +209,6 @@ _POLICY_COLUMNS = (
 
 
 def _policy_cell(summary: Mapping[str, Any], key: str) -> str:
-    from fts_gym.core.text import format_number
 
     if key == "success":
         rate = summary["rates"]["success"]

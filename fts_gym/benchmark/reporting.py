@@ -28,16 +28,21 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._version import __version__
+from fts_gym.benchmark.comparison_tables import comparison_markdown
+from fts_gym.benchmark.figures_comparison import learning_curves_figure
 from fts_gym.core.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fts_gym.core.text import format_number, short_name
 from fts_gym.evaluation.comparison import (
+    REFERENCE_KINDS,
     PolicyRunLike,
     across_seeds,
     comparison_summaries,
+    kind_label,
     paired_time_ratio,
 )
-from fts_gym.benchmark.comparison_tables import comparison_markdown
 from fts_gym.evaluation.environments import make_expert_env
+from fts_gym.evaluation.limits import limit_columns, limit_summary, ratios_to_limit
 from fts_gym.evaluation.metrics import CSV_COLUMNS, EpisodeResult
 from fts_gym.evaluation.rollouts import evaluate
 from fts_gym.evaluation.settling import episode_settling_times, settling_summary
@@ -192,7 +197,6 @@ def run_baseline(
         run can be repeated; ``exact_settling_time`` is
         :func:`~fts_gym.evaluation.settling.settling_summary` (median, range, ratio to the bound).
     """
-    from fts_gym import __version__
 
     env, expert = make_expert_env(env_id, env_kwargs, gains, horizon)  # checks the gains on the single env
     env.close()
@@ -221,8 +225,6 @@ def run_baseline(
     summary["exact_settling_time"] = settling_summary(exact, bound)
     columns: dict[str, list[float]] = {"exact_settling_time": list(exact)}
     if limits is not None:
-        from fts_gym.evaluation.limits import limit_columns, limit_summary
-
         columns.update(limit_columns(episodes, limits))
         summary.update(limit_summary(episodes, limits, n_boot, seed))
     if out_dir is not None:
@@ -366,14 +368,12 @@ def _time_to_goal_boxes(ax: Any, env_id: str, env_runs: Sequence[PolicyRunLike])
 
 def _plot_label(run: PolicyRunLike) -> str:
     """``expert``, a reference policy's name, or ``PPO s0`` / ``SAC s1`` for a learner seed."""
-    from fts_gym.evaluation.comparison import REFERENCE_KINDS, kind_label
 
     return run.policy if run.kind in REFERENCE_KINDS else f"{kind_label(run.kind)} s{run.train_seed}"
 
 
 def _limit_ratio_strips(ax: Any, env_id: str, env_runs: Sequence[PolicyRunLike], limits: Any) -> None:
     """Per policy, the per-episode time to goal / lower bound (box and jittered points; 1 = the limit)."""
-    from fts_gym.evaluation.limits import ratios_to_limit
 
     data = [ratios_to_limit(r, limits) for r in env_runs]
     ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
@@ -416,10 +416,6 @@ def write_plots(
     fig.tight_layout()
     files.append(_save_figure(fig, out / "time_to_goal.png"))
     plt.close(fig)
-
-    from fts_gym.benchmark.figures_comparison import (
-        learning_curves_figure,
-    )  # every learner kind, checkpoint evaluations
 
     curves = learning_curves_figure(runs, out / "learning_curves.png")
     files += [] if curves is None else [curves]

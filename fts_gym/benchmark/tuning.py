@@ -43,22 +43,14 @@ from __future__ import annotations
 import json
 import os
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fts_gym.controllers.gain_space import (
-    ALPHA_MARGIN,
-    GAIN_SPAN,
-    GainRange,
-    gains_from_params,
-    params_from_gains,
-    search_space,
-)
-from fts_gym.tasks.tuned_gains import TUNED_GAINS_PATH, load_tuned_gains, score_episodes, write_tuned_record
+from fts_gym._version import __version__
 from fts_gym.benchmark.tuning_trials import (
     VALIDATION_CANDIDATES,
     best_feasible_trial,
@@ -66,6 +58,23 @@ from fts_gym.benchmark.tuning_trials import (
     ranked_feasible_trials,
     select_validated_trial,
     trial_constraints,
+)
+from fts_gym.controllers.gain_space import (
+    ALPHA_MARGIN,
+    GAIN_SPAN,
+    GainRange,
+    gains_from_params,
+    params_from_gains,
+)
+from fts_gym.envs.registry import LAWS, task_ids
+from fts_gym.evaluation import default_horizon, evaluate_expert
+from fts_gym.evaluation.environments import EVAL_EPISODES as DEFAULT_EPISODES
+from fts_gym.evaluation.environments import EVAL_SEED
+from fts_gym.tasks.experts import make_expert, search_space
+from fts_gym.tasks.tuned_gains import (
+    TUNED_GAINS_PATH,
+    load_tuned_gains,
+    write_tuned_record,
 )
 
 #: Reset seed of tuning episode 0 (episode ``i`` uses ``TUNING_SEED + i``).
@@ -101,8 +110,6 @@ def _check_int(name: str, value: Any, minimum: int) -> int:
 
 def check_tuning_seeds(tuning_seed: int, n_episodes: int) -> None:
     """Raise ValueError if ``tuning_seed + i``, ``i < n_episodes``, meets the comparison's or the baselines' seeds."""
-    from fts_gym.evaluation.environments import EVAL_EPISODES as DEFAULT_EPISODES
-    from fts_gym.evaluation.environments import EVAL_SEED
 
     reserved = {"comparison": (EVAL_SEED, EVAL_SEED + DEFAULT_EPISODES), "baseline": (0, DEFAULT_EPISODES)}
     for what, (lo, hi) in reserved.items():
@@ -174,7 +181,7 @@ def tune_expert(
         0 takes :func:`best_feasible_trial`.
     law : {"finite_time", "exponential"}
         The paper's expert, or its exponential baseline (``make_expert(env, law="exponential")``,
-        the same law with ``alpha = 1``; :func:`fts_gym.controllers.gain_space.search_space` drops ``alpha``).
+        the same law with ``alpha = 1``; :func:`fts_gym.tasks.experts.search_space` drops ``alpha``).
         Default study name ``"tune-expert:<env_id>:exponential"`` for the latter.
 
     Returns
@@ -188,8 +195,6 @@ def tune_expert(
         settings, or no feasible trial.
     """
     import optuna
-
-    from fts_gym.evaluation import default_horizon, evaluate_expert
 
     n_trials = _check_int("n_trials", n_trials, 1)
     n_episodes = _check_int("n_episodes", n_episodes, 1)
@@ -243,8 +248,6 @@ def tune_expert(
     try:
         study = _study(study_path, name, settings)
         if not study.trials:  # trial 0: the paper's gains (make_expert's defaults)
-            from fts_gym.controllers import make_expert
-
             paper = make_expert(env_id, env_kwargs=dict(env_kwargs or {}), **law_gains).gains()
             study.enqueue_trial(params_from_gains(paper, space), user_attrs={"paper_gains": True})
         while True:
@@ -337,7 +340,6 @@ class TuneExpertArgs:
 
 def check_law(law: Any) -> str:
     """Return ``law`` if it is one of :data:`fts_gym.controllers.exponential.LAWS`, else raise ValueError."""
-    from fts_gym.controllers.exponential import LAWS
 
     if law not in LAWS:
         raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
@@ -373,12 +375,9 @@ def tune_expert_main(
     """
     import optuna
 
-    from fts_gym import ENV_IDS, __version__
-    from fts_gym.evaluation.environments import EVAL_SEED
-
     args = TuneExpertArgs() if args is None else args
-    if env_id not in ENV_IDS:
-        raise ValueError(f"env_id must be one of {list(ENV_IDS)}, got {env_id!r}")
+    if env_id not in task_ids():
+        raise ValueError(f"env_id must be one of {list(task_ids())}, got {env_id!r}")
     verify = _check_int("verify_episodes", args.verify_episodes, 0)
     check_law(args.law)
     result = tune_expert(
@@ -413,8 +412,6 @@ def tune_expert_main(
         "command": command_line(env_id, args),
     }
     if verify:
-        from fts_gym.tasks.tuned_gains import compare_gains
-
         record["comparison"] = {
             "seeds": {"first": EVAL_SEED, "n_episodes": verify},
             **compare_gains(env_id, result.gains, verify, EVAL_SEED, law=args.law),
@@ -443,7 +440,6 @@ __all__ = [
     "load_tuned_gains",
     "params_from_gains",
     "score_episodes",
-    "search_space",
     "tune_expert",
     "tune_expert_main",
 ]
@@ -507,7 +503,6 @@ def compare_gains(
     dict
         ``{"paper": score, "tuned": score}``.
     """
-    from fts_gym.evaluation import default_horizon, evaluate_expert
 
     horizon = default_horizon(env_id, env_kwargs)
     paper = None if law == "finite_time" else {"law": law}

@@ -27,6 +27,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from fts_gym._version import __version__
 from fts_gym.cli._common import (
     MAX_HORIZON,
     UsageError,
@@ -37,37 +38,37 @@ from fts_gym.cli._common import (
     positive_int,
     user_errors,
 )
-from fts_gym.cli._common import _horizon_option as _horizon_option
-from fts_gym.cli._common import _int_option as _int_option
-from fts_gym.cli._common import _progress_bar as _progress_bar
-from fts_gym.cli._common import _resolve_env_ids as _resolve_env_ids
-from fts_gym.cli.data import _add_collect as _add_collect
-from fts_gym.cli.data import _add_teachers as _add_teachers
-from fts_gym.cli.data import _run_collect as _run_collect
-from fts_gym.cli.data import _run_teachers as _run_teachers
-from fts_gym.cli.evaluate import _add_baseline as _add_baseline
-from fts_gym.cli.evaluate import _add_envs as _add_envs
-from fts_gym.cli.evaluate import _add_figures as _add_figures
-from fts_gym.cli.evaluate import _add_rollout as _add_rollout
-from fts_gym.cli.evaluate import _check_baseline_setup as _check_baseline_setup
-from fts_gym.cli.evaluate import _run_baseline as _run_baseline
-from fts_gym.cli.evaluate import _run_envs as _run_envs
-from fts_gym.cli.evaluate import _run_figures as _run_figures
-from fts_gym.cli.evaluate import _run_rollout as _run_rollout
-from fts_gym.cli.learn import _add_backend_options as _add_backend_options
-from fts_gym.cli.learn import _add_compare as _add_compare
-from fts_gym.cli.learn import _add_train as _add_train
-from fts_gym.cli.learn import _compare_command as _compare_command
-from fts_gym.cli.learn import _run_compare as _run_compare
-from fts_gym.cli.learn import _run_train as _run_train
-from fts_gym.cli.learn import _runner_options as _runner_options
-from fts_gym.cli.pretrained import _add_export as _add_export
-from fts_gym.cli.robustness import _add_robustness as _add_robustness
-from fts_gym.cli.robustness import _run_robustness as _run_robustness
-from fts_gym.cli.tools import _add_bench as _add_bench
-from fts_gym.cli.tools import _add_tune_expert as _add_tune_expert
-from fts_gym.cli.tools import _run_bench as _run_bench
-from fts_gym.cli.tools import _run_tune_expert as _run_tune_expert
+from fts_gym.cli._common import horizon_option as horizon_option
+from fts_gym.cli._common import int_option as int_option
+from fts_gym.cli._common import progress_bar as progress_bar
+from fts_gym.cli._common import resolve_env_ids as resolve_env_ids
+from fts_gym.cli.data import add_collect_parser as add_collect_parser
+from fts_gym.cli.data import add_teachers_parser as add_teachers_parser
+from fts_gym.cli.data import run_collect_command as run_collect_command
+from fts_gym.cli.data import run_teachers_command as run_teachers_command
+from fts_gym.cli.evaluate import add_baseline_parser as add_baseline_parser
+from fts_gym.cli.evaluate import add_envs_parser as add_envs_parser
+from fts_gym.cli.evaluate import add_figures_parser as add_figures_parser
+from fts_gym.cli.evaluate import add_rollout_parser as add_rollout_parser
+from fts_gym.cli.evaluate import check_baseline_setup as check_baseline_setup
+from fts_gym.cli.evaluate import run_baseline_command as run_baseline_command
+from fts_gym.cli.evaluate import run_envs_command as run_envs_command
+from fts_gym.cli.evaluate import run_figures_command as run_figures_command
+from fts_gym.cli.evaluate import run_rollout_command as run_rollout_command
+from fts_gym.cli.learn import add_backend_options_parser as add_backend_options_parser
+from fts_gym.cli.learn import add_compare_parser as add_compare_parser
+from fts_gym.cli.learn import add_train_parser as add_train_parser
+from fts_gym.cli.learn import compare_command as compare_command
+from fts_gym.cli.learn import run_compare_command as run_compare_command
+from fts_gym.cli.learn import run_train_command as run_train_command
+from fts_gym.cli.learn import runner_options as runner_options
+from fts_gym.cli.pretrained import add_export_parser as add_export_parser
+from fts_gym.cli.robustness import add_robustness_parser as add_robustness_parser
+from fts_gym.cli.robustness import run_robustness_command as run_robustness_command
+from fts_gym.cli.tools import add_bench_parser as add_bench_parser
+from fts_gym.cli.tools import add_tune_expert_parser as add_tune_expert_parser
+from fts_gym.cli.tools import run_bench_command as run_bench_command
+from fts_gym.cli.tools import run_tune_expert_command as run_tune_expert_command
 
 __all__ = [
     "COMMANDS",
@@ -84,24 +85,23 @@ __all__ = [
 ]
 
 COMMANDS: list[Callable[[Any], None]] = [
-    _add_envs,
-    _add_rollout,
-    _add_baseline,
-    _add_robustness,
-    _add_figures,
-    _add_train,
-    _add_compare,
-    _add_export,
-    _add_collect,
-    _add_teachers,
-    _add_bench,
-    _add_tune_expert,
+    add_envs_parser,
+    add_rollout_parser,
+    add_baseline_parser,
+    add_robustness_parser,
+    add_figures_parser,
+    add_train_parser,
+    add_compare_parser,
+    add_export_parser,
+    add_collect_parser,
+    add_teachers_parser,
+    add_bench_parser,
+    add_tune_expert_parser,
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fts-gym`` with every subcommand."""
-    from fts_gym import __version__
 
     parser = argparse.ArgumentParser(
         prog="fts-gym",

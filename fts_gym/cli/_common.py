@@ -16,6 +16,10 @@ import json
 import sys
 from typing import Any
 
+from fts_gym.core.io import check_writable_dir
+from fts_gym.envs.registry import task_ids
+from fts_gym.training.checkpoint_eval import CHECKPOINT_SELECTIONS
+
 
 class UsageError(Exception):
     """A user error: reported as one line, exit code 2."""
@@ -34,10 +38,9 @@ def parse_json_object(text: str, what: str) -> dict[str, Any]:
 
 def check_env_id(env_id: str) -> str:
     """Return ``env_id`` if it is a registered fts_gym id, else raise :class:`UsageError`."""
-    from fts_gym import ENV_IDS
 
-    if env_id not in ENV_IDS:
-        raise UsageError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+    if env_id not in task_ids():
+        raise UsageError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     return env_id
 
 
@@ -57,7 +60,6 @@ def user_errors(what: str = "") -> Any:
 
 def check_out_dir(path: str, option: str = "--out") -> None:
     """:class:`UsageError` unless ``path`` is or can become a writable directory (nothing is created)."""
-    from fts_gym.core.io import check_writable_dir
 
     with user_errors():
         check_writable_dir(path, option)
@@ -82,7 +84,7 @@ def positive_int(text: str) -> int:
     return value
 
 
-def _int_option(name: str, text: str, minimum: int | None) -> int:
+def int_option(name: str, text: str, minimum: int | None) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -92,12 +94,11 @@ def _int_option(name: str, text: str, minimum: int | None) -> int:
     return value
 
 
-def _resolve_env_ids(text: str) -> list[str]:
-    from fts_gym import ENV_IDS
+def resolve_env_ids(text: str) -> list[str]:
 
     if text == "all":
-        return list(ENV_IDS)
-    if text not in ENV_IDS and f"fts_gym/{text}" in ENV_IDS:
+        return list(task_ids())
+    if text not in task_ids() and f"fts_gym/{text}" in task_ids():
         text = f"fts_gym/{text}"
     return [check_env_id(text)]
 
@@ -106,7 +107,7 @@ def _resolve_env_ids(text: str) -> list[str]:
 MAX_HORIZON = 86_400.0
 
 
-def _horizon_option(text: str | None) -> float | None:
+def horizon_option(text: str | None) -> float | None:
     """``--horizon`` in seconds: a finite number > 0 and at most :data:`MAX_HORIZON` (``dt`` is checked per env)."""
     import math
 
@@ -123,7 +124,7 @@ def _horizon_option(text: str | None) -> float | None:
     return horizon
 
 
-def _progress_bar(total: int) -> Any:
+def progress_bar(total: int) -> Any:
     """A tqdm bar on stderr when it is a terminal, or for long runs (>= 1000 episodes); None without tqdm."""
     try:
         from tqdm import tqdm
@@ -135,9 +136,8 @@ def _progress_bar(total: int) -> Any:
     return tqdm(total=total, unit="ep", file=sys.stderr, mininterval=0.2 if tty else 10.0, leave=False)
 
 
-def _add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
+def add_checkpoint_option_parser(p: argparse.ArgumentParser, verb: str) -> None:
     """``--checkpoint`` of ``compare`` and ``export``: which checkpoint of each run (``checkpoint_eval.select_checkpoint``)."""
-    from fts_gym.training.checkpoint_eval import CHECKPOINT_SELECTIONS
 
     p.add_argument(
         "--checkpoint",
@@ -147,3 +147,23 @@ def _add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
         "deterministic success on the learning curve's 20 validation episodes, disjoint from the compared ones; "
         "the final model when it is among the best) or 'final' (the final model)",
     )
+
+
+def compare_envs(texts: list[str]) -> list[str]:
+    """``--envs``: ids or short names, space- or comma-separated, 'all'; duplicates dropped, order kept."""
+    envs: list[str] = []
+    for text in texts:
+        for name in text.split(","):
+            if name:
+                envs += [e for e in resolve_env_ids(name) if e not in envs]
+    return envs
+
+
+def compare_seeds(text: str | None) -> list[int] | None:
+    """``--seeds``: a comma-separated list of integers >= 0, or None for the default."""
+    if text is None:
+        return None
+    seeds = [int_option("--seeds", s.strip(), 0) for s in text.split(",") if s.strip()]
+    if not seeds:
+        raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {text!r}")
+    return seeds

@@ -2,7 +2,7 @@
 
 Each subcommand has one ``_add_<name>`` function that declares its arguments
 and one ``_run_<name>`` function that parses them and calls
-:mod:`fts_gym.experiments.datasets` or :mod:`fts_gym.training.teachers`; the CLI does
+:mod:`fts_gym.datasets.collection` or :mod:`fts_gym.training.teachers`; the CLI does
 parsing and dispatch only.
 """
 
@@ -12,11 +12,24 @@ import argparse
 import math
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, check_out_dir, user_errors
+from fts_gym.cli._common import (
+    UsageError,
+    check_out_dir,
+    int_option,
+    parse_json_object,
+    resolve_env_ids,
+    user_errors,
+)
+from fts_gym.cli.learn import compare_envs, compare_seeds
+from fts_gym.datasets.collection import collect_expert_dataset, dataset_id_for, open_dataset
+from fts_gym.training.teacher_init import check_init
+from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
+from fts_gym.training.teachers_report import write_study
+from fts_gym.training.train import stderr_log
 
 
 # ---------------------------------------------------------------------- collect
-def _add_collect(sub: Any) -> None:
+def add_collect_parser(sub: Any) -> None:
     p = sub.add_parser(
         "collect",
         help="record expert episodes into a local Minari dataset (fts_gym/<env>/expert-v0)",
@@ -71,7 +84,7 @@ def _add_collect(sub: Any) -> None:
         action="store_true",
         help="keep only the label among the infos and gzip the arrays (the committed datasets' form)",
     )
-    p.set_defaults(func=_run_collect)
+    p.set_defaults(func=run_collect_command)
 
 
 def _noise_option(text: str | None) -> float | None:
@@ -86,23 +99,22 @@ def _noise_option(text: str | None) -> float | None:
     return value
 
 
-def _run_collect(args: argparse.Namespace) -> int:
-    env_ids = _resolve_env_ids(args.env_id)
+def run_collect_command(args: argparse.Namespace) -> int:
+    env_ids = resolve_env_ids(args.env_id)
     default, per_env = _dataset_episodes(args.episodes, "--episodes")
     if len(env_ids) > 1 and args.dataset_id is not None:
         raise UsageError("--dataset-id names one dataset; give one env id, not 'all'")
     if len(env_ids) == 1 and per_env and set(per_env) != set(env_ids):
         raise UsageError(f"--episodes {args.episodes!r} names envs other than {env_ids[0]}")
-    seed = _int_option("--seed", args.seed, 0)
+    seed = int_option("--seed", args.seed, 0)
     noise = _noise_option(args.noise)
-    noise_seed = None if args.noise_seed is None else _int_option("--noise-seed", args.noise_seed, 0)
+    noise_seed = None if args.noise_seed is None else int_option("--noise-seed", args.noise_seed, 0)
     if args.out is not None:
         check_out_dir(args.out)
     try:
         import minari  # noqa: F401
     except ImportError:
         raise UsageError("collect needs Minari: pip install 'fts_gym[data]'") from None
-    from fts_gym.experiments.datasets import collect_expert_dataset
 
     for env_id in env_ids:
         with user_errors():
@@ -126,7 +138,7 @@ def _run_collect(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- teachers
-def _add_teachers(sub: Any) -> None:
+def add_teachers_parser(sub: Any) -> None:
     p = sub.add_parser(
         "teachers",
         help="the experts as teachers: BC, DAgger, PPO from scratch and PPO from BC over seeds (train/results/teachers)",
@@ -176,7 +188,7 @@ def _add_teachers(sub: Any) -> None:
         metavar="JSON",
         help="warm-start settings (fts-gym train --init-options)",
     )
-    p.set_defaults(func=_run_teachers)
+    p.set_defaults(func=run_teachers_command)
 
 
 def _dataset_episodes(text: str, option: str) -> tuple[int, dict[str, int]]:
@@ -187,9 +199,9 @@ def _dataset_episodes(text: str, option: str) -> tuple[int, dict[str, int]]:
         name, sep, count = part.partition("=")
         if not sep:
             raise UsageError(f"{option} expects N[,ENV=N...], got {text!r}")
-        (env_id,) = _resolve_env_ids(name)
-        per_env[env_id] = _int_option(option, count, 1)
-    return _int_option(option, default, 1), per_env
+        (env_id,) = resolve_env_ids(name)
+        per_env[env_id] = int_option(option, count, 1)
+    return int_option(option, default, 1), per_env
 
 
 def _teachers_command(args: argparse.Namespace) -> str:
@@ -215,27 +227,19 @@ def _teachers_command(args: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
-def _run_teachers(args: argparse.Namespace) -> int:
+def run_teachers_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from fts_gym.cli._common import parse_json_object
-    from fts_gym.cli.learn import _compare_envs, _compare_seeds
-
-    envs = _compare_envs(args.envs)
-    seeds = _compare_seeds(args.seeds)
+    envs = compare_envs(args.envs)
+    seeds = compare_seeds(args.seeds)
     counts = {
-        name: _int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
+        name: int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)
         for name in ("episodes", "probe_episodes")
     }
     options = {} if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     check_out_dir(args.out)
     check_out_dir(args.results, "--results")
-    from fts_gym.experiments.datasets import dataset_id_for, open_dataset
-    from fts_gym.training.teacher_init import check_init
-    from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
-    from fts_gym.training.teachers_report import write_study
-    from fts_gym.training.train import stderr_log
 
     plan = StudyPlan(
         envs,

@@ -10,39 +10,43 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from fts_gym.benchmark import plots
+from fts_gym.benchmark.references import format_policy_table, reference_policies, run_baselines
+from fts_gym.benchmark.reporting import format_table
 from fts_gym.cli._common import (
     UsageError,
-    _horizon_option,
-    _int_option,
-    _progress_bar,
-    _resolve_env_ids,
     check_out_dir,
+    horizon_option,
+    int_option,
     parse_json_object,
     positive_int,
+    progress_bar,
+    resolve_env_ids,
     user_errors,
 )
+from fts_gym.envs.registry import task_ids
+from fts_gym.evaluation import make_expert_env, short_name
 
 
 # ---------------------------------------------------------------------- envs
-def _add_envs(sub: Any) -> None:
+def add_envs_parser(sub: Any) -> None:
     p = sub.add_parser(
         "envs",
         help="list the registered environment ids",
         description="List the registered fts_gym environment ids, one per line.",
     )
-    p.set_defaults(func=_run_envs)
+    p.set_defaults(func=run_envs_command)
 
 
-def _run_envs(args: argparse.Namespace) -> int:
-    from fts_gym import ENV_IDS
+def run_envs_command(args: argparse.Namespace) -> int:
 
-    for env_id in ENV_IDS:
+    for env_id in task_ids():
         print(env_id)
     return 0
 
 
 # ---------------------------------------------------------------------- rollout
-def _add_rollout(sub: Any) -> None:
+def add_rollout_parser(sub: Any) -> None:
     p = sub.add_parser(
         "rollout",
         help="short random-policy rollout of each env (smoke test)",
@@ -52,16 +56,14 @@ def _add_rollout(sub: Any) -> None:
         "--seed", default="0", metavar="S", help="seed of the env reset and the action space (>= 0)"
     )
     p.add_argument("--steps", type=positive_int, default=100, help="maximum steps per env")
-    p.set_defaults(func=_run_rollout)
+    p.set_defaults(func=run_rollout_command)
 
 
-def _run_rollout(args: argparse.Namespace) -> int:
+def run_rollout_command(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    from fts_gym import ENV_IDS
-
-    seed = _int_option("--seed", args.seed, 0)
-    for env_id in ENV_IDS:
+    seed = int_option("--seed", args.seed, 0)
+    for env_id in task_ids():
         env = gym.make(env_id)
         env.reset(seed=seed)
         env.action_space.seed(seed)
@@ -79,7 +81,7 @@ def _run_rollout(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- baseline
-def _add_baseline(sub: Any) -> None:
+def add_baseline_parser(sub: Any) -> None:
     p = sub.add_parser(
         "baseline",
         help="evaluate the paper's expert and its reference policies on an env (or all) with the physical limit",
@@ -125,10 +127,10 @@ def _add_baseline(sub: Any) -> None:
         metavar="DIR",
         help="output directory: DIR for one env (default baselines/results/<short id>), DIR/<short id> for all (default baselines/results)",
     )
-    p.set_defaults(func=_run_baseline)
+    p.set_defaults(func=run_baseline_command)
 
 
-def _check_baseline_setup(
+def check_baseline_setup(
     env_ids: list[str],
     dirs: list[Any],
     env_kwargs: dict[str, Any] | None,
@@ -136,7 +138,6 @@ def _check_baseline_setup(
     horizon: float | None,
 ) -> None:
     """Before any episode: the output directories, the env kwargs and gains (by building each env and expert once), ``horizon >= dt``."""
-    from fts_gym.evaluation import make_expert_env
 
     for out in dirs:
         check_out_dir(str(out))
@@ -155,8 +156,6 @@ def _baseline_dirs(env_ids: list[str], out: str | None) -> list[Any]:
     """``--out`` for one env, or ``--out/<short id>`` per env (default ``baselines/results``)."""
     from pathlib import Path
 
-    from fts_gym.evaluation import short_name
-
     if len(env_ids) == 1:
         return [Path(out) if out else Path("baselines/results") / short_name(env_ids[0])]
     return [Path(out or "baselines/results") / short_name(e) for e in env_ids]
@@ -164,8 +163,6 @@ def _baseline_dirs(env_ids: list[str], out: str | None) -> list[Any]:
 
 def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> None:
     """The expert's table across envs, then a policy table per env, then what was written."""
-    from fts_gym.evaluation import format_table
-    from fts_gym.benchmark.references import format_policy_table
 
     print(format_table({name: s["expert"] for name, s in summaries.items()}), end="")
     for name, by_policy in summaries.items():
@@ -179,22 +176,20 @@ def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> N
         print(f"wrote {out}: {', '.join(files)}")
 
 
-def _run_baseline(args: argparse.Namespace) -> int:
-    from fts_gym.evaluation import short_name
-    from fts_gym.benchmark.references import reference_policies, run_baselines
+def run_baseline_command(args: argparse.Namespace) -> int:
 
-    env_ids = _resolve_env_ids(args.env_id)
-    episodes = _int_option("--episodes", args.episodes, 1)
-    seed = _int_option("--seed", args.seed, 0)
+    env_ids = resolve_env_ids(args.env_id)
+    episodes = int_option("--episodes", args.episodes, 1)
+    seed = int_option("--seed", args.seed, 0)
     env_kwargs = parse_json_object(args.env_kwargs, "--env-kwargs") if args.env_kwargs is not None else None
     gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
     if len(env_ids) > 1 and (env_kwargs or gains):
         raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
-    horizon = _horizon_option(args.horizon)
+    horizon = horizon_option(args.horizon)
     dirs = _baseline_dirs(env_ids, args.out)
-    _check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
+    check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
     closed_loop = sum(len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
-    bar = _progress_bar(closed_loop * episodes)
+    bar = progress_bar(closed_loop * episodes)
     summaries = {}
     try:
         for env_id, out in zip(env_ids, dirs):
@@ -218,7 +213,7 @@ def _run_baseline(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- figures
-def _add_figures(sub: Any) -> None:
+def add_figures_parser(sub: Any) -> None:
     p = sub.add_parser(
         "figures",
         help="draw the paper's simulation figures, exact settling time vs bound, and a control-period sweep (PNG)",
@@ -248,18 +243,17 @@ def _add_figures(sub: Any) -> None:
         choices=["all", "paper", "bounds", "sweep"],
         help="draw only one group of figures (default all)",
     )
-    p.set_defaults(func=_run_figures)
+    p.set_defaults(func=run_figures_command)
 
 
-def _run_figures(args: argparse.Namespace) -> int:
-    episodes = _int_option("--episodes", args.episodes, 1)
-    seed = _int_option("--seed", args.seed, 0)
+def run_figures_command(args: argparse.Namespace) -> int:
+    episodes = int_option("--episodes", args.episodes, 1)
+    seed = int_option("--seed", args.seed, 0)
     check_out_dir(args.out)
     import importlib.util
 
     if importlib.util.find_spec("matplotlib") is None:
         raise UsageError('matplotlib is not installed, run `pip install "fts_gym[plot]"`')
-    from fts_gym import plots
 
     paths = plots.make_figures(args.out, which=args.only, n_episodes=episodes, seed=seed)
     for path in paths:

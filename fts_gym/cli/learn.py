@@ -16,16 +16,32 @@ from typing import Any
 
 from fts_gym.cli._common import (
     UsageError,
-    _add_checkpoint_option,
-    _int_option,
-    _resolve_env_ids,
+    add_checkpoint_option_parser,
+    compare_envs,
+    compare_seeds,
+    int_option,
     parse_json_object,
+    resolve_env_ids,
     user_errors,
 )
+from fts_gym.cli.pretrained import (
+    below_threshold,
+    learned_count,
+    run_compare_pretrained,
+    status_line,
+    summary_lines,
+)
+from fts_gym.systems.perturbations import Perturbation
+from fts_gym.training.algorithms import ALGOS
+from fts_gym.training.backends import BACKENDS, check_backend
+from fts_gym.training.compare import plan_comparison, run_comparison
+from fts_gym.training.compare_outputs import LEARNED_SUCCESS
+from fts_gym.training.session import start_or_resume
+from fts_gym.training.train import prepare, stderr_log, train_planned
 
 
 # ---------------------------------------------------------------------- train
-def _add_train(sub: Any) -> None:
+def add_train_parser(sub: Any) -> None:
     p = sub.add_parser(
         "train",
         help="train PPO, SAC or PPO-Lagrangian on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
@@ -111,24 +127,21 @@ def _add_train(sub: Any) -> None:
         help="with --init: settings of the warm start as a JSON object, e.g. '{\"bc_coef\": 2.0}' "
         "(keys: fts_gym.training.teacher_init.WarmStartSettings)",
     )
-    p.set_defaults(func=_run_train)
+    p.set_defaults(func=run_train_command)
 
 
-def _run_train(args: argparse.Namespace) -> int:
-    (env_id,) = _resolve_env_ids(args.env_id)
-    from fts_gym.training.algorithms import ALGOS
+def run_train_command(args: argparse.Namespace) -> int:
+    (env_id,) = resolve_env_ids(args.env_id)
 
     if args.algo not in ALGOS:
         raise UsageError(f"unknown --algo {args.algo!r}; choose one of: {', '.join(ALGOS)}")
-    timesteps = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
-    seed = _int_option("--seed", args.seed, 0)
+    timesteps = None if args.timesteps is None else int_option("--timesteps", args.timesteps, 1)
+    seed = int_option("--seed", args.seed, 0)
     every = (
-        None if args.checkpoint_every is None else _int_option("--checkpoint-every", args.checkpoint_every, 1)
+        None if args.checkpoint_every is None else int_option("--checkpoint-every", args.checkpoint_every, 1)
     )
     env_kwargs = None
     if args.perturbation is not None:
-        from fts_gym.systems.perturbations import Perturbation
-
         with user_errors("--perturbation: "):
             perturbation = Perturbation.parse("train", parse_json_object(args.perturbation, "--perturbation"))
         env_kwargs = {"perturbation": perturbation.to_dict()} if perturbation is not None else None
@@ -138,9 +151,6 @@ def _run_train(args: argparse.Namespace) -> int:
         None if args.init_options is None else parse_json_object(args.init_options, "--init-options")
     )
     import torch
-
-    from fts_gym.training.session import start_or_resume
-    from fts_gym.training.train import prepare, stderr_log, train_planned
 
     torch.set_num_threads(1)
     with (
@@ -175,7 +185,7 @@ def _run_train(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- compare
-def _compare_command(args: argparse.Namespace) -> str:
+def compare_command(args: argparse.Namespace) -> str:
     """The ``fts-gym compare`` command line that reproduces ``args`` (recorded in comparison.md)."""
     parts = ["fts-gym compare"]
     if args.envs != ["all"]:
@@ -212,7 +222,7 @@ def _compare_command(args: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
-def _add_compare(sub: Any) -> None:
+def add_compare_parser(sub: Any) -> None:
     p = sub.add_parser(
         "compare",
         help="train learners (PPO, SAC, ...) over several seeds and compare them with the expert on the same initial states",
@@ -247,7 +257,7 @@ def _add_compare(sub: Any) -> None:
         metavar="LIST",
         help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
     )
-    _add_checkpoint_option(p, "evaluate")
+    add_checkpoint_option_parser(p, "evaluate")
     p.add_argument(
         "--episodes",
         default=None,
@@ -261,7 +271,7 @@ def _add_compare(sub: Any) -> None:
         help="training steps per run (default: each env's n_timesteps)",
     )
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
-    _add_backend_options(p)
+    add_backend_options_parser(p)
     p.add_argument(
         "--out",
         default=None,
@@ -289,12 +299,11 @@ def _add_compare(sub: Any) -> None:
         metavar="YML",
         help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
     )
-    p.set_defaults(func=_run_compare)
+    p.set_defaults(func=run_compare_command)
 
 
-def _add_backend_options(p: argparse.ArgumentParser) -> None:
-    """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`_runner_options`)."""
-    from fts_gym.training.jobs import BACKENDS
+def add_backend_options_parser(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`runner_options`)."""
 
     p.add_argument(
         "--backend",
@@ -312,34 +321,13 @@ def _add_backend_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
+def runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
     """``backend`` and ``address`` from ``args``, checked with ``jobs`` (exit 2 with one line when they clash)."""
-    from fts_gym.training.jobs import check_backend
 
     options = dict(backend=args.backend, address=args.address)
     with user_errors():
         check_backend(jobs, **options)
     return options
-
-
-def _compare_envs(texts: list[str]) -> list[str]:
-    """``--envs``: ids or short names, space- or comma-separated, 'all'; duplicates dropped, order kept."""
-    envs: list[str] = []
-    for text in texts:
-        for name in text.split(","):
-            if name:
-                envs += [e for e in _resolve_env_ids(name) if e not in envs]
-    return envs
-
-
-def _compare_seeds(text: str | None) -> list[int] | None:
-    """``--seeds``: a comma-separated list of integers >= 0, or None for the default."""
-    if text is None:
-        return None
-    seeds = [_int_option("--seeds", s.strip(), 0) for s in text.split(",") if s.strip()]
-    if not seeds:
-        raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {text!r}")
-    return seeds
 
 
 def _compare_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -348,11 +336,11 @@ def _compare_options(args: argparse.Namespace) -> dict[str, Any]:
     Fills the default ``args.out`` and ``args.models`` (they depend on ``--quick``)
     so that the recorded command line names the folders used.
     """
-    options: dict[str, Any] = dict(envs=_compare_envs(args.envs), seeds=_compare_seeds(args.seeds))
-    options["episodes"] = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
-    options["timesteps"] = None if args.timesteps is None else _int_option("--timesteps", args.timesteps, 1)
-    options["jobs"] = _int_option("--jobs", args.jobs, 1)
-    options["runner"] = _runner_options(args, options["jobs"])
+    options: dict[str, Any] = dict(envs=compare_envs(args.envs), seeds=compare_seeds(args.seeds))
+    options["episodes"] = None if args.episodes is None else int_option("--episodes", args.episodes, 1)
+    options["timesteps"] = None if args.timesteps is None else int_option("--timesteps", args.timesteps, 1)
+    options["jobs"] = int_option("--jobs", args.jobs, 1)
+    options["runner"] = runner_options(args, options["jobs"])
     if args.out is None:
         args.out = "runs/quick/results" if args.quick else "train/results"
     if args.models is None:
@@ -362,7 +350,6 @@ def _compare_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
     """The :func:`fts_gym.training.compare.plan_comparison` plan of ``args`` (its errors become :class:`UsageError`)."""
-    from fts_gym.training.compare import plan_comparison
 
     with user_errors():
         plan = plan_comparison(
@@ -375,7 +362,7 @@ def _plan_compare(args: argparse.Namespace, options: dict[str, Any]) -> Any:
             models=args.models,
             quick=args.quick,
             hyperparams_path=args.hyperparams,
-            command=_compare_command(args),
+            command=compare_command(args),
             algos=None if args.algos is None else [a.strip() for a in args.algos.split(",") if a.strip()],
             safety_filter=args.safety_filter,
             checkpoint=args.checkpoint,
@@ -388,25 +375,18 @@ def _print_compare_summary(result: dict[str, Any], learners: Sequence[str], out:
     """Per env: success, median time to goal and violation rate of every policy (:func:`~fts_gym.cli.pretrained.summary_lines`)."""
     from pathlib import Path
 
-    from fts_gym.cli.pretrained import _learned_count, below_threshold, status_line, summary_lines
-    from fts_gym.training.compare_pretrained import LEARNED_SUCCESS
-
     failed = below_threshold(result["summaries"], learners, LEARNED_SUCCESS)
     for line in summary_lines(result["summaries"], learners, failed, LEARNED_SUCCESS):
         print(line)
     print(f"wrote {Path(out) / 'comparison.md'} ({result['wall_time'] / 60:.1f} min)")
-    print(status_line(failed, _learned_count(result["summaries"]) - len(failed), LEARNED_SUCCESS))
+    print(status_line(failed, learned_count(result["summaries"]) - len(failed), LEARNED_SUCCESS))
 
 
-def _run_compare(args: argparse.Namespace) -> int:
+def run_compare_command(args: argparse.Namespace) -> int:
     if args.pretrained:
-        from fts_gym.cli.pretrained import run_compare_pretrained
-
         return run_compare_pretrained(args)
     options = _compare_options(args)
     plan = _plan_compare(args, options)
-    from fts_gym.training.compare import run_comparison
-    from fts_gym.training.train import stderr_log
 
     result = run_comparison(plan, log=stderr_log)
     _print_compare_summary(result, plan.learners, args.out)

@@ -16,7 +16,21 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _add_checkpoint_option, _int_option, user_errors
+from fts_gym.cli._common import (
+    UsageError,
+    add_checkpoint_option_parser,
+    compare_envs,
+    compare_seeds,
+    int_option,
+    user_errors,
+)
+from fts_gym.evaluation.comparison import kind_label
+from fts_gym.training.algorithms import parse_learner
+from fts_gym.training.compare import run_comparison
+from fts_gym.training.compare_outputs import LEARNED_SUCCESS
+from fts_gym.training.compare_pretrained import PRETRAINED_OUT, finish_pretrained, plan_pretrained
+from fts_gym.training.export import export_models
+from fts_gym.training.train import stderr_log
 
 #: Exit status of ``compare --pretrained`` when a committed policy did not learn.
 EXIT_DID_NOT_LEARN = 1
@@ -47,7 +61,6 @@ def _reference_row(name: str, s: Mapping[str, Any]) -> str:
 
 
 def _learner_row(kind: str, agg: Mapping[str, Any]) -> str:
-    from fts_gym.evaluation.comparison import kind_label
 
     n = agg["success"]["n_groups"]
     row = _row(
@@ -115,7 +128,7 @@ def status_line(did_not_learn: Sequence[Mapping[str, Any]], n_learned: int, thre
     )
 
 
-def _learned_count(summaries: Mapping[str, Any]) -> int:
+def learned_count(summaries: Mapping[str, Any]) -> int:
     return sum(
         agg["success"]["n_groups"]
         for per in summaries.values()
@@ -130,9 +143,6 @@ TRAINING_OPTIONS = ("seeds", "timesteps", "models", "hyperparams")
 
 def run_compare_pretrained(args: argparse.Namespace) -> int:
     """``fts-gym compare --pretrained``: evaluate the committed policies, print the summary, exit 1 if one did not learn."""
-    from fts_gym.cli.learn import _compare_envs
-    from fts_gym.training.compare_pretrained import LEARNED_SUCCESS, PRETRAINED_OUT, plan_pretrained
-    from fts_gym.training.train import stderr_log
 
     given = [f"--{name}" for name in TRAINING_OPTIONS if getattr(args, name) is not None]
     given += [flag for flag, on in (("--quick", args.quick), ("--safety-filter", args.safety_filter)) if on]
@@ -150,9 +160,9 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--pretrained evaluates the committed policies; {', '.join(given)} apply only to training"
         )
-    envs = _compare_envs(args.envs)
-    episodes = None if args.episodes is None else _int_option("--episodes", args.episodes, 1)
-    jobs = _int_option("--jobs", args.jobs, 1)
+    envs = compare_envs(args.envs)
+    episodes = None if args.episodes is None else int_option("--episodes", args.episodes, 1)
+    jobs = int_option("--jobs", args.jobs, 1)
     out = args.out or PRETRAINED_OUT
     command = "fts-gym compare --pretrained" + "".join(
         f" --{flag} {value}"
@@ -170,20 +180,19 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
         plan = plan_pretrained(envs, episodes, jobs, out, command=command)
     import functools
 
-    from fts_gym.training.compare import run_comparison
-    from fts_gym.training.compare_pretrained import _finish
-
-    result = run_comparison(plan, log=stderr_log, keep=functools.partial(_finish, eval_seed=plan.eval_seed))
+    result = run_comparison(
+        plan, log=stderr_log, keep=functools.partial(finish_pretrained, eval_seed=plan.eval_seed)
+    )
     dropped = result["did_not_learn"]
     for line in summary_lines(result["summaries"], plan.learners, dropped, LEARNED_SUCCESS):
         print(line)
     print(f"wrote {out}/comparison.md ({result['wall_time'] / 60:.1f} min)")
-    print(status_line(dropped, _learned_count(result["summaries"]), LEARNED_SUCCESS))
+    print(status_line(dropped, learned_count(result["summaries"]), LEARNED_SUCCESS))
     return EXIT_DID_NOT_LEARN if dropped else 0
 
 
 # ---------------------------------------------------------------------- export
-def _add_export(sub: Any) -> None:
+def add_export_parser(sub: Any) -> None:
     p = sub.add_parser(
         "export",
         help="export the finished runs of a models folder as weights-only policies (JSON + npz) for compare --pretrained",
@@ -212,25 +221,21 @@ def _add_export(sub: Any) -> None:
         "a learner without an entry or a finished run for an env is skipped there)",
     )
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
-    _add_checkpoint_option(p, "export")
+    add_checkpoint_option_parser(p, "export")
     p.add_argument(
         "--hyperparams",
         default=None,
         metavar="YML",
         help="hyperparameter file or folder (default train/hyperparams)",
     )
-    p.set_defaults(func=_run_export)
+    p.set_defaults(func=run_export_command)
 
 
-def _run_export(args: argparse.Namespace) -> int:
+def run_export_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from fts_gym.cli.learn import _compare_envs, _compare_seeds
-    from fts_gym.training.algorithms import parse_learner
-    from fts_gym.training.export import export_models
-
-    envs = _compare_envs(args.envs)
-    seeds = _compare_seeds(args.seeds)
+    envs = compare_envs(args.envs)
+    seeds = compare_seeds(args.seeds)
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     if not Path(args.models).is_dir():
         raise UsageError(f"--models {args.models!r} is not a directory")

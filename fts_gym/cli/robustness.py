@@ -2,7 +2,7 @@
 
 The work is :func:`fts_gym.experiments.robustness_run.run_robustness`; the kinds and the
 default sweep are :data:`fts_gym.experiments.robustness.KINDS` and
-:data:`~fts_gym.experiments.robustness.DEFAULT_SWEEP`.
+each task record's ``robustness_sweep``.
 """
 
 from __future__ import annotations
@@ -13,11 +13,13 @@ import shlex
 import sys
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, check_out_dir, user_errors
+from fts_gym.cli._common import UsageError, check_out_dir, int_option, resolve_env_ids, user_errors
+from fts_gym.envs.registry import get_task
+from fts_gym.experiments.robustness import KINDS, perturbation_for
+from fts_gym.experiments.robustness_run import run_robustness
 
 
-def _add_robustness(sub: Any) -> None:
-    from fts_gym.experiments.robustness import KINDS
+def add_robustness_parser(sub: Any) -> None:
 
     p = sub.add_parser(
         "robustness",
@@ -37,7 +39,7 @@ def _add_robustness(sub: Any) -> None:
     p.add_argument(
         "--default-sweep",
         action="store_true",
-        help="the committed sweep of fts_gym.experiments.robustness.DEFAULT_SWEEP (instead of KIND and levels)",
+        help="the committed sweep: each task record's robustness_sweep (instead of KIND and levels)",
     )
     p.add_argument("--episodes", default="100", metavar="N", help="paired episodes per point (default 100)")
     p.add_argument("--seed", default="0", metavar="S", help="episode i is reset with seed S + i (default 0)")
@@ -51,7 +53,7 @@ def _add_robustness(sub: Any) -> None:
     p.add_argument("--bootstrap", default="1000", metavar="B", help="bootstrap resamples per interval")
     p.add_argument("--out", default="baselines/robustness", metavar="DIR", help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
-    p.set_defaults(func=_run_robustness)
+    p.set_defaults(func=run_robustness_command)
 
 
 def _levels(texts: list[str]) -> list[float]:
@@ -68,12 +70,14 @@ def _levels(texts: list[str]) -> list[float]:
 
 
 def _plan(args: argparse.Namespace, env_ids: list[str]) -> dict[str, dict[str, list[float]]]:
-    from fts_gym.experiments.robustness import DEFAULT_SWEEP, KINDS, perturbation_for
 
     if args.default_sweep:
         if args.perturbation is not None or args.levels is not None:
             raise UsageError("give either --default-sweep or --perturbation KIND --levels ..., not both")
-        return {env_id: {k: list(v) for k, v in DEFAULT_SWEEP[env_id].items()} for env_id in env_ids}
+        return {
+            env_id: {k: list(v) for k, v in (get_task(env_id).robustness_sweep or {}).items()}
+            for env_id in env_ids
+        }
     if args.perturbation is None or args.levels is None:
         raise UsageError("give --perturbation KIND and --levels L [L ...] (or --default-sweep)")
     if args.perturbation not in KINDS:
@@ -85,12 +89,12 @@ def _plan(args: argparse.Namespace, env_ids: list[str]) -> dict[str, dict[str, l
     return {env_id: {args.perturbation: levels} for env_id in env_ids}
 
 
-def _run_robustness(args: argparse.Namespace) -> int:
-    env_ids = _resolve_env_ids(args.env_id)
+def run_robustness_command(args: argparse.Namespace) -> int:
+    env_ids = resolve_env_ids(args.env_id)
     plan = _plan(args, env_ids)
-    episodes = _int_option("--episodes", args.episodes, 1)
-    seed = _int_option("--seed", args.seed, 0)
-    n_boot = _int_option("--bootstrap", args.bootstrap, 10)
+    episodes = int_option("--episodes", args.episodes, 1)
+    seed = int_option("--seed", args.seed, 0)
+    n_boot = int_option("--bootstrap", args.bootstrap, 10)
     check_out_dir(args.out)
     if not args.no_figures:
         try:
@@ -99,7 +103,6 @@ def _run_robustness(args: argparse.Namespace) -> int:
             raise UsageError(
                 "the figures need matplotlib (pip install 'fts_gym[plot]'), or pass --no-figures"
             ) from None
-    from fts_gym.experiments.robustness_run import run_robustness
 
     command = (
         "fts-gym robustness " + " ".join(shlex.quote(a) for a in sys.argv[1:][1:]) if sys.argv[1:] else ""

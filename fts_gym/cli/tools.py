@@ -13,12 +13,14 @@ import json
 import sys
 from typing import Any
 
-from fts_gym.cli._common import UsageError, _int_option, check_env_id, positive_int, user_errors
+from fts_gym.benchmark.bench import BenchArgs, run_bench
+from fts_gym.benchmark.tuning import TuneExpertArgs, tune_expert_main
+from fts_gym.cli._common import UsageError, check_env_id, int_option, positive_int, user_errors
+from fts_gym.core.io import atomic_write_text, check_writable_file
 
 
 # ---------------------------------------------------------------------- bench
-def _add_bench(sub: Any) -> None:
-    from fts_gym.benchmark.bench import BenchArgs
+def add_bench_parser(sub: Any) -> None:
 
     defaults = BenchArgs()
     p = sub.add_parser(
@@ -45,12 +47,10 @@ def _add_bench(sub: Any) -> None:
         help="3 rounds, fewer steps, N up to 1024 (a smoke run, not for reporting)",
     )
     p.add_argument("--out", default="bench.json", help="JSON file to write")
-    p.set_defaults(func=_run_bench)
+    p.set_defaults(func=run_bench_command)
 
 
-def _run_bench(args: argparse.Namespace) -> int:
-    from fts_gym.core.io import atomic_write_text
-    from fts_gym.benchmark.bench import BenchArgs, run_bench
+def run_bench_command(args: argparse.Namespace) -> int:
 
     groups = tuple(g for g in args.groups.split(",") if g)
     unknown = set(groups) - {"single", "vector", "expert", "limits", "ppo"}
@@ -65,7 +65,6 @@ def _run_bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from None
     if not sizes or min(sizes) < 1:
         raise UsageError(f"--sizes must be integers >= 1, got {args.sizes!r}")
-    from fts_gym.core.io import check_writable_file
 
     with user_errors():
         check_writable_file(args.out, "--out")
@@ -91,10 +90,8 @@ def _run_bench(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- tune-expert
-def _add_tune_expert(sub: Any) -> None:
+def add_tune_expert_parser(sub: Any) -> None:
     import dataclasses
-
-    from fts_gym.benchmark.tuning import TuneExpertArgs
 
     p = sub.add_parser(
         "tune-expert",
@@ -115,26 +112,22 @@ def _add_tune_expert(sub: Any) -> None:
             metavar=f.name.split("_")[-1].upper(),
             help=f"{f.metadata['help']} (default {f.default!r})",
         )
-    p.set_defaults(func=_run_tune_expert)
+    p.set_defaults(func=run_tune_expert_command)
 
 
-def _run_tune_expert(args: argparse.Namespace) -> int:
+def run_tune_expert_command(args: argparse.Namespace) -> int:
     import dataclasses
     import importlib.util
-
-    from fts_gym.benchmark.tuning import TuneExpertArgs, tune_expert_main
 
     env_id = check_env_id(args.env_id)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(TuneExpertArgs):
         text = getattr(args, f.name)
         option = "--" + f.name.replace("_", "-")
-        values[f.name] = _int_option(option, text, 0) if f.type in (int, "int") else text
+        values[f.name] = int_option(option, text, 0) if f.type in (int, "int") else text
     tune_args = TuneExpertArgs(**values)
     if tune_args.output:
         with user_errors():
-            from fts_gym.core.io import check_writable_file
-
             check_writable_file(tune_args.output, "--output")
     if importlib.util.find_spec("optuna") is None:
         raise UsageError('Optuna is not installed, run `pip install "fts_gym[tune]"`')

@@ -68,7 +68,6 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.core.validation import dimension
 from fts_gym.controllers.base import (
     Expert,
     check_action_scale,
@@ -80,6 +79,7 @@ from fts_gym.controllers.base import (
     vector_power,
     wide_rows,
 )
+from fts_gym.core.validation import dimension
 
 
 def barrier_value(

@@ -106,9 +106,9 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.core.validation import positive_real, real_array, real_float
 from fts_gym.controllers._wide import Wide, regular_inverse, sig_power_of, stack_columns
 from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
+from fts_gym.core.validation import positive_real, real_array, real_float
 
 #: Default threshold of the singular-point rule (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12

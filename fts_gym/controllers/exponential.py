@@ -25,7 +25,7 @@ the same input bounds (``Box(-1, 1)`` times ``action_scale``, clipped by :meth:`
   (their finite-time laws have no single exponent whose value 1 gives a stabilizing linear law
   with the same structure; LQR is the standard exponential reference). Its default weights are
   ``Q = I``, ``R = I``; tuned, :math:`Q = \mathrm{diag}(q)` with ``R = I``
-  (:func:`fts_gym.controllers.gain_space.search_space`).
+  (:func:`fts_gym.tasks.experts.search_space`).
 
 None of them reaches its goal in finite time: from a nonzero error the continuous-time
 error is positive at every time (:func:`fts_gym.controllers.settling.exact_settling_time`
@@ -48,6 +48,7 @@ from fts_gym.controllers.barrier import BarrierExpert
 from fts_gym.controllers.base import Expert, safe_norm
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import SINGULAR_THRESHOLD, TrackingExpert
+
 
 def _no_bound(expert: Expert, observation: Any) -> float | None | np.ndarray:
     """No finite settling time: ``None`` for one observation, ``nan`` for a batch."""

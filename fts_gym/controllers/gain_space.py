@@ -112,7 +112,9 @@ class GainRange:
         }
 
 
-def positive_range(gain: str, default: float, index: tuple[int, ...] = (), up: float = GAIN_SPAN) -> GainRange:
+def positive_range(
+    gain: str, default: float, index: tuple[int, ...] = (), up: float = GAIN_SPAN
+) -> GainRange:
     """A gain validated only as ``> 0``: log-uniform over ``[default / GAIN_SPAN, default * up]``."""
     name = gain + "".join(f"_{i + 1}" for i in index)
     return GainRange(name, default / GAIN_SPAN, default * up, True, 0.0, math.inf, gain, index)
@@ -127,14 +129,17 @@ def alpha_range(low: float) -> GainRange:
 def lqr_weight_ranges(state_dim: int) -> tuple[GainRange, ...]:
     """The LQR's state weights ``Q = diag(q)`` (``R = I``), each log-uniform over :data:`LQR_WEIGHT_BOX`."""
     low, high = LQR_WEIGHT_BOX
-    return tuple(GainRange(f"q_{i + 1}", low, high, True, 0.0, math.inf, "Q", (i, i)) for i in range(state_dim))
+    return tuple(
+        GainRange(f"q_{i + 1}", low, high, True, 0.0, math.inf, "Q", (i, i)) for i in range(state_dim)
+    )
 
 
 def feedback_matrix_ranges(default: np.ndarray) -> tuple[GainRange, ...]:
     """Every entry of a feedback matrix ``K1`` uniform over ``+-GAIN_SPAN max|default|`` (admissible: unbounded)."""
     m = GAIN_SPAN * float(np.max(np.abs(default)))
     return tuple(
-        GainRange(f"K1_{i}_{j}", -m, m, False, -math.inf, math.inf, "K1", (i, j)) for i, j in np.ndindex(default.shape)
+        GainRange(f"K1_{i}_{j}", -m, m, False, -math.inf, math.inf, "K1", (i, j))
+        for i, j in np.ndindex(default.shape)
     )
 
 

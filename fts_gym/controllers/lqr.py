@@ -25,7 +25,7 @@ admits any symmetric :math:`Q \succeq 0` and :math:`R \succ 0` (the conditions o
 problem; stabilizability and detectability are left to the Riccati solver). The tuned baseline
 (``make_expert(env, law="exponential", gains="tuned")``) uses :math:`Q = \mathrm{diag}(q)`,
 :math:`R = I` with the ``q_i`` that ``fts-gym tune-expert ENV_ID --law exponential`` found
-(:func:`fts_gym.controllers.gain_space.search_space`): scaling ``Q`` and ``R`` together leaves the gain
+(:func:`fts_gym.tasks.experts.search_space`): scaling ``Q`` and ``R`` together leaves the gain
 unchanged, so ``R = I`` loses nothing for one input. :meth:`Expert.predict`
 saturates the input at ``action_scale`` like every policy; saturation can break the
 stability of an open-loop unstable plant from far away (as for the finite-time experts).
@@ -38,9 +38,9 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from fts_gym.core.validation import finite_array
 from fts_gym.controllers.base import Expert, GainError, check_action_scale
 from fts_gym.controllers.lti import lqr_gain
+from fts_gym.core.validation import finite_array
 from fts_gym.systems import zoh_discretize
 
 

@@ -36,14 +36,12 @@ the default saddle plant although the bound is finite for all.
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 import scipy.linalg
+import scipy.optimize
 
-from fts_gym.core.validation import real_array
 from fts_gym.controllers.base import (
     Expert,
     GainError,
@@ -56,6 +54,7 @@ from fts_gym.controllers.base import (
     vector_power,
     wide_rows,
 )
+from fts_gym.core.validation import real_array
 
 
 def _square(owner: str, name: str, M: Any, n: int | None = None) -> np.ndarray:

@@ -58,13 +58,13 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fts_gym.core.validation import positive_real, real_array
 from fts_gym.controllers.barrier import BarrierExpert, barrier_gradient
 from fts_gym.controllers.base import Expert
 from fts_gym.controllers.canonical import CanonicalFormExpert
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.lti import LinearSystemExpert
 from fts_gym.controllers.tracking import TrackingExpert
+from fts_gym.core.validation import positive_real, real_array
 
 #: Default relative tolerance of the integrations.
 RTOL = 1e-10

@@ -87,7 +87,6 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.core.validation import real_float
 from fts_gym.controllers.base import (
     Expert,
     bhat_settling_time,
@@ -102,6 +101,7 @@ from fts_gym.controllers.base import (
     vector_power,
     wide_rows,
 )
+from fts_gym.core.validation import real_float
 
 #: Default threshold of the singular-point rules (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12

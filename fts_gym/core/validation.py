@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-
 #: Characters of a value quoted in an error message before it is cut short.
 QUOTE_LIMIT = 200
 
@@ -39,7 +38,7 @@ def positive_float(owner: str, name: str, value: Any) -> float:
     Only real numbers are numbers here: a bool, a string (``"0.05"``) or a
     complex number is refused, not converted.
     """
-    if not _is_real_scalar(value):
+    if not is_real_scalar(value):
         raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
@@ -74,7 +73,7 @@ def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | Non
     return arr
 
 
-def _is_real_scalar(value: Any) -> bool:
+def is_real_scalar(value: Any) -> bool:
     """Whether ``value`` is one int or float (a NumPy scalar or 0-d array too), not a bool, string or complex."""
     if isinstance(value, (bool, np.bool_)):
         return False
@@ -147,7 +146,7 @@ def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE
 
 def bounded_nonnegative(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
     """A real number in ``[0, limit]`` (no bool, no string), or raise ``ValueError`` quoting it."""
-    if not _is_real_scalar(value) or not 0.0 <= float(value) <= limit:
+    if not is_real_scalar(value) or not 0.0 <= float(value) <= limit:
         raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {value!r}")
     return float(value)
 
@@ -244,7 +243,7 @@ def real_float(owner: str, name: str, value: Any) -> float:
     ValueError
         Quoting ``value`` and naming ``name``.
     """
-    if not _is_real_scalar(value):
+    if not is_real_scalar(value):
         raise ValueError(f"{owner}: {name} must be a real number (not a bool or a string), got {value!r}")
     v = float(value)
     if not math.isfinite(v):

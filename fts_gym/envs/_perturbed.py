@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from fts_gym.envs._streams import RandomBatch
-from fts_gym.systems import SCALAR, canonical_form
+from fts_gym.systems import ARRAY, SCALAR, canonical_form
 from fts_gym.systems.perturbations import (
     Perturbation,
     dense_affine_step,
@@ -331,7 +331,6 @@ class PerturbedEnv:
 
         Binds this runtime (the vector env's batch model's) to ``venv``'s streams on first use.
         """
-        from fts_gym.systems import ARRAY
 
         self.venv = venv
         at_reset = indices is not None

@@ -28,6 +28,7 @@ from fts_gym.core.validation import (
 )
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs._task_parameters import TaskParameter, TaskParameterView
+from fts_gym.envs.rendering import Renderer
 from fts_gym.systems import SCALAR
 
 __all__ = ["INFO_KEYS", "FiniteTimeEnv", "TaskParameter", "TaskParameterView"]
@@ -437,7 +438,6 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
                 f'You can specify the render_mode at initialization, e.g. gym.make("{self.spec.id if self.spec else type(self).__name__}", render_mode="rgb_array")'
             )
             return None
-        from fts_gym.envs.rendering import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])

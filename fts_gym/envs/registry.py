@@ -89,6 +89,9 @@ class TaskRecord:
         ``minimum_time(env, initial_state, horizon_steps, hint=..., backend=...) -> MinimumTime``:
         the physical limit's bracket for one start (:mod:`fts_gym.optimal`); ``None`` where the
         plant has no bracket.
+    exact_bracket : bool
+        Whether the bracket is exact (``lower == upper``: an LP bisection), the cases ``fts-gym bench``
+        times.
     hyperparams : path, optional
         The task's hyperparameter file (YAML, one entry per learner, rl-zoo3's keys): the default
         training budgets and hyperparameters. ``None``: no learner has an entry.
@@ -118,6 +121,7 @@ class TaskRecord:
     experts: Mapping[str, ExpertLaw]
     vector_env_class: type | None = None
     minimum_time: Callable[..., Any] | None = None
+    exact_bracket: bool = False
     hyperparams: Path | None = None
     robustness_sweep: Mapping[str, Any] | None = None
     disturbance_neighbourhood: Callable[[Any, Any, float], float] | None = None
@@ -250,7 +254,9 @@ def task_of(env: Any) -> TaskRecord:
     cls = env if isinstance(env, type) else type(env)
     best: TaskRecord | None = None
     for record in _TASKS.values():
-        if issubclass(cls, record.env_class) and (best is None or issubclass(record.env_class, best.env_class)):
+        if issubclass(cls, record.env_class) and (
+            best is None or issubclass(record.env_class, best.env_class)
+        ):
             best = record
     if best is None:
         raise UnknownTaskError(f"{cls.__name__} is not the env of a registered task ({', '.join(_TASKS)})")

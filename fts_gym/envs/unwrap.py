@@ -13,7 +13,6 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.vector import VectorObservationWrapper
 
-
 #: Class attribute by which an observation wrapper declares that it keeps the env's observation
 #: coordinates (e.g. additive noise or a delay), so that an expert may still read them.
 KEEPS_OBSERVATION_COORDINATES = "keeps_observation_coordinates"

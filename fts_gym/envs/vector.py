@@ -463,4 +463,3 @@ def _rows(components: list[Any], rows: int) -> np.ndarray:
     for j, component in enumerate(components):
         block[j] = component
     return block.T
-

@@ -3,7 +3,7 @@
 What lives where
 ----------------
 ``metrics``
-    One function per metric (``time_to_goal`` = :func:`settling_time`,
+    One function per metric (:func:`time_to_goal`,
     ``success``, ``return``, ``cost``, ``min_clearance``, ``collision``,
     ``effort``, ``saturation``, ``chattering``, ``final_error``,
     ``residual_error``, ``settling_time_bound``), each with its meaning in the
@@ -74,26 +74,14 @@ from fts_gym.evaluation.metrics import (
     METRICS,
     EpisodeResult,
     EpisodeSamples,
+    Trajectory,
     episode_result,
     residual_error,
-    settling_time,
+    time_to_goal,
     total_variation_rate,
 )
-from fts_gym.benchmark.reporting import (
-    format_table,
-    read_episodes_csv,
-    run_baseline,
-    write_episodes_csv,
-    write_summary_json,
-)
-from fts_gym.evaluation.rollouts import (
-    CallablePolicy,
-    Trajectory,
-    as_predictor,
-    evaluate,
-    evaluate_expert,
-    run_episode,
-)
+from fts_gym.evaluation.policies import CallablePolicy, as_predictor
+from fts_gym.evaluation.rollouts import evaluate, evaluate_expert, run_episode
 from fts_gym.evaluation.statistics import bootstrap_ci, iqm, stratified_iqm, summarize, wilson_ci
 
 __all__ = [
@@ -105,7 +93,7 @@ __all__ = [
     "EpisodeResult",
     "EpisodeSamples",
     "episode_result",
-    "settling_time",
+    "time_to_goal",
     "total_variation_rate",
     "residual_error",
     "run_episode",
@@ -118,7 +106,6 @@ __all__ = [
     "make_vector_env",
     "horizon_steps",
     "make_expert_env",
-    "run_baseline",
     "short_name",
     "bootstrap_ci",
     "wilson_ci",
@@ -128,8 +115,4 @@ __all__ = [
     "across_seeds",
     "comparison_summaries",
     "paired_time_ratio",
-    "write_episodes_csv",
-    "read_episodes_csv",
-    "write_summary_json",
-    "format_table",
 ]

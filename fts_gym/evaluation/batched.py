@@ -24,8 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
-from fts_gym.evaluation.rollouts import LAYOUT_KEYS, Trajectory, as_predictor
+from fts_gym.evaluation.metrics import (
+    LAYOUT_KEYS,
+    EpisodeResult,
+    EpisodeSamples,
+    Trajectory,
+    episode_result,
+    settling_time_bound,
+)
+from fts_gym.evaluation.policies import as_predictor
 
 
 class _Recorder:

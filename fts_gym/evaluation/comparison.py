@@ -30,6 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from fts_gym.evaluation.limits import limit_ratio_summary, ratios_to_limit
 from fts_gym.evaluation.statistics import stratified_iqm, summarize
 
 #: Display names of learner kinds (others are shown as given).
@@ -167,8 +168,6 @@ def across_seeds(
         groups = [paired_time_ratio([r], expert) or [math.nan] for r in runs]
         out["time_ratio_median"] = stratified_iqm(groups, np.nanmedian, n_boot, confidence, gen)
     if limits:
-        from fts_gym.evaluation.limits import ratios_to_limit
-
         groups = [ratios_to_limit(r, limits) or [math.nan] for r in runs]
         out["limit_ratio_median"] = stratified_iqm(groups, np.nanmedian, n_boot, confidence, gen)
     for entry in out.values():
@@ -200,7 +199,6 @@ def comparison_summaries(
         across_seeds(...)}}}``; every summary is
         :func:`~fts_gym.evaluation.statistics.summarize` seeded with ``eval_seed``.
     """
-    from fts_gym.evaluation.limits import limit_ratio_summary
 
     summaries: dict[str, dict[str, Any]] = {}
     for env_id in dict.fromkeys(r.env_id for r in runs):

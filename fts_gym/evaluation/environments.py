@@ -12,6 +12,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from fts_gym.tasks.experts import make_expert
+
 #: Reset seed of episode 0 of the comparison's evaluations: episode i of every policy starts from
 #: ``EVAL_SEED + i`` (far from the training seeds' env seeds and the baselines' ``0 + i``).
 EVAL_SEED = 1_000_000
@@ -34,8 +36,6 @@ def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: 
         seconds then scales with ``dt``).
     """
     import gymnasium as gym
-
-    import fts_gym  # noqa: F401  (registers the ids)
 
     kwargs = dict(env_kwargs or {})
     env: Any = gym.make(env_id, **kwargs)
@@ -78,7 +78,6 @@ def make_expert_env(
 
     The env is closed again if the expert cannot be built (bad gains).
     """
-    from fts_gym import make_expert
 
     env = make_env(env_id, env_kwargs, horizon)
     try:
@@ -97,8 +96,6 @@ def make_vector_env(
     :func:`~fts_gym.evaluation.rollouts.make_env` does for the single env.
     """
     import gymnasium as gym
-
-    import fts_gym  # noqa: F401  (registers the ids)
 
     kwargs = dict(env_kwargs or {})
     venv: Any = gym.make_vec(

@@ -34,6 +34,11 @@ from typing import Any
 import numpy as np
 
 from fts_gym.core.io import atomic_write_text
+from fts_gym.envs.registry import get_task
+from fts_gym.evaluation.environments import make_env
+from fts_gym.evaluation.rollouts import run_episode
+from fts_gym.evaluation.statistics import bootstrap_ci
+from fts_gym.optimal import OraclePolicy, minimum_time
 
 __all__ = [
     "LIMITS_COLUMNS",
@@ -107,16 +112,8 @@ class EpisodeLimit:
 
 
 def has_minimum_time(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> bool:
-    """Whether :func:`fts_gym.optimal.minimum_time` brackets ``env_id`` (its dispatch: every env but ScalarTracking)."""
-    from fts_gym.envs import LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv
-    from fts_gym.evaluation.environments import make_env
-
-    env = make_env(env_id, env_kwargs)
-    try:
-        classes = (LinearSystemEnv, NIntegratorEnv, ObstacleReachingEnv, UnicycleTrackingEnv)
-        return isinstance(env.unwrapped, classes)
-    finally:
-        env.close()
+    """Whether :func:`fts_gym.optimal.minimum_time` brackets ``env_id`` (its task record has a ``minimum_time``)."""
+    return get_task(env_id).minimum_time is not None
 
 
 def episode_starts(runs: Sequence[Any]) -> dict[str, dict[int, tuple[int, tuple[float, ...]]]]:
@@ -157,8 +154,6 @@ def bracket_episodes(
     ``initial_state``, each search hinted with the previous answer. For an env
     without a bracket the rows hold ``nan`` and the second entries are ``None``.
     """
-    from fts_gym.evaluation.environments import make_env
-    from fts_gym.optimal import minimum_time
 
     env = make_env(env_id, env_kwargs, horizon)
     out: list[tuple[EpisodeLimit, Any]] = []
@@ -206,9 +201,6 @@ def oracle_episodes(
     ValueError
         ``env_id`` has no bracket (:func:`has_minimum_time`).
     """
-    from fts_gym.evaluation.environments import make_env
-    from fts_gym.evaluation.rollouts import run_episode
-    from fts_gym.optimal import OraclePolicy
 
     if not has_minimum_time(env_id, env_kwargs):
         raise ValueError(f"oracle_episodes: env_id {env_id!r} has no minimum-time bracket")
@@ -430,7 +422,6 @@ def limit_ratio_summary(
 
     ``median`` is ``nan`` (and ``n`` 0) when no episode has a ratio.
     """
-    from fts_gym.evaluation.statistics import bootstrap_ci
 
     ratios = ratios_to_limit(run, limits)
     if not ratios:

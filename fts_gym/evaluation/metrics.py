@@ -17,13 +17,48 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-if TYPE_CHECKING:
-    from fts_gym.evaluation.rollouts import Trajectory
+#: Static task data copied into :attr:`Trajectory.layout`.
+LAYOUT_KEYS = ("goal", "target", "obstacle", "obstacle_radius", "safe_distance", "goal_tolerance", "dt")
+
+
+@dataclass
+class Trajectory:
+    """Samples of one episode, for plotting.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K+1,)
+        Sample times, ``t[0] = 0``.
+    state : ndarray, shape (K+1, n)
+        Physical states ``info["state"]``.
+    obs : ndarray, shape (K+1, obs_dim)
+        Observations.
+    action : ndarray, shape (K, m)
+        The policy's actions (normalized units, before clipping).
+    action_physical : ndarray, shape (K, m)
+        Physical inputs ``info["action_physical"]`` held over ``[t_k, t_{k+1})``.
+    error : ndarray, shape (K+1,)
+        ``info["error_norm"]``.
+    reward : ndarray, shape (K,)
+    layout : dict
+        Static task data read from the env after reset: ``goal`` / ``target``,
+        ``obstacle``, ``obstacle_radius``, ``safe_distance`` where the env has them.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    obs: np.ndarray
+    action: np.ndarray
+    action_physical: np.ndarray
+    error: np.ndarray
+    reward: np.ndarray
+    layout: dict[str, Any] = field(default_factory=dict)
+
 
 #: Per-episode metric names, in CSV column order (after ``episode`` and ``seed``).
 METRICS: tuple[str, ...] = (
@@ -49,7 +84,7 @@ RESIDUAL_WINDOW = 0.2
 
 
 # ---------------------------------------------------------------------- one function per metric
-def settling_time(t: ArrayLike, error: ArrayLike, tolerance: float) -> float:
+def time_to_goal(t: ArrayLike, error: ArrayLike, tolerance: float) -> float:
     """``time_to_goal``: the first sample time after which ``e_k <= tolerance`` holds until the episode ends.
 
     Reach and stay: ``t_j`` for the smallest ``j`` with ``e_k <= tolerance`` for
@@ -323,7 +358,7 @@ def episode_result(
     """
     s = samples
     duration = float(s.t[-1] - s.t[0])
-    ttg = settling_time(s.t, s.error, s.goal_tolerance)
+    ttg = time_to_goal(s.t, s.error, s.goal_tolerance)
     crashed = collision(s.terminated)
     return EpisodeResult(
         episode=int(episode),

@@ -19,112 +19,24 @@ rollout only records the samples.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from fts_gym.evaluation.batched import iter_batches
 from fts_gym.evaluation.environments import make_env, make_expert_env, make_vector_env
-from fts_gym.evaluation.metrics import EpisodeResult, EpisodeSamples, episode_result, settling_time_bound
-
-#: Static task data copied into :attr:`Trajectory.layout`.
-LAYOUT_KEYS = ("goal", "target", "obstacle", "obstacle_radius", "safe_distance", "goal_tolerance", "dt")
-
-
-# ---------------------------------------------------------------------- policies
-class CallablePolicy:
-    """Wrap a callable ``obs -> action`` as a ``PolicyPredictor``.
-
-    Parameters
-    ----------
-    fn : callable
-        Maps one observation (1-D float64 array) to one action (array-like of
-        shape ``(m,)``) in the env's normalized action units.
-    name : str, optional
-        Label used in reports; defaults to the callable's ``__name__``.
-
-    Examples
-    --------
-    >>> zero = CallablePolicy(lambda obs: np.zeros(2), name="zero")
-    >>> zero.predict(np.ones(8))[0]
-    array([0., 0.])
-    """
-
-    def __init__(self, fn: Callable[[np.ndarray], Any], name: str | None = None) -> None:
-        if not callable(fn):
-            raise TypeError(f"CallablePolicy needs a callable obs -> action, got {fn!r}")
-        self.fn = fn
-        self.name = name or getattr(fn, "__name__", type(fn).__name__)
-
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, None]:
-        """Return ``(action, None)`` for one observation or a batch (leading axis)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim <= 1:
-            return np.asarray(self.fn(obs), dtype=np.float64), None
-        return np.stack([np.asarray(self.fn(o), dtype=np.float64) for o in obs]), None
-
-    def __repr__(self) -> str:
-        return f"CallablePolicy({self.name})"
-
-
-def as_predictor(policy: Any) -> Any:
-    """Return ``policy`` if it has a ``predict`` method, else wrap a callable in :class:`CallablePolicy`.
-
-    Raises
-    ------
-    TypeError
-        ``policy`` has no ``predict`` method and is not callable.
-    """
-    if callable(getattr(policy, "predict", None)):
-        return policy
-    if callable(policy):
-        return CallablePolicy(policy)
-    raise TypeError(
-        f"policy must have a predict(obs, ...) method (PolicyPredictor) or be a callable obs -> action, got {policy!r}"
-    )
+from fts_gym.evaluation.metrics import (
+    LAYOUT_KEYS,
+    EpisodeResult,
+    EpisodeSamples,
+    Trajectory,
+    episode_result,
+    settling_time_bound,
+)
+from fts_gym.evaluation.policies import as_predictor
 
 
 # ---------------------------------------------------------------------- one episode
-@dataclass
-class Trajectory:
-    """Samples of one episode, for plotting.
-
-    Attributes
-    ----------
-    t : ndarray, shape (K+1,)
-        Sample times, ``t[0] = 0``.
-    state : ndarray, shape (K+1, n)
-        Physical states ``info["state"]``.
-    obs : ndarray, shape (K+1, obs_dim)
-        Observations.
-    action : ndarray, shape (K, m)
-        The policy's actions (normalized units, before clipping).
-    action_physical : ndarray, shape (K, m)
-        Physical inputs ``info["action_physical"]`` held over ``[t_k, t_{k+1})``.
-    error : ndarray, shape (K+1,)
-        ``info["error_norm"]``.
-    reward : ndarray, shape (K,)
-    layout : dict
-        Static task data read from the env after reset: ``goal`` / ``target``,
-        ``obstacle``, ``obstacle_radius``, ``safe_distance`` where the env has them.
-    """
-
-    t: np.ndarray
-    state: np.ndarray
-    obs: np.ndarray
-    action: np.ndarray
-    action_physical: np.ndarray
-    error: np.ndarray
-    reward: np.ndarray
-    layout: dict[str, Any] = field(default_factory=dict)
-
-
 def _layout(env: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key in LAYOUT_KEYS:
@@ -376,8 +288,6 @@ def evaluate(
     results = []
     try:
         if batched:
-            from fts_gym.evaluation.batched import iter_batches
-
             episodes = iter_batches(policy, env, n, int(seed), starts, deterministic, keep_trajectories)
         else:
             episodes = (

@@ -3,7 +3,7 @@ r"""Exact continuous-time settling times of the experts, beside ``time_to_goal``
 Two different times are reported for an expert episode:
 
 ``time_to_goal``
-    The benchmark metric (:func:`fts_gym.evaluation.metrics.settling_time`): the first
+    The benchmark metric (:func:`fts_gym.evaluation.metrics.time_to_goal`): the first
     sample time after which the **sampled, clipped** loop of the env stays within
     ``goal_tolerance`` (0.05 by default). It does not measure the time to reach zero.
 ``exact_settling_time``
@@ -33,6 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.controllers.barrier import BarrierExpert
+from fts_gym.controllers.canonical import CanonicalFormExpert
+from fts_gym.controllers.lti import LinearSystemExpert
+from fts_gym.controllers.scalar import ScalarTrackingExpert
+from fts_gym.controllers.settling import exact_settling_time, power_decay_time
+from fts_gym.controllers.tracking import TrackingExpert
 from fts_gym.evaluation.environments import make_expert_env
 from fts_gym.evaluation.metrics import EpisodeResult, settling_time_bound
 
@@ -44,11 +50,6 @@ __all__ = ["episode_settling_times", "exact_settling_times", "settling_summary",
 
 def supports_exact_settling(expert: Any) -> bool:
     """Whether :func:`exact_settling_times` has a computation for ``expert``'s class."""
-    from fts_gym.controllers.barrier import BarrierExpert
-    from fts_gym.controllers.canonical import CanonicalFormExpert
-    from fts_gym.controllers.lti import LinearSystemExpert
-    from fts_gym.controllers.scalar import ScalarTrackingExpert
-    from fts_gym.controllers.tracking import TrackingExpert
 
     kinds = (BarrierExpert, CanonicalFormExpert, LinearSystemExpert, ScalarTrackingExpert, TrackingExpert)
     return isinstance(expert, kinds)
@@ -57,9 +58,6 @@ def supports_exact_settling(expert: Any) -> bool:
 def _one_settling_time(
     expert: Any, obs: np.ndarray, reference: Callable[[float], Any] | None, t0: float, rtol: float
 ) -> float:
-    from fts_gym.controllers.scalar import ScalarTrackingExpert
-    from fts_gym.controllers.settling import exact_settling_time, power_decay_time
-    from fts_gym.controllers.tracking import TrackingExpert
 
     if isinstance(expert, ScalarTrackingExpert):  # Lemma Sclr FT: e' = -k sig(e)^alpha exactly
         return power_decay_time(float(obs[0]), float(expert.k), float(expert.alpha))

@@ -36,6 +36,9 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.core.io import atomic_write_text
+from fts_gym.envs.registry import task_of
+from fts_gym.evaluation.rollouts import evaluate
 from fts_gym.evaluation.statistics import bootstrap_ci, wilson_ci
 from fts_gym.systems.perturbations import Perturbation
 
@@ -276,7 +279,6 @@ def sweep(
     progress : callable, optional
         Called with a line per finished point.
     """
-    from fts_gym.evaluation.rollouts import evaluate
 
     perturbations = [perturbation_for(kind, level) for level in levels]  # all checked before any work
     rows = []
@@ -300,45 +302,6 @@ def sweep(
                 )
     return rows
 
-
-#: The committed sweep (``fts-gym robustness all --default-sweep``): per env, kind -> levels.
-#: Disturbance levels go up to the input bound ``action_scale`` (5 for the unicycle and the
-#: obstacle task, 20 for NIntegrator, 10 for LinearSystem and ScalarTracking): a matched
-#: disturbance at the input bound cannot be cancelled by any admissible input.
-DEFAULT_SWEEP: dict[str, dict[str, tuple[float, ...]]] = {
-    "fts_gym/UnicycleTracking-v0": {
-        "matched_constant": (0.0, 0.25, 0.5, 1.0, 2.5, 5.0),
-        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
-        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
-        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
-    },
-    "fts_gym/ObstacleReaching-v0": {
-        "matched_constant": (0.0, 0.25, 0.5, 1.0, 2.5, 5.0),
-        "matched_random": (0.0, 0.5, 1.0, 2.5, 5.0),
-        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
-        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
-        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
-    },
-    "fts_gym/NIntegrator-v0": {
-        "matched_constant": (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0),
-        "noise": (0.0, 0.001, 0.003, 0.01, 0.03),
-        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
-        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
-    },
-    "fts_gym/LinearSystem-v0": {
-        "matched_constant": (0.0, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),
-        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
-        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
-        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
-    },
-    "fts_gym/ScalarTracking-v0": {
-        "matched_constant": (0.0, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5),
-        "matched_random": (0.0, 0.5, 1.0, 2.5, 5.0, 10.0),
-        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
-        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
-        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
-    },
-}
 
 #: Columns of a sweep's CSV (one row per env, kind, level and policy).
 CSV_FIELDS: tuple[str, ...] = (
@@ -365,8 +328,6 @@ def write_sweep_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, An
     """Write the rows of a sweep as CSV (intervals as ``lo;hi``), atomically."""
     import csv
     import io
-
-    from fts_gym.core.io import atomic_write_text
 
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

@@ -21,7 +21,10 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from fts_gym.benchmark.figures_robustness import robustness_figure
+from fts_gym.core.io import atomic_write_json, atomic_write_text
 from fts_gym.core.text import short_name
+from fts_gym.evaluation.environments import make_env
 from fts_gym.experiments.robustness import (
     find_runs,
     predicted_neighbourhood,
@@ -29,14 +32,14 @@ from fts_gym.experiments.robustness import (
     sweep_markdown,
     write_sweep_csv,
 )
+from fts_gym.tasks.experts import make_expert
+from fts_gym.training.predictor import load_predictor
 
 
 def sweep_policies(
     env_id: str, models: Sequence[str | os.PathLike[str]]
 ) -> tuple[dict[str, Any], dict[str, str]]:
     """``(name -> policy, name -> description)`` for ``env_id``: the two experts and the PPO runs found."""
-    from fts_gym import make_expert
-    from fts_gym.training.predictor import load_predictor
 
     policies: dict[str, Any] = {
         "expert": make_expert(env_id, gains="paper"),
@@ -75,8 +78,6 @@ def run_robustness(
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, list[Path]]:
     """Run the sweep ``plan`` (env id -> kind -> levels) and write its files under ``out``; return them per env."""
-    from fts_gym.core.io import atomic_write_json, atomic_write_text
-    from fts_gym.evaluation.environments import make_env
 
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -118,8 +119,6 @@ def run_robustness(
         env.close()
         paths.append(atomic_write_json(out_dir / f"{name}.json", record, null_nonfinite=True))
         if figures:
-            from fts_gym.benchmark.figures_robustness import robustness_figure
-
             paths.append(robustness_figure(record, out_dir / f"{name}.png"))
         paths.append(atomic_write_text(out_dir / f"{name}.md", sweep_markdown(record) + "\n"))
         written[env_id] = paths

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.controllers.lqr import discrete_lqr_gain
 from fts_gym.optimal.common import MinimumTime, replay
 from fts_gym.optimal.lp import INFEASIBLE, OPTIMAL, solve_lp
 
@@ -309,7 +310,7 @@ def linear_bracket(
             break
         H, start = 2 * H, n_up - 1  # a longer window can only lower G's answer and raise F's
     x = solutions[(n_up, H)].reshape(n_up + H, plant.m)
-    return _finish(env, x0, x, a_eq, plant, horizon_steps, n_low, n_up, stats)
+    return finish_pretrained(env, x0, x, a_eq, plant, horizon_steps, n_low, n_up, stats)
 
 
 def hold_gain(plant: CondensedPlant) -> np.ndarray:
@@ -319,12 +320,11 @@ def hold_gain(plant: CondensedPlant) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def _cached_gain(Ad: bytes, Bs: bytes, n: int, m: int) -> np.ndarray:
-    from fts_gym.controllers.lqr import discrete_lqr_gain
 
     return discrete_lqr_gain(np.frombuffer(Ad).reshape(n, n), np.frombuffer(Bs).reshape(n, m))
 
 
-def _finish(
+def finish_pretrained(
     env: Any,
     x0: np.ndarray,
     planned: np.ndarray,

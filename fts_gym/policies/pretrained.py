@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.core.text import short_name
+
 #: Format tag of the JSON file.
 FORMAT = "fts_gym.policy/1"
 
@@ -246,7 +248,6 @@ def policies_dir() -> Path:
 
 def shipped_policies(env_id: str | None = None, root: str | os.PathLike[str] | None = None) -> list[Path]:
     """JSON files of the shipped policies (of ``env_id`` if given), sorted; ``root`` overrides :func:`policies_dir`."""
-    from fts_gym.core.text import short_name
 
     base = Path(root) if root is not None else policies_dir()
     pattern = f"{short_name(env_id)}/*.json" if env_id is not None else "*/*.json"

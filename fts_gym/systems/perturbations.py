@@ -51,11 +51,11 @@ import numpy as np
 
 from fts_gym.core.validation import (
     MAGNITUDE_LIMIT,
-    _is_real_scalar,
     boolean,
     bounded_array,
     bounded_nonnegative,
     dimension,
+    is_real_scalar,
 )
 from fts_gym.systems.linear import zoh_discretize
 from fts_gym.systems.unicycle import unicycle_step
@@ -126,7 +126,7 @@ class Perturbation:
         freq = bounded_array(owner, "frequency", self.frequency, ())
         object.__setattr__(self, "frequency", float(freq))
         object.__setattr__(self, "noise_scale", bounded_nonnegative(owner, "noise_scale", self.noise_scale))
-        if not _is_real_scalar(self.mismatch) or not abs(float(self.mismatch)) <= MAX_MISMATCH:
+        if not is_real_scalar(self.mismatch) or not abs(float(self.mismatch)) <= MAX_MISMATCH:
             raise ValueError(
                 f"{owner}: mismatch must be a number in [-{MAX_MISMATCH}, {MAX_MISMATCH}], got {self.mismatch!r}"
             )

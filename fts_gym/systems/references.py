@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym.core.validation import MAGNITUDE_LIMIT, bounded_array, bounded_positive
+from fts_gym.systems._ops import SCALAR
 
 ReferenceFn = Callable[[float], "tuple[Any, Any, Any]"]
 
@@ -45,7 +46,6 @@ class Reference:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(r, r_dot, r_ddot)`` at time ``t``, each of shape ``(2,)``."""
-        from fts_gym.systems._ops import SCALAR
 
         rx, ry, vx, vy, ax, ay = self.components(float(t), SCALAR)
         return np.array([rx, ry]), np.array([vx, vy]), np.array([ax, ay])

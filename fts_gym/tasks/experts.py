@@ -7,12 +7,14 @@ paper's, the tuned ones of ``fts_gym/data/tuned_gains.json``, then the caller's)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 
 from fts_gym.controllers.base import Expert
-from fts_gym.envs.registry import LAWS, UnknownTaskError, task_of
+from fts_gym.controllers.gain_space import GainRange
+from fts_gym.envs.registry import LAWS, UnknownTaskError, get_task, task_of
 from fts_gym.envs.unwrap import base_env
 from fts_gym.tasks.tuned_gains import load_tuned_gains
 
@@ -122,3 +124,32 @@ def expert_for(env: Any, overrides: dict[str, Any], tuned: bool = False, law: st
     if tuned:
         base.update(load_tuned_gains(record.id, law=law))
     return family.build(env, {**base, **overrides}, overrides)
+
+
+def search_space(
+    env_id: str, env_kwargs: Mapping[str, Any] | None = None, law: str = "finite_time"
+) -> tuple[GainRange, ...]:
+    """The box ``fts-gym tune-expert`` searches for ``env_id``'s expert of law ``law`` (its task record's).
+
+    Parameters
+    ----------
+    env_id : str
+        A registered id.
+    env_kwargs : mapping, optional
+        Constructor arguments (the chain length ``n``, the plant ``A``, ``B``, ``safe_distance``...).
+    law : {"finite_time", "exponential"}
+
+    Raises
+    ------
+    ValueError
+        An unknown ``law``, or a task whose law has no search space.
+    """
+    record = get_task(env_id)
+    family = record.law(law)
+    if family.search_space is None:
+        raise ValueError(f"{record.id}: the {law!r} expert has no search space in its task record")
+    env = gym.make(record.id, **dict(env_kwargs or {}))
+    try:
+        return tuple(family.search_space(env.unwrapped))
+    finally:
+        env.close()

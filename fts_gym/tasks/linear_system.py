@@ -63,6 +63,7 @@ TASK = TaskRecord(
         "exponential": ExpertLaw(lqr_expert, LQR_GAINS, lambda env: lqr_weight_ranges(env.state_dim)),
     },
     minimum_time=minimum_time,
+    exact_bracket=True,
     hyperparams=data_path("hyperparams", "LinearSystem-v0.yml"),
     robustness_sweep={
         "matched_constant": (0.0, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),

@@ -69,6 +69,7 @@ TASK = TaskRecord(
         "exponential": ExpertLaw(lqr_expert, LQR_GAINS, lambda env: lqr_weight_ranges(env.state_dim)),
     },
     minimum_time=minimum_time,
+    exact_bracket=True,
     hyperparams=data_path("hyperparams", "NIntegrator-v0.yml"),
     robustness_sweep={
         "matched_constant": (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0),

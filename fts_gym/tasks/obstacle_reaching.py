@@ -22,7 +22,13 @@ import numpy as np
 
 from fts_gym.controllers.barrier import BarrierExpert
 from fts_gym.controllers.exponential import ExponentialBarrierExpert
-from fts_gym.controllers.gain_space import BARRIER_K1_SPAN, GainRange, alpha_range, positive_range, without_alpha
+from fts_gym.controllers.gain_space import (
+    BARRIER_K1_SPAN,
+    GainRange,
+    alpha_range,
+    positive_range,
+    without_alpha,
+)
 from fts_gym.core.data import data_path
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv, ObstacleReachingVectorEnv
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
@@ -39,7 +45,9 @@ def paper_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) 
     return BarrierExpert(env.safe_distance, action_scale=scale, n=env.state_dim, **gains)
 
 
-def exponential_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> ExponentialBarrierExpert:
+def exponential_expert(
+    env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]
+) -> ExponentialBarrierExpert:
     """The gradient flow ``u = -k1 grad B`` (``alpha = 1``)."""
     scale = np.array(env.action_scale, dtype=np.float64)
     return ExponentialBarrierExpert(env.safe_distance, action_scale=scale, n=env.state_dim, **gains)

@@ -26,7 +26,9 @@ def paper_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) 
     return ScalarTrackingExpert(env.a, env.b, action_scale=scale, **gains)
 
 
-def exponential_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> ExponentialScalarExpert:
+def exponential_expert(
+    env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]
+) -> ExponentialScalarExpert:
     """The same law with ``alpha = 1``: ``e' = -k e`` exactly."""
     scale = np.array(env.action_scale, dtype=np.float64)
     return ExponentialScalarExpert(env.a, env.b, action_scale=scale, **gains)

@@ -35,7 +35,9 @@ def paper_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) 
     return TrackingExpert(action_scale=scale, speed_bound=env.reference.speed_bound, **gains)
 
 
-def exponential_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> ExponentialTrackingExpert:
+def exponential_expert(
+    env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]
+) -> ExponentialTrackingExpert:
     """The same law with ``alpha = 1``."""
     scale = np.array(env.action_scale, dtype=np.float64)
     return ExponentialTrackingExpert(action_scale=scale, speed_bound=env.reference.speed_bound, **gains)

@@ -17,9 +17,10 @@ unpickling), :mod:`~fts_gym.training.export` (runs as weights-only policies),
 ``fts_gym.training.train`` is always the module.
 """
 
-from fts_gym.training.jobs import JobRunner, LocalProcessRunner, SerialRunner, make_runner
+from fts_gym.training.backends import make_runner
+from fts_gym.training.jobs import JobRunner, LocalProcessRunner, SerialRunner
+from fts_gym.training.plan import TrainResult
 from fts_gym.training.rundir import list_checkpoints, newest_checkpoint, run_dir_for
-from fts_gym.training.train import TrainResult
 
 __all__ = [
     "JobRunner",

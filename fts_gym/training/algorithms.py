@@ -21,6 +21,9 @@ import functools
 from dataclasses import dataclass
 from typing import Any
 
+from fts_gym.envs.registry import get_task, task_of
+from fts_gym.evaluation.environments import make_env
+
 #: Suffix of a learner trained and evaluated behind the safety filter.
 FILTER_SUFFIX = "+filter"
 
@@ -58,7 +61,7 @@ class Algorithm:
 
     def training_class(self) -> Any:
         """:meth:`model_class` whose schedules run over the whole budget while ``learn`` runs one segment."""
-        return _budget_class(self.module, self.class_name)
+        return budget_class(self.module, self.class_name)
 
     def rollout_size(self, raw: dict[str, Any], n_envs: int) -> int:
         """Env steps (summed over the envs) of one rollout, the unit training stops on.
@@ -95,7 +98,7 @@ def algorithm(name: Any) -> Algorithm:
 
 
 @functools.cache
-def _budget_class(module: str, class_name: str) -> Any:
+def budget_class(module: str, class_name: str) -> Any:
     import importlib
 
     base = getattr(importlib.import_module(module), class_name)
@@ -139,13 +142,11 @@ def parse_learner(text: Any) -> Learner:
 
 
 def supports_filter(env_id: str, env_kwargs: dict[str, Any] | None = None) -> bool:
-    """Whether ``env_id`` has the paper's obstacle (the safety filter applies)."""
-    from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
-    from fts_gym.evaluation.environments import make_env
-
+    """Whether ``env_id``'s task record has a safety filter (the paper's obstacle)."""
+    get_task(env_id)  # an unknown id is refused by name
     env = make_env(env_id, env_kwargs)
     try:
-        return isinstance(env.unwrapped, ObstacleReachingEnv)
+        return task_of(env.unwrapped).safety_filter is not None
     finally:
         env.close()
 

@@ -2,7 +2,7 @@ r"""Behaviour cloning (and DAgger) of the paper's experts into stable-baselines3
 
 :func:`behaviour_cloning` fits the policy PPO would train for the env (``MlpPolicy`` with the
 env's ``policy_kwargs`` from ``train/hyperparams/ppo.yml``, built by constructing that PPO
-model) to an expert dataset (:mod:`fts_gym.experiments.datasets`) by maximum likelihood of the expert's
+model) to an expert dataset (:mod:`fts_gym.datasets.collection`) by maximum likelihood of the expert's
 actions, so the weights can be handed to PPO unchanged (:mod:`fts_gym.training.warm_start`).
 
 The likelihood is clip-aware
@@ -74,8 +74,13 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.experiments.datasets import Transitions, load_transitions, open_dataset
+from fts_gym.core.io import atomic_write_bytes, atomic_write_json
+from fts_gym.datasets.collection import Transitions, load_transitions, open_dataset
+from fts_gym.evaluation import evaluate, make_env
+from fts_gym.tasks.experts import make_expert
 from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
+from fts_gym.training.predictor import NormalizedPredictor
+from fts_gym.training.safe_load import load_model
 from fts_gym.training.vecnorm import STATS_FILE, VecNormalizeStats
 
 #: File of a saved :class:`BCResult` naming its env.
@@ -156,13 +161,10 @@ class BCResult:
             return None
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        from fts_gym.evaluation import make_env
-
         return self.normalization.wrap(DummyVecEnv([lambda: make_env(self.env_id)]), training=False)
 
     def predictor(self, name: str = "bc") -> Any:
         """The policy on raw observations: :class:`~fts_gym.training.predictor.NormalizedPredictor`."""
-        from fts_gym.training.predictor import NormalizedPredictor
 
         return NormalizedPredictor(self.model, self.normalization, name)
 
@@ -172,7 +174,6 @@ class BCResult:
         A ``vecnormalize.npz`` left in ``directory`` by an earlier save is removed when this
         result has no normalization, so the directory never pairs the model with stale statistics.
         """
-        from fts_gym.core.io import atomic_write_bytes, atomic_write_json
 
         path = Path(directory)
         path.mkdir(parents=True, exist_ok=True)
@@ -196,8 +197,6 @@ class BCResult:
             The directory lacks ``model.zip`` or ``bc.json``, or its ``vecnormalize.npz`` is not
             a statistics file (:meth:`VecNormalizeStats.load`).
         """
-        from fts_gym.evaluation import make_env
-        from fts_gym.training.safe_load import load_model
 
         path = Path(directory)
         if not (path / "model.zip").is_file() or not (path / META_FILE).is_file():
@@ -270,11 +269,9 @@ def _dagger_rollouts(
     result: BCResult, n_episodes: int, beta: float, seed: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roll out the beta-mixture of expert and learner; return the visited observations and the expert's labels."""
-    import fts_gym
-    from fts_gym.evaluation import make_env
 
     env = make_env(result.env_id)
-    expert = fts_gym.make_expert(env)
+    expert = make_expert(env)
     learner = result.predictor()
     observations, labels = [], []
     try:
@@ -320,9 +317,9 @@ def behaviour_cloning(
     Parameters
     ----------
     dataset : minari.MinariDataset, str, path-like or Transitions
-        A dataset of :func:`fts_gym.experiments.datasets.collect_expert_dataset` (or its id or directory,
-        :func:`fts_gym.experiments.datasets.open_dataset`), or its
-        :class:`~fts_gym.experiments.datasets.Transitions` (then ``env_id`` is required).
+        A dataset of :func:`fts_gym.datasets.collection.collect_expert_dataset` (or its id or directory,
+        :func:`fts_gym.datasets.collection.open_dataset`), or its
+        :class:`~fts_gym.datasets.collection.Transitions` (then ``env_id`` is required).
     env_id : str, optional
         Default: the dataset's ``env_id`` metadata.
     epochs, batch_size, learning_rate : int, int, float
@@ -355,8 +352,6 @@ def behaviour_cloning(
     """
     import torch as th
     from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from fts_gym.evaluation import make_env
 
     epochs = _check_count("epochs", epochs, 1)
     batch_size = _check_count("batch_size", batch_size, 1)
@@ -404,6 +399,5 @@ def behaviour_cloning(
 
 def evaluate_bc(result: BCResult, n_episodes: int = 100, seed: int = 1_000_000) -> list[Any]:
     """Deterministic episodes of the cloned policy with :func:`fts_gym.evaluation.evaluate` (default seeds: compare's)."""
-    from fts_gym.evaluation import evaluate
 
     return evaluate(result.predictor(), result.env_id, n_episodes, seed=seed)

@@ -24,12 +24,28 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.evaluation import evaluate, make_env
+from fts_gym.training.predictor import checkpoint_predictor
+from fts_gym.training.rundir import final_model, list_checkpoints
+from fts_gym.training.safe_load import run_config
+from fts_gym.wrappers import SafetyFilter
+
 #: Reset seed of evaluation-curve episode 0 (far from EVAL_SEED = 1e6, the tuning seeds 5e8 and training seeds).
 CURVE_EVAL_SEED = 900_000_000
 #: Episodes per checkpoint.
 CURVE_EPISODES = 20
 #: Which checkpoint of a run the comparison evaluates (:func:`select_checkpoint`).
 CHECKPOINT_SELECTIONS = ("validation", "final")
+
+
+def evaluation_env(env_id: str, safety_filter: bool) -> Any:
+    """``make_env(env_id)``, behind :class:`~fts_gym.wrappers.SafetyFilter` when asked."""
+
+    env = make_env(env_id)
+    if not safety_filter:
+        return env
+
+    return SafetyFilter(env)
 
 
 def checkpoint_success_curve(
@@ -47,11 +63,6 @@ def checkpoint_success_curve(
     ValueError
         ``episodes`` is not an integer >= 1, or a checkpoint cannot be loaded.
     """
-    from fts_gym.evaluation import evaluate
-    from fts_gym.training.compare_jobs import _evaluation_env
-    from fts_gym.training.predictor import checkpoint_predictor
-    from fts_gym.training.rundir import final_model, list_checkpoints
-    from fts_gym.training.safe_load import run_config
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
@@ -67,7 +78,7 @@ def checkpoint_success_curve(
     for checkpoint in candidates:
         predictor = checkpoint_predictor(path, checkpoint)
         if predictor.safety_filter:
-            env = _evaluation_env(env_id, True)
+            env = evaluation_env(env_id, True)
             try:
                 results = evaluate(predictor, env, episodes, seed=seed)
             finally:
@@ -125,7 +136,6 @@ def selected_checkpoint(
     ValueError
         The run has no finished model, or the picked checkpoint is no longer on disk intact.
     """
-    from fts_gym.training.rundir import final_model, list_checkpoints
 
     done = final_model(run_dir)
     if done is None:

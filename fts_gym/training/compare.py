@@ -42,24 +42,25 @@ from typing import Any
 import numpy as np
 
 from fts_gym.core.io import check_writable_dir
+from fts_gym.envs.registry import task_ids
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
 from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
+from fts_gym.training.backends import check_backend, make_runner
 from fts_gym.training.checkpoint_eval import check_checkpoint_selection
 from fts_gym.training.compare_jobs import (
     REFERENCE_POLICIES,
     PolicyRun,
-    _spec_learner,
-    _train_arguments,
     expert_job,
-    models_dir_for,
     reference_policies,
+    spec_learner,
     train_and_evaluate_job,
+    train_arguments,
 )
-from fts_gym.training.compare_outputs import _table_order, write_results
-from fts_gym.training.jobs import check_backend, make_runner
-from fts_gym.training.rundir import round_to_rollouts
-from fts_gym.training.train import QUICK_TIMESTEPS
+from fts_gym.training.compare_outputs import table_order, write_results
+from fts_gym.training.hyperparams import interpret, load_hyperparams_file, raw_hyperparams
+from fts_gym.training.rundir import models_dir_for, round_to_rollouts
+from fts_gym.training.train import QUICK_TIMESTEPS, prepare
 
 __all__ = [
     "DEFAULT_ALGOS",
@@ -103,7 +104,7 @@ class ComparePlan:
     out: Path
     specs: list[dict[str, Any]]
     command: str | None = None
-    #: Job runner backend and Ray address (see :func:`~fts_gym.training.jobs.make_runner`).
+    #: Job runner backend and Ray address (see :func:`~fts_gym.training.backends.make_runner`).
     backend: str = "local"
     address: str | None = None
     #: Learner kinds in table order (``"ppo"``, ``"sac"``, ``"ppo+filter"``, ...).
@@ -122,7 +123,7 @@ class ComparePlan:
     checkpoint: str = "validation"
 
 
-def _check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
+def check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:
     if not seeds:
         raise ValueError("seeds must name at least one training seed")
     if len(set(seeds)) != len(seeds):
@@ -142,8 +143,6 @@ def _learner_specs(
     models: str | os.PathLike[str],
 ) -> list[dict[str, Any]]:
     """One job per seed; each is checked by :func:`~fts_gym.training.train.prepare` (which writes nothing)."""
-    from fts_gym.training.hyperparams import interpret, raw_hyperparams
-    from fts_gym.training.train import prepare
 
     raw = raw_hyperparams(env_id, common["hyperparams_path"], learner.algo)
     hp = interpret(raw, where=f"{learner.algo} hyperparameters of {env_id}", algo=learner.algo)
@@ -163,17 +162,16 @@ def _learner_specs(
         for seed in seeds
     ]
     for spec in specs:
-        prepare(env_id, **{k: v for k, v in _train_arguments(spec).items() if k != "progress_bar"})
+        prepare(env_id, **{k: v for k, v in train_arguments(spec).items() if k != "progress_bar"})
     return specs
 
 
-def _checked_envs(envs: Sequence[str] | None) -> list[str]:
-    from fts_gym import ENV_IDS
+def checked_envs(envs: Sequence[str] | None) -> list[str]:
 
-    out = list(envs or ENV_IDS)
+    out = list(envs or task_ids())
     for env_id in out:
-        if env_id not in ENV_IDS:
-            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+        if env_id not in task_ids():
+            raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     return out
 
 
@@ -202,10 +200,10 @@ def plan_comparison(
     ValueError
         Any of them is wrong (the message names it).
     """
-    envs = _checked_envs(envs)
+    envs = checked_envs(envs)
     seeds = list(seeds if seeds is not None else (QUICK_SEEDS if quick else DEFAULT_SEEDS))
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
-    _check_counts(seeds, episodes, timesteps, jobs)
+    check_counts(seeds, episodes, timesteps, jobs)
     check_checkpoint_selection(checkpoint)  # before any output is checked
     check_writable_dir(out, "results directory")
     check_writable_dir(models, "models directory")
@@ -270,7 +268,6 @@ def _learner_pairs(
 
 def _has_entry(env_id: str, learner: Learner, hyperparams_path: str | os.PathLike[str] | None) -> bool:
     """Whether ``learner``'s hyperparameter file (``hyperparams_path`` or its default) has an entry for ``env_id``."""
-    from fts_gym.training.hyperparams import load_hyperparams_file
 
     return env_id in load_hyperparams_file(hyperparams_path, learner.algo)
 
@@ -332,7 +329,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
             for spec in plan.references:
                 futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
         for spec in plan.specs:
-            label = f"{spec['env_id']} {_spec_learner(spec).name} seed {spec['seed']}"
+            label = f"{spec['env_id']} {spec_learner(spec).name} seed {spec['seed']}"
             futures[runner.submit(plan.learner_job, spec)] = label
         if not plan.references_first:  # the expert and the reference policies, unfiltered
             for spec in plan.references:
@@ -357,7 +354,7 @@ def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> lis
             -1 if r.train_seed is None else r.train_seed,
         )
     )
-    return _table_order(runs)
+    return table_order(runs)
 
 
 def run_comparison(
@@ -444,7 +441,7 @@ def compare(
     log : callable, optional
         Receives one-line progress messages.
     backend : {"local", "ray"}
-        Job runner (see :func:`~fts_gym.training.jobs.make_runner`); ``"ray"``
+        Job runner (see :func:`~fts_gym.training.backends.make_runner`); ``"ray"``
         needs ``jobs=1`` and output paths every Ray node sees.
     address : str, optional
         Ray cluster address (``"auto"``; default: start a local Ray instance).

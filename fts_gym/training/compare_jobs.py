@@ -10,16 +10,20 @@ that makes the specs and the result files: :mod:`fts_gym.training.compare`.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.benchmark.references import REFERENCE_POLICIES, reference_expert, reference_policies
+from fts_gym.evaluation import evaluate, evaluate_expert
+from fts_gym.evaluation.comparison import EXPERT_FILTER
+from fts_gym.evaluation.limits import oracle_episodes
+from fts_gym.tasks.experts import make_expert
 from fts_gym.training.algorithms import Learner
+from fts_gym.training.checkpoint_eval import checkpoint_success_curve, evaluation_env, selected_checkpoint
+from fts_gym.training.predictor import checkpoint_predictor
 from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
 from fts_gym.training.train import train
+from fts_gym.wrappers import SafetyFilter
 
 __all__ = ["REFERENCE_POLICIES", "PolicyRun", "expert_job", "reference_policies", "train_and_evaluate_job"]
 
@@ -49,24 +53,13 @@ class PolicyRun:
     evaluated_timesteps: int | None = None
 
 
-def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
-    """Where compare keeps the runs of one env: keyed by budget and a hash of the hyperparameters.
-
-    A finished run is reused only when it was trained with exactly these
-    hyperparameters and this budget.
-    """
-    from fts_gym.training.export import hyperparams_digest
-
-    return Path(models) / f"{total}steps-{hyperparams_digest(raw)[:8]}"
-
-
-def _spec_learner(spec: dict[str, Any]) -> Learner:
+def spec_learner(spec: dict[str, Any]) -> Learner:
     return Learner(spec.get("algo", "ppo"), bool(spec.get("safety_filter", False)))
 
 
-def _train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
+def train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
     """``train`` arguments of a job: resume when the run has a checkpoint, else (re)start it."""
-    learner = _spec_learner(spec)
+    learner = spec_learner(spec)
     run_dir = run_dir_for(spec["models_out"], spec["env_id"], spec["seed"], learner.name)
     return dict(
         algo=learner.algo,
@@ -80,18 +73,6 @@ def _train_arguments(spec: dict[str, Any]) -> dict[str, Any]:
     )
 
 
-def _evaluation_env(env_id: str, safety_filter: bool) -> Any:
-    """``make_env(env_id)``, behind :class:`~fts_gym.wrappers.SafetyFilter` when asked."""
-    from fts_gym.evaluation.environments import make_env
-
-    env = make_env(env_id)
-    if not safety_filter:
-        return env
-    from fts_gym.wrappers import SafetyFilter
-
-    return SafetyFilter(env)
-
-
 def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     """Train (or reuse / resume / restart) one learner seed, then evaluate it on the paired episodes.
 
@@ -101,20 +82,16 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     """
     import torch
 
-    from fts_gym.evaluation import evaluate
-    from fts_gym.training.checkpoint_eval import checkpoint_success_curve, selected_checkpoint
-    from fts_gym.training.predictor import checkpoint_predictor
-
     torch.set_num_threads(1)
     env_id, seed = spec["env_id"], spec["seed"]
-    learner = _spec_learner(spec)
+    learner = spec_learner(spec)
     run_dir = run_dir_for(spec["models_out"], env_id, seed, learner.name)
     done = final_model(run_dir)
     if done is not None and done.num_timesteps >= spec["total"]:
         curve = list(done.state.get("curve", []))
         wall, steps, resumed_from = float(done.state.get("wall_time", math.nan)), done.num_timesteps, None
     else:
-        result = train(env_id, **_train_arguments(spec))
+        result = train(env_id, **train_arguments(spec))
         curve, wall, steps, resumed_from = (
             result.curve,
             result.wall_time,
@@ -125,7 +102,7 @@ def train_and_evaluate_job(spec: dict[str, Any]) -> PolicyRun:
     eval_curve = checkpoint_success_curve(run_dir)
     chosen = selected_checkpoint(run_dir, eval_curve, spec.get("checkpoint", "validation"))
     predictor = checkpoint_predictor(run_dir, chosen, name=name)
-    env = _evaluation_env(env_id, learner.safety_filter)
+    env = evaluation_env(env_id, learner.safety_filter)
     try:
         episodes = evaluate(predictor, env, spec["episodes"], seed=spec["eval_seed"])
     finally:
@@ -153,18 +130,15 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
     """
     if spec.get("safety_filter"):
         return _filtered_expert(spec)
-    from fts_gym.evaluation import evaluate, evaluate_expert
 
     env_id, policy = spec["env_id"], spec.get("policy", "expert")
     if policy == "oracle":
-        from fts_gym.evaluation.limits import oracle_episodes
-
         episodes, limits = oracle_episodes(env_id, spec["episodes"], spec["eval_seed"])
         run = PolicyRun(env_id, policy, "reference", episodes)
         run.limits = limits
         return run
     if policy == "exponential":
-        env = _evaluation_env(env_id, False)
+        env = evaluation_env(env_id, False)
         try:
             expert = reference_expert(env, env_id, policy)
             episodes = evaluate(expert, env, spec["episodes"], seed=spec["eval_seed"])
@@ -178,11 +152,8 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
 
 def _filtered_expert(spec: dict[str, Any]) -> PolicyRun:
     """The paper-gain expert of ``spec["env_id"]`` behind the safety filter (kind ``"expert+filter"``)."""
-    from fts_gym import make_expert
-    from fts_gym.evaluation import evaluate
-    from fts_gym.wrappers import SafetyFilter
 
-    env = _evaluation_env(spec["env_id"], False)
+    env = evaluation_env(spec["env_id"], False)
     try:
         expert = make_expert(env)  # built on the env itself; the filter only changes what reaches it
         episodes = evaluate(expert, SafetyFilter(env), spec["episodes"], seed=spec["eval_seed"])

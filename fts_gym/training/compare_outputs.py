@@ -1,6 +1,6 @@
 """The result files of ``fts-gym compare``: comparison.csv / .json / .md, limits.csv and the plots.
 
-:func:`write_results` puts the runs in table order (:func:`_table_order`) and writes every file;
+:func:`write_results` puts the runs in table order (:func:`table_order`) and writes every file;
 :mod:`fts_gym.training.compare` (and ``compare --pretrained``) call it after their jobs.
 """
 
@@ -11,18 +11,24 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fts_gym.core.io import atomic_write_json, atomic_write_text, json_ready, remove_stale_tmp
-from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
+from fts_gym.benchmark.figures_comparison import tradeoff_figure
 from fts_gym.benchmark.reporting import (
     comparison_markdown,
     comparison_summaries,
     write_comparison_csv,
     write_plots,
 )
+from fts_gym.core.io import atomic_write_json, atomic_write_text, json_ready, remove_stale_tmp
+from fts_gym.core.text import short_name
+from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
+from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
 from fts_gym.training.compare_jobs import REFERENCE_POLICIES, PolicyRun
 
+#: Minimum success rate (on the comparison's episodes) of a learned baseline.
+LEARNED_SUCCESS = 0.9
 
-def _table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
+
+def table_order(runs: Sequence[PolicyRun]) -> list[PolicyRun]:
     """Per env (first appearance): expert, references (:data:`REFERENCE_POLICIES`), expert+filter, learner."""
     envs = {env_id: i for i, env_id in enumerate(dict.fromkeys(r.env_id for r in runs))}
     rank = {policy: i for i, policy in enumerate((*REFERENCE_POLICIES, EXPERT_FILTER))}
@@ -65,13 +71,12 @@ def write_results(
     the verified cache, else computed); the ratio to the limit is computed from it for
     the tables, so ``comparison.csv`` keeps its columns.
     """
-    from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
 
     say = log or (lambda message: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    runs = _table_order(runs)
+    runs = table_order(runs)
     limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
     summaries = comparison_summaries(runs, eval_seed, limits=limits)
     files = [
@@ -119,7 +124,6 @@ def write_results(
     ]
     try:
         files += write_plots(runs, out, limits)
-        from fts_gym.benchmark.figures_comparison import tradeoff_figure
 
         files.append(tradeoff_figure(runs, out / "time_vs_safety.png"))
     except ImportError as exc:  # matplotlib is an optional extra
@@ -130,7 +134,6 @@ def write_results(
 
 
 def _dropped_note(dropped: Sequence[dict[str, Any]] | None) -> str:
-    from fts_gym.training.compare_pretrained import did_not_learn_note
 
     return "" if dropped is None else did_not_learn_note(dropped)
 
@@ -139,7 +142,6 @@ def _skipped_note(skipped: Sequence[tuple[str, str]]) -> str:
     """A comparison.md section naming the default learners that have no hyperparameter entry for an env."""
     if not skipped:
         return ""
-    from fts_gym.core.text import short_name
 
     by_learner: dict[str, list[str]] = {}
     for env_id, learner in skipped:
@@ -150,4 +152,20 @@ def _skipped_note(skipped: Sequence[tuple[str, str]]) -> str:
         "These learners have no entry for these envs in their hyperparameter file "
         "(`train/hyperparams/<algo>.yml`: no settled tuning, or no cost to constrain), so the comparison "
         "did not train them there:\n\n" + "\n".join(lines) + "\n"
+    )
+
+
+def did_not_learn_note(dropped: Sequence[dict[str, Any]], threshold: float = LEARNED_SUCCESS) -> str:
+    """The closing Markdown section of ``compare --pretrained``: what the learned rows are, and who did not learn."""
+    text = (
+        "\n## Committed policies\n\nThe learned rows are the weights-only policies committed in "
+        "`fts_gym/data/policies` (exported from finished training runs by `fts-gym export`), evaluated without "
+        "training; the wall time above is evaluation only.\n"
+    )
+    if not dropped:
+        return text + f"\nEvery one of them reached {100 * threshold:.0f}% success on these episodes.\n"
+    items = ", ".join(f"{d['env_id']} {d['policy']} ({100 * d['success_rate']:.0f}%)" for d in dropped)
+    return text + (
+        f"\n## Did not learn\n\nBelow {100 * threshold:.0f}% success on these episodes, so not shown as learned "
+        f"baselines (left out of the tables and the across-seed statistics): {items}.\n"
     )

@@ -24,13 +24,19 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.core.io import check_writable_dir
+from fts_gym.evaluation import evaluate
+from fts_gym.evaluation.comparison import REFERENCE_KINDS
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
-from fts_gym.training.compare_jobs import PolicyRun, _evaluation_env
+from fts_gym.policies import PretrainedPolicy, shipped_policies
+from fts_gym.training.algorithms import parse_learner
+from fts_gym.training.checkpoint_eval import evaluation_env
+from fts_gym.training.compare import ComparePlan, check_counts, checked_envs, run_comparison
+from fts_gym.training.compare_jobs import PolicyRun, reference_policies
+from fts_gym.training.compare_outputs import LEARNED_SUCCESS
 
 #: Output folder of the pretrained comparison.
 PRETRAINED_OUT = "runs/pretrained"
-#: Minimum success rate (on the comparison's episodes) of a learned baseline.
-LEARNED_SUCCESS = 0.9
 
 
 def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
@@ -40,14 +46,12 @@ def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
     per step for all episodes); a policy trained behind the safety filter runs
     episode by episode behind :class:`~fts_gym.wrappers.SafetyFilter`, as in ``fts-gym compare``.
     """
-    from fts_gym.evaluation import evaluate
-    from fts_gym.policies import PretrainedPolicy
 
     policy = PretrainedPolicy.load(spec["path"])
     if policy.env_id != spec["env_id"]:
         raise ValueError(f"policy {spec['path']!r} is for {policy.env_id!r}, not {spec['env_id']!r}")
     if policy.safety_filter:
-        env = _evaluation_env(policy.env_id, True)
+        env = evaluation_env(policy.env_id, True)
         try:
             episodes = evaluate(policy, env, spec["episodes"], seed=spec["eval_seed"])
         finally:
@@ -66,7 +70,6 @@ def pretrained_specs(
     envs: Sequence[str], episodes: int, eval_seed: int, root: str | os.PathLike[str] | None = None
 ) -> list[dict[str, Any]]:
     """One :func:`pretrained_job` spec per shipped policy of ``envs``; ``ValueError`` if an env has none."""
-    from fts_gym.policies import PretrainedPolicy, shipped_policies
 
     specs = []
     for env_id in envs:
@@ -106,14 +109,10 @@ def plan_pretrained(
     ValueError
         A bad argument, an unwritable ``out``, or an env without committed policies.
     """
-    from fts_gym.core.io import check_writable_dir
-    from fts_gym.training.algorithms import parse_learner
-    from fts_gym.training.compare import ComparePlan, _check_counts, _checked_envs
-    from fts_gym.training.compare_jobs import reference_policies
 
-    envs = _checked_envs(envs)
+    envs = checked_envs(envs)
     episodes = EVAL_EPISODES if episodes is None else episodes
-    _check_counts([0], episodes, None, jobs)
+    check_counts([0], episodes, None, jobs)
     check_writable_dir(out, "results directory")
     specs = pretrained_specs(envs, episodes, eval_seed, root)
     learners = list(
@@ -177,7 +176,7 @@ def merge_oracle_chunks(runs: Sequence[PolicyRun], eval_seed: int) -> list[Polic
     return out
 
 
-def _finish(runs: list[PolicyRun], eval_seed: int) -> tuple[list[PolicyRun], list[dict[str, Any]]]:
+def finish_pretrained(runs: list[PolicyRun], eval_seed: int) -> tuple[list[PolicyRun], list[dict[str, Any]]]:
     return split_learned(merge_oracle_chunks(runs, eval_seed))
 
 
@@ -188,7 +187,6 @@ def split_learned(
 
     Reference runs (expert, references, expert+filter) are always kept.
     """
-    from fts_gym.evaluation.comparison import REFERENCE_KINDS
 
     kept, dropped = [], []
     for run in runs:
@@ -207,22 +205,6 @@ def split_learned(
                 }
             )
     return kept, dropped
-
-
-def did_not_learn_note(dropped: Sequence[dict[str, Any]], threshold: float = LEARNED_SUCCESS) -> str:
-    """The closing Markdown section of ``compare --pretrained``: what the learned rows are, and who did not learn."""
-    text = (
-        "\n## Committed policies\n\nThe learned rows are the weights-only policies committed in "
-        "`fts_gym/data/policies` (exported from finished training runs by `fts-gym export`), evaluated without "
-        "training; the wall time above is evaluation only.\n"
-    )
-    if not dropped:
-        return text + f"\nEvery one of them reached {100 * threshold:.0f}% success on these episodes.\n"
-    items = ", ".join(f"{d['env_id']} {d['policy']} ({100 * d['success_rate']:.0f}%)" for d in dropped)
-    return text + (
-        f"\n## Did not learn\n\nBelow {100 * threshold:.0f}% success on these episodes, so not shown as learned "
-        f"baselines (left out of the tables and the across-seed statistics): {items}.\n"
-    )
 
 
 def compare_pretrained(
@@ -264,9 +246,7 @@ def compare_pretrained(
     """
     import functools
 
-    from fts_gym.training.compare import run_comparison
-
     plan = plan_pretrained(envs, episodes, jobs, out, root, eval_seed, command)
-    result = run_comparison(plan, log, keep=functools.partial(_finish, eval_seed=eval_seed))
+    result = run_comparison(plan, log, keep=functools.partial(finish_pretrained, eval_seed=eval_seed))
     result["learners"] = plan.learners
     return result

@@ -25,14 +25,23 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym._version import __version__
 from fts_gym.core.io import atomic_write_bytes, atomic_write_json
 from fts_gym.core.text import short_name
+from fts_gym.envs.registry import task_ids
+from fts_gym.evaluation.comparison import final_validation_success
+from fts_gym.policies import policies_dir
 from fts_gym.policies.pretrained import FORMAT, PretrainedPolicy
-
-
-def hyperparams_digest(raw: dict[str, Any]) -> str:
-    """SHA-256 of a raw hyperparameter entry as sorted JSON (its first 8 hex digits key compare's models folder)."""
-    return hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()
+from fts_gym.training.algorithms import Learner, parse_learner
+from fts_gym.training.checkpoint_eval import (
+    check_checkpoint_selection,
+    checkpoint_success_curve,
+    selected_checkpoint,
+)
+from fts_gym.training.hyperparams import hyperparams_digest, interpret, raw_hyperparams
+from fts_gym.training.rundir import final_model, models_dir_for, round_to_rollouts, run_dir_for
+from fts_gym.training.safe_load import load_run_model, run_config
+from fts_gym.training.vecnorm import VecNormalizeStats
 
 
 def _activation_name(module: Any) -> str:
@@ -105,7 +114,6 @@ def actor_network(model: Any, algo: str) -> tuple[list[dict[str, Any]], dict[str
 
 def _observation_block(path: Path, dim: int) -> dict[str, Any]:
     """The observation statistics in ``path`` (a ``vecnormalize.npz``) as the policy file's block."""
-    from fts_gym.training.vecnorm import VecNormalizeStats
 
     if not path.is_file():
         return {"dim": dim, "normalize": None}
@@ -158,17 +166,6 @@ def export_run(
         ``run_dir`` holds no finished run, or its policy cannot be exported (see :func:`actor_network`).
     """
     import stable_baselines3
-
-    from fts_gym._version import __version__
-    from fts_gym.evaluation.comparison import final_validation_success
-    from fts_gym.training.algorithms import Learner
-    from fts_gym.training.checkpoint_eval import (
-        check_checkpoint_selection,
-        checkpoint_success_curve,
-        selected_checkpoint,
-    )
-    from fts_gym.training.rundir import final_model
-    from fts_gym.training.safe_load import load_run_model, run_config
 
     path = Path(run_dir)
     done = final_model(path)
@@ -240,14 +237,9 @@ def default_run_dirs(
     hyperparameter files (:func:`fts_gym.training.compare_jobs.models_dir_for`); seeds
     without a finished run there are skipped.
     """
-    from fts_gym import ENV_IDS
-    from fts_gym.training.algorithms import parse_learner
-    from fts_gym.training.compare_jobs import models_dir_for
-    from fts_gym.training.hyperparams import interpret, raw_hyperparams
-    from fts_gym.training.rundir import final_model, round_to_rollouts, run_dir_for
 
     found = []
-    for env_id in envs or ENV_IDS:
+    for env_id in envs or task_ids():
         for name in algos:
             learner = parse_learner(name)
             try:
@@ -282,7 +274,6 @@ def export_models(
     list of Path
         The JSON files written.
     """
-    from fts_gym.policies import policies_dir
 
     say = log or (lambda message: None)
     root = Path(out) if out is not None else policies_dir()

@@ -24,11 +24,15 @@ run's ``config.json`` cannot run code.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from fts_gym.training.algorithms import algorithm
 
 #: rl-zoo3 keys that fts-gym train does not implement (wrappers and callbacks by import path).
 UNSUPPORTED_KEYS = (
@@ -45,7 +49,6 @@ SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
 def default_hyperparams_path(algo: str = "ppo") -> Path:
     """``train/hyperparams/<algo>.yml`` of the source checkout (the package is installed editable)."""
-    from fts_gym.training.algorithms import algorithm
 
     return Path(__file__).resolve().parents[2] / "train" / "hyperparams" / algorithm(algo).hyperparams_file
 
@@ -64,8 +67,6 @@ def load_hyperparams_file(
 
     p = Path(path) if path is not None else default_hyperparams_path(algo)
     if p.is_dir():  # a folder of <algo>.yml files, like train/hyperparams
-        from fts_gym.training.algorithms import algorithm
-
         p = p / algorithm(algo).hyperparams_file
     if not p.is_file():
         raise ValueError(f"hyperparameter file {str(p)!r} does not exist (pass --hyperparams PATH)")
@@ -124,7 +125,6 @@ class Hyperparams:
     @property
     def rollout_size(self) -> int:
         """Env steps per rollout: PPO ``n_steps * n_envs`` (``n_steps`` 2048 if unset), SAC ``train_freq * n_envs``."""
-        from fts_gym.training.algorithms import algorithm
 
         return algorithm(self.algo).rollout_size(self.raw, self.n_envs)
 
@@ -283,7 +283,6 @@ def interpret(raw: dict[str, Any], where: str = "hyperparameters", algo: str = "
     for key in SCHEDULE_KEYS:
         if isinstance(hp.get(key), str):
             hp[key] = _schedule(hp[key], key, where)
-    from fts_gym.training.algorithms import algorithm
 
     if algorithm(algo).on_policy:
         n_steps = hp.get("n_steps", 2048)
@@ -422,3 +421,8 @@ def _schedule(text: str, key: str, where: str) -> Callable[[float], float]:
     if kind != "lin" or start is None:
         raise ValueError(f"{where}: {key} must be a number or 'lin_<number>', got {text!r}")
     return linear_schedule(start)
+
+
+def hyperparams_digest(raw: dict[str, Any]) -> str:
+    """SHA-256 of a raw hyperparameter entry as sorted JSON (its first 8 hex digits key compare's models folder)."""
+    return hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()

@@ -8,6 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.training.algorithms import algorithm
+from fts_gym.training.rundir import final_model
+from fts_gym.training.safe_load import load_run_model
+from fts_gym.training.vecnorm import VecNormalizeStats
+
 
 class NormalizedPredictor:
     """SB3's ``PolicyPredictor`` protocol over a model trained behind ``VecNormalize``.
@@ -91,7 +96,6 @@ def load_predictor(run_dir: str | os.PathLike[str], name: str | None = None) -> 
     ValueError
         The directory holds no finished model, its files do not match, or it records an unknown algo.
     """
-    from fts_gym.training.rundir import final_model
 
     path = Path(run_dir)
     done = final_model(path)
@@ -113,10 +117,6 @@ def checkpoint_predictor(
     loaded with the run's ``config.json`` hyperparameters and env spaces, nothing unpickled.
     """
     import torch
-
-    from fts_gym.training.algorithms import algorithm
-    from fts_gym.training.safe_load import load_run_model
-    from fts_gym.training.vecnorm import VecNormalizeStats
 
     torch.set_num_threads(1)
     path = Path(run_dir)

@@ -34,8 +34,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fts_gym.core.io import atomic_write_bytes, atomic_write_json, atomic_write_text, fsync_dir, remove_stale_tmp
+from fts_gym.core.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    fsync_dir,
+    remove_stale_tmp,
+)
 from fts_gym.core.text import short_name
+from fts_gym.training.hyperparams import hyperparams_digest
 from fts_gym.training.vecnorm import STATS_FILE
 
 CURVE_FIELDS = ("num_timesteps", "episodes", "ep_return_mean", "ep_length_mean", "success_rate")
@@ -239,3 +246,12 @@ def write_curve_csv(path: Path, curve: list[dict[str, float]]) -> None:
     for row in curve:
         writer.writerow({k: row.get(k) for k in CURVE_FIELDS})
     atomic_write_text(path, text.getvalue())
+
+
+def models_dir_for(models: str | os.PathLike[str], env_id: str, raw: dict[str, Any], total: int) -> Path:
+    """Where compare keeps the runs of one env: keyed by budget and a hash of the hyperparameters.
+
+    A finished run is reused only when it was trained with exactly these
+    hyperparameters and this budget.
+    """
+    return Path(models) / f"{total}steps-{hyperparams_digest(raw)[:8]}"

@@ -31,6 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from fts_gym.evaluation.environments import make_env
+from fts_gym.training.algorithms import algorithm
+from fts_gym.training.hyperparams import interpret
+
 #: ``data`` attributes that a load (``force_reset``) or a resume replaces before use.
 RESET_ON_LOAD = (
     "_last_obs",
@@ -149,7 +153,6 @@ def safe_custom_objects(
     ValueError
         A serialized entry has no trusted stand-in, or a space differs from the model's.
     """
-    from fts_gym.training.algorithms import algorithm
 
     where = f"model {str(model_path)!r}"
     data = zip_data(model_path)
@@ -189,7 +192,6 @@ def load_model(
     **load_kwargs
         Passed to ``load`` (``env``, ``device``, ...).
     """
-    from fts_gym.training.algorithms import algorithm
 
     cls = model_class if model_class is not None else algorithm(algo).model_class()
     objects = safe_custom_objects(model_path, algo, hp, observation_space, action_space)
@@ -215,8 +217,6 @@ def load_run_model(run_dir: str | os.PathLike[str], model_path: str | os.PathLik
 
     The algorithm, env and hyperparameters are those of the run's ``config.json``.
     """
-    from fts_gym.evaluation.environments import make_env
-    from fts_gym.training.hyperparams import interpret
 
     config = run_config(run_dir)
     algo = config.get("algo", "ppo")

@@ -17,18 +17,18 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from fts_gym.core.io import atomic_write_json
-from fts_gym.training.algorithms import _budget_class, algorithm
+from fts_gym.training.algorithms import algorithm, budget_class
+from fts_gym.training.hyperparams import apply_env_wrappers
+from fts_gym.training.plan import RunPlan
 from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
 from fts_gym.training.safe_load import load_model
 from fts_gym.training.vecnorm import VecNormalizeStats
-
-if TYPE_CHECKING:
-    from fts_gym.training.train import RunPlan
+from fts_gym.wrappers import SafetyFilter, SafetyFilterVector
 
 
 # ---------------------------------------------------------------------- 2. start or resume
@@ -38,7 +38,7 @@ def _training_class(plan: RunPlan) -> Any:
     A warm-started run (``plan.init``) trains :class:`fts_gym.training.warm_start.PPOFromBC`.
     """
     if plan.init is not None:
-        return _budget_class("fts_gym.training.warm_start", "PPOFromBC")
+        return budget_class("fts_gym.training.warm_start", "PPOFromBC")
     return algorithm(plan.algo).training_class()
 
 
@@ -52,7 +52,6 @@ def _native_vec_env(plan: RunPlan, seed: int) -> Any:
 
     if not plan.safety_filter:
         return VecMonitor(make_sb3_vec_env(plan.env_id, n_envs=plan.hp.n_envs, seed=seed, **plan.env_kwargs))
-    from fts_gym.wrappers import SafetyFilterVector
 
     native: Any = gym.make_vec(
         plan.env_id,
@@ -69,11 +68,8 @@ def _native_vec_env(plan: RunPlan, seed: int) -> Any:
 
 def _wrap_training_env(env: Any, safety_filter: bool, wrappers: list[tuple[str, dict[str, Any]]]) -> Any:
     """One training env behind the safety filter (when planned) and the entry's ``env_wrapper`` list."""
-    from fts_gym.training.hyperparams import apply_env_wrappers
 
     if safety_filter:
-        from fts_gym.wrappers import SafetyFilter
-
         env = SafetyFilter(env)
     return apply_env_wrappers(env, wrappers)
 
@@ -123,9 +119,9 @@ def _quiet_logger(model: Any, plan: RunPlan) -> None:
 
 def _fresh_model(plan: RunPlan) -> Any:
     """Envs and PPO for step 0; any complaint about the env kwargs or hyperparameters is a ValueError."""
-    if plan.init is not None:
-        from fts_gym.training.teacher_init import warm_model
+    from fts_gym.training.warm_start import warm_model
 
+    if plan.init is not None:
         return warm_model(plan, _training_class(plan), lambda stats: _make_env(plan, plan.seed, stats))
     try:
         venv = _make_env(plan, plan.seed, None)

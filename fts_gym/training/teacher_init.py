@@ -20,7 +20,7 @@ uninterrupted one, bit for bit, as for plain runs. The cloned policy is saved be
 
 The dataset is a local Minari id (under ``MINARI_DATASETS_PATH``, else one of the datasets
 committed with the package, e.g. ``bc:fts_gym/ObstacleReaching/expert-v0``,
-:mod:`fts_gym.experiments.dataset_files`) or a dataset directory (:func:`fts_gym.experiments.datasets.open_dataset`). This module imports neither torch nor Minari at import.
+:mod:`fts_gym.datasets.files`) or a dataset directory (:func:`fts_gym.datasets.collection.open_dataset`). This module imports neither torch nor Minari at import.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fts_gym.experiments.datasets import Transitions
+from fts_gym.datasets.collection import Transitions, load_transitions, open_dataset
 
 #: Prefix of an ``init`` spec (the only kind so far).
 INIT_PREFIX = "bc:"
@@ -156,7 +156,6 @@ def parse_init(spec: Any, env_id: str, options: dict[str, Any] | None = None) ->
         import minari  # noqa: F401
     except ImportError:
         raise ValueError("init 'bc:...' needs Minari: pip install 'fts_gym[data]'") from None
-    from fts_gym.experiments.datasets import load_transitions, open_dataset
 
     dataset = open_dataset(spec[len(INIT_PREFIX) :])
     recorded = dataset.storage.metadata.get("env_id")
@@ -184,43 +183,3 @@ def teacher_from_record(record: Any, env_id: str, spec: str) -> TeacherInit:
             f"the run was started on {record.get('dataset_steps')}"
         )
     return TeacherInit(spec, teacher.data_path, teacher.settings, teacher.transitions)
-
-
-def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
-    """Step 0 of a warm-started run: clone, build ``model_class`` on ``make_env(stats)``, initialize (module docstring).
-
-    ``plan`` is the run's :class:`~fts_gym.training.train.RunPlan` (``plan.init`` set);
-    ``make_env(stats)`` builds the training envs seeded ``plan.seed`` around the dataset's
-    ``VecNormalize`` statistics (or none). The clone is kept as ``model.bc_result`` (not saved
-    with the model).
-    """
-    from fts_gym.training.bc import behaviour_cloning
-    from fts_gym.training.warm_start import initialize_from_teacher
-
-    teacher: TeacherInit = plan.init
-    s = teacher.settings
-    bc = behaviour_cloning(
-        teacher.transitions,
-        env_id=plan.env_id,
-        epochs=s.bc_epochs,
-        learning_rate=s.bc_learning_rate,
-        seed=plan.seed,
-        dagger_rounds=s.dagger_rounds,
-        entry=plan.raw,
-    )
-    venv = make_env(bc.normalization)
-    model = model_class(
-        env=venv,
-        seed=plan.seed,
-        verbose=0,
-        device="cpu",
-        bc_coef=s.bc_coef,
-        bc_decay=s.bc_decay,
-        bc_coef_min=s.bc_coef_min,
-        **plan.hp.algo_kwargs,
-    )
-    initialize_from_teacher(
-        model, bc, teacher.transitions, plan.seed, s.initial_std, s.value_epochs, s.value_rounds
-    )
-    model.bc_result = bc
-    return model

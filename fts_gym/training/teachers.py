@@ -18,9 +18,9 @@ For each env and training seed, :func:`run_study` measures four learners:
     starts from (``bc/``) is its step 0.
 
 The learners are trained on the committed datasets (``datasets``, default
-:data:`fts_gym.experiments.dataset_files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
+:data:`fts_gym.datasets.files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
 also re-collects each one into ``out/datasets`` from its own metadata (episode seeds, gains,
-noise, compact form; :func:`fts_gym.experiments.datasets.collect_expert_dataset`): that checks the
+noise, compact form; :func:`fts_gym.datasets.collection.collect_expert_dataset`): that checks the
 committed file is what its recorded collection produces (observations, labels, actions and
 rewards equal, else ``ValueError``) and measures the collection's wall time, which counts in
 the wall time to 90%.
@@ -53,8 +53,23 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.experiments.dataset_files import COMMITTED_ROOT
+from fts_gym.core.text import short_name
+from fts_gym.datasets.collection import (
+    GAIN_SOURCES,
+    collect_expert_dataset,
+    dataset_id_for,
+    load_transitions,
+    open_dataset,
+)
+from fts_gym.datasets.files import COMMITTED_ROOT
+from fts_gym.evaluation import evaluate
 from fts_gym.evaluation.environments import EVAL_SEED
+from fts_gym.training.bc import BCResult, behaviour_cloning
+from fts_gym.training.hyperparams import interpret, raw_hyperparams
+from fts_gym.training.predictor import checkpoint_predictor, load_predictor
+from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for
+from fts_gym.training.teacher_init import WARM_LEARNER, WarmStartSettings
+from fts_gym.training.train import train
 
 #: Success rate that counts as "learned".
 TARGET = 0.9
@@ -128,21 +143,18 @@ class Record:
 
 
 def _probe(policy: Any, env_id: str, n: int) -> float:
-    from fts_gym.evaluation import evaluate
 
     episodes = evaluate(policy, env_id, n, seed=PROBE_SEED, batched=True)
     return float(np.mean([ep.success for ep in episodes]))
 
 
 def _final(policy: Any, env_id: str, n: int) -> list[Any]:
-    from fts_gym.evaluation import evaluate
 
     return evaluate(policy, env_id, n, seed=EVAL_SEED, batched=True)
 
 
 def _checkpoint_policy(run: Path, checkpoint: Any) -> Any:
     """A checkpoint of ``run`` as a predictor, nothing unpickled (:func:`~fts_gym.training.predictor.checkpoint_predictor`)."""
-    from fts_gym.training.predictor import checkpoint_predictor
 
     return checkpoint_predictor(run, checkpoint)
 
@@ -163,13 +175,6 @@ def collect_datasets(plan: StudyPlan, log: Callable[[str], None]) -> dict[str, t
     ValueError
         A dataset is missing, or differs from the collection its metadata records (module docstring).
     """
-    from fts_gym.experiments.datasets import (
-        GAIN_SOURCES,
-        collect_expert_dataset,
-        dataset_id_for,
-        load_transitions,
-        open_dataset,
-    )
 
     found = {}
     for env_id in plan.envs:
@@ -221,8 +226,6 @@ def clone_record(
     :func:`~fts_gym.training.bc.behaviour_cloning` call: same dataset, seed, epochs and PPO entry)
     instead of fitting it twice.
     """
-    from fts_gym.training.bc import behaviour_cloning
-    from fts_gym.training.teacher_init import WarmStartSettings
 
     path, steps, collect_wall = dataset
     if result is None:
@@ -256,8 +259,6 @@ def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
     ValueError
         No such finished run, or more than one.
     """
-    from fts_gym.core.text import short_name
-    from fts_gym.training.rundir import final_model
 
     found = [
         p
@@ -273,8 +274,6 @@ def scratch_run_dir(plan: StudyPlan, env_id: str, seed: int) -> Path:
 
 def scratch_record(plan: StudyPlan, env_id: str, seed: int) -> Record:
     """PPO from scratch: every checkpoint of the comparison's run probed, its final model evaluated."""
-    from fts_gym.training.predictor import load_predictor
-    from fts_gym.training.rundir import final_model, list_checkpoints
 
     run = scratch_run_dir(plan, env_id, seed)
     probes = [
@@ -295,7 +294,6 @@ def scratch_record(plan: StudyPlan, env_id: str, seed: int) -> Record:
 
 def warm_budget(plan: StudyPlan, env_id: str, seed: int) -> int:
     """``warm_fraction`` of the scratch run's budget (``train`` rounds it up to whole rollouts)."""
-    from fts_gym.training.rundir import final_model
 
     done = final_model(scratch_run_dir(plan, env_id, seed))
     assert done is not None
@@ -306,12 +304,6 @@ def warm_record(
     plan: StudyPlan, env_id: str, seed: int, dataset: tuple[Path, int, float], log: Callable[[str], None]
 ) -> Record:
     """PPO from BC: train (or reuse) the warm run, probe its clone and every checkpoint, evaluate its final model."""
-    from fts_gym.training.bc import BCResult
-    from fts_gym.training.hyperparams import interpret, raw_hyperparams
-    from fts_gym.training.predictor import load_predictor
-    from fts_gym.training.rundir import list_checkpoints, run_dir_for
-    from fts_gym.training.teacher_init import WARM_LEARNER
-    from fts_gym.training.train import train
 
     path, steps, collect_wall = dataset
     rollout = interpret(raw_hyperparams(env_id)).rollout_size
@@ -367,8 +359,6 @@ def run_study(
     an interrupted study keeps its finished envs).
     """
     import torch
-
-    from fts_gym.training.bc import BCResult
 
     torch.set_num_threads(1)
     say = log or (lambda message: None)

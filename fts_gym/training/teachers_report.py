@@ -24,6 +24,7 @@ import numpy as np
 
 from fts_gym.core.io import atomic_write_json, atomic_write_text
 from fts_gym.core.text import short_name
+from fts_gym.datasets.files import COMMITTED_ROOT
 from fts_gym.evaluation.statistics import rate_summary, stratified_iqm
 from fts_gym.training.teachers import METHODS, TARGET, Record, StudyPlan
 
@@ -160,7 +161,6 @@ def _steps(summary: dict[str, Any]) -> str:
 
 def _where(path: Path) -> str:
     """``path``, relative to the package's parent where it lies inside it (the committed datasets)."""
-    from fts_gym.experiments.dataset_files import COMMITTED_ROOT
 
     try:
         return str(Path(path).resolve().relative_to(COMMITTED_ROOT.parents[2]))

@@ -35,15 +35,16 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from fts_gym.core.io import check_writable_dir
+from fts_gym.envs.registry import task_ids
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, check_filter_env
-from fts_gym.training.hyperparams import Hyperparams, interpret, raw_hyperparams
+from fts_gym.training.hyperparams import interpret, raw_hyperparams
+from fts_gym.training.plan import RunPlan, TrainResult
 from fts_gym.training.rundir import (
     CURVE_FIELDS,
     Checkpoint,
@@ -55,6 +56,7 @@ from fts_gym.training.rundir import (
     run_dir_for,
     unverified_models,
 )
+from fts_gym.training.session import run_segments, start_or_resume
 from fts_gym.training.teacher_init import (
     WARM_LEARNER,
     TeacherInit,
@@ -62,7 +64,6 @@ from fts_gym.training.teacher_init import (
     parse_init,
     teacher_from_record,
 )
-from fts_gym.training.vecnorm import STATS_FILE
 
 __all__ = [
     "ALGOS",
@@ -93,86 +94,15 @@ class NothingToResume(ValueError):
     """``resume=True`` but the run directory holds neither a checkpoint nor a configuration."""
 
 
-@dataclass
-class TrainResult:
-    """Outcome of :func:`train`."""
-
-    run_dir: Path
-    env_id: str
-    seed: int
-    num_timesteps: int
-    total_timesteps: int
-    wall_time: float
-    resumed_from: int | None
-    curve: list[dict[str, float]] = field(default_factory=list)
-
-    @property
-    def model_path(self) -> Path:
-        """The final ``model.zip``."""
-        return self.run_dir / "model.zip"
-
-    @property
-    def vecnormalize_path(self) -> Path:
-        """The final ``vecnormalize.npz`` (absent when training did not normalize)."""
-        return self.run_dir / STATS_FILE
-
-
-@dataclass
-class RunPlan:
-    """Everything :func:`prepare` checked: what to train, where, and from which checkpoint."""
-
-    env_id: str
-    algo: str
-    seed: int
-    run_dir: Path
-    raw: dict[str, Any]
-    hp: Hyperparams
-    total: int
-    every: int
-    env_kwargs: dict[str, Any]
-    vector: bool
-    start: Checkpoint | None
-    progress_bar: bool = False
-    safety_filter: bool = False
-    init: TeacherInit | None = None
-
-    @property
-    def learner(self) -> Learner:
-        """The algorithm and whether the safety filter wraps the envs."""
-        return Learner(self.algo, self.safety_filter)
-
-    @property
-    def base_state(self) -> dict[str, Any]:
-        """The keys every ``state.json`` and ``config.json`` of the run carry."""
-        return {
-            "env_id": self.env_id,
-            "algo": self.algo,
-            "seed": self.seed,
-            "total_timesteps": self.total,
-            "env_kwargs": self.env_kwargs,
-            "vector": self.vector,
-            "checkpoint_every": self.every,
-            "safety_filter": self.safety_filter,
-            **({"init": self.init.record()} if self.init is not None else {}),
-        }
-
-    @property
-    def already_done(self) -> bool:
-        """The newest checkpoint already holds the whole budget."""
-        return self.start is not None and self.start.num_timesteps >= self.total
-
-
-# ---------------------------------------------------------------------- 1. prepare
 def _check_whole(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be a whole number >= {minimum}, got {value!r}")
 
 
 def _check_arguments(env_id: str, algo: str, timesteps: Any, seed: Any, checkpoint_every: Any) -> None:
-    from fts_gym import ENV_IDS
 
-    if env_id not in ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
+    if env_id not in task_ids():
+        raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     algorithm(algo)
     _check_whole("seed", seed, 0)
     if timesteps is not None:
@@ -454,7 +384,6 @@ def train_planned(
     plan: RunPlan, log: Callable[[str], None] | None = None, session: Any = None
 ) -> TrainResult:
     """Steps 2-4 of :func:`train` for a plan from :func:`prepare` (or a session already started)."""
-    from fts_gym.training.session import run_segments, start_or_resume
 
     say = log or (lambda message: None)
     if plan.already_done:

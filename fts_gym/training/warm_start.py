@@ -57,10 +57,10 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 
-from fts_gym.experiments.datasets import Transitions, discounted_returns, load_transitions
-from fts_gym.training.bc import BCResult, policy_log_likelihood
+from fts_gym.datasets.collection import Transitions, discounted_returns, load_transitions
+from fts_gym.training.bc import BCResult, behaviour_cloning, policy_log_likelihood
 from fts_gym.training.hyperparams import interpret, raw_hyperparams
-from fts_gym.training.teacher_init import WarmStartSettings
+from fts_gym.training.teacher_init import TeacherInit, WarmStartSettings
 from fts_gym.training.vecnorm import VecNormalizeStats
 
 #: The warm start's defaults (one set, shared with ``fts-gym train --init``).
@@ -332,4 +332,41 @@ def initialize_from_teacher(
             model, inputs, targets, value_epochs, int(model.batch_size), 1e-3, seed + round_index
         )
     model.value_prefit_time = time.perf_counter() - started
+    return model
+
+
+def warm_model(plan: Any, model_class: Any, make_env: Any) -> Any:
+    """Step 0 of a warm-started run: clone, build ``model_class`` on ``make_env(stats)``, initialize (module docstring).
+
+    ``plan`` is the run's :class:`~fts_gym.training.train.RunPlan` (``plan.init`` set);
+    ``make_env(stats)`` builds the training envs seeded ``plan.seed`` around the dataset's
+    ``VecNormalize`` statistics (or none). The clone is kept as ``model.bc_result`` (not saved
+    with the model).
+    """
+    teacher: TeacherInit = plan.init
+    s = teacher.settings
+    bc = behaviour_cloning(
+        teacher.transitions,
+        env_id=plan.env_id,
+        epochs=s.bc_epochs,
+        learning_rate=s.bc_learning_rate,
+        seed=plan.seed,
+        dagger_rounds=s.dagger_rounds,
+        entry=plan.raw,
+    )
+    venv = make_env(bc.normalization)
+    model = model_class(
+        env=venv,
+        seed=plan.seed,
+        verbose=0,
+        device="cpu",
+        bc_coef=s.bc_coef,
+        bc_decay=s.bc_decay,
+        bc_coef_min=s.bc_coef_min,
+        **plan.hp.algo_kwargs,
+    )
+    initialize_from_teacher(
+        model, bc, teacher.transitions, plan.seed, s.initial_std, s.value_epochs, s.value_rounds
+    )
+    model.bc_result = bc
     return model

@@ -77,7 +77,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorActionWrapper, VectorEnv
 
-from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv, ObstacleReachingVectorEnv
+from fts_gym.envs.registry import UnknownTaskError, task_of
+from fts_gym.envs.vector import FiniteTimeVectorEnv
 
 #: Default backoff (metres) added to ``d_c`` in the half-space, against float64 rounding of the env's step.
 DEFAULT_MARGIN = 1e-9
@@ -256,6 +257,14 @@ def _check_margin(name: str, margin: Any) -> float:
     return value
 
 
+def _shielded_by(model: Any, field: str, wrapper: type) -> bool:
+    """Whether the task record of ``model`` names ``wrapper`` as its safety filter (``field``)."""
+    try:
+        return getattr(task_of(model), field) is wrapper
+    except UnknownTaskError:
+        return False
+
+
 class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
     """Shield an ObstacleReaching env: every action is replaced by the nearest safe one (module docstring).
 
@@ -278,7 +287,7 @@ class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
     def __init__(self, env: gym.Env[Any, Any], margin: float = DEFAULT_MARGIN) -> None:
         super().__init__(env)
         model = env.unwrapped
-        if not isinstance(model, ObstacleReachingEnv):
+        if not _shielded_by(model, "safety_filter", SafetyFilter):
             raise TypeError(
                 "SafetyFilter: env must be an ObstacleReaching env (single integrator, spherical obstacle); "
                 f"got {type(model).__name__}"
@@ -337,15 +346,17 @@ class SafetyFilterVector(VectorActionWrapper):
     def __init__(self, env: VectorEnv[Any, Any, Any], margin: float = DEFAULT_MARGIN) -> None:
         super().__init__(env)
         venv = env.unwrapped
-        if not isinstance(venv, ObstacleReachingVectorEnv):
+        if not (
+            isinstance(venv, FiniteTimeVectorEnv)
+            and _shielded_by(venv.unwrapped_model, "safety_filter_vector", SafetyFilterVector)
+        ):
             raise TypeError(
-                "SafetyFilterVector: env must be the native ObstacleReaching vector env "
-                f"(gym.make_vec('fts_gym/ObstacleReaching-v0', ...)); got {type(venv).__name__}"
+                "SafetyFilterVector: env must be the native vector env of a task whose record has this filter "
+                f"(ObstacleReaching, gym.make_vec(..., vectorization_mode='vector_entry_point')); got {type(venv).__name__}"
             )
         self._venv = venv
         self.margin = _check_margin("SafetyFilterVector", margin)
         model = venv.unwrapped_model
-        assert isinstance(model, ObstacleReachingEnv)
         self._dim = model.action_dim
         self._scale = np.asarray(model.action_scale, dtype=np.float64)
         self._safe_distance, self._dt = model.safe_distance, model.dt

@@ -14,7 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import fts_gym
+from fts_gym._version import __version__
 from fts_gym.core.text import format_number
 
 
@@ -68,7 +68,7 @@ def machine_info() -> dict[str, Any]:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "gymnasium": gym.__version__,
-        "fts_gym": fts_gym.__version__,
+        "fts_gym": __version__,
         "cpu_count": os.cpu_count(),
         "processor": platform.processor() or platform.machine(),
         "platform": platform.platform(),
@@ -102,7 +102,7 @@ def interleave(
     )
 
 
-def _time_steps(step: Callable[[], Any], n: int) -> float:
+def time_steps(step: Callable[[], Any], n: int) -> float:
     t0 = time.perf_counter()
     for _ in range(n):
         step()

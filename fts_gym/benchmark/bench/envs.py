@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from fts_gym.benchmark.bench._core import Comparison, _time_steps, interleave
+from fts_gym.benchmark.bench._core import Comparison, interleave, time_steps
 
 
 # ---------------------------------------------------------------------- single env
@@ -28,7 +28,7 @@ def _single_step_timer(env_id: str, n_steps: int, seed: int = 0) -> Callable[[],
 
     for _ in range(100):
         step()
-    return lambda: _time_steps(step, n_steps) / n_steps
+    return lambda: time_steps(step, n_steps) / n_steps
 
 
 def bench_single(env_ids: Sequence[str], rounds: int, n_steps: int) -> list[Comparison]:
@@ -60,7 +60,7 @@ def _vector_rate(
 
     for _ in range(5):
         step()
-    return lambda: env.num_envs * n_steps / _time_steps(step, n_steps)
+    return lambda: env.num_envs * n_steps / time_steps(step, n_steps)
 
 
 def _box_actions(env: Any, rng: np.random.Generator) -> np.ndarray:

@@ -9,8 +9,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import fts_gym
-from fts_gym.benchmark.bench._core import Comparison, _time_steps, interleave
+from fts_gym.benchmark.bench._core import Comparison, interleave, time_steps
+from fts_gym.envs.registry import get_task
+from fts_gym.evaluation import evaluate, make_expert_env
+from fts_gym.optimal import bench_brackets
+from fts_gym.tasks.experts import make_expert
 
 
 # ---------------------------------------------------------------------- experts
@@ -20,20 +23,20 @@ def bench_experts(env_ids: Sequence[str], n_obs: int, rounds: int) -> list[Compa
     for env_id in env_ids:
         venv = gym.make_vec(env_id, num_envs=n_obs, vectorization_mode="vector_entry_point")
         obs, _ = venv.reset(seed=0)
-        expert = fts_gym.make_expert(gym.make(env_id))
+        expert = make_expert(gym.make(env_id))
         obs = np.ascontiguousarray(obs)
         loop_obs = obs[: max(1, n_obs // 64)]
 
         def batched() -> float:
             reps = 20
-            return reps * len(obs) / _time_steps(lambda: expert.predict(obs, deterministic=True), reps)
+            return reps * len(obs) / time_steps(lambda: expert.predict(obs, deterministic=True), reps)
 
         def looped() -> float:
             def run() -> None:
                 for row in loop_obs:
                     expert.predict(row, deterministic=True)
 
-            return len(loop_obs) / _time_steps(run, 1)
+            return len(loop_obs) / time_steps(run, 1)
 
         c, r, ratio, lo, hi = interleave(batched, looped, rounds, higher_is_better=True)
         out.append(
@@ -65,7 +68,6 @@ def bench_evaluation(env_ids: Sequence[str], n_episodes: int, rounds: int) -> li
     ``gym.make``). Both build their env and expert and compute every metric,
     and give the same episodes bit for bit (``tests/test_evaluation_batched.py``).
     """
-    from fts_gym.evaluation import evaluate, make_expert_env
 
     def run(batched: bool) -> float:
         t0 = time.perf_counter()
@@ -152,8 +154,6 @@ def bench_ppo(env_ids: Sequence[str], n_envs: int, timesteps: int, rounds: int) 
 
 
 # ---------------------------------------------------------------------- minimum-time brackets
-#: The envs whose bracket is an exact LP bisection (:mod:`fts_gym.optimal`), the cases with a cost target.
-LP_ENVS = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0")
 
 
 def bench_limits(env_ids: Sequence[str], n_states: int = 40) -> list[Comparison]:
@@ -162,9 +162,8 @@ def bench_limits(env_ids: Sequence[str], n_states: int = 40) -> list[Comparison]
     :func:`fts_gym.optimal.bench_brackets` on the default resets of seeds ``0 .. n_states - 1``:
     CPU time of this process, so the rates are per core (target: issue 13's 20 states/s).
     """
-    from fts_gym.optimal import bench_brackets
 
-    envs = [e for e in env_ids if e in LP_ENVS]
+    envs = [e for e in env_ids if get_task(e).exact_bracket]
     rates = bench_brackets(envs, n_states=n_states) if envs else {}
     out = []
     for env_id, r in rates.items():

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-import fts_gym
 from fts_gym.benchmark.bench._core import BenchReport, machine_info
 from fts_gym.benchmark.bench.envs import bench_single, bench_vector
 from fts_gym.benchmark.bench.policies import bench_evaluation, bench_experts, bench_limits, bench_ppo
+from fts_gym.envs.registry import task_ids
 
 
 @dataclass
@@ -17,7 +17,7 @@ class BenchArgs:
 
     groups: tuple[str, ...] = ("single", "vector", "expert", "limits", "ppo")
     """which parts to run"""
-    envs: tuple[str, ...] = fts_gym.ENV_IDS
+    envs: tuple[str, ...] = field(default_factory=task_ids)
     """env ids to measure"""
     sizes: tuple[int, ...] = (1, 64, 1024, 4096)
     """numbers of sub-envs for the vector comparison"""

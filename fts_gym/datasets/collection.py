@@ -58,6 +58,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from fts_gym._version import __version__
+from fts_gym.datasets.files import committed_data_dir, compress_hdf5
+from fts_gym.envs.registry import task_ids
+from fts_gym.tasks.experts import make_expert
+from fts_gym.tasks.tuned_gains import load_tuned_gains
+
 #: Info key holding the expert's clean action at each recorded observation.
 LABEL_KEY = "expert_action"
 #: Gain sources accepted by :func:`collect_expert_dataset`.
@@ -108,7 +114,7 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
     root : path-like, optional
         Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else
         ``~/.minari/datasets``, then the datasets committed with the package,
-        :data:`fts_gym.experiments.dataset_files.COMMITTED_ROOT`).
+        :data:`fts_gym.datasets.files.COMMITTED_ROOT`).
 
     Returns
     -------
@@ -130,7 +136,6 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
         if str(spec) in minari.list_local_datasets():
             return minari.load_dataset(str(spec))
         where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
-    from fts_gym.experiments.dataset_files import committed_data_dir
 
     if root is None and (committed := committed_data_dir(str(spec))) is not None:
         return minari.MinariDataset(str(committed))
@@ -157,10 +162,6 @@ def resolve_gains(env_id: str, gains: str | Mapping[str, Any]) -> tuple[str, dic
     if gains == "paper":
         return "paper", {}
     if gains == "tuned":
-        try:
-            from fts_gym.tasks.tuned_gains import load_tuned_gains
-        except ImportError:  # pragma: no cover - part of the package
-            raise ValueError("gains='tuned': fts_gym.tasks.tuned_gains is missing; use gains='paper'") from None
         return "tuned", dict(load_tuned_gains(env_id))
     raise ValueError(f"gains must be one of {GAIN_SOURCES} or a mapping of gains, got {gains!r}")
 
@@ -289,7 +290,7 @@ def collect_expert_dataset(
         ``~/.minari/datasets``); the dataset is ``root/<dataset_id>``.
     compact : bool
         Keep only the label among the infos and gzip the HDF5 arrays
-        (:func:`fts_gym.experiments.dataset_files.compress_hdf5`): the form of the committed datasets.
+        (:func:`fts_gym.datasets.files.compress_hdf5`): the form of the committed datasets.
 
     Returns
     -------
@@ -303,10 +304,8 @@ def collect_expert_dataset(
         existing dataset id without ``overwrite``.
     """
 
-    import fts_gym
-
-    if env_id not in fts_gym.ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(fts_gym.ENV_IDS)}")
+    if env_id not in task_ids():
+        raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     std = _check_args(n_episodes, seed, noise, noise_seed)
     dataset_id = dataset_id if dataset_id is not None else dataset_id_for(env_id)
     source, expert_gains = resolve_gains(env_id, gains)
@@ -343,8 +342,6 @@ def _write_dataset(
 ) -> Any:
     import minari
 
-    import fts_gym
-
     if dataset_id in minari.list_local_datasets():
         if not overwrite:
             raise ValueError(
@@ -353,12 +350,12 @@ def _write_dataset(
         minari.delete_dataset(dataset_id)
     env = gym.make(env_id, **dict(env_kwargs or {}))
     try:
-        expert = fts_gym.make_expert(env, **expert_gains)
+        expert = make_expert(env, **expert_gains)
         rng = np.random.default_rng(seed if noise_seed is None else noise_seed)
         seeds = [int(seed) + i for i in range(int(n_episodes))]
         buffers = [_record_episode(env, expert, i, s, std, rng, compact) for i, s in enumerate(seeds)]
         metadata = {
-            "fts_gym_version": fts_gym.__version__,
+            "fts_gym_version": __version__,
             "env_id": env_id,
             "env_kwargs": _json_value(dict(env_kwargs or {})),
             "gains": source,
@@ -396,8 +393,6 @@ def _write_dataset(
                 action_space=env.action_space,
             )
         if compact:
-            from fts_gym.experiments.dataset_files import compress_hdf5
-
             metadata["dataset_size"] = round(compress_hdf5(dataset.spec.data_path) / 1e6, 1)
         dataset.storage.update_metadata(metadata)
     finally:

@@ -7,11 +7,11 @@ The package ships one small expert dataset per env, a Minari datasets root under
     fts-gym collect all --episodes 20,LinearSystem-v0=15,ObstacleReaching-v0=40,ScalarTracking-v0=8 --noise 0.3 \\
         --compact --out fts_gym/data/datasets --overwrite
 
-:func:`fts_gym.experiments.datasets.open_dataset` falls back to this root for an id it does not find under
+:func:`fts_gym.datasets.collection.open_dataset` falls back to this root for an id it does not find under
 ``MINARI_DATASETS_PATH``, so ``fts-gym train --init bc:fts_gym/NIntegrator/expert-v0`` works
 without collecting anything.
 
-Compact datasets (``compact=True`` of :func:`fts_gym.experiments.datasets.collect_expert_dataset`) keep,
+Compact datasets (``compact=True`` of :func:`fts_gym.datasets.collection.collect_expert_dataset`) keep,
 of the env's info keys, only the expert's label (``infos/expert_action``), and their HDF5 file
 is rewritten by :func:`compress_hdf5` with every array gzip-compressed (level 9, byte shuffle),
 HDF5's newest (smallest) object headers and no modification times, so the same collection
@@ -28,8 +28,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from fts_gym.core.data import data_path
+
 #: Minari datasets root of the datasets committed with the package.
-COMMITTED_ROOT = Path(__file__).resolve().parent / "data" / "datasets"
+COMMITTED_ROOT = data_path("datasets")
 #: Minari's file of the arrays in a dataset's ``data`` directory.
 HDF5_FILE = "main_data.hdf5"
 
