@@ -66,7 +66,9 @@ def _module_name(path: Path) -> str:
 
 
 MODULES: dict[str, Path] = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
-TREES: dict[str, ast.Module] = {name: ast.parse(path.read_text(encoding="utf-8")) for name, path in MODULES.items()}
+TREES: dict[str, ast.Module] = {
+    name: ast.parse(path.read_text(encoding="utf-8")) for name, path in MODULES.items()
+}
 
 
 def _resolve(name: str) -> str | None:

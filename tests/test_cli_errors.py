@@ -22,7 +22,7 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("an episode ran before the arguments were checked")
 
-    monkeypatch.setattr(fts_gym.evaluation, "run_baseline", refuse)
+    monkeypatch.setattr(fts_gym.benchmark.reporting, "run_baseline", refuse)
 
 
 def _one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], message: str) -> None:
@@ -90,7 +90,7 @@ def test_errors_inside_the_work_keep_their_traceback(monkeypatch: pytest.MonkeyP
     def broken(*args: object, **kwargs: object) -> None:
         raise ValueError("internal bug")
 
-    monkeypatch.setattr(fts_gym.evaluation, "run_baseline", broken)
+    monkeypatch.setattr(fts_gym.benchmark.reporting, "run_baseline", broken)
     with pytest.raises(ValueError, match="internal bug"):
         cli.main(["baseline", "LinearSystem-v0", "--episodes", "1", "--out", str(tmp_path)])
 

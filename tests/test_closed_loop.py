@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.evaluation import settling_time
+from fts_gym.evaluation import time_to_goal
 
 
 def rollout(
@@ -58,7 +58,7 @@ def vector_rollout(
             terminated_any |= terminated
         errors_arr = np.array(errors)
         t = np.arange(len(errors)) * model.dt
-        settle = np.array([settling_time(t, errors_arr[:, i], model.goal_tolerance) for i in range(n)])
+        settle = np.array([time_to_goal(t, errors_arr[:, i], model.goal_tolerance) for i in range(n)])
         bound = expert.settling_time_bound(obs0)
         return {
             "settle": settle,
@@ -77,7 +77,7 @@ def test_tracking_sinusoid_from_origin_settles_to_1e_2_within_6_s(make_env) -> N
     env = make_env("fts_gym/UnicycleTracking-v0")
     t, e, _ = rollout(env, fts_gym.make_expert(env), [0.0, 0.0, 0.0])
     assert t[-1] == pytest.approx(10.0)
-    T = settling_time(t, e, 1e-2)
+    T = time_to_goal(t, e, 1e-2)
     assert T < 6.0, T  # measured: 1.35 s
     assert e[t >= T].max() <= 1e-2
 
@@ -90,14 +90,14 @@ def test_obstacle_from_origin_reaches_goal_with_zero_cost(make_env) -> None:
     assert sum(i["cost"] for i in infos) == 0.0
     clearance = min(np.linalg.norm(i["state"] - u.obstacle) for i in infos)
     assert clearance > u.safe_distance  # measured: 7.21 (never inside d_c)
-    assert not math.isnan(settling_time(t, e, u.goal_tolerance))  # measured: 9.95 s
+    assert not math.isnan(time_to_goal(t, e, u.goal_tolerance))  # measured: 9.95 s
     assert e[-1] <= u.goal_tolerance
 
 
 def test_nintegrator_from_origin_settles_at_paper_target(make_env) -> None:
     env = make_env("fts_gym/NIntegrator-v0")
     t, e, infos = rollout(env, fts_gym.make_expert(env), np.zeros(4))
-    T = settling_time(t, e, env.unwrapped.goal_tolerance)
+    T = time_to_goal(t, e, env.unwrapped.goal_tolerance)
     assert T < 10.0, T  # measured: 6.05 s
     np.testing.assert_allclose(infos[-1]["state"], [5.0, 0.0, 0.0, 0.0], atol=1e-6)
 

@@ -26,9 +26,9 @@ from fts_gym.controllers import (
     barrier_gradient,
     barrier_value,
     lqr_gain,
-    make_expert,
     saddle_point,
 )
+from fts_gym import make_expert
 from fts_gym.systems import Sinusoid
 
 RTOL = 1e-10

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import fts_gym  # noqa: F401  (registers the envs)
-from fts_gym.controllers import make_expert
+from fts_gym import make_expert
 
 
 @pytest.mark.parametrize("env_id", ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"])

@@ -16,8 +16,10 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import fts_gym  # noqa: F401
-from fts_gym.analysis import necessary_condition, settling_time, sufficient_condition
-from fts_gym.controllers import CanonicalFormExpert, corrected_gain_rule, make_expert, paper_gain_rule
+from fts_gym.analysis import necessary_condition, sufficient_condition
+from fts_gym.analysis import settling_time_function
+from fts_gym import make_expert
+from fts_gym.controllers import CanonicalFormExpert, corrected_gain_rule, paper_gain_rule
 from fts_gym.controllers.settling import canonical_cascade, canonical_errors_at, power_decay, power_decay_time
 
 
@@ -99,7 +101,7 @@ def test_heading_error_satisfies_both_scalar_conditions() -> None:
         cert.found and cert.alpha == pytest.approx(alpha, abs=1e-5) and cert.k == pytest.approx(k_w, rel=1e-5)
     )
     for p in (0.3, -2.5):
-        assert settling_time(h, p).T == pytest.approx(power_decay_time(p, k_w, alpha), rel=1e-9)
+        assert settling_time_function(h, p).T == pytest.approx(power_decay_time(p, k_w, alpha), rel=1e-9)
 
     ref = env.unwrapped.reference
     obs, _ = env.reset(seed=4)

@@ -11,7 +11,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import fts_gym  # noqa: F401
-from fts_gym.controllers import CanonicalFormExpert, LinearSystemExpert, make_expert
+from fts_gym import make_expert
+from fts_gym.controllers import CanonicalFormExpert, LinearSystemExpert
 from fts_gym.controllers.settling import (
     barrier_settling_time,
     canonical_cascade,

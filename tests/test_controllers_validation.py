@@ -14,8 +14,8 @@ from fts_gym.controllers import (
     TrackingExpert,
     canonical_gain_lower_bound,
     lqr_gain,
-    make_expert,
 )
+from fts_gym import make_expert
 
 
 @pytest.mark.parametrize("value", [True, np.bool_(False), "2", b"2", None, [1.0], np.array([1.0]), 1 + 0j])

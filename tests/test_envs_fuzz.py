@@ -22,7 +22,7 @@ from fts_gym.envs import (
     ScalarTrackingEnv,
     UnicycleTrackingEnv,
 )
-from fts_gym.envs.vector import (
+from fts_gym.envs import (
     LinearSystemVectorEnv,
     NIntegratorVectorEnv,
     ObstacleReachingVectorEnv,

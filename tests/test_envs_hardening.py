@@ -27,7 +27,7 @@ from fts_gym.envs import (
     obstacle_reaching,
 )
 from fts_gym.envs.unicycle_tracking import REFERENCE_TABLE_STEPS
-from fts_gym.envs.vector import LinearSystemVectorEnv, ObstacleReachingVectorEnv
+from fts_gym.envs import LinearSystemVectorEnv, ObstacleReachingVectorEnv
 
 UNI = "fts_gym/UnicycleTracking-v0"
 OBS = "fts_gym/ObstacleReaching-v0"

@@ -10,8 +10,22 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.evaluation import CSV_COLUMNS, METRICS, CallablePolicy, as_predictor, bootstrap_ci, evaluate, time_to_goal, summarize
-from fts_gym.benchmark.reporting import format_table, read_episodes_csv, write_episodes_csv, write_summary_json
+from fts_gym.evaluation import (
+    CSV_COLUMNS,
+    METRICS,
+    CallablePolicy,
+    as_predictor,
+    bootstrap_ci,
+    evaluate,
+    time_to_goal,
+    summarize,
+)
+from fts_gym.benchmark.reporting import (
+    format_table,
+    read_episodes_csv,
+    write_episodes_csv,
+    write_summary_json,
+)
 
 LINEAR = "fts_gym/LinearSystem-v0"
 OBSTACLE = "fts_gym/ObstacleReaching-v0"

@@ -16,7 +16,15 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.evaluation import CallablePolicy, EpisodeResult, evaluate, evaluate_expert, make_expert_env, make_vector_env, run_batch
+from fts_gym.evaluation import (
+    CallablePolicy,
+    EpisodeResult,
+    evaluate,
+    evaluate_expert,
+    make_expert_env,
+    make_vector_env,
+    run_batch,
+)
 from fts_gym.benchmark.reporting import run_baseline
 
 OBSTACLE = "fts_gym/ObstacleReaching-v0"

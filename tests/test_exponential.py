@@ -13,9 +13,9 @@ from fts_gym.controllers import (
     ExponentialScalarExpert,
     ExponentialTrackingExpert,
     GainError,
-    make_expert,
 )
-from fts_gym.controllers.lqr import LQRExpert, make_lqr_expert
+from fts_gym import make_expert
+from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.settling import exact_settling_time
 from fts_gym.controllers.tracking import wrap_angle
 from fts_gym.evaluation import run_episode
@@ -147,13 +147,10 @@ def test_make_expert_exponential_dispatch_and_errors() -> None:
         assert expert.settling_time_bound(np.zeros(expert.obs_dim)) is None
     lqr = make_expert("fts_gym/NIntegrator-v0", law="exponential")
     assert isinstance(lqr, LQRExpert)
-    np.testing.assert_array_equal(lqr.K, make_lqr_expert("fts_gym/NIntegrator-v0").K)
     with pytest.raises(ValueError, match=r"unknown gain\(s\) \['alpha'\].*allowed: \['k', 'k_omega'\]"):
         make_expert("fts_gym/UnicycleTracking-v0", law="exponential", alpha=0.5)
     with pytest.raises(ValueError, match="law must be one of"):
         make_expert("fts_gym/UnicycleTracking-v0", law="linear")
-    with pytest.raises(ValueError, match="LQR needs a LinearSystem or NIntegrator env"):
-        make_lqr_expert("fts_gym/ScalarTracking-v0")
 
 
 def test_exponential_laws_settle_in_their_envs_with_positive_final_error() -> None:

@@ -52,7 +52,7 @@ def test_saddle_lies_on_the_ray_and_a_start_on_the_ray_flows_to_it(layout) -> No
 
 def test_scene_figure_writes_a_png(tmp_path, layout) -> None:
     env, expert, goal, obstacle, *_ = layout
-    path = scene_figure(tmp_path)
+    path = scene_figure(tmp_path, "fts_gym/ObstacleReaching-v0")
     assert path.name == SCENE_FIGURE
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 50_000
@@ -60,6 +60,6 @@ def test_scene_figure_writes_a_png(tmp_path, layout) -> None:
     assert np.linalg.norm(from_origin[-1] - goal) < 1.1e-3
     assert np.linalg.norm(from_origin - obstacle, axis=1).min() > env.safe_distance  # stays in D_o
     with pytest.raises(ValueError, match="ray_radius must be > 0"):
-        scene_figure(tmp_path, ray_radius=0.0)
+        scene_figure(tmp_path, "fts_gym/ObstacleReaching-v0", ray_radius=0.0)
     with pytest.raises(ValueError, match="planar"):
-        scene_figure(tmp_path, env_kwargs={"n": 3})
+        scene_figure(tmp_path, "fts_gym/ObstacleReaching-v0", env_kwargs={"n": 3})

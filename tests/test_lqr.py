@@ -9,7 +9,8 @@ import scipy.linalg
 
 import fts_gym
 from fts_gym.controllers.base import GainError
-from fts_gym.controllers.lqr import LQRExpert, check_lqr_weights, discrete_lqr_gain, dlqr, make_lqr_expert
+from fts_gym import make_expert
+from fts_gym.controllers.lqr import LQRExpert, check_lqr_weights, discrete_lqr_gain, dlqr
 from fts_gym.controllers.lti import lqr_gain
 from fts_gym.evaluation import run_episode
 from fts_gym.systems import canonical_form, zoh_discretize
@@ -39,7 +40,7 @@ def test_discrete_gain_tends_to_the_continuous_one_as_dt_shrinks() -> None:
 @pytest.mark.parametrize("discrete", [True, False])
 def test_closed_loop_settles_and_keeps_decaying(env_id: str, discrete: bool) -> None:
     env = gym.make(env_id)
-    expert = make_lqr_expert(env, discrete=discrete)
+    expert = make_expert(env, law="exponential", discrete=discrete)
     base = env.unwrapped
     Ad, Bd = base._zoh.Ad, base._zoh.Bd
     target = np.asarray(getattr(base, "target", np.zeros(base.state_dim)))
@@ -57,7 +58,7 @@ def test_closed_loop_settles_and_keeps_decaying(env_id: str, discrete: bool) -> 
 def test_nonzero_equilibrium_input_holds_the_target() -> None:
     # a_1 != 0: holding x_d = [2, 0, 0] needs u_eq = -a_1 * 2
     env = gym.make("fts_gym/NIntegrator-v0", n=3, a=[-1.5, 0.2, -0.3], target=[2.0, 0.0, 0.0])
-    expert = make_lqr_expert(env)
+    expert = make_expert(env, law="exponential")
     np.testing.assert_allclose(expert.u_eq, [3.0])
     np.testing.assert_allclose(expert.physical_action(np.zeros(3)), [3.0])
     result = run_episode(expert, env, seed=0)
@@ -66,7 +67,7 @@ def test_nonzero_equilibrium_input_holds_the_target() -> None:
 
 
 def test_predict_is_the_clipped_normalized_feedback() -> None:
-    expert = make_lqr_expert("fts_gym/LinearSystem-v0")
+    expert = make_expert("fts_gym/LinearSystem-v0", law="exponential")
     obs = np.array([[0.1, -0.2], [30.0, 40.0]])
     action, state = expert.predict(obs)
     assert state is None and action.shape == (2, 2) and action.dtype == np.float32
@@ -79,7 +80,7 @@ def test_lqr_is_not_faster_than_the_physical_limit() -> None:
     from fts_gym.optimal import minimum_time
 
     env = gym.make("fts_gym/NIntegrator-v0")
-    expert = make_lqr_expert(env)
+    expert = make_expert(env, law="exponential")
     for seed in range(3):
         result = run_episode(expert, env, seed=seed)
         bracket = minimum_time(env, result.initial_state)
@@ -88,10 +89,8 @@ def test_lqr_is_not_faster_than_the_physical_limit() -> None:
 
 
 def test_errors_name_the_problem() -> None:
-    with pytest.raises(ValueError, match="LinearSystem or NIntegrator"):
-        make_lqr_expert("fts_gym/ObstacleReaching-v0")
     with pytest.raises(ValueError, match="env_kwargs"):
-        make_lqr_expert(gym.make("fts_gym/LinearSystem-v0"), env_kwargs={"n": 2})
+        make_expert(gym.make("fts_gym/LinearSystem-v0"), env_kwargs={"n": 2}, law="exponential")
     with pytest.raises(GainError, match="holds target"):
         LQRExpert(np.zeros((2, 2)) + np.eye(2, k=1), [[0.0], [1.0]], 0.05, target=[0.0, 1.0])
     with pytest.raises(ValueError, match="dt"):

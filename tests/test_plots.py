@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from fts_gym import plots  # noqa: E402
+from fts_gym.benchmark import plots  # noqa: E402
 from fts_gym.benchmark.figures_scene import SCENE_FIGURE  # noqa: E402
 
 

@@ -351,12 +351,13 @@ def test_selected_checkpoint_is_the_final_model_unless_an_earlier_one_is_better(
 
 def _prefer_first_checkpoint(monkeypatch: pytest.MonkeyPatch, run: Path) -> int:
     """Make the validation curve of ``run`` favour its first checkpoint (the real one is 0% everywhere at 128 steps)."""
-    from fts_gym.training import checkpoint_eval
+    from fts_gym.training import checkpoint_eval, compare_jobs, export
 
     first, *_, last = _steps(run)
-    monkeypatch.setattr(
-        checkpoint_eval, "checkpoint_success_curve", lambda run_dir, *a, **k: _curve({first: 1.0, last: 0.0})
-    )
+    for module in (checkpoint_eval, compare_jobs, export):  # each module that calls it by name
+        monkeypatch.setattr(
+            module, "checkpoint_success_curve", lambda run_dir, *a, **k: _curve({first: 1.0, last: 0.0})
+        )
     return first
 
 

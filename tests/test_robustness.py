@@ -13,7 +13,6 @@ import fts_gym
 from fts_gym.cli import main
 from fts_gym.evaluation import evaluate
 from fts_gym.experiments.robustness import (
-    DEFAULT_SWEEP,
     KINDS,
     find_runs,
     kind_of,
@@ -41,8 +40,9 @@ def test_perturbation_for_refuses_bad_kinds_and_levels() -> None:
 
 
 def test_default_sweep_covers_every_env_with_two_kinds_of_five_levels() -> None:
-    assert set(DEFAULT_SWEEP) == set(fts_gym.ENV_IDS)
-    for kinds in DEFAULT_SWEEP.values():
+    sweeps = {env_id: fts_gym.envs.registry.get_task(env_id).robustness_sweep for env_id in fts_gym.ENV_IDS}
+    assert all(sweep is not None for sweep in sweeps.values())
+    for kinds in sweeps.values():
         assert len(kinds) >= 2 and all(len(levels) >= 5 for levels in kinds.values())
         for kind, levels in kinds.items():
             for level in levels:

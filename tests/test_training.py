@@ -18,7 +18,8 @@ import yaml
 pytest.importorskip("stable_baselines3")
 
 import fts_gym
-from fts_gym import _io, cli
+from fts_gym import cli
+from fts_gym.core import io as _io
 from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner
 from fts_gym.training.backends import make_runner

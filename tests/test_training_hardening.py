@@ -21,7 +21,8 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
-from fts_gym import _io, cli
+from fts_gym import cli
+from fts_gym.core import io as _io
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file, parse_expression
 from fts_gym.training.predictor import load_predictor
 from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for

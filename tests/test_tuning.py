@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.controllers import GainError, lqr_gain, make_expert
+from fts_gym import make_expert
+from fts_gym.controllers import GainError, lqr_gain
 from fts_gym.training.compare import DEFAULT_EPISODES, DEFAULT_SEEDS, EVAL_SEED
+from fts_gym.benchmark.tuning import compare_gains
 from fts_gym.tasks.tuned_gains import (
-    compare_gains,
     read_tuned_gains,
     write_tuned_record,
 )
@@ -242,7 +243,7 @@ def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) ->
     assert set(records) == set(fts_gym.ENV_IDS)
     record = records[env_id]
     gains = load_tuned_gains(env_id)
-    assert gains == load_tuned_gains(fts_gym._REGISTRATIONS[env_id][0])
+    assert gains == load_tuned_gains(fts_gym.envs.registry.get_task(env_id).env_class.__name__)
     make_expert(env_id, **gains)  # inside the theorem's ranges (the expert validates)
     for r in search_space(env_id):
         assert r.low <= params_from_gains(gains, search_space(env_id))[r.name] <= r.high

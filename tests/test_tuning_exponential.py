@@ -8,10 +8,17 @@ import numpy as np
 import pytest
 
 import fts_gym
-from fts_gym.controllers import make_expert
+from fts_gym import make_expert
 from fts_gym.evaluation.environments import EVAL_SEED
-from fts_gym.tasks.tuned_gains import compare_gains, load_tuned_gains, read_tuned_gains, write_tuned_record
-from fts_gym.benchmark.tuning import TUNING_SEED, gains_from_params, params_from_gains, search_space, tune_expert
+from fts_gym.benchmark.tuning import compare_gains
+from fts_gym.tasks.tuned_gains import load_tuned_gains, read_tuned_gains, write_tuned_record
+from fts_gym.benchmark.tuning import (
+    TUNING_SEED,
+    gains_from_params,
+    params_from_gains,
+    search_space,
+    tune_expert,
+)
 
 optuna = pytest.importorskip("optuna")
 

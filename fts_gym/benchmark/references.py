@@ -35,7 +35,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import fts_gym.evaluation as evaluation
+import fts_gym.benchmark.reporting as reporting  # its run_baseline, so that a patched one is used
 from fts_gym._version import __version__
 from fts_gym.benchmark.reporting import write_episodes_csv, write_summary_json
 from fts_gym.core.text import format_number
@@ -160,7 +160,7 @@ def run_baselines(
             Path(out_dir).mkdir(parents=True, exist_ok=True)
             write_limits(Path(out_dir) / "limits.csv", rows)
     summaries: dict[str, dict[str, Any]] = {}
-    _, summaries["expert"] = evaluation.run_baseline(
+    _, summaries["expert"] = reporting.run_baseline(
         env_id, out_dir, n_episodes, seed, env_kwargs, gains, horizon, n_boot, progress, limits or {}
     )
     for policy in policies[1:]:

@@ -199,11 +199,16 @@ def register_task(record: TaskRecord, *, replace: bool = False) -> TaskRecord:
     _TASKS[record.id] = record
     register(
         id=record.id,
-        entry_point=record.env_class,
-        vector_entry_point=record.vector_env_class,
+        entry_point=_import_path(record.env_class),
+        vector_entry_point=None if record.vector_env_class is None else _import_path(record.vector_env_class),
         max_episode_steps=record.max_episode_steps,
     )
     return record
+
+
+def _import_path(cls: type) -> str:
+    """``module:Class``: Gymnasium's entry-point form, which its specs serialize (Minari stores them)."""
+    return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def unregister_task(env_id: str) -> None:
