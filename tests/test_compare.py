@@ -14,8 +14,8 @@ pytest.importorskip("stable_baselines3")
 
 import fts_gym
 from fts_gym import cli
-from fts_gym.evaluation import CSV_COLUMNS, EpisodeResult
 from fts_gym.benchmark.reporting import ID_COLUMNS, paired_time_ratio
+from fts_gym.evaluation import CSV_COLUMNS, EpisodeResult
 from fts_gym.training.compare import PolicyRun, compare, reference_policies
 
 SEEDS = (0, 1)

@@ -13,8 +13,8 @@ import pytest
 from fts_gym.cli import main
 from fts_gym.cli.pretrained import summary_lines
 from fts_gym.policies import PretrainedPolicy, policies_dir
-from fts_gym.training.compare_pretrained import compare_pretrained, split_learned
 from fts_gym.training.compare_outputs import LEARNED_SUCCESS
+from fts_gym.training.compare_pretrained import compare_pretrained, split_learned
 
 LINEAR = "fts_gym/LinearSystem-v0"
 

@@ -20,8 +20,8 @@ pytest.importorskip("stable_baselines3")
 import fts_gym
 from fts_gym.evaluation.comparison import learner_kinds
 from fts_gym.evaluation.limits import LIMITS_COLUMNS, LIMITS_FILE, below_limit, read_limits
-from fts_gym.training.compare import plan_comparison, reference_policies, run_jobs, write_results
 from fts_gym.tasks.tuned_gains import read_tuned_gains
+from fts_gym.training.compare import plan_comparison, reference_policies, run_jobs, write_results
 
 EPISODES = 3
 

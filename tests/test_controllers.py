@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import fts_gym
+from fts_gym import make_expert
 from fts_gym.controllers import (
     BarrierExpert,
     CanonicalFormExpert,
@@ -28,7 +29,6 @@ from fts_gym.controllers import (
     lqr_gain,
     saddle_point,
 )
-from fts_gym import make_expert
 from fts_gym.systems import Sinusoid
 
 RTOL = 1e-10

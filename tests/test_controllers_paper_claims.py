@@ -16,9 +16,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import fts_gym  # noqa: F401
-from fts_gym.analysis import necessary_condition, sufficient_condition
-from fts_gym.analysis import settling_time_function
 from fts_gym import make_expert
+from fts_gym.analysis import necessary_condition, settling_time_function, sufficient_condition
 from fts_gym.controllers import CanonicalFormExpert, corrected_gain_rule, paper_gain_rule
 from fts_gym.controllers.settling import canonical_cascade, canonical_errors_at, power_decay, power_decay_time
 

@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fts_gym.controllers import BarrierExpert, CanonicalFormExpert, LinearSystemExpert, TrackingExpert
 from fts_gym import make_expert
+from fts_gym.controllers import BarrierExpert, CanonicalFormExpert, LinearSystemExpert, TrackingExpert
 
 anything = st.one_of(
     st.just(0.0),

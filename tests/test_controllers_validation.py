@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fts_gym.core.validation import positive_real, real_array, real_float
+from fts_gym import make_expert
 from fts_gym.controllers import (
     BarrierExpert,
     CanonicalFormExpert,
@@ -15,7 +15,7 @@ from fts_gym.controllers import (
     canonical_gain_lower_bound,
     lqr_gain,
 )
-from fts_gym import make_expert
+from fts_gym.core.validation import positive_real, real_array, real_float
 
 
 @pytest.mark.parametrize("value", [True, np.bool_(False), "2", b"2", None, [1.0], np.array([1.0]), 1 + 0j])

@@ -212,8 +212,8 @@ def test_compact_dataset_keeps_the_data_and_only_the_label(tmp_path):
 
 def test_committed_datasets_are_found_by_id_and_replay(tmp_path, monkeypatch):
     """Every env's committed dataset opens by its id with an empty MINARI_DATASETS_PATH, and replays exactly."""
-    from fts_gym.datasets.files import COMMITTED_ROOT
     from fts_gym.datasets.collection import open_dataset
+    from fts_gym.datasets.files import COMMITTED_ROOT
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     for env_id in fts_gym.ENV_IDS:

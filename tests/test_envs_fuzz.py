@@ -17,16 +17,14 @@ from hypothesis import strategies as st
 
 from fts_gym.envs import (
     LinearSystemEnv,
-    NIntegratorEnv,
-    ObstacleReachingEnv,
-    ScalarTrackingEnv,
-    UnicycleTrackingEnv,
-)
-from fts_gym.envs import (
     LinearSystemVectorEnv,
+    NIntegratorEnv,
     NIntegratorVectorEnv,
+    ObstacleReachingEnv,
     ObstacleReachingVectorEnv,
+    ScalarTrackingEnv,
     ScalarTrackingVectorEnv,
+    UnicycleTrackingEnv,
     UnicycleTrackingVectorEnv,
 )
 

@@ -21,13 +21,14 @@ import pytest
 import fts_gym
 from fts_gym.envs import (
     LinearSystemEnv,
+    LinearSystemVectorEnv,
     NIntegratorEnv,
     ObstacleReachingEnv,
+    ObstacleReachingVectorEnv,
     UnicycleTrackingEnv,
     obstacle_reaching,
 )
 from fts_gym.envs.unicycle_tracking import REFERENCE_TABLE_STEPS
-from fts_gym.envs import LinearSystemVectorEnv, ObstacleReachingVectorEnv
 
 UNI = "fts_gym/UnicycleTracking-v0"
 OBS = "fts_gym/ObstacleReaching-v0"

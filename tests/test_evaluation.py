@@ -10,6 +10,12 @@ import numpy as np
 import pytest
 
 import fts_gym
+from fts_gym.benchmark.reporting import (
+    format_table,
+    read_episodes_csv,
+    write_episodes_csv,
+    write_summary_json,
+)
 from fts_gym.evaluation import (
     CSV_COLUMNS,
     METRICS,
@@ -17,14 +23,8 @@ from fts_gym.evaluation import (
     as_predictor,
     bootstrap_ci,
     evaluate,
-    time_to_goal,
     summarize,
-)
-from fts_gym.benchmark.reporting import (
-    format_table,
-    read_episodes_csv,
-    write_episodes_csv,
-    write_summary_json,
+    time_to_goal,
 )
 
 LINEAR = "fts_gym/LinearSystem-v0"

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import fts_gym
+from fts_gym.benchmark.reporting import run_baseline
 from fts_gym.evaluation import (
     CallablePolicy,
     EpisodeResult,
@@ -25,7 +26,6 @@ from fts_gym.evaluation import (
     make_vector_env,
     run_batch,
 )
-from fts_gym.benchmark.reporting import run_baseline
 
 OBSTACLE = "fts_gym/ObstacleReaching-v0"
 LINEAR = "fts_gym/LinearSystem-v0"

@@ -10,7 +10,6 @@ from typing import Any
 
 import pytest
 
-from fts_gym.evaluation import CSV_COLUMNS, evaluate, summarize
 from fts_gym.benchmark.reporting import (
     ID_COLUMNS,
     across_seeds,
@@ -21,6 +20,7 @@ from fts_gym.benchmark.reporting import (
     write_comparison_csv,
     write_plots,
 )
+from fts_gym.evaluation import CSV_COLUMNS, evaluate, summarize
 from fts_gym.training.compare import PolicyRun
 
 LINEAR = "fts_gym/LinearSystem-v0"

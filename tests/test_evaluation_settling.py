@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fts_gym.evaluation import make_expert_env
 from fts_gym.benchmark.reporting import run_baseline
+from fts_gym.evaluation import make_expert_env
 from fts_gym.evaluation.settling import episode_settling_times, exact_settling_times, settling_summary
 
 ROOT = Path(__file__).resolve().parents[1]

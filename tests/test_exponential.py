@@ -8,13 +8,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import fts_gym
+from fts_gym import make_expert
 from fts_gym.controllers import (
     ExponentialBarrierExpert,
     ExponentialScalarExpert,
     ExponentialTrackingExpert,
     GainError,
 )
-from fts_gym import make_expert
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.settling import exact_settling_time
 from fts_gym.controllers.tracking import wrap_angle

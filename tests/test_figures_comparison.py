@@ -10,7 +10,6 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from fts_gym.evaluation.metrics import EpisodeResult
 from fts_gym.benchmark.figures_comparison import (
     _curve_panels,
     _learner_colors,
@@ -19,6 +18,7 @@ from fts_gym.benchmark.figures_comparison import (
     steps_label,
     tradeoff_figure,
 )
+from fts_gym.evaluation.metrics import EpisodeResult
 from fts_gym.training.compare_jobs import PolicyRun
 
 OBSTACLE = "fts_gym/ObstacleReaching-v0"

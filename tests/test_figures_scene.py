@@ -8,8 +8,8 @@ import pytest
 from matplotlib.path import Path as MplPath
 
 import fts_gym
-from fts_gym.controllers import barrier_gradient, saddle_point
 from fts_gym.benchmark.figures_scene import SCENE_FIGURE, _flow_path, _tube, scene_figure
+from fts_gym.controllers import barrier_gradient, saddle_point
 
 
 @pytest.fixture(scope="module")

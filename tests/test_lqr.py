@@ -8,8 +8,8 @@ import pytest
 import scipy.linalg
 
 import fts_gym
-from fts_gym.controllers.base import GainError
 from fts_gym import make_expert
+from fts_gym.controllers.base import GainError
 from fts_gym.controllers.lqr import LQRExpert, check_lqr_weights, discrete_lqr_gain, dlqr
 from fts_gym.controllers.lti import lqr_gain
 from fts_gym.evaluation import run_episode

@@ -398,8 +398,8 @@ def test_export_writes_the_selected_checkpoint_with_its_own_statistics(
 def test_compare_job_evaluates_the_selected_checkpoint(
     runs: dict[str, Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from fts_gym.evaluation import evaluate
     from fts_gym.benchmark.comparison_tables import _checkpoint_cell
+    from fts_gym.evaluation import evaluate
     from fts_gym.training.compare_jobs import train_and_evaluate_job
     from fts_gym.training.predictor import checkpoint_predictor
     from fts_gym.training.rundir import final_model, list_checkpoints

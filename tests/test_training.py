@@ -20,9 +20,9 @@ pytest.importorskip("stable_baselines3")
 import fts_gym
 from fts_gym import cli
 from fts_gym.core import io as _io
+from fts_gym.training.backends import make_runner
 from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner
-from fts_gym.training.backends import make_runner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor
 from fts_gym.training.train import list_checkpoints, newest_checkpoint, run_dir_for, train
 from fts_gym.training.vecnorm import VecNormalizeStats

@@ -313,8 +313,8 @@ def test_warm_start_defaults_are_those_of_train_init():
 )
 def test_bc_on_the_committed_dataset_reaches_90_percent(env_id):
     """The committed dataset (fts_gym/data/datasets), default BC settings: >= 90% of 20 evaluation episodes."""
-    from fts_gym.datasets.files import COMMITTED_ROOT
     from fts_gym.datasets.collection import dataset_id_for
+    from fts_gym.datasets.files import COMMITTED_ROOT
 
     result = behaviour_cloning(COMMITTED_ROOT / dataset_id_for(env_id), seed=1)
     assert result.env_id == env_id and len(result.history) == 100  # the default epochs

@@ -21,8 +21,8 @@ import pytest
 from conftest import write_tiny_hyperparams
 
 from fts_gym import cli
-from fts_gym.training.compare import PolicyRun, plan_comparison, train_and_evaluate_job
 from fts_gym.training.backends import make_runner
+from fts_gym.training.compare import PolicyRun, plan_comparison, train_and_evaluate_job
 from fts_gym.training.ray_runner import RayRunner  # imports ray only when a RayRunner is built
 from fts_gym.training.rundir import list_checkpoints, newest_checkpoint, run_dir_for
 

@@ -13,19 +13,13 @@ import pytest
 
 import fts_gym
 from fts_gym import make_expert
-from fts_gym.controllers import GainError, lqr_gain
-from fts_gym.training.compare import DEFAULT_EPISODES, DEFAULT_SEEDS, EVAL_SEED
-from fts_gym.benchmark.tuning import compare_gains
-from fts_gym.tasks.tuned_gains import (
-    read_tuned_gains,
-    write_tuned_record,
-)
 from fts_gym.benchmark.tuning import (
     TUNING_SEED,
     TuneExpertArgs,
     best_feasible_trial,
     check_tuning_seeds,
     command_line,
+    compare_gains,
     gains_from_params,
     load_tuned_gains,
     params_from_gains,
@@ -34,6 +28,12 @@ from fts_gym.benchmark.tuning import (
     select_validated_trial,
     tune_expert,
 )
+from fts_gym.controllers import GainError, lqr_gain
+from fts_gym.tasks.tuned_gains import (
+    read_tuned_gains,
+    write_tuned_record,
+)
+from fts_gym.training.compare import DEFAULT_EPISODES, DEFAULT_SEEDS, EVAL_SEED
 
 optuna = pytest.importorskip("optuna")
 

@@ -9,16 +9,16 @@ import pytest
 
 import fts_gym
 from fts_gym import make_expert
-from fts_gym.evaluation.environments import EVAL_SEED
-from fts_gym.benchmark.tuning import compare_gains
-from fts_gym.tasks.tuned_gains import load_tuned_gains, read_tuned_gains, write_tuned_record
 from fts_gym.benchmark.tuning import (
     TUNING_SEED,
+    compare_gains,
     gains_from_params,
     params_from_gains,
     search_space,
     tune_expert,
 )
+from fts_gym.evaluation.environments import EVAL_SEED
+from fts_gym.tasks.tuned_gains import load_tuned_gains, read_tuned_gains, write_tuned_record
 
 optuna = pytest.importorskip("optuna")
 
