@@ -102,7 +102,7 @@ def scene_figure(
     env = make_env(env_id, env_kwargs).unwrapped
     if env.state_dim != 2:
         raise ValueError(f"scene_figure: the scene is planar, got n = {env.state_dim}")
-    expert = make_expert(env)
+    expert: Any = make_expert(env)  # the barrier expert of the obstacle task
     goal, obstacle = np.asarray(env.goal, dtype=np.float64), np.asarray(env.obstacle, dtype=np.float64)
     d_c, eps = float(env.safe_distance), float(expert.epsilon)
     r = float(env.ray_clearance if ray_radius is None else ray_radius)

@@ -286,13 +286,13 @@ class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
 
     def __init__(self, env: gym.Env[Any, Any], margin: float = DEFAULT_MARGIN) -> None:
         super().__init__(env)
-        model = env.unwrapped
+        model: Any = env.unwrapped
         if not _shielded_by(model, "safety_filter", SafetyFilter):
             raise TypeError(
                 "SafetyFilter: env must be an ObstacleReaching env (single integrator, spherical obstacle); "
                 f"got {type(model).__name__}"
             )
-        self._model = model
+        self._model = model  # an env of a task that names this filter: the paper's obstacle task
         self.margin = _check_margin("SafetyFilter", margin)
         self._scale = np.asarray(model.action_scale, dtype=np.float64)
         self.last_result: FilterResult | None = None
@@ -356,7 +356,7 @@ class SafetyFilterVector(VectorActionWrapper):
             )
         self._venv = venv
         self.margin = _check_margin("SafetyFilterVector", margin)
-        model = venv.unwrapped_model
+        model: Any = venv.unwrapped_model
         self._dim = model.action_dim
         self._scale = np.asarray(model.action_scale, dtype=np.float64)
         self._safe_distance, self._dt = model.safe_distance, model.dt
