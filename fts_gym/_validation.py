@@ -110,6 +110,49 @@ def _check_magnitude(owner: str, name: str, arr: np.ndarray, value: Any, limit: 
         raise ValueError(f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {value!r}")
 
 
+def step_coefficients(owner: str, what: str, values: Any, hint: str) -> np.ndarray:
+    """Check the coefficients of a plant's exact one-period step; return them as float64.
+
+    A state at most :data:`DIVERGENCE_LIMIT` and inputs at most
+    :data:`MAGNITUDE_LIMIT` in magnitude, multiplied by coefficients at most
+    :data:`MAGNITUDE_LIMIT`, give a next state and squared norms far inside
+    the float64 range: a plant whose step has larger (or non-finite)
+    coefficients would return inf or NaN from finite input, so it is refused.
+
+    Parameters
+    ----------
+    owner : str
+        The class or function checking (starts the message).
+    what : str
+        The parameters the step comes from, with their values (``"a = 1.0, dt = 400.0"``).
+    values : array_like
+        The step's coefficients (non-finite entries are allowed here and refused).
+    hint : str
+        What to change, appended to the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``values`` as a float64 array.
+
+    Raises
+    ------
+    ValueError
+        If an entry is not finite or exceeds :data:`MAGNITUDE_LIMIT` in magnitude.
+    """
+    with np.errstate(all="ignore"):
+        arr = np.asarray(values, dtype=np.float64)
+        finite = bool(np.all(np.isfinite(arr)))
+        largest = float(np.max(np.abs(arr))) if finite and arr.size else 0.0
+    if not finite or largest > MAGNITUDE_LIMIT:
+        size = "non-finite entries" if not finite else f"entries up to {largest:.3g}"
+        raise ValueError(
+            f"{owner}: {what} give an exact one-period step with {size} "
+            f"(at most {MAGNITUDE_LIMIT:g} allowed, or steps leave float64); {hint}"
+        )
+    return arr
+
+
 def bounded_array(
     owner: str, name: str, value: Any, shape: tuple[int, ...] | None = None, limit: float = MAGNITUDE_LIMIT
 ) -> np.ndarray:

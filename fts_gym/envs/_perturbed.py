@@ -108,7 +108,9 @@ class _ScalarPlant(_Plant):
 
     def coefficients(self, deltas: Sequence[float]) -> list[float]:
         env = self.env
-        ad, bd, integral = scalar_coefficients(env.a * (1.0 + deltas[0]), env.b * (1.0 + deltas[1]), self.dt)
+        ad, bd, integral = scalar_coefficients(
+            env.a * (1.0 + deltas[0]), env.b * (1.0 + deltas[1]), self.dt, type(env).__name__
+        )
         return [ad, bd, integral if self.unmatched else bd]
 
     def step(self, state: list[Any], u: list[Any], d: list[Any], c: list[Any], ops: Any) -> list[Any]:
@@ -201,6 +203,13 @@ class PerturbedEnv:
         nominal = [0.0] * self.plant.count
         env._perturbed_c = self.plant.coefficients(relative_errors(perturbation, self.plant.count, nominal))
         env._mismatch_c = relative_errors(perturbation, self.plant.count, [0.5] * self.plant.count)
+        if perturbation.has_mismatch and perturbation.randomize_mismatch:
+            # The extreme draws (every error +mismatch, every error -mismatch) are the plants that grow
+            # fastest: refuse now, not at a later reset, a range whose steps leave float64.
+            for corner in (1.0, 0.0):
+                self.plant.coefficients(
+                    relative_errors(perturbation, self.plant.count, [corner] * self.plant.count)
+                )
         if perturbation.changes_physics:
             env._advance = self.advance
             if self.delay:

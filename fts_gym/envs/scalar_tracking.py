@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym._validation import bounded_array, bounded_positive
+from fts_gym._validation import bounded_array, bounded_positive, step_coefficients
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
@@ -137,9 +137,16 @@ class ScalarTrackingEnv(FiniteTimeEnv):
         self.offset = _bounded_float(name, "offset", offset)
         self.start_spread = bounded_positive(name, "start_spread", start_spread)
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
-        if self._a * self._dt > 700.0:  # exp(709.8) is the largest float
+        # exp(a dt) overflows past a dt = 709.8; past MAGNITUDE_LIMIT the steps leave float64 (squared errors).
+        if self._a * self._dt > 700.0:
             raise ValueError(f"{name}: exp(a * dt) overflows for a = {a!r}, dt = {dt!r}")
         self._zoh = ScalarZOH(self._a, self._b, self._dt)
+        step_coefficients(
+            name,
+            f"a = {a!r}, b = {b!r}, dt = {dt!r}",
+            [self._zoh.ad, self._zoh.bd],
+            "use a smaller dt, a or b (exp(a * dt) overflows float64 steps)",
+        )
         install_perturbation(self, perturbation)
 
     def reference(self, t: Any, ops: Any = SCALAR) -> tuple[Any, Any]:

@@ -56,6 +56,7 @@ from fts_gym._validation import (
     bounded_array,
     bounded_nonnegative,
     dimension,
+    step_coefficients,
 )
 from fts_gym.systems.linear import zoh_discretize
 from fts_gym.systems.unicycle import unicycle_step
@@ -306,15 +307,31 @@ def dense_affine_step(coefficients: Sequence[Any], values: Sequence[Any], rows: 
     return out
 
 
-def scalar_coefficients(a: float, b: float, dt: float) -> list[float]:
+def scalar_coefficients(a: float, b: float, dt: float, owner: str = "scalar_coefficients") -> list[float]:
     r"""``[e^{a dt}, b (e^{a dt} - 1)/a, (e^{a dt} - 1)/a]`` of :math:`\dot x = a x + b u + d` (exact, held inputs).
 
     The closed form of :class:`~fts_gym.systems.scalar.ScalarZOH` (``expm1``, and
     ``dt`` at ``a = 0``); the last entry multiplies an unmatched disturbance.
+
+    Raises
+    ------
+    ValueError
+        If a coefficient is not finite or exceeds :data:`~fts_gym._validation.MAGNITUDE_LIMIT`
+        (:func:`~fts_gym._validation.step_coefficients`); the message starts with ``owner``.
     """
-    ad = math.exp(a * dt)
-    integral = dt if a == 0.0 else math.expm1(a * dt) / a
-    return [ad, b * integral, integral]
+    if a * dt > 700.0:  # math.exp raises OverflowError past 709.8
+        ad = integral = math.inf
+    else:
+        ad = math.exp(a * dt)
+        integral = dt if a == 0.0 else math.expm1(a * dt) / a
+    coefficients = [ad, b * integral, integral]
+    step_coefficients(
+        owner,
+        f"the perturbed plant a = {a!r}, b = {b!r}, dt = {dt!r}",
+        coefficients,
+        "use a smaller mismatch, dt, a or b",
+    )
+    return coefficients
 
 
 def perturbed_unicycle_step(
