@@ -215,3 +215,136 @@ def check_writable_file(path: str | os.PathLike[str], what: str = "output file")
         raise ValueError(f"{what} {str(path)!r} is a directory, not a file")
     check_writable_dir(target.parent, what=f"directory of {what}")
     return target
+
+
+# ---------------------------------------------------------------------- bounded reads
+#: Largest YAML file read (a hyperparameter file is a few kB).
+MAX_YAML_BYTES = 1 << 20
+#: Deepest nesting of YAML collections.
+MAX_YAML_DEPTH = 64
+#: Most aliases (``*name``) in one YAML file.
+MAX_YAML_ALIASES = 256
+#: Most nodes of a YAML document with every alias expanded (a billion-laughs file has 10**9).
+MAX_YAML_NODES = 200_000
+
+
+def read_bounded_bytes(path: str | os.PathLike[str], limit: int, what: str = "file") -> bytes:
+    """The content of ``path``, refused if it is larger than ``limit`` bytes.
+
+    At most ``limit + 1`` bytes are read, whatever the file's size (also a
+    FIFO or a device: nothing is trusted from ``stat``).
+
+    Raises
+    ------
+    ValueError
+        The file is larger than ``limit`` bytes (naming ``what`` and the path).
+    OSError
+        The file cannot be read.
+    """
+    with open(path, "rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"{what} {str(path)!r} is larger than {limit} bytes; refused")
+    return data
+
+
+def load_yaml_bounded(path: str | os.PathLike[str], what: str = "YAML file") -> Any:
+    """Parse the YAML file ``path`` with PyYAML's safe loader, within the limits above.
+
+    The limits are :data:`MAX_YAML_BYTES` (file size), :data:`MAX_YAML_DEPTH`
+    (nesting), :data:`MAX_YAML_ALIASES` (aliases) and :data:`MAX_YAML_NODES`
+    (nodes with every alias expanded, which bounds anything that later walks
+    or serializes the result).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is, for messages (``"hyperparameter file"``).
+
+    Returns
+    -------
+    object
+        The document (``None`` for an empty file).
+
+    Raises
+    ------
+    ValueError
+        One line: a limit passed, the file is not UTF-8, or a syntax error as
+        ``<what> '<path>':<line>:<column>: <problem>``.
+    """
+    import yaml
+
+    data = read_bounded_bytes(path, MAX_YAML_BYTES, what)
+    where = f"{what} {str(path)!r}"
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{where} is not UTF-8 text (byte {exc.start})") from None
+
+    class _BoundedLoader(yaml.SafeLoader):
+        depth = 0
+        aliases = 0
+
+        def compose_node(self, parent: Any, index: Any) -> Any:
+            if self.check_event(yaml.AliasEvent):
+                self.aliases += 1
+                if self.aliases > MAX_YAML_ALIASES:
+                    raise _limit(self, f"more than {MAX_YAML_ALIASES} aliases")
+            self.depth += 1
+            try:
+                if self.depth > MAX_YAML_DEPTH:
+                    raise _limit(self, f"nested deeper than {MAX_YAML_DEPTH} levels")
+                return super().compose_node(parent, index)
+            finally:
+                self.depth -= 1
+
+    def _limit(loader: Any, problem: str) -> ValueError:
+        mark = loader.peek_event().start_mark
+        return ValueError(f"{where}:{mark.line + 1}:{mark.column + 1}: {problem}; refused")
+
+    loader = _BoundedLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is not None:
+            _check_expanded_size(node, where)
+            return loader.construct_document(node)
+        return None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
+        position = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
+        raise ValueError(f"{where}{position}: invalid YAML: {problem}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{where}: invalid YAML: {' '.join(str(exc).split())[:200]}") from None
+    finally:
+        loader.dispose()
+
+
+def _check_expanded_size(root: Any, where: str) -> None:
+    """Refuse a composed YAML graph with more than :data:`MAX_YAML_NODES` nodes once aliases are expanded."""
+    sizes: dict[int, int] = {}
+    # Iterative post-order walk: children of collections first, each distinct node once.
+    stack: list[tuple[Any, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in sizes:
+            continue
+        value = node.value
+        children: list[Any] = []
+        if isinstance(value, list):
+            for item in value:
+                children.extend(item if isinstance(item, tuple) else (item,))
+        if not done:
+            stack.append((node, True))
+            stack.extend((child, False) for child in children if id(child) not in sizes)
+            continue
+        total = 1 + sum(sizes.get(id(child), 0) for child in children)
+        sizes[id(node)] = total
+        if total > MAX_YAML_NODES:
+            mark = node.start_mark
+            raise ValueError(
+                f"{where}:{mark.line + 1}:{mark.column + 1}: more than {MAX_YAML_NODES} nodes "
+                f"once its aliases are expanded; refused"
+            )

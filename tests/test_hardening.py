@@ -73,3 +73,54 @@ def test_every_env_accepts_only_parameters_whose_steps_stay_finite(
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)  # no overflow on the way either
         _run_finite(env, action)
+
+
+# ---------------------------------------------------------------------- bounded YAML, one-line syntax errors
+def _billion_laughs() -> str:
+    text = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    names = "abcdefghi"
+    for prev, name in zip(names, names[1:]):
+        text += f"{name}: &{name} [{', '.join([f'*{prev}'] * 9)}]\n"
+    return text
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (_billion_laughs(), r"bomb.yml':\d+:\d+: more than 200000 nodes once its aliases are expanded"),
+        ("x: " + "[" * 5000 + "]" * 5000 + "\n", r"bomb.yml':1:\d+: nested deeper than 64 levels"),
+        ("a: &a 1\nb: [" + ", ".join(["*a"] * 300) + "]\n", r"more than 256 aliases"),
+        ("#" * ((1 << 20) + 1), r"bomb.yml' is larger than 1048576 bytes"),
+    ],
+    ids=["billion-laughs", "depth", "aliases", "size"],
+)
+def test_hyperparameter_yaml_is_bounded(tmp_path, text: str, expected: str) -> None:
+    """A 635-byte file of nested anchors made compare grow memory without bound."""
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    path = tmp_path / "bomb.yml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=expected):
+        load_hyperparams_file(path)
+
+
+def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(tmp_path, capsys) -> None:
+    """A syntax error printed four lines of parser internals."""
+    from fts_gym.cli import main
+
+    path = tmp_path / "syntax.yml"
+    path.write_text("x:\n  a: [1, 2\n  b: 3\n")
+    assert (
+        main(["train", "ScalarTracking-v0", "--hyperparams", str(path), "--out", str(tmp_path / "out")]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"{str(path)!r}:3:4: invalid YAML: expected ',' or ']', but got ':'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_committed_hyperparameter_files_pass_the_yaml_limits() -> None:
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    for algo in ("ppo", "sac", "ppo_lagrangian"):
+        assert load_hyperparams_file(None, algo)

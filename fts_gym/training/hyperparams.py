@@ -58,9 +58,11 @@ def load_hyperparams_file(
     Raises
     ------
     ValueError
-        The file is missing, is not YAML, or is not a mapping of mappings.
+        The file is missing, is not YAML, passes a limit of
+        :func:`fts_gym._io.load_yaml_bounded` (size, depth, aliases), or is not a
+        mapping of mappings.
     """
-    import yaml
+    from fts_gym._io import load_yaml_bounded
 
     p = Path(path) if path is not None else default_hyperparams_path(algo)
     if p.is_dir():  # a folder of <algo>.yml files, like train/hyperparams
@@ -70,9 +72,9 @@ def load_hyperparams_file(
     if not p.is_file():
         raise ValueError(f"hyperparameter file {str(p)!r} does not exist (pass --hyperparams PATH)")
     try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"hyperparameter file {str(p)!r} is not valid YAML: {exc}") from None
+        data = load_yaml_bounded(p, "hyperparameter file")
+    except OSError as exc:
+        raise ValueError(f"hyperparameter file {str(p)!r} cannot be read: {exc.strerror}") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
         raise ValueError(f"hyperparameter file {str(p)!r} must map env ids to mappings of hyperparameters")
     return data
