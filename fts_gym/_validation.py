@@ -14,6 +14,30 @@ from typing import Any
 
 import numpy as np
 
+#: Longest quoted value in an error message (characters of its ``repr``); the rest is cut.
+QUOTE_LIMIT = 200
+
+
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` for an error message, cut to ``limit`` characters.
+
+    A cut quote ends in ``...`` and the length of the full ``repr``, so a
+    15 MB input gives a one-line message, not a 15 MB line. An object whose
+    ``repr`` fails (or recurses without end) is named by its type.
+
+    Examples
+    --------
+    >>> quote("x" * 300, limit=10)
+    "'xxxxxxxxx... (302 characters)"
+    """
+    try:
+        text = repr(value)
+    except Exception:  # a broken __repr__ (RecursionError included) must not hide the real error
+        return f"<{type(value).__name__} object>"
+    if len(text) > limit:
+        return f"{text[: limit - 1]}... ({len(text)} characters)"
+    return text
+
 
 def positive_float(owner: str, name: str, value: Any) -> float:
     """Return ``value`` as a finite float > 0, or raise ``ValueError`` quoting it.

@@ -10,7 +10,9 @@ follows rl-zoo3's ``ExperimentManager`` so the same file works with
   ``"dict(norm_obs=True, norm_reward=True)"`` (or a YAML mapping) giving ``VecNormalize``
   keyword arguments, to which the algorithm's ``gamma`` is added;
 * ``policy_kwargs``: a string such as ``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``
-  (or a YAML mapping with ``activation_fn: nn.Tanh``).
+  (or a YAML mapping with ``activation_fn: nn.Tanh``); ``activation_fn`` names a
+  :mod:`torch.nn` activation (``Tanh``, ``nn.Tanh``, ``th.nn.Tanh``), ``net_arch`` is a
+  list of layer widths or ``dict(pi=[...], vf=[...])`` (``qf`` for SAC).
 
 Strings are parsed by :func:`parse_expression`, a whitelist (literals,
 ``dict(...)``, ``nn.<Activation>``), never evaluated: a hyperparameter file or a
@@ -236,14 +238,85 @@ def _dict_call(node: Any) -> dict[str, Any]:
     return {kw.arg: _literal(kw.value) for kw in node.keywords}
 
 
+#: The module paths an activation may be written with: ``nn.Tanh``, ``th.nn.Tanh``, ``torch.nn.Tanh``.
+ACTIVATION_MODULES = ("nn", "th.nn", "torch.nn")
+
+
 def _activation(node: Any) -> Any:
     import ast
 
-    if not (isinstance(node.value, ast.Name) and node.value.id == "nn") or node.attr not in ACTIVATIONS:
-        raise _Refused(f"attribute {ast.unparse(node)!r} is not nn.<Activation>")
+    text = ast.unparse(node)
+    module, _, name = text.rpartition(".")
+    if module not in ACTIVATION_MODULES or name not in ACTIVATIONS:
+        raise _Refused(f"attribute {text!r} is not nn.<Activation>")
     from torch import nn
 
-    return getattr(nn, node.attr)
+    return getattr(nn, name)
+
+
+def activation_by_name(value: Any, where: str) -> Any:
+    """The :mod:`torch.nn` activation class named by ``value``, as SB3 documents ``activation_fn``.
+
+    Parameters
+    ----------
+    value : str or type
+        ``"Tanh"``, ``"nn.Tanh"``, ``"th.nn.Tanh"`` or ``"torch.nn.Tanh"`` (any name of
+        :data:`ACTIVATIONS`), or one of those classes itself.
+    where : str
+        Where the value comes from, for the message.
+
+    Raises
+    ------
+    ValueError
+        Any other value, quoted.
+    """
+    from torch import nn
+
+    if isinstance(value, type) and value in tuple(getattr(nn, n) for n in ACTIVATIONS):
+        return value
+    if isinstance(value, str):
+        module, _, name = value.strip().rpartition(".")
+        if (module in ACTIVATION_MODULES or module == "") and name in ACTIVATIONS:
+            return getattr(nn, name)
+    raise ValueError(
+        f"{where}: policy_kwargs activation_fn must name a torch.nn activation "
+        f"({', '.join(ACTIVATIONS)}; as Tanh, nn.Tanh or th.nn.Tanh), got {_quoted(value)}"
+    )
+
+
+def _quoted(value: Any) -> str:
+    from fts_gym._validation import quote
+
+    return quote(value)
+
+
+def _net_arch(value: Any, where: str) -> list[int] | dict[str, list[int]]:
+    """SB3's ``net_arch``: a list of layer widths, or ``dict(pi=[...], vf=[...])`` / ``dict(pi=[...], qf=[...])``."""
+
+    def widths(v: Any) -> list[int] | None:
+        if isinstance(v, (list, tuple)) and all(
+            isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_LAYER_WIDTH for w in v
+        ):
+            return [int(w) for w in v]
+        return None
+
+    plain = widths(value)
+    if plain is not None and len(plain) <= MAX_LAYERS:
+        return plain
+    if isinstance(value, dict) and value and set(value) <= {"pi", "vf", "qf"}:
+        parts = {k: widths(v) for k, v in value.items()}
+        if all(p is not None and len(p) <= MAX_LAYERS for p in parts.values()):
+            return {k: p for k, p in parts.items() if p is not None}
+    raise ValueError(
+        f"{where}: policy_kwargs net_arch must be a list of at most {MAX_LAYERS} layer widths "
+        f"(integers 1 to {MAX_LAYER_WIDTH}) or a dict of such lists under pi, vf (PPO) or qf (SAC), "
+        f"got {_quoted(value)}"
+    )
+
+
+#: Most hidden layers, and the widest layer, a ``net_arch`` may ask for.
+MAX_LAYERS = 16
+MAX_LAYER_WIDTH = 4096
 
 
 def linear_schedule(initial_value: float) -> Callable[[float], float]:
@@ -410,8 +483,10 @@ def _policy_kwargs(value: Any, where: str) -> dict[str, Any]:
     if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
         raise ValueError(f"{where}: policy_kwargs must be a mapping or a dict(...) string, got {text!r}")
     value = dict(value)
-    if isinstance(value.get("activation_fn"), str):
-        value["activation_fn"] = parse_expression(value["activation_fn"], "policy_kwargs.activation_fn")
+    if "activation_fn" in value:
+        value["activation_fn"] = activation_by_name(value["activation_fn"], where)
+    if "net_arch" in value:
+        value["net_arch"] = _net_arch(value["net_arch"], where)
     return value
 
 

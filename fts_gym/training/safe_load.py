@@ -121,7 +121,39 @@ def _trusted_value(key: str, data: dict[str, Any], algo_class: Any, hp: Any, spa
         return kwargs.get("train_freq", 1)
     if key == "multiplier":
         return _multiplier(data, kwargs)
+    if key == "policy_kwargs":  # serialized when it holds a class (activation_fn=nn.Tanh)
+        return _policy_kwargs(data[key], kwargs.get("policy_kwargs") or {})
     raise KeyError(key)
+
+
+def _policy_kwargs(saved: dict[str, Any], interpreted: dict[str, Any]) -> dict[str, Any]:
+    """The hyperparameters' ``policy_kwargs``, checked against the plain text SB3 saves beside the pickle.
+
+    SB3 writes each entry of a serialized dict beside it: as JSON where it can
+    (``net_arch``), else as its ``str`` (``"<class 'torch.nn.modules.activation.Tanh'>"``).
+    An entry that differs (or is missing from either side) raises ``KeyError``,
+    so a model is never loaded with a network other than the one it was saved with.
+    """
+    plain = {k: v for k, v in saved.items() if not k.startswith(":")}
+    if set(plain) != set(interpreted):
+        raise KeyError("policy_kwargs")
+    for name, value in interpreted.items():
+        expected = plain[name]
+        if isinstance(value, type):
+            if expected != str(value):
+                raise KeyError("policy_kwargs")
+        elif json.loads(json.dumps(_json_form(value))) != expected:
+            raise KeyError("policy_kwargs")
+    return dict(interpreted)
+
+
+def _json_form(value: Any) -> Any:
+    """``value`` as SB3's ``data`` JSON holds it (tuples become lists)."""
+    if isinstance(value, dict):
+        return {k: _json_form(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_form(v) for v in value]
+    return value
 
 
 def safe_custom_objects(
