@@ -124,3 +124,219 @@ def test_the_committed_hyperparameter_files_pass_the_yaml_limits() -> None:
 
     for algo in ("ppo", "sac", "ppo_lagrangian"):
         assert load_hyperparams_file(None, algo)
+
+
+# ---------------------------------------------------------------------- policy_kwargs by name
+_TINY_PPO = {"n_timesteps": 128, "n_steps": 64, "batch_size": 32, "n_epochs": 1}
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "activation", "net_arch"),
+    [
+        ("dict(net_arch=[8], activation_fn=nn.Tanh)", "Tanh", [8]),
+        (
+            "dict(net_arch=dict(pi=[8], vf=[4, 4]), activation_fn=th.nn.ReLU)",
+            "ReLU",
+            {"pi": [8], "vf": [4, 4]},
+        ),
+        ({"net_arch": [8, 8], "activation_fn": "nn.ELU"}, "ELU", [8, 8]),
+        ({"activation_fn": "torch.nn.SiLU"}, "SiLU", None),
+        ({"activation_fn": "Tanh", "net_arch": {"pi": [4], "qf": [4]}}, "Tanh", {"pi": [4], "qf": [4]}),
+    ],
+)
+def test_policy_kwargs_name_activations_and_net_arch_as_sb3_documents(
+    policy_kwargs: object, activation: str, net_arch: object
+) -> None:
+    from torch import nn
+
+    from fts_gym.training.hyperparams import interpret
+
+    kwargs = interpret({"n_timesteps": 1, "policy_kwargs": policy_kwargs}).algo_kwargs["policy_kwargs"]
+    assert kwargs["activation_fn"] is getattr(nn, activation)
+    assert kwargs.get("net_arch") == net_arch
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "expected"),
+    [
+        ({"activation_fn": "nn.Nope"}, "activation_fn must name a torch.nn activation.*'nn.Nope'"),
+        ({"activation_fn": "os.system"}, "activation_fn .*'os.system'"),
+        ({"activation_fn": 5}, "activation_fn .*got 5"),
+        ({"net_arch": [64, -1]}, r"net_arch must be .*\[64, -1\]"),
+        ({"net_arch": {"pi": [8], "critic": [8]}}, "net_arch .*'critic'"),
+        ({"net_arch": [True]}, r"net_arch .*\[True\]"),
+    ],
+)
+def test_policy_kwargs_refuse_unknown_activations_and_malformed_net_arch(
+    policy_kwargs: dict, expected: str
+) -> None:
+    from fts_gym.training.hyperparams import interpret
+
+    with pytest.raises(ValueError, match=expected):
+        interpret({"n_timesteps": 1, "policy_kwargs": policy_kwargs})
+
+
+def test_a_model_with_an_activation_class_trains_resumes_and_loads_safely(tmp_path) -> None:
+    """activation_fn: nn.Tanh (the README's example) crashed train at its first checkpoint, compare and --resume."""
+    from torch import nn
+
+    from fts_gym.training.safe_load import load_run_model
+    from fts_gym.training.train import train
+
+    hp = dict(_TINY_PPO, policy_kwargs="dict(net_arch=[8], activation_fn=nn.Tanh)")
+    first = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=64, checkpoint_every=64)
+    total = 2 * first.num_timesteps
+    resumed = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=total, checkpoint_every=64, resume=True)
+    assert resumed.resumed_from == first.num_timesteps and resumed.num_timesteps == total
+    model = load_run_model(resumed.run_dir)
+    assert isinstance(model.policy.mlp_extractor.policy_net[1], nn.Tanh)
+
+
+def test_a_model_is_not_loaded_with_policy_kwargs_other_than_its_own(tmp_path) -> None:
+    from fts_gym.training.hyperparams import interpret
+    from fts_gym.training.safe_load import load_model
+    from fts_gym.training.train import train
+
+    hp = dict(_TINY_PPO, policy_kwargs="dict(net_arch=[8], activation_fn=nn.Tanh)")
+    run = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=64, checkpoint_every=64)
+    other = interpret(dict(hp, policy_kwargs="dict(net_arch=[8], activation_fn=nn.ReLU)"))
+    env = gym.make(SCAL)
+    with pytest.raises(ValueError, match="'policy_kwargs' has no trusted replacement"):
+        load_model(run.model_path, "ppo", other, env.observation_space, env.action_space)
+
+
+# ---------------------------------------------------------------------- pretrained policy files
+def _copy_shipped_policy(tmp_path, env: str = "ScalarTracking-v0", stem: str = "ppo_seed0"):
+    """A shipped policy's JSON (parsed) and npz, copied to ``tmp_path``; returns (spec, json path, npz path)."""
+    import json
+    import shutil
+
+    from fts_gym.policies import policies_dir
+
+    folder = policies_dir() / env
+    shutil.copy(folder / f"{stem}.npz", tmp_path / f"{stem}.npz")
+    spec = json.loads((folder / f"{stem}.json").read_text())
+    return spec, tmp_path / f"{stem}.json", tmp_path / f"{stem}.npz"
+
+
+def _write_policy(spec: dict, path, npz_path=None) -> None:
+    import hashlib
+    import json
+
+    if npz_path is not None:
+        spec["weights"] = npz_path.name
+        spec["weights_sha256"] = hashlib.sha256(npz_path.read_bytes()).hexdigest()
+    path.write_text(json.dumps(spec))
+
+
+def _drop(spec: dict, *keys: str) -> dict:
+    target = spec
+    for key in keys[:-1]:
+        target = target[key]
+    del target[keys[-1]]
+    return spec
+
+
+def _set(spec: dict, value: object, *keys: str) -> dict:
+    target = spec
+    for key in keys[:-1]:
+        target = target[key]
+    target[keys[-1]] = value
+    return spec
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda s: _drop(s, "env_id"), "no field 'env_id'"),
+        (lambda s: _drop(s, "network"), "no field 'network'"),
+        (
+            lambda s: _set(s, "a string", "observation"),
+            "'observation' must be of type Mapping, got 'a string'",
+        ),
+        (lambda s: _set(s, "three", "action", "dim"), "'action.dim' must be of type int, got 'three'"),
+        (lambda s: _set(s, [{"bias": "x"}], "network", "layers"), r"no field 'network.layers\[0\].weight'"),
+        (lambda s: _set(s, True, "seed"), "'seed' must be of type int, got True"),
+        (lambda s: _set(s, [5.0], "action", "low"), r"action.low must be <= action.high .*\[5.0\]"),
+    ],
+)
+def test_a_malformed_policy_json_is_one_named_error(tmp_path, edit, expected: str) -> None:
+    """A malformed policy JSON gave a KeyError traceback (exit 1, the status of 'did not learn')."""
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    _write_policy(edit(spec), json_path, npz_path)
+    with pytest.raises(ValueError, match=expected):
+        PretrainedPolicy.load(json_path)
+
+
+def test_a_zero_variance_normalization_is_refused(tmp_path) -> None:
+    """var 0 with epsilon 0 divided by zero: NaN actions."""
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path, "ObstacleReaching-v0", "ppo+filter_seed0")
+    norm = spec["observation"]["normalize"]
+    assert norm is not None
+    norm["var"] = [0.0] * len(norm["var"])
+    norm["epsilon"] = 0.0
+    _write_policy(spec, json_path, npz_path)
+    with pytest.raises(ValueError, match=r"var \+ epsilon must be > 0 .*var\[0\] = 0.0"):
+        PretrainedPolicy.load(json_path)
+
+
+def test_the_compare_pretrained_cli_reports_a_malformed_policy_in_one_line(tmp_path, capsys) -> None:
+    from fts_gym.training.compare_pretrained import pretrained_specs
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    _write_policy(_drop(spec, "action"), json_path, npz_path)
+    folder = tmp_path / "root" / "ScalarTracking-v0"
+    folder.mkdir(parents=True)
+    json_path.rename(folder / json_path.name)
+    npz_path.rename(folder / npz_path.name)
+    with pytest.raises(ValueError, match="no field 'action'"):
+        pretrained_specs([SCAL], 1, 0, tmp_path / "root")
+
+
+def test_a_policy_npz_reads_only_the_named_arrays_within_a_size_limit(tmp_path) -> None:
+    """A zip bomb in the npz: members the policy never uses were decompressed."""
+    import zipfile
+
+    from fts_gym.policies import PretrainedPolicy, pretrained
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    # An unused member of 64 MiB of zeros (compresses to about 64 kB): never read.
+    with zipfile.ZipFile(npz_path, "a", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("bomb.npy", b"\0" * (64 << 20))
+    _write_policy(spec, json_path, npz_path)
+    policy = PretrainedPolicy.load(json_path)
+    assert np.all(np.isfinite(policy(np.zeros(policy.obs_dim))))
+
+    # A named member past the limit is refused before it is decompressed.
+    layer = spec["network"]["layers"][0]
+    layer["weight"] = "bomb"
+    _write_policy(spec, json_path, npz_path)
+    with pytest.raises(
+        ValueError,
+        match=f"array 'bomb' is {64 << 20} bytes uncompressed .*at most {pretrained.MAX_ARRAY_BYTES}",
+    ):
+        PretrainedPolicy.load(json_path)
+
+
+def test_a_pickled_pth_given_as_weights_is_refused_by_name(tmp_path) -> None:
+    """A pickled .pth where the npz weights go gave a traceback."""
+    import torch
+
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, _ = _copy_shipped_policy(tmp_path)
+    pth = tmp_path / "policy.pth"
+    torch.save({"weight": torch.zeros(2, 2)}, pth)
+    _write_policy(spec, json_path, pth)
+    with pytest.raises(ValueError, match=r"weights 'policy.pth' is a pickled file \(.pth\); only .npz"):
+        PretrainedPolicy.load(json_path)
+    # Under an .npz name, the pickle inside is still not read.
+    disguised = tmp_path / "policy.npz"
+    pth.rename(disguised)
+    _write_policy(spec, json_path, disguised)
+    with pytest.raises(ValueError, match="names array .* that the weights do not hold"):
+        PretrainedPolicy.load(json_path)
