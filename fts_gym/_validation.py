@@ -46,10 +46,10 @@ def positive_float(owner: str, name: str, value: Any) -> float:
     complex number is refused, not converted.
     """
     if not _is_real_scalar(value):
-        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a positive number, got {quote(value)}")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {quote(value)}")
     return v
 
 
@@ -65,18 +65,18 @@ def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | Non
             if isinstance(value, (bool, np.bool_))
             else "an array of numbers"
         )
-        raise ValueError(f"{owner}: {name} must be {kind}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be {kind}, got {quote(value)}")
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}") from None
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {quote(value)}") from None
     if raw.dtype.kind not in "iuf":
-        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {quote(value)}")
     arr = np.array(raw, dtype=np.float64)
     if shape is not None and arr.shape != shape:
-        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {quote(value)}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be finite, got {quote(value)}")
     return arr
 
 
@@ -89,11 +89,34 @@ def _is_real_scalar(value: Any) -> bool:
     return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
 
 
+#: Deepest nesting of lists a number array may have (deeper input is refused, not recursed into).
+MAX_NESTING = 32
+
+
 def _holds_bool_or_text(value: Any) -> bool:
-    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        return True
-    return isinstance(value, (list, tuple)) and any(_holds_bool_or_text(v) for v in value)
+    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert.
+
+    A list that contains itself, or nesting deeper than :data:`MAX_NESTING`,
+    counts as such a value too (it is no array of numbers): the walk is
+    iterative, so no input raises ``RecursionError``.
+    """
+    # Depth-first with exit markers: ``ancestors`` holds the lists on the path to the current item.
+    stack: list[tuple[Any, int, bool]] = [(value, 0, False)]
+    ancestors: set[int] = set()
+    while stack:
+        item, depth, leaving = stack.pop()
+        if leaving:
+            ancestors.discard(id(item))
+            continue
+        if isinstance(item, (bool, np.bool_, str, bytes)):
+            return True
+        if isinstance(item, (list, tuple)):
+            if depth > MAX_NESTING or id(item) in ancestors:
+                return True
+            ancestors.add(id(item))
+            stack.append((item, depth, True))
+            stack.extend((v, depth + 1, False) for v in item)
+    return False
 
 
 def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
@@ -103,10 +126,10 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
         arr = np.full(action_dim, float(arr))
     if arr.shape != (action_dim,):
         raise ValueError(
-            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {value!r}"
+            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {quote(value)}"
         )
     if np.any(arr <= 0.0):
-        raise ValueError(f"{owner}: action_scale entries must be > 0, got {value!r}")
+        raise ValueError(f"{owner}: action_scale entries must be > 0, got {quote(value)}")
     _check_magnitude(owner, "action_scale", arr, value, MAGNITUDE_LIMIT)
     return arr
 
@@ -114,7 +137,7 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
 def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
     """Return ``value`` as an int >= ``minimum``, or raise ``ValueError``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {quote(value)}")
     return int(value)
 
 
@@ -131,7 +154,9 @@ DIVERGENCE_LIMIT = 1e60
 
 def _check_magnitude(owner: str, name: str, arr: np.ndarray, value: Any, limit: float) -> None:
     if arr.size and float(np.max(np.abs(arr))) > limit:
-        raise ValueError(f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {quote(value)}"
+        )
 
 
 def step_coefficients(owner: str, what: str, values: Any, hint: str) -> np.ndarray:
@@ -190,14 +215,14 @@ def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE
     """:func:`positive_float` that is at most ``limit`` (default :data:`MAGNITUDE_LIMIT`)."""
     v = positive_float(owner, name, value)
     if v > limit:
-        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {quote(value)}")
     return v
 
 
 def bounded_nonnegative(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
     """A real number in ``[0, limit]`` (no bool, no string), or raise ``ValueError`` quoting it."""
     if not _is_real_scalar(value) or not 0.0 <= float(value) <= limit:
-        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {quote(value)}")
     return float(value)
 
 
@@ -209,7 +234,7 @@ def optional_integer(owner: str, name: str, value: Any, minimum: int) -> int | N
 def boolean(owner: str, name: str, value: Any) -> bool:
     """A Python or NumPy bool (not a number, not a string), or raise ``ValueError`` quoting it."""
     if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{owner}: {name} must be True or False, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be True or False, got {quote(value)}")
     return bool(value)
 
 
@@ -227,11 +252,13 @@ def real_values(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {value!r}") from None
+        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {quote(value)}") from None
     if raw.dtype.kind not in "iuf" or _holds_bool_or_text(value):
-        raise ValueError(f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {quote(value)}"
+        )
     if raw.shape != shape:
-        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {value!r}")
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {quote(value)}")
     return raw.astype(np.float64, copy=False)
 
 
@@ -256,7 +283,9 @@ def vector_seeds(owner: str, seed: Any, num_envs: int) -> list[int | None] | Non
     :class:`gymnasium.vector.SyncVectorEnv`) or a list of ``num_envs`` ints >= 0
     or ``None``; bools and strings are refused.
     """
-    message = f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {seed!r}"
+    message = (
+        f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {quote(seed)}"
+    )
     if seed is None:
         return None
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
@@ -275,7 +304,7 @@ def reset_options(owner: str, options: Any) -> Any:
     if options is None:
         return None
     if not isinstance(options, dict):
-        raise ValueError(f"{owner}: reset options must be a dict, got {options!r}")
+        raise ValueError(f"{owner}: reset options must be a dict, got {quote(options)}")
     unknown = set(options) - {"initial_state"}
     if unknown:
         raise ValueError(
@@ -294,10 +323,12 @@ def real_float(owner: str, name: str, value: Any) -> float:
         Quoting ``value`` and naming ``name``.
     """
     if not _is_real_scalar(value):
-        raise ValueError(f"{owner}: {name} must be a real number (not a bool or a string), got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} must be a real number (not a bool or a string), got {quote(value)}"
+        )
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be finite, got {quote(value)}")
     return v
 
 

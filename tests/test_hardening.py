@@ -340,3 +340,139 @@ def test_a_pickled_pth_given_as_weights_is_refused_by_name(tmp_path) -> None:
     _write_policy(spec, json_path, disguised)
     with pytest.raises(ValueError, match="names array .* that the weights do not hold"):
         PretrainedPolicy.load(json_path)
+
+
+# ---------------------------------------------------------------------- wrapper kwargs, nested input, quotes, read-only references
+OBS = "fts_gym/ObstacleReaching-v0"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [
+        ({"gamma": "0.99", "error_weight": 1.0}, "gamma must be a real number.*'0.99'"),
+        ({"gamma": True, "error_weight": 1.0}, "gamma must be a real number.*True"),
+        ({"gamma": 0.99, "error_weight": 1.0, "max_error": "big"}, "max_error must be a number > 0.*'big'"),
+        ({"gamma": 0.99, "error_weight": 1.0, "max_error": math.nan}, "max_error must be a number > 0.*nan"),
+    ],
+)
+def test_potential_shaping_refuses_nan_strings_and_bools(kwargs: dict, expected: str) -> None:
+    from fts_gym.wrappers import PotentialShaping
+
+    with pytest.raises(ValueError, match=expected):
+        PotentialShaping(gym.make(OBS), **kwargs)
+
+
+def test_safety_filter_margin_is_bounded() -> None:
+    from fts_gym.wrappers import SafetyFilter
+
+    with pytest.raises(ValueError, match="margin must be finite, >= 0 and at most 1e.30.*1e.300"):
+        SafetyFilter(gym.make(OBS), 1e300)
+
+
+@pytest.mark.parametrize(
+    "wrapper",
+    [
+        {"gymnasium.wrappers.ClipReward": {"min_reward": math.nan}},
+        {"fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": math.nan}},
+        {"fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": 1.0, "max_error": -math.inf}},
+    ],
+)
+def test_hyperparameter_env_wrapper_kwargs_refuse_nan(wrapper: dict) -> None:
+    """A YAML .nan reached ClipReward and PotentialShaping unchecked."""
+    from fts_gym.training.hyperparams import interpret
+
+    with pytest.raises(ValueError, match="takes finite numbers"):
+        interpret({"n_timesteps": 1, "gamma": 0.99, "env_wrapper": [wrapper]})
+
+
+def test_hyperparameter_env_wrapper_keeps_an_infinite_max_error() -> None:
+    from fts_gym.training.hyperparams import interpret
+
+    wrapper = {
+        "fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": 1.0, "max_error": math.inf}
+    }
+    hp = interpret({"n_timesteps": 1, "gamma": 0.99, "env_wrapper": [wrapper]})
+    assert hp.env_wrappers[0][1]["max_error"] == math.inf
+
+
+def test_a_self_nested_initial_state_is_a_value_error_not_a_recursion_error() -> None:
+    nested: list = [1.0]
+    nested.append(nested)
+    env = gym.make(SCAL)
+    with pytest.raises(
+        ValueError, match=r"initial_state must be an array of 1 numbers, got \[1.0, \[...\]\]"
+    ):
+        env.reset(options={"initial_state": nested})
+    deep: list = [1.0]
+    for _ in range(10_000):
+        deep = [deep]
+    with pytest.raises(ValueError, match="initial_state must be an array"):
+        env.reset(options={"initial_state": deep})
+
+
+def test_a_shared_row_is_not_mistaken_for_self_nesting() -> None:
+    from fts_gym._validation import is_real_array_like
+
+    row = [1.0, 2.0]
+    assert is_real_array_like([row, row, row])
+
+
+def test_a_huge_value_is_quoted_truncated_in_one_short_line() -> None:
+    """A 15 MB initial_state echoed itself whole into the error line."""
+    env = gym.make(SCAL)
+    with pytest.raises(ValueError) as info:
+        env.reset(options={"initial_state": ["x" * 15_000_000]})
+    message = str(info.value)
+    assert len(message) < 400 and "\n" not in message
+    assert "... (15000004 characters)" in message
+
+
+def test_quote_truncates_and_survives_a_broken_repr() -> None:
+    from fts_gym._validation import QUOTE_LIMIT, quote
+
+    class Broken:
+        def __repr__(self) -> str:
+            raise RuntimeError("no repr")
+
+    assert len(quote("y" * 10_000)) < QUOTE_LIMIT + 40
+    assert quote(Broken()) == "<Broken object>"
+    assert quote([1, 2]) == "[1, 2]"
+
+
+@pytest.mark.parametrize("action", [["0.5", "0.5"], [True, False], [0.5 + 1j, 0.0], np.array(["1", "0"])])
+def test_safety_filter_refuses_strings_bools_and_complex_actions(action: object) -> None:
+    from fts_gym.wrappers import SafetyFilter
+
+    env = SafetyFilter(gym.make(OBS))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="SafetyFilter: action must be real numbers"):
+        env.step(action)
+
+
+def test_safety_filter_vector_refuses_string_actions() -> None:
+    from fts_gym.wrappers import SafetyFilterVector
+
+    venv = SafetyFilterVector(gym.make_vec(OBS, num_envs=2, vectorization_mode="vector_entry_point"))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="SafetyFilterVector: actions must be real numbers"):
+        venv.step([["0.5", "0.5"], ["0.5", "0.5"]])
+
+
+@pytest.mark.parametrize(
+    ("reference", "attribute"),
+    [("circle", "radius"), ("figure_eight", "rate"), ("line", "velocity"), ("sinusoid", "speed_bound")],
+)
+def test_an_envs_reference_is_read_only(reference: str, attribute: str) -> None:
+    """Changing env.reference.radius was silently ignored (the env had tabulated the reference)."""
+    env = gym.make("fts_gym/UnicycleTracking-v0", reference=reference).unwrapped
+    with pytest.raises(AttributeError, match=f"{attribute} is fixed at construction"):
+        setattr(env.reference, attribute, 5.0)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "name"), [(OBS, "goal"), (OBS, "obstacle"), ("fts_gym/LinearSystem-v0", "A")]
+)
+def test_an_envs_arrays_are_read_only(env_id: str, name: str) -> None:
+    env = gym.make(env_id).unwrapped
+    with pytest.raises(ValueError, match="read-only"):
+        getattr(env, name)[0] = 5.0

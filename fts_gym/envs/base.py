@@ -23,6 +23,7 @@ from fts_gym._validation import (
     action_scale_vector,
     bounded_positive,
     is_real_array_like,
+    quote,
     real_values,
     reset_options,
 )
@@ -368,17 +369,17 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         except (TypeError, ValueError):
             raise ValueError(
-                f"{name}: initial_state must be an array of {self.state_dim} numbers, got {initial_state!r}"
+                f"{name}: initial_state must be an array of {self.state_dim} numbers, got {quote(initial_state)}"
             ) from None
         if state is None or state.shape != (self.state_dim,):
             raise ValueError(
-                f"{name}: initial_state must have shape ({self.state_dim},) ({self.state_doc}), got {initial_state!r}"
+                f"{name}: initial_state must have shape ({self.state_dim},) ({self.state_doc}), got {quote(initial_state)}"
             )
         if not np.all(np.isfinite(state)):
-            raise ValueError(f"{name}: initial_state must be finite, got {initial_state!r}")
+            raise ValueError(f"{name}: initial_state must be finite, got {quote(initial_state)}")
         if np.max(np.abs(state)) > MAGNITUDE_LIMIT:
             raise ValueError(
-                f"{name}: initial_state entries must be at most {MAGNITUDE_LIMIT:g} in magnitude, got {initial_state!r}"
+                f"{name}: initial_state entries must be at most {MAGNITUDE_LIMIT:g} in magnitude, got {quote(initial_state)}"
             )
         self._check_initial_state(state)
         return state
@@ -394,7 +395,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
             sum(values)
         ):  # one check on the hot path; the sum of finite values overflows only past 1e308
             if not all(math.isfinite(v) for v in values):
-                raise ValueError(f"{type(self).__name__}: action must be finite, got {action!r}")
+                raise ValueError(f"{type(self).__name__}: action must be finite, got {quote(action)}")
         k = self._step_index
         state, obs, t, u, saturated, error, success, cost, reward, collision = self._transition(
             self._state, k, values, SCALAR

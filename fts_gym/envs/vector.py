@@ -32,6 +32,7 @@ from fts_gym._validation import (
     dimension,
     is_real_array_like,
     optional_integer,
+    quote,
     vector_seeds,
 )
 from fts_gym.envs._streams import RandomBatch, Streams
@@ -285,7 +286,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         """The reset options checked: ``(mask of the sub-envs to reset, initial_state option or None)``."""
         name, n = type(self).__name__, self.num_envs
         if options is not None and not isinstance(options, dict):
-            raise ValueError(f"{name}: reset options must be a dict, got {options!r}")
+            raise ValueError(f"{name}: reset options must be a dict, got {quote(options)}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         initial = options.pop("initial_state", None)
@@ -297,9 +298,9 @@ class FiniteTimeVectorEnv(VectorEnv):
             return np.ones(n, dtype=bool), initial
         mask = np.asarray(mask)
         if mask.shape != (n,) or mask.dtype != np.bool_:
-            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {mask!r}")
+            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {quote(mask)}")
         if not mask.any():
-            raise ValueError(f"{name}: reset_mask must have at least one True entry, got {mask!r}")
+            raise ValueError(f"{name}: reset_mask must have at least one True entry, got {quote(mask)}")
         if not self._started and not mask.all():
             raise ValueError(f"{name}: the first reset must reset every sub-env; got reset_mask={mask!r}")
         return mask, initial
@@ -327,14 +328,14 @@ class FiniteTimeVectorEnv(VectorEnv):
             arr = np.asarray(initial, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(
-                f"{type(self).__name__}: initial_state must be numbers of shape ({d},) or ({n}, {d}), got {initial!r}"
+                f"{type(self).__name__}: initial_state must be numbers of shape ({d},) or ({n}, {d}), got {quote(initial)}"
             ) from None
         if arr.shape == (d,):
             return [arr] * n
         if arr.shape == (n, d):
             return list(arr)
         raise ValueError(
-            f"{type(self).__name__}: initial_state must have shape ({d},) or ({n}, {d}), got shape {arr.shape}: {initial!r}"
+            f"{type(self).__name__}: initial_state must have shape ({d},) or ({n}, {d}), got shape {arr.shape}: {quote(initial)}"
         )
 
     def _store_info(self, infos: dict[str, Any], info: dict[str, Any], i: int) -> None:
@@ -406,7 +407,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         try:
             a = np.asarray(actions)
         except ValueError:  # a ragged nesting of lists
-            raise ValueError(f"{name}: actions must be an array of numbers, got {actions!r}") from None
+            raise ValueError(f"{name}: actions must be an array of numbers, got {quote(actions)}") from None
         if a.shape != (self.num_envs, self._batch.action_dim):
             raise ValueError(
                 f"{name}: actions must have shape {(self.num_envs, self._batch.action_dim)}, got shape {a.shape}"

@@ -39,6 +39,31 @@ class Reference:
     #: (built-ins: pure and total; a user callable is called only where needed).
     tabulate_ahead: bool = True
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Seal every instance at the end of its class's ``__init__``: its parameters are fixed from then on."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+
+        def sealed_init(self: Any, *args: Any, **kw: Any) -> None:
+            if init is not None:
+                init(self, *args, **kw)
+            else:
+                super(cls, self).__init__(*args, **kw)
+            if type(self) is cls:
+                object.__setattr__(self, "_sealed", True)
+
+        sealed_init.__doc__ = init.__doc__ if init is not None else None
+        cls.__init__ = sealed_init  # type: ignore[method-assign]
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # An env tabulates its reference at construction: a later change would be silently ignored.
+        if self.__dict__.get("_sealed"):
+            raise AttributeError(
+                f"{type(self).__name__}.{name} is fixed at construction (an env tabulates the reference); "
+                f"make a new reference instead"
+            )
+        object.__setattr__(self, name, value)
+
     def components(self, t: Any, ops: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
         """Return ``(rx, ry, vx, vy, ax, ay)`` at time(s) ``t``."""
         raise NotImplementedError

@@ -26,6 +26,7 @@ run's ``config.json`` cannot run code.
 from __future__ import annotations
 
 import copy
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -412,10 +413,20 @@ def _env_wrappers(value: Any, where: str) -> list[tuple[str, dict[str, Any]]]:
             k: v
             for k, v in kwargs.items()
             if k not in allowed
-            or not (v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)))
+            or not (
+                v is None
+                or (
+                    isinstance(v, (int, float))
+                    and not isinstance(v, bool)
+                    and (math.isfinite(v) or (k == "max_error" and v == math.inf))
+                )
+            )
         }
         if bad:
-            raise ValueError(f"{where}: {name} takes numbers for {', '.join(allowed)}, got {bad!r}")
+            raise ValueError(
+                f"{where}: {name} takes finite numbers for {', '.join(allowed)} (max_error may be .inf), "
+                f"got {_quoted(bad)}"
+            )
         wrappers.append((name, dict(kwargs)))
     return wrappers
 

@@ -77,6 +77,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorActionWrapper, VectorEnv
 
+from fts_gym._validation import MAGNITUDE_LIMIT, quote, real_values
 from fts_gym.envs.obstacle_reaching import ObstacleReachingEnv
 from fts_gym.envs.vector import ObstacleReachingVectorEnv
 
@@ -250,10 +251,12 @@ def safe_input(
 
 def _check_margin(name: str, margin: Any) -> float:
     if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
-        raise TypeError(f"{name}: margin must be a number (metres), got {margin!r}")
+        raise TypeError(f"{name}: margin must be a number (metres), got {quote(margin)}")
     value = float(margin)
-    if not (np.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name}: margin must be finite and >= 0 (metres), got {margin!r}")
+    if not (np.isfinite(value) and 0.0 <= value <= MAGNITUDE_LIMIT):
+        raise ValueError(
+            f"{name}: margin must be finite, >= 0 and at most {MAGNITUDE_LIMIT:g} (metres), got {quote(margin)}"
+        )
     return value
 
 
@@ -292,10 +295,10 @@ class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
     def action(self, action: Any) -> Any:
         """The action the env receives: ``action`` itself if it meets (H), else the projected one."""
         model = self._model
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (model.action_dim,) or not np.all(np.isfinite(a)):
+        a = real_values("SafetyFilter", "action", action, (model.action_dim,))  # no str, bool or complex
+        if not np.all(np.isfinite(a)):
             raise ValueError(
-                f"SafetyFilter: action must be {model.action_dim} finite numbers, got {action!r}"
+                f"SafetyFilter: action must be {model.action_dim} finite numbers, got {quote(action)}"
             )
         result = safe_input(
             np.clip(a, -1.0, 1.0) * self._scale,
@@ -354,11 +357,11 @@ class SafetyFilterVector(VectorActionWrapper):
 
     def actions(self, actions: Any) -> Any:
         """The actions the env receives: rows meeting (H) as given, the others projected."""
-        a = np.asarray(actions, dtype=np.float64)
         n = self._venv.num_envs
-        if a.shape != (n, self._dim) or not np.all(np.isfinite(a)):
+        a = real_values("SafetyFilterVector", "actions", actions, (n, self._dim))  # no str, bool or complex
+        if not np.all(np.isfinite(a)):
             raise ValueError(
-                f"SafetyFilterVector: actions must be finite with shape {(n, self._dim)}, got {actions!r}"
+                f"SafetyFilterVector: actions must be finite with shape {(n, self._dim)}, got {quote(actions)}"
             )
         result = safe_input(
             np.clip(a, -1.0, 1.0) * self._scale,

@@ -44,7 +44,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from fts_gym._validation import bounded_nonnegative
+from fts_gym._validation import _is_real_scalar, bounded_nonnegative, quote, real_float
 from fts_gym.envs.base import FiniteTimeEnv
 
 
@@ -88,7 +88,7 @@ class PotentialShaping(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         if not isinstance(base, FiniteTimeEnv):
             raise TypeError(f"PotentialShaping: env must be an fts_gym env, got {type(base).__name__}")
         self._penalty = base.tracking_penalty
-        gamma = float(gamma)
+        gamma = real_float("PotentialShaping", "gamma", gamma)  # no NaN, bool or numeric string
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"PotentialShaping: gamma must lie in (0, 1], got {gamma!r}")
         self._gamma = gamma
@@ -96,6 +96,12 @@ class PotentialShaping(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         self._penalty_weight = bounded_nonnegative("PotentialShaping", "penalty_weight", penalty_weight)
         if self._error_weight == 0.0 and self._penalty_weight == 0.0:
             raise ValueError("PotentialShaping: error_weight or penalty_weight must be positive, got 0 and 0")
+        if not (
+            _is_real_scalar(max_error) and float(max_error) > 0.0
+        ):  # +inf (no cap) is allowed, NaN is not
+            raise ValueError(
+                f"PotentialShaping: max_error must be a number > 0 (or inf), got {quote(max_error)}"
+            )
         max_error = float(max_error)
         if not max_error > 0.0:
             raise ValueError(f"PotentialShaping: max_error must be positive, got {max_error!r}")
