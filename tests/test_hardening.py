@@ -476,3 +476,29 @@ def test_an_envs_arrays_are_read_only(env_id: str, name: str) -> None:
     env = gym.make(env_id).unwrapped
     with pytest.raises(ValueError, match="read-only"):
         getattr(env, name)[0] = 5.0
+
+
+# ---------------------------------------------------------------------- CI
+def test_ci_run_fails_when_pytest_collects_no_tests(tmp_path) -> None:
+    """pytest's exit status 5 (no tests collected) was reported as success."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / ".ci" / "run"
+    (tmp_path / ".ci").mkdir()
+    shutil.copy(script, tmp_path / ".ci" / "run")
+    fake = tmp_path / "python"
+    # Every step succeeds but pytest, which collects nothing.
+    fake.write_text(
+        '#!/usr/bin/env bash\nif [ "$1 $2" = "-m pytest" ]; then echo "no tests ran in 0.01s"; exit 5; fi\n'
+        'if [ "$1" = "--version" ]; then echo "Python 3"; fi\nexit 0\n'
+    )
+    fake.chmod(0o755)
+    env = dict(os.environ, PYTHON=str(fake), CI="true")
+    result = subprocess.run(
+        ["bash", str(tmp_path / ".ci" / "run")], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert result.returncode == 5, result.stdout + result.stderr
+    assert "collected no tests" in result.stderr
