@@ -309,6 +309,21 @@ def collect_expert_dataset(
         raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(fts_gym.ENV_IDS)}")
     std = _check_args(n_episodes, seed, noise, noise_seed)
     dataset_id = dataset_id if dataset_id is not None else dataset_id_for(env_id)
+    # Minari's grammar, (namespace/)name(-v<version>), in ASCII: no '..', no absolute path, no empty
+    # part, so the dataset's folder is always inside root.
+    import re
+
+    part = r"[-_A-Za-z0-9]+"
+    if not isinstance(dataset_id, str) or not re.fullmatch(
+        rf"(?:{part}/)*{part}-v[0-9]+", dataset_id, re.ASCII
+    ):
+        from fts_gym._validation import quote
+
+        raise ValueError(
+            f"dataset_id must follow Minari's grammar (namespace/)name-v<version> with letters, digits, "
+            f"'-' and '_' in each '/'-separated part, such as 'fts_gym/ScalarTracking/expert-v0'; "
+            f"got {quote(dataset_id)}"
+        )
     source, expert_gains = resolve_gains(env_id, gains)
     with datasets_root(root):
         return _write_dataset(

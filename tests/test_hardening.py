@@ -502,3 +502,56 @@ def test_ci_run_fails_when_pytest_collects_no_tests(tmp_path) -> None:
     )
     assert result.returncode == 5, result.stdout + result.stderr
     assert "collected no tests" in result.stderr
+
+
+# ---------------------------------------------------------------------- CLI arguments
+def test_a_huge_timesteps_is_blamed_on_the_budget_not_the_seed(tmp_path, capsys) -> None:
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    assert main(["train", "ScalarTracking-v0", "--timesteps", "99999999999999999999", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "budget of 100000000000000000000 steps (timesteps 99999999999999999999)" in err
+    assert "seed must be" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("dataset_id", ["../x-v0", "/abs/x-v0", "a//b-v0", "a/../b-v0", "name", "é/x-v0", 5])
+def test_a_dataset_id_follows_minaris_grammar_and_stays_under_the_root(tmp_path, dataset_id: object) -> None:
+    """collect --dataset-id "../x" created folders outside --out."""
+    from fts_gym.datasets import collect_expert_dataset
+
+    root = tmp_path / "root"
+    with pytest.raises(ValueError, match="dataset_id must follow Minari's grammar"):
+        collect_expert_dataset(SCAL, 1, root=root, dataset_id=dataset_id)  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_tune_expert_takes_the_short_env_name(tmp_path, capsys) -> None:
+    """tune-expert refused ScalarTracking-v0, which every other command accepts."""
+    from fts_gym.cli import main
+    from fts_gym.cli._common import check_env_id
+
+    assert check_env_id("ScalarTracking-v0") == SCAL
+    # The name passes; the run then stops at the --output check, before any trial.
+    assert main(["tune-expert", "ScalarTracking-v0", "--output", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown env id" not in err and "--output" in err
+
+
+def test_robustness_refuses_a_models_folder_that_does_not_exist(tmp_path, capsys) -> None:
+    """robustness --models /nonexistent exited 0 having evaluated no model."""
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    argv = [
+        "robustness",
+        "ScalarTracking-v0",
+        "--models",
+        str(tmp_path / "nope"),
+        "--default-sweep",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 2
+    assert "is not a directory of trained runs" in capsys.readouterr().err
+    assert not out.exists()

@@ -33,9 +33,11 @@ def parse_json_object(text: str, what: str) -> dict[str, Any]:
 
 
 def check_env_id(env_id: str) -> str:
-    """Return ``env_id`` if it is a registered fts_gym id, else raise :class:`UsageError`."""
+    """Return the registered fts_gym id ``env_id`` names (the id or its short name), else raise :class:`UsageError`."""
     from fts_gym import ENV_IDS
 
+    if env_id not in ENV_IDS and f"fts_gym/{env_id}" in ENV_IDS:  # the short name, as every command takes it
+        env_id = f"fts_gym/{env_id}"
     if env_id not in ENV_IDS:
         raise UsageError(f"unknown env id {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
     return env_id

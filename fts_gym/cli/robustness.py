@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shlex
 import sys
 from typing import Any
 
+from fts_gym._validation import quote
 from fts_gym.cli._common import UsageError, _int_option, _resolve_env_ids, check_out_dir, user_errors
 
 
@@ -92,6 +94,9 @@ def _run_robustness(args: argparse.Namespace) -> int:
     seed = _int_option("--seed", args.seed, 0)
     n_boot = _int_option("--bootstrap", args.bootstrap, 10)
     check_out_dir(args.out)
+    for folder in args.models or []:  # a folder given explicitly must exist (the default may be absent)
+        if not os.path.isdir(folder):
+            raise UsageError(f"--models {quote(folder)} is not a directory of trained runs")
     if not args.no_figures:
         try:
             import matplotlib  # noqa: F401

@@ -302,6 +302,12 @@ def prepare(
     # A resumed run keeps its segment boundaries (they are part of what it computes).
     every = recorded.get("checkpoint_every") or checkpoint_every or max(1, total // DEFAULT_CHECKPOINTS)
     every = round_to_rollouts(int(every), hp.rollout_size)
+    if total + hp.n_envs >= SEED_LIMIT:  # too long for any seed: the budget is at fault, not the seed
+        raise ValueError(
+            f"the run's budget of {total} steps (timesteps {requested!r}) must be below "
+            f"{SEED_LIMIT - hp.n_envs} on {hp.n_envs} envs (env i of the segment at step k is seeded "
+            f"seed + k + i < 2**32)"
+        )
     if seed + total + hp.n_envs >= SEED_LIMIT:
         raise ValueError(
             f"seed must be < {SEED_LIMIT - total - hp.n_envs} for a run of {total} steps on {hp.n_envs} envs "
