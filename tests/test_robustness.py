@@ -92,6 +92,7 @@ def test_find_runs_reads_configs_and_classifies_perturbed_runs(tmp_path) -> None
 
 def test_cli_end_to_end_on_a_tiny_sweep(tmp_path, capsys) -> None:
     out = tmp_path / "out"
+    (tmp_path / "none").mkdir()  # a models folder without runs: the experts only
     code = main(
         [
             "robustness",
