@@ -237,3 +237,15 @@ def test_a_task_is_named_in_at_most_three_modules(record) -> None:
         if any(name in text for text in _code_strings_and_names(tree) for name in names)
     }
     assert len(seen) <= 3, sorted(seen)
+
+
+def test_the_command_line_and_the_package_import_no_optional_dependency() -> None:
+    """``fts-gym compare --pretrained`` runs on the lean install: no torch, SB3, Ray, Optuna or matplotlib at import."""
+    import subprocess
+
+    code = (
+        "import sys, fts_gym, fts_gym.cli, fts_gym.evaluation, fts_gym.benchmark.reporting;"
+        f"print(sorted(m for m in {sorted(OPTIONAL)!r} if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

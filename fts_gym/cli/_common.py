@@ -17,7 +17,7 @@ import sys
 from typing import Any
 
 from fts_gym.core.io import check_writable_dir
-from fts_gym.envs.registry import task_ids
+from fts_gym.envs.registry import UnknownTaskError, get_task, task_ids
 from fts_gym.training.checkpoint_eval import CHECKPOINT_SELECTIONS
 
 
@@ -37,10 +37,11 @@ def parse_json_object(text: str, what: str) -> dict[str, Any]:
 
 
 def check_env_id(env_id: str) -> str:
-    """Return ``env_id`` if it is a registered fts_gym id, else raise :class:`UsageError`."""
-
-    if env_id not in task_ids():
-        raise UsageError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
+    """Return the registered fts_gym id ``env_id`` names (the id or its short name), else raise :class:`UsageError`."""
+    try:
+        return get_task(env_id).id  # the id or its short name, as every command takes it
+    except UnknownTaskError as exc:
+        raise UsageError(str(exc)) from None
     return env_id
 
 
@@ -95,11 +96,9 @@ def int_option(name: str, text: str, minimum: int | None) -> int:
 
 
 def resolve_env_ids(text: str) -> list[str]:
-
+    """``'all'`` (every registered task) or one id or short name, as a list of registered ids."""
     if text == "all":
         return list(task_ids())
-    if text not in task_ids() and f"fts_gym/{text}" in task_ids():
-        text = f"fts_gym/{text}"
     return [check_env_id(text)]
 
 

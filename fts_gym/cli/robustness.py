@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shlex
 import sys
 from typing import Any
 
 from fts_gym.cli._common import UsageError, check_out_dir, int_option, resolve_env_ids, user_errors
+from fts_gym.core.validation import quote
 from fts_gym.envs.registry import get_task
 from fts_gym.experiments.robustness import KINDS, perturbation_for
 from fts_gym.experiments.robustness_run import run_robustness
@@ -96,6 +98,9 @@ def run_robustness_command(args: argparse.Namespace) -> int:
     seed = int_option("--seed", args.seed, 0)
     n_boot = int_option("--bootstrap", args.bootstrap, 10)
     check_out_dir(args.out)
+    for folder in args.models or []:  # a folder given explicitly must exist (the default may be absent)
+        if not os.path.isdir(folder):
+            raise UsageError(f"--models {quote(folder)} is not a directory of trained runs")
     if not args.no_figures:
         try:
             import matplotlib  # noqa: F401

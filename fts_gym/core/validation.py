@@ -14,22 +14,29 @@ from typing import Any
 
 import numpy as np
 
-#: Characters of a value quoted in an error message before it is cut short.
+#: Longest quoted value in an error message (characters of its ``repr``); the rest is cut.
 QUOTE_LIMIT = 200
 
 
-def quoted(value: Any, limit: int = QUOTE_LIMIT) -> str:
-    """``repr(value)``, cut to ``limit`` characters with the total length said, for error messages.
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` for an error message, cut to ``limit`` characters.
 
-    A huge input (a 15 MB list) must not become a 15 MB error line.
+    A cut quote ends in ``...`` and the length of the full ``repr``, so a
+    15 MB input gives a one-line message, not a 15 MB line. An object whose
+    ``repr`` fails (or recurses without end) is named by its type.
+
+    Examples
+    --------
+    >>> quote("x" * 300, limit=10)
+    "'xxxxxxxxx... (302 characters)"
     """
     try:
         text = repr(value)
-    except Exception:  # a broken __repr__ must not hide the error being reported
-        text = f"<{type(value).__name__} object>"
-    if len(text) <= limit:
-        return text
-    return f"{text[:limit]}... ({len(text)} characters)"
+    except Exception:  # a broken __repr__ (RecursionError included) must not hide the real error
+        return f"<{type(value).__name__} object>"
+    if len(text) > limit:
+        return f"{text[: limit - 1]}... ({len(text)} characters)"
+    return text
 
 
 def positive_float(owner: str, name: str, value: Any) -> float:
@@ -39,10 +46,10 @@ def positive_float(owner: str, name: str, value: Any) -> float:
     complex number is refused, not converted.
     """
     if not is_real_scalar(value):
-        raise ValueError(f"{owner}: {name} must be a positive number, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a positive number, got {quote(value)}")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a finite number > 0, got {quote(value)}")
     return v
 
 
@@ -58,18 +65,18 @@ def finite_array(owner: str, name: str, value: Any, shape: tuple[int, ...] | Non
             if isinstance(value, (bool, np.bool_))
             else "an array of numbers"
         )
-        raise ValueError(f"{owner}: {name} must be {kind}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be {kind}, got {quote(value)}")
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}") from None
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {quote(value)}") from None
     if raw.dtype.kind not in "iuf":
-        raise ValueError(f"{owner}: {name} must be an array of numbers, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be an array of numbers, got {quote(value)}")
     arr = np.array(raw, dtype=np.float64)
     if shape is not None and arr.shape != shape:
-        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {value!r}")
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {arr.shape}: {quote(value)}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be finite, got {quote(value)}")
     return arr
 
 
@@ -82,11 +89,34 @@ def is_real_scalar(value: Any) -> bool:
     return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
 
 
+#: Deepest nesting of lists a number array may have (deeper input is refused, not recursed into).
+MAX_NESTING = 32
+
+
 def _holds_bool_or_text(value: Any) -> bool:
-    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        return True
-    return isinstance(value, (list, tuple)) and any(_holds_bool_or_text(v) for v in value)
+    """Whether ``value`` is or (nested in lists/tuples) holds a bool or a string, which NumPy would convert.
+
+    A list that contains itself, or nesting deeper than :data:`MAX_NESTING`,
+    counts as such a value too (it is no array of numbers): the walk is
+    iterative, so no input raises ``RecursionError``.
+    """
+    # Depth-first with exit markers: ``ancestors`` holds the lists on the path to the current item.
+    stack: list[tuple[Any, int, bool]] = [(value, 0, False)]
+    ancestors: set[int] = set()
+    while stack:
+        item, depth, leaving = stack.pop()
+        if leaving:
+            ancestors.discard(id(item))
+            continue
+        if isinstance(item, (bool, np.bool_, str, bytes)):
+            return True
+        if isinstance(item, (list, tuple)):
+            if depth > MAX_NESTING or id(item) in ancestors:
+                return True
+            ancestors.add(id(item))
+            stack.append((item, depth, True))
+            stack.extend((v, depth + 1, False) for v in item)
+    return False
 
 
 def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
@@ -96,10 +126,10 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
         arr = np.full(action_dim, float(arr))
     if arr.shape != (action_dim,):
         raise ValueError(
-            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {value!r}"
+            f"{owner}: action_scale must be a scalar or have {action_dim} entries (one per action component), got {quote(value)}"
         )
     if np.any(arr <= 0.0):
-        raise ValueError(f"{owner}: action_scale entries must be > 0, got {value!r}")
+        raise ValueError(f"{owner}: action_scale entries must be > 0, got {quote(value)}")
     _check_magnitude(owner, "action_scale", arr, value, MAGNITUDE_LIMIT)
     return arr
 
@@ -107,7 +137,7 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
 def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
     """Return ``value`` as an int >= ``minimum``, or raise ``ValueError``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {quote(value)}")
     return int(value)
 
 
@@ -124,7 +154,52 @@ DIVERGENCE_LIMIT = 1e60
 
 def _check_magnitude(owner: str, name: str, arr: np.ndarray, value: Any, limit: float) -> None:
     if arr.size and float(np.max(np.abs(arr))) > limit:
-        raise ValueError(f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} entries must be at most {limit:g} in magnitude, got {quote(value)}"
+        )
+
+
+def step_coefficients(owner: str, what: str, values: Any, hint: str) -> np.ndarray:
+    """Check the coefficients of a plant's exact one-period step; return them as float64.
+
+    A state at most :data:`DIVERGENCE_LIMIT` and inputs at most
+    :data:`MAGNITUDE_LIMIT` in magnitude, multiplied by coefficients at most
+    :data:`MAGNITUDE_LIMIT`, give a next state and squared norms far inside
+    the float64 range: a plant whose step has larger (or non-finite)
+    coefficients would return inf or NaN from finite input, so it is refused.
+
+    Parameters
+    ----------
+    owner : str
+        The class or function checking (starts the message).
+    what : str
+        The parameters the step comes from, with their values (``"a = 1.0, dt = 400.0"``).
+    values : array_like
+        The step's coefficients (non-finite entries are allowed here and refused).
+    hint : str
+        What to change, appended to the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``values`` as a float64 array.
+
+    Raises
+    ------
+    ValueError
+        If an entry is not finite or exceeds :data:`MAGNITUDE_LIMIT` in magnitude.
+    """
+    with np.errstate(all="ignore"):
+        arr = np.asarray(values, dtype=np.float64)
+        finite = bool(np.all(np.isfinite(arr)))
+        largest = float(np.max(np.abs(arr))) if finite and arr.size else 0.0
+    if not finite or largest > MAGNITUDE_LIMIT:
+        size = "non-finite entries" if not finite else f"entries up to {largest:.3g}"
+        raise ValueError(
+            f"{owner}: {what} give an exact one-period step with {size} "
+            f"(at most {MAGNITUDE_LIMIT:g} allowed, or steps leave float64); {hint}"
+        )
+    return arr
 
 
 def bounded_array(
@@ -140,14 +215,14 @@ def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE
     """:func:`positive_float` that is at most ``limit`` (default :data:`MAGNITUDE_LIMIT`)."""
     v = positive_float(owner, name, value)
     if v > limit:
-        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {quote(value)}")
     return v
 
 
 def bounded_nonnegative(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
     """A real number in ``[0, limit]`` (no bool, no string), or raise ``ValueError`` quoting it."""
     if not is_real_scalar(value) or not 0.0 <= float(value) <= limit:
-        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a number >= 0 and at most {limit:g}, got {quote(value)}")
     return float(value)
 
 
@@ -159,7 +234,7 @@ def optional_integer(owner: str, name: str, value: Any, minimum: int) -> int | N
 def boolean(owner: str, name: str, value: Any) -> bool:
     """A Python or NumPy bool (not a number, not a string), or raise ``ValueError`` quoting it."""
     if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{owner}: {name} must be True or False, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be True or False, got {quote(value)}")
     return bool(value)
 
 
@@ -177,11 +252,13 @@ def real_values(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {value!r}") from None
+        raise ValueError(f"{owner}: {name} must be numbers of shape {shape}, got {quote(value)}") from None
     if raw.dtype.kind not in "iuf" or _holds_bool_or_text(value):
-        raise ValueError(f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} must be real numbers (dtype {raw.dtype} refused), got {quote(value)}"
+        )
     if raw.shape != shape:
-        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {value!r}")
+        raise ValueError(f"{owner}: {name} must have shape {shape}, got shape {raw.shape}: {quote(value)}")
     return raw.astype(np.float64, copy=False)
 
 
@@ -206,7 +283,9 @@ def vector_seeds(owner: str, seed: Any, num_envs: int) -> list[int | None] | Non
     :class:`gymnasium.vector.SyncVectorEnv`) or a list of ``num_envs`` ints >= 0
     or ``None``; bools and strings are refused.
     """
-    message = f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {seed!r}"
+    message = (
+        f"{owner}: seed must be an int >= 0 or a list of {num_envs} ints >= 0 (or None), got {quote(seed)}"
+    )
     if seed is None:
         return None
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
@@ -225,7 +304,7 @@ def reset_options(owner: str, options: Any) -> Any:
     if options is None:
         return None
     if not isinstance(options, dict):
-        raise ValueError(f"{owner}: reset options must be a dict, got {options!r}")
+        raise ValueError(f"{owner}: reset options must be a dict, got {quote(options)}")
     unknown = set(options) - {"initial_state"}
     if unknown:
         raise ValueError(
@@ -244,10 +323,12 @@ def real_float(owner: str, name: str, value: Any) -> float:
         Quoting ``value`` and naming ``name``.
     """
     if not is_real_scalar(value):
-        raise ValueError(f"{owner}: {name} must be a real number (not a bool or a string), got {value!r}")
+        raise ValueError(
+            f"{owner}: {name} must be a real number (not a bool or a string), got {quote(value)}"
+        )
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {value!r}")
+        raise ValueError(f"{owner}: {name} must be finite, got {quote(value)}")
     return v
 
 

@@ -59,6 +59,7 @@ import gymnasium as gym
 import numpy as np
 
 from fts_gym._version import __version__
+from fts_gym.core.validation import quote
 from fts_gym.datasets.files import committed_data_dir, compress_hdf5
 from fts_gym.envs.registry import task_ids
 from fts_gym.tasks.experts import make_expert
@@ -308,6 +309,19 @@ def collect_expert_dataset(
         raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     std = _check_args(n_episodes, seed, noise, noise_seed)
     dataset_id = dataset_id if dataset_id is not None else dataset_id_for(env_id)
+    # Minari's grammar, (namespace/)name(-v<version>), in ASCII: no '..', no absolute path, no empty
+    # part, so the dataset's folder is always inside root.
+    import re
+
+    part = r"[-_A-Za-z0-9]+"
+    if not isinstance(dataset_id, str) or not re.fullmatch(
+        rf"(?:{part}/)*{part}-v[0-9]+", dataset_id, re.ASCII
+    ):
+        raise ValueError(
+            f"dataset_id must follow Minari's grammar (namespace/)name-v<version> with letters, digits, "
+            f"'-' and '_' in each '/'-separated part, such as 'fts_gym/ScalarTracking/expert-v0'; "
+            f"got {quote(dataset_id)}"
+        )
     source, expert_gains = resolve_gains(env_id, gains)
     with datasets_root(root):
         return _write_dataset(

@@ -29,7 +29,7 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-from fts_gym.core.validation import quoted
+from fts_gym.core.validation import quote
 
 #: The law names of an expert family: the paper's finite-time law and its exponential baseline.
 LAWS = ("finite_time", "exponential")
@@ -133,7 +133,7 @@ class TaskRecord:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.id, str) and "/" in self.id and "-v" in self.id):
-            raise ValueError(f"TaskRecord: id must look like 'namespace/Name-v0', got {quoted(self.id)}")
+            raise ValueError(f"TaskRecord: id must look like 'namespace/Name-v0', got {quote(self.id)}")
         if "finite_time" not in self.experts:
             raise ValueError(f"TaskRecord {self.id}: experts must have a 'finite_time' law")
         unknown = sorted(set(self.experts) - set(LAWS))
@@ -141,7 +141,7 @@ class TaskRecord:
             raise ValueError(f"TaskRecord {self.id}: unknown laws {unknown}; allowed: {list(LAWS)}")
         if not (isinstance(self.max_episode_steps, int) and self.max_episode_steps > 0):
             raise ValueError(
-                f"TaskRecord {self.id}: max_episode_steps must be an int > 0, got {quoted(self.max_episode_steps)}"
+                f"TaskRecord {self.id}: max_episode_steps must be an int > 0, got {quote(self.max_episode_steps)}"
             )
         object.__setattr__(self, "experts", MappingProxyType(dict(self.experts)))
         if self.robustness_sweep is not None:
@@ -155,7 +155,7 @@ class TaskRecord:
     def law(self, name: str) -> ExpertLaw:
         """The expert family ``name`` (:data:`LAWS`); ``ValueError`` naming the laws the task has."""
         if name not in LAWS:
-            raise ValueError(f"law must be one of {list(LAWS)}, got {quoted(name)}")
+            raise ValueError(f"law must be one of {list(LAWS)}, got {quote(name)}")
         if name not in self.experts:
             raise ValueError(f"{self.id} has no {name!r} expert; it has {sorted(self.experts)}")
         return self.experts[name]
@@ -242,7 +242,7 @@ def get_task(env_id: str) -> TaskRecord:
         matches = [r for r in _TASKS.values() if r.short_name == env_id]
         if len(matches) == 1:
             return matches[0]
-    raise UnknownTaskError(f"unknown env id {quoted(env_id)}; choose one of: {', '.join(_TASKS)}")
+    raise UnknownTaskError(f"unknown env id {quote(env_id)}; choose one of: {', '.join(_TASKS)}")
 
 
 def task_of(env: Any) -> TaskRecord:

@@ -1,0 +1,557 @@
+"""Regression tests of faults found by an adversarial review: each failed before its fix.
+
+Each test names the fault it guards by what it does; a refusal is a named
+exception (``ValueError``, ``TypeError``) from Python, or exit status 2 and
+one line from the CLI, raised before any work is done.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import fts_gym  # noqa: F401  (registers the envs)
+
+SCAL = "fts_gym/ScalarTracking-v0"
+
+
+# ---------------------------------------------------------------------- float64 range of the exact steps
+def _run_finite(env: gym.Env, action: float, steps: int = 40) -> None:
+    """Step ``env`` with a constant action; every observation, reward and error norm stays finite."""
+    env.reset(seed=0)
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(np.full(env.action_space.shape, action))
+        assert np.all(np.isfinite(obs)) and math.isfinite(reward), (obs, reward)
+        assert math.isfinite(info["error_norm"])
+        if terminated or truncated:
+            break
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"dt": 400.0},
+        {"dt": 139.0, "b": 1e30, "action_scale": 1e30},
+        {"dt": 400.0, "perturbation": {"mismatch": 0.95}},
+        {"dt": 50.0, "perturbation": {"mismatch": 0.5, "randomize_mismatch": True}},
+    ],
+)
+def test_scalar_tracking_refuses_a_step_that_leaves_float64(kwargs: dict) -> None:
+    """dt = 400 gave an observation of 2.9e173 and a NaN reward; a mismatch gave an OverflowError."""
+    with pytest.raises(ValueError, match=r"ScalarTrackingEnv: .*dt = .* one-period step"):
+        gym.make(SCAL, **kwargs)
+
+
+def test_scalar_tracking_vector_env_refuses_the_same_step() -> None:
+    with pytest.raises(ValueError, match="dt = 400.0"):
+        gym.make_vec(SCAL, num_envs=2, vectorization_mode="vector_entry_point", dt=400.0)
+
+
+@given(
+    env_id=st.sampled_from(["ScalarTracking-v0", "LinearSystem-v0", "NIntegrator-v0", "UnicycleTracking-v0"]),
+    dt=st.floats(1e-3, 1e3),
+    scale=st.floats(1e-3, 1e30),
+    mismatch=st.one_of(st.none(), st.floats(-0.95, 0.95)),
+    action=st.sampled_from([-1.0, 1.0]),
+)
+def test_every_env_accepts_only_parameters_whose_steps_stay_finite(
+    env_id: str, dt: float, scale: float, mismatch: float | None, action: float
+) -> None:
+    kwargs: dict = {"dt": dt, "action_scale": scale}
+    if mismatch is not None:
+        kwargs["perturbation"] = {"mismatch": mismatch}
+    try:
+        env = gym.make(f"fts_gym/{env_id}", disable_env_checker=True, **kwargs)
+    except ValueError:
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no overflow on the way either
+        _run_finite(env, action)
+
+
+# ---------------------------------------------------------------------- bounded YAML, one-line syntax errors
+def _billion_laughs() -> str:
+    text = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    names = "abcdefghi"
+    for prev, name in zip(names, names[1:]):
+        text += f"{name}: &{name} [{', '.join([f'*{prev}'] * 9)}]\n"
+    return text
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (_billion_laughs(), r"bomb.yml':\d+:\d+: more than 200000 nodes once its aliases are expanded"),
+        ("x: " + "[" * 5000 + "]" * 5000 + "\n", r"bomb.yml':1:\d+: nested deeper than 64 levels"),
+        ("a: &a 1\nb: [" + ", ".join(["*a"] * 300) + "]\n", r"more than 256 aliases"),
+        ("#" * ((1 << 20) + 1), r"bomb.yml' is larger than 1048576 bytes"),
+    ],
+    ids=["billion-laughs", "depth", "aliases", "size"],
+)
+def test_hyperparameter_yaml_is_bounded(tmp_path, text: str, expected: str) -> None:
+    """A 635-byte file of nested anchors made compare grow memory without bound."""
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    path = tmp_path / "bomb.yml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=expected):
+        load_hyperparams_file(path)
+
+
+def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(tmp_path, capsys) -> None:
+    """A syntax error printed four lines of parser internals."""
+    from fts_gym.cli import main
+
+    path = tmp_path / "syntax.yml"
+    path.write_text("x:\n  a: [1, 2\n  b: 3\n")
+    assert (
+        main(["train", "ScalarTracking-v0", "--hyperparams", str(path), "--out", str(tmp_path / "out")]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"{str(path)!r}:3:4: invalid YAML: expected ',' or ']', but got ':'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_committed_hyperparameter_files_pass_the_yaml_limits() -> None:
+    from fts_gym.training.hyperparams import load_hyperparams_file
+
+    for algo in ("ppo", "sac", "ppo_lagrangian"):
+        assert load_hyperparams_file(None, algo)
+
+
+# ---------------------------------------------------------------------- policy_kwargs by name
+_TINY_PPO = {"n_timesteps": 128, "n_steps": 64, "batch_size": 32, "n_epochs": 1}
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "activation", "net_arch"),
+    [
+        ("dict(net_arch=[8], activation_fn=nn.Tanh)", "Tanh", [8]),
+        (
+            "dict(net_arch=dict(pi=[8], vf=[4, 4]), activation_fn=th.nn.ReLU)",
+            "ReLU",
+            {"pi": [8], "vf": [4, 4]},
+        ),
+        ({"net_arch": [8, 8], "activation_fn": "nn.ELU"}, "ELU", [8, 8]),
+        ({"activation_fn": "torch.nn.SiLU"}, "SiLU", None),
+        ({"activation_fn": "Tanh", "net_arch": {"pi": [4], "qf": [4]}}, "Tanh", {"pi": [4], "qf": [4]}),
+    ],
+)
+def test_policy_kwargs_name_activations_and_net_arch_as_sb3_documents(
+    policy_kwargs: object, activation: str, net_arch: object
+) -> None:
+    from torch import nn
+
+    from fts_gym.training.hyperparams import interpret
+
+    kwargs = interpret({"n_timesteps": 1, "policy_kwargs": policy_kwargs}).algo_kwargs["policy_kwargs"]
+    assert kwargs["activation_fn"] is getattr(nn, activation)
+    assert kwargs.get("net_arch") == net_arch
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "expected"),
+    [
+        ({"activation_fn": "nn.Nope"}, "activation_fn must name a torch.nn activation.*'nn.Nope'"),
+        ({"activation_fn": "os.system"}, "activation_fn .*'os.system'"),
+        ({"activation_fn": 5}, "activation_fn .*got 5"),
+        ({"net_arch": [64, -1]}, r"net_arch must be .*\[64, -1\]"),
+        ({"net_arch": {"pi": [8], "critic": [8]}}, "net_arch .*'critic'"),
+        ({"net_arch": [True]}, r"net_arch .*\[True\]"),
+    ],
+)
+def test_policy_kwargs_refuse_unknown_activations_and_malformed_net_arch(
+    policy_kwargs: dict, expected: str
+) -> None:
+    from fts_gym.training.hyperparams import interpret
+
+    with pytest.raises(ValueError, match=expected):
+        interpret({"n_timesteps": 1, "policy_kwargs": policy_kwargs})
+
+
+def test_a_model_with_an_activation_class_trains_resumes_and_loads_safely(tmp_path) -> None:
+    """activation_fn: nn.Tanh (the README's example) crashed train at its first checkpoint, compare and --resume."""
+    from torch import nn
+
+    from fts_gym.training.safe_load import load_run_model
+    from fts_gym.training.train import train
+
+    hp = dict(_TINY_PPO, policy_kwargs="dict(net_arch=[8], activation_fn=nn.Tanh)")
+    first = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=64, checkpoint_every=64)
+    total = 2 * first.num_timesteps
+    resumed = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=total, checkpoint_every=64, resume=True)
+    assert resumed.resumed_from == first.num_timesteps and resumed.num_timesteps == total
+    model = load_run_model(resumed.run_dir)
+    assert isinstance(model.policy.mlp_extractor.policy_net[1], nn.Tanh)
+
+
+def test_a_model_is_not_loaded_with_policy_kwargs_other_than_its_own(tmp_path) -> None:
+    from fts_gym.training.hyperparams import interpret
+    from fts_gym.training.safe_load import load_model
+    from fts_gym.training.train import train
+
+    hp = dict(_TINY_PPO, policy_kwargs="dict(net_arch=[8], activation_fn=nn.Tanh)")
+    run = train(SCAL, hyperparams=hp, out=tmp_path, timesteps=64, checkpoint_every=64)
+    other = interpret(dict(hp, policy_kwargs="dict(net_arch=[8], activation_fn=nn.ReLU)"))
+    env = gym.make(SCAL)
+    with pytest.raises(ValueError, match="'policy_kwargs' has no trusted replacement"):
+        load_model(run.model_path, "ppo", other, env.observation_space, env.action_space)
+
+
+# ---------------------------------------------------------------------- pretrained policy files
+def _copy_shipped_policy(tmp_path, env: str = "ScalarTracking-v0", stem: str = "ppo_seed0"):
+    """A shipped policy's JSON (parsed) and npz, copied to ``tmp_path``; returns (spec, json path, npz path)."""
+    import json
+    import shutil
+
+    from fts_gym.policies import policies_dir
+
+    folder = policies_dir() / env
+    shutil.copy(folder / f"{stem}.npz", tmp_path / f"{stem}.npz")
+    spec = json.loads((folder / f"{stem}.json").read_text())
+    return spec, tmp_path / f"{stem}.json", tmp_path / f"{stem}.npz"
+
+
+def _write_policy(spec: dict, path, npz_path=None) -> None:
+    import hashlib
+    import json
+
+    if npz_path is not None:
+        spec["weights"] = npz_path.name
+        spec["weights_sha256"] = hashlib.sha256(npz_path.read_bytes()).hexdigest()
+    path.write_text(json.dumps(spec))
+
+
+def _drop(spec: dict, *keys: str) -> dict:
+    target = spec
+    for key in keys[:-1]:
+        target = target[key]
+    del target[keys[-1]]
+    return spec
+
+
+def _set(spec: dict, value: object, *keys: str) -> dict:
+    target = spec
+    for key in keys[:-1]:
+        target = target[key]
+    target[keys[-1]] = value
+    return spec
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda s: _drop(s, "env_id"), "no field 'env_id'"),
+        (lambda s: _drop(s, "network"), "no field 'network'"),
+        (
+            lambda s: _set(s, "a string", "observation"),
+            "'observation' must be of type Mapping, got 'a string'",
+        ),
+        (lambda s: _set(s, "three", "action", "dim"), "'action.dim' must be of type int, got 'three'"),
+        (lambda s: _set(s, [{"bias": "x"}], "network", "layers"), r"no field 'network.layers\[0\].weight'"),
+        (lambda s: _set(s, True, "seed"), "'seed' must be of type int, got True"),
+        (lambda s: _set(s, [5.0], "action", "low"), r"action.low must be <= action.high .*\[5.0\]"),
+    ],
+)
+def test_a_malformed_policy_json_is_one_named_error(tmp_path, edit, expected: str) -> None:
+    """A malformed policy JSON gave a KeyError traceback (exit 1, the status of 'did not learn')."""
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    _write_policy(edit(spec), json_path, npz_path)
+    with pytest.raises(ValueError, match=expected):
+        PretrainedPolicy.load(json_path)
+
+
+def test_a_zero_variance_normalization_is_refused(tmp_path) -> None:
+    """var 0 with epsilon 0 divided by zero: NaN actions."""
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path, "ObstacleReaching-v0", "ppo+filter_seed0")
+    norm = spec["observation"]["normalize"]
+    assert norm is not None
+    norm["var"] = [0.0] * len(norm["var"])
+    norm["epsilon"] = 0.0
+    _write_policy(spec, json_path, npz_path)
+    with pytest.raises(ValueError, match=r"var \+ epsilon must be > 0 .*var\[0\] = 0.0"):
+        PretrainedPolicy.load(json_path)
+
+
+def test_the_compare_pretrained_cli_reports_a_malformed_policy_in_one_line(tmp_path, capsys) -> None:
+    from fts_gym.training.compare_pretrained import pretrained_specs
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    _write_policy(_drop(spec, "action"), json_path, npz_path)
+    folder = tmp_path / "root" / "ScalarTracking-v0"
+    folder.mkdir(parents=True)
+    json_path.rename(folder / json_path.name)
+    npz_path.rename(folder / npz_path.name)
+    with pytest.raises(ValueError, match="no field 'action'"):
+        pretrained_specs([SCAL], 1, 0, tmp_path / "root")
+
+
+def test_a_policy_npz_reads_only_the_named_arrays_within_a_size_limit(tmp_path) -> None:
+    """A zip bomb in the npz: members the policy never uses were decompressed."""
+    import zipfile
+
+    from fts_gym.policies import PretrainedPolicy, pretrained
+
+    spec, json_path, npz_path = _copy_shipped_policy(tmp_path)
+    # An unused member of 64 MiB of zeros (compresses to about 64 kB): never read.
+    with zipfile.ZipFile(npz_path, "a", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("bomb.npy", b"\0" * (64 << 20))
+    _write_policy(spec, json_path, npz_path)
+    policy = PretrainedPolicy.load(json_path)
+    assert np.all(np.isfinite(policy(np.zeros(policy.obs_dim))))
+
+    # A named member past the limit is refused before it is decompressed.
+    layer = spec["network"]["layers"][0]
+    layer["weight"] = "bomb"
+    _write_policy(spec, json_path, npz_path)
+    with pytest.raises(
+        ValueError,
+        match=f"array 'bomb' is {64 << 20} bytes uncompressed .*at most {pretrained.MAX_ARRAY_BYTES}",
+    ):
+        PretrainedPolicy.load(json_path)
+
+
+def test_a_pickled_pth_given_as_weights_is_refused_by_name(tmp_path) -> None:
+    """A pickled .pth where the npz weights go gave a traceback."""
+    import torch
+
+    from fts_gym.policies import PretrainedPolicy
+
+    spec, json_path, _ = _copy_shipped_policy(tmp_path)
+    pth = tmp_path / "policy.pth"
+    torch.save({"weight": torch.zeros(2, 2)}, pth)
+    _write_policy(spec, json_path, pth)
+    with pytest.raises(ValueError, match=r"weights 'policy.pth' is a pickled file \(.pth\); only .npz"):
+        PretrainedPolicy.load(json_path)
+    # Under an .npz name, the pickle inside is still not read.
+    disguised = tmp_path / "policy.npz"
+    pth.rename(disguised)
+    _write_policy(spec, json_path, disguised)
+    with pytest.raises(ValueError, match="names array .* that the weights do not hold"):
+        PretrainedPolicy.load(json_path)
+
+
+# ---------------------------------------------------------------------- wrapper kwargs, nested input, quotes, read-only references
+OBS = "fts_gym/ObstacleReaching-v0"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [
+        ({"gamma": "0.99", "error_weight": 1.0}, "gamma must be a real number.*'0.99'"),
+        ({"gamma": True, "error_weight": 1.0}, "gamma must be a real number.*True"),
+        ({"gamma": 0.99, "error_weight": 1.0, "max_error": "big"}, "max_error must be a number > 0.*'big'"),
+        ({"gamma": 0.99, "error_weight": 1.0, "max_error": math.nan}, "max_error must be a number > 0.*nan"),
+    ],
+)
+def test_potential_shaping_refuses_nan_strings_and_bools(kwargs: dict, expected: str) -> None:
+    from fts_gym.wrappers import PotentialShaping
+
+    with pytest.raises(ValueError, match=expected):
+        PotentialShaping(gym.make(OBS), **kwargs)
+
+
+def test_safety_filter_margin_is_bounded() -> None:
+    from fts_gym.wrappers import SafetyFilter
+
+    with pytest.raises(ValueError, match="margin must be finite, >= 0 and at most 1e.30.*1e.300"):
+        SafetyFilter(gym.make(OBS), 1e300)
+
+
+@pytest.mark.parametrize(
+    "wrapper",
+    [
+        {"gymnasium.wrappers.ClipReward": {"min_reward": math.nan}},
+        {"fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": math.nan}},
+        {"fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": 1.0, "max_error": -math.inf}},
+    ],
+)
+def test_hyperparameter_env_wrapper_kwargs_refuse_nan(wrapper: dict) -> None:
+    """A YAML .nan reached ClipReward and PotentialShaping unchecked."""
+    from fts_gym.training.hyperparams import interpret
+
+    with pytest.raises(ValueError, match="takes finite numbers"):
+        interpret({"n_timesteps": 1, "gamma": 0.99, "env_wrapper": [wrapper]})
+
+
+def test_hyperparameter_env_wrapper_keeps_an_infinite_max_error() -> None:
+    from fts_gym.training.hyperparams import interpret
+
+    wrapper = {
+        "fts_gym.wrappers.PotentialShaping": {"gamma": 0.99, "error_weight": 1.0, "max_error": math.inf}
+    }
+    hp = interpret({"n_timesteps": 1, "gamma": 0.99, "env_wrapper": [wrapper]})
+    assert hp.env_wrappers[0][1]["max_error"] == math.inf
+
+
+def test_a_self_nested_initial_state_is_a_value_error_not_a_recursion_error() -> None:
+    nested: list = [1.0]
+    nested.append(nested)
+    env = gym.make(SCAL)
+    with pytest.raises(
+        ValueError, match=r"initial_state must be an array of 1 numbers, got \[1.0, \[...\]\]"
+    ):
+        env.reset(options={"initial_state": nested})
+    deep: list = [1.0]
+    for _ in range(10_000):
+        deep = [deep]
+    with pytest.raises(ValueError, match="initial_state must be an array"):
+        env.reset(options={"initial_state": deep})
+
+
+def test_a_shared_row_is_not_mistaken_for_self_nesting() -> None:
+    from fts_gym.core.validation import is_real_array_like
+
+    row = [1.0, 2.0]
+    assert is_real_array_like([row, row, row])
+
+
+def test_a_huge_value_is_quoted_truncated_in_one_short_line() -> None:
+    """A 15 MB initial_state echoed itself whole into the error line."""
+    env = gym.make(SCAL)
+    with pytest.raises(ValueError) as info:
+        env.reset(options={"initial_state": ["x" * 15_000_000]})
+    message = str(info.value)
+    assert len(message) < 400 and "\n" not in message
+    assert "... (15000004 characters)" in message
+
+
+def test_quote_truncates_and_survives_a_broken_repr() -> None:
+    from fts_gym.core.validation import QUOTE_LIMIT, quote
+
+    class Broken:
+        def __repr__(self) -> str:
+            raise RuntimeError("no repr")
+
+    assert len(quote("y" * 10_000)) < QUOTE_LIMIT + 40
+    assert quote(Broken()) == "<Broken object>"
+    assert quote([1, 2]) == "[1, 2]"
+
+
+@pytest.mark.parametrize("action", [["0.5", "0.5"], [True, False], [0.5 + 1j, 0.0], np.array(["1", "0"])])
+def test_safety_filter_refuses_strings_bools_and_complex_actions(action: object) -> None:
+    from fts_gym.wrappers import SafetyFilter
+
+    env = SafetyFilter(gym.make(OBS))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="SafetyFilter: action must be real numbers"):
+        env.step(action)
+
+
+def test_safety_filter_vector_refuses_string_actions() -> None:
+    from fts_gym.wrappers import SafetyFilterVector
+
+    venv = SafetyFilterVector(gym.make_vec(OBS, num_envs=2, vectorization_mode="vector_entry_point"))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="SafetyFilterVector: actions must be real numbers"):
+        venv.step([["0.5", "0.5"], ["0.5", "0.5"]])
+
+
+@pytest.mark.parametrize(
+    ("reference", "attribute"),
+    [("circle", "radius"), ("figure_eight", "rate"), ("line", "velocity"), ("sinusoid", "speed_bound")],
+)
+def test_an_envs_reference_is_read_only(reference: str, attribute: str) -> None:
+    """Changing env.reference.radius was silently ignored (the env had tabulated the reference)."""
+    env = gym.make("fts_gym/UnicycleTracking-v0", reference=reference).unwrapped
+    with pytest.raises(AttributeError, match=f"{attribute} is fixed at construction"):
+        setattr(env.reference, attribute, 5.0)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "name"), [(OBS, "goal"), (OBS, "obstacle"), ("fts_gym/LinearSystem-v0", "A")]
+)
+def test_an_envs_arrays_are_read_only(env_id: str, name: str) -> None:
+    env = gym.make(env_id).unwrapped
+    with pytest.raises(ValueError, match="read-only"):
+        getattr(env, name)[0] = 5.0
+
+
+# ---------------------------------------------------------------------- CI
+def test_ci_run_fails_when_pytest_collects_no_tests(tmp_path) -> None:
+    """pytest's exit status 5 (no tests collected) was reported as success."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / ".ci" / "run"
+    (tmp_path / ".ci").mkdir()
+    shutil.copy(script, tmp_path / ".ci" / "run")
+    fake = tmp_path / "python"
+    # Every step succeeds but pytest, which collects nothing.
+    fake.write_text(
+        '#!/usr/bin/env bash\nif [ "$1 $2" = "-m pytest" ]; then echo "no tests ran in 0.01s"; exit 5; fi\n'
+        'if [ "$1" = "--version" ]; then echo "Python 3"; fi\nexit 0\n'
+    )
+    fake.chmod(0o755)
+    env = dict(os.environ, PYTHON=str(fake), CI="true")
+    result = subprocess.run(
+        ["bash", str(tmp_path / ".ci" / "run")], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert result.returncode == 5, result.stdout + result.stderr
+    assert "collected no tests" in result.stderr
+
+
+# ---------------------------------------------------------------------- CLI arguments
+def test_a_huge_timesteps_is_blamed_on_the_budget_not_the_seed(tmp_path, capsys) -> None:
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    assert main(["train", "ScalarTracking-v0", "--timesteps", "99999999999999999999", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "budget of 100000000000000000000 steps (timesteps 99999999999999999999)" in err
+    assert "seed must be" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("dataset_id", ["../x-v0", "/abs/x-v0", "a//b-v0", "a/../b-v0", "name", "é/x-v0", 5])
+def test_a_dataset_id_follows_minaris_grammar_and_stays_under_the_root(tmp_path, dataset_id: object) -> None:
+    """collect --dataset-id "../x" created folders outside --out."""
+    from fts_gym.datasets import collect_expert_dataset
+
+    root = tmp_path / "root"
+    with pytest.raises(ValueError, match="dataset_id must follow Minari's grammar"):
+        collect_expert_dataset(SCAL, 1, root=root, dataset_id=dataset_id)  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_tune_expert_takes_the_short_env_name(tmp_path, capsys) -> None:
+    """tune-expert refused ScalarTracking-v0, which every other command accepts."""
+    from fts_gym.cli import main
+    from fts_gym.cli._common import check_env_id
+
+    assert check_env_id("ScalarTracking-v0") == SCAL
+    # The name passes; the run then stops at the --output check, before any trial.
+    assert main(["tune-expert", "ScalarTracking-v0", "--output", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown env id" not in err and "--output" in err
+
+
+def test_robustness_refuses_a_models_folder_that_does_not_exist(tmp_path, capsys) -> None:
+    """robustness --models /nonexistent exited 0 having evaluated no model."""
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    argv = [
+        "robustness",
+        "ScalarTracking-v0",
+        "--models",
+        str(tmp_path / "nope"),
+        "--default-sweep",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 2
+    assert "is not a directory of trained runs" in capsys.readouterr().err
+    assert not out.exists()
