@@ -57,17 +57,27 @@ def make_env():
         env.close()
 
 
-def write_tiny_hyperparams(path: Path, n_steps: int) -> Path:
-    """The committed ``ppo.yml`` with every env shrunk to 2 envs x ``n_steps`` steps per rollout, one epoch."""
+def write_hyperparams_folder(folder: Path, entries: dict[str, dict[str, dict]]) -> Path:
+    """``{env_id: {learner: entry}}`` as a folder of task hyperparameter files (``<Name>-v<k>.yml``)."""
     import yaml
 
-    from fts_gym.training.hyperparams import load_hyperparams_file
+    folder.mkdir(parents=True, exist_ok=True)
+    for env_id, learners in entries.items():
+        (folder / f"{env_id.split('/', 1)[1]}.yml").write_text(yaml.safe_dump(learners))
+    return folder
 
-    data = load_hyperparams_file()
-    for entry in data.values():
+
+def write_tiny_hyperparams(folder: Path, n_steps: int) -> Path:
+    """Every task's committed PPO entry shrunk to 2 envs x ``n_steps`` steps per rollout, one epoch, as a folder."""
+    import fts_gym
+    from fts_gym.training.hyperparams import raw_hyperparams
+
+    entries = {}
+    for env_id in fts_gym.ENV_IDS:
+        entry = raw_hyperparams(env_id, algo="ppo")
         entry.update(n_envs=2, n_steps=n_steps, batch_size=n_steps, n_epochs=1)
-    path.write_text(yaml.safe_dump(data))
-    return path
+        entries[env_id] = {"ppo": entry}
+    return write_hyperparams_folder(folder, entries)
 
 
 def assert_infos_equal(a: dict, b: dict, where: str) -> None:

@@ -25,20 +25,26 @@ def run(capsys, *argv: str) -> tuple[int, str, str]:
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["baseline", "fts_gym/Nope-v0"], "unknown env id 'fts_gym/Nope-v0'"),
-        (["baseline", LINEAR, "--env-kwargs", "{dt: 0.1"], "--env-kwargs is not valid JSON"),
-        (["baseline", LINEAR, "--env-kwargs", "[1, 2]"], "--env-kwargs must be a JSON object"),
-        (["baseline", LINEAR, "--gains", "{'k': 1}"], "--gains is not valid JSON"),
-        (["baseline", LINEAR, "--episodes", "-3"], "--episodes must be >= 1, got -3"),
-        (["baseline", LINEAR, "--episodes", "0"], "--episodes must be >= 1, got 0"),
-        (["baseline", LINEAR, "--episodes", "many"], "--episodes expects a whole number, got 'many'"),
-        (["baseline", LINEAR, "--seed", "1.5"], "--seed expects a whole number, got '1.5'"),
-        (["baseline", LINEAR, "--horizon", "-1"], "--horizon must be > 0"),
-        (["baseline", LINEAR, "--env-kwargs", '{"dt": -0.1}'], "dt must be a finite number > 0, got -0.1"),
-        (["baseline", LINEAR, "--env-kwargs", '{"speed": 3}'], "speed"),
-        (["baseline", "all", "--gains", '{"alpha": 0.5}'], "apply to one env"),
-        (["baseline", LINEAR, "--gains", '{"lambda": 2}'], "lambda"),
-        (["baseline", LINEAR, "--gains", '{"alpha": 1.5}'], "alpha"),
+        (["baseline", "--env", "fts_gym/Nope-v0"], "unknown env id 'fts_gym/Nope-v0'"),
+        (["baseline", "--env", LINEAR, "--env-kwargs", "{dt: 0.1"], "--env-kwargs is not valid JSON"),
+        (["baseline", "--env", LINEAR, "--env-kwargs", "[1, 2]"], "--env-kwargs must be a JSON object"),
+        (["baseline", "--env", LINEAR, "--gains", "{'k': 1}"], "--gains is not valid JSON"),
+        (["baseline", "--env", LINEAR, "--episodes", "-3"], "--episodes must be >= 1, got -3"),
+        (["baseline", "--env", LINEAR, "--episodes", "0"], "--episodes must be >= 1, got 0"),
+        (
+            ["baseline", "--env", LINEAR, "--episodes", "many"],
+            "--episodes expects a whole number, got 'many'",
+        ),
+        (["baseline", "--env", LINEAR, "--seed", "1.5"], "--seed expects a whole number, got '1.5'"),
+        (["baseline", "--env", LINEAR, "--horizon", "-1"], "--horizon must be > 0"),
+        (
+            ["baseline", "--env", LINEAR, "--env-kwargs", '{"dt": -0.1}'],
+            "dt must be a finite number > 0, got -0.1",
+        ),
+        (["baseline", "--env", LINEAR, "--env-kwargs", '{"speed": 3}'], "speed"),
+        (["baseline", "--env", "all", "--gains", '{"alpha": 0.5}'], "apply to one env"),
+        (["baseline", "--env", LINEAR, "--gains", '{"lambda": 2}'], "lambda"),
+        (["baseline", "--env", LINEAR, "--gains", '{"alpha": 1.5}'], "alpha"),
         (["figures", "--episodes", "-1"], "--episodes must be >= 1, got -1"),
     ],
 )
@@ -53,7 +59,7 @@ def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, argv: list[str], m
 
 def test_unknown_env_id_in_a_real_process_has_no_traceback(tmp_path) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "fts_gym", "baseline", "Nope-v0", "--out", str(tmp_path)],
+        [sys.executable, "-m", "fts_gym", "baseline", "--env", "Nope-v0", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -73,7 +79,16 @@ def test_help_of_both_subcommands(capsys) -> None:
 
 def test_baseline_writes_both_files_with_every_column(capsys, tmp_path) -> None:
     code, out, err = run(
-        capsys, "baseline", "LinearSystem-v0", "--episodes", "3", "--seed", "7", "--out", str(tmp_path)
+        capsys,
+        "baseline",
+        "--env",
+        "LinearSystem-v0",
+        "--episodes",
+        "3",
+        "--seed",
+        "7",
+        "--out",
+        str(tmp_path),
     )
     assert code == 0, err
     with open(tmp_path / "episodes.csv", newline="") as fh:
@@ -116,6 +131,7 @@ def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
     code, _, err = run(
         capsys,
         "baseline",
+        "--env",
         LINEAR,
         "--episodes",
         "2",
@@ -144,7 +160,7 @@ def test_baseline_gains_and_env_kwargs_reach_the_run(capsys, tmp_path) -> None:
 
 
 def test_baseline_all_writes_one_directory_per_env(capsys, tmp_path) -> None:
-    code, out, err = run(capsys, "baseline", "all", "--episodes", "1", "--out", str(tmp_path))
+    code, out, err = run(capsys, "baseline", "--env", "all", "--episodes", "1", "--out", str(tmp_path))
     assert code == 0, err
     import fts_gym
 

@@ -34,14 +34,17 @@ def _one_line_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], messag
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["baseline", "LinearSystem-v0", "--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["baseline", "--env", "LinearSystem-v0", "--seed", "-1"], "--seed must be >= 0, got -1"),
         (["rollout", "--seed", "-1"], "--seed must be >= 0, got -1"),
         (["figures", "--seed", "-2"], "--seed must be >= 0, got -2"),
-        (["train", "LinearSystem-v0", "--seed", "-1"], "--seed must be >= 0, got -1"),
-        (["baseline", "LinearSystem-v0", "--horizon", "1e6"], "at most one day"),
-        (["baseline", "LinearSystem-v0", "--horizon", "0.01"], "at least one step dt = 0.05 s"),
-        (["baseline", "LinearSystem-v0", "--horizon", "0.1", "--env-kwargs", '{"dt": 0.2}'], "dt = 0.2 s"),
-        (["baseline", "all", "--horizon", "0.001"], "at least one step dt"),
+        (["train", "--env", "LinearSystem-v0", "--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["baseline", "--env", "LinearSystem-v0", "--horizon", "1e6"], "at most one day"),
+        (["baseline", "--env", "LinearSystem-v0", "--horizon", "0.01"], "at least one step dt = 0.05 s"),
+        (
+            ["baseline", "--env", "LinearSystem-v0", "--horizon", "0.1", "--env-kwargs", '{"dt": 0.2}'],
+            "dt = 0.2 s",
+        ),
+        (["baseline", "--env", "all", "--horizon", "0.001"], "at least one step dt"),
     ],
 )
 def test_bad_seed_and_horizon(
@@ -64,10 +67,10 @@ def test_unwritable_out_fails_before_any_work(
         else:
             out = out / "bench.json"
     argv = {
-        "baseline": ["baseline", "LinearSystem-v0", "--out", str(out)],
+        "baseline": ["baseline", "--env", "LinearSystem-v0", "--out", str(out)],
         "figures": ["figures", "--out", str(out)],
-        "train": ["train", "LinearSystem-v0", "--out", str(out)],
-        "compare": ["compare", "--envs", "LinearSystem-v0", "--out", str(out)],
+        "train": ["train", "--env", "LinearSystem-v0", "--out", str(out)],
+        "compare": ["compare", "--env", "LinearSystem-v0", "--out", str(out)],
         "bench": ["bench", "--out", str(out)],
     }[command]
     assert cli.main(argv) == 2
@@ -92,7 +95,7 @@ def test_errors_inside_the_work_keep_their_traceback(monkeypatch: pytest.MonkeyP
 
     monkeypatch.setattr(fts_gym.benchmark.reporting, "run_baseline", broken)
     with pytest.raises(ValueError, match="internal bug"):
-        cli.main(["baseline", "LinearSystem-v0", "--episodes", "1", "--out", str(tmp_path)])
+        cli.main(["baseline", "--env", "LinearSystem-v0", "--episodes", "1", "--out", str(tmp_path)])
 
 
 def test_rollout_seed_error_in_a_real_process_is_one_line() -> None:

@@ -12,14 +12,14 @@ pytest.importorskip("optuna")
 
 
 def test_unknown_env_and_bad_counts_exit_2(tmp_path, capsys) -> None:
-    assert main(["tune-expert", "fts_gym/Nope-v0"]) == 2
+    assert main(["tune-expert", "--env", "fts_gym/Nope-v0"]) == 2
     assert "unknown env id" in capsys.readouterr().err
-    assert main(["tune-expert", "fts_gym/LinearSystem-v0", "--n-trials", "many"]) == 2
+    assert main(["tune-expert", "--env", "fts_gym/LinearSystem-v0", "--n-trials", "many"]) == 2
     assert "--n-trials expects a whole number" in capsys.readouterr().err
     blocker = tmp_path / "file"
     blocker.write_text("x")
     out = blocker / "gains.json"
-    assert main(["tune-expert", "fts_gym/LinearSystem-v0", "--output", str(out)]) == 2
+    assert main(["tune-expert", "--env", "fts_gym/LinearSystem-v0", "--output", str(out)]) == 2
     assert "--output" in capsys.readouterr().err
 
 
@@ -27,6 +27,7 @@ def test_tiny_study_writes_a_record_and_resumes(tmp_path, capsys) -> None:
     out = tmp_path / "tuned.json"
     argv = [
         "tune-expert",
+        "--env",
         "fts_gym/LinearSystem-v0",
         "--n-trials",
         "2",

@@ -26,7 +26,7 @@ EPISODES = 3
 def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     """``fts-gym compare`` on every env: 2 seeds x 256 steps, 3 paired episodes, 2 worker processes."""
     root = tmp_path_factory.mktemp("compare")
-    yml = write_tiny_hyperparams(root / "tiny.yml", n_steps=64)
+    yml = write_tiny_hyperparams(root / "tiny", n_steps=64)
     argv = [
         "compare",
         "--seeds",

@@ -88,7 +88,7 @@ def test_cli_compare_pretrained_prints_every_policy(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     code = main(
-        ["compare", "--pretrained", "--envs", "ScalarTracking-v0", "--episodes", "4", "--out", str(tmp_path)]
+        ["compare", "--pretrained", "--env", "ScalarTracking-v0", "--episodes", "4", "--out", str(tmp_path)]
     )  # every committed ScalarTracking policy learned (PPO and SAC, 5 seeds each)
     out = capsys.readouterr().out
     assert code == 0, out

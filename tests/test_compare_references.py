@@ -29,14 +29,14 @@ EPISODES = 3
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     root = tmp_path_factory.mktemp("references")
-    write_tiny_hyperparams(root / "tiny.yml", n_steps=64)
+    write_tiny_hyperparams(root / "tiny", n_steps=64)
     plan = plan_comparison(
         seeds=[0],
         episodes=EPISODES,
         timesteps=256,
         out=root / "results",
         models=root / "models",
-        hyperparams_path=root / "tiny.yml",
+        hyperparams_path=root / "tiny",
     )
     runs = run_jobs(plan)
     messages: list[str] = []

@@ -124,7 +124,7 @@ def test_cli_collect_then_minari_load_and_replay(tmp_path, monkeypatch, capsys):
     from fts_gym import cli
 
     root = tmp_path / "datasets"
-    argv = ["collect", "ObstacleReaching-v0", "--episodes", "2", "--seed", "5", "--noise", "0.1"]
+    argv = ["collect", "--env", "ObstacleReaching-v0", "--episodes", "2", "--seed", "5", "--noise", "0.1"]
     assert cli.main([*argv, "--out", str(root)]) == 0
     assert "fts_gym/ObstacleReaching/expert-v0 (2 episodes, 600 steps)" in capsys.readouterr().out
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
@@ -149,7 +149,9 @@ def test_cli_collect_then_minari_load_and_replay(tmp_path, monkeypatch, capsys):
     assert cli.main([*argv, "--out", str(root)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert (
-        cli.main(["collect", "ObstacleReaching-v0", "--episodes", "1", "--out", str(root), "--overwrite"])
+        cli.main(
+            ["collect", "--env", "ObstacleReaching-v0", "--episodes", "1", "--out", str(root), "--overwrite"]
+        )
         == 0
     )
     assert minari.load_dataset("fts_gym/ObstacleReaching/expert-v0").total_episodes == 1
@@ -167,7 +169,7 @@ def test_cli_collect_then_minari_load_and_replay(tmp_path, monkeypatch, capsys):
 def test_cli_collect_bad_arguments_exit_2(tmp_path, capsys, extra, message):
     from fts_gym import cli
 
-    assert cli.main(["collect", "LinearSystem-v0", *extra, "--out", str(tmp_path)]) == 2
+    assert cli.main(["collect", "--env", "LinearSystem-v0", *extra, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
     assert not any(tmp_path.iterdir())
@@ -235,16 +237,38 @@ def test_committed_datasets_are_found_by_id_and_replay(tmp_path, monkeypatch):
 def test_cli_collect_all_with_per_env_episodes(tmp_path, capsys):
     from fts_gym import cli
 
-    argv = ["collect", "all", "--episodes", "1,LinearSystem-v0=2", "--compact", "--out", str(tmp_path)]
+    argv = [
+        "collect",
+        "--env",
+        "all",
+        "--episodes",
+        "1,LinearSystem-v0=2",
+        "--compact",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
     assert out.count("wrote dataset") == len(fts_gym.ENV_IDS)
     assert "fts_gym/LinearSystem/expert-v0 (2 episodes, 200 steps)" in out
     assert "fts_gym/NIntegrator/expert-v0 (1 episodes, 300 steps)" in out
     assert (
-        cli.main(["collect", "all", "--episodes", "1", "--dataset-id", "x/y-v0", "--out", str(tmp_path)]) == 2
+        cli.main(
+            ["collect", "--env", "all", "--episodes", "1", "--dataset-id", "x/y-v0", "--out", str(tmp_path)]
+        )
+        == 2
     )
     assert (
-        cli.main(["collect", "LinearSystem-v0", "--episodes", "1,NIntegrator-v0=2", "--out", str(tmp_path)])
+        cli.main(
+            [
+                "collect",
+                "--env",
+                "LinearSystem-v0",
+                "--episodes",
+                "1,NIntegrator-v0=2",
+                "--out",
+                str(tmp_path),
+            ]
+        )
         == 2
     )

@@ -101,7 +101,7 @@ def test_hyperparameter_yaml_is_bounded(tmp_path, text: str, expected: str) -> N
     path = tmp_path / "bomb.yml"
     path.write_text(text)
     with pytest.raises(ValueError, match=expected):
-        load_hyperparams_file(path)
+        load_hyperparams_file("fts_gym/LinearSystem-v0", path)
 
 
 def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(tmp_path, capsys) -> None:
@@ -111,7 +111,18 @@ def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(
     path = tmp_path / "syntax.yml"
     path.write_text("x:\n  a: [1, 2\n  b: 3\n")
     assert (
-        main(["train", "ScalarTracking-v0", "--hyperparams", str(path), "--out", str(tmp_path / "out")]) == 2
+        main(
+            [
+                "train",
+                "--env",
+                "ScalarTracking-v0",
+                "--hyperparams",
+                str(path),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 2
     )
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
@@ -122,8 +133,10 @@ def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(
 def test_the_committed_hyperparameter_files_pass_the_yaml_limits() -> None:
     from fts_gym.training.hyperparams import load_hyperparams_file
 
-    for algo in ("ppo", "sac", "ppo_lagrangian"):
-        assert load_hyperparams_file(None, algo)
+    import fts_gym
+
+    for env_id in fts_gym.ENV_IDS:
+        assert load_hyperparams_file(env_id)
 
 
 # ---------------------------------------------------------------------- policy_kwargs by name
@@ -509,7 +522,12 @@ def test_a_huge_timesteps_is_blamed_on_the_budget_not_the_seed(tmp_path, capsys)
     from fts_gym.cli import main
 
     out = tmp_path / "out"
-    assert main(["train", "ScalarTracking-v0", "--timesteps", "99999999999999999999", "--out", str(out)]) == 2
+    assert (
+        main(
+            ["train", "--env", "ScalarTracking-v0", "--timesteps", "99999999999999999999", "--out", str(out)]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "budget of 100000000000000000000 steps (timesteps 99999999999999999999)" in err
     assert "seed must be" not in err and err.count("\n") == 1
@@ -533,7 +551,7 @@ def test_tune_expert_takes_the_short_env_name(tmp_path, capsys) -> None:
 
     assert check_env_id("ScalarTracking-v0") == SCAL
     # The name passes; the run then stops at the --output check, before any trial.
-    assert main(["tune-expert", "ScalarTracking-v0", "--output", str(tmp_path)]) == 2
+    assert main(["tune-expert", "--env", "ScalarTracking-v0", "--output", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "unknown env id" not in err and "--output" in err
 
@@ -545,6 +563,7 @@ def test_robustness_refuses_a_models_folder_that_does_not_exist(tmp_path, capsys
     out = tmp_path / "out"
     argv = [
         "robustness",
+        "--env",
         "ScalarTracking-v0",
         "--models",
         str(tmp_path / "nope"),

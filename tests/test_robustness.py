@@ -96,8 +96,9 @@ def test_cli_end_to_end_on_a_tiny_sweep(tmp_path, capsys) -> None:
     code = main(
         [
             "robustness",
+            "--env",
             "ObstacleReaching-v0",
-            "--perturbation",
+            "--kind",
             "matched_random",
             "--levels",
             "0",
@@ -136,16 +137,16 @@ def test_cli_end_to_end_on_a_tiny_sweep(tmp_path, capsys) -> None:
 @pytest.mark.parametrize(
     "argv,message",
     [
-        (["--perturbation", "gust", "--levels", "1"], "unknown --perturbation 'gust'"),
-        (["--perturbation", "noise", "--levels", "x"], "--levels expects numbers, got 'x'"),
-        (["--perturbation", "noise", "--levels", "-1"], "noise_scale .*-1"),
-        (["--perturbation", "noise"], "give --perturbation KIND and --levels"),
-        (["--default-sweep", "--perturbation", "noise", "--levels", "1"], "either --default-sweep"),
-        (["--perturbation", "noise", "--levels", "1", "--episodes", "0"], "--episodes must be >= 1, got 0"),
+        (["--kind", "gust", "--levels", "1"], "unknown --kind 'gust'"),
+        (["--kind", "noise", "--levels", "x"], "--levels expects numbers, got 'x'"),
+        (["--kind", "noise", "--levels", "-1"], "noise_scale .*-1"),
+        (["--kind", "noise"], "give --kind KIND and --levels"),
+        (["--default-sweep", "--kind", "noise", "--levels", "1"], "either --default-sweep"),
+        (["--kind", "noise", "--levels", "1", "--episodes", "0"], "--episodes must be >= 1, got 0"),
     ],
 )
 def test_cli_errors_exit_2_with_one_line(argv, message: str, capsys, tmp_path) -> None:
-    assert main(["robustness", "LinearSystem-v0", *argv, "--out", str(tmp_path)]) == 2
+    assert main(["robustness", "--env", "LinearSystem-v0", *argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     import re
@@ -159,14 +160,15 @@ def test_train_with_a_perturbation_records_it_and_the_sweep_finds_the_run(tmp_pa
 
     from fts_gym.experiments.robustness_run import sweep_policies
 
-    yml = write_tiny_hyperparams(tmp_path / "tiny.yml", n_steps=32)
+    yml = write_tiny_hyperparams(tmp_path / "tiny", n_steps=32)
     models = tmp_path / "models"
     perturbation = '{"mismatch": 0.3, "randomize_mismatch": true}'
     argv = [
         "train",
+        "--env",
         "ScalarTracking-v0",
-        "--perturbation",
-        perturbation,
+        "--env-kwargs",
+        '{"perturbation": ' + perturbation + "}",
         "--timesteps",
         "64",
         "--hyperparams",
@@ -181,7 +183,20 @@ def test_train_with_a_perturbation_records_it_and_the_sweep_finds_the_run(tmp_pa
     assert config["env_kwargs"]["perturbation"]["mismatch"] == 0.3
     policies, described = sweep_policies("fts_gym/ScalarTracking-v0", [models])
     assert sorted(policies) == ["expert", "expert_tuned", "ppo_dr[mismatch_random]"]
-    assert main(["train", "ScalarTracking-v0", "--perturbation", '{"delay": -1}', "--out", str(models)]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--env",
+                "ScalarTracking-v0",
+                "--env-kwargs",
+                '{"perturbation": {"delay": -1}}',
+                "--out",
+                str(models),
+            ]
+        )
+        == 2
+    )
 
 
 def test_linear_law_stays_inside_its_lyapunov_ultimate_bound() -> None:

@@ -21,7 +21,13 @@ import fts_gym
 from fts_gym import cli
 from fts_gym.core import io as _io
 from fts_gym.training.backends import make_runner
-from fts_gym.training.hyperparams import default_hyperparams_path, interpret, load_hyperparams_file
+from conftest import write_hyperparams_folder
+from fts_gym.training.hyperparams import (
+    hyperparams_path_for,
+    interpret,
+    load_hyperparams_file,
+    raw_hyperparams,
+)
 from fts_gym.training.jobs import LocalProcessRunner, SerialRunner
 from fts_gym.training.predictor import NormalizedPredictor, load_predictor
 from fts_gym.training.train import list_checkpoints, newest_checkpoint, run_dir_for, train
@@ -33,22 +39,17 @@ TINY = {"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1}
 
 
 def tiny_yml(tmp_path: Path) -> Path:
-    """The real ppo.yml with every entry shrunk to TINY (the other values stay as tuned)."""
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(TINY)
-    path = tmp_path / "tiny.yml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+    """Every task's PPO entry shrunk to TINY (the other values stay as tuned), as a folder of task files."""
+    entries = {env_id: {"ppo": {**raw_hyperparams(env_id), **TINY}} for env_id in fts_gym.ENV_IDS}
+    return write_hyperparams_folder(tmp_path / "tiny", entries)
 
 
 # ---------------------------------------------------------------------- hyperparameter file
-def test_yml_is_keyed_by_registered_env_ids_and_covers_all() -> None:
-    data = yaml.safe_load(default_hyperparams_path().read_text())
-    assert default_hyperparams_path() == REPO / "train" / "hyperparams" / "ppo.yml"
-    assert set(data) == set(fts_gym.ENV_IDS)
-    for env_id in data:
-        assert env_id in gym.registry
+def test_every_task_has_a_hyperparameter_file_in_the_package_with_a_ppo_entry() -> None:
+    for env_id in fts_gym.ENV_IDS:
+        path = hyperparams_path_for(env_id)
+        assert path.parent == Path(fts_gym.__file__).parent / "data" / "hyperparams"
+        assert "ppo" in load_hyperparams_file(env_id)
 
 
 @pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
@@ -58,7 +59,7 @@ def test_yml_values_are_accepted_by_sb3_ppo(env_id: str) -> None:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    raw = load_hyperparams_file()[env_id]
+    raw = raw_hyperparams(env_id, algo="ppo")
     hp = interpret(raw)
     assert (
         10_000 <= hp.n_timesteps <= 2_000_000
@@ -263,6 +264,7 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
         "-m",
         "fts_gym",
         "train",
+        "--env",
         "ObstacleReaching-v0",
         "--timesteps",
         str(total),
@@ -276,7 +278,7 @@ def test_sigkill_then_resume_loses_no_checkpoint_and_counts_steps_exactly(tmp_pa
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     run = run_dir_for(tmp_path / "runs", "fts_gym/ObstacleReaching-v0", 0)
-    assert interpret(load_hyperparams_file(yml)["fts_gym/ObstacleReaching-v0"]).normalize is not None
+    assert interpret(raw_hyperparams("fts_gym/ObstacleReaching-v0", yml)).normalize is not None
     try:
         _wait_for_checkpoint(run, proc)
     finally:
@@ -336,11 +338,11 @@ def test_job_runners_return_results_in_order_and_propagate_errors() -> None:
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["train", "Nope-v0"], "unknown env id 'Nope-v0'"),
-        (["train", "LinearSystem-v0", "--timesteps", "-5"], "--timesteps must be >= 1, got -5"),
-        (["train", "LinearSystem-v0", "--timesteps", "lots"], "--timesteps expects a whole number"),
-        (["train", "LinearSystem-v0", "--algo", "td3"], "unknown --algo 'td3'"),
-        (["compare", "--envs", "Nope-v0"], "unknown env id 'Nope-v0'"),
+        (["train", "--env", "Nope-v0"], "unknown env id 'Nope-v0'"),
+        (["train", "--env", "LinearSystem-v0", "--timesteps", "-5"], "--timesteps must be >= 1, got -5"),
+        (["train", "--env", "LinearSystem-v0", "--timesteps", "lots"], "--timesteps expects a whole number"),
+        (["train", "--env", "LinearSystem-v0", "--algo", "td3"], "unknown --algo 'td3'"),
+        (["compare", "--env", "Nope-v0"], "unknown env id 'Nope-v0'"),
         (["compare", "--jobs", "0"], "--jobs must be >= 1"),
         (["compare", "--seeds", "0,x"], "--seeds expects a whole number"),
     ],
@@ -354,7 +356,7 @@ def test_cli_bad_arguments_exit_2_with_one_line(
 
 
 def test_cli_resume_with_nothing_to_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.main(["train", "LinearSystem-v0", "--resume", "--out", str(tmp_path)]) == 2
+    assert cli.main(["train", "--env", "LinearSystem-v0", "--resume", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nothing to resume" in err
 

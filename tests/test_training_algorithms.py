@@ -15,7 +15,17 @@ pytest.importorskip("stable_baselines3")
 
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
 from fts_gym.training.compare import plan_comparison, reference_policies, run_comparison
+import fts_gym
+from conftest import write_hyperparams_folder
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file
+
+
+def _entries(algo: str) -> dict[str, dict]:
+    """``{env_id: entry}`` of learner ``algo`` over the built-in tasks' hyperparameter files."""
+    files = {env_id: load_hyperparams_file(env_id) for env_id in fts_gym.ENV_IDS}
+    return {env_id: entries[algo] for env_id, entries in files.items() if algo in entries}
+
+
 from fts_gym.training.predictor import load_predictor
 from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
 from fts_gym.training.train import train
@@ -37,7 +47,7 @@ def _same_weights(a: object, b: object) -> bool:
 def test_every_hyperparameter_file_is_accepted_and_ppo_covers_every_env(algo: str) -> None:
     from fts_gym import ENV_IDS
 
-    data = load_hyperparams_file(algo=algo)
+    data = _entries(algo)
     # PPO has an entry per env; SAC and PPO-Lagrangian only where settled (or where there is a cost).
     assert sorted(data) == sorted(ENV_IDS) if algo == "ppo" else data and set(data) <= set(ENV_IDS)
     for env_id, raw in data.items():
@@ -190,26 +200,21 @@ def test_the_filter_is_refused_on_envs_without_an_obstacle(tmp_path: Path) -> No
     assert not (tmp_path / "LinearSystem-v0").exists()
 
 
-def _tiny_hyperparams(root: Path) -> Path:
-    folder = root / "hp"
-    folder.mkdir()
-    for algo, tiny in (("ppo", TINY_PPO), ("sac", TINY_SAC)):
-        data = load_hyperparams_file(algo=algo)
-        if algo == "sac":  # LinearSystem's committed entry on both envs
-            data = {env_id: dict(data[LINEAR]) for env_id in (LINEAR, OBSTACLE)}
-        for entry in data.values():
-            entry.update(tiny)
-        (folder / f"{algo}.yml").write_text(yaml.safe_dump(data))
-    return folder
+def _tiny_hyperparams(root: Path, lagrangian: bool = False, sac_on_obstacle: bool = True) -> Path:
+    """PPO's committed entries and SAC's LinearSystem entry (on both envs), shrunk, as a folder of task files."""
+    entries: dict[str, dict[str, dict]] = {env_id: {} for env_id in fts_gym.ENV_IDS}
+    for env_id, entry in _entries("ppo").items():
+        entries[env_id]["ppo"] = {**entry, **TINY_PPO}
+    for env_id in (LINEAR, OBSTACLE) if sac_on_obstacle else (LINEAR,):
+        entries[env_id]["sac"] = {**_entries("sac")[LINEAR], **TINY_SAC}
+    if lagrangian:
+        for env_id, entry in _entries("ppo_lagrangian").items():
+            entries[env_id]["ppo_lagrangian"] = entry
+    return write_hyperparams_folder(root / "hp", entries)
 
 
 def test_default_learners_run_where_their_file_has_an_entry(tmp_path: Path) -> None:
-    folder = _tiny_hyperparams(tmp_path)
-    sac = yaml.safe_load((folder / "sac.yml").read_text())
-    del sac[OBSTACLE]
-    (folder / "sac.yml").write_text(yaml.safe_dump(sac))
-    lagrangian = load_hyperparams_file(algo="ppo_lagrangian")
-    (folder / "ppo_lagrangian.yml").write_text(yaml.safe_dump(lagrangian))
+    folder = _tiny_hyperparams(tmp_path, lagrangian=True, sac_on_obstacle=False)
     plan = plan_comparison(
         [LINEAR, OBSTACLE], seeds=[0], out=tmp_path / "r", models=tmp_path / "m", hyperparams_path=folder
     )
@@ -227,7 +232,7 @@ def test_default_learners_run_where_their_file_has_an_entry(tmp_path: Path) -> N
     note = _skipped_note(plan.skipped)
     assert "**sac**: ObstacleReaching-v0" in note and "**ppo_lagrangian**: LinearSystem-v0" in note
     # Asked for explicitly, a learner without an entry is an error naming the file's entries.
-    with pytest.raises(ValueError, match="no hyperparameters for"):
+    with pytest.raises(ValueError, match="no 'sac' hyperparameters for"):
         plan_comparison(
             [OBSTACLE],
             seeds=[0],
@@ -291,7 +296,7 @@ def test_committed_entries_build_their_models(algo: str) -> None:
 
     from fts_gym.training.hyperparams import apply_env_wrappers
 
-    for env_id, raw in load_hyperparams_file(algo=algo).items():
+    for env_id, raw in _entries(algo).items():
         hp = interpret(raw, where=env_id, algo=algo)
         wrap = functools.partial(apply_env_wrappers, wrappers=hp.env_wrappers)  # e.g. the reward shaping
         venv = make_vec_env(env_id, n_envs=hp.n_envs, seed=0, wrapper_class=wrap)

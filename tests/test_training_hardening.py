@@ -21,9 +21,11 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
+import fts_gym
 from fts_gym import cli
 from fts_gym.core import io as _io
-from fts_gym.training.hyperparams import interpret, load_hyperparams_file, parse_expression
+from conftest import write_hyperparams_folder
+from fts_gym.training.hyperparams import interpret, parse_expression, raw_hyperparams
 from fts_gym.training.predictor import load_predictor
 from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for
 from fts_gym.training.train import train
@@ -88,10 +90,9 @@ def test_parser_accepts_rl_zoo3_strings_and_native_yaml_mappings() -> None:
 
 def test_hyperparams_file_cannot_run_a_shell_command(tmp_path: Path) -> None:
     marker = tmp_path / "pwned"
-    data = load_hyperparams_file()
-    data[LINEAR].update(TINY, policy_kwargs=_shell_payload(marker))
+    entry = {**raw_hyperparams(LINEAR), **TINY, "policy_kwargs": _shell_payload(marker)}
     yml = tmp_path / "evil.yml"
-    yml.write_text(yaml.safe_dump(data))
+    yml.write_text(yaml.safe_dump({"ppo": entry}))
     with pytest.raises(ValueError, match="policy_kwargs"):
         train(LINEAR, timesteps=64, out=tmp_path / "runs", hyperparams_path=yml)
     assert not marker.exists()
@@ -282,15 +283,21 @@ def test_resume_with_no_run_at_all_is_still_an_error(tmp_path: Path) -> None:
 
 
 def test_cli_bad_hyperparams_then_good_ones_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(TINY)
+    entry = {**raw_hyperparams(LINEAR), **TINY}
     good = tmp_path / "good.yml"
-    good.write_text(yaml.safe_dump(data))
-    data[LINEAR]["batch_size"] = 1
+    good.write_text(yaml.safe_dump({"ppo": entry}))
     bad = tmp_path / "bad.yml"
-    bad.write_text(yaml.safe_dump(data))
-    base = ["train", "LinearSystem-v0", "--timesteps", "64", "--out", str(tmp_path / "runs"), "--no-progress"]
+    bad.write_text(yaml.safe_dump({"ppo": {**entry, "batch_size": 1}}))
+    base = [
+        "train",
+        "--env",
+        "LinearSystem-v0",
+        "--timesteps",
+        "64",
+        "--out",
+        str(tmp_path / "runs"),
+        "--no-progress",
+    ]
     assert cli.main([*base, "--hyperparams", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "batch_size" in err
@@ -362,11 +369,10 @@ def test_prepare_and_plan_comparison_check_everything_and_write_nothing(tmp_path
     plan = prepare(LINEAR, timesteps=100, out=tmp_path / "runs", hyperparams=TINY)
     assert (plan.total, plan.every, plan.start, plan.hp.n_envs) == (128, 64, None, 2)
     assert plan.base_state["checkpoint_every"] == 64 and not plan.already_done
-    data = load_hyperparams_file()
-    for entry in data.values():
-        entry.update(TINY)
-    yml = tmp_path / "tiny.yml"
-    yml.write_text(yaml.safe_dump(data))
+    yml = write_hyperparams_folder(
+        tmp_path / "tiny",
+        {env_id: {"ppo": {**raw_hyperparams(env_id), **TINY}} for env_id in fts_gym.ENV_IDS},
+    )
     compare_plan = plan_comparison(
         ["fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0"],
         seeds=[3, 4],
@@ -382,6 +388,6 @@ def test_prepare_and_plan_comparison_check_everything_and_write_nothing(tmp_path
         ("fts_gym/NIntegrator-v0", 3, 128),
         ("fts_gym/NIntegrator-v0", 4, 128),
     ]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.yml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny"]
     with pytest.raises(ValueError, match="seed must be"):
         plan_comparison(["fts_gym/LinearSystem-v0"], seeds=[2**32 - 10], timesteps=100, models=tmp_path / "m")

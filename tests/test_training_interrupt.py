@@ -34,7 +34,7 @@ SEEDS, EPISODES, COMPARE_STEPS = (0, 1), 2, 256  # 4 checkpoints per seed
 
 @pytest.fixture(scope="module")
 def yml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny.yml", n_steps=32)
+    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny", n_steps=32)
 
 
 def _fingerprint(run_dir: Path) -> dict[str, object]:
@@ -56,6 +56,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory, yml: Path) -> dict[str, 
 def _train_argv(out: Path, yml: Path) -> list[str]:
     return [
         "train",
+        "--env",
         ENV,
         "--timesteps",
         str(TOTAL),
@@ -122,7 +123,7 @@ def _compare_argv(root: Path, yml: Path, jobs: int) -> list[str]:
     return [
         "compare",
         "--quick",
-        "--envs",
+        "--env",
         "ObstacleReaching-v0",
         "--seeds",
         ",".join(map(str, SEEDS)),

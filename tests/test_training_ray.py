@@ -48,14 +48,14 @@ def ray_instance() -> Any:
 
 @pytest.fixture(scope="module")
 def yml(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny.yml", n_steps=32)
+    return write_tiny_hyperparams(tmp_path_factory.mktemp("hp") / "tiny", n_steps=32)
 
 
 def _compare_argv(root: Path, yml: Path, *backend: str) -> list[str]:
     return [
         "compare",
         "--quick",
-        "--envs",
+        "--env",
         *ENVS,
         "--episodes",
         "3",

@@ -55,16 +55,19 @@ def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     """Tiny scratch runs, then the study over them: every learner gets a row and the tables agree."""
     from fts_gym.training.train import train
 
-    yml = write_tiny_hyperparams(tmp_path / "tiny.yml", n_steps=32)
+    yml = write_tiny_hyperparams(tmp_path / "tiny", n_steps=32)
     scratch = tmp_path / "scratch" / "640steps-test"
     train(ENV, timesteps=640, seed=0, out=scratch, hyperparams_path=yml, checkpoint_every=320)
     datasets = tmp_path / "datasets"
     assert (
-        cli.main(["collect", "LinearSystem-v0", "--episodes", "3", "--compact", "--out", str(datasets)]) == 0
+        cli.main(
+            ["collect", "--env", "LinearSystem-v0", "--episodes", "3", "--compact", "--out", str(datasets)]
+        )
+        == 0
     )
     argv = [
         "teachers",
-        "--envs",
+        "--env",
         "LinearSystem-v0",
         "--seeds",
         "0",

@@ -28,7 +28,7 @@ OPTIONS = {"bc_epochs": 3, "value_epochs": 2, "value_rounds": 1, "bc_coef": 1.0,
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("warm")
     collect_expert_dataset(ENV, 3, seed=0, root=root / "datasets")
-    yml = write_tiny_hyperparams(root / "tiny.yml", n_steps=32)
+    yml = write_tiny_hyperparams(root / "tiny", n_steps=32)
     return {
         "root": root,
         "dataset": root / "datasets" / "fts_gym" / "ObstacleReaching" / "expert-v0",
@@ -106,7 +106,7 @@ def test_resumed_warm_run_equals_the_uninterrupted_one(reference: Path, setup: d
 
 def test_cli_warm_start_and_its_errors(setup: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     out = setup["root"] / "cli"
-    base = ["train", "ObstacleReaching-v0", "--timesteps", "64", "--out", str(out), "--hyperparams"]
+    base = ["train", "--env", "ObstacleReaching-v0", "--timesteps", "64", "--out", str(out), "--hyperparams"]
     base.append(str(setup["yml"]))
     options = ["--init-options", json.dumps(OPTIONS), "--no-progress"]
     assert cli.main([*base, "--init", f"bc:{setup['dataset']}", *options]) == 0

@@ -114,8 +114,8 @@ def test_tuning_seeds_are_disjoint_from_comparison_baseline_and_training_seeds()
     assert tuning.isdisjoint(range(EVAL_SEED, EVAL_SEED + DEFAULT_EPISODES))  # comparison
     assert tuning.isdisjoint(range(DEFAULT_EPISODES))  # fts-gym baseline: seed 0 + i
     # training env seeds: seed + sub-env index, and seed + num_timesteps + index on resume
-    hp = load_hyperparams_file()
-    top = max(DEFAULT_SEEDS) + max(float(e["n_timesteps"]) + e.get("n_envs", 1) for e in hp.values())
+    entries = [e for env_id in fts_gym.ENV_IDS for e in load_hyperparams_file(env_id).values()]
+    top = max(DEFAULT_SEEDS) + max(float(e["n_timesteps"]) + e.get("n_envs", 1) for e in entries)
     assert top < TUNING_SEED
     for record in read_tuned_gains().values():
         assert record["seeds"]["tuning_seed"] == TUNING_SEED

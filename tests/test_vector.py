@@ -247,6 +247,7 @@ def test_train_vector_runs_ppo_on_the_native_env_and_resumes(tmp_path) -> None:
         main(
             [
                 "train",
+                "--env",
                 "LinearSystem-v0",
                 "--vector",
                 "--timesteps",

@@ -39,6 +39,7 @@ import fts_gym.benchmark.reporting as reporting  # its run_baseline, so that a p
 from fts_gym._version import __version__
 from fts_gym.benchmark.reporting import write_episodes_csv, write_summary_json
 from fts_gym.core.text import format_number
+from fts_gym.envs.registry import get_task
 from fts_gym.evaluation.environments import make_env
 from fts_gym.evaluation.limits import (
     has_minimum_time,
@@ -69,14 +70,15 @@ def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None)
     """The expert and the reference policies (:data:`REFERENCE_POLICIES`) of ``env_id``.
 
     ``expert_tuned`` where ``fts_gym/data/tuned_gains.json`` has a record; ``exponential``
-    for every env (each finite-time expert has one); ``oracle`` where
+    where the task record has that law (every built-in task); ``oracle`` where
     :func:`fts_gym.optimal.minimum_time` has a bracket (all but ScalarTracking).
     """
 
     policies = ["expert"]
     if env_id in read_tuned_gains():
         policies.append("expert_tuned")
-    policies.append("exponential")
+    if "exponential" in get_task(env_id).experts:
+        policies.append("exponential")
     if has_minimum_time(env_id, env_kwargs):
         policies.append("oracle")
     return policies

@@ -55,7 +55,7 @@ from fts_gym.cli.evaluate import run_baseline_command as run_baseline_command
 from fts_gym.cli.evaluate import run_envs_command as run_envs_command
 from fts_gym.cli.evaluate import run_figures_command as run_figures_command
 from fts_gym.cli.evaluate import run_rollout_command as run_rollout_command
-from fts_gym.cli.learn import add_backend_options_parser as add_backend_options_parser
+from fts_gym.cli.learn import add_backend_options as add_backend_options
 from fts_gym.cli.learn import add_compare_parser as add_compare_parser
 from fts_gym.cli.learn import add_train_parser as add_train_parser
 from fts_gym.cli.learn import compare_command as compare_command

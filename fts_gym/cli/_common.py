@@ -135,7 +135,7 @@ def progress_bar(total: int) -> Any:
     return tqdm(total=total, unit="ep", file=sys.stderr, mininterval=0.2 if tty else 10.0, leave=False)
 
 
-def add_checkpoint_option_parser(p: argparse.ArgumentParser, verb: str) -> None:
+def add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
     """``--checkpoint`` of ``compare`` and ``export``: which checkpoint of each run (``checkpoint_eval.select_checkpoint``)."""
 
     p.add_argument(
@@ -166,3 +166,50 @@ def compare_seeds(text: str | None) -> list[int] | None:
     if not seeds:
         raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {text!r}")
     return seeds
+
+
+def add_env_option(parser: Any, many: bool = True) -> None:
+    """``--env``: the one way every subcommand takes its envs.
+
+    ``many``: ``--env ENV [ENV ...]`` (registered ids or short names, space- or comma-separated,
+    or ``all``, the default); otherwise ``--env ENV``, exactly one, required.
+    """
+    if many:
+        parser.add_argument(
+            "--env",
+            nargs="+",
+            default=["all"],
+            metavar="ENV",
+            help="registered ids or short names (e.g. LinearSystem-v0), space- or comma-separated, or 'all' (default)",
+        )
+    else:
+        parser.add_argument(
+            "--env",
+            required=True,
+            metavar="ENV",
+            help="a registered id or its short name, e.g. LinearSystem-v0",
+        )
+
+
+def env_ids_of(args: argparse.Namespace) -> list[str]:
+    """The registered ids ``--env`` names (:func:`add_env_option`), duplicates dropped, order kept."""
+    return compare_envs(args.env) if isinstance(args.env, list) else [check_env_id(args.env)]
+
+
+def add_env_kwargs_option(parser: Any) -> None:
+    """``--env-kwargs JSON``: constructor arguments of the env, wherever an env is built."""
+    parser.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="env constructor arguments as a JSON object, e.g. '{\"dt\": 0.02}' (one env only)",
+    )
+
+
+def env_kwargs_of(args: argparse.Namespace, env_ids: list[str]) -> dict[str, Any] | None:
+    """``--env-kwargs`` parsed (``None`` when not given); refused with more than one env."""
+    if args.env_kwargs is None:
+        return None
+    if len(env_ids) != 1:
+        raise UsageError(f"--env-kwargs applies to one env; --env names {len(env_ids)}")
+    return parse_json_object(args.env_kwargs, "--env-kwargs")

@@ -14,13 +14,15 @@ from typing import Any
 
 from fts_gym.cli._common import (
     UsageError,
+    add_env_option,
     check_out_dir,
+    env_ids_of,
     int_option,
     parse_json_object,
     resolve_env_ids,
     user_errors,
 )
-from fts_gym.cli.learn import compare_envs, compare_seeds
+from fts_gym.cli.learn import compare_seeds
 from fts_gym.datasets.collection import collect_expert_dataset, dataset_id_for, open_dataset
 from fts_gym.training.teacher_init import check_init
 from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
@@ -43,10 +45,7 @@ def add_collect_parser(sub: Any) -> None:
             "it. Needs the 'data' extra."
         ),
     )
-    p.add_argument(
-        "env_id",
-        help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (one dataset per env)",
-    )
+    add_env_option(p)
     p.add_argument(
         "--episodes",
         required=True,
@@ -100,10 +99,10 @@ def _noise_option(text: str | None) -> float | None:
 
 
 def run_collect_command(args: argparse.Namespace) -> int:
-    env_ids = resolve_env_ids(args.env_id)
+    env_ids = env_ids_of(args)
     default, per_env = _dataset_episodes(args.episodes, "--episodes")
     if len(env_ids) > 1 and args.dataset_id is not None:
-        raise UsageError("--dataset-id names one dataset; give one env id, not 'all'")
+        raise UsageError("--dataset-id names one dataset; give one --env, not 'all'")
     if len(env_ids) == 1 and per_env and set(per_env) != set(env_ids):
         raise UsageError(f"--episodes {args.episodes!r} names envs other than {env_ids[0]}")
     seed = int_option("--seed", args.seed, 0)
@@ -151,7 +150,7 @@ def add_teachers_parser(sub: Any) -> None:
             "--results. Needs the 'train' and 'data' extras."
         ),
     )
-    p.add_argument("--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names")
+    add_env_option(p)
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
     p.add_argument(
         "--out",
@@ -206,8 +205,8 @@ def _dataset_episodes(text: str, option: str) -> tuple[int, dict[str, int]]:
 
 def _teachers_command(args: argparse.Namespace) -> str:
     parts = ["fts-gym teachers"]
-    if args.envs != ["all"]:
-        parts.append("--envs " + " ".join(args.envs))
+    if args.env != ["all"]:
+        parts.append("--env " + " ".join(args.env))
     defaults = {
         "seeds": "0,1,2,3,4",
         "out": "runs/teachers",
@@ -231,7 +230,7 @@ def run_teachers_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    envs = compare_envs(args.envs)
+    envs = env_ids_of(args)
     seeds = compare_seeds(args.seeds)
     counts = {
         name: int_option(f"--{name.replace('_', '-')}", getattr(args, name), 1)

@@ -15,13 +15,16 @@ from fts_gym.benchmark.references import format_policy_table, reference_policies
 from fts_gym.benchmark.reporting import format_table
 from fts_gym.cli._common import (
     UsageError,
+    add_env_kwargs_option,
+    add_env_option,
     check_out_dir,
+    env_ids_of,
+    env_kwargs_of,
     horizon_option,
     int_option,
     parse_json_object,
     positive_int,
     progress_bar,
-    resolve_env_ids,
     user_errors,
 )
 from fts_gym.envs.registry import task_ids
@@ -95,20 +98,10 @@ def add_baseline_parser(sub: Any) -> None:
             "so any policy evaluated with the same seed sees the same initial states."
         ),
     )
-    p.add_argument(
-        "env_id",
-        nargs="?",
-        default="all",
-        help="registered id (or its short name, e.g. LinearSystem-v0), or 'all' (default)",
-    )
+    add_env_option(p)
     p.add_argument("--episodes", default="100", metavar="N", help="episodes per env (default 100)")
     p.add_argument("--seed", default="0", metavar="S", help="seed of episode 0 (default 0)")
-    p.add_argument(
-        "--env-kwargs",
-        default=None,
-        metavar="JSON",
-        help="env constructor arguments, e.g. '{\"dt\": 0.02}' (single env only)",
-    )
+    add_env_kwargs_option(p)
     p.add_argument(
         "--gains",
         default=None,
@@ -178,13 +171,13 @@ def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> N
 
 def run_baseline_command(args: argparse.Namespace) -> int:
 
-    env_ids = resolve_env_ids(args.env_id)
+    env_ids = env_ids_of(args)
     episodes = int_option("--episodes", args.episodes, 1)
     seed = int_option("--seed", args.seed, 0)
-    env_kwargs = parse_json_object(args.env_kwargs, "--env-kwargs") if args.env_kwargs is not None else None
+    env_kwargs = env_kwargs_of(args, env_ids)
     gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
-    if len(env_ids) > 1 and (env_kwargs or gains):
-        raise UsageError("--env-kwargs and --gains apply to one env; give an ENV_ID instead of 'all'")
+    if len(env_ids) > 1 and gains:
+        raise UsageError("--gains applies to one env; give one --env instead of 'all'")
     horizon = horizon_option(args.horizon)
     dirs = _baseline_dirs(env_ids, args.out)
     check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)

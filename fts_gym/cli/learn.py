@@ -16,12 +16,14 @@ from typing import Any
 
 from fts_gym.cli._common import (
     UsageError,
-    add_checkpoint_option_parser,
-    compare_envs,
+    add_checkpoint_option,
+    add_env_kwargs_option,
+    add_env_option,
     compare_seeds,
+    env_ids_of,
+    env_kwargs_of,
     int_option,
     parse_json_object,
-    resolve_env_ids,
     user_errors,
 )
 from fts_gym.cli.pretrained import (
@@ -54,7 +56,8 @@ def add_train_parser(sub: Any) -> None:
             "their serialized entries (fts_gym.training.safe_load). Needs the 'train' extra."
         ),
     )
-    p.add_argument("env_id", help="registered id (or its short name, e.g. LinearSystem-v0)")
+    add_env_option(p, many=False)
+    add_env_kwargs_option(p)
     p.add_argument(
         "--algo",
         default="ppo",
@@ -88,7 +91,7 @@ def add_train_parser(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
+        help="a task's hyperparameter file (one entry per learner, rl-zoo3's keys), or a folder of <Name>-v<k>.yml files (default: the task record's, fts_gym/data/hyperparams)",
     )
     p.add_argument(
         "--checkpoint-every",
@@ -101,14 +104,6 @@ def add_train_parser(sub: Any) -> None:
         "--vector",
         action="store_true",
         help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
-    )
-    p.add_argument(
-        "--perturbation",
-        default=None,
-        metavar="JSON",
-        help="train on the perturbed env (domain randomization), e.g. "
-        '\'{"mismatch": 0.5, "randomize_mismatch": true}\' (fields of fts_gym.systems.perturbations.Perturbation); '
-        "recorded in the run's config.json",
     )
     p.add_argument(
         "--init",
@@ -131,7 +126,7 @@ def add_train_parser(sub: Any) -> None:
 
 
 def run_train_command(args: argparse.Namespace) -> int:
-    (env_id,) = resolve_env_ids(args.env_id)
+    (env_id,) = env_ids_of(args)
 
     if args.algo not in ALGOS:
         raise UsageError(f"unknown --algo {args.algo!r}; choose one of: {', '.join(ALGOS)}")
@@ -140,11 +135,11 @@ def run_train_command(args: argparse.Namespace) -> int:
     every = (
         None if args.checkpoint_every is None else int_option("--checkpoint-every", args.checkpoint_every, 1)
     )
-    env_kwargs = None
-    if args.perturbation is not None:
-        with user_errors("--perturbation: "):
-            perturbation = Perturbation.parse("train", parse_json_object(args.perturbation, "--perturbation"))
-        env_kwargs = {"perturbation": perturbation.to_dict()} if perturbation is not None else None
+    env_kwargs = env_kwargs_of(args, [env_id])
+    if env_kwargs is not None and env_kwargs.get("perturbation") is not None:
+        with user_errors("--env-kwargs perturbation: "):  # domain randomization, recorded as its fields
+            perturbation = Perturbation.parse("train", env_kwargs["perturbation"])
+        env_kwargs["perturbation"] = None if perturbation is None else perturbation.to_dict()
     if args.init_options is not None and args.init is None:
         raise UsageError("--init-options needs --init bc:DATASET")
     init_options = (
@@ -188,8 +183,8 @@ def run_train_command(args: argparse.Namespace) -> int:
 def compare_command(args: argparse.Namespace) -> str:
     """The ``fts-gym compare`` command line that reproduces ``args`` (recorded in comparison.md)."""
     parts = ["fts-gym compare"]
-    if args.envs != ["all"]:
-        parts.append("--envs " + " ".join(args.envs))
+    if args.env != ["all"]:
+        parts.append("--env " + " ".join(args.env))
     for flag in (
         "algos",
         "seeds",
@@ -235,9 +230,7 @@ def add_compare_parser(sub: Any) -> None:
             "--pretrained evaluates the committed weights-only policies instead of training (a few minutes; needs only the 'plot' extra). Training needs the 'train' and 'plot' extras."
         ),
     )
-    p.add_argument(
-        "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
-    )
+    add_env_option(p)
     p.add_argument(
         "--algos",
         default=None,
@@ -257,7 +250,7 @@ def add_compare_parser(sub: Any) -> None:
         metavar="LIST",
         help="comma-separated training seeds of every learner (default 0,1,2,3,4; 0,1 with --quick)",
     )
-    add_checkpoint_option_parser(p, "evaluate")
+    add_checkpoint_option(p, "evaluate")
     p.add_argument(
         "--episodes",
         default=None,
@@ -271,7 +264,7 @@ def add_compare_parser(sub: Any) -> None:
         help="training steps per run (default: each env's n_timesteps)",
     )
     p.add_argument("--jobs", default="1", metavar="J", help="parallel worker processes (default 1)")
-    add_backend_options_parser(p)
+    add_backend_options(p)
     p.add_argument(
         "--out",
         default=None,
@@ -297,12 +290,12 @@ def add_compare_parser(sub: Any) -> None:
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="rl-zoo3 hyperparameter file, or a folder of <algo>.yml files (default train/hyperparams/<algo>.yml)",
+        help="a task's hyperparameter file (one entry per learner, rl-zoo3's keys), or a folder of <Name>-v<k>.yml files (default: the task record's, fts_gym/data/hyperparams)",
     )
     p.set_defaults(func=run_compare_command)
 
 
-def add_backend_options_parser(p: argparse.ArgumentParser) -> None:
+def add_backend_options(p: argparse.ArgumentParser) -> None:
     """``--backend`` and ``--address`` of every command that runs many jobs (see :func:`runner_options`)."""
 
     p.add_argument(
@@ -336,7 +329,7 @@ def _compare_options(args: argparse.Namespace) -> dict[str, Any]:
     Fills the default ``args.out`` and ``args.models`` (they depend on ``--quick``)
     so that the recorded command line names the folders used.
     """
-    options: dict[str, Any] = dict(envs=compare_envs(args.envs), seeds=compare_seeds(args.seeds))
+    options: dict[str, Any] = dict(envs=env_ids_of(args), seeds=compare_seeds(args.seeds))
     options["episodes"] = None if args.episodes is None else int_option("--episodes", args.episodes, 1)
     options["timesteps"] = None if args.timesteps is None else int_option("--timesteps", args.timesteps, 1)
     options["jobs"] = int_option("--jobs", args.jobs, 1)

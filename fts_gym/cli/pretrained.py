@@ -18,9 +18,10 @@ from typing import Any
 
 from fts_gym.cli._common import (
     UsageError,
-    add_checkpoint_option_parser,
-    compare_envs,
+    add_checkpoint_option,
+    add_env_option,
     compare_seeds,
+    env_ids_of,
     int_option,
     user_errors,
 )
@@ -160,14 +161,14 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--pretrained evaluates the committed policies; {', '.join(given)} apply only to training"
         )
-    envs = compare_envs(args.envs)
+    envs = env_ids_of(args)
     episodes = None if args.episodes is None else int_option("--episodes", args.episodes, 1)
     jobs = int_option("--jobs", args.jobs, 1)
     out = args.out or PRETRAINED_OUT
     command = "fts-gym compare --pretrained" + "".join(
         f" --{flag} {value}"
         for flag, value in (
-            ("envs", " ".join(args.envs)),
+            ("env", " ".join(args.env)),
             ("episodes", args.episodes),
             ("jobs", args.jobs),
             ("out", args.out),
@@ -210,9 +211,7 @@ def add_export_parser(sub: Any) -> None:
     p.add_argument(
         "--out", default=None, metavar="DIR", help="policies folder (default fts_gym/data/policies)"
     )
-    p.add_argument(
-        "--envs", nargs="+", default=["all"], metavar="ENV_ID", help="env ids or short names (default all)"
-    )
+    add_env_option(p)
     p.add_argument(
         "--algos",
         default="ppo,sac,ppo_lagrangian,ppo+filter",  # fts_gym.training.compare.DEFAULT_ALGOS
@@ -221,12 +220,12 @@ def add_export_parser(sub: Any) -> None:
         "a learner without an entry or a finished run for an env is skipped there)",
     )
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")
-    add_checkpoint_option_parser(p, "export")
+    add_checkpoint_option(p, "export")
     p.add_argument(
         "--hyperparams",
         default=None,
         metavar="YML",
-        help="hyperparameter file or folder (default train/hyperparams)",
+        help="a task's hyperparameter file, or a folder of <Name>-v<k>.yml files (default: the task record's)",
     )
     p.set_defaults(func=run_export_command)
 
@@ -234,7 +233,7 @@ def add_export_parser(sub: Any) -> None:
 def run_export_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    envs = compare_envs(args.envs)
+    envs = env_ids_of(args)
     seeds = compare_seeds(args.seeds)
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     if not Path(args.models).is_dir():

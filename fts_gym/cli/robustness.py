@@ -14,7 +14,14 @@ import shlex
 import sys
 from typing import Any
 
-from fts_gym.cli._common import UsageError, check_out_dir, int_option, resolve_env_ids, user_errors
+from fts_gym.cli._common import (
+    UsageError,
+    add_env_option,
+    check_out_dir,
+    env_ids_of,
+    int_option,
+    user_errors,
+)
 from fts_gym.core.validation import quote
 from fts_gym.envs.registry import get_task
 from fts_gym.experiments.robustness import KINDS, perturbation_for
@@ -29,19 +36,19 @@ def add_robustness_parser(sub: Any) -> None:
         description=(
             "For each level of the perturbation KIND, evaluate the paper-gain and tuned experts (built on the "
             "nominal model) and the PPO runs found under --models (the nominal run of the lowest seed as 'ppo', "
-            "runs trained with --perturbation as 'ppo_dr[<kind>]') on the same paired episodes and perturbation "
+            "runs trained on a perturbed env, --env-kwargs '{\"perturbation\": ...}', as 'ppo_dr[<kind>]') on the same paired episodes and perturbation "
             "draws, batched on the native vector env. Writes OUT/<env>.csv, OUT/<env>.json and OUT/<env>.png "
             "(success, time to goal, residual error with the theory's neighbourhood, violation rate). "
             f"Kinds: {', '.join(KINDS)}."
         ),
     )
-    p.add_argument("env_id", help="registered id, its short name, or 'all'")
-    p.add_argument("--perturbation", metavar="KIND", default=None, help="perturbation kind (see above)")
+    add_env_option(p)
+    p.add_argument("--kind", metavar="KIND", default=None, help="perturbation kind (see above)")
     p.add_argument("--levels", nargs="+", metavar="L", default=None, help="levels of the kind (numbers)")
     p.add_argument(
         "--default-sweep",
         action="store_true",
-        help="the committed sweep: each task record's robustness_sweep (instead of KIND and levels)",
+        help="the committed sweep: each task record's robustness_sweep (instead of --kind and --levels)",
     )
     p.add_argument("--episodes", default="100", metavar="N", help="paired episodes per point (default 100)")
     p.add_argument("--seed", default="0", metavar="S", help="episode i is reset with seed S + i (default 0)")
@@ -74,25 +81,25 @@ def _levels(texts: list[str]) -> list[float]:
 def _plan(args: argparse.Namespace, env_ids: list[str]) -> dict[str, dict[str, list[float]]]:
 
     if args.default_sweep:
-        if args.perturbation is not None or args.levels is not None:
-            raise UsageError("give either --default-sweep or --perturbation KIND --levels ..., not both")
+        if args.kind is not None or args.levels is not None:
+            raise UsageError("give either --default-sweep or --kind KIND --levels ..., not both")
         return {
             env_id: {k: list(v) for k, v in (get_task(env_id).robustness_sweep or {}).items()}
             for env_id in env_ids
         }
-    if args.perturbation is None or args.levels is None:
-        raise UsageError("give --perturbation KIND and --levels L [L ...] (or --default-sweep)")
-    if args.perturbation not in KINDS:
-        raise UsageError(f"unknown --perturbation {args.perturbation!r}; choose one of: {', '.join(KINDS)}")
+    if args.kind is None or args.levels is None:
+        raise UsageError("give --kind KIND and --levels L [L ...] (or --default-sweep)")
+    if args.kind not in KINDS:
+        raise UsageError(f"unknown --kind {args.kind!r}; choose one of: {', '.join(KINDS)}")
     levels = _levels(args.levels)
     with user_errors("--levels: "):
         for level in levels:
-            perturbation_for(args.perturbation, level)
-    return {env_id: {args.perturbation: levels} for env_id in env_ids}
+            perturbation_for(args.kind, level)
+    return {env_id: {args.kind: levels} for env_id in env_ids}
 
 
 def run_robustness_command(args: argparse.Namespace) -> int:
-    env_ids = resolve_env_ids(args.env_id)
+    env_ids = env_ids_of(args)
     plan = _plan(args, env_ids)
     episodes = int_option("--episodes", args.episodes, 1)
     seed = int_option("--seed", args.seed, 0)

@@ -15,7 +15,14 @@ from typing import Any
 
 from fts_gym.benchmark.bench import BenchArgs, run_bench
 from fts_gym.benchmark.tuning import TuneExpertArgs, tune_expert_main
-from fts_gym.cli._common import UsageError, check_env_id, int_option, positive_int, user_errors
+from fts_gym.cli._common import (
+    UsageError,
+    add_env_option,
+    env_ids_of,
+    int_option,
+    positive_int,
+    user_errors,
+)
 from fts_gym.core.io import atomic_write_text, check_writable_file
 
 
@@ -34,7 +41,7 @@ def add_bench_parser(sub: Any) -> None:
         default=",".join(defaults.groups),
         help="comma-separated subset of single,vector,expert,limits,ppo",
     )
-    p.add_argument("--envs", default=",".join(defaults.envs), help="comma-separated env ids")
+    add_env_option(p)
     p.add_argument(
         "--sizes", default=",".join(map(str, defaults.sizes)), help="comma-separated vector sizes N"
     )
@@ -58,7 +65,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
         raise UsageError(
             f"unknown --groups {sorted(unknown)}; choose from single, vector, expert, limits, ppo"
         )
-    envs = tuple(check_env_id(e) for e in args.envs.split(",") if e)
+    envs = tuple(env_ids_of(args))
     try:
         sizes = tuple(int(v) for v in args.sizes.split(",") if v)
     except ValueError:
@@ -103,7 +110,7 @@ def add_tune_expert_parser(sub: Any) -> None:
             "Needs Optuna (extra 'tune')."
         ),
     )
-    p.add_argument("env_id", metavar="ENV_ID", help="a registered fts_gym env id")
+    add_env_option(p, many=False)
     for f in dataclasses.fields(TuneExpertArgs):
         p.add_argument(
             "--" + f.name.replace("_", "-"),
@@ -119,7 +126,7 @@ def run_tune_expert_command(args: argparse.Namespace) -> int:
     import dataclasses
     import importlib.util
 
-    env_id = check_env_id(args.env_id)
+    (env_id,) = env_ids_of(args)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(TuneExpertArgs):
         text = getattr(args, f.name)

@@ -352,7 +352,8 @@ def exact_settling_time(expert: Expert, observation: Any, **context: Any) -> flo
 
     ``context``: ``reference`` and ``t0`` for the tracking expert (the env's
     ``reference`` and the episode's start time), ``rtol`` for all. See the module
-    docstring for how each is computed. The exponential baselines
+    docstring for how each is computed; an expert class of another task provides its own
+    ``exact_settling_time(observation, **context)`` method. The exponential baselines
     (:mod:`fts_gym.controllers.exponential`, ``alpha = 1``) never reach zero from a nonzero
     error: ``inf`` (0 from zero error).
     """
@@ -368,4 +369,7 @@ def exact_settling_time(expert: Expert, observation: Any, **context: Any) -> flo
         return tracking_settling_time(expert, observation, **context)
     if isinstance(expert, BarrierExpert):
         return barrier_settling_time(expert, observation, **context)
+    own = getattr(expert, "exact_settling_time", None)  # an expert of a task defined outside the package
+    if callable(own):
+        return float(own(observation, **context))
     raise TypeError(f"exact_settling_time: no settling-time computation for {type(expert).__name__}")

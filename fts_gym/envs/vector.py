@@ -464,3 +464,19 @@ def _rows(components: list[Any], rows: int) -> np.ndarray:
     for j, component in enumerate(components):
         block[j] = component
     return block.T
+
+
+def __getattr__(name: str) -> Any:
+    """Deprecated: a task's vector env class lives beside its env (``fts_gym.envs.<Name>VectorEnv``)."""
+    import warnings
+
+    from fts_gym.envs.registry import env_class_named
+
+    try:
+        cls = env_class_named(name)
+    except AttributeError:
+        raise AttributeError(f"module 'fts_gym.envs.vector' has no attribute {name!r}") from None
+    warnings.warn(
+        f"fts_gym.envs.vector.{name} moved to fts_gym.envs.{name} (beside its env)", DeprecationWarning, stacklevel=2
+    )
+    return cls

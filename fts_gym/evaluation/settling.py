@@ -49,10 +49,10 @@ __all__ = ["episode_settling_times", "exact_settling_times", "settling_summary",
 
 
 def supports_exact_settling(expert: Any) -> bool:
-    """Whether :func:`exact_settling_times` has a computation for ``expert``'s class."""
+    """Whether :func:`exact_settling_times` has a computation for ``expert`` (its class, or its own method)."""
 
     kinds = (BarrierExpert, CanonicalFormExpert, LinearSystemExpert, ScalarTrackingExpert, TrackingExpert)
-    return isinstance(expert, kinds)
+    return isinstance(expert, kinds) or callable(getattr(expert, "exact_settling_time", None))
 
 
 def _one_settling_time(

@@ -48,11 +48,6 @@ class Algorithm:
     module: str
     class_name: str
 
-    @property
-    def hyperparams_file(self) -> str:
-        """``<name>.yml`` under ``train/hyperparams``."""
-        return f"{self.name}.yml"
-
     def model_class(self) -> Any:
         """The class that loads a saved model (``PPO``, ``SAC``, ``PPOLagrangian``)."""
         import importlib

@@ -45,7 +45,7 @@ from fts_gym.core.io import check_writable_dir
 from fts_gym.envs.registry import task_ids
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
-from fts_gym.training.algorithms import Learner, parse_learner, supports_filter
+from fts_gym.training.algorithms import Learner, algorithm, parse_learner, supports_filter
 from fts_gym.training.backends import check_backend, make_runner
 from fts_gym.training.checkpoint_eval import check_checkpoint_selection
 from fts_gym.training.compare_jobs import (
@@ -269,7 +269,11 @@ def _learner_pairs(
 def _has_entry(env_id: str, learner: Learner, hyperparams_path: str | os.PathLike[str] | None) -> bool:
     """Whether ``learner``'s hyperparameter file (``hyperparams_path`` or its default) has an entry for ``env_id``."""
 
-    return env_id in load_hyperparams_file(hyperparams_path, learner.algo)
+    try:
+        entries = load_hyperparams_file(env_id, hyperparams_path)
+    except ValueError:  # a task without a hyperparameter file has no learner entries
+        return False
+    return algorithm(learner.algo).name in entries
 
 
 def _filter_envs(envs: list[str], learners: list[Learner]) -> list[str]:

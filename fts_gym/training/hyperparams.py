@@ -1,8 +1,9 @@
-"""Read ``train/hyperparams/<algo>.yml`` (rl-zoo3 format) and turn one entry into the algorithm's arguments.
+"""Read a task's hyperparameter file (rl-zoo3's keys, one entry per learner) and turn an entry into arguments.
 
-The file is keyed by env id; each entry holds rl-zoo3's keys. Interpretation
-follows rl-zoo3's ``ExperimentManager`` so the same file works with
-``python -m rl_zoo3.train --gym-packages fts_gym --conf-file train/hyperparams/ppo.yml``:
+A task's file (its record's ``hyperparams``, package data under ``fts_gym/data/hyperparams``)
+is keyed by learner (``ppo``, ``sac``, ``ppo_lagrangian``); each entry holds rl-zoo3's keys and is
+interpreted as rl-zoo3's ``ExperimentManager`` does (an entry is what rl-zoo3's
+``<algo>.yml`` holds for the env id):
 
 * ``n_envs`` (default 1) and ``n_timesteps`` (a number, ``!!float 3e5`` allowed) are
   removed; the rest goes to the algorithm's constructor;
@@ -37,6 +38,7 @@ from typing import Any
 
 from fts_gym.core.io import load_yaml_bounded
 from fts_gym.core.validation import quote
+from fts_gym.envs.registry import get_task
 from fts_gym.training.algorithms import algorithm
 
 #: rl-zoo3 keys that fts-gym train does not implement (wrappers and callbacks by import path).
@@ -52,16 +54,32 @@ UNSUPPORTED_KEYS = (
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
 
-def default_hyperparams_path(algo: str = "ppo") -> Path:
-    """``train/hyperparams/<algo>.yml`` of the source checkout (the package is installed editable)."""
+def hyperparams_path_for(env_id: str, path: str | os.PathLike[str] | None = None) -> Path:
+    """The hyperparameter file of ``env_id``: its task record's (package data), or the one ``path`` names.
 
-    return Path(__file__).resolve().parents[2] / "train" / "hyperparams" / algorithm(algo).hyperparams_file
+    ``path`` is a task's file (``<Name>-v<k>.yml``: one entry per learner) or a folder holding
+    such files by the task's short name, like the package's ``fts_gym/data/hyperparams``.
+
+    Raises
+    ------
+    ValueError
+        The task has no hyperparameter file and no ``path`` is given.
+    """
+    record = get_task(env_id)
+    if path is None:
+        if record.hyperparams is None:
+            raise ValueError(
+                f"{record.id} has no hyperparameter file in its task record (pass --hyperparams PATH)"
+            )
+        return Path(record.hyperparams)
+    p = Path(path)
+    return p / f"{record.short_name}.yml" if p.is_dir() else p
 
 
 def load_hyperparams_file(
-    path: str | os.PathLike[str] | None = None, algo: str = "ppo"
+    env_id: str, path: str | os.PathLike[str] | None = None
 ) -> dict[str, dict[str, Any]]:
-    """Parse the YAML file (``path``, or ``path/<algo>.yml`` if ``path`` is a folder) and return ``{env_id: raw entry}``.
+    """Parse ``env_id``'s hyperparameter file (:func:`hyperparams_path_for`) and return ``{learner: raw entry}``.
 
     Raises
     ------
@@ -70,10 +88,7 @@ def load_hyperparams_file(
         :func:`fts_gym.core.io.load_yaml_bounded` (size, depth, aliases), or is not a
         mapping of mappings.
     """
-
-    p = Path(path) if path is not None else default_hyperparams_path(algo)
-    if p.is_dir():  # a folder of <algo>.yml files, like train/hyperparams
-        p = p / algorithm(algo).hyperparams_file
+    p = hyperparams_path_for(env_id, path)
     if not p.is_file():
         raise ValueError(f"hyperparameter file {str(p)!r} does not exist (pass --hyperparams PATH)")
     try:
@@ -81,20 +96,24 @@ def load_hyperparams_file(
     except OSError as exc:
         raise ValueError(f"hyperparameter file {str(p)!r} cannot be read: {exc.strerror}") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
-        raise ValueError(f"hyperparameter file {str(p)!r} must map env ids to mappings of hyperparameters")
+        raise ValueError(
+            f"hyperparameter file {str(p)!r} must map learner names to mappings of hyperparameters"
+        )
     return data
 
 
 def raw_hyperparams(
     env_id: str, path: str | os.PathLike[str] | None = None, algo: str = "ppo"
 ) -> dict[str, Any]:
-    """The raw (unprocessed) entry of ``env_id`` in ``path`` (default: ``algo``'s file); ``ValueError`` if none."""
-    data = load_hyperparams_file(path, algo)
-    if env_id not in data:
+    """The raw (unprocessed) entry of learner ``algo`` for ``env_id`` (:func:`load_hyperparams_file`); ``ValueError`` if none."""
+    entry = algorithm(algo).name
+    data = load_hyperparams_file(env_id, path)
+    if entry not in data:
         raise ValueError(
-            f"no hyperparameters for {env_id!r} in {str(path or default_hyperparams_path(algo))!r}; it has {sorted(data)}"
+            f"no {entry!r} hyperparameters for {env_id!r} in {str(hyperparams_path_for(env_id, path))!r}; "
+            f"it has {sorted(data)}"
         )
-    return copy.deepcopy(data[env_id])
+    return copy.deepcopy(data[entry])
 
 
 @dataclass
