@@ -133,8 +133,6 @@ def test_hyperparameter_yaml_syntax_error_is_one_line_with_file_line_and_column(
 def test_the_committed_hyperparameter_files_pass_the_yaml_limits() -> None:
     from fts_gym.training.hyperparams import load_hyperparams_file
 
-    import fts_gym
-
     for env_id in fts_gym.ENV_IDS:
         assert load_hyperparams_file(env_id)
 

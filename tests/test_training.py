@@ -13,15 +13,15 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-import yaml
 
 pytest.importorskip("stable_baselines3")
+
+from conftest import write_hyperparams_folder
 
 import fts_gym
 from fts_gym import cli
 from fts_gym.core import io as _io
 from fts_gym.training.backends import make_runner
-from conftest import write_hyperparams_folder
 from fts_gym.training.hyperparams import (
     hyperparams_path_for,
     interpret,

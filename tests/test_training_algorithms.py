@@ -9,15 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 pytest.importorskip("stable_baselines3")
 
+from conftest import write_hyperparams_folder
+
+import fts_gym
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
 from fts_gym.training.compare import plan_comparison, reference_policies, run_comparison
-import fts_gym
-from conftest import write_hyperparams_folder
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file
+from fts_gym.training.predictor import load_predictor
+from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
+from fts_gym.training.train import train
 
 
 def _entries(algo: str) -> dict[str, dict]:
@@ -25,10 +28,6 @@ def _entries(algo: str) -> dict[str, dict]:
     files = {env_id: load_hyperparams_file(env_id) for env_id in fts_gym.ENV_IDS}
     return {env_id: entries[algo] for env_id, entries in files.items() if algo in entries}
 
-
-from fts_gym.training.predictor import load_predictor
-from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
-from fts_gym.training.train import train
 
 LINEAR = "fts_gym/LinearSystem-v0"
 OBSTACLE = "fts_gym/ObstacleReaching-v0"

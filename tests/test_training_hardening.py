@@ -21,10 +21,11 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
+from conftest import write_hyperparams_folder
+
 import fts_gym
 from fts_gym import cli
 from fts_gym.core import io as _io
-from conftest import write_hyperparams_folder
 from fts_gym.training.hyperparams import interpret, parse_expression, raw_hyperparams
 from fts_gym.training.predictor import load_predictor
 from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for

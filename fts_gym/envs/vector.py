@@ -477,6 +477,8 @@ def __getattr__(name: str) -> Any:
     except AttributeError:
         raise AttributeError(f"module 'fts_gym.envs.vector' has no attribute {name!r}") from None
     warnings.warn(
-        f"fts_gym.envs.vector.{name} moved to fts_gym.envs.{name} (beside its env)", DeprecationWarning, stacklevel=2
+        f"fts_gym.envs.vector.{name} moved to fts_gym.envs.{name} (beside its env)",
+        DeprecationWarning,
+        stacklevel=2,
     )
     return cls
