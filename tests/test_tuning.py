@@ -234,7 +234,7 @@ def test_arguments_have_help_and_make_the_command() -> None:
     for f in dataclasses.fields(args):
         assert f.metadata.get("help"), f.name
     cmd = command_line(LINEAR, dataclasses.replace(args, n_trials=7))
-    assert cmd.startswith(f"fts-gym tune-expert {LINEAR} ") and "--n-trials 7" in cmd
+    assert cmd.startswith(f"fts-gym tune-expert --env {LINEAR} ") and "--n-trials 7" in cmd
 
 
 # ---------------------------------------------------------------------- the committed gains

@@ -298,7 +298,7 @@ def tune_expert(
 
 @dataclass
 class TuneExpertArgs:
-    """Arguments of ``fts-gym tune-expert ENV_ID`` (one option per field, ``--n-trials`` for ``n_trials``)."""
+    """Arguments of ``fts-gym tune-expert --env ENV`` (one option per field, ``--n-trials`` for ``n_trials``)."""
 
     n_trials: int = field(
         default=150,
@@ -350,13 +350,13 @@ def command_line(env_id: str, args: TuneExpertArgs) -> str:
     """The ``fts-gym tune-expert`` command that reproduces a run with ``args`` (``--law`` only when not finite_time)."""
     fields = {k: v for k, v in asdict(args).items() if not (k == "law" and v == "finite_time")}
     opts = " ".join(f"--{k.replace('_', '-')} {v if v != '' else repr(v)}" for k, v in fields.items())
-    return f"fts-gym tune-expert {env_id} {opts}"
+    return f"fts-gym tune-expert --env {env_id} {opts}"
 
 
 def tune_expert_main(
     env_id: str, args: TuneExpertArgs | None = None, progress: Callable[[Any], None] | None = None
 ) -> dict[str, Any]:
-    """``fts-gym tune-expert ENV_ID``: tune, compare with the paper's gains, write the record.
+    """``fts-gym tune-expert --env ENV``: tune, compare with the paper's gains, write the record.
 
     Parameters
     ----------

@@ -149,7 +149,7 @@ def add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
 
 
 def compare_envs(texts: list[str]) -> list[str]:
-    """``--envs``: ids or short names, space- or comma-separated, 'all'; duplicates dropped, order kept."""
+    """``--env``: ids or short names, space- or comma-separated, 'all'; duplicates dropped, order kept."""
     envs: list[str] = []
     for text in texts:
         for name in text.split(","):

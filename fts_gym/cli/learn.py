@@ -49,7 +49,7 @@ def add_train_parser(sub: Any) -> None:
         help="train PPO, SAC or PPO-Lagrangian on an env (checkpoints, VecNormalize statistics, --resume after a crash)",
         description=(
             "Train stable-baselines3 PPO (or --algo sac / ppo_lagrangian) on ENV_ID with the hyperparameters of "
-            "train/hyperparams/<algo>.yml (rl-zoo3 format). "
+            "the task's hyperparameter file (fts_gym/data/hyperparams/<Name>-v<k>.yml, rl-zoo3's keys). "
             "The run goes to OUT/<env>/seed_<S> (other learners: OUT/<env>/<learner>/seed_<S>): model.zip beside vecnormalize.npz (plain arrays), periodic checkpoints, "
             "the learning curve. Every file is written atomically; --resume continues from the newest complete "
             "checkpoint after a kill, bit for bit as the uninterrupted run. SB3 .zip models are loaded without unpickling "
@@ -61,7 +61,7 @@ def add_train_parser(sub: Any) -> None:
     p.add_argument(
         "--algo",
         default="ppo",
-        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
+        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters: the learner's entry of the task's file)",
     )
     p.add_argument(
         "--safety-filter",

@@ -34,7 +34,7 @@ returns ``inf``), which is the difference the benchmark measures. They report no
 
 ``make_expert(env, law="exponential")`` builds one for an env from its task record; their
 default gains are the paper's gains without ``alpha`` and
-``gains="tuned"`` reads the gains ``fts-gym tune-expert ENV_ID --law exponential`` found
+``gains="tuned"`` reads the gains ``fts-gym tune-expert --env ENV --law exponential`` found
 (:func:`fts_gym.tasks.tuned_gains.load_tuned_gains` with ``law="exponential"``).
 """
 

@@ -24,7 +24,7 @@ Weights are in physical units, ``Q = I`` and ``R = I`` by default; :func:`check_
 admits any symmetric :math:`Q \succeq 0` and :math:`R \succ 0` (the conditions of the LQR
 problem; stabilizability and detectability are left to the Riccati solver). The tuned baseline
 (``make_expert(env, law="exponential", gains="tuned")``) uses :math:`Q = \mathrm{diag}(q)`,
-:math:`R = I` with the ``q_i`` that ``fts-gym tune-expert ENV_ID --law exponential`` found
+:math:`R = I` with the ``q_i`` that ``fts-gym tune-expert --env ENV --law exponential`` found
 (:func:`fts_gym.tasks.experts.search_space`): scaling ``Q`` and ``R`` together leaves the gain
 unchanged, so ``R = I`` loses nothing for one input. :meth:`Expert.predict`
 saturates the input at ``action_scale`` like every policy; saturation can break the

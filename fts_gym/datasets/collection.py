@@ -142,7 +142,7 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
         return minari.MinariDataset(str(committed))
     raise ValueError(
         f"dataset {str(spec)!r} is neither a Minari dataset directory (with data/) nor a local dataset id "
-        f"under {where!r} (create one with 'fts-gym collect ENV_ID --episodes N')"
+        f"under {where!r} (create one with 'fts-gym collect --env ENV --episodes N')"
     )
 
 

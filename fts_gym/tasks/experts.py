@@ -56,7 +56,7 @@ def make_expert(
         (``k1, epsilon``) and ScalarTracking (``k``), the discrete-time LQR for
         LinearSystem and NIntegrator (``Q, R, discrete``); ``gains="paper"`` gives the
         paper's gains without ``alpha`` (the LQR's ``Q = I``, ``R = I``), ``"tuned"`` the gains
-        ``fts-gym tune-expert ENV_ID --law exponential`` found (for the LQR the weight
+        ``fts-gym tune-expert --env ENV --law exponential`` found (for the LQR the weight
         ``Q = diag(q)``, with ``R = I``).
     **overrides
         The controller's gains in the paper's notation, overriding the defaults: tracking

@@ -24,7 +24,7 @@ File layout: a JSON object keyed by env id; each record holds
 ``exponential``
     Optional: a record of the same layout for the exponential baseline of that env
     (the law with ``alpha = 1``, :mod:`fts_gym.controllers.exponential`), written by
-    ``fts-gym tune-expert ENV_ID --law exponential``; its ``gains`` are
+    ``fts-gym tune-expert --env ENV --law exponential``; its ``gains`` are
     ``make_expert(env, law="exponential")`` keywords and its ``comparison`` holds the
     exponential law at the paper's gains without ``alpha`` (``"paper"``) against the tuned ones.
 """
@@ -128,7 +128,7 @@ def read_tuned_gains(path: str | os.PathLike[str] | None = None) -> dict[str, di
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise FileNotFoundError(
-            f"no tuned gains at {path}; run `fts-gym tune-expert ENV_ID` (it is in the repository's baselines/)"
+            f"no tuned gains at {path}; run `fts-gym tune-expert --env ENV`"
         ) from None
     try:
         data = json.loads(text)
@@ -214,7 +214,7 @@ def write_tuned_record(
         if env_id not in data:
             raise ValueError(
                 f"env: {target} has no finite-time record for {env_id!r} to store the exponential one beside; "
-                f"run `fts-gym tune-expert {env_id}` first"
+                f"run `fts-gym tune-expert --env {env_id}` first"
             )
         data[env_id] = {**data[env_id], "exponential": record}
     else:

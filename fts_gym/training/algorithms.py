@@ -1,7 +1,7 @@
 """The learners ``fts-gym train`` and ``fts-gym compare`` know, in one place.
 
 An :class:`Algorithm` names its stable-baselines3 class, its hyperparameter
-file (``train/hyperparams/<name>.yml``, rl-zoo3 format) and how many env steps
+entry (the ``<name>`` entry of the task's hyperparameter file, rl-zoo3's keys) and how many env steps
 one of its rollouts (the unit training stops on) takes. :data:`ALGORITHMS` is
 the registry; :func:`algorithm` looks a name up with a clear error.
 

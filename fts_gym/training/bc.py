@@ -1,7 +1,7 @@
 r"""Behaviour cloning (and DAgger) of the paper's experts into stable-baselines3 PPO policies.
 
 :func:`behaviour_cloning` fits the policy PPO would train for the env (``MlpPolicy`` with the
-env's ``policy_kwargs`` from ``train/hyperparams/ppo.yml``, built by constructing that PPO
+env's ``policy_kwargs`` from the ``ppo`` entry of its hyperparameter file, built by constructing that PPO
 model) to an expert dataset (:mod:`fts_gym.datasets.collection`) by maximum likelihood of the expert's
 actions, so the weights can be handed to PPO unchanged (:mod:`fts_gym.training.warm_start`).
 
@@ -145,7 +145,7 @@ class BCResult:
     hyperparams : dict or None
         The raw PPO entry the model was built with (saved in ``bc.json``; :meth:`load` rebuilds
         the model from it without unpickling anything). ``None``: the env's entry in
-        ``train/hyperparams/ppo.yml``.
+        the ``ppo`` entry of the task's hyperparameter file.
     """
 
     model: Any
@@ -336,7 +336,7 @@ def behaviour_cloning(
     dagger_beta, dagger_decay : float
         Round ``i`` (from 0) takes the expert's action with probability ``beta * decay**i``.
     hyperparams_path : path-like, optional
-        The rl-zoo3 file with the env's PPO entry (default ``train/hyperparams/ppo.yml``).
+        The task's hyperparameter file with its PPO entry (default: the task record's).
     entry : dict, optional
         The env's raw PPO entry itself (as a run's ``config.json`` records it), instead of reading
         ``hyperparams_path``.

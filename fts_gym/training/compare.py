@@ -439,7 +439,7 @@ def compare(
         Reset seed of episode 0 (episode ``i`` uses ``eval_seed + i``) for every policy.
     hyperparams_path : path-like, optional
         rl-zoo3 YAML file (only with a single algo), or a folder of ``<algo>.yml`` files
-        (default ``train/hyperparams``).
+        (default: each task record's hyperparameter file).
     command : str, optional
         The command line, recorded in comparison.md.
     log : callable, optional

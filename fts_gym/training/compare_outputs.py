@@ -150,7 +150,7 @@ def _skipped_note(skipped: Sequence[tuple[str, str]]) -> str:
     return (
         "\n## Learners left out\n\n"
         "These learners have no entry for these envs in their hyperparameter file "
-        "(`train/hyperparams/<algo>.yml`: no settled tuning, or no cost to constrain), so the comparison "
+        "(the task's hyperparameter file: no settled tuning, or no cost to constrain), so the comparison "
         "did not train them there:\n\n" + "\n".join(lines) + "\n"
     )
 

@@ -45,7 +45,7 @@ growing once the episodes are cost-free and then keeps weighting the cost term. 
 ObstacleReaching the constraint binds the *stochastic* training policy, and a multiplier
 fast enough to remove the violations there also kept the exploration noise from shrinking
 and the policy from settling within the tolerance: what was measured and tried is in
-``train/hyperparams/ppo_lagrangian.yml``.
+the ``ppo_lagrangian`` entry of the task's hyperparameter file.
 
 Infos: the training env must report the step's cost in ``info[cost_key]``; SB3's
 ``make_vec_env`` of single fts_gym envs does. Import cost: this module imports torch

@@ -1,7 +1,7 @@
 """Train PPO, SAC or PPO-Lagrangian on an fts_gym env with crash-safe checkpoints and ``--resume``.
 
 The algorithms: :mod:`fts_gym.training.algorithms` (one registry); each reads
-``train/hyperparams/<algo>.yml``. ``safety_filter`` trains behind
+the learner's entry of the task's hyperparameter file. ``safety_filter`` trains behind
 :class:`fts_gym.wrappers.SafetyFilter` (ObstacleReaching only).
 
 :func:`train` runs four steps, each a function of its own:
@@ -324,7 +324,7 @@ def train(
     quick : bool
         Small budget for smoke tests.
     hyperparams_path : path-like, optional
-        The rl-zoo3 YAML file (default ``train/hyperparams/<algo>.yml``).
+        A task's hyperparameter file or a folder of them (default: the task record's file).
     hyperparams : dict, optional
         Raw entry overriding single keys of the file's entry for ``env_id``.
     checkpoint_every : int, optional

@@ -1,6 +1,6 @@
 r"""PPO warm-started from a behaviour-cloned expert (:mod:`fts_gym.training.bc`).
 
-:func:`warm_start_ppo` builds the env's PPO (``train/hyperparams/ppo.yml``, ``make_vec_env``
+:func:`warm_start_ppo` builds the env's PPO (the ``ppo`` entry of the task's hyperparameter file, ``make_vec_env``
 of single envs seeded ``seed``, as ``fts-gym train`` builds them) as a :class:`PPOFromBC` whose
 
 * **actor** is the BC policy's (``policy_net``, ``action_net`` copied);
