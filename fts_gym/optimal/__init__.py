@@ -98,9 +98,7 @@ def minimum_time(
     x0 = check_initial_state(env, initial_state)
     bracket = task_of(env).minimum_time
     if bracket is None:
-        raise TypeError(
-            f"minimum_time: no bracket for {type(env).__name__} (its task record has no minimum_time)"
-        )
+        raise TypeError(f"minimum_time: no bracket for {type(env).__name__}")
     return bracket(env, x0, horizon, hint=hint, backend=backend)
 
 

@@ -127,9 +127,7 @@ def read_tuned_gains(path: str | os.PathLike[str] | None = None) -> dict[str, di
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise FileNotFoundError(
-            f"no tuned gains at {path}; run `fts-gym tune-expert --env ENV`"
-        ) from None
+        raise FileNotFoundError(f"no tuned gains at {path}; run `fts-gym tune-expert --env ENV`") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
