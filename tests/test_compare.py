@@ -29,6 +29,8 @@ def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     yml = write_tiny_hyperparams(root / "tiny", n_steps=64)
     argv = [
         "compare",
+        "--algos",
+        "ppo",
         "--seeds",
         ",".join(map(str, SEEDS)),
         "--episodes",

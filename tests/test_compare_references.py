@@ -37,6 +37,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         out=root / "results",
         models=root / "models",
         hyperparams_path=root / "tiny",
+        algos=["ppo"],
     )
     runs = run_jobs(plan)
     messages: list[str] = []

@@ -572,3 +572,26 @@ def test_robustness_refuses_a_models_folder_that_does_not_exist(tmp_path, capsys
     assert main(argv) == 2
     assert "is not a directory of trained runs" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------- sizes past a documented limit
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "message"),
+    [
+        ("fts_gym/NIntegrator-v0", {"n": 5000}, "n must be at most 64"),
+        ("fts_gym/LinearSystem-v0", {"n": 65, "random_system_seed": 0}, "n must be at most 64"),
+        ("fts_gym/ObstacleReaching-v0", {"n": 100}, "n must be at most 64"),
+    ],
+)
+def test_state_dimensions_past_the_limit_are_refused_at_once(env_id: str, kwargs: dict, message: str) -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=message):
+        gym.make(env_id, **kwargs)
+
+
+def test_a_vector_env_past_the_sub_env_limit_is_refused_before_allocating() -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match="num_envs must be at most 65536"):
+        gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=10_000_000, vectorization_mode="vector_entry_point")

@@ -122,6 +122,8 @@ def test_train_interrupted_then_rerun_equals_the_uninterrupted_run(
 def _compare_argv(root: Path, yml: Path, jobs: int) -> list[str]:
     return [
         "compare",
+        "--algos",
+        "ppo",
         "--quick",
         "--env",
         "ObstacleReaching-v0",

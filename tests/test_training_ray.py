@@ -54,6 +54,8 @@ def yml(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _compare_argv(root: Path, yml: Path, *backend: str) -> list[str]:
     return [
         "compare",
+        "--algos",
+        "ppo",
         "--quick",
         "--env",
         *ENVS,
@@ -145,7 +147,13 @@ def test_killed_worker_is_retried_and_resumes_from_its_checkpoint(
     specs = {}
     for name in ("killed", "clean"):
         plan = plan_comparison(
-            [KILL_ENV], seeds=[0], episodes=2, timesteps=512, models=tmp_path / name, hyperparams_path=yml
+            [KILL_ENV],
+            seeds=[0],
+            episodes=2,
+            timesteps=512,
+            models=tmp_path / name,
+            hyperparams_path=yml,
+            algos=["ppo"],
         )
         specs[name] = plan.specs[0]
     marker = tmp_path / "killed-once.json"

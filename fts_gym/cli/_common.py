@@ -211,5 +211,5 @@ def env_kwargs_of(args: argparse.Namespace, env_ids: list[str]) -> dict[str, Any
     if args.env_kwargs is None:
         return None
     if len(env_ids) != 1:
-        raise UsageError(f"--env-kwargs applies to one env; --env names {len(env_ids)}")
+        raise UsageError(f"--env-kwargs: constructor arguments apply to one env; --env names {len(env_ids)}")
     return parse_json_object(args.env_kwargs, "--env-kwargs")

@@ -177,7 +177,7 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     env_kwargs = env_kwargs_of(args, env_ids)
     gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
     if len(env_ids) > 1 and gains:
-        raise UsageError("--gains applies to one env; give one --env instead of 'all'")
+        raise UsageError("--gains: gains apply to one env; give one --env instead of 'all'")
     horizon = horizon_option(args.horizon)
     dirs = _baseline_dirs(env_ids, args.out)
     check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)

@@ -134,10 +134,20 @@ def action_scale_vector(owner: str, value: Any, action_dim: int) -> np.ndarray:
     return arr
 
 
-def dimension(owner: str, name: str, value: Any, minimum: int) -> int:
-    """Return ``value`` as an int >= ``minimum``, or raise ``ValueError``."""
+#: Largest state dimension of an env (the n-integrator's chain, a linear system's or the obstacle task's space).
+MAX_STATE_DIM = 64
+#: Most sub-envs of a native vector env (each holds its own random generator and state rows).
+MAX_NUM_ENVS = 65_536
+
+
+def dimension(owner: str, name: str, value: Any, minimum: int, maximum: int | None = None) -> int:
+    """Return ``value`` as an int in ``[minimum, maximum]``, or raise ``ValueError`` quoting it."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {quote(value)}")
+    if maximum is not None and value > maximum:
+        raise ValueError(
+            f"{owner}: {name} must be at most {maximum} (a documented limit), got {quote(value)}"
+        )
     return int(value)
 
 

@@ -8,7 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.core.validation import bounded_array, bounded_positive, dimension, finite_array, optional_integer
+from fts_gym.core.validation import (
+    MAX_STATE_DIM,
+    bounded_array,
+    bounded_positive,
+    dimension,
+    finite_array,
+    optional_integer,
+)
 from fts_gym.envs._perturbed import LinearPlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
@@ -122,7 +129,7 @@ class NIntegratorEnv(_LinearPlantEnv):
         perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
-        n = dimension(name, "n", n, 1)
+        n = dimension(name, "n", n, 1, MAX_STATE_DIM)
         self.a = bounded_array(name, "a", np.zeros(n) if a is None else a, (n,))
         default_target = np.zeros(n)
         default_target[0] = 5.0
@@ -202,6 +209,10 @@ class LinearSystemEnv(_LinearPlantEnv):
         name = type(self).__name__
         requested_n = optional_integer(name, "n", n, 1)
         n = 2 if requested_n is None else requested_n
+        if requested_n is not None and requested_n > MAX_STATE_DIM:
+            raise ValueError(
+                f"{name}: n must be at most {MAX_STATE_DIM} (a documented limit), got {requested_n!r}"
+            )
         if random_system_seed is not None:
             if A is not None or B is not None:
                 raise ValueError(f"{name}: give either A and B or random_system_seed, not both")
@@ -209,6 +220,10 @@ class LinearSystemEnv(_LinearPlantEnv):
         A = finite_array(name, "A", DEFAULT_A if A is None else A)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise ValueError(f"{name}: A must be a square matrix, got shape {A.shape}: {A.tolist()}")
+        if A.shape[0] > MAX_STATE_DIM:
+            raise ValueError(
+                f"{name}: A is {A.shape[0]} x {A.shape[0]}; at most {MAX_STATE_DIM} states (a documented limit)"
+            )
         if requested_n is not None and requested_n != A.shape[0]:
             raise ValueError(
                 f"{name}: n={requested_n} does not match the plant ({A.shape[0]} states); n sets the size only "

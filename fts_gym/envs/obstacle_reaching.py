@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from fts_gym.core.validation import (
+    MAX_STATE_DIM,
     boolean,
     bounded_array,
     bounded_nonnegative,
@@ -138,7 +139,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
         perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
-        n = dimension(name, "n", n, 2)
+        n = dimension(name, "n", n, 2, MAX_STATE_DIM)
         self.state_dim = self.action_dim = n
         self.obs_dim = 2 * n
         self.goal = bounded_array(name, "goal", _pad([10.0, 20.0], n) if goal is None else goal, (n,))

@@ -20,6 +20,7 @@ fixed order makes the two bitwise identical.
 from __future__ import annotations
 
 import copy
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
@@ -29,6 +30,7 @@ from gymnasium.vector.utils import batch_space
 
 from fts_gym.core.validation import (
     DIVERGENCE_LIMIT,
+    MAX_NUM_ENVS,
     dimension,
     is_real_array_like,
     optional_integer,
@@ -37,6 +39,7 @@ from fts_gym.core.validation import (
 )
 from fts_gym.envs._streams import RandomBatch, Streams
 from fts_gym.envs.base import INFO_KEYS, FiniteTimeEnv, TaskParameter, TaskParameterView
+from fts_gym.envs.registry import env_class_named
 from fts_gym.systems import ARRAY
 
 _MASK_KEYS = tuple("_" + key for key in INFO_KEYS)
@@ -97,7 +100,7 @@ class FiniteTimeVectorEnv(VectorEnv):
         **kwargs: Any,
     ) -> None:
         name = f"{type(self).__name__}"
-        num_envs = dimension(name, "num_envs", num_envs, 1)
+        num_envs = dimension(name, "num_envs", num_envs, 1, MAX_NUM_ENVS)
         max_episode_steps = optional_integer(name, "max_episode_steps", max_episode_steps, 1)
         try:
             self.autoreset_mode = (
@@ -468,10 +471,6 @@ def _rows(components: list[Any], rows: int) -> np.ndarray:
 
 def __getattr__(name: str) -> Any:
     """Deprecated: a task's vector env class lives beside its env (``fts_gym.envs.<Name>VectorEnv``)."""
-    import warnings
-
-    from fts_gym.envs.registry import env_class_named
-
     try:
         cls = env_class_named(name)
     except AttributeError:

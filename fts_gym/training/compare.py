@@ -244,13 +244,12 @@ def _learner_pairs(
 ) -> tuple[list[Learner], list[str], list[tuple[str, Learner]], list[tuple[str, str]]]:
     """``(learners, filter envs, (env, learner) pairs, skipped (env, learner name) pairs)`` of a comparison.
 
-    Without ``algos`` the learners are :data:`DEFAULT_ALGOS` (:data:`QUICK_ALGOS` with ``quick``
-    or one given PPO file), each on the envs its hyperparameter file has an entry for; the
-    pairs without one are returned as skipped.
+    Without ``algos`` the learners are :data:`DEFAULT_ALGOS` (:data:`QUICK_ALGOS` with ``quick``),
+    each on the envs whose hyperparameter file has an entry for it; the pairs without one are
+    returned as skipped.
     """
-    one_file = hyperparams_path is not None and not Path(hyperparams_path).is_dir()  # one algo's (PPO's) file
     learners = _learners(
-        algos if algos is not None else (QUICK_ALGOS if quick or one_file else DEFAULT_ALGOS),
+        algos if algos is not None else (QUICK_ALGOS if quick else DEFAULT_ALGOS),
         safety_filter,
         hyperparams_path,
     )
