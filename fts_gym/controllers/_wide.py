@@ -120,12 +120,27 @@ def sig_power_of(s: Any, alpha: float) -> Any:
     return np.sign(s) * np.abs(s) ** alpha
 
 
-def regular_inverse(s: Any, threshold: float) -> tuple[Any, np.ndarray]:
-    """``(1/s where |s| > threshold else 0, the mask |s| > threshold)`` for an ndarray or a :class:`Wide`."""
+def abs_of(s: Any) -> Any:
+    """``|s|`` of an ndarray or of a :class:`Wide`."""
+    if isinstance(s, Wide):
+        return Wide(np.abs(s.m), s.e)
+    return np.abs(s)
+
+
+def regular_inverse(s: Any, threshold: float, reach: Any = None) -> tuple[Any, np.ndarray]:
+    """``(1/s where regular else 0, the mask regular)`` for an ndarray or a :class:`Wide`.
+
+    Regular means ``|s| > threshold`` and, when ``reach`` (an ndarray or a :class:`Wide`
+    of the shape of ``s``) is given, also ``|s| > reach``.
+    """
     if isinstance(s, Wide):
         regular = np.abs(s.to_float()) > threshold
+        if reach is not None:  # the sign of |s| - reach, without rounding either to float64
+            regular &= (abs_of(s) - Wide.of(reach)).m > 0.0
         return Wide.where(regular, 1.0 / Wide.where(regular, s, 1.0), 0.0), regular
     regular = np.abs(s) > threshold
+    if reach is not None:
+        regular &= np.abs(s) > reach
     return np.where(regular, 1.0 / np.where(regular, s, 1.0), 0.0), regular
 
 

@@ -37,17 +37,40 @@ At :math:`s_0 = 0` the exact derivatives of :math:`\mathrm{sig}(s)^\alpha` are
 infinite whenever :math:`\dot s \ne 0` (slope :math:`\alpha|s|^{\alpha-1}`).
 The paper's claim that the controller stays bounded (its last paragraph) only
 holds along motions with :math:`\dot e_i = -k_i \mathrm{sig}(e_i)^\alpha`; it does
-not hold when an error component crosses zero with a nonzero rate. The rule here:
-where :math:`|s_0| \le` ``singular_threshold`` (default ``1e-12``, absolute, in the
-state's units) all higher coefficients :math:`w_k, k \ge 1` are set to 0, i.e. the
-derivative of the fractional power is taken to be the one of the settled motion
-:math:`s \equiv 0`. Above the threshold the exact (possibly very large)
-derivatives are used; they are finite, and the env's ``action_scale`` saturates
-them. The Taylor coefficients are polynomials of degree up to ``n`` in the state,
-so for large states their float64 products overflow (``inf - inf = nan`` from
-entries near 1e108 for ``n = 4`` before issue 11.9); such rows are evaluated again
-in wide-range arithmetic (:class:`~fts_gym.controllers._wide.Wide`, the same
-recurrence), which matches sympy at 1e200 to 1e-9 relative
+not hold when an error component crosses zero with a nonzero rate. The rule here
+has two parts; where either holds, all higher coefficients :math:`w_k, k \ge 1` are
+set to 0, i.e. the derivative of the fractional power is taken to be the one of the
+settled motion :math:`s \equiv 0`:
+
+* continuous time: :math:`|s_0| \le` ``singular_threshold`` (default ``1e-12``,
+  absolute, in the state's units);
+* sampled data (when the expert knows the hold interval ``dt``, as
+  :func:`~fts_gym.controllers.make_expert` arranges): the truncated series may vanish
+  within one hold interval (:func:`hold_reach`),
+
+  .. math:: |s_0| \le \sum_{k=1}^{m} |s_k|\, dt^k .
+
+  The reason: the time derivatives :math:`\dot x_i^d` of the virtual references of
+  eq. ``xid exp`` (and :math:`\dot x_n^d` in eq. ``LTI FTC``) act as their rates over
+  the next ``dt``, while the Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` about
+  the sample converges at most up to the nearest zero of :math:`s(t)`; so when that
+  zero lies within the hold interval the exact coefficients
+  (:math:`w_k \sim s_1^k |s_0|^{\alpha-k}`, unbounded as :math:`s_0 \to 0`) describe
+  the cusp at the crossing, not the motion over ``dt``. The test is scale-free (both
+  sides are in the state's units) and, along the settled motion
+  :math:`\dot s = -k_i \mathrm{sig}(s)^\alpha`, it reads
+  :math:`|s_0| \le (k_i\,dt)^{1/(1-\alpha)}` to first order, a threshold that scales
+  with the gains and ``dt`` by itself. It does not touch the transient (on the 100
+  baseline starts no stage is switched while the error exceeds the 0.05 tolerance
+  with the paper gains, 0.04 % of those samples in the last stage with the tuned ones).
+
+Otherwise the exact (possibly very large) derivatives are used; they are finite,
+and the env's ``action_scale`` saturates them. The Taylor coefficients are
+polynomials of degree up to ``n`` in the state, so for large states their float64
+products overflow (``inf - inf = nan`` from entries near 1e108 for ``n = 4`` before
+issue 11.9); such rows are evaluated again in wide-range arithmetic
+(:class:`~fts_gym.controllers._wide.Wide`, the same recurrence, with the same two
+rules), which matches sympy at 1e200 to 1e-9 relative
 (``tests/test_controllers_range.py``). Measured: random states with entries up
 to 1e306 give finite inputs for ``n = 2, 4, 6``; at 1.7e308 some are ``+-inf``
 (their exact value exceeds the float range), none NaN.
@@ -81,22 +104,37 @@ Sampled-data caveats
 The bound is for the continuous-time closed loop. With the input held over
 ``dt`` the virtual errors never vanish exactly; near the goal the higher
 derivatives :math:`\propto |e_i|^{\alpha - k}` become large, and the origin of the
-sampled loop is not stable for every admissible ``alpha``: measured on the 4-state
-env (``dt = 0.05``, input bound 20), ``k = 1, alpha = 0.85`` reaches ~1e-7 and then
-leaves the goal on a limit cycle (11 of 200 starts end outside the 0.05
-tolerance), while ``alpha = 0.95`` stays at ~1e-10. The tuned gains
-(``gains="tuned"``, ``alpha = 0.916``) sit between the two: run for 60 s from the 100 baseline
-starts (seeds 0..99), 32 episodes leave the tolerance again in bursts (none with the paper's
-gains), each from a sample where ``|e_1|`` is between 1.3e-12 and 3.4e-9, just above the
-singular-point threshold, so the exact higher derivatives of
-:math:`\mathrm{sig}(e_1)^\alpha` are used and command an input of 1 to 20 (not a saturation
-or a start-region effect: it happens after the loop has settled to ~1e-7); within the 15 s
-episode only seed 56's burst (at 14.85 s) is still outside the tolerance at the end. A threshold
-of ``1e-9`` removes every burst (0 of 100 over 60 s, median time to goal unchanged) but raises
-the paper gains' final error from 7.1e-11 to 1.8e-8 in every episode, so the default stays.
-Saturation destabilizes the
-chain: ``k = 3`` diverges from the default starts, and the defaults diverge in 7 of
-300 starts from ``start_spread = 3``.
+sampled loop is not stable for every admissible ``alpha`` without the sampled-data
+rule above. Measured on the 4-state env (``dt = 0.05``, input bound 20, paired seeds
+``0..N-1``; a burst is an episode that leaves the 0.05 tolerance after first reaching it):
+
+* continuous-time rule only (``dt=None``): ``k = 1, alpha = 0.85`` reaches ~1e-7 and then
+  leaves the goal on a limit cycle (11 of 200 starts end the 15 s episode outside the
+  tolerance); the tuned gains (``gains="tuned"``, ``alpha = 0.916``), run for 60 s from the
+  100 baseline starts, give 32 bursts (none with the paper's gains), each from a sample
+  where ``|e_1|`` is between 1.3e-12 and 3.4e-9, just above ``singular_threshold``, and the
+  exact higher derivatives of :math:`\mathrm{sig}(e_1)^\alpha` command an input of 1 to 20
+  after the loop has settled to ~1e-7 (e.g. seed 3 at 27.1 s: :math:`e_1 = 5.5\cdot 10^{-12}`,
+  :math:`\dot e_1 = x_2 = -5.7\cdot 10^{-8}`, a zero crossing 1e-4 s ahead, input 12.9).
+  Raising the threshold to ``1e-9`` removes these bursts but raises the paper gains'
+  final error at 60 s from 6.8e-11 to 2.5e-8 (median), since it drops the derivatives
+  in every settled sample, crossing or not.
+* with the sampled-data rule (``dt = 0.05``): 0 bursts in 100 episodes of 60 s for both the
+  paper and the tuned gains; final error at 60 s (median / max) paper 6.6e-11 / 1.0e-10
+  (6.8e-11 / 1.6e-10 before), tuned 2.7e-7 / 1.2e-6 (5.1e-6 / 2.6e-3 before). Also 0 bursts
+  from 500 further starts (seeds 100..599) over 120 s with either gain set (244 before with
+  the tuned gains), ``k = 1, alpha = 0.85`` ends all 200 starts inside the tolerance
+  (final error <= 5.1e-6), and at ``dt = 0.1`` the tuned gains burst in 0 of 100 episodes of
+  60 s (98 before, one of them growing to 1e6). In the 15 s protocol episodes the paper
+  gains' time to goal is unchanged in all 100 episodes (final error 7.2e-11 median, 7.1e-11
+  before); the tuned gains' changes in the 4 episodes that had a burst (seeds 34, 56, 91,
+  93: 10.95 s, never, 12.35 s, 9.95 s before; 5.4, 5.35, 5.15, 5.2 s now), and their final
+  error falls from 6.6e-6 to 2.4e-7 (median; max 5.9e-2 to 1.1e-6).
+
+Saturation destabilizes the chain with either rule: ``k = 3`` diverges from the default
+starts (92 of 100 end above 1e3; 93 with the continuous-time rule only), and from
+``start_spread = 3`` the defaults end 3 of 300 episodes outside the tolerance (8 with the
+continuous-time rule only).
 """
 
 from __future__ import annotations
@@ -107,14 +145,41 @@ from typing import Any
 import numpy as np
 
 from fts_gym._validation import positive_real, real_array, real_float
-from fts_gym.controllers._wide import Wide, regular_inverse, sig_power_of, stack_columns
+from fts_gym.controllers._wide import Wide, abs_of, regular_inverse, sig_power_of, stack_columns
 from fts_gym.controllers.base import Expert, GainError, check_action_scale, check_positive
 
 #: Default threshold of the singular-point rule (see the module docstring).
 SINGULAR_THRESHOLD = 1e-12
 
 
-def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THRESHOLD) -> list[Any]:
+def hold_reach(s: list[Any], dt: float) -> Any:
+    r"""Bound :math:`\sum_{k=1}^{m} |s_k|\, dt^k` on :math:`|s(t) - s_0|` over ``[0, dt]`` for the truncated series.
+
+    If the truncated series vanishes at some :math:`\tau \in [0, dt]` then
+    :math:`|s_0| = |\sum_{k \ge 1} s_k \tau^k| \le` this bound; so where
+    :math:`|s_0|` exceeds it the series keeps its sign over the hold interval
+    (the sampled-data rule of the module docstring).
+
+    Parameters
+    ----------
+    s : list of ndarray (or of :class:`~fts_gym.controllers._wide.Wide`)
+        Normalized Taylor coefficients ``s_0..s_m`` (``m >= 1``), each of shape ``(N,)``.
+    dt : float
+        Hold interval (the env's control period), > 0.
+
+    Returns
+    -------
+    ndarray or Wide, shape (N,)
+    """
+    reach = abs_of(s[1]) * dt
+    for k in range(2, len(s)):
+        reach = reach + abs_of(s[k]) * dt**k
+    return reach
+
+
+def series_sig_power(
+    s: list[Any], alpha: float, threshold: float = SINGULAR_THRESHOLD, dt: float | None = None
+) -> list[Any]:
     r"""Truncated Taylor series of :math:`\mathrm{sig}(s(t))^\alpha` from the series of ``s``.
 
     Parameters
@@ -126,6 +191,11 @@ def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THR
     threshold : float
         Where ``|s_0| <= threshold`` the coefficients of order >= 1 are set to 0
         (the singular-point rule of the module docstring).
+    dt : float, optional
+        Hold interval of the sampled loop. When given, the coefficients of order >= 1
+        are also set to 0 where ``|s_0| <= sum_k |s_k| dt^k`` (:func:`hold_reach`: the
+        truncated series may cross 0 within one hold interval; the sampled-data rule
+        of the module docstring). ``None``: the continuous-time rule only.
 
     Returns
     -------
@@ -137,7 +207,9 @@ def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THR
     w = [sig_power_of(s0, alpha)]
     if len(s) == 1:
         return w
-    inv_s0, _ = regular_inverse(s0, threshold)
+    # Singular-point rules (module docstring): |s_0| <= threshold, or (sampled loop, eq. ``xid exp``)
+    # a zero of the truncated series within the hold interval, |s_0| <= sum_k |s_k| dt^k.
+    inv_s0, _ = regular_inverse(s0, threshold, None if dt is None else hold_reach(s, dt))
     for k in range(1, len(s)):
         acc = ((alpha + 1.0) - k) * s[1] * w[k - 1]
         for j in range(2, k + 1):
@@ -147,7 +219,7 @@ def series_sig_power(s: list[Any], alpha: float, threshold: float = SINGULAR_THR
 
 
 def virtual_errors(
-    error: Any, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD
+    error: Any, k: np.ndarray, alpha: float, threshold: float = SINGULAR_THRESHOLD, dt: float | None = None
 ) -> tuple[Any, Any]:
     r"""Virtual errors :math:`e_i = x_i - x_i^d` and :math:`\dot x_n^d` of eq. ``xid exp``.
 
@@ -161,6 +233,8 @@ def virtual_errors(
     alpha : float
     threshold : float
         Singular-point threshold of :func:`series_sig_power`.
+    dt : float, optional
+        Hold interval of :func:`series_sig_power`'s sampled-data rule (``None``: off).
 
     Returns
     -------
@@ -179,7 +253,7 @@ def virtual_errors(
     e_out = [e_series[0]]
     for i in range(1, n):  # 0-based i: build x_{i+1}^d from e_i (1-based names)
         m = n - i  # e_i is known to order m; so is x_{i+1}^d; x_i^d is known to order m + 1
-        w = series_sig_power(e_series, alpha, threshold)
+        w = series_sig_power(e_series, alpha, threshold, dt)
         # x_{i+1}^d = -k_i sig(e_i)^alpha + d/dt x_i^d, with (d/dt c)_q = (q + 1) c_{q+1}
         xd_series = [-k[i - 1] * w[q] + (q + 1) * xd_series[q + 1] for q in range(m + 1)]
         # e_{i+1} = x_{i+1} - x_{i+1}^d, known to order m - 1
@@ -332,6 +406,11 @@ class CanonicalFormExpert(Expert):
         Physical input per unit normalized action.
     singular_threshold : float
         See the module docstring (default ``1e-12``).
+    dt : float, optional
+        Control period over which the input is held (the env's ``dt``;
+        :func:`~fts_gym.controllers.make_expert` passes it). It switches on the
+        sampled-data singular-point rule of the module docstring; ``None`` (default)
+        keeps the continuous-time rule only.
 
     Observation: ``x - x^d``, shape ``(n,)`` (the NIntegrator env's).
     """
@@ -344,6 +423,7 @@ class CanonicalFormExpert(Expert):
         alpha: float = 0.9,
         action_scale: Any = 1.0,
         singular_threshold: float = SINGULAR_THRESHOLD,
+        dt: float | None = None,
     ) -> None:
         name = type(self).__name__
         a_arr = real_array(name, "a", a).reshape(-1)
@@ -374,6 +454,7 @@ class CanonicalFormExpert(Expert):
         self.alpha = check_canonical_alpha(name, alpha, n)
         self.beta = 0.5 * (1.0 + self.alpha)
         self.singular_threshold = check_positive(name, "singular_threshold", singular_threshold)
+        self.dt = None if dt is None else positive_real(name, "dt", dt)
         self.action_scale = check_action_scale(name, action_scale, 1)
         self._a_col = a_arr[:, None]
         self._target_col = tgt
@@ -389,7 +470,7 @@ class CanonicalFormExpert(Expert):
 
     def _physical_action(self, obs: np.ndarray) -> np.ndarray:
         with np.errstate(over="ignore", invalid="ignore"):
-            e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold)
+            e, xnd_dot = virtual_errors(obs, self.k, self.alpha, self.singular_threshold, self.dt)
             en = e[:, -1]
             drift = (obs + self._target_col) @ self._a_col  # sum_i a_i x_i, x = obs + x^d
             # eq. LTI FTC
@@ -402,7 +483,7 @@ class CanonicalFormExpert(Expert):
     def _wide_action(self, obs: np.ndarray) -> np.ndarray:
         """Eq. ``LTI FTC`` in :class:`~fts_gym.controllers._wide.Wide` arithmetic (no intermediate overflow)."""
         x = Wide.of(obs)
-        e, xnd_dot = virtual_errors(x, self.k, self.alpha, self.singular_threshold)
+        e, xnd_dot = virtual_errors(x, self.k, self.alpha, self.singular_threshold, self.dt)
         drift: Any = 0.0
         for i in range(self.n):  # sum_i a_i x_i, x = obs + x^d
             drift = drift + float(self.a[i]) * (x[:, i] + float(self.target[i]))

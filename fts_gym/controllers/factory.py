@@ -35,9 +35,11 @@ Per env:
   of the corrected bound (from the origin 13.87 s against 16.31 s): with ``alpha = 0.95``
   going from error 0.05 to 0 takes about 8 s, which is why the time to goal (about 0.39
   of the bound) says little about the bound. The input bound of 20 makes larger gains
-  unstable (``k = 3`` diverges from saturation) and ``alpha`` near ``(n-1)/n`` excites the
-  singular derivatives so that the sampled loop leaves the goal again (``k = 1, alpha =
-  0.85``: 11 of 200 starts end outside the tolerance, limit cycle up to 0.6). For chains
+  unstable (``k = 3`` diverges from saturation). The expert gets the env's ``dt`` for the
+  sampled-data singular-point rule of :mod:`fts_gym.controllers.canonical`; without it
+  ``alpha`` near ``(n-1)/n`` excites the singular derivatives so that the sampled loop
+  leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end outside the
+  tolerance, limit cycle up to 0.6; with it 0 of 200). For chains
   longer than 10 the default ``alpha`` is ``1 - 1/(2n)``, to stay inside Theorem LT FTS's
   ``((n-1)/n, 1)``.
 * LinearSystem: ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``. Time to goal <= 1.15 s
@@ -274,7 +276,7 @@ def _expert_for(env: Any, gains: dict[str, Any], tuned: bool = False, law: str =
     if name == "NIntegratorEnv":
         if "alpha" not in gains:  # keep the default inside ((n-1)/n, 1) for long chains
             g["alpha"] = max(g["alpha"], 1.0 - 0.5 / env.state_dim)
-        return CanonicalFormExpert(env.a, env.target, action_scale=scale, **g)
+        return CanonicalFormExpert(env.a, env.target, action_scale=scale, dt=env.dt, **g)
     if name == "ScalarTrackingEnv":
         return ScalarTrackingExpert(env.a, env.b, action_scale=scale, **g)
     return LinearSystemExpert(env.A, env.B, action_scale=scale, **g)
