@@ -594,4 +594,6 @@ def test_a_vector_env_past_the_sub_env_limit_is_refused_before_allocating() -> N
     import gymnasium as gym
 
     with pytest.raises(ValueError, match="num_envs must be at most 65536"):
-        gym.make_vec("fts_gym/ObstacleReaching-v0", num_envs=10_000_000, vectorization_mode="vector_entry_point")
+        gym.make_vec(
+            "fts_gym/ObstacleReaching-v0", num_envs=10_000_000, vectorization_mode="vector_entry_point"
+        )
