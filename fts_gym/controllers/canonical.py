@@ -44,8 +44,9 @@ settled motion :math:`s \equiv 0`:
 
 * continuous time: :math:`|s_0| \le` ``singular_threshold`` (default ``1e-12``,
   absolute, in the state's units);
-* sampled data (when the expert knows the hold interval ``dt``, as
-  :func:`~fts_gym.controllers.make_expert` arranges): the truncated series may vanish
+* sampled data (when the expert is given the hold interval ``dt``; the NIntegrator
+  task record does not give it yet, so the committed results use the continuous-time
+  rule alone): the truncated series may vanish
   within one hold interval (:func:`hold_reach`),
 
   .. math:: |s_0| \le \sum_{k=1}^{m} |s_k|\, dt^k .
@@ -407,8 +408,7 @@ class CanonicalFormExpert(Expert):
     singular_threshold : float
         See the module docstring (default ``1e-12``).
     dt : float, optional
-        Control period over which the input is held (the env's ``dt``;
-        :func:`~fts_gym.controllers.make_expert` passes it). It switches on the
+        Control period over which the input is held (the env's ``dt``). It switches on the
         sampled-data singular-point rule of the module docstring; ``None`` (default)
         keeps the continuous-time rule only.
 
