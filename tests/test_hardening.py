@@ -597,3 +597,27 @@ def test_a_vector_env_past_the_sub_env_limit_is_refused_before_allocating() -> N
         gym.make_vec(
             "fts_gym/ObstacleReaching-v0", num_envs=10_000_000, vectorization_mode="vector_entry_point"
         )
+
+
+def test_a_run_found_twice_counts_once(tmp_path) -> None:
+    import json
+
+    from fts_gym.experiments.robustness import find_runs
+
+    run = tmp_path / "models" / "ScalarTracking-v0" / "seed_0"
+    run.mkdir(parents=True)
+    (run / "model.zip").write_bytes(b"")
+    (run / "config.json").write_text(json.dumps({"env_id": SCAL, "algo": "ppo", "seed": 0}))
+    models = tmp_path / "models"
+    assert len(find_runs([models, models, models / "ScalarTracking-v0"], SCAL)) == 1
+
+
+@pytest.mark.parametrize("command", [["compare"], ["export"]])
+def test_a_seed_given_twice_is_refused_not_counted_twice(command: list[str], tmp_path, capsys) -> None:
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    assert main([*command, "--env", "ScalarTracking-v0", "--seeds", "0,1,0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--seeds lists 0 more than once" in err
+    assert not out.exists()

@@ -165,6 +165,9 @@ def compare_seeds(text: str | None) -> list[int] | None:
     seeds = [int_option("--seeds", s.strip(), 0) for s in text.split(",") if s.strip()]
     if not seeds:
         raise UsageError(f"--seeds expects a comma-separated list like 0,1,2, got {text!r}")
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:  # one seed's run (or committed policy) would count as several seeds
+        raise UsageError(f"--seeds lists {', '.join(map(str, repeated))} more than once, got {text!r}")
     return seeds
 
 

@@ -187,10 +187,14 @@ def find_runs(models: Sequence[str | os.PathLike[str]], env_id: str) -> list[Run
     only runs whose ``env_kwargs`` are empty or hold only a ``perturbation`` count.
     """
     runs = []
+    seen: set[Path] = set()  # a run under two of the folders (or one folder given twice) counts once
     for root in models:
         for config_path in sorted(Path(root).glob("**/config.json")):
             if "checkpoints" in config_path.parts or not (config_path.parent / "model.zip").is_file():
                 continue
+            if config_path.parent.resolve() in seen:
+                continue
+            seen.add(config_path.parent.resolve())
             try:
                 config = json.loads(config_path.read_text())
             except (OSError, json.JSONDecodeError):
