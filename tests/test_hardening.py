@@ -621,3 +621,20 @@ def test_a_seed_given_twice_is_refused_not_counted_twice(command: list[str], tmp
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--seeds lists 0 more than once" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("obstruction", ["dangling link", "directory"])
+def test_an_output_file_place_taken_is_refused_before_the_work(obstruction: str, tmp_path, capsys) -> None:
+    from fts_gym.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    if obstruction == "directory":
+        (out / "comparison.md").mkdir()
+    else:
+        (out / "comparison.md").symlink_to(tmp_path / "nowhere")
+    argv = ["compare", "--pretrained", "--env", "ScalarTracking-v0", "--episodes", "2", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'comparison.md'" in err
+    assert sorted(p.name for p in out.iterdir()) == ["comparison.md"]  # nothing else was written

@@ -16,7 +16,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -177,22 +177,36 @@ def remove_stale_tmp(directory: str | os.PathLike[str]) -> list[Path]:
     return removed
 
 
-def check_writable_dir(path: str | os.PathLike[str], what: str = "output directory") -> Path:
+def check_writable_dir(
+    path: str | os.PathLike[str], what: str = "output directory", files: Sequence[str] = ()
+) -> Path:
     """Check, before any work, that ``path`` is or can become a directory this process can write in.
 
     Nothing is created: the nearest existing ancestor must be a directory in
     which a temporary file can be made (this catches read-only mounts and
-    pseudo file systems such as ``/proc`` even for root).
+    pseudo file systems such as ``/proc`` even for root). ``files`` are the names the
+    command will write there: none may be a directory or a symbolic link (a dangling
+    one included), so that nothing fails after the work is done.
 
     Raises
     ------
     ValueError
-        ``path`` (or an ancestor) is a file, or the directory cannot be written;
-        the message names ``what`` and quotes the path.
+        ``path`` (or an ancestor) is a file, the directory cannot be written, or an
+        output file's place is taken; the message names ``what`` and quotes the path.
     """
     target = Path(path)
+    if target.is_symlink() and not target.exists():
+        raise ValueError(f"{what} {str(path)!r} is a dangling symbolic link")
     if target.exists() and not target.is_dir():
         raise ValueError(f"{what} {str(path)!r} is an existing file, not a directory")
+    for name in files:
+        place = target / name
+        if place.is_symlink():
+            raise ValueError(
+                f"{what} {str(path)!r}: {name!r} is a symbolic link; remove it or choose another folder"
+            )
+        if place.is_dir():
+            raise ValueError(f"{what} {str(path)!r}: {name!r} is a directory where an output file goes")
     ancestor = target.absolute()
     while not ancestor.exists():
         ancestor = ancestor.parent

@@ -57,7 +57,7 @@ from fts_gym.training.compare_jobs import (
     train_and_evaluate_job,
     train_arguments,
 )
-from fts_gym.training.compare_outputs import table_order, write_results
+from fts_gym.training.compare_outputs import RESULT_FILES, table_order, write_results
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file, raw_hyperparams
 from fts_gym.training.rundir import models_dir_for, round_to_rollouts
 from fts_gym.training.train import QUICK_TIMESTEPS, prepare
@@ -205,7 +205,7 @@ def plan_comparison(
     episodes = episodes if episodes is not None else (QUICK_EPISODES if quick else DEFAULT_EPISODES)
     check_counts(seeds, episodes, timesteps, jobs)
     check_checkpoint_selection(checkpoint)  # before any output is checked
-    check_writable_dir(out, "results directory")
+    check_writable_dir(out, "results directory", RESULT_FILES)
     check_writable_dir(models, "models directory")
     common = dict(
         episodes=episodes,

@@ -24,6 +24,17 @@ from fts_gym.evaluation.comparison import EXPERT_FILTER, REFERENCE_KINDS
 from fts_gym.evaluation.limits import LIMITS_FILE, resolve_limits
 from fts_gym.training.compare_jobs import REFERENCE_POLICIES, PolicyRun
 
+#: The files a comparison writes into its results folder (checked before any work is done).
+RESULT_FILES = (
+    "comparison.md",
+    "comparison.csv",
+    "comparison.json",
+    "limits.csv",
+    "time_to_goal.png",
+    "time_to_limit.png",
+    "time_vs_safety.png",
+    "learning_curves.png",
+)
 #: Minimum success rate (on the comparison's episodes) of a learned baseline.
 LEARNED_SUCCESS = 0.9
 

@@ -33,7 +33,7 @@ from fts_gym.training.algorithms import parse_learner
 from fts_gym.training.checkpoint_eval import evaluation_env
 from fts_gym.training.compare import ComparePlan, check_counts, checked_envs, run_comparison
 from fts_gym.training.compare_jobs import PolicyRun, reference_policies
-from fts_gym.training.compare_outputs import LEARNED_SUCCESS
+from fts_gym.training.compare_outputs import LEARNED_SUCCESS, RESULT_FILES
 
 #: Output folder of the pretrained comparison.
 PRETRAINED_OUT = "runs/pretrained"
@@ -113,7 +113,7 @@ def plan_pretrained(
     envs = checked_envs(envs)
     episodes = EVAL_EPISODES if episodes is None else episodes
     check_counts([0], episodes, None, jobs)
-    check_writable_dir(out, "results directory")
+    check_writable_dir(out, "results directory", RESULT_FILES)
     specs = pretrained_specs(envs, episodes, eval_seed, root)
     learners = list(
         dict.fromkeys(
