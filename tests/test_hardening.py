@@ -638,3 +638,21 @@ def test_an_output_file_place_taken_is_refused_before_the_work(obstruction: str,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "'comparison.md'" in err
     assert sorted(p.name for p in out.iterdir()) == ["comparison.md"]  # nothing else was written
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--study-path", "https://example.org/studies.db", "not a URL"),
+        ("--study-path", "sqlite:///x.db", "not a URL"),
+        ("--output", "{tmp}", "is a directory"),
+        ("--study-path", "{tmp}", "is a directory"),
+    ],
+)
+def test_tune_expert_checks_its_paths_before_the_study(option, value, message, tmp_path, capsys) -> None:
+    from fts_gym.cli import main
+
+    argv = ["tune-expert", "--env", "ScalarTracking-v0", option, value.format(tmp=tmp_path), "--n-trials", "1"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err

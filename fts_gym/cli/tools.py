@@ -133,8 +133,13 @@ def run_tune_expert_command(args: argparse.Namespace) -> int:
         option = "--" + f.name.replace("_", "-")
         values[f.name] = int_option(option, text, 0) if f.type in (int, "int") else text
     tune_args = TuneExpertArgs(**values)
-    if tune_args.output:
-        with user_errors():
+    if "://" in tune_args.study_path or tune_args.study_path.startswith("sqlite:"):
+        raise UsageError(
+            f"--study-path is a file path for the SQLite study (not a URL), got {tune_args.study_path!r}"
+        )
+    with user_errors():
+        check_writable_file(tune_args.study_path, "--study-path")
+        if tune_args.output:
             check_writable_file(tune_args.output, "--output")
     if importlib.util.find_spec("optuna") is None:
         raise UsageError('Optuna is not installed, run `pip install "fts_gym[tune]"`')
