@@ -656,3 +656,19 @@ def test_tune_expert_checks_its_paths_before_the_study(option, value, message, t
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
+
+
+@pytest.mark.parametrize("mode", ["NEXT_STEP", "SAME_STEP", "DISABLED"])
+def test_the_documented_autoreset_mode_example_works(mode: str) -> None:
+    """The README's form: ``autoreset_mode`` as a keyword of ``make_vec`` for the vector entry point."""
+    import gymnasium as gym
+
+    envs = gym.make_vec(
+        "fts_gym/LinearSystem-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=getattr(gym.vector.AutoresetMode, mode),
+    )
+    assert envs.metadata["autoreset_mode"] == getattr(gym.vector.AutoresetMode, mode)
+    envs.reset(seed=0)
+    envs.close()
