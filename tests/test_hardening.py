@@ -672,3 +672,15 @@ def test_the_documented_autoreset_mode_example_works(mode: str) -> None:
     assert envs.metadata["autoreset_mode"] == getattr(gym.vector.AutoresetMode, mode)
     envs.reset(seed=0)
     envs.close()
+
+
+def test_a_folder_named_like_a_dataset_id_does_not_shadow_the_dataset(tmp_path, monkeypatch) -> None:
+    pytest.importorskip("minari")
+    from fts_gym.datasets import open_dataset
+
+    decoy = tmp_path / "fts_gym" / "LinearSystem" / "expert-v0" / "data"
+    decoy.mkdir(parents=True)  # an empty folder with the committed dataset's id as its path
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "no-minari-root"))
+    dataset = open_dataset("fts_gym/LinearSystem/expert-v0")
+    assert dataset.total_episodes > 0  # the committed dataset, not the empty folder

@@ -49,6 +49,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -103,15 +104,28 @@ def datasets_root(path: str | os.PathLike[str] | None) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+#: One part of a dataset id: Minari's grammar in ASCII (no '..', no empty part, no absolute path).
+_ID_PART = r"[-_A-Za-z0-9]+"
+
+
+def is_dataset_id(text: Any) -> bool:
+    """Whether ``text`` is a Minari dataset id, ``(namespace/)name-v<version>`` (its folder stays inside a root)."""
+    return (
+        isinstance(text, str)
+        and re.fullmatch(rf"(?:{_ID_PART}/)*{_ID_PART}-v[0-9]+", text, re.ASCII) is not None
+    )
+
+
 def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | None = None) -> Any:
     """A Minari dataset from its id (under ``root`` or ``MINARI_DATASETS_PATH``) or from its directory.
 
     Parameters
     ----------
     spec : str or path-like
-        A local Minari id such as ``"fts_gym/NIntegrator/expert-v0"``, or the dataset's own
-        directory (the one holding ``data/``, or ``data/`` itself), e.g.
-        ``train/datasets/fts_gym/NIntegrator/expert-v0``.
+        A local Minari id such as ``"fts_gym/NIntegrator/expert-v0"`` (looked up as an id first,
+        so a folder of that name in the working directory does not shadow it), or the dataset's
+        own directory (the one holding ``data/``, or ``data/`` itself), e.g.
+        ``runs/datasets/fts_gym/NIntegrator/expert-v0``.
     root : path-like, optional
         Minari's datasets root for an id (default: ``MINARI_DATASETS_PATH``, else
         ``~/.minari/datasets``, then the datasets committed with the package,
@@ -128,18 +142,20 @@ def open_dataset(spec: str | os.PathLike[str], root: str | os.PathLike[str] | No
     """
     import minari
 
-    path = Path(spec)
+    path, name = Path(spec), str(spec)
+    where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets") if root is None else str(root)
+    # An id is looked up as an id first: a folder of that name in the working directory does not
+    # shadow the dataset; a folder is opened only when no dataset has that id.
+    if is_dataset_id(name):
+        with datasets_root(root):
+            if name in minari.list_local_datasets():
+                return minari.load_dataset(name)
+        if root is None and (committed := committed_data_dir(name)) is not None:
+            return minari.MinariDataset(str(committed))
     if (path / "data").is_dir():
         return minari.MinariDataset(str(path / "data"))
     if path.name == "data" and (path / "metadata.json").is_file():  # the data directory itself
         return minari.MinariDataset(str(path))
-    with datasets_root(root):
-        if str(spec) in minari.list_local_datasets():
-            return minari.load_dataset(str(spec))
-        where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
-
-    if root is None and (committed := committed_data_dir(str(spec))) is not None:
-        return minari.MinariDataset(str(committed))
     raise ValueError(
         f"dataset {str(spec)!r} is neither a Minari dataset directory (with data/) nor a local dataset id "
         f"under {where!r} (create one with 'fts-gym collect --env ENV --episodes N')"
@@ -309,14 +325,7 @@ def collect_expert_dataset(
         raise ValueError(f"unknown env id {env_id!r}; choose one of: {', '.join(task_ids())}")
     std = _check_args(n_episodes, seed, noise, noise_seed)
     dataset_id = dataset_id if dataset_id is not None else dataset_id_for(env_id)
-    # Minari's grammar, (namespace/)name(-v<version>), in ASCII: no '..', no absolute path, no empty
-    # part, so the dataset's folder is always inside root.
-    import re
-
-    part = r"[-_A-Za-z0-9]+"
-    if not isinstance(dataset_id, str) or not re.fullmatch(
-        rf"(?:{part}/)*{part}-v[0-9]+", dataset_id, re.ASCII
-    ):
+    if not is_dataset_id(dataset_id):
         raise ValueError(
             f"dataset_id must follow Minari's grammar (namespace/)name-v<version> with letters, digits, "
             f"'-' and '_' in each '/'-separated part, such as 'fts_gym/ScalarTracking/expert-v0'; "
