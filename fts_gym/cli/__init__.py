@@ -4,8 +4,8 @@ The CLI does parsing and dispatch only; the work lives in the library. The
 subcommands are grouped by job: :mod:`fts_gym.cli.evaluate` (``envs``,
 ``rollout``, ``baseline``, ``figures``), :mod:`fts_gym.cli.robustness`
 (``robustness``), :mod:`fts_gym.cli.learn` (``train``, ``compare``), :mod:`fts_gym.cli.pretrained`
-(``export``), :mod:`fts_gym.cli.data` (``collect``, ``teachers``) and :mod:`fts_gym.cli.tools`
-(``bench``, ``tune-expert``), with the
+(``export``), :mod:`fts_gym.cli.data` (``collect``, ``teachers``), :mod:`fts_gym.cli.tools`
+(``bench``, ``tune-expert``) and :mod:`fts_gym.cli.score` (``evaluate``, ``leaderboard``), with the
 shared errors and option parsers in :mod:`fts_gym.cli._common`; the names other
 code imports from ``fts_gym.cli`` are re-exported here.
 
@@ -65,6 +65,10 @@ from fts_gym.cli.learn import runner_options as runner_options
 from fts_gym.cli.pretrained import add_export_parser as add_export_parser
 from fts_gym.cli.robustness import add_robustness_parser as add_robustness_parser
 from fts_gym.cli.robustness import run_robustness_command as run_robustness_command
+from fts_gym.cli.score import add_evaluate_parser as add_evaluate_parser
+from fts_gym.cli.score import add_leaderboard_parser as add_leaderboard_parser
+from fts_gym.cli.score import run_evaluate_command as run_evaluate_command
+from fts_gym.cli.score import run_leaderboard_command as run_leaderboard_command
 from fts_gym.cli.tools import add_bench_parser as add_bench_parser
 from fts_gym.cli.tools import add_tune_expert_parser as add_tune_expert_parser
 from fts_gym.cli.tools import run_bench_command as run_bench_command
@@ -97,6 +101,8 @@ COMMANDS: list[Callable[[Any], None]] = [
     add_teachers_parser,
     add_bench_parser,
     add_tune_expert_parser,
+    add_evaluate_parser,
+    add_leaderboard_parser,
 ]
 
 

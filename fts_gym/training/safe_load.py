@@ -260,3 +260,104 @@ def load_run_model(run_dir: str | os.PathLike[str], model_path: str | os.PathLik
         env.close()
     path = model_path if model_path is not None else os.path.join(os.fspath(run_dir), "model.zip")
     return load_model(path, algo, hp, *spaces)
+
+
+#: ``policy_kwargs`` classes an external zip may name (by the ``str`` SB3 saves beside the pickle):
+#: module prefix -> the module whose attribute of that name is taken.
+POLICY_KWARGS_MODULES = {
+    "torch.nn.modules.activation.": "torch.nn",
+    "torch.optim.": "torch.optim",
+    "stable_baselines3.common.torch_layers.": "stable_baselines3.common.torch_layers",
+}
+#: Serialized entries an evaluation never reads: SB3's ``_setup_model`` rebuilds or ignores them.
+INFERENCE_PLACEHOLDERS: dict[str, Any] = {
+    "lr_schedule": 0.0,
+    "learning_rate": 0.0,
+    "clip_range": 0.2,
+    "clip_range_vf": None,
+    "train_freq": 1,
+    "exploration_schedule": 0.0,
+    "target_kl": None,
+}
+
+
+def _class_of_text(text: str, where: str) -> Any:
+    """The class ``"<class 'torch.nn.modules.activation.Tanh'>"`` names, from :data:`POLICY_KWARGS_MODULES` only."""
+    import importlib
+
+    name = text.removeprefix("<class '").removesuffix("'>")
+    for prefix, module in POLICY_KWARGS_MODULES.items():
+        if name.startswith(prefix):
+            found = getattr(importlib.import_module(module), name.rpartition(".")[2], None)
+            if isinstance(found, type) and f"{found.__module__}.{found.__qualname__}" == name:
+                return found
+    raise ValueError(f"{where}: policy_kwargs names the class {name!r}, which is not loaded from a zip")
+
+
+def _inference_policy_kwargs(saved: dict[str, Any], where: str) -> dict[str, Any]:
+    """``policy_kwargs`` rebuilt from the plain text SB3 writes beside its pickle."""
+    out: dict[str, Any] = {}
+    for key, value in saved.items():
+        if key.startswith(":"):
+            continue
+        out[key] = (
+            _class_of_text(value, where) if isinstance(value, str) and value.startswith("<class ") else value
+        )
+    return out
+
+
+def _policy_class(saved: dict[str, Any], algo_class: Any, where: str) -> Any:
+    """The algorithm's ``policy_aliases`` class whose module (and ``__init__``) the plain text names."""
+    module = saved.get("__module__")
+    init = str(saved.get("__init__", ""))
+    candidates = {cls for cls in algo_class.policy_aliases.values() if cls.__module__ == module}
+    named = [cls for cls in candidates if init.startswith(f"<function {cls.__qualname__}.__init__")]
+    if len(named) == 1:
+        return named[0]
+    if len(candidates) == 1:
+        return candidates.pop()
+    raise ValueError(
+        f"{where}: its policy class (module {module!r}) is not one of {algo_class.__name__}'s "
+        f"policies {sorted(algo_class.policy_aliases)}; custom policy classes are not loaded"
+    )
+
+
+def inference_custom_objects(
+    model_path: str | os.PathLike[str], algo_class: Any, observation_space: Any, action_space: Any
+) -> dict[str, Any]:
+    """``custom_objects`` that replace every serialized entry of any SB3 zip, for evaluation only.
+
+    Unlike :func:`safe_custom_objects` this needs no hyperparameter file, so it loads zips
+    trained elsewhere (rl-zoo3, plain SB3 scripts): the spaces are the env's (checked against
+    the zip's plain text), the policy class is the algorithm's own alias class the plain text
+    names, ``policy_kwargs`` is rebuilt from its plain text (classes only from
+    :data:`POLICY_KWARGS_MODULES`), and entries an evaluation never reads (schedules, buffers,
+    the last observation) get placeholders (:data:`INFERENCE_PLACEHOLDERS`). The loaded model
+    predicts; it must not be trained further.
+
+    Raises
+    ------
+    ValueError
+        A space differs from the env's, or a serialized entry has no stand-in (the message names it).
+    """
+    where = f"model {str(model_path)!r}"
+    data = zip_data(model_path)
+    spaces = {"observation_space": observation_space, "action_space": action_space}
+    objects: dict[str, Any] = {}
+    for key in serialized_keys(data):
+        if key in spaces:
+            _check_space(key, data[key], spaces[key], where)
+            objects[key] = spaces[key]
+        elif key == "policy_class":
+            objects[key] = _policy_class(data[key], algo_class, where)
+        elif key == "policy_kwargs":
+            objects[key] = _inference_policy_kwargs(data[key], where)
+        elif key in RESET_ON_LOAD or key in DEFAULT_CLASSES:
+            objects[key] = None
+        elif key in INFERENCE_PLACEHOLDERS:
+            objects[key] = INFERENCE_PLACEHOLDERS[key]
+        else:
+            raise ValueError(
+                f"{where}: serialized entry {key!r} has no trusted replacement; it is not unpickled"
+            )
+    return objects
