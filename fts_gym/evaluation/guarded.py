@@ -119,7 +119,7 @@ class CheckedPolicy:
             previous_timer = signal.setitimer(signal.ITIMER_REAL, float(timeout or 0.0))
         start = time.perf_counter()
         try:
-            return self.policy.predict(
+            out = self.policy.predict(
                 observation, state=state, episode_start=episode_start, deterministic=deterministic
             )
         except _Timeout:
@@ -139,10 +139,11 @@ class CheckedPolicy:
                     signal.setitimer(
                         signal.ITIMER_REAL, max(previous_timer[0] - elapsed, 1e-6), previous_timer[1]
                     )
-            if timeout is not None and elapsed > timeout:
-                raise PolicyFault(
-                    f"{self.label} took {elapsed:.3g} s, longer than --step-timeout {timeout:g} s, at {self._where()}"
-                )
+        if timeout is not None and elapsed > timeout:  # a call the alarm could not interrupt
+            raise PolicyFault(
+                f"{self.label} took {elapsed:.3g} s, longer than --step-timeout {timeout:g} s, at {self._where()}"
+            )
+        return out
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
