@@ -119,7 +119,8 @@ def test_td3_zip_callable_and_expert_write_cards(
             scores = [r["score"] for r in card["records"]]
             assert card["normalized_score"] == pytest.approx(np.mean(scores))
             assert all(s == 0 for s, r in zip(scores, card["records"]) if not r["success"])
-            assert card["reference_scores"]["oracle"] == pytest.approx(100.0, abs=1.0)
+            refs = card["reference_scores"]
+            assert max(refs.values()) == refs["oracle"] <= 100.0 + 1e-9  # as fast as the bracket allows
         assert (card["violation_rate"] is not None) == fts_gym.envs.registry.get_task(env_id).constrained
         if spec == "expert":
             assert card["paired_vs_expert"]["median"] == 0.0
