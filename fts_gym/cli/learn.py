@@ -42,7 +42,7 @@ def _add_train(sub: Any) -> None:
     p.add_argument(
         "--algo",
         default="ppo",
-        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
+        help="algorithm: ppo, sac, ppo_lagrangian or ppo_pid_lagrangian (hyperparameters from train/hyperparams/<algo>.yml)",
     )
     p.add_argument(
         "--safety-filter",

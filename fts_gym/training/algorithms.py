@@ -82,6 +82,9 @@ ALGORITHMS: dict[str, Algorithm] = {
     "ppo": Algorithm("ppo", True, "stable_baselines3", "PPO"),
     "sac": Algorithm("sac", False, "stable_baselines3", "SAC"),
     "ppo_lagrangian": Algorithm("ppo_lagrangian", True, "fts_gym.training.lagrangian", "PPOLagrangian"),
+    "ppo_pid_lagrangian": Algorithm(
+        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian"
+    ),
 }
 #: The algorithm names, in registry order.
 ALGOS = tuple(ALGORITHMS)

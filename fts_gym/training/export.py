@@ -92,7 +92,7 @@ def actor_network(model: Any, algo: str) -> tuple[list[dict[str, Any]], dict[str
             raise ValueError(f"SAC actor feature extractor {actor.features_extractor!r} is not a flatten")
         layers, arrays = _sequential_layers([*actor.latent_pi, actor.mu])
         return layers, arrays, "tanh"
-    if algo in ("ppo", "ppo_lagrangian"):
+    if algo in ("ppo", "ppo_lagrangian", "ppo_pid_lagrangian"):
         extractor = getattr(policy, "pi_features_extractor", policy.features_extractor)
         if not isinstance(extractor, FlattenExtractor):
             raise ValueError(f"policy feature extractor {extractor!r} is not a flatten")
@@ -100,7 +100,9 @@ def actor_network(model: Any, algo: str) -> tuple[list[dict[str, Any]], dict[str
             raise ValueError("squashed Gaussian PPO policies are not supported")
         layers, arrays = _sequential_layers([*policy.mlp_extractor.policy_net, policy.action_net])
         return layers, arrays, None
-    raise ValueError(f"algo {algo!r} cannot be exported; choose ppo, sac or ppo_lagrangian")
+    raise ValueError(
+        f"algo {algo!r} cannot be exported; choose ppo, sac, ppo_lagrangian or ppo_pid_lagrangian"
+    )
 
 
 def _observation_block(path: Path, dim: int) -> dict[str, Any]:

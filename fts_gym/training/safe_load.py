@@ -17,7 +17,8 @@ hyperparameters' ``policy``, the schedules are the interpreted hyperparameters
 (constants, or ``lin_<value>``), the buffer classes SB3's defaults, the
 attributes a load or resume overwrites anyway (``_last_obs``, ``ep_info_buffer``,
 ...) ``None``, and PPO-Lagrangian's multiplier is rebuilt from its
-hyperparameters and the (plain JSON) history of its values. A serialized entry
+hyperparameters and the (plain JSON) history of its values (PPO-PID-Lagrangian's
+with its controller state). A serialized entry
 of any other name raises ``ValueError``: it is never unpickled.
 :func:`load_model` passes them to ``<Algorithm>.load``.
 """
@@ -101,6 +102,24 @@ def _multiplier(data: dict[str, Any], kwargs: dict[str, Any]) -> Any:
     return multiplier
 
 
+def _is_pid(algo_class: Any) -> bool:
+    """Whether ``algo_class`` is PPO-PID-Lagrangian (or a subclass of it)."""
+    from fts_gym.training.pid_lagrangian import PPOPIDLagrangian
+
+    return isinstance(algo_class, type) and issubclass(algo_class, PPOPIDLagrangian)
+
+
+def _pid_multiplier(data: dict[str, Any], kwargs: dict[str, Any]) -> Any:
+    """PPO-PID-Lagrangian's multiplier from its hyperparameters, in the state of the last JSON history entry."""
+    from fts_gym.training.pid_lagrangian import pid_multiplier_from_hyperparams
+
+    multiplier = pid_multiplier_from_hyperparams(kwargs)
+    history = data.get("multiplier_history")
+    if isinstance(history, list) and history:
+        multiplier.restore(history[-1])
+    return multiplier
+
+
 def _trusted_value(key: str, data: dict[str, Any], algo_class: Any, hp: Any, spaces: dict[str, Any]) -> Any:
     """The stand-in of one serialized entry, or ``KeyError`` when there is none."""
     kwargs = hp.algo_kwargs
@@ -120,7 +139,7 @@ def _trusted_value(key: str, data: dict[str, Any], algo_class: Any, hp: Any, spa
     if key == "train_freq":  # SAC's _setup_model converts an int or (k, "step") to TrainFreq
         return kwargs.get("train_freq", 1)
     if key == "multiplier":
-        return _multiplier(data, kwargs)
+        return _pid_multiplier(data, kwargs) if _is_pid(algo_class) else _multiplier(data, kwargs)
     raise KeyError(key)
 
 
