@@ -105,3 +105,36 @@ def test_ppo_pid_lagrangian_trains_and_reloads_its_controller(tmp_path: Path) ->
 def test_ppo_pid_lagrangian_refuses_the_plain_step_size() -> None:
     with pytest.raises(TypeError, match="lagrangian_lr does not apply"):
         PPOPIDLagrangian("MlpPolicy", OBSTACLE, lagrangian_lr=0.1)
+
+
+def _curve(rows: dict[int, tuple[float, float]]) -> list[dict[str, float]]:
+    return [{"num_timesteps": k, "success_rate": s, "violation_rate": v} for k, (s, v) in rows.items()]
+
+
+def test_safe_selection_takes_the_best_checkpoint_without_violations() -> None:
+    from fts_gym.training.checkpoint_eval import select_checkpoint
+
+    curve = _curve({10: (0.0, 0.0), 20: (1.0, 0.0), 30: (1.0, 0.05), 40: (0.9, 0.0), 50: (1.0, 0.5)})
+    assert select_checkpoint(curve) == 50  # by success alone: the latest of the best
+    assert select_checkpoint(curve, "safe") == 20
+    # Every checkpoint violates: the fewest violations, then the best success.
+    assert select_checkpoint(_curve({10: (1.0, 0.1), 20: (0.5, 0.05), 30: (1.0, 0.05)}), "safe") == 30
+    # A curve without violation rates (older runs) is picked by success.
+    assert select_checkpoint([{"num_timesteps": 10, "success_rate": 1.0}], "safe") == 10
+
+
+def test_the_learner_default_selection_is_cost_aware_only_for_the_pid_learner(tmp_path: Path) -> None:
+    import json
+
+    from fts_gym.training.checkpoint_eval import learner_selection
+
+    for algo, expected in (
+        ("ppo_pid_lagrangian", "safe"),
+        ("ppo_lagrangian", "validation"),
+        ("ppo", "validation"),
+    ):
+        run = tmp_path / algo
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"algo": algo, "hyperparams": {}}))
+        assert learner_selection(run) == expected
+        assert learner_selection(run, "final") == "final"

@@ -38,12 +38,18 @@ class Algorithm:
         (``train_freq`` steps per env between updates, a replay buffer).
     module, class_name : str
         Where the stable-baselines3 (or fts_gym) class lives.
+    checkpoint_selection : {"validation", "safe"}
+        The checkpoint ``fts-gym compare`` and ``fts-gym export`` evaluate by default
+        (:func:`fts_gym.training.checkpoint_eval.select_checkpoint`): the best validation
+        success, or (``"safe"``, the cost-aware learners) the best validation success among
+        the checkpoints without a violating validation episode.
     """
 
     name: str
     on_policy: bool
     module: str
     class_name: str
+    checkpoint_selection: str = "validation"
 
     @property
     def hyperparams_file(self) -> str:
@@ -83,7 +89,7 @@ ALGORITHMS: dict[str, Algorithm] = {
     "sac": Algorithm("sac", False, "stable_baselines3", "SAC"),
     "ppo_lagrangian": Algorithm("ppo_lagrangian", True, "fts_gym.training.lagrangian", "PPOLagrangian"),
     "ppo_pid_lagrangian": Algorithm(
-        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian"
+        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian", "safe"
     ),
 }
 #: The algorithm names, in registry order.

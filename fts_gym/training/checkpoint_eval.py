@@ -7,12 +7,18 @@ deterministically on a fixed set of episodes, reset seeds ``CURVE_EVAL_SEED + i`
 disjoint from the comparison's (``EVAL_SEED + i``), the tuning's and the
 training envs'. Unfiltered learners run batched on the native vector env.
 
+Each row also records the fraction of those episodes with a constraint violation
+(``violation_rate``, episodes with ``cost > 0``), which the cost-aware selection uses.
+
 These episodes are also the validation set of the comparison's model selection
 (:func:`select_checkpoint`, rl-zoo3's "best model" convention): ``fts-gym compare``
 and ``fts-gym export`` evaluate the latest checkpoint with the highest validation
 success, which is the final model whenever the final model is among the best, and
 the tables name the checkpoint and the final model's validation success beside it.
-``checkpoint="final"`` evaluates the final model whatever its validation success.
+``checkpoint="final"`` evaluates the final model whatever its validation success;
+``checkpoint="safe"`` (the default of cost-aware learners such as ``ppo_pid_lagrangian``,
+:func:`learner_selection`) picks the same way among the checkpoints without a violating
+validation episode.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ CURVE_EVAL_SEED = 900_000_000
 #: Episodes per checkpoint.
 CURVE_EPISODES = 20
 #: Which checkpoint of a run the comparison evaluates (:func:`select_checkpoint`).
-CHECKPOINT_SELECTIONS = ("validation", "final")
+CHECKPOINT_SELECTIONS = ("validation", "final", "safe")
 
 
 def checkpoint_success_curve(
@@ -78,6 +84,7 @@ def checkpoint_success_curve(
             {
                 "num_timesteps": checkpoint.num_timesteps,
                 "success_rate": float(np.mean([ep.success for ep in results])),
+                "violation_rate": float(np.mean([ep.cost > 0 for ep in results])),
                 "episodes": episodes,
                 "eval_seed": seed,
             }
@@ -99,6 +106,13 @@ def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = 
     its final model. ``None`` (evaluate the final model) when the curve is empty or
     ``selection`` is ``"final"``.
 
+    ``"safe"`` (cost-aware, the default of learners whose
+    :attr:`~fts_gym.training.algorithms.Algorithm.checkpoint_selection` says so): the same
+    pick among the checkpoints with no violating validation episode (``violation_rate`` 0);
+    when every checkpoint violates, among those with the fewest violating episodes. Rows
+    without a ``violation_rate`` count as violating; a curve with none is picked as by
+    ``"validation"``.
+
     Raises
     ------
     ValueError
@@ -107,8 +121,34 @@ def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = 
     check_checkpoint_selection(selection)
     if selection == "final" or not eval_curve:
         return None
-    best = max(eval_curve, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))
+    rows = list(eval_curve)
+    if selection == "safe" and any("violation_rate" in row for row in rows):
+        violations = [float(row.get("violation_rate", np.inf)) for row in rows]
+        rows = [row for row, v in zip(rows, violations, strict=True) if v == min(violations)]
+    best = max(rows, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))
     return int(best["num_timesteps"])
+
+
+def learner_selection(run_dir: str | os.PathLike[str], selection: str = "validation") -> str:
+    """``selection``, except that ``"validation"`` becomes the run's algorithm's own rule.
+
+    That rule is :attr:`~fts_gym.training.algorithms.Algorithm.checkpoint_selection` of the
+    ``algo`` in the run's ``config.json``: ``"validation"`` for every algorithm but the
+    cost-aware ones (``"safe"``).
+
+    Raises
+    ------
+    ValueError
+        ``selection`` is not one of :data:`CHECKPOINT_SELECTIONS`.
+    """
+    from fts_gym.training.algorithms import ALGORITHMS
+    from fts_gym.training.safe_load import run_config
+
+    check_checkpoint_selection(selection)
+    if selection != "validation":
+        return selection
+    entry = ALGORITHMS.get(str(run_config(run_dir).get("algo", "ppo")))
+    return entry.checkpoint_selection if entry is not None else selection
 
 
 def selected_checkpoint(
@@ -116,7 +156,8 @@ def selected_checkpoint(
 ) -> Any:
     """The :class:`~fts_gym.training.rundir.Checkpoint` of ``run_dir`` that :func:`select_checkpoint` picks.
 
-    Rows past the final model's steps are ignored. The final model when the pick is the final
+    Rows past the final model's steps are ignored; ``"validation"`` is the run's algorithm's
+    own rule (:func:`learner_selection`). The final model when the pick is the final
     step (the same weights as its last checkpoint), when nothing is picked, or when
     ``selection`` is ``"final"``.
 
@@ -131,7 +172,7 @@ def selected_checkpoint(
     if done is None:
         raise ValueError(f"no finished model in {str(run_dir)!r}")
     rows = [row for row in eval_curve if int(row["num_timesteps"]) <= done.num_timesteps]
-    steps = select_checkpoint(rows, selection)
+    steps = select_checkpoint(rows, learner_selection(run_dir, selection))
     if steps is None or steps == done.num_timesteps:
         return done
     for checkpoint in list_checkpoints(run_dir):
