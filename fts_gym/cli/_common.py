@@ -145,5 +145,7 @@ def _add_checkpoint_option(p: argparse.ArgumentParser, verb: str) -> None:
         choices=CHECKPOINT_SELECTIONS,
         help=f"which checkpoint of each learner run to {verb}: 'validation' (default; the latest with the highest "
         "deterministic success on the learning curve's 20 validation episodes, disjoint from the compared ones; "
-        "the final model when it is among the best) or 'final' (the final model)",
+        "the final model when it is among the best; cost-aware learners such as ppo_pid_lagrangian use 'safe'), "
+        "'final' (the final model) or 'safe' (the same pick among the checkpoints without a violating validation "
+        "episode)",
     )
