@@ -138,3 +138,13 @@ def test_the_learner_default_selection_is_cost_aware_only_for_the_pid_learner(tm
         (run / "config.json").write_text(json.dumps({"algo": algo, "hyperparams": {}}))
         assert learner_selection(run) == expected
         assert learner_selection(run, "final") == "final"
+
+
+def test_only_the_cost_aware_learner_validates_on_more_episodes() -> None:
+    from fts_gym.training.algorithms import ALGORITHMS
+    from fts_gym.training.checkpoint_eval import CURVE_EPISODES
+
+    for name, entry in ALGORITHMS.items():
+        cost_aware = name == "ppo_pid_lagrangian"
+        assert entry.checkpoint_selection == ("safe" if cost_aware else "validation")
+        assert entry.validation_episodes == (100 if cost_aware else CURVE_EPISODES)

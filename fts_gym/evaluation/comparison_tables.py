@@ -263,7 +263,10 @@ CHECKPOINT_TEXT = (
     "(`--checkpoint validation`, rl-zoo3's best model) that is the latest saved checkpoint with the highest "
     "deterministic success on 20 validation episodes (the learning curve's, reset seeds disjoint from the "
     "episodes above); it is the final model whenever the final model is among the best, and otherwise the row "
-    "gives the final model's validation success too. With `--checkpoint final` it is the final model."
+    "gives the final model's validation success too. With `--checkpoint final` it is the final model. "
+    "Cost-aware learners (ppo_pid_lagrangian) validate every checkpoint on 100 such episodes and take the "
+    "latest with the highest success among those where no validation episode violates the constraint "
+    "(`--checkpoint safe`)."
 )
 
 

@@ -43,6 +43,10 @@ class Algorithm:
         (:func:`fts_gym.training.checkpoint_eval.select_checkpoint`): the best validation
         success, or (``"safe"``, the cost-aware learners) the best validation success among
         the checkpoints without a violating validation episode.
+    validation_episodes : int
+        Validation episodes per checkpoint of its evaluation curve
+        (:func:`fts_gym.training.checkpoint_eval.checkpoint_success_curve`; 20, the curve's
+        ``CURVE_EPISODES``, except for the cost-aware learners).
     """
 
     name: str
@@ -50,6 +54,7 @@ class Algorithm:
     module: str
     class_name: str
     checkpoint_selection: str = "validation"
+    validation_episodes: int = 20
 
     @property
     def hyperparams_file(self) -> str:
@@ -89,7 +94,7 @@ ALGORITHMS: dict[str, Algorithm] = {
     "sac": Algorithm("sac", False, "stable_baselines3", "SAC"),
     "ppo_lagrangian": Algorithm("ppo_lagrangian", True, "fts_gym.training.lagrangian", "PPOLagrangian"),
     "ppo_pid_lagrangian": Algorithm(
-        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian", "safe"
+        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian", "safe", 100
     ),
 }
 #: The algorithm names, in registry order.

@@ -39,9 +39,14 @@ CHECKPOINT_SELECTIONS = ("validation", "final", "safe")
 
 
 def checkpoint_success_curve(
-    run_dir: str | os.PathLike[str], episodes: int = CURVE_EPISODES, seed: int = CURVE_EVAL_SEED
+    run_dir: str | os.PathLike[str], episodes: int | None = None, seed: int = CURVE_EVAL_SEED
 ) -> list[dict[str, Any]]:
-    """``[{"num_timesteps", "success_rate", "episodes", "eval_seed"}, ...]``, one per checkpoint, oldest first.
+    """``[{"num_timesteps", "success_rate", "violation_rate", "episodes", "eval_seed"}, ...]``, one per checkpoint, oldest first.
+
+    ``episodes`` defaults to the run's algorithm's
+    :attr:`~fts_gym.training.algorithms.Algorithm.validation_episodes` (:data:`CURVE_EPISODES`,
+    100 for the cost-aware learners, enough to tell a checkpoint that violates in a few percent
+    of the episodes from one that does not).
 
     In a finished run the curve ends with the final model: checkpoints past it (a resume to a
     larger budget that was interrupted) are left out, and the final model is evaluated as a row
@@ -59,6 +64,11 @@ def checkpoint_success_curve(
     from fts_gym.training.rundir import final_model, list_checkpoints
     from fts_gym.training.safe_load import run_config
 
+    if episodes is None:
+        from fts_gym.training.algorithms import ALGORITHMS
+
+        entry = ALGORITHMS.get(str(run_config(run_dir).get("algo", "ppo")))
+        episodes = entry.validation_episodes if entry is not None else CURVE_EPISODES
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     path = Path(run_dir)

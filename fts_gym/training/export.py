@@ -177,7 +177,7 @@ def export_run(
     if done is None:
         raise ValueError(f"no finished model in {str(path)!r} (state.json done with matching digests)")
     check_checkpoint_selection(checkpoint)  # before any evaluation
-    eval_curve = checkpoint_success_curve(path) if checkpoint == "validation" else []
+    eval_curve = checkpoint_success_curve(path) if checkpoint in ("validation", "safe") else []
     chosen = selected_checkpoint(path, eval_curve, checkpoint)
     config = run_config(path)
     algo = config.get("algo", "ppo")

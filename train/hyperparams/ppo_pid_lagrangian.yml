@@ -7,6 +7,25 @@
 #           violate and falls back to the integral term once they stop,
 #   pid_kd: the derivative gain on the rise of the EMA (pid_d_ema_alpha) of the cost over pid_d_delay updates.
 # Only ObstacleReaching has a cost (see ppo_lagrangian.yml).
+# ppo_pid_lagrangian is evaluated at its cost-aware checkpoint ("safe" selection,
+# fts_gym.training.checkpoint_eval.select_checkpoint): the latest checkpoint with the best validation
+# success among those with no violating validation episode (20 episodes, reset seeds 900000000 + i).
+#
+# Measured on ObstacleReaching, seeds 0-4, 6e5 steps, the comparison's 100 episodes (reset seeds 1000000 + i;
+# success %, median time to goal s, % episodes violating, multiplier at the evaluated model).
+# Three gain settings, the final model / the checkpoint the "safe" selection picks:
+# - kp 3, ki 0.035, kd 1, EMAs 0.9 (PPO-Lagrangian's integral plus P and D terms):
+#   final: violations 0, 32, 0, 100, 6% (multiplier 0.56, 13.6, 2.6, 30.9, 6.7); success 100% everywhere.
+#   safe: seeds 0 and 2 as final, seed 3 at 4.3e5 (100%, 4.25 s, 0%); seeds 1 and 4 have no successful
+#   checkpoint without violations (violating 3-32% at every checkpoint from 2.5e5-3e5 on), so the pick
+#   is a checkpoint that never reaches the goal (0% success).
+# - the same with the raw proportional error (pid_p_ema_alpha 0), seed 1 only: violations 29% (final),
+#   3-38% at every successful checkpoint; not continued.
+# - ki 0.2 (this entry; PPO-Lagrangian with lagrangian_lr 0.2 had removed the violations of seeds 1
+#   and 4 but did not settle): see below. Seeds 0 and 3 settle safely by 4.3e5 and then, late, switch
+#   to a route through the safe distance in every episode while the multiplier runs away (54-103):
+#   the final models violate in 100% of episodes, which is why this learner is evaluated at its safe
+#   checkpoint.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 6e5
@@ -23,7 +42,7 @@ fts_gym/ObstacleReaching-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
   cost_budget: 0.0
   pid_kp: 3.0
-  pid_ki: 0.035
+  pid_ki: 0.2
   pid_kd: 1.0
   pid_d_delay: 10
   pid_p_ema_alpha: 0.9
