@@ -22,10 +22,13 @@
 # - the same with the raw proportional error (pid_p_ema_alpha 0), seed 1 only: violations 29% (final),
 #   3-38% at every successful checkpoint; not continued.
 # - ki 0.2 (this entry; PPO-Lagrangian with lagrangian_lr 0.2 had removed the violations of seeds 1
-#   and 4 but did not settle): see below. Seeds 0 and 3 settle safely by 4.3e5 and then, late, switch
-#   to a route through the safe distance in every episode while the multiplier runs away (54-103):
-#   the final models violate in 100% of episodes, which is why this learner is evaluated at its safe
-#   checkpoint.
+#   and 4 but did not settle): final: violations 100, 0, 0, 100, 5% (multiplier 80, 17.5, 17.3, 103,
+#   23.9), time to goal 4.25, 4.7, 4.25, 4.15, 4.6 s. Seeds 0 and 3 are safe up to 4.3e5 and then
+#   switch to a route through the safe distance in every episode while the multiplier runs away.
+#   safe (100 validation episodes): success 100% on every seed, 4.2, 4.75, 4.25, 4.25, 4.975 s,
+#   violations 0% on every seed, at 4.3e5, 5.5e5, 6e5, 4.3e5, 3.7e5 steps (multiplier 4.1, 18.1,
+#   17.3, 13.8, 17.2); seed 4 is safe only at that checkpoint (its later ones violate in 5-14%),
+#   13% slower than PPO's 4.40 s. On 20 validation episodes the pick of seed 0 (4.9e5) violates in 2%.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 6e5
