@@ -29,6 +29,9 @@
 #   violations 0% on every seed, at 4.3e5, 5.5e5, 6e5, 4.3e5, 3.7e5 steps (multiplier 4.1, 18.1,
 #   17.3, 13.8, 17.2); seed 4 is safe only at that checkpoint (its later ones violate in 5-14%),
 #   13% slower than PPO's 4.40 s. On 20 validation episodes the pick of seed 0 (4.9e5) violates in 2%.
+# - ki 0.2 with lagrangian_upper 15, seed 0 only: identical to the entry up to 4.9e5, then the same
+#   switch (100% violations at 5.5e5 and 6e5 with the multiplier at the cap): the runaway multiplier
+#   follows the switch rather than causing it. Not continued.
 fts_gym/ObstacleReaching-v0:
   n_envs: 8
   n_timesteps: !!float 6e5
