@@ -114,14 +114,25 @@ def _imports(module: str) -> list[tuple[str, ast.ImportFrom | ast.Import, bool]]
     return out
 
 
-def _needs_optional(module: str) -> bool:
-    """Whether ``module`` imports an optional dependency when it is imported (at its top level)."""
+def _imports_optional_directly(module: str) -> bool:
     for node in TREES[module].body:
         if isinstance(node, ast.Import) and any(a.name.split(".")[0] in OPTIONAL for a in node.names):
             return True
         if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in OPTIONAL:
             return True
     return False
+
+
+def _needs_optional(module: str, seen: frozenset[str] = frozenset()) -> bool:
+    """Whether importing ``module`` imports an optional dependency (at its top level, or through a module it imports there)."""
+    if _imports_optional_directly(module):
+        return True
+    top_level = {
+        target
+        for target, node, inside in _imports(module)
+        if not inside and any(node is statement for statement in TREES[module].body)
+    }
+    return any(_needs_optional(t, seen | {module}) for t in top_level - seen - {module})
 
 
 def test_every_module_has_a_layer() -> None:

@@ -652,7 +652,15 @@ def test_an_output_file_place_taken_is_refused_before_the_work(obstruction: str,
 def test_tune_expert_checks_its_paths_before_the_study(option, value, message, tmp_path, capsys) -> None:
     from fts_gym.cli import main
 
-    argv = ["tune-expert", "--env", "ScalarTracking-v0", option, value.format(tmp=tmp_path), "--n-trials", "1"]
+    argv = [
+        "tune-expert",
+        "--env",
+        "ScalarTracking-v0",
+        option,
+        value.format(tmp=tmp_path),
+        "--n-trials",
+        "1",
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err

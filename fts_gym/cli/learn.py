@@ -61,7 +61,7 @@ def add_train_parser(sub: Any) -> None:
     p.add_argument(
         "--algo",
         default="ppo",
-        help="algorithm: ppo, sac or ppo_lagrangian (hyperparameters: the learner's entry of the task's file)",
+        help="algorithm: ppo, sac, ppo_lagrangian or ppo_pid_lagrangian (hyperparameters: the learner's entry of the task's file)",
     )
     p.add_argument(
         "--safety-filter",

@@ -41,12 +41,23 @@ class Algorithm:
         (``train_freq`` steps per env between updates, a replay buffer).
     module, class_name : str
         Where the stable-baselines3 (or fts_gym) class lives.
+    checkpoint_selection : {"validation", "safe"}
+        The checkpoint ``fts-gym compare`` and ``fts-gym export`` evaluate by default
+        (:func:`fts_gym.training.checkpoint_eval.select_checkpoint`): the best validation
+        success, or (``"safe"``, the cost-aware learners) the best validation success among
+        the checkpoints without a violating validation episode.
+    validation_episodes : int
+        Validation episodes per checkpoint of its evaluation curve
+        (:func:`fts_gym.training.checkpoint_eval.checkpoint_success_curve`; 20, the curve's
+        ``CURVE_EPISODES``, except for the cost-aware learners).
     """
 
     name: str
     on_policy: bool
     module: str
     class_name: str
+    checkpoint_selection: str = "validation"
+    validation_episodes: int = 20
 
     def model_class(self) -> Any:
         """The class that loads a saved model (``PPO``, ``SAC``, ``PPOLagrangian``)."""
@@ -80,6 +91,9 @@ ALGORITHMS: dict[str, Algorithm] = {
     "ppo": Algorithm("ppo", True, "stable_baselines3", "PPO"),
     "sac": Algorithm("sac", False, "stable_baselines3", "SAC"),
     "ppo_lagrangian": Algorithm("ppo_lagrangian", True, "fts_gym.training.lagrangian", "PPOLagrangian"),
+    "ppo_pid_lagrangian": Algorithm(
+        "ppo_pid_lagrangian", True, "fts_gym.training.pid_lagrangian", "PPOPIDLagrangian", "safe", 100
+    ),
 }
 #: The algorithm names, in registry order.
 ALGOS = tuple(ALGORITHMS)

@@ -7,12 +7,18 @@ deterministically on a fixed set of episodes, reset seeds ``CURVE_EVAL_SEED + i`
 disjoint from the comparison's (``EVAL_SEED + i``), the tuning's and the
 training envs'. Unfiltered learners run batched on the native vector env.
 
+Each row also records the fraction of those episodes with a constraint violation
+(``violation_rate``, episodes with ``cost > 0``), which the cost-aware selection uses.
+
 These episodes are also the validation set of the comparison's model selection
 (:func:`select_checkpoint`, rl-zoo3's "best model" convention): ``fts-gym compare``
 and ``fts-gym export`` evaluate the latest checkpoint with the highest validation
 success, which is the final model whenever the final model is among the best, and
 the tables name the checkpoint and the final model's validation success beside it.
-``checkpoint="final"`` evaluates the final model whatever its validation success.
+``checkpoint="final"`` evaluates the final model whatever its validation success;
+``checkpoint="safe"`` (the default of cost-aware learners such as ``ppo_pid_lagrangian``,
+:func:`learner_selection`) picks the same way among the checkpoints without a violating
+validation episode.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym.evaluation import evaluate, make_env
+from fts_gym.training.algorithms import ALGORITHMS
 from fts_gym.training.predictor import checkpoint_predictor
 from fts_gym.training.rundir import final_model, list_checkpoints
 from fts_gym.training.safe_load import run_config
@@ -35,7 +42,7 @@ CURVE_EVAL_SEED = 900_000_000
 #: Episodes per checkpoint.
 CURVE_EPISODES = 20
 #: Which checkpoint of a run the comparison evaluates (:func:`select_checkpoint`).
-CHECKPOINT_SELECTIONS = ("validation", "final")
+CHECKPOINT_SELECTIONS = ("validation", "final", "safe")
 
 
 def evaluation_env(env_id: str, safety_filter: bool) -> Any:
@@ -49,9 +56,14 @@ def evaluation_env(env_id: str, safety_filter: bool) -> Any:
 
 
 def checkpoint_success_curve(
-    run_dir: str | os.PathLike[str], episodes: int = CURVE_EPISODES, seed: int = CURVE_EVAL_SEED
+    run_dir: str | os.PathLike[str], episodes: int | None = None, seed: int = CURVE_EVAL_SEED
 ) -> list[dict[str, Any]]:
-    """``[{"num_timesteps", "success_rate", "episodes", "eval_seed"}, ...]``, one per checkpoint, oldest first.
+    """``[{"num_timesteps", "success_rate", "violation_rate", "episodes", "eval_seed"}, ...]``, one per checkpoint, oldest first.
+
+    ``episodes`` defaults to the run's algorithm's
+    :attr:`~fts_gym.training.algorithms.Algorithm.validation_episodes` (:data:`CURVE_EPISODES`,
+    100 for the cost-aware learners, enough to tell a checkpoint that violates in a few percent
+    of the episodes from one that does not).
 
     In a finished run the curve ends with the final model: checkpoints past it (a resume to a
     larger budget that was interrupted) are left out, and the final model is evaluated as a row
@@ -64,6 +76,9 @@ def checkpoint_success_curve(
         ``episodes`` is not an integer >= 1, or a checkpoint cannot be loaded.
     """
 
+    if episodes is None:
+        entry = ALGORITHMS.get(str(run_config(run_dir).get("algo", "ppo")))
+        episodes = entry.validation_episodes if entry is not None else CURVE_EPISODES
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     path = Path(run_dir)
@@ -89,6 +104,7 @@ def checkpoint_success_curve(
             {
                 "num_timesteps": checkpoint.num_timesteps,
                 "success_rate": float(np.mean([ep.success for ep in results])),
+                "violation_rate": float(np.mean([ep.cost > 0 for ep in results])),
                 "episodes": episodes,
                 "eval_seed": seed,
             }
@@ -110,6 +126,13 @@ def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = 
     its final model. ``None`` (evaluate the final model) when the curve is empty or
     ``selection`` is ``"final"``.
 
+    ``"safe"`` (cost-aware, the default of learners whose
+    :attr:`~fts_gym.training.algorithms.Algorithm.checkpoint_selection` says so): the same
+    pick among the checkpoints with no violating validation episode (``violation_rate`` 0);
+    when every checkpoint violates, among those with the fewest violating episodes. Rows
+    without a ``violation_rate`` count as violating; a curve with none is picked as by
+    ``"validation"``.
+
     Raises
     ------
     ValueError
@@ -118,8 +141,32 @@ def select_checkpoint(eval_curve: Sequence[Mapping[str, Any]], selection: str = 
     check_checkpoint_selection(selection)
     if selection == "final" or not eval_curve:
         return None
-    best = max(eval_curve, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))
+    rows = list(eval_curve)
+    if selection == "safe" and any("violation_rate" in row for row in rows):
+        violations = [float(row.get("violation_rate", np.inf)) for row in rows]
+        rows = [row for row, v in zip(rows, violations, strict=True) if v == min(violations)]
+    best = max(rows, key=lambda row: (float(row["success_rate"]), int(row["num_timesteps"])))
     return int(best["num_timesteps"])
+
+
+def learner_selection(run_dir: str | os.PathLike[str], selection: str = "validation") -> str:
+    """``selection``, except that ``"validation"`` becomes the run's algorithm's own rule.
+
+    That rule is :attr:`~fts_gym.training.algorithms.Algorithm.checkpoint_selection` of the
+    ``algo`` in the run's ``config.json``: ``"validation"`` for every algorithm but the
+    cost-aware ones (``"safe"``).
+
+    Raises
+    ------
+    ValueError
+        ``selection`` is not one of :data:`CHECKPOINT_SELECTIONS`.
+    """
+
+    check_checkpoint_selection(selection)
+    if selection != "validation":
+        return selection
+    entry = ALGORITHMS.get(str(run_config(run_dir).get("algo", "ppo")))
+    return entry.checkpoint_selection if entry is not None else selection
 
 
 def selected_checkpoint(
@@ -127,7 +174,8 @@ def selected_checkpoint(
 ) -> Any:
     """The :class:`~fts_gym.training.rundir.Checkpoint` of ``run_dir`` that :func:`select_checkpoint` picks.
 
-    Rows past the final model's steps are ignored. The final model when the pick is the final
+    Rows past the final model's steps are ignored; ``"validation"`` is the run's algorithm's
+    own rule (:func:`learner_selection`). The final model when the pick is the final
     step (the same weights as its last checkpoint), when nothing is picked, or when
     ``selection`` is ``"final"``.
 
@@ -141,7 +189,7 @@ def selected_checkpoint(
     if done is None:
         raise ValueError(f"no finished model in {str(run_dir)!r}")
     rows = [row for row in eval_curve if int(row["num_timesteps"]) <= done.num_timesteps]
-    steps = select_checkpoint(rows, selection)
+    steps = select_checkpoint(rows, learner_selection(run_dir, selection))
     if steps is None or steps == done.num_timesteps:
         return done
     for checkpoint in list_checkpoints(run_dir):

@@ -85,7 +85,7 @@ DEFAULT_EPISODES = EVAL_EPISODES
 #: The learners of a comparison run without ``algos``: each on the envs its hyperparameter file has an entry
 #: for (``+filter`` on the envs with an obstacle); see :func:`plan_comparison`.
 DEFAULT_ALGOS = ("ppo", "sac", "ppo_lagrangian", "ppo+filter")
-#: The learners of a ``quick`` smoke comparison, or of one given PPO hyperparameter file, without ``algos``.
+#: The learners of a ``quick`` smoke comparison without ``algos``.
 QUICK_ALGOS = ("ppo",)
 QUICK_SEEDS = (0, 1)
 QUICK_EPISODES = 10

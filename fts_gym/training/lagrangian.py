@@ -71,7 +71,7 @@ DEFAULT_LAGRANGIAN_LR = 0.035
 MULTIPLIER_OPTIMIZERS = ("sgd", "adam")
 
 
-def _nonnegative(name: str, value: Any, allow_none: bool = False) -> float | None:
+def nonnegative_setting(name: str, value: Any, allow_none: bool = False) -> float | None:
     if value is None and allow_none:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -114,10 +114,10 @@ class LagrangeMultiplier:
             )
         self.optimizer = optimizer
         self.adam_state = [0.0, 0.0, 0.0]  # first and second moment, step count
-        self.budget = _nonnegative("LagrangeMultiplier: budget", budget)
-        self.lr = _nonnegative("LagrangeMultiplier: lr", lr)
-        self.upper = _nonnegative("LagrangeMultiplier: upper", upper, allow_none=True)
-        value = _nonnegative("LagrangeMultiplier: init", init)
+        self.budget = nonnegative_setting("LagrangeMultiplier: budget", budget)
+        self.lr = nonnegative_setting("LagrangeMultiplier: lr", lr)
+        self.upper = nonnegative_setting("LagrangeMultiplier: upper", upper, allow_none=True)
+        value = nonnegative_setting("LagrangeMultiplier: init", init)
         assert value is not None
         self.value = value if self.upper is None else min(value, self.upper)
 
@@ -345,10 +345,10 @@ class PPOLagrangian(PPO):
             cost_budget, lagrangian_lr, lagrangian_init, lagrangian_upper, lagrangian_optimizer
         )
         self.cost_key = cost_key
-        self.cost_vf_learning_rate = _nonnegative(
+        self.cost_vf_learning_rate = nonnegative_setting(
             "PPOLagrangian: cost_vf_learning_rate", cost_vf_learning_rate, allow_none=True
         )
-        self.cost_gae_lambda = _nonnegative(
+        self.cost_gae_lambda = nonnegative_setting(
             "PPOLagrangian: cost_gae_lambda", cost_gae_lambda, allow_none=True
         )
         if self.cost_gae_lambda is not None and self.cost_gae_lambda > 1.0:
