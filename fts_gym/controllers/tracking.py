@@ -35,6 +35,7 @@ Singular points (deliberate rules)
 * :math:`\|F_p\| \le` ``singular_threshold``: the field has no direction. The
   rule is :math:`\varphi_p := \theta` and :math:`\dot\varphi_p := 0`, so
   :math:`u = \|F_p\| \approx 0` and :math:`\omega = 0` (stop; do not turn).
+
 Everywhere else the formulas are evaluated exactly (directions from a scaled
 norm), so the output is finite for every finite observation of moderate size.
 

@@ -11,11 +11,11 @@ itself. ``upper`` is achieved by the returned actions when replayed in the env, 
 =========================  ====================================================  ================================
 env                        method                                                bracket (40 / 12 default starts)
 =========================  ====================================================  ================================
-LinearSystem, NIntegrator  LP bisection on the step count (:mod:`.linear`)      exact (``lower == upper``), 40/40
+LinearSystem, NIntegrator  LP bisection on the step count (:mod:`.linear`)       exact (``lower == upper``), 40/40
 ObstacleReaching (n = 2)   hull chain in the input-time norm / sequential LPs    39/40 exact, largest gap 1.3 %
                            (:mod:`.obstacle`)
 UnicycleTracking           heading and speed bound / direct shooting             seeds 0..99: 34/100 exact, gap 0
-                           (:mod:`.unicycle`)                                   to 8 steps, median 17 % (24/100
+                           (:mod:`.unicycle`)                                    to 8 steps, median 17 % (24/100
                                                                                  and 21 % with the target
                                                                                  direction alone)
 =========================  ====================================================  ================================

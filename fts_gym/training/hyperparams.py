@@ -18,6 +18,7 @@ interpreted as rl-zoo3's ``ExperimentManager`` does (an entry is what rl-zoo3's
 Strings are parsed by :func:`parse_expression`, a whitelist (literals,
 ``dict(...)``, ``nn.<Activation>``), never evaluated: a hyperparameter file or a
 run's ``config.json`` cannot run code.
+
 * ``learning_rate`` / ``clip_range``: a number or ``"lin_<value>"`` (linear decay to 0).
 * ``env_wrapper``: rl-zoo3's list of ``{import path: keyword arguments}`` (or a bare
   path), applied to each training env; only the wrappers in :data:`ENV_WRAPPERS` are
