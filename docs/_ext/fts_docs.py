@@ -34,15 +34,27 @@ COMPARISON = ROOT / "train" / "results" / "comparison.json"
 LAYERS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("cli", "The fts-gym command: parsing and dispatch", ("fts_gym.cli",)),
     ("experiments", "Robustness sweeps", ("fts_gym.experiments",)),
-    ("training", "Training: stable-baselines3 glue, safe learners, behaviour cloning, job runners", ("fts_gym.training",)),
+    (
+        "training",
+        "Training: stable-baselines3 glue, safe learners, behaviour cloning, job runners",
+        ("fts_gym.training",),
+    ),
     ("datasets", "Expert datasets (Minari)", ("fts_gym.datasets",)),
     ("benchmark", "Baseline reports, tables, figures, the expert tuner, the bench", ("fts_gym.benchmark",)),
     ("evaluation", "Metrics, rollouts, statistics, limits", ("fts_gym.evaluation",)),
     ("tasks", "Task records, make_expert, tuned gains", ("fts_gym.tasks",)),
     ("optimal", "Minimum-time brackets (the physical limit)", ("fts_gym.optimal",)),
     ("analysis", "Scalar finite-time conditions", ("fts_gym.analysis",)),
-    ("controllers", "The paper's laws, baselines and learned policies", ("fts_gym.controllers", "fts_gym.policies")),
-    ("envs", "Gymnasium envs, wrappers, the registry, the SB3 adapter", ("fts_gym.envs", "fts_gym.wrappers", "fts_gym.sb3")),
+    (
+        "controllers",
+        "The paper's laws, baselines and learned policies",
+        ("fts_gym.controllers", "fts_gym.policies"),
+    ),
+    (
+        "envs",
+        "Gymnasium envs, wrappers, the registry, the SB3 adapter",
+        ("fts_gym.envs", "fts_gym.wrappers", "fts_gym.sb3"),
+    ),
     ("systems", "Dynamics and exact zero-order-hold steps", ("fts_gym.systems",)),
     ("core", "Validation, bounded file input, atomic output, package data", ("fts_gym.core",)),
 )
@@ -289,7 +301,10 @@ def task_figures(short: str, page_dir: Path) -> list[str]:
     name = short.rsplit("-v", 1)[0]
     figures = [(BASELINES / "figures" / f, caption) for f, caption in PAPER_FIGURES.get(name, ())]
     figures.append(
-        (BASELINES / "figures" / f"settling_vs_bound_{short}.png", "Exact settling time against the theorem's bound")
+        (
+            BASELINES / "figures" / f"settling_vs_bound_{short}.png",
+            "Exact settling time against the theorem's bound",
+        )
     )
     figures.append((BASELINES / "robustness" / f"{short}.png", "Robustness sweep (`fts-gym robustness`)"))
     lines = []
@@ -320,9 +335,15 @@ def record_facts(record: Any) -> str:
         ["episode length", f"{record.max_episode_steps} steps"],
         ["expert laws", laws],
         ["paper expert's gains", gains],
-        ["minimum-time bracket", "yes" + (" (exact)" if record.exact_bracket else "") if record.minimum_time else "no"],
+        [
+            "minimum-time bracket",
+            "yes" + (" (exact)" if record.exact_bracket else "") if record.minimum_time else "no",
+        ],
         ["safety constraint", "yes (`cost` > 0 inside the safe distance)" if record.constrained else "no"],
-        ["hyperparameter file", f"`fts_gym/data/hyperparams/{record.hyperparams.name}`" if record.hyperparams else "-"],
+        [
+            "hyperparameter file",
+            f"`fts_gym/data/hyperparams/{record.hyperparams.name}`" if record.hyperparams else "-",
+        ],
         ["robustness sweep", sweep or "-"],
     ]
     return table(("", ""), rows)
@@ -338,7 +359,7 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
     lines = [
         f"# {short}",
         "",
-        f"{myst_roles(summary)} `gym.make(\"{record.id}\")`; {record.description}.",
+        f'{myst_roles(summary)} `gym.make("{record.id}")`; {record.description}.',
         "",
     ]
     if gif.is_file():
@@ -346,7 +367,7 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
             f"```{{figure}} {relative(gif, page_dir)}",
             f":alt: The paper's expert on {short}",
             "",
-            "The paper's expert, rendered by the env (`render_mode=\"rgb_array\"`, "
+            'The paper\'s expert, rendered by the env (`render_mode="rgb_array"`, '
             "`python docs/generate_gifs.py`).",
             "```",
             "",
@@ -359,7 +380,9 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
         f"The expert is {{class}}`~{expert.__module__}.{expert.__qualname__}`, built by "
         f"`fts_gym.make_expert(env)`:",
         "",
-        eval_rst(f".. autoclass:: {expert.__module__}.{expert.__qualname__}\n   :no-index:\n   :members: predict"),
+        eval_rst(
+            f".. autoclass:: {expert.__module__}.{expert.__qualname__}\n   :no-index:\n   :members: predict"
+        ),
         "",
         "## Results",
         "",
@@ -370,7 +393,10 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
         "",
     ]
     if data is not None:
-        lines += ["Against the learned policies (`fts-gym compare --jobs 2`, `train/results/comparison.json`):", ""]
+        lines += [
+            "Against the learned policies (`fts-gym compare --jobs 2`, `train/results/comparison.json`):",
+            "",
+        ]
         lines += [comparison_table(record.id, data), ""]
     robustness = BASELINES / "robustness" / f"{short}.md"
     if robustness.is_file():
@@ -398,7 +424,12 @@ def robustness_page_include() -> str:
         md = BASELINES / "robustness" / f"{short}.md"
         if not md.is_file():
             continue
-        lines += [f"# {short}", "", f"![{short}](/{relative(BASELINES / 'robustness' / f'{short}.png', DOCS)})", ""]
+        lines += [
+            f"# {short}",
+            "",
+            f"![{short}](/{relative(BASELINES / 'robustness' / f'{short}.png', DOCS)})",
+            "",
+        ]
         text = md.read_text(encoding="utf-8")
         text = re.sub(r"^### .*\n", "", text, count=1)  # the task is this section's title
         text = re.sub(r"^#### ", "## ", text, flags=re.M)
@@ -454,7 +485,12 @@ def datasets_include() -> str:
 
 
 TEACHERS = ROOT / "train" / "results" / "teachers" / "teachers.json"
-TEACHER_LABELS = {"bc": "behaviour cloning", "dagger": "DAgger", "ppo": "PPO from scratch", "ppo+bc": "PPO from BC"}
+TEACHER_LABELS = {
+    "bc": "behaviour cloning",
+    "dagger": "DAgger",
+    "ppo": "PPO from scratch",
+    "ppo+bc": "PPO from BC",
+}
 
 
 def teachers_include() -> str:
@@ -462,7 +498,14 @@ def teachers_include() -> str:
     if not TEACHERS.is_file():
         return "No committed teachers study.\n"
     data = read_json(TEACHERS)
-    header = ("task", "learner", "success, IQM over seeds", "time to goal (s), IQM", "seeds at 90%", "env steps to 90%, median")
+    header = (
+        "task",
+        "learner",
+        "success, IQM over seeds",
+        "time to goal (s), IQM",
+        "seeds at 90%",
+        "env steps to 90%, median",
+    )
     rows = []
     for env_id, entry in data["summary"].items():
         for method, m in entry["methods"].items():
@@ -483,7 +526,14 @@ def settling_include() -> str:
     """Exact settling time against the theorem's bound in the committed baselines (``fts-gym baseline``)."""
     from fts_gym.envs.registry import tasks
 
-    header = ("task", "episodes", "exact settling time (s), median", "exact / bound, median", "exact / bound, largest", "episodes above the bound")
+    header = (
+        "task",
+        "episodes",
+        "exact settling time (s), median",
+        "exact / bound, median",
+        "exact / bound, largest",
+        "episodes above the bound",
+    )
     rows = []
     for record in tasks():
         s = baseline_summaries(record.short_name).get("expert")
