@@ -117,7 +117,10 @@ def page_problems(page: Any, url: str, base: str, root: Path) -> list[str]:
             problems.append(f"{url}: broken link {href}")
     text = page.inner_text("body")
     problems += [f"{url}: page contains {marker!r}" for marker in ERROR_MARKERS if marker in text]
-    problems += [f"{url}: error element {n}" for n in page.eval_on_selector_all(ERROR_CLASSES, "es => es.map(e => e.className)")]
+    problems += [
+        f"{url}: error element {n}"
+        for n in page.eval_on_selector_all(ERROR_CLASSES, "es => es.map(e => e.className)")
+    ]
     return problems
 
 
