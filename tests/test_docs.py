@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import http.server
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -36,6 +37,7 @@ pytest.importorskip("sphinx")
 pytest.importorskip("furo")
 pytest.importorskip("myst_parser")
 pytest.importorskip("sphinxarg")
+pytest.importorskip("sphinx-mathjax-offline")
 playwright_sync = pytest.importorskip("playwright.sync_api")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,6 +54,8 @@ CHROMIUM_ARGS = [
 #: Text and classes docutils and Sphinx put on a page for a markup error or warning.
 ERROR_MARKERS = ("System Message:", "Unknown directive type", "Unknown interpreted text role")
 ERROR_CLASSES = ".system-message, .problematic"
+#: Wording about how the project came about, which no page may hold.
+HISTORY_WORDING = re.compile(r"\bsession \d|\bthis session\b|\bissue \d|\bturn \d", re.IGNORECASE)
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 
@@ -105,6 +109,13 @@ BROKEN_IMAGES_JS = """async () => {
 }"""
 
 
+#: Waits for MathJax and returns how many formulas the page has and how many MathJax typeset.
+MATH_JS = """async () => {
+    if (window.MathJax && MathJax.startup && MathJax.startup.promise) { await MathJax.startup.promise; }
+    return [document.querySelectorAll('span.math, div.math').length, document.querySelectorAll('mjx-container').length];
+}"""
+
+
 def page_problems(page: Any, url: str, base: str, root: Path) -> list[str]:
     """Everything wrong with the page at ``url`` as a reader sees it (empty: nothing)."""
     response = page.goto(url, wait_until="load")
@@ -115,6 +126,9 @@ def page_problems(page: Any, url: str, base: str, root: Path) -> list[str]:
         target = local_target(href, url, base, root)
         if target is not None and not target.is_file():
             problems.append(f"{url}: broken link {href}")
+    formulas, typeset = page.evaluate(MATH_JS)
+    if formulas and not typeset:
+        problems.append(f"{url}: {formulas} formulas, none typeset by MathJax")
     text = page.inner_text("body")
     problems += [f"{url}: page contains {marker!r}" for marker in ERROR_MARKERS if marker in text]
     problems += [
@@ -122,6 +136,29 @@ def page_problems(page: Any, url: str, base: str, root: Path) -> list[str]:
         for n in page.eval_on_selector_all(ERROR_CLASSES, "es => es.map(e => e.className)")
     ]
     return problems
+
+
+class _Text(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.parts: list[str] = []
+
+    def handle_data(self, data: str) -> None:
+        self.parts.append(data)
+
+
+def history_wording(root: Path) -> list[str]:
+    """Every phrase of the built pages' text that tells how the project came about."""
+    found = []
+    for html in sorted(root.rglob("*.html")):
+        parser = _Text()
+        parser.feed(html.read_text(encoding="utf-8"))
+        text = " ".join("".join(parser.parts).split())
+        found += [
+            f"{html.relative_to(root)}: ...{text[max(0, m.start() - 40) : m.end() + 20]}..."
+            for m in HISTORY_WORDING.finditer(text)
+        ]
+    return found
 
 
 class _Links(HTMLParser):
@@ -165,6 +202,8 @@ def test_checks_catch_a_broken_page(tmp_path: Path) -> None:
     assert not any("example.org" in p or "ok.html" in p.split(": ", 1)[1] for p in problems)
     assert any("System Message:" in p for p in problems) and any("error element" in p for p in problems)
     assert broken_links_in_files(tmp_path) == ["bad.html: missing.html#x"]
+    (tmp_path / "ok.html").write_text("<p>As issue 12 asked, in this session.</p>", encoding="utf-8")
+    assert len(history_wording(tmp_path)) == 2
 
 
 @pytest.fixture(scope="module")
@@ -216,3 +255,7 @@ def test_site_pages_render_in_chromium(site: Path) -> None:
 
 def test_site_has_no_broken_local_links(site: Path) -> None:
     assert broken_links_in_files(site) == []
+
+
+def test_site_tells_no_history(site: Path) -> None:
+    assert history_wording(site) == []

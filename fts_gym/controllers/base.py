@@ -14,7 +14,7 @@ large components underflow or overflow), and returns ``0`` at ``x = 0``, which i
 the continuous extension since ``||x||^alpha -> 0``. Their *derivatives* have
 infinite slope at 0; each controller documents how it treats them.
 
-Range (issue 11.9): for every finite observation :meth:`Expert.predict` returns a
+Range: for every finite observation :meth:`Expert.predict` returns a
 finite action in ``[-1, 1]`` and :meth:`Expert.physical_action` never returns NaN;
 a physical input is ``+-inf`` only where its exact value exceeds the float64 range
 (e.g. a canonical-form input from states near 1e308, a barrier input at the

@@ -45,7 +45,7 @@ derivative of the fractional power is taken to be the one of the settled motion
 derivatives are used; they are finite, and the env's ``action_scale`` saturates
 them. The Taylor coefficients are polynomials of degree up to ``n`` in the state,
 so for large states their float64 products overflow (``inf - inf = nan`` from
-entries near 1e108 for ``n = 4`` before issue 11.9); such rows are evaluated again
+entries near 1e108 for ``n = 4``); such rows are evaluated again
 in wide-range arithmetic (:class:`~fts_gym.controllers._wide.Wide`, the same
 recurrence), which matches sympy at 1e200 to 1e-9 relative
 (``tests/test_controllers_range.py``). Measured: random states with entries up

@@ -1,4 +1,4 @@
-r"""The exponential baselines: the paper's laws with the finite-time exponent replaced by ``alpha = 1`` (issue 13.3).
+r"""The exponential baselines: the paper's laws with the finite-time exponent replaced by ``alpha = 1``.
 
 What the fractional powers buy is measured against the same law without them, under
 the same input bounds (``Box(-1, 1)`` times ``action_scale``, clipped by :meth:`Expert.predict`):

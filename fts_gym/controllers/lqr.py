@@ -1,4 +1,4 @@
-r"""LQR: the exponentially stabilizing baseline beside the finite-time experts (issue 13, item 3).
+r"""LQR: the exponentially stabilizing baseline beside the finite-time experts.
 
 For the linear envs (LinearSystem, eq. ``sys 2``; NIntegrator, eq. ``lin-sys``) the
 state feedback

@@ -1,4 +1,4 @@
-r"""Exact continuous-time settling times of the paper's closed loops (issue 12.1).
+r"""Exact continuous-time settling times of the paper's closed loops.
 
 The *settling time* here is the time at which the continuous-time closed loop under
 the **unclipped** law reaches zero error exactly (and stays), from a given initial

@@ -288,7 +288,7 @@ def resolve_limits(
     out : path-like
         Results folder; ``out/limits.csv`` is read if present and rewritten.
     fresh : iterable of EpisodeLimit
-        Brackets computed in this session (the oracle jobs'); used for an env when they
+        Brackets computed in this run (the oracle jobs'); used for an env when they
         match its starts exactly.
     log : callable, optional
         Receives one line per env saying where its brackets came from.

@@ -1,4 +1,4 @@
-r"""Exact continuous-time settling times of the experts, beside ``time_to_goal`` (issue 12.1).
+r"""Exact continuous-time settling times of the experts, beside ``time_to_goal``.
 
 Two different times are reported for an expert episode:
 

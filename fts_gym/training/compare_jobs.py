@@ -41,7 +41,7 @@ class PolicyRun:
     curve: list[dict[str, float]] = field(default_factory=list)
     train_wall_time: float | None = None
     run_dir: str | None = None
-    #: Steps of the checkpoint this session resumed from (``None``: trained from scratch or reused).
+    #: Steps of the checkpoint this run resumed from (``None``: trained from scratch or reused).
     resumed_from: int | None = None
     #: The finished run was found on disk and only evaluated.
     reused: bool = False

@@ -160,7 +160,7 @@ def bench_limits(env_ids: Sequence[str], n_states: int = 40) -> list[Comparison]
     """Initial states per CPU second of :func:`fts_gym.optimal.minimum_time` (LP cases), warm-started against cold.
 
     :func:`fts_gym.optimal.bench_brackets` on the default resets of seeds ``0 .. n_states - 1``:
-    CPU time of this process, so the rates are per core (target: issue 13's 20 states/s).
+    CPU time of this process, so the rates are per core (target: 20 states/s).
     """
 
     envs = [e for e in env_ids if get_task(e).exact_bracket]
