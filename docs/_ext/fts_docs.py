@@ -17,12 +17,22 @@ import importlib
 import inspect
 import json
 import math
+import os
 import pkgutil
 import re
 import shutil
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import gymnasium as gym
+
+import fts_gym
+import fts_gym.tasks
+from fts_gym.controllers import exact_settling_time
+from fts_gym.controllers.barrier import paper_settling_time_bound
+from fts_gym.core.data import data_path
+from fts_gym.envs.registry import tasks
 
 DOCS = Path(__file__).resolve().parents[1]
 ROOT = DOCS.parent
@@ -145,8 +155,6 @@ def read_json(path: Path) -> dict[str, Any]:
 
 def relative(path: Path, start: Path) -> str:
     """``path`` relative to the folder ``start`` (POSIX), for links and images in generated pages."""
-    import os
-
     return Path(os.path.relpath(path, start)).as_posix()
 
 
@@ -409,15 +417,14 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
 
 
 def _task_modules() -> list[Any]:
-    import fts_gym.tasks as tasks
-
-    return [importlib.import_module(f"fts_gym.tasks.{m.name}") for m in pkgutil.iter_modules(tasks.__path__)]
+    return [
+        importlib.import_module(f"fts_gym.tasks.{m.name}")
+        for m in pkgutil.iter_modules(fts_gym.tasks.__path__)
+    ]
 
 
 def robustness_page_include() -> str:
     """Every committed robustness table, one section per task."""
-    from fts_gym.envs.registry import tasks
-
     lines = []
     for record in tasks():
         short = record.short_name
@@ -438,8 +445,6 @@ def robustness_page_include() -> str:
 
 
 def results_include(data: Mapping[str, Any] | None) -> str:
-    from fts_gym.envs.registry import tasks
-
     lines = ["# The experts (`fts-gym baseline`)", ""]
     for record in tasks():
         lines += [f"## {record.short_name}", "", baseline_table(record.short_name), ""]
@@ -464,8 +469,6 @@ def training_include(data: Mapping[str, Any] | None) -> str:
 
 def datasets_include() -> str:
     """The committed expert datasets, from their Minari metadata."""
-    from fts_gym.core.data import data_path
-
     root = Path(data_path("datasets"))
     rows = []
     for meta in sorted(root.glob("fts_gym/*/*/data/metadata.json")):
@@ -524,8 +527,6 @@ def teachers_include() -> str:
 
 def settling_include() -> str:
     """Exact settling time against the theorem's bound in the committed baselines (``fts-gym baseline``)."""
-    from fts_gym.envs.registry import tasks
-
     header = (
         "task",
         "episodes",
@@ -556,12 +557,6 @@ def settling_include() -> str:
 
 def barrier_bound_include() -> str:
     """The barrier theorem's bound against the exact settling time from the origin (computed at build time)."""
-    import gymnasium as gym
-
-    import fts_gym
-    from fts_gym.controllers import exact_settling_time
-    from fts_gym.controllers.barrier import paper_settling_time_bound
-
     env = gym.make("fts_gym/ObstacleReaching-v0")
     try:
         expert = fts_gym.make_expert(env)
@@ -602,8 +597,6 @@ def _modules(package: str) -> list[str]:
 
 def generate() -> None:
     """Write every generated page under ``docs/generated/`` (replacing the previous ones)."""
-    import fts_gym  # noqa: F401  registers the tasks
-    from fts_gym.envs.registry import tasks
 
     if GENERATED.exists():
         shutil.rmtree(GENERATED)
