@@ -27,8 +27,6 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 exclude_patterns = ["_build", "README.md", "Thumbs.db", ".DS_Store"]
-if (DOCS / "score.md").is_file():  # the real page replaces the placeholder score.rst
-    exclude_patterns.append("score.rst")
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
 
