@@ -132,7 +132,7 @@ def test_argument_validation() -> None:
         settling_time_function(h, math.inf)
 
 
-# ---------------------------------------------------------------- issue 12: the four counterexamples
+# ------------------------------------------------------------------------- the four counterexamples
 def log_field(power: float, x0: float = 1.0):
     """h(y) = -y ln^power(x0/|y|): finite-time for power > 1 although slower than every |y|^alpha."""
 

@@ -1,4 +1,4 @@
-"""Issue 11 item 7: user errors of every subcommand fail up front with one line and exit 2, before any
+"""User errors of every subcommand fail up front with one line and exit 2, before any
 episode or training step; errors from inside the work are not disguised as user errors."""
 
 from __future__ import annotations

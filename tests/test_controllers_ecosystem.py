@@ -1,4 +1,4 @@
-"""Issue 11.12: make_expert on Gymnasium's AsyncVectorEnv, observation-changing wrappers refused, and the
+"""make_expert on Gymnasium's AsyncVectorEnv, observation-changing wrappers refused, and the
 (obs, state, episode_start) -> (actions, state) callable convention of imitation-learning libraries."""
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def test_make_expert_accepts_async_vector_env(env_id: str) -> None:
     ],
 )
 def test_observation_changing_wrappers_are_refused(wrap) -> None:
-    """NormalizeObservation gave a silently wrong policy (issue 11.12: final error 128, success 0)."""
+    """NormalizeObservation gave a silently wrong policy (final error 128, success 0)."""
     env = wrap(gym.make("fts_gym/NIntegrator-v0"))
     with pytest.raises(ValueError, match="make_expert: .*(changes the observations|observation space)"):
         make_expert(env)

@@ -1,4 +1,4 @@
-"""Issue 12.4: the paper's claims about its controllers, checked on the continuous closed loops.
+"""The paper's claims about its controllers, checked on the continuous closed loops.
 
 * Theorem LT FTS says "the controller u remains bounded": false when e_1 crosses 0 with e_2 != 0.
 * Its gain rule k_i > V(x(0))^(1-alpha) / 2^beta can hold while V rises (the proof needs V' <= 0).
@@ -31,7 +31,7 @@ def test_input_is_unbounded_where_e1_crosses_zero() -> None:
     """n = 2, alpha = 0.75: |u| ~ k_1 alpha |e_2(t_c)|^(3/4) |t - t_c|^(-1/4) as e_1 crosses 0 at t_c.
 
     Measured from x - x^d = (1, -3), k = 1: |u| = 4.28, 10.5, 30.6, 94.0 at t_c - 1e-2, -1e-4, -1e-6, -1e-8
-    (issue 12 quotes 1.6, 3.9, 11.2, 34.5 from a start it does not give; the growth factor per
+    (1.6, 3.9, 11.2, 34.5 come from another, unstated start; the growth factor per
     factor 100 in |t - t_c| tends to 100^(1/4) = 3.16 in both).
     """
     ex = CanonicalFormExpert([0.0, 0.0], [0.0, 0.0], k=1.0, alpha=0.75)
@@ -55,7 +55,7 @@ def test_input_is_unbounded_where_e1_crosses_zero() -> None:
 def test_paper_gain_rule_holds_while_V_rises() -> None:
     """n = 2, alpha = 0.6, e(0) = (0.1, 0.1), k = 0.1: the paper's rule holds, V rises from 0.0100 to 0.0210.
 
-    (Issue 12 says 0.0196; two independent continuous-time integrations here give 0.020990 at t = 2.97 s.)
+    (Two independent continuous-time integrations give 0.020990 at t = 2.97 s, not 0.0196.)
     The corrected rule (exponent 1 - beta) is not met, as it should not be.
     """
     ex = CanonicalFormExpert([0.0, 0.0], [0.0, 0.0], k=0.1, alpha=0.6)

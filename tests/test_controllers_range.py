@@ -1,4 +1,4 @@
-"""Issue 11.9: every expert gives a finite action and a NaN-free physical input for every finite observation.
+"""Every expert gives a finite action and a NaN-free physical input for every finite observation.
 
 Hypothesis draws entries over the whole float64 range (zeros, subnormals, up to 1.8e308);
 the scaled / wide-range paths that make this hold are checked against the float64 ones

@@ -1,5 +1,5 @@
 """Exact continuous-time settling times (fts_gym/controllers/settling.py) against closed forms, direct
-integration of each expert's own law, and the settling-time bounds (issue 12.1, 12.4b)."""
+integration of each expert's own law, and the settling-time bounds."""
 
 from __future__ import annotations
 
@@ -41,9 +41,9 @@ def _default_ratios(env_id: str, starts: int, **context_fn) -> np.ndarray:
 
 
 def test_nintegrator_default_exact_settling_time_below_bound_over_32_starts() -> None:
-    """Issue 12: the default n = 4, alpha = 0.95 chain, exact settling time / corrected bound < 1.
+    """The default n = 4, alpha = 0.95 chain, exact settling time / corrected bound < 1.
 
-    Measured over seeds 0..31: 0.8461 to 0.8552 (64 starts: the same range, as the issue says).
+    Measured over seeds 0..31: 0.8461 to 0.8552 (64 starts: the same range).
     """
     ratios = _default_ratios("fts_gym/NIntegrator-v0", 32)
     assert np.all(ratios < 1.0)
@@ -134,7 +134,7 @@ def test_lti_closed_form_and_direct_integration() -> None:
 
 
 def test_barrier_exact_time_matches_direct_integration() -> None:
-    """From the origin the unclipped obstacle loop settles at 5.5267 s (issue 12: 5.52 s unclipped)."""
+    """From the origin the unclipped obstacle loop settles at 5.5267 s (5.52 s to two decimals)."""
     env = gym.make("fts_gym/ObstacleReaching-v0")
     ex = make_expert(env)
     obs, _ = env.reset(seed=0, options={"initial_state": [0.0, 0.0]})
@@ -188,7 +188,7 @@ def test_tracking_exact_time_matches_direct_integration_of_the_unicycle() -> Non
 
 
 def test_barrier_paper_bound_is_vacuous() -> None:
-    """Issue 12: the proof's bound from the origin is ~1.6e8 s against the exact 5.527 s."""
+    """The proof's bound from the origin is ~1.6e8 s against the exact 5.527 s."""
     from fts_gym.controllers.barrier import paper_settling_time_bound
 
     env = gym.make("fts_gym/ObstacleReaching-v0")

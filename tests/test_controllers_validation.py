@@ -58,7 +58,7 @@ def test_positive_real_and_real_array() -> None:
     ],
 )
 def test_make_expert_refuses_bools_and_strings(env_id: str, gains: dict, name: str) -> None:
-    """Issue 11.11 / 10.4: ``make_expert(..., k="2")`` and ``k1=True`` were accepted."""
+    """``make_expert(..., k="2")`` and ``k1=True`` are refused (they were once accepted)."""
     with pytest.raises(ValueError, match=rf"\b{name} must be"):
         make_expert(env_id, **gains)
 

@@ -1,4 +1,4 @@
-"""The environment contract of issue 2, checked on every registered id.
+"""The environment contract, checked on every registered id.
 
 Covers: Gymnasium's and SB3's env checkers, bitwise-reproducible seeded rollouts,
 non-finite actions, the types and meaning of every info key, the reward formula,

@@ -1,4 +1,4 @@
-"""Reproducers of issue 11 (envs and systems): each failed (or hung) before its fix.
+"""Reproducers of hardening faults (envs and systems): each failed (or hung) before its fix.
 
 Hangs are run in a subprocess with a deadline, so a regression fails the test
 instead of stalling the suite.

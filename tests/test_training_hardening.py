@@ -1,4 +1,4 @@
-"""Reproducers of issue 11 for training: no code run from data files, no stuck run directory,
+"""Reproducers of hardening faults for training: no code run from data files, no stuck run directory,
 finished runs as one verified unit, and the small ones (file modes, fsync, stale temporaries, SB3's
 temporary folder, module names)."""
 
@@ -37,7 +37,7 @@ TINY = {"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1}
 
 
 def _shell_payload(marker: Path) -> str:
-    """The issue's exploit: reach ``os.system`` through ``nn``."""
+    """The exploit: reach ``os.system`` through ``nn``."""
     return f"dict(_x=nn.init.torch.os.system('touch {marker}'))"
 
 
@@ -362,7 +362,7 @@ def test_training_leaves_no_sb3_folder_in_the_temp_dir(
     assert not [p.name for p in temp.iterdir() if p.name.startswith("SB3-")]
 
 
-# ---------------------------------------------------------------------- issue 10 item 2: the steps on their own
+# ---------------------------------------------------------------------- the steps on their own
 def test_prepare_and_plan_comparison_check_everything_and_write_nothing(tmp_path: Path) -> None:
     from fts_gym.training.compare import plan_comparison
     from fts_gym.training.train import prepare

@@ -8,7 +8,7 @@ state feedback
 with :math:`K` the LQR gain and :math:`u_{eq}` the constant input that holds the goal
 (:math:`A x^d + B u_{eq} = 0`), drives the error to zero exponentially, never in finite
 time: the comparison with the paper's fractional-power laws (Theorems ``FTS Lin Sys``
-and ``LT FTS``) under the same input bounds is what the issue asks for.
+and ``LT FTS``) under the same input bounds is what it is for.
 
 Two gains:
 

@@ -8,7 +8,7 @@ generators of a vector env's sub-envs; :class:`RandomBatch` is the view an
 initial-state sampler draws from (a single env passes its ``np_random``).
 
 An earlier version re-implemented PCG64's step on ``uint64`` arrays for large
-batches. Issue 10 asked it to buy at least 15% of a target ratio; at N = 4096
+batches. It had to buy at least 15% of a target ratio to stay; at N = 4096
 ``fts-gym bench`` measured episodes' env-steps per second 0.92-1.13 times those
 of calling each Generator for the two envs near their vector target (obstacle,
 unicycle) and 1.00-1.17 for the three far past theirs, so it was dropped.

@@ -108,7 +108,7 @@ def _make_env(plan: RunPlan, seed: int, stats: VecNormalizeStats | None) -> Any:
 
 
 def _quiet_logger(model: Any, plan: RunPlan) -> None:
-    """TensorBoard under ``run_dir/tb`` when installed; otherwise no logger output (and no ``/tmp/SB3-*`` folder)."""
+    """TensorBoard under ``run_dir/tb`` when installed; otherwise no logger output (and no ``SB3-*`` folder in the temporary directory)."""
     from stable_baselines3.common.logger import Logger, configure
 
     if importlib.util.find_spec("tensorboard") is not None:

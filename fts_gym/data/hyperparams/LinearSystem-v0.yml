@@ -21,7 +21,7 @@ sac:
   # Unstable saddle: raw observations (as in ppo.yml), the training-reward clip at -0.3 (e ~ 5).
   # Seed 0: 0% at 1.6e4 and 3.2e4 steps (final error 0.26, 0.051), 100% at 4.8e4, 6.4e4, 8e4, 9.6e4
   # (median time to goal 0.20-0.28 s; PPO 0.15 s, the tuned expert 0.15 s).
-  # Issue 14, seed 2 (0% in the committed comparison at 8e4 with a constant learning rate 1e-3): not a
+  # Seed 2 (0% in the committed comparison at 8e4 with a constant learning rate 1e-3): not a
   # seed that never learns but a policy that does not stay put. Every checkpoint of the five committed
   # runs (30 deterministic episodes): seed 2 100% at 1.6e4 and 3.2e4-7.2e4, 0% at 8e4; seed 3 0% at
   # 3.2e4 and 5.6e4-7.2e4 and 100% at 8e4; seeds 1 and 4 also drop to 0% at one checkpoint each. The

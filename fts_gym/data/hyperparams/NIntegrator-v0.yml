@@ -9,7 +9,7 @@ ppo:
   # stuck at ~4-5, 0% success up to 1e6 steps); with raw rewards it settles. How long PPO takes to
   # leave the divergent phase varies by seed (0.25e6 to >0.8e6 steps), hence the larger budget,
   # and the smaller initial noise (log_std_init=-1.5) shortens that phase.
-  # Issue 14 (seed 4 of the committed run diverged, 0%): the divergent phase is ScalarTracking's
+  # Seed 4 of the committed run diverged (0%): the divergent phase is ScalarTracking's
   # problem (see there): hopeless steps with huge rewards whose advantages are noise. The same fix,
   # a clip of the training reward at -0.25 per step (dt (e/5 + 1) at e ~ 20, four times the start
   # error; gymnasium.wrappers.ClipReward), with the rest unchanged. 30 deterministic episodes
@@ -36,7 +36,7 @@ ppo:
     policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
 
 sac:
-  # Issue 14, session 7: live, and every seed at 100% in the comparison, but only through the comparison's checkpoint
+  # Live, and every seed at 100% in the comparison, but only through the comparison's checkpoint
   # selection (fts_gym.training.checkpoint_eval.select_checkpoint: the latest checkpoint with the best success on the
   # learning curve's 20 validation episodes, rl-zoo3's best model). The final model fails on seeds 2 and 3: the
   # late checkpoints flip across the 0.05 tolerance. Validation success (%) at 2e5, 4e5, ..., 2e6 steps
@@ -47,7 +47,7 @@ sac:
   # checkpoints that point wanders (seed 2: final error 0.006 at 8e5, 0.32 at 1.8e6, 0.20 at 2e6, on 30 episodes of
   # reset seeds 10000 + i), although the learning rate decays to 0. Per-seed time to goal of the evaluated checkpoints:
   # train/README.md. How it got here:
-  # Sessions 5-6 (seed 0, 30 deterministic episodes per checkpoint): LinearSystem's recipe with a longer horizon
+  # Earlier attempts (seed 0, 30 deterministic episodes per checkpoint): LinearSystem's recipe with a longer horizon
   # (gamma 0.99, tau 0.02, target_entropy -3, lin_1e-3) and the -0.25 reward clip, 2.5e5 steps: 0% at every
   # checkpoint, the policy only stops the chain (final error 8.1-9.6). The reward shaping that settled
   # UnicycleTracking and ObstacleReaching (error or penalty potential, capped at e = 20), with 1e5-5e5 buffers, 0.5-1

@@ -18,7 +18,7 @@ ppo:
     policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 sac:
-  # Issue 14, session 6: settled by potential-based shaping (PotentialShaping, see UnicycleTracking above) on the
+  # Settled by potential-based shaping (PotentialShaping, see UnicycleTracking above) on the
   # error itself, -0.2 e (error_weight 0.2 reward per metre; standing still stays a loss, -0.05 - 0.001 e per
   # step, and a collision stays 7 worse than the path around): the critic now starts out knowing that nearer
   # the goal is better, where the entry below had Q flat in the action far from the goal and the policy
@@ -76,7 +76,7 @@ sac:
 
 ppo_lagrangian:
   # Offsets of up to ~25 m: observation normalization matters here.
-  # Issue 14 (the committed 3e5-step runs: success 100, 0, 0, 100, 100%, violations 13, 27, 0, 0, 46%):
+  # The committed 3e5-step runs (success 100, 0, 0, 100, 100%, violations 13, 27, 0, 0, 46%):
   # the only change is the budget, 3e5 -> 6e5 steps. Why (diagnosis on the failing seeds, 30
   # deterministic episodes on reset seeds 10000+i, 3e5 steps unless said):
   # - seeds 1 and 2 did not fail on the constraint but on precision: their checkpoints' final error

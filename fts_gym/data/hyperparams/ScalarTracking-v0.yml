@@ -35,7 +35,7 @@ ppo:
 
 sac:
   # Unstable plant x' = x + u with |u| <= 10: the same training-reward clip at -0.3 as in ppo.yml (the early,
-  # lost episodes diverge to |x| ~ 1e5). Issue 14's first attempts (seed 0, 30 deterministic episodes on reset
+  # lost episodes diverge to |x| ~ 1e5). The first attempts (seed 0, 30 deterministic episodes on reset
   # seeds 10000+i), all with LinearSystem's recipe otherwise:
   # - auto_0.005 with target_entropy -3: final error 0.35 at 6.4e4 steps; the temperature climbed to 0.59 (in
   #   the lost, clipped states the squashed policy saturates, its entropy falls below the target).

@@ -19,7 +19,7 @@ ppo:
     policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.5)"
 
 sac:
-  # Issue 14, session 6: settled by potential-based reward shaping (fts_gym.wrappers.PotentialShaping, a
+  # Settled by potential-based reward shaping (fts_gym.wrappers.PotentialShaping, a
   # training-only env_wrapper like ClipReward: the env, its reward and every metric are unchanged; Ng et al.
   # 1999: the shaped MDP has the same optimal policies for the learner's gamma). Potential -w_p p(e), with p the
   # reward's error terms per second and w_p = dt / (1 - gamma) = 0.05 / 0.03: the shaped step reward is then
