@@ -202,7 +202,9 @@ def test_checks_catch_a_broken_page(tmp_path: Path) -> None:
     assert not any("example.org" in p or "ok.html" in p.split(": ", 1)[1] for p in problems)
     assert any("System Message:" in p for p in problems) and any("error element" in p for p in problems)
     assert broken_links_in_files(tmp_path) == ["bad.html: missing.html#x"]
-    (tmp_path / "ok.html").write_text("<p>As " + "issue" + " 12 asked, in this " + "session.</p>", encoding="utf-8")
+    (tmp_path / "ok.html").write_text(
+        "<p>As " + "issue" + " 12 asked, in this " + "session.</p>", encoding="utf-8"
+    )
     assert len(history_wording(tmp_path)) == 2
 
 
