@@ -23,6 +23,7 @@ from fts_gym.cli._common import (
     user_errors,
 )
 from fts_gym.cli.learn import compare_seeds
+from fts_gym.core.paths import portable_path
 from fts_gym.datasets.collection import collect_expert_dataset, dataset_id_for, open_dataset
 from fts_gym.training.teacher_init import check_init
 from fts_gym.training.teachers import StudyPlan, run_study, scratch_run_dir
@@ -203,7 +204,12 @@ def _dataset_episodes(text: str, option: str) -> tuple[int, dict[str, int]]:
     return int_option(option, default, 1), per_env
 
 
+#: The options of ``fts-gym teachers`` that name files, recorded relative (:func:`portable_path`).
+PATH_OPTIONS = ("out", "results", "scratch_models", "datasets")
+
+
 def _teachers_command(args: argparse.Namespace) -> str:
+    """The command line the study's report quotes: non-default options, paths relative to the checkout."""
     parts = ["fts-gym teachers"]
     if args.env != ["all"]:
         parts.append("--env " + " ".join(args.env))
@@ -220,9 +226,10 @@ def _teachers_command(args: argparse.Namespace) -> str:
     for name, default in defaults.items():
         value = getattr(args, name)
         if value != default:
-            parts.append(
-                f"--{name.replace('_', '-')} " + (f"'{value}'" if name == "init_options" else str(value))
-            )
+            shown = f"'{value}'" if name == "init_options" else str(value)
+            if name in PATH_OPTIONS:
+                shown = portable_path(value)
+            parts.append(f"--{name.replace('_', '-')} " + shown)
     return " ".join(parts)
 
 

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym.core.io import atomic_write_json, atomic_write_text
+from fts_gym.core.paths import portable_path
 from fts_gym.core.text import short_name
 from fts_gym.datasets.files import COMMITTED_ROOT
 from fts_gym.evaluation.statistics import rate_summary, stratified_iqm
@@ -66,7 +67,7 @@ def record_row(r: Record) -> dict[str, Any]:
         "wall_to_90": "" if r.wall_to_target() is None else round(float(r.wall_to_target() or 0.0), 3),
         "min_success_after_90": "" if r.min_after_target() is None else r.min_after_target(),
         "final_probe_success": r.probes[-1][1] if r.probes else "",
-        "run_dir": r.run_dir,
+        "run_dir": portable_path(r.run_dir) if r.run_dir else "",
     }
 
 
