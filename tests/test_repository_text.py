@@ -1,13 +1,14 @@
 """The project's tracked text files state facts, not how they came about, and name no machine's paths.
 
 Every file ``git ls-files`` lists (binary files skipped) is read: none may hold wording about the
-history of the work (a numbered session, issue or turn, "this session") or an absolute path of a
+history of the work (a numbered session, issue or turn, or the current session) or an absolute path of a
 machine (a home, root, scratch or temporary folder). Results files record paths relative to the
 checkout (:func:`fts_gym.core.paths.portable_path`; ``tools/relativize_paths.py`` rewrites old ones).
 """
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -74,21 +75,15 @@ def test_no_machine_paths_in_tracked_files() -> None:
 
 
 def test_the_patterns_catch_what_they_are_for() -> None:
+    def spaced(text: str) -> str:  # "~" stands for a space, so that this file holds no match itself
+        return text.replace("~", " ")
+
     sample = {
-        "a.md": "As Issue"
-        + " 14 asked in session"
-        + " 7, turn"
-        + " 3, this "
-        + "session; before "
-        + "issue 11.9.",
+        "a.md": spaced("As Issue~14 asked in session~7, turn~3, this~session; before~issue~11.9."),
         "b.py": "return 0  # tissue 3, sessions of training, returns 2",
     }
     assert [m.split(": ", 1)[1] for m in matches(HISTORY_WORDING, sample)] == [
-        "'Issue 1'",
-        "'session 7'",
-        "'turn 3'",
-        "'this session'",
-        "'before issue'",
+        repr(spaced(s)) for s in ("Issue~1", "session~7", "turn~3", "this~session", "before~issue")
     ]
     assert len(matches(MACHINE_PATH, {"c.csv": "x,/" + "work/main/train,/" + "tmp/x,/srv/ok"})) == 2
 
@@ -116,3 +111,19 @@ def test_relativize_paths_tool(tmp_path: Path) -> None:
     assert relativize_paths.relativize("1/2 and a/b/c")[0] == "1/2 and a/b/c"  # no absolute path
     committed = [str(ROOT / f) for f in relativize_paths.DEFAULT_FILES]
     assert relativize_paths.main(["--check", *committed]) == 0
+
+
+def test_readme_table_is_the_scripts_output() -> None:
+    """README.md holds ``python tools/readme_table.py``'s output verbatim between its markers."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import readme_table
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    marker = "<!-- results table -->"
+    assert readme.count(marker) == 2
+    committed = readme.split(marker)[1].strip("\n")
+    results = json.loads((ROOT / "train" / "results" / "comparison.json").read_text(encoding="utf-8"))
+    assert committed == readme_table.table(results)
+    assert len(readme.splitlines()) <= 150
