@@ -188,7 +188,7 @@ def test_policy_kwargs_refuse_unknown_activations_and_malformed_net_arch(
 
 
 def test_a_model_with_an_activation_class_trains_resumes_and_loads_safely(tmp_path) -> None:
-    """activation_fn: nn.Tanh (the README's example) crashed train at its first checkpoint, compare and --resume."""
+    """activation_fn: nn.Tanh (rl-zoo3's form) crashed train at its first checkpoint, compare and --resume."""
     from torch import nn
 
     from fts_gym.training.safe_load import load_run_model
@@ -668,7 +668,7 @@ def test_tune_expert_checks_its_paths_before_the_study(option, value, message, t
 
 @pytest.mark.parametrize("mode", ["NEXT_STEP", "SAME_STEP", "DISABLED"])
 def test_the_documented_autoreset_mode_example_works(mode: str) -> None:
-    """The README's form: ``autoreset_mode`` as a keyword of ``make_vec`` for the vector entry point."""
+    """The documented form (docs/tasks.md): ``autoreset_mode`` as a keyword of ``make_vec`` for the vector entry point."""
     import gymnasium as gym
 
     envs = gym.make_vec(
