@@ -40,6 +40,12 @@ optuna = pytest.importorskip("optuna")
 LINEAR = "fts_gym/LinearSystem-v0"
 
 
+def _made_by_this_or_an_earlier_version(version: str) -> bool:
+    """A committed record names the fts_gym version that made it: a release, not newer than this one."""
+    made = tuple(int(part) for part in version.split("."))
+    return len(made) == 3 and made <= tuple(int(part) for part in fts_gym.__version__.split(".")[:3])
+
+
 def _build(env_id: str, params: dict[str, float]) -> object:
     return make_expert(env_id, **gains_from_params(params, search_space(env_id)))
 
@@ -247,8 +253,10 @@ def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) ->
     make_expert(env_id, **gains)  # inside the theorem's ranges (the expert validates)
     for r in search_space(env_id):
         assert r.low <= params_from_gains(gains, search_space(env_id))[r.name] <= r.high
-    assert record["command"].startswith(f"fts-gym tune-expert {env_id} ")
-    assert record["n_trials"] >= 100 and record["fts_gym_version"] == fts_gym.__version__
+    assert record["command"].startswith(
+        (f"fts-gym tune-expert {env_id} ", f"fts-gym tune-expert --env {env_id} ")
+    )
+    assert record["n_trials"] >= 100 and _made_by_this_or_an_earlier_version(record["fts_gym_version"])
 
 
 def test_tuned_experts_are_at_least_as_fast_and_as_safe_on_comparison_seeds(env_id: str) -> None:

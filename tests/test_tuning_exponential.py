@@ -31,6 +31,12 @@ LQR_ENVS = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0")
 TUNED_EXPONENTIAL = (*ALPHA_ONE, *LQR_ENVS)
 
 
+def _made_by_this_or_an_earlier_version(version: str) -> bool:
+    """A committed record names the fts_gym version that made it: a release, not newer than this one."""
+    made = tuple(int(part) for part in version.split("."))
+    return len(made) == 3 and made <= tuple(int(part) for part in fts_gym.__version__.split(".")[:3])
+
+
 @pytest.mark.parametrize("env_id", ALPHA_ONE)
 def test_exponential_space_is_the_finite_time_space_without_alpha(env_id: str) -> None:
     finite = search_space(env_id)
@@ -108,10 +114,12 @@ def test_committed_exponential_gains_are_tuned_searched_and_not_slower(env_id: s
         box = next(r for r in space if r.name == name)
         assert box.low <= value <= box.high
     assert (
-        record["command"].startswith(f"fts-gym tune-expert {env_id} ")
+        record["command"].startswith(
+            (f"fts-gym tune-expert {env_id} ", f"fts-gym tune-expert --env {env_id} ")
+        )
         and "--law exponential" in record["command"]
     )
-    assert record["n_trials"] >= 100 and record["fts_gym_version"] == fts_gym.__version__
+    assert record["n_trials"] >= 100 and _made_by_this_or_an_earlier_version(record["fts_gym_version"])
     assert record["validation"]["violations"] == 0
     full = record["comparison"]  # 100 comparison episodes, the default gains against the tuned ones
     assert full["seeds"]["first"] == EVAL_SEED

@@ -20,12 +20,27 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing
+import os
 import signal
 import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any
+
+#: The environment variables that size the thread pools of OpenMP, OpenBLAS and MKL.
+THREAD_POOL_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def limit_thread_pools(environ: Any, threads: int) -> None:
+    """Set :data:`THREAD_POOL_VARIABLES` in ``environ`` to ``threads`` unless the user set them.
+
+    The worker processes are the parallelism: a BLAS library that starts a thread per core in
+    each of them (scipy's L-BFGS-B and LPs in the minimum-time brackets) only makes the
+    workers compete for the same cores.
+    """
+    for name in THREAD_POOL_VARIABLES:
+        environ.setdefault(name, str(threads))
 
 
 class JobRunner(ABC):
@@ -81,6 +96,7 @@ class LocalProcessRunner(JobRunner):
         if isinstance(max_workers, bool) or not isinstance(max_workers, int) or max_workers < 1:
             raise ValueError(f"max_workers must be an integer >= 1, got {max_workers!r}")
         self.max_workers = max_workers
+        limit_thread_pools(os.environ, 1)  # inherited by the workers, which start their libraries afresh
         self._pool = ProcessPoolExecutor(
             max_workers=max_workers,
             mp_context=multiprocessing.get_context("spawn"),

@@ -26,14 +26,14 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
-from fts_gym.training.jobs import JobRunner
+from fts_gym.training.jobs import THREAD_POOL_VARIABLES, JobRunner
 
 
 def _run_job(
     fn: Callable[..., Any], threads: int, args: tuple[Any, ...], kwargs: dict[str, Any]
 ) -> Any:  # pragma: no cover - runs in a Ray worker
     """Body of every Ray task: cap the worker's thread pools at ``threads``, then call ``fn``."""
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    for name in THREAD_POOL_VARIABLES:
         os.environ[name] = str(threads)
     if "torch" in sys.modules:  # a job that needs torch imports it and sets its own threads too
         sys.modules["torch"].set_num_threads(threads)
