@@ -18,7 +18,6 @@ from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, ultimate_bound
 from fts_gym.core.data import data_path
 from fts_gym.envs.linear import LinearSystemEnv, LinearSystemVectorEnv
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
-from fts_gym.optimal.common import MinimumTime
 from fts_gym.optimal.linear import linear_bracket
 
 PAPER_GAINS = {"K1": None, "alpha": 0.5}
@@ -43,11 +42,6 @@ def search_space(env: Any) -> tuple[GainRange, ...]:
     return (*feedback_matrix_ranges(lqr_gain(env.A, env.B)), alpha_range(0.0))
 
 
-def minimum_time(env: Any, x0: np.ndarray, horizon_steps: int, **options: Any) -> MinimumTime:
-    """LP bisection on the step count: exact."""
-    return linear_bracket(env, x0, horizon_steps, **options)
-
-
 def disturbance_neighbourhood(env: Any, expert: Any, level: float) -> float:
     """The Lyapunov ultimate bound of the law under ``||d|| <= level sqrt(m)``."""
     return ultimate_bound(expert, level * math.sqrt(env.action_dim))
@@ -62,7 +56,7 @@ TASK = TaskRecord(
         "finite_time": ExpertLaw(paper_expert, PAPER_GAINS, search_space),
         "exponential": ExpertLaw(lqr_expert, LQR_GAINS, lambda env: lqr_weight_ranges(env.state_dim)),
     },
-    minimum_time=minimum_time,
+    minimum_time=linear_bracket,  # LP bisection on the step count: exact
     exact_bracket=True,
     hyperparams=data_path("hyperparams", "LinearSystem-v0.yml"),
     robustness_sweep={

@@ -24,7 +24,6 @@ from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.core.data import data_path
 from fts_gym.envs.linear import NIntegratorEnv, NIntegratorVectorEnv
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
-from fts_gym.optimal.common import MinimumTime
 from fts_gym.optimal.linear import linear_bracket
 from fts_gym.systems import canonical_form
 
@@ -54,11 +53,6 @@ def search_space(env: Any) -> tuple[GainRange, ...]:
     return (*(positive_range("k", PAPER_GAINS["k"], (i,)) for i in range(n)), alpha_range((n - 1) / n))
 
 
-def minimum_time(env: Any, x0: np.ndarray, horizon_steps: int, **options: Any) -> MinimumTime:
-    """LP bisection on the step count: exact."""
-    return linear_bracket(env, x0, horizon_steps, **options)
-
-
 TASK = TaskRecord(
     id="fts_gym/NIntegrator-v0",
     env_class=NIntegratorEnv,
@@ -68,7 +62,7 @@ TASK = TaskRecord(
         "finite_time": ExpertLaw(paper_expert, PAPER_GAINS, search_space),
         "exponential": ExpertLaw(lqr_expert, LQR_GAINS, lambda env: lqr_weight_ranges(env.state_dim)),
     },
-    minimum_time=minimum_time,
+    minimum_time=linear_bracket,  # LP bisection on the step count: exact
     exact_bracket=True,
     hyperparams=data_path("hyperparams", "NIntegrator-v0.yml"),
     robustness_sweep={
