@@ -50,6 +50,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -244,20 +245,16 @@ def load_vecnormalize(path: str | os.PathLike[str]) -> VecNormalizeStats:
             root = _StatsUnpickler(fh).load()
         state = root.state
         obs, ret = state["obs_rms"].state, state["ret_rms"].state
-        return VecNormalizeStats(
-            obs_mean=np.array(obs["mean"], dtype=np.float64),
-            obs_var=np.array(obs["var"], dtype=np.float64),
-            obs_count=float(obs["count"]),
-            ret_mean=np.array(ret["mean"], dtype=np.float64),
-            ret_var=np.array(ret["var"], dtype=np.float64),
-            ret_count=float(ret["count"]),
-            clip_obs=float(state["clip_obs"]),
-            clip_reward=float(state["clip_reward"]),
-            gamma=float(state["gamma"]),
-            epsilon=float(state["epsilon"]),
-            norm_obs=bool(state["norm_obs"]),
-            norm_reward=bool(state["norm_reward"]),
+        # The pickle's fields as a live VecNormalize has them: one conversion, VecNormalizeStats'.
+        live = SimpleNamespace(
+            obs_rms=SimpleNamespace(mean=np.asarray(obs["mean"]), var=obs["var"], count=obs["count"]),
+            ret_rms=SimpleNamespace(mean=ret["mean"], var=ret["var"], count=ret["count"]),
+            **{
+                key: state[key]
+                for key in ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")
+            },
         )
+        return VecNormalizeStats.from_vecnormalize(live)
     except (
         OSError,
         EOFError,
