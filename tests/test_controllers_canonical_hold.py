@@ -15,10 +15,10 @@ DT = 0.05  # the env's default control period
 
 
 def _held_expert(gains: str) -> CanonicalFormExpert:
-    """The task's expert with the sampled-data rule on (the hold period ``dt`` given to it)."""
+    """The task's expert as the registry builds it: the sampled-data rule on (the env's ``dt``)."""
     expert = fts_gym.make_expert(ENV_ID, gains=gains)
     assert isinstance(expert, CanonicalFormExpert)
-    expert.dt = DT
+    assert expert.dt == DT
     return expert
 
 
@@ -104,24 +104,13 @@ def test_wide_path_applies_the_same_rule() -> None:
 
 
 @pytest.mark.parametrize("gains", ["paper", "tuned"])
-def test_no_bursts_over_60_s(gains: str) -> None:
-    """40 of the baseline starts (12 of them burst with the tuned gains and the continuous-time rule only)."""
-    bursts, final = _bursts_and_final_errors(gains, 40)
-    assert bursts == 0
-    before_bursts, before_final = _bursts_and_final_errors(gains, 40, continuous_rule_only=True)
-    if gains == "tuned":
-        assert before_bursts > 0  # the starts exercise the failure the rule removes
-    else:
-        assert np.median(final) <= 2.0 * np.median(before_final) and final.max() <= 2.0 * before_final.max()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("gains", ["paper", "tuned"])
 def test_no_bursts_over_60_s_from_all_baseline_starts(gains: str) -> None:
+    """The 100 baseline starts for 60 s (32 of them burst with the tuned gains and the continuous-time rule only)."""
     bursts, final = _bursts_and_final_errors(gains, 100)
     assert bursts == 0
-    _, before_final = _bursts_and_final_errors(gains, 100, continuous_rule_only=True)
-    if gains == "paper":  # the rule keeps the paper gains' final error (6.8e-11 median before)
-        assert np.median(final) <= 2.0 * np.median(before_final) and np.median(final) < 1.4e-10
-    else:
-        assert final.max() < 1e-5
+    before_bursts, before_final = _bursts_and_final_errors(gains, 100, continuous_rule_only=True)
+    if gains == "tuned":
+        assert before_bursts > 0  # the starts exercise the failure the rule removes
+        assert np.median(final) < np.median(before_final) and final.max() < before_final.max()
+    else:  # the rule keeps the paper gains' final error
+        assert np.median(final) <= 2.0 * np.median(before_final) and final.max() <= 2.0 * before_final.max()

@@ -44,9 +44,8 @@ settled motion :math:`s \equiv 0`:
 
 * continuous time: :math:`|s_0| \le` ``singular_threshold`` (default ``1e-12``,
   absolute, in the state's units);
-* sampled data (when the expert is given the hold interval ``dt``; the NIntegrator
-  task record does not give it yet, so the committed results use the continuous-time
-  rule alone): the truncated series may vanish
+* sampled data (when the expert is given the hold interval ``dt``, as the NIntegrator
+  task record does with the env's ``dt``): the truncated series may vanish
   within one hold interval (:func:`hold_reach`),
 
   .. math:: |s_0| \le \sum_{k=1}^{m} |s_k|\, dt^k .

@@ -37,7 +37,7 @@ def paper_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) 
     scale = np.array(env.action_scale, dtype=np.float64)
     if "alpha" not in overrides:  # keep the default inside ((n-1)/n, 1) for long chains
         gains = {**gains, "alpha": max(gains["alpha"], 1.0 - 0.5 / env.state_dim)}
-    return CanonicalFormExpert(env.a, env.target, action_scale=scale, **gains)
+    return CanonicalFormExpert(env.a, env.target, action_scale=scale, dt=env.dt, **gains)
 
 
 def lqr_expert(env: Any, gains: dict[str, Any], overrides: Mapping[str, Any]) -> LQRExpert:
