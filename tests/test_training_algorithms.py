@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +19,8 @@ import fts_gym
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
 from fts_gym.training.compare import plan_comparison, reference_policies, run_comparison
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file
-from fts_gym.training.predictor import load_predictor
-from fts_gym.training.rundir import REPLAY_FILE, list_checkpoints
+from fts_gym.training.predictor import checkpoint_predictor, load_predictor
+from fts_gym.training.rundir import REPLAY_FILE, drop_replay_buffers, list_checkpoints, newest_checkpoint
 from fts_gym.training.train import train
 
 
@@ -69,41 +70,126 @@ def test_parse_learner_and_registry_errors() -> None:
         algorithm("sac").rollout_size({"train_freq": [4, "episode"]}, 2)
 
 
+class _Killed(Exception):
+    """Raised by a log callback to stop a run right after one of its checkpoints."""
+
+
+def _kill_after(steps: int) -> Callable[[str], None]:
+    def log(message: str) -> None:
+        if message.startswith(f"checkpoint step_{steps:010d}"):
+            raise _Killed(message)
+
+    return log
+
+
+def _buffers(run_dir: Path) -> dict[int, int]:
+    """``{steps: bytes}`` of the replay buffer files anywhere in a run directory."""
+    return {
+        int(p.parent.name.split("_")[1]) if p.parent.name.startswith("step_") else -1: p.stat().st_size
+        for p in run_dir.rglob(REPLAY_FILE)
+    }
+
+
 def test_sac_resumes_bit_for_bit_with_its_replay_buffer(tmp_path: Path) -> None:
     kwargs = dict(algo="sac", timesteps=256, checkpoint_every=64, hyperparams=TINY_SAC)
     whole = train(LINEAR, out=tmp_path / "a", **kwargs)  # type: ignore[arg-type]
     assert whole.run_dir == tmp_path / "a" / "LinearSystem-v0" / "sac" / "seed_0"
     checkpoints = list_checkpoints(whole.run_dir)
     assert [c.num_timesteps for c in checkpoints] == [64, 128, 192, 256]
-    for c in checkpoints:  # the buffer is digested with the checkpoint, and readable without pickle
-        assert REPLAY_FILE in c.state["files"]
-        with np.load(c.replay_buffer_path, allow_pickle=False) as data:
-            assert int(data["pos"]) == c.num_timesteps // 4 and data["observations"].shape == (
-                c.num_timesteps // 4,
-                4,
-                2,
-            )
-    # A kill after the second checkpoint: the later checkpoints and the final files are lost.
-    cut = train(LINEAR, out=tmp_path / "b", **kwargs)  # type: ignore[arg-type]
-    for name in ("state.json", "model.zip", "curve.csv"):
-        (cut.run_dir / name).unlink()
-    for steps in (192, 256):
-        shutil.rmtree(cut.run_dir / "checkpoints" / f"step_{steps:010d}")
+    # Finished: no replay buffer left, every checkpoint verified and marked.
+    assert _buffers(whole.run_dir) == {}
+    assert all(REPLAY_FILE not in c.state["files"] and not c.has_replay_buffer for c in checkpoints)
+    # A kill right after the second checkpoint: only the newest checkpoint holds its buffer.
+    with pytest.raises(_Killed):
+        train(LINEAR, out=tmp_path / "b", log=_kill_after(128), **kwargs)  # type: ignore[arg-type]
+    run_dir = tmp_path / "b" / "LinearSystem-v0" / "sac" / "seed_0"
+    assert set(_buffers(run_dir)) == {128}
+    (newest,) = [c for c in list_checkpoints(run_dir) if c.num_timesteps == 128]
+    assert REPLAY_FILE in newest.state["files"] and newest.has_replay_buffer
+    with np.load(newest.replay_buffer_path, allow_pickle=False) as data:  # plain arrays, no pickle
+        assert int(data["pos"]) == 128 // 4 and data["observations"].shape == (128 // 4, 4, 2)
     resumed = train(LINEAR, algo="sac", out=tmp_path / "b", resume=True)
     assert resumed.resumed_from == 128 and resumed.num_timesteps == 256
     a, b = load_predictor(whole.run_dir), load_predictor(resumed.run_dir)
     assert type(a.model).__name__ == "SAC" and a.algo == "sac"
     assert _same_weights(a.model, b.model)
     assert resumed.curve == whole.curve
+    assert _buffers(resumed.run_dir) == {}
+
+
+def test_a_finished_sac_run_keeps_its_replay_buffer_only_when_asked(tmp_path: Path) -> None:
+    kwargs = dict(algo="sac", checkpoint_every=64, hyperparams=TINY_SAC, out=tmp_path)
+    kept = train(LINEAR, timesteps=128, keep_replay_buffer=True, **kwargs)  # type: ignore[arg-type]
+    assert set(_buffers(kept.run_dir)) == {128}  # the last checkpoint's, never the final files'
+    # Kept: the run can be extended; the extension ends without a buffer again.
+    longer = train(LINEAR, timesteps=192, resume=True, **kwargs)  # type: ignore[arg-type]
+    assert longer.resumed_from == 128 and longer.num_timesteps == 192
+    assert _buffers(longer.run_dir) == {}
+    # Not kept: extending is refused before any work, naming the option.
+    with pytest.raises(ValueError, match="replay buffer was removed.*--keep-replay-buffer"):
+        train(LINEAR, timesteps=256, resume=True, **kwargs)  # type: ignore[arg-type]
+    assert newest_checkpoint(longer.run_dir).num_timesteps == 192  # type: ignore[union-attr]
+    # The export and the evaluation of every checkpoint need no buffer.
+    for checkpoint in list_checkpoints(longer.run_dir):
+        obs = np.zeros((3, 2))
+        assert checkpoint_predictor(longer.run_dir, checkpoint).predict(obs)[0].shape == (3, 2)
+    with pytest.raises(TypeError, match="keep_replay_buffer"):
+        train(LINEAR, timesteps=64, keep_replay_buffer=1, **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_resume_of_a_finished_run_removes_a_kept_buffer(tmp_path: Path) -> None:
+    kwargs = dict(algo="sac", timesteps=128, checkpoint_every=64, hyperparams=TINY_SAC, out=tmp_path)
+    run = train(LINEAR, keep_replay_buffer=True, **kwargs)  # type: ignore[arg-type]
+    size = _buffers(run.run_dir)[128]
+    messages: list[str] = []
+    again = train(LINEAR, resume=True, log=messages.append, **kwargs)  # type: ignore[arg-type]
+    assert again.resumed_from == 128 and _buffers(run.run_dir) == {}
+    assert any(f"replay buffer removed ({size / 1e6:.1f} MB" in m for m in messages), messages
+    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [64, 128]
+
+
+def test_removing_a_buffer_keeps_the_checkpoint_verified_at_every_moment(tmp_path: Path) -> None:
+    """A kill between the rewritten state.json and the file's deletion: still verified, cleaned next time."""
+    run = train(  # type: ignore[arg-type]
+        LINEAR,
+        algo="sac",
+        timesteps=128,
+        checkpoint_every=64,
+        hyperparams=TINY_SAC,
+        out=tmp_path,
+        keep_replay_buffer=True,
+    )
+    (checkpoint,) = [c for c in list_checkpoints(run.run_dir) if c.num_timesteps == 128]
+    size = checkpoint.replay_buffer_path.stat().st_size
+    files = {k: v for k, v in checkpoint.state["files"].items() if k != REPLAY_FILE}
+    (checkpoint.path / "state.json").write_text(
+        json.dumps(dict(checkpoint.state, files=files, replay_buffer="removed"))
+    )
+    (left,) = [c for c in list_checkpoints(run.run_dir) if c.num_timesteps == 128]
+    assert left.replay_buffer_path.is_file() and not left.has_replay_buffer
+    assert drop_replay_buffers(run.run_dir) == size and _buffers(run.run_dir) == {}
+    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [64, 128]
+    # An unlisted buffer without the mark is still a foreign file: the checkpoint does not count.
+    shutil.copy(run.run_dir / "model.zip", checkpoint.path / REPLAY_FILE)
+    (checkpoint.path / "state.json").write_text(json.dumps(dict(checkpoint.state, files=files)))
+    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [64]
 
 
 def test_a_damaged_replay_buffer_invalidates_its_checkpoint(tmp_path: Path) -> None:
-    run = train(LINEAR, algo="sac", timesteps=128, checkpoint_every=64, hyperparams=TINY_SAC, out=tmp_path)
-    path = run.run_dir / "checkpoints" / f"step_{64:010d}" / REPLAY_FILE
+    run = train(
+        LINEAR,
+        algo="sac",
+        timesteps=128,
+        checkpoint_every=64,
+        hyperparams=TINY_SAC,
+        out=tmp_path,
+        keep_replay_buffer=True,
+    )
+    path = run.run_dir / "checkpoints" / f"step_{128:010d}" / REPLAY_FILE
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [128]
+    assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [64]
 
 
 def test_resume_with_another_algo_is_refused(tmp_path: Path) -> None:

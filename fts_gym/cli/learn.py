@@ -101,6 +101,13 @@ def add_train_parser(sub: Any) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
+        "--keep-replay-buffer",
+        action="store_true",
+        help="SAC: keep the last checkpoint's replay buffer when the run is finished, to extend it later "
+        "with --resume --timesteps (default: a finished run holds no replay buffer, also after a --resume "
+        "that finds it finished)",
+    )
+    p.add_argument(
         "--vector",
         action="store_true",
         help="train on the native NumPy vector env (fts_gym.sb3 adapter) instead of make_vec_env",
@@ -167,6 +174,7 @@ def run_train_command(args: argparse.Namespace) -> int:
             env_kwargs=env_kwargs,
             init=args.init,
             init_options=init_options,
+            keep_replay_buffer=args.keep_replay_buffer,
         )
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)

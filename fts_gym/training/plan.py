@@ -58,6 +58,7 @@ class RunPlan:
     progress_bar: bool = False
     safety_filter: bool = False
     init: TeacherInit | None = None
+    keep_replay_buffer: bool = False
 
     @property
     def learner(self) -> Learner:

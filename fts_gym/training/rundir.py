@@ -9,6 +9,19 @@ Run directory layout (``run_dir = out / <env name> / seed_<S>``)::
     state.json                  {"status": "done", "num_timesteps": ..., "files": {name: sha256}, ...}
     curve.csv                   learning curve: training-episode return and success per rollout
 
+An off-policy run keeps a replay buffer only where a resume can start: in its newest
+checkpoint while it trains (each new checkpoint removes the previous one's,
+:func:`drop_replay_buffers`), and in no checkpoint once it is finished, unless it was
+trained with ``keep_replay_buffer`` (then its last checkpoint keeps it, so the run can be
+extended to a larger budget exactly). Evaluation, checkpoint selection and export read only
+the models and statistics. A checkpoint whose buffer was removed records
+``"replay_buffer": "removed"`` in its ``state.json``, and an off-policy run is not resumed
+from it. Measured with SAC's LinearSystem entry (80k steps, 10 checkpoints;
+``fts-gym train --env LinearSystem-v0 --algo sac``): the finished run holds 2.95 MB (ten
+checkpoints of about 0.25 MB of model each), against 25.9 MB when every checkpoint kept its buffer
+(22.9 MB of buffers: 52 bytes a transition, 4.2 MB in the last checkpoint, the part
+``keep_replay_buffer`` keeps); the final model's weights are the same either way.
+
 Runs of other learners than plain PPO live in ``out / <env name> / <learner> / seed_<S>``
 (``<learner>`` such as ``sac`` or ``ppo+filter``).
 
@@ -53,6 +66,8 @@ REPLAY_FILE = "replay_buffer.npz"
 FINAL_FILES = ("state.json", "model.zip", STATS_FILE, REPLAY_FILE, "curve.csv", "vecnormalize.pkl")
 #: The files a ``state.json`` may vouch for.
 DIGESTED_FILES = ("model.zip", STATS_FILE, REPLAY_FILE)
+#: ``state.json`` key and value of a checkpoint whose replay buffer was removed (:func:`drop_replay_buffers`).
+REPLAY_STATE_KEY, REPLAY_REMOVED = "replay_buffer", "removed"
 
 
 def run_dir_for(out: str | os.PathLike[str], env_id: str, seed: int, learner: str = "ppo") -> Path:
@@ -94,6 +109,11 @@ class Checkpoint:
         """``replay_buffer.npz`` of an off-policy checkpoint (absent for PPO and in the final files)."""
         return self.path / REPLAY_FILE
 
+    @property
+    def has_replay_buffer(self) -> bool:
+        """The checkpoint holds its replay buffer (not removed by :func:`drop_replay_buffers`)."""
+        return self.state.get(REPLAY_STATE_KEY) != REPLAY_REMOVED and self.replay_buffer_path.is_file()
+
 
 def read_verified_state(path: Path) -> dict[str, Any] | None:
     """``state.json`` of a checkpoint or run directory if it and every file it lists are intact, else ``None``."""
@@ -114,7 +134,9 @@ def read_verified_state(path: Path) -> dict[str, Any] | None:
                 return None
         except OSError:
             return None
-    if any(name not in files and (path / name).exists() for name in (STATS_FILE, REPLAY_FILE)):
+    # A removed buffer's file may outlive the state.json that dropped it (a kill in between).
+    unlisted = (STATS_FILE,) if state.get(REPLAY_STATE_KEY) == REPLAY_REMOVED else (STATS_FILE, REPLAY_FILE)
+    if any(name not in files and (path / name).exists() for name in unlisted):
         return None
     return state
 
@@ -194,7 +216,8 @@ def save_checkpoint(
 def finish(run_dir: Path, checkpoint: Checkpoint, extra: dict[str, Any]) -> Checkpoint:
     """Copy a checkpoint to the run's final files; ``state.json`` (status done, digests) is removed first and written last.
 
-    The replay buffer stays in the checkpoint (evaluation does not need it; a resume continues from the checkpoint).
+    The final files never hold a replay buffer (evaluation does not need it; a resume continues
+    from the checkpoint, whose buffer :func:`drop_replay_buffers` removes unless it is kept).
     """
     (run_dir / "state.json").unlink(missing_ok=True)
     fsync_dir(run_dir)
@@ -202,12 +225,37 @@ def finish(run_dir: Path, checkpoint: Checkpoint, extra: dict[str, Any]) -> Chec
     write_curve_csv(run_dir / "curve.csv", list(checkpoint.state.get("curve", [])))
     state = dict(checkpoint.state, **extra, status="done", num_timesteps=checkpoint.num_timesteps)
     state.pop("files", None)
+    state.pop(REPLAY_STATE_KEY, None)
     _write_files(run_dir, checkpoint.model_path.read_bytes(), stats, state)
     fsync_dir(run_dir)
     done = final_model(run_dir)
     if done is None:  # pragma: no cover - only if the disk changed the bytes under us
         raise OSError(f"the final files of {str(run_dir)!r} do not match their digests after writing")
     return done
+
+
+def drop_replay_buffers(run_dir: str | os.PathLike[str], keep_steps: int | None = None) -> int:
+    """Remove the replay buffers of a run's checkpoints, except the one at ``keep_steps`` steps; the bytes freed.
+
+    Each checkpoint's ``state.json`` is rewritten first (without the buffer's digest, with
+    ``"replay_buffer": "removed"``), then the file is deleted, so the checkpoint stays
+    verified at every moment; a file a kill left between the two is deleted by the next call.
+    """
+    freed = 0
+    for checkpoint in list_checkpoints(run_dir):
+        path = checkpoint.replay_buffer_path
+        if checkpoint.num_timesteps == keep_steps or not path.is_file():
+            continue
+        files = dict(checkpoint.state["files"])
+        if files.pop(REPLAY_FILE, None) is not None:
+            atomic_write_json(
+                checkpoint.path / "state.json",
+                dict(checkpoint.state, files=files, **{REPLAY_STATE_KEY: REPLAY_REMOVED}),
+            )
+        freed += path.stat().st_size
+        path.unlink()
+        fsync_dir(checkpoint.path)
+    return freed
 
 
 def unverified_models(run_dir: str | os.PathLike[str]) -> list[Path]:

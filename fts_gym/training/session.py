@@ -5,7 +5,8 @@ as ``--resume`` does (:func:`model_from_checkpoint`), so an interrupted and
 resumed run is the uninterrupted run bit for bit. The model class comes from
 :mod:`fts_gym.training.algorithms`; an off-policy model's replay buffer is saved
 with each checkpoint as plain arrays (:func:`replay_buffer_bytes`, never pickled)
-and restored at the next segment, which is what makes SAC's resume exact.
+and restored at the next segment, which is what makes SAC's resume exact; only the
+newest checkpoint keeps it (:func:`fts_gym.training.rundir.drop_replay_buffers`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,13 @@ from fts_gym.core.io import atomic_write_json
 from fts_gym.training.algorithms import algorithm, budget_class
 from fts_gym.training.hyperparams import apply_env_wrappers
 from fts_gym.training.plan import RunPlan
-from fts_gym.training.rundir import Checkpoint, clear_for_fresh_start, remove_stale_partials, save_checkpoint
+from fts_gym.training.rundir import (
+    Checkpoint,
+    clear_for_fresh_start,
+    drop_replay_buffers,
+    remove_stale_partials,
+    save_checkpoint,
+)
 from fts_gym.training.safe_load import load_model
 from fts_gym.training.vecnorm import VecNormalizeStats
 from fts_gym.wrappers import SafetyFilter, SafetyFilterVector
@@ -197,7 +204,7 @@ def model_from_checkpoint(plan: RunPlan, checkpoint: Checkpoint) -> Any:
     )
     if plan.init is not None:  # the regularizer's samples are the dataset's, not saved with the model
         model.set_teacher_data(plan.init.transitions.observations, plan.init.transitions.labels)
-    if checkpoint.replay_buffer_path.is_file() and getattr(model, "replay_buffer", None) is not None:
+    if checkpoint.has_replay_buffer and getattr(model, "replay_buffer", None) is not None:
         restore_replay_buffer(model.replay_buffer, checkpoint.replay_buffer_path)
     model.num_timesteps = checkpoint.num_timesteps
     model.set_random_seed(segment_seed)
@@ -337,6 +344,8 @@ def run_segments(session: Session, log: Callable[[str], None] | None = None) -> 
         )
         session.wall_time += time.perf_counter() - started
         checkpoint = _save(session)
+        if getattr(session.model, "replay_buffer", None) is not None:  # a resume starts from the newest only
+            drop_replay_buffers(plan.run_dir, keep_steps=checkpoint.num_timesteps)
         say(f"checkpoint {checkpoint.path.name} ({checkpoint.num_timesteps} steps)")
         session.model.get_env().close()
         if checkpoint.num_timesteps >= plan.total:

@@ -48,6 +48,7 @@ from fts_gym.training.plan import RunPlan, TrainResult
 from fts_gym.training.rundir import (
     CURVE_FIELDS,
     Checkpoint,
+    drop_replay_buffers,
     final_model,
     finish,
     list_checkpoints,
@@ -191,6 +192,7 @@ def prepare(
     safety_filter: bool = False,
     init: str | None = None,
     init_options: dict[str, Any] | None = None,
+    keep_replay_buffer: bool = False,
 ) -> RunPlan:
     """Check the arguments against the run directory and the hyperparameters; write nothing.
 
@@ -207,8 +209,9 @@ def prepare(
         ``resume`` in a directory with no run at all.
     """
     _check_arguments(env_id, algo, timesteps, seed, checkpoint_every)
-    if not isinstance(safety_filter, bool):
-        raise TypeError(f"safety_filter must be a bool, got {safety_filter!r}")
+    for flag, value in (("safety_filter", safety_filter), ("keep_replay_buffer", keep_replay_buffer)):
+        if not isinstance(value, bool):
+            raise TypeError(f"{flag} must be a bool, got {value!r}")
     if safety_filter:
         check_filter_env(env_id, env_kwargs)
     learner = _learner_name(algo, safety_filter, init, init_options)
@@ -229,6 +232,13 @@ def prepare(
         QUICK_TIMESTEPS if quick else (start.state["total_timesteps"] if start else hp.n_timesteps)
     )
     total = round_to_rollouts(int(requested), hp.rollout_size)
+    if start is not None and total > start.num_timesteps and not start.has_replay_buffer:
+        if not algorithm(algo).on_policy:  # an empty buffer would not continue the run
+            raise ValueError(
+                f"cannot resume {str(run_dir)!r} from {start.num_timesteps} steps to {total}: that checkpoint's "
+                "replay buffer was removed when the run finished (train with --keep-replay-buffer to extend a "
+                "run later); choose another --out"
+            )
     # A resumed run keeps its segment boundaries (they are part of what it computes).
     every = recorded.get("checkpoint_every") or checkpoint_every or max(1, total // DEFAULT_CHECKPOINTS)
     every = round_to_rollouts(int(every), hp.rollout_size)
@@ -258,6 +268,7 @@ def prepare(
         progress_bar,
         safety_filter,
         teacher,
+        keep_replay_buffer,
     )
 
 
@@ -298,6 +309,7 @@ def train(
     safety_filter: bool = False,
     init: str | None = None,
     init_options: dict[str, Any] | None = None,
+    keep_replay_buffer: bool = False,
 ) -> TrainResult:
     """Train (or resume training) a learner on ``env_id`` and save the model beside its VecNormalize statistics.
 
@@ -348,6 +360,11 @@ def train(
         ``out/<env name>/ppo+bc/seed_<seed>``.
     init_options : dict, optional
         :class:`~fts_gym.training.teacher_init.WarmStartSettings` fields (a resumed run keeps its own).
+    keep_replay_buffer : bool
+        An off-policy run keeps the replay buffer of its last checkpoint when finished, so that it
+        can be resumed to a larger budget exactly; without it the finished run holds no replay
+        buffer (also when this call finds the run already finished). Evaluation and export never
+        need it.
 
     Returns
     -------
@@ -382,6 +399,7 @@ def train(
         safety_filter=safety_filter,
         init=init,
         init_options=init_options,
+        keep_replay_buffer=keep_replay_buffer,
     )
     return train_planned(plan, say)
 
@@ -395,11 +413,20 @@ def train_planned(
     if plan.already_done:
         assert plan.start is not None
         say(f"{plan.env_id} seed {plan.seed}: already trained for {plan.start.num_timesteps} steps")
-        return finish_run(plan, plan.start, plan.start.num_timesteps)
-    session = session or start_or_resume(plan, say)
-    last = run_segments(session, say)
-    result = finish_run(plan, last, session.resumed_from)
-    say(f"{plan.env_id} seed {plan.seed}: done, {result.num_timesteps} steps in {result.wall_time:.0f} s")
+        result = finish_run(plan, plan.start, plan.start.num_timesteps)
+    else:
+        session = session or start_or_resume(plan, say)
+        last = run_segments(session, say)
+        result = finish_run(plan, last, session.resumed_from)
+        say(f"{plan.env_id} seed {plan.seed}: done, {result.num_timesteps} steps in {result.wall_time:.0f} s")
+    if not algorithm(plan.algo).on_policy:
+        freed = drop_replay_buffers(
+            plan.run_dir, keep_steps=result.num_timesteps if plan.keep_replay_buffer else None
+        )
+        if freed:
+            say(
+                f"{plan.env_id} seed {plan.seed}: replay buffer removed ({freed / 1e6:.1f} MB; --keep-replay-buffer keeps it)"
+            )
     return result
 
 
