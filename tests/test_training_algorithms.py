@@ -18,7 +18,7 @@ from conftest import write_hyperparams_folder
 import fts_gym
 from fts_gym.training.algorithms import ALGOS, Learner, algorithm, parse_learner
 from fts_gym.training.compare import plan_comparison, reference_policies, run_comparison
-from fts_gym.training.hyperparams import interpret, load_hyperparams_file
+from fts_gym.training.hyperparams import interpret, load_hyperparams_file, raw_hyperparams
 from fts_gym.training.predictor import checkpoint_predictor, load_predictor
 from fts_gym.training.rundir import REPLAY_FILE, drop_replay_buffers, list_checkpoints, newest_checkpoint
 from fts_gym.training.train import train
@@ -146,6 +146,19 @@ def test_a_resume_of_a_finished_run_removes_a_kept_buffer(tmp_path: Path) -> Non
     assert again.resumed_from == 128 and _buffers(run.run_dir) == {}
     assert any(f"replay buffer removed ({size / 1e6:.1f} MB" in m for m in messages), messages
     assert [c.num_timesteps for c in list_checkpoints(run.run_dir)] == [64, 128]
+
+
+def test_cli_train_keep_replay_buffer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from fts_gym.cli import main
+
+    entry = dict(raw_hyperparams(LINEAR, algo="sac"), **TINY_SAC)
+    folder = write_hyperparams_folder(tmp_path / "hp", {LINEAR: {"sac": entry}})
+    args = ["train", "--env", "LinearSystem-v0", "--algo", "sac", "--timesteps", "128", "--no-progress"]
+    args += ["--checkpoint-every", "64", "--hyperparams", str(folder)]
+    assert main([*args, "--out", str(tmp_path / "kept"), "--keep-replay-buffer"]) == 0
+    assert main([*args, "--out", str(tmp_path / "default")]) == 0
+    assert "replay buffer removed" in capsys.readouterr().err
+    assert set(_buffers(tmp_path / "kept")) == {128} and _buffers(tmp_path / "default") == {}
 
 
 def test_removing_a_buffer_keeps_the_checkpoint_verified_at_every_moment(tmp_path: Path) -> None:
