@@ -351,10 +351,10 @@ def test_selected_checkpoint_is_the_final_model_unless_an_earlier_one_is_better(
 
 def _prefer_first_checkpoint(monkeypatch: pytest.MonkeyPatch, run: Path) -> int:
     """Make the validation curve of ``run`` favour its first checkpoint (the real one is 0% everywhere at 128 steps)."""
-    from fts_gym.training import checkpoint_eval, compare_jobs, export
+    from fts_gym.training import checkpoint_eval, compare_jobs
 
     first, *_, last = _steps(run)
-    for module in (checkpoint_eval, compare_jobs, export):  # each module that calls it by name
+    for module in (checkpoint_eval, compare_jobs):  # each module that calls it by name
         monkeypatch.setattr(
             module, "checkpoint_success_curve", lambda run_dir, *a, **k: _curve({first: 1.0, last: 0.0})
         )

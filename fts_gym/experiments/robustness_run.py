@@ -3,9 +3,10 @@
 :func:`run_robustness` builds, per env, the paper-gain and tuned experts (on the
 nominal model) and loads the PPO runs found under the models folders
 (:func:`~fts_gym.experiments.robustness.find_runs`: the nominal ``ppo`` run of the
-lowest seed, and ``ppo_dr[<kind>]`` for a run trained on a perturbed env; each run's
-final model, which for every committed PPO run is also the checkpoint ``fts-gym compare``
-evaluates, :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`), runs
+lowest seed, and ``ppo_dr[<kind>]`` for a run trained on a perturbed env; of each run the
+checkpoint ``fts-gym compare`` evaluates,
+:func:`~fts_gym.training.checkpoint_eval.evaluated_checkpoint`, named in the policy's
+description), runs
 :func:`~fts_gym.experiments.robustness.sweep` for each kind, and writes
 ``<env>.csv``, ``<env>.json`` (rows, command, wall time, machine), ``<env>.md`` (a table per kind) and the
 figure ``<env>.png`` (:func:`fts_gym.benchmark.figures_robustness.robustness_figure`).
@@ -33,7 +34,8 @@ from fts_gym.experiments.robustness import (
     write_sweep_csv,
 )
 from fts_gym.tasks.experts import make_expert
-from fts_gym.training.predictor import load_predictor
+from fts_gym.training.checkpoint_eval import checkpoint_label, evaluated_checkpoint
+from fts_gym.training.predictor import checkpoint_predictor
 
 
 def sweep_policies(
@@ -59,10 +61,14 @@ def sweep_policies(
         if name in policies:
             continue
         try:
-            policies[name] = load_predictor(run.path, name)
+            chosen, _ = evaluated_checkpoint(run.path)
         except ValueError:  # an unfinished run
             continue
-        described[name] = f"{run.path} (seed {run.seed}; trained on perturbation {run.perturbation})"
+        policies[name] = checkpoint_predictor(run.path, chosen, name)
+        described[name] = (
+            f"{run.path} {checkpoint_label(run.path, chosen)}, the one fts-gym compare evaluates "
+            f"(seed {run.seed}; trained on perturbation {run.perturbation})"
+        )
     return policies, described
 
 
@@ -85,6 +91,9 @@ def run_robustness(
     for env_id, kinds in plan.items():
         start = time.perf_counter()
         policies, described = sweep_policies(env_id, models)
+        for policy, text in described.items():
+            if progress is not None and policy not in ("expert", "expert_tuned"):
+                progress(f"{env_id} {policy}: {text}")
         env = make_env(env_id)
         experts = {name: policies[name] for name in ("expert", "expert_tuned")}
         rows: list[dict[str, Any]] = []

@@ -18,7 +18,8 @@ the tables name the checkpoint and the final model's validation success beside i
 ``checkpoint="final"`` evaluates the final model whatever its validation success;
 ``checkpoint="safe"`` (the default of cost-aware learners such as ``ppo_pid_lagrangian``,
 :func:`learner_selection`) picks the same way among the checkpoints without a violating
-validation episode.
+validation episode. :func:`evaluated_checkpoint` is the pick of a run, which ``teachers`` and
+``robustness`` load too.
 """
 
 from __future__ import annotations
@@ -198,3 +199,36 @@ def selected_checkpoint(
     raise ValueError(
         f"checkpoint at {steps} steps of {str(run_dir)!r} is missing or its digests do not match"
     )
+
+
+def evaluated_checkpoint(
+    run_dir: str | os.PathLike[str], selection: str = "validation"
+) -> tuple[Any, list[dict[str, Any]]]:
+    """The checkpoint ``fts-gym compare`` evaluates for ``run_dir`` with ``selection``, and the curve that picked it.
+
+    :func:`checkpoint_success_curve` (nothing to evaluate for ``"final"``), then
+    :func:`selected_checkpoint`: the commands that load a trained run to evaluate it
+    (``compare``, ``export``, ``teachers``, ``robustness``) go through these two calls.
+
+    Raises
+    ------
+    ValueError
+        ``selection`` is not one of :data:`CHECKPOINT_SELECTIONS`, the run has no finished
+        model, or a checkpoint cannot be loaded.
+    """
+
+    check_checkpoint_selection(selection)  # before any evaluation
+    if final_model(run_dir) is None:
+        raise ValueError(f"no finished model in {str(run_dir)!r}")
+    eval_curve = [] if selection == "final" else checkpoint_success_curve(run_dir)
+    return selected_checkpoint(run_dir, eval_curve, selection), eval_curve
+
+
+def checkpoint_label(run_dir: str | os.PathLike[str], checkpoint: Any) -> str:
+    """Which model of a run ``checkpoint`` is, for a command's output: ``"final model (N steps)"`` or ``"checkpoint step_N of M steps"``."""
+
+    done = final_model(run_dir)
+    if done is not None and checkpoint.num_timesteps == done.num_timesteps:
+        return f"final model ({done.num_timesteps} steps)"
+    total = "" if done is None else f" of {done.num_timesteps}"
+    return f"checkpoint {checkpoint.path.name}{total} steps"

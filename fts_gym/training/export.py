@@ -34,9 +34,7 @@ from fts_gym.policies import policies_dir
 from fts_gym.policies.pretrained import FORMAT, PretrainedPolicy
 from fts_gym.training.algorithms import Learner, parse_learner
 from fts_gym.training.checkpoint_eval import (
-    check_checkpoint_selection,
-    checkpoint_success_curve,
-    selected_checkpoint,
+    evaluated_checkpoint,
 )
 from fts_gym.training.hyperparams import hyperparams_digest, interpret, raw_hyperparams
 from fts_gym.training.rundir import final_model, models_dir_for, round_to_rollouts, run_dir_for
@@ -173,9 +171,7 @@ def export_run(
     done = final_model(path)
     if done is None:
         raise ValueError(f"no finished model in {str(path)!r} (state.json done with matching digests)")
-    check_checkpoint_selection(checkpoint)  # before any evaluation
-    eval_curve = checkpoint_success_curve(path) if checkpoint in ("validation", "safe") else []
-    chosen = selected_checkpoint(path, eval_curve, checkpoint)
+    chosen, eval_curve = evaluated_checkpoint(path, checkpoint)
     config = run_config(path)
     algo = config.get("algo", "ppo")
     learner = Learner(algo, bool(config.get("safety_filter", False))).name

@@ -9,13 +9,15 @@ For each env and training seed, :func:`run_study` measures four learners:
     learner's states), each refitting ``dagger_epochs`` epochs from the current weights.
 ``ppo``
     PPO from scratch: the runs of the committed comparison (``fts-gym compare``, read only from
-    ``scratch_models``), not retrained; each of their checkpoints is evaluated, and the final
-    episodes are the final model's (for every committed PPO run also the checkpoint
-    ``fts-gym compare`` evaluates, :func:`~fts_gym.training.checkpoint_eval.select_checkpoint`).
+    ``scratch_models``), not retrained; each of their checkpoints is probed, and the final
+    episodes are those of the checkpoint ``fts-gym compare`` evaluates
+    (:func:`~fts_gym.training.checkpoint_eval.evaluated_checkpoint`; its steps are the record's
+    ``evaluated_timesteps``, the final model's whenever it is among the best on validation).
 ``ppo+bc``
     ``fts-gym train --init bc:<dataset>`` (:mod:`fts_gym.training.teacher_init`) for a tenth
     (``warm_fraction``) of the scratch budget, a checkpoint after every rollout; the clone it
-    starts from (``bc/``) is its step 0.
+    starts from (``bc/``) is its step 0; its final episodes are those of the checkpoint the
+    same selection picks.
 
 The learners are trained on the committed datasets (``datasets``, default
 :data:`fts_gym.datasets.files.COMMITTED_ROOT`, ids ``fts_gym/<Name>/expert-v0``). The study
@@ -34,8 +36,9 @@ Two evaluations, on disjoint seeds, both deterministic:
   policy reaches the target) and *wall time to 90%* (training time up to that checkpoint, as
   recorded in its ``state.json``; BC and DAgger: collection plus fitting);
 * **final**: ``episodes`` episodes reset with the comparison's seeds
-  (:data:`fts_gym.evaluation.EVAL_SEED` ``+ i``) for the final policy of each run: success,
-  time to goal and, for ObstacleReaching, the violation rate (episodes with ``cost > 0``).
+  (:data:`fts_gym.evaluation.EVAL_SEED` ``+ i``) for the evaluated policy of each run (the
+  clone, or the PPO run's checkpoint ``fts-gym compare`` evaluates): success, time to goal and,
+  for ObstacleReaching, the violation rate (episodes with ``cost > 0``).
 
 Env steps count every step taken in an env to produce the policy: for ``ppo+bc`` the
 dataset's expert steps plus PPO's; for ``bc`` the dataset's; for ``dagger`` the dataset's plus
@@ -65,8 +68,9 @@ from fts_gym.datasets.files import COMMITTED_ROOT
 from fts_gym.evaluation import evaluate
 from fts_gym.evaluation.environments import EVAL_SEED
 from fts_gym.training.bc import BCResult, behaviour_cloning
+from fts_gym.training.checkpoint_eval import evaluated_checkpoint
 from fts_gym.training.hyperparams import interpret, raw_hyperparams
-from fts_gym.training.predictor import checkpoint_predictor, load_predictor
+from fts_gym.training.predictor import checkpoint_predictor
 from fts_gym.training.rundir import final_model, list_checkpoints, run_dir_for
 from fts_gym.training.teacher_init import WARM_LEARNER, WarmStartSettings
 from fts_gym.training.train import train
@@ -116,6 +120,8 @@ class Record:
     probes: list[tuple[int, float, float]]  # (env steps, success rate, wall time) per checkpoint
     dataset_steps: int = 0
     run_dir: str = ""
+    #: Steps of the run's checkpoint whose episodes are ``episodes`` (``None``: not a PPO run).
+    evaluated_timesteps: int | None = None
 
     def steps_to_target(self) -> tuple[int | None, int | None]:
         """``(lower, upper]`` env steps at which the probe success first reached :data:`TARGET` (``None``: never).
@@ -286,9 +292,19 @@ def scratch_record(plan: StudyPlan, env_id: str, seed: int) -> Record:
     ]
     done = final_model(run)
     assert done is not None  # scratch_run_dir checked it
-    episodes = _final(load_predictor(run), env_id, plan.episodes)
+    chosen, _ = evaluated_checkpoint(run)
+    episodes = _final(_checkpoint_policy(run, chosen), env_id, plan.episodes)
     return Record(
-        env_id, "ppo", seed, episodes, done.num_timesteps, float(done.state["wall_time"]), probes, 0, str(run)
+        env_id,
+        "ppo",
+        seed,
+        episodes,
+        done.num_timesteps,
+        float(done.state["wall_time"]),
+        probes,
+        0,
+        str(run),
+        chosen.num_timesteps,
     )
 
 
@@ -334,7 +350,8 @@ def warm_record(
         )
         for c, p in zip(checkpoints, policies)
     ]
-    episodes = _final(load_predictor(run), env_id, plan.episodes)
+    chosen, _ = evaluated_checkpoint(run)
+    episodes = _final(_checkpoint_policy(run, chosen), env_id, plan.episodes)
     return Record(
         env_id,
         WARM_LEARNER,
@@ -345,6 +362,7 @@ def warm_record(
         probes,
         steps,
         str(run),
+        chosen.num_timesteps,
     )
 
 

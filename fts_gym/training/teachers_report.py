@@ -45,6 +45,7 @@ CSV_FIELDS = (
     "min_success_after_90",
     "final_probe_success",
     "run_dir",
+    "evaluated_timesteps",
 )
 
 
@@ -68,6 +69,7 @@ def record_row(r: Record) -> dict[str, Any]:
         "min_success_after_90": "" if r.min_after_target() is None else r.min_after_target(),
         "final_probe_success": r.probes[-1][1] if r.probes else "",
         "run_dir": portable_path(r.run_dir) if r.run_dir else "",
+        "evaluated_timesteps": "" if r.evaluated_timesteps is None else r.evaluated_timesteps,
     }
 
 
@@ -90,6 +92,16 @@ def _reach_summary(records: Sequence[Record]) -> dict[str, Any]:
     }
 
 
+def _evaluated(records: Sequence[Record]) -> dict[str, Any]:
+    """A PPO learner's evaluated checkpoint and PPO steps per seed (nothing for the clones)."""
+    if all(r.evaluated_timesteps is None for r in records):
+        return {}
+    return {
+        "evaluated_timesteps": [r.evaluated_timesteps for r in records],
+        "trained_timesteps": [r.env_steps - r.dataset_steps for r in records],
+    }
+
+
 def _summary(records: Sequence[Record]) -> dict[str, Any]:
     episodes = [ep for r in records for ep in r.episodes]
     return {
@@ -101,6 +113,7 @@ def _summary(records: Sequence[Record]) -> dict[str, Any]:
         ),
         "violation": rate_summary([ep.cost > 0 for ep in episodes]),
         **_reach_summary(records),
+        **_evaluated(records),
     }
 
 
@@ -187,7 +200,9 @@ def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -
         "PPO from scratch = the committed comparison's runs (train/models), evaluated, not retrained; "
         "its steps to 90% are brackets (previous checkpoint, checkpoint] at its ~10% checkpoint spacing. "
         "PPO from BC: fts-gym train --init bc:<dataset> for a tenth of the scratch budget, a checkpoint "
-        "per rollout; its step 0 is the clone; its env steps include the dataset's.",
+        "per rollout; its step 0 is the clone; its env steps include the dataset's. The final evaluation of a "
+        "PPO run is of the checkpoint `fts-gym compare` evaluates (the latest with the highest validation "
+        "success), listed below each table.",
         "",
     ]
     for env_id, entry in summary.items():
@@ -207,12 +222,20 @@ def study_markdown(plan: StudyPlan, summary: dict[str, Any], wall_time: float) -
             )
         tenth = ", ".join(f"seed {k}: {v}" for k, v in entry["tenth"].items())
         only = ", ".join(f"seed {k}: {v}" for k, v in entry["tenth_ppo_steps_only"].items())
+        evaluated = "; ".join(
+            f"{method} "
+            + ", ".join(f"{e} of {t}" for e, t in zip(s["evaluated_timesteps"], s["trained_timesteps"]))
+            for method, s in entry["methods"].items()
+            if "evaluated_timesteps" in s
+        )
         lines += [
             "",
             f"PPO from BC at 90% within a tenth of PPO from scratch's steps, the dataset's steps counted: {tenth}; "
             f"PPO's own steps only: {only}.",
             "",
         ]
+        if evaluated:
+            lines += [f"Evaluated checkpoints (steps of the run's PPO steps, per seed): {evaluated}.", ""]
     return "\n".join(lines) + "\n"
 
 
