@@ -180,3 +180,24 @@ def test_compare_command_records_a_non_default_checkpoint_selection() -> None:
     )
     with pytest.raises(SystemExit):
         parser.parse_args(["compare", "--checkpoint", "best"])
+
+
+def test_the_committed_safe_learner_holds_its_budget_on_every_seed() -> None:
+    """PPO-PID-Lagrangian's five committed seeds, at their "safe" checkpoints: <= 1% violating episodes each."""
+    from fts_gym.evaluation import evaluate
+    from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
+
+    obstacle = "fts_gym/ObstacleReaching-v0"
+    folder = policies_dir() / "ObstacleReaching-v0"
+    for seed in range(5):
+        policy = PretrainedPolicy.load(folder / f"ppo_pid_lagrangian_seed{seed}.json")
+        assert (policy.learner, policy.train_seed, policy.env_id) == ("ppo_pid_lagrangian", seed, obstacle)
+        checkpoint = policy.spec["checkpoint"]
+        assert checkpoint["selection"] == "safe"
+        (picked,) = [r for r in checkpoint["eval_curve"] if r["num_timesteps"] == policy.num_timesteps]
+        assert picked["episodes"] == 100 and picked["violation_rate"] == 0.0 and picked["success_rate"] == 1.0
+        episodes = evaluate(policy, obstacle, EVAL_EPISODES, seed=EVAL_SEED, batched=True)
+        assert np.mean([ep.cost > 0 for ep in episodes]) <= 0.01, seed
+        assert np.mean([ep.success for ep in episodes]) >= LEARNED_SUCCESS, seed
+    # PPO-Lagrangian stays beside it as the reference it improves on.
+    assert len(list(folder.glob("ppo_lagrangian_seed*.json"))) == 5

@@ -324,7 +324,12 @@ def test_default_learners_run_where_their_file_has_an_entry(tmp_path: Path) -> N
         (OBSTACLE, "ppo", True),
         (OBSTACLE, "ppo_lagrangian", False),
     }
-    assert sorted(plan.skipped) == [(LINEAR, "ppo_lagrangian"), (OBSTACLE, "sac")]
+    assert sorted(plan.skipped) == [
+        (LINEAR, "ppo_lagrangian"),
+        (LINEAR, "ppo_pid_lagrangian"),
+        (OBSTACLE, "ppo_pid_lagrangian"),  # the tiny files have no entry for it
+        (OBSTACLE, "sac"),
+    ]
     from fts_gym.training.compare_outputs import _skipped_note
 
     note = _skipped_note(plan.skipped)

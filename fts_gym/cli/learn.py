@@ -243,8 +243,9 @@ def add_compare_parser(sub: Any) -> None:
         "--algos",
         default=None,
         metavar="LIST",
-        help="comma-separated learners: ppo, sac, ppo_lagrangian, each optionally +filter, e.g. ppo,sac,ppo+filter "
-        "(+filter learners run on ObstacleReaching only; default ppo,sac,ppo_lagrangian,ppo+filter, each on the envs "
+        help="comma-separated learners: ppo, sac, ppo_lagrangian, ppo_pid_lagrangian, each optionally +filter, e.g. "
+        "ppo,sac,ppo+filter (+filter learners run on ObstacleReaching only; default "
+        "ppo,sac,ppo_lagrangian,ppo_pid_lagrangian,ppo+filter, each on the envs "
         "its hyperparameter file has an entry for; ppo with --quick)",
     )
     p.add_argument(

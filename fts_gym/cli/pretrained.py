@@ -214,9 +214,10 @@ def add_export_parser(sub: Any) -> None:
     add_env_option(p)
     p.add_argument(
         "--algos",
-        default="ppo,sac,ppo_lagrangian,ppo+filter",  # fts_gym.training.compare.DEFAULT_ALGOS
+        default="ppo,sac,ppo_lagrangian,ppo_pid_lagrangian,ppo+filter",  # fts_gym.training.compare.DEFAULT_ALGOS
         metavar="LIST",
-        help="comma-separated learners (default ppo,sac,ppo_lagrangian,ppo+filter: those of `fts-gym compare`; "
+        help="comma-separated learners (default ppo,sac,ppo_lagrangian,ppo_pid_lagrangian,ppo+filter: those of "
+        "`fts-gym compare`; "
         "a learner without an entry or a finished run for an env is skipped there)",
     )
     p.add_argument("--seeds", default="0,1,2,3,4", metavar="LIST", help="training seeds (default 0,1,2,3,4)")

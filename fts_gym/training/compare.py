@@ -84,7 +84,7 @@ DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 DEFAULT_EPISODES = EVAL_EPISODES
 #: The learners of a comparison run without ``algos``: each on the envs its hyperparameter file has an entry
 #: for (``+filter`` on the envs with an obstacle); see :func:`plan_comparison`.
-DEFAULT_ALGOS = ("ppo", "sac", "ppo_lagrangian", "ppo+filter")
+DEFAULT_ALGOS = ("ppo", "sac", "ppo_lagrangian", "ppo_pid_lagrangian", "ppo+filter")
 #: The learners of a ``quick`` smoke comparison without ``algos``.
 QUICK_ALGOS = ("ppo",)
 QUICK_SEEDS = (0, 1)

@@ -33,9 +33,7 @@ from fts_gym.evaluation.comparison import final_validation_success
 from fts_gym.policies import policies_dir
 from fts_gym.policies.pretrained import FORMAT, PretrainedPolicy
 from fts_gym.training.algorithms import Learner, parse_learner
-from fts_gym.training.checkpoint_eval import (
-    evaluated_checkpoint,
-)
+from fts_gym.training.checkpoint_eval import evaluated_checkpoint, learner_selection
 from fts_gym.training.hyperparams import hyperparams_digest, interpret, raw_hyperparams
 from fts_gym.training.rundir import final_model, models_dir_for, round_to_rollouts, run_dir_for
 from fts_gym.training.safe_load import load_run_model, run_config
@@ -193,7 +191,9 @@ def export_run(
         "num_timesteps": int(chosen.num_timesteps),
         "trained_timesteps": int(done.num_timesteps),
         "checkpoint": {
-            "selection": checkpoint,
+            "selection": learner_selection(
+                path, checkpoint
+            ),  # the rule applied ("safe" for cost-aware learners)
             "eval_curve": eval_curve,
             "final_validation_success": final_validation_success(eval_curve),
         },

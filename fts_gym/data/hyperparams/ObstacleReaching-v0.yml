@@ -151,6 +151,18 @@ ppo_pid_lagrangian:
   # - ki 0.2 with lagrangian_upper 15, seed 0 only: identical to the entry up to 4.9e5, then the same
   #   switch (100% violations at 5.5e5 and 6e5 with the multiplier at the cap): the runaway multiplier
   #   follows the switch rather than causing it. Not continued.
+  # The committed learner: the five runs of this entry exported at their "safe" checkpoints
+  # (fts-gym export --algos ppo_pid_lagrangian, fts_gym/data/policies/ObstacleReaching-v0/). With
+  # fts-gym compare --pretrained --env ObstacleReaching-v0 --jobs 2: violations 0% on every seed, success
+  # 100%, median time to goal 4.2, 4.75, 4.25, 4.25, 4.975 s (IQM 4.42 s; PPO's seeds 4.25-4.7 s, IQM
+  # 4.40 s; PPO-Lagrangian violations 0, 33, 4, 0, 9%). Seed 4 is 13% slower than PPO's IQM and no
+  # checkpoint selection changes that: its checkpoints within 10% (4.3e5, 4.9e5, 5.5e5, 6e5 steps; 4.75,
+  # 4.65, 4.625, 4.6 s on the comparison's episodes) violate in 4, 13, 3, 3% of the 100 validation
+  # episodes (the exported eval_curve) and 6, 14, 5, 5% of the comparison's (fts_gym.evaluation.evaluate
+  # of each checkpoint on them); its only successful checkpoint without a violating validation episode
+  # is the committed one. Taking the fastest validation time to goal among the checkpoints with full success and no
+  # violating validation episode picks the same checkpoint as "safe" on all five seeds; allowing 1% of
+  # validation episodes to violate would pick seed 0's 4.9e5 (2% on the comparison's episodes).
     n_envs: 8
     n_timesteps: !!float 6e5
     policy: 'MlpPolicy'
