@@ -209,13 +209,10 @@ def test_tracking_bound_with_saturating_gains() -> None:
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="sampled-data limit cycle: NIntegrator (n=4) with alpha=0.85 (inside (3/4, 1)) reaches ~1e-7 and then "
-    "leaves the goal again; 11 of 200 default starts end the 15 s episode outside the 0.05 tolerance",
-)
 def test_nintegrator_alpha_near_lower_limit_stays_at_goal() -> None:
+    """alpha = 0.85 (inside (3/4, 1)): with the continuous-time singular-point rule only, the sampled loop
+    reaches ~1e-7 and leaves the goal again (11 of 200 starts end outside the tolerance); the task's expert
+    uses the sampled-data rule (``dt`` of the env), which keeps all 200 inside."""
     r = vector_rollout("fts_gym/NIntegrator-v0", 200, gains={"k": 1.0, "alpha": 0.85})
     assert not np.any(np.isnan(r["settle"])), (
         f"{np.isnan(r['settle']).sum()} of 200 unsettled, final errors up to {r['final_error'].max():.3f}"
