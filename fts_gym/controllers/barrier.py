@@ -319,3 +319,141 @@ def paper_settling_time_bound(
     beta = 0.5 * (1.0 + expert.alpha)
     K = expert.epsilon ** (-beta) * expert.k1 * c ** (1.0 + expert.alpha)
     return B0 ** (1.0 - beta) / (K * (1.0 - beta)), c
+
+
+def multi_barrier_parts(
+    to_goal: np.ndarray, to_obstacles: np.ndarray, safe_distances: np.ndarray, epsilon: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""``(a, w, S)`` with :math:`\nabla B = a\,w` for the multi-obstacle barrier (:class:`MultiBarrierExpert`).
+
+    :math:`B(x) = \|x-\tau\|^2 \sum_i 1/x_i`, :math:`x_i = \|x-o_i\| - d_i + 1/\epsilon` (each
+    floored at :math:`1/(2\epsilon)`, as :func:`barrier_gradient`), so
+
+    .. math::
+        \nabla B = 2(x-\tau) S - \|x-\tau\|^2 \sum_i \frac{\hat n_i}{x_i^2},\qquad S = \sum_i \frac1{x_i},
+
+    returned as :math:`a = \|x-\tau\|` and :math:`w = 2\hat e S - a\sum_i \hat n_i/x_i^2`.
+
+    Parameters
+    ----------
+    to_goal : ndarray, shape (N, n)
+    to_obstacles : ndarray, shape (N, K, n)
+    safe_distances : ndarray, shape (N, K)
+    epsilon : float
+
+    Returns
+    -------
+    a : ndarray, shape (N,)
+    w : ndarray, shape (N, n)
+    S : ndarray, shape (N,)
+        :math:`\sum_i 1/x_i` (so :math:`B = a^2 S`).
+    """
+    N, K, n = to_obstacles.shape
+    d_o, n_hat = safe_norm(to_obstacles.reshape(N * K, n))
+    x_i = np.maximum(d_o.reshape(N, K) - safe_distances + 1.0 / epsilon, 0.5 / epsilon)
+    a, e_hat = safe_norm(to_goal)
+    S = np.sum(1.0 / x_i, axis=1)
+    pull = np.einsum("nk,nkd->nd", 1.0 / (x_i * x_i), n_hat.reshape(N, K, n))
+    return a, 2.0 * S[:, None] * e_hat - a[:, None] * pull, S
+
+
+class MultiBarrierExpert(Expert):
+    r"""Theorem ``BF FTS``'s law on a barrier for several obstacles (MultiObstacleReaching).
+
+    The barrier of eq. ``BF eq`` with the obstacle term replaced by a sum over the obstacles,
+
+    .. math::
+        B(x) = \|x-\tau\|^2 \sum_{i=1}^K \frac{1}{\|x-o_i\| - d_i + 1/\epsilon},\qquad
+        u = -k_1 \nabla B\,\|\nabla B\|^{\alpha-1}\quad\text{(eq. ``u consens``)},
+
+    which is the paper's :math:`B` for ``K = 1``. What of Theorem ``BF FTS`` still holds:
+
+    * **Safety** (Lemma ``BF B``'s argument): along the continuous flow
+      :math:`\dot B = -k_1\|\nabla B\|^{1+\alpha} \le 0`, so each term obeys
+      :math:`1/x_i \le B(x_0)/\|x-\tau\|^2`; near obstacle ``i``,
+      :math:`\|x-\tau\| \ge \|o_i-\tau\| - d_i > d_i` (the layouts keep :math:`\|o_i - \tau\| > 2 d_i`),
+      so :math:`x_i \ge d_i^2/B(x_0)` and the flow stays outside :math:`d_i` whenever
+      :math:`\epsilon \ge B(x_0)/d_i^2`.
+    * **Finite-time convergence near the goal**: :math:`B` is smooth there with
+      :math:`\nabla B \approx 2 S(\tau)(x-\tau)`, so Lemma ``BF grad``'s bound holds on a
+      neighbourhood of :math:`\tau` and a trajectory that enters it settles in finite time.
+
+    What does not: Lemma ``BF NZ`` (the gradient vanishes only at the goal and one saddle per
+    obstacle) fails with several obstacles. :math:`\nabla B` has further zeros between
+    obstacles (saddles, and local minima where two discs form a pocket facing the start), so
+    the flow can stall short of the goal; the benchmark measures how often
+    (``fts-gym baseline --env MultiObstacleReaching-v0``). Sampled and clipped, the law may also
+    cut into a safety disc; :class:`~fts_gym.wrappers.SafetyFilter` removes every violation.
+
+    Parameters
+    ----------
+    safety_margin : float
+        The env's ``safety_margin`` (``d_i = r_i + safety_margin``; the observation holds ``r_i``).
+    num_obstacles : int
+        ``K``.
+    k1 : float
+        Gain :math:`k_1 > 0`.
+    alpha : float
+        :math:`0 < \alpha < 1`.
+    epsilon : float
+        :math:`\epsilon > 0`; with ``safety_margin > 0`` it must exceed ``1 / safety_margin`` so that
+        the floor :math:`1/(2\epsilon)` lies inside every unsafe disc.
+    action_scale : float or array_like, shape (2,)
+
+    Observation: ``[x - tau (2), (x - o_j (2), r_j) for each obstacle]`` (the
+    MultiObstacleReaching env's; the order of the obstacles does not matter).
+    """
+
+    def __init__(
+        self,
+        safety_margin: float,
+        num_obstacles: int,
+        k1: float = 1.0,
+        alpha: float = 0.5,
+        epsilon: float = 1e4,
+        action_scale: Any = 1.0,
+    ) -> None:
+        name = type(self).__name__
+        self.safety_margin = float(check_positive(name, "safety_margin", safety_margin)) if safety_margin else 0.0
+        self.num_obstacles = dimension(name, "num_obstacles", num_obstacles, 1)
+        self.k1 = check_positive(name, "k1", k1)
+        self.alpha = check_alpha(name, alpha)
+        self.epsilon = check_positive(name, "epsilon", epsilon)
+        if self.safety_margin > 0.0 and self.epsilon * self.safety_margin <= 1.0:
+            raise ValueError(
+                f"{name}: epsilon must exceed 1 / safety_margin = {1.0 / self.safety_margin:g}, got {epsilon!r}"
+            )
+        self.obs_dim = 2 + 3 * self.num_obstacles
+        self.action_scale = check_action_scale(name, action_scale, 2)
+
+    def gains(self) -> dict[str, Any]:
+        return {"k1": self.k1, "alpha": self.alpha, "epsilon": self.epsilon}
+
+    def _parts(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        fields = obs[:, 2:].reshape(len(obs), self.num_obstacles, 3)
+        return multi_barrier_parts(obs[:, :2], fields[..., :2], fields[..., 2] + self.safety_margin, self.epsilon)
+
+    def barrier(self, observation: Any) -> float | np.ndarray:
+        """:math:`B(x)` at ``observation``."""
+        obs, single = self._as_batch(observation)
+        a, _, S = self._parts(obs)
+        B = a * a * S
+        return float(B[0]) if single else B
+
+    def gradient(self, observation: Any) -> np.ndarray:
+        r""":math:`\nabla B` at ``observation``."""
+        obs, single = self._as_batch(observation)
+        a, w, _ = self._parts(obs)
+        g = a[:, None] * w
+        return g[0] if single else g
+
+    def _physical_action(self, obs: np.ndarray) -> np.ndarray:
+        # eq. u consens: -k1 grad ||grad||^(alpha-1) = -k1 a^alpha w ||w||^(alpha-1), grad = a w
+        with np.errstate(over="ignore", invalid="ignore"):
+            a, w, _ = self._parts(obs)
+            w_pow, _, unit = vector_power(w, self.alpha)
+            u = (-self.k1 * a**self.alpha)[:, None] * w_pow
+        lost = ~np.all(np.isfinite(u), axis=1)
+        if lost.any():  # a huge offset: the direction of w, at a magnitude past any input bound
+            u[lost] = np.where(unit[lost] == 0.0, 0.0, -np.copysign(np.inf, unit[lost]))
+        return u

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from fts_gym.controllers.barrier import BarrierExpert
+from fts_gym.controllers.barrier import BarrierExpert, MultiBarrierExpert
 from fts_gym.controllers.base import Expert, safe_norm
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.controllers.tracking import SINGULAR_THRESHOLD, TrackingExpert
@@ -183,6 +183,34 @@ class ExponentialScalarExpert(ScalarTrackingExpert):
 
     def gains(self) -> dict[str, Any]:
         return {"a": self.a, "b": self.b, "k": self.k}
+
+    def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
+        """None (a batch: ``nan``): the exponential law has no finite settling time."""
+        return _no_bound(self, observation)
+
+
+class ExponentialMultiBarrierExpert(MultiBarrierExpert):
+    r""":class:`~fts_gym.controllers.barrier.MultiBarrierExpert` with :math:`\alpha = 1`: the gradient flow :math:`u = -k_1\nabla B`.
+
+    Parameters
+    ----------
+    safety_margin : float
+    num_obstacles : int
+    k1 : float
+    epsilon : float
+    action_scale : float or array_like, shape (2,)
+    """
+
+    finite_time = False
+
+    def __init__(
+        self, safety_margin: float, num_obstacles: int, k1: float = 1.0, epsilon: float = 1e4, action_scale: Any = 1.0
+    ) -> None:
+        super().__init__(safety_margin, num_obstacles, k1, 0.5, epsilon, action_scale)
+        self.alpha = 1.0
+
+    def gains(self) -> dict[str, Any]:
+        return {"k1": self.k1, "epsilon": self.epsilon}
 
     def settling_time_bound(self, observation: Any) -> float | None | np.ndarray:
         """None (a batch: ``nan``): the exponential law has no finite settling time."""

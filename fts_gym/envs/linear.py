@@ -60,7 +60,7 @@ class _LinearPlantEnv(FiniteTimeEnv):
             "goal": target[:2],
             "path": None,
             "trail": np.array(self._trail),
-            "obstacle": None,
+            "obstacles": (),
             "text": f"t={self.t:5.2f}s  |x-x_d|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 

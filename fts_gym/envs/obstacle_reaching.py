@@ -388,7 +388,7 @@ class ObstacleReachingEnv(FiniteTimeEnv):
             "goal": self.goal[:2].copy(),
             "path": None,
             "trail": np.array(self._trail),
-            "obstacle": (self.obstacle[:2].copy(), self.obstacle_radius, self.safe_distance),
+            "obstacles": [(self.obstacle[:2].copy(), self.obstacle_radius, self.safe_distance)],
             "text": f"t={self.t:5.2f}s  |x-tau|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 

@@ -109,6 +109,10 @@ class TaskRecord:
         ``fts-gym train --safety-filter``.
     safety_filter_vector : callable, optional
         The same for the native vector env.
+    protocol_kwargs : mapping
+        Env kwargs the benchmark scores with, beneath any the caller gives
+        (:func:`fts_gym.evaluation.environments.make_env`): MultiObstacleReaching's held-out
+        ``{"layouts": "test"}``, while training uses the env's defaults. Empty for most tasks.
     color : str
         The task's colour in the benchmark's figures.
     description : str
@@ -128,6 +132,7 @@ class TaskRecord:
     constrained: bool = False
     safety_filter: Callable[..., Any] | None = None
     safety_filter_vector: Callable[..., Any] | None = None
+    protocol_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     color: str = "tab:gray"
     description: str = ""
 
@@ -144,6 +149,7 @@ class TaskRecord:
                 f"TaskRecord {self.id}: max_episode_steps must be an int > 0, got {quote(self.max_episode_steps)}"
             )
         object.__setattr__(self, "experts", MappingProxyType(dict(self.experts)))
+        object.__setattr__(self, "protocol_kwargs", MappingProxyType(dict(self.protocol_kwargs)))
         if self.robustness_sweep is not None:
             object.__setattr__(self, "robustness_sweep", MappingProxyType(dict(self.robustness_sweep)))
 

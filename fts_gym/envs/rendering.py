@@ -11,7 +11,7 @@ Scene keys
 ``goal``      (2,) goal or current reference point.
 ``path``      (N, 2) reference path to draw, or None.
 ``trail``     (M, 2) past vehicle positions.
-``obstacle``  ``(center (2,), radius, safe_distance)`` or None.
+``obstacles`` a sequence of ``(center (2,), radius, safe_distance)``, one per obstacle (may be empty).
 ``text``      one status line.
 """
 
@@ -104,9 +104,7 @@ class Renderer:
             _points(scene.get("path")),
             _points(scene.get("trail")),
         ]
-        obstacle = scene.get("obstacle")
-        if obstacle is not None:
-            center, _, safe = obstacle
+        for center, _, safe in scene.get("obstacles") or ():
             c = _points(center)[0]
             pts.append(np.array([c - safe, c + safe]))
         allp = np.vstack(pts)
@@ -161,9 +159,7 @@ class Renderer:
         surf.fill(BACKGROUND)
         self._grid()
         px = self._scale
-        obstacle = scene.get("obstacle")
-        if obstacle is not None:
-            center, radius, safe = obstacle
+        for center, radius, safe in scene.get("obstacles") or ():
             c = self.to_screen(center)
             pg.draw.circle(surf, OBSTACLE, c, max(1, int(round(radius * px))))
             pg.draw.circle(surf, SAFE_RING, c, max(2, int(round(safe * px))), 3)

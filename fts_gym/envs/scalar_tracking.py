@@ -180,7 +180,7 @@ class ScalarTrackingEnv(FiniteTimeEnv):
             "goal": np.array([t, self.reference(t)[0]]),
             "path": np.column_stack([times, self.reference(times, np)[0]]),
             "trail": np.array(self._trail),
-            "obstacle": None,
+            "obstacles": (),
             "text": f"t={t:5.2f}s  |x-x_d|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 

@@ -167,7 +167,7 @@ class UnicycleTrackingEnv(FiniteTimeEnv):
             "goal": r,
             "path": past,
             "trail": np.array(self._trail),
-            "obstacle": None,
+            "obstacles": (),
             "text": f"t={t:5.2f}s  |r_e|={self._error_norm(self._state, self._step_index, SCALAR):.3f}",
         }
 

@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from fts_gym.envs.registry import UnknownTaskError, get_task
 from fts_gym.tasks.experts import make_expert
 
 #: Reset seed of episode 0 of the comparison's evaluations: episode i of every policy starts from
@@ -34,16 +35,31 @@ def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: 
         Episode length in seconds: ``max_episode_steps = round(horizon / dt)``
         with the env's ``dt``. Default: the registry's step count (its length in
         seconds then scales with ``dt``).
+
+    Notes
+    -----
+    The task's :attr:`~fts_gym.envs.registry.TaskRecord.protocol_kwargs` (MultiObstacleReaching's
+    held-out ``layouts="test"``) apply beneath ``env_kwargs``: every evaluation scores on the
+    protocol's envs unless the caller names another value (``{"layouts": "train"}``).
     """
     import gymnasium as gym
 
-    kwargs = dict(env_kwargs or {})
+    kwargs = protocol_env_kwargs(env_id, env_kwargs)
     env: Any = gym.make(env_id, **kwargs)
     if horizon is None:
         return env
     steps = horizon_steps(horizon, env.unwrapped.dt)
     env.close()
     return gym.make(env_id, max_episode_steps=steps, **kwargs)
+
+
+def protocol_env_kwargs(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """``env_kwargs`` over the task's protocol kwargs (:attr:`~fts_gym.envs.registry.TaskRecord.protocol_kwargs`)."""
+    try:
+        base = dict(get_task(env_id).protocol_kwargs)
+    except UnknownTaskError:  # gym.make reports an unknown id in its own words
+        base = {}
+    return {**base, **dict(env_kwargs or {})}
 
 
 def horizon_steps(horizon: Any, dt: float) -> int:
@@ -93,11 +109,11 @@ def make_vector_env(
     """``gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", **env_kwargs)``.
 
     ``horizon`` (seconds) sets ``max_episode_steps = round(horizon / dt)`` as
-    :func:`~fts_gym.evaluation.rollouts.make_env` does for the single env.
+    :func:`make_env` does for the single env, and the task's protocol kwargs apply as there.
     """
     import gymnasium as gym
 
-    kwargs = dict(env_kwargs or {})
+    kwargs = protocol_env_kwargs(env_id, env_kwargs)
     venv: Any = gym.make_vec(
         env_id, num_envs=int(num_envs), vectorization_mode="vector_entry_point", **kwargs
     )

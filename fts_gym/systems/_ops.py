@@ -110,6 +110,16 @@ class ScalarOps:
         """``v ** (1 / n)``, as ``sqrt`` for ``n = 2`` (correctly rounded, so equal on both back ends)."""
         return math.sqrt(v) if n == 2 else v ** (1.0 / n)
 
+    @staticmethod
+    def minimum(values: list[float]) -> float:
+        """The smallest of ``values`` (exact: a comparison, no rounding)."""
+        return min(values)
+
+    @staticmethod
+    def ordered(keys: list[float], fields: list[list[float]]) -> list[list[float]]:
+        """``fields`` reordered by increasing ``keys``; ties keep their order (a stable sort, as :meth:`ArrayOps.ordered`)."""
+        return [fields[i] for i in sorted(range(len(keys)), key=keys.__getitem__)]
+
 
 class ArrayOps:
     """Elementwise operations on NumPy float64 arrays of equal shape."""
@@ -193,6 +203,20 @@ class ArrayOps:
         """``v ** (1 / n)``: ``sqrt`` for ``n = 2`` (bitwise equal to :meth:`ScalarOps.root`); NumPy's power
         otherwise, whose SIMD result need not match libm's ``pow`` (so callers keep ``n != 2`` on arrays)."""
         return np.sqrt(v) if n == 2 else v ** (1.0 / n)
+
+    @staticmethod
+    def minimum(values: list[np.ndarray]) -> np.ndarray:
+        """The elementwise smallest of ``values`` (exact)."""
+        return np.minimum.reduce(values)
+
+    @staticmethod
+    def ordered(keys: list[np.ndarray], fields: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+        """Per element, ``fields`` reordered by increasing ``keys`` (a stable sort: the permutation :meth:`ScalarOps.ordered` takes)."""
+        order = np.argsort(np.stack(np.broadcast_arrays(*keys)), axis=0, kind="stable")
+        columns = [
+            np.take_along_axis(np.stack(np.broadcast_arrays(*column)), order, axis=0) for column in zip(*fields)
+        ]
+        return [[column[j] for column in columns] for j in range(len(keys))]
 
 
 SCALAR = ScalarOps()

@@ -249,6 +249,128 @@ def safe_input(
     )
 
 
+def project_halfplanes_box(
+    u0: np.ndarray, g: np.ndarray, b: np.ndarray, bound: np.ndarray, tolerance: float = 1e-12
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Euclidean projection of planar inputs onto ``{u : g_i . u >= b_i for all i} ∩ [-bound, bound]``, exactly.
+
+    The feasible set is a convex polygon. If ``u0`` lies outside it, the projection lies on its
+    boundary: either the projection of ``u0`` onto one of its edges' lines, or one of its
+    vertices, the intersection of two lines. Every such candidate (the ``K + 4`` lines of the
+    half-planes and the box, and their pairwise intersections) is formed and the feasible one
+    nearest ``u0`` is returned: the KKT point of :math:`\min \tfrac12\|u - u_0\|^2`, in closed form.
+
+    Parameters
+    ----------
+    u0 : ndarray, shape (R, 2)
+        Proposed inputs, in the box.
+    g : ndarray, shape (R, K, 2)
+        The half-planes' normals.
+    b : ndarray, shape (R, K)
+        Their offsets.
+    bound : ndarray, shape (2,) or (R, 2)
+        The box's half-widths.
+    tolerance : float
+        Relative slack of the feasibility test of a candidate (rounding of its own line); the
+        filter's ``margin`` covers it.
+
+    Returns
+    -------
+    u : ndarray, shape (R, 2)
+        The projections (``u0`` where no candidate is feasible).
+    feasible : ndarray of bool, shape (R,)
+    """
+    R, K = b.shape
+    h = np.broadcast_to(np.asarray(bound, dtype=np.float64), (R, 2))
+    eye = np.eye(2)
+    # Lines a . u >= c: the K half-planes, then u_j >= -h_j and -u_j >= -h_j.
+    a = np.concatenate([g, np.broadcast_to(eye, (R, 2, 2)), np.broadcast_to(-eye, (R, 2, 2))], axis=1)
+    c = np.concatenate([b, -h, -h], axis=1)
+    norm2 = a[..., 0] * a[..., 0] + a[..., 1] * a[..., 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = (c - (a[..., 0] * u0[:, None, 0] + a[..., 1] * u0[:, None, 1])) / norm2
+        onto_lines = u0[:, None, :] + along[..., None] * a
+        i, j = np.triu_indices(a.shape[1], 1)
+        ai, aj, ci, cj = a[:, i], a[:, j], c[:, i], c[:, j]
+        det = ai[..., 0] * aj[..., 1] - ai[..., 1] * aj[..., 0]
+        vertices = np.stack(
+            [(ci * aj[..., 1] - cj * ai[..., 1]) / det, (ai[..., 0] * cj - aj[..., 0] * ci) / det], axis=-1
+        )
+    candidates = np.concatenate([u0[:, None, :], onto_lines, vertices], axis=1)  # (R, C, 2)
+    value = a[:, None, :, 0] * candidates[..., 0, None] + a[:, None, :, 1] * candidates[..., 1, None]
+    slack = tolerance * (np.abs(c)[:, None, :] + np.sqrt(norm2)[:, None, :] * np.abs(candidates).max(axis=-1)[..., None])
+    ok = np.all(value >= c[:, None, :] - slack, axis=-1) & np.all(np.isfinite(candidates), axis=-1)
+    distance = np.where(ok, np.sum((candidates - u0[:, None, :]) ** 2, axis=-1), np.inf)
+    best = np.argmin(distance, axis=1)
+    feasible = ok[np.arange(R), best]
+    u = np.where(feasible[:, None], candidates[np.arange(R), best], u0)
+    return u, feasible
+
+
+def safe_input_many(
+    u0: Any,
+    x: Any,
+    obstacles: Any,
+    safe_distances: Any,
+    dt: float,
+    bound: Any,
+    margin: float = DEFAULT_MARGIN,
+) -> FilterResult:
+    """:func:`safe_input` for several discs: the nearest box input meeting (H) for every obstacle at once.
+
+    With one obstacle this is :func:`safe_input` itself (the same bits). With several (planar
+    states only) the input is projected onto the intersection of their half-spaces and the box
+    by :func:`project_halfplanes_box`. From a safe state ``u = 0`` meets every (H) (each
+    ``b_i <= 0``), so the problem is feasible and the safe set is forward invariant; from a
+    state inside some ``d_i`` it may be infeasible, and the input is then :func:`safe_input`'s
+    for the obstacle with the least clearance (move away from it as fast as the box allows).
+
+    Parameters
+    ----------
+    u0 : array_like, shape (N, n)
+        Proposed physical inputs, in the box.
+    x : array_like, shape (N, n)
+        States.
+    obstacles : array_like, shape (N, K, n)
+        Obstacle centres per row.
+    safe_distances : array_like, shape (N, K)
+        Their safe distances ``d_i``.
+    dt : float
+    bound : array_like, shape (n,)
+        The env's ``action_scale``.
+    margin : float
+        Backoff added to every ``d_i`` (module docstring, "Floating point").
+
+    Returns
+    -------
+    FilterResult
+        ``multiplier`` is 0 (several constraints have no single multiplier).
+    """
+    u0 = np.asarray(u0, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    obstacles = np.asarray(obstacles, dtype=np.float64)
+    safe = np.asarray(safe_distances, dtype=np.float64)
+    rows, K = safe.shape
+    if K == 1:
+        return safe_input(u0, x, obstacles[:, 0], safe[:, 0], dt, bound, margin)
+    g, b = barrier_halfspace(x[:, None, :], obstacles, safe + margin, dt)
+    active = ~np.all(_dot(g, u0[:, None, :]) >= b, axis=1)
+    u = np.array(u0)
+    infeasible = np.zeros(rows, dtype=bool)
+    if active.any():
+        projected, feasible = project_halfplanes_box(u0[active], g[active], b[active], np.asarray(bound, dtype=np.float64))
+        u[active] = projected
+        if not feasible.all():
+            stuck = np.flatnonzero(active)[~feasible]
+            nearest = np.argmin(np.sqrt(_dot(g[stuck], g[stuck])) - safe[stuck], axis=1)
+            escape = safe_input(
+                u0[stuck], x[stuck], obstacles[stuck, nearest], safe[stuck, nearest], dt, bound, margin
+            )
+            u[stuck] = escape.u
+            infeasible[stuck] = True
+    return FilterResult(u, active, infeasible, np.zeros(rows))
+
+
 def _check_margin(name: str, margin: Any) -> float:
     if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
         raise TypeError(f"{name}: margin must be a number (metres), got {quote(margin)}")
@@ -258,6 +380,27 @@ def _check_margin(name: str, margin: Any) -> float:
             f"{name}: margin must be finite, >= 0 and at most {MAGNITUDE_LIMIT:g} (metres), got {quote(margin)}"
         )
     return value
+
+
+def _discs(env: Any, num_envs: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The current episode's discs ``(centres, safe distances)`` of a single env (``(K, n)``, ``(K,)``) or of a
+    native vector env (``num_envs`` rows: ``(N, K, n)``, ``(N, K)``).
+
+    An env with several obstacles has ``obstacles`` and ``safe_distances``; the paper's task has
+    one ``obstacle`` and its ``safe_distance``. Per-episode values read as one row per sub-env.
+    """
+    several = hasattr(env, "safe_distances")
+    names = ("obstacles", "safe_distances") if several else ("obstacle", "safe_distance")
+    centres, safe = (np.asarray(getattr(env, name), dtype=np.float64) for name in names)
+    if num_envs is None:
+        return centres.reshape(-1, env.state_dim), safe.reshape(-1)
+    per_episode = [env.is_per_episode(name) for name in names]
+    centres = centres.reshape(num_envs if per_episode[0] else 1, -1, env.state_dim)
+    safe = safe.reshape(num_envs if per_episode[1] else 1, -1)
+    return (
+        np.broadcast_to(centres, (num_envs, *centres.shape[1:])),
+        np.broadcast_to(safe, (num_envs, *safe.shape[1:])),
+    )
 
 
 def _shielded_by(model: Any, field: str, wrapper: type) -> bool:
@@ -308,16 +451,17 @@ class SafetyFilter(gym.ActionWrapper[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(
                 f"SafetyFilter: action must be {model.action_dim} finite numbers, got {quote(action)}"
             )
-        result = safe_input(
-            np.clip(a, -1.0, 1.0) * self._scale,
-            model.state,
-            model.obstacle,
-            model.safe_distance,
+        centres, safe = _discs(model)
+        rows = safe_input_many(
+            (np.clip(a, -1.0, 1.0) * self._scale)[None],
+            model.state[None],
+            centres[None],
+            safe[None],
             model.dt,
             self._scale,
             self.margin,
         )
-        self.last_result = result
+        result = self.last_result = FilterResult(*(value[0] for value in rows))
         return result.u / self._scale if result.active else action
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -362,7 +506,7 @@ class SafetyFilterVector(VectorActionWrapper):
         model: Any = venv.unwrapped_model
         self._dim = model.action_dim
         self._scale = np.asarray(model.action_scale, dtype=np.float64)
-        self._safe_distance, self._dt = model.safe_distance, model.dt
+        self._dt = model.dt
         self.last_result: FilterResult | None = None
 
     def actions(self, actions: Any) -> Any:
@@ -373,14 +517,9 @@ class SafetyFilterVector(VectorActionWrapper):
             raise ValueError(
                 f"SafetyFilterVector: actions must be finite with shape {(n, self._dim)}, got {quote(actions)}"
             )
-        result = safe_input(
-            np.clip(a, -1.0, 1.0) * self._scale,
-            self._venv.state,
-            self._venv.obstacle,
-            self._safe_distance,
-            self._dt,
-            self._scale,
-            self.margin,
+        centres, safe = _discs(self._venv, n)
+        result = safe_input_many(
+            np.clip(a, -1.0, 1.0) * self._scale, self._venv.state, centres, safe, self._dt, self._scale, self.margin
         )
         self.last_result = result
         if not result.active.any():
