@@ -10,6 +10,7 @@ imported; no module imports another module's private name.
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -242,10 +243,12 @@ def test_a_task_is_named_in_at_most_three_modules(record) -> None:
     names = {record.id, record.env_class.__name__}
     if record.vector_env_class is not None:
         names.add(record.vector_env_class.__name__)
+    # Whole names only: MultiObstacleReachingEnv does not name ObstacleReachingEnv.
+    pattern = re.compile("|".join(rf"(?<![A-Za-z0-9_]){re.escape(name)}(?![A-Za-z0-9_])" for name in names))
     seen = {
         module
         for module, tree in TREES.items()
-        if any(name in text for text in _code_strings_and_names(tree) for name in names)
+        if any(pattern.search(text) for text in _code_strings_and_names(tree))
     }
     assert len(seen) <= 3, sorted(seen)
 

@@ -30,6 +30,7 @@ SPEC = {
     "fts_gym/NIntegrator-v0": (4, 1, 4, 20.0, 5.0, 300),
     "fts_gym/LinearSystem-v0": (2, 2, 2, 10.0, 1.0, 100),
     "fts_gym/ScalarTracking-v0": (1, 1, 3, 10.0, 1.0, 200),
+    "fts_gym/MultiObstacleReaching-v0": (2, 2, 20, 5.0, 10.0, 400),
 }
 # Reward weights documented in FiniteTimeEnv's docstring.
 EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0

@@ -15,6 +15,9 @@ on the same seeded episodes as the expert:
 ``oracle``
     Each episode's own minimum-time input sequence, replayed open loop
     (:func:`~fts_gym.evaluation.limits.oracle_episodes`); every env but ScalarTracking.
+``expert_filtered``
+    The paper's controller behind the task's safety filter (its record's ``safety_filter``):
+    constrained tasks only (ObstacleReaching, MultiObstacleReaching).
 
 :func:`run_baselines` is ``fts-gym baseline`` for one env: the oracle first (its brackets
 are the episodes' physical limits), then the expert through
@@ -63,7 +66,7 @@ __all__ = [
 ]
 
 #: The policies evaluated beside the expert, in table order.
-REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle")
+REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle", "expert_filtered")
 
 
 def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> list[str]:
@@ -81,12 +84,16 @@ def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None)
         policies.append("exponential")
     if has_minimum_time(env_id, env_kwargs):
         policies.append("oracle")
+    task = get_task(env_id)
+    if task.constrained and task.safety_filter is not None:
+        policies.append("expert_filtered")
     return policies
 
 
 def reference_expert(env: Any, env_id: str, policy: str) -> Any:
     """The controller of ``policy`` (``"expert"``, ``"expert_tuned"`` or ``"exponential"``) built on ``env``.
 
+    ``"expert_filtered"`` is the paper's controller (it runs behind the filter: :func:`run_baselines`).
     ``"exponential"`` takes the tuned exponential gains where ``fts_gym/data/tuned_gains.json``
     has them (the record's ``exponential`` entry) and the defaults otherwise (the LQR's ``Q = I, R = I``).
 
@@ -96,7 +103,7 @@ def reference_expert(env: Any, env_id: str, policy: str) -> Any:
         Another policy name.
     """
 
-    if policy == "expert":
+    if policy in ("expert", "expert_filtered"):
         return make_expert(env)
     if policy == "expert_tuned":
         return make_expert(env, gains="tuned")
@@ -175,10 +182,18 @@ def run_baselines(
                 expert = reference_expert(env, env_id, policy)
             finally:
                 env.close()
-            episodes = evaluate(
-                expert, env_id, n_episodes, seed, env_kwargs, horizon=horizon, progress=progress, batched=True
-            )
-            name = repr(expert)
+            if policy == "expert_filtered":
+                shielded = get_task(env_id).safety_filter(make_env(env_id, env_kwargs, horizon))
+                try:
+                    episodes = evaluate(expert, shielded, n_episodes, seed, progress=progress)
+                finally:
+                    shielded.close()
+                name = f"{type(shielded).__name__}({expert!r})"
+            else:
+                episodes = evaluate(
+                    expert, env_id, n_episodes, seed, env_kwargs, horizon=horizon, progress=progress, batched=True
+                )
+                name = repr(expert)
         metadata = {
             "env_id": env_id,
             "policy": policy,

@@ -265,7 +265,7 @@ def format_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     labels = list(summaries)
     rows: list[list[str]] = [["", *labels]]
     rows.append(["episodes", *[str(summaries[k]["n_episodes"]) for k in labels]])
-    for rate in ("success", "violation"):
+    for rate in ("success", "violation", "stall"):
         rows.append([rate, *[_rate_text(summaries[k]["rates"][rate]) for k in labels]])
     for name, unit in TABLE_METRICS:
         cells = [_table_cell(summaries[k]["metrics"][name], name) for k in labels]

@@ -27,7 +27,7 @@ from fts_gym.cli._common import (
     progress_bar,
     user_errors,
 )
-from fts_gym.envs.registry import task_ids
+from fts_gym.envs.registry import get_task, task_ids
 from fts_gym.evaluation import make_expert_env, short_name
 
 
@@ -99,7 +99,12 @@ def add_baseline_parser(sub: Any) -> None:
         ),
     )
     add_env_option(p)
-    p.add_argument("--episodes", default="100", metavar="N", help="episodes per env (default 100)")
+    p.add_argument(
+        "--episodes",
+        default=None,
+        metavar="N",
+        help="episodes per env (default: the task's baseline_episodes, 100; 1000 for MultiObstacleReaching)",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="seed of episode 0 (default 0)")
     add_env_kwargs_option(p)
     p.add_argument(
@@ -172,7 +177,8 @@ def _print_baselines(summaries: dict[str, dict[str, Any]], dirs: list[Any]) -> N
 def run_baseline_command(args: argparse.Namespace) -> int:
 
     env_ids = env_ids_of(args)
-    episodes = int_option("--episodes", args.episodes, 1)
+    episodes = None if args.episodes is None else int_option("--episodes", args.episodes, 1)
+    per_env = {e: get_task(e).baseline_episodes if episodes is None else episodes for e in env_ids}
     seed = int_option("--seed", args.seed, 0)
     env_kwargs = env_kwargs_of(args, env_ids)
     gains = parse_json_object(args.gains, "--gains") if args.gains is not None else None
@@ -181,8 +187,9 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     horizon = horizon_option(args.horizon)
     dirs = _baseline_dirs(env_ids, args.out)
     check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
-    closed_loop = sum(len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
-    bar = progress_bar(closed_loop * episodes)
+    bar = progress_bar(
+        sum(per_env[e] * len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
+    )
     summaries = {}
     try:
         for env_id, out in zip(env_ids, dirs):
@@ -191,7 +198,7 @@ def run_baseline_command(args: argparse.Namespace) -> int:
             summaries[short_name(env_id)] = run_baselines(
                 env_id,
                 out,
-                episodes,
+                per_env[env_id],
                 seed=seed,
                 env_kwargs=env_kwargs,
                 gains=gains,

@@ -85,43 +85,69 @@ def draw_layout(
     An obstacle that cannot be placed in :data:`PLACEMENT_ATTEMPTS` draws restarts the layout;
     after :data:`LAYOUT_ATTEMPTS` layouts :class:`LayoutError` is raised.
     """
-    low_d, high_d = goal_distance_range
+    sx, sy = float(start_center[0]), float(start_center[1])
+    # The draws in stream order: per layout the goal's angle and distance, then per candidate
+    # centre its radius, position along the path and lateral offset. A block of them is drawn at
+    # once (Generator.uniform(a, b) is a + (b - a) * random(), so the values are those of one call
+    # per draw) and each obstacle's candidates are tested together; the first accepted one is kept.
+    stream = _Draws(rng, 3 * PLACEMENT_ATTEMPTS)
+    budget = 3 * PLACEMENT_ATTEMPTS
     for _ in range(LAYOUT_ATTEMPTS):
-        angle = rng.uniform(0.0, 2.0 * math.pi)
-        distance = rng.uniform(low_d, high_d)
-        axis = np.array([math.cos(angle), math.sin(angle)])
-        goal = start_center + distance * axis
-        normal = np.array([-axis[1], axis[0]])
-        centres: list[np.ndarray] = []
-        radii: list[float] = []
-        safe: list[float] = []
+        first, second = stream.take(2).tolist()
+        angle = 0.0 + (2.0 * math.pi - 0.0) * first
+        distance = goal_distance_range[0] + (goal_distance_range[1] - goal_distance_range[0]) * second
+        ax, ay = math.cos(angle), math.sin(angle)
+        gx, gy = sx + distance * ax, sy + distance * ay
+        placed: list[tuple[float, float, float, float]] = []  # (x, y, radius, safe distance)
         for _ in range(num_obstacles):
-            for _ in range(PLACEMENT_ATTEMPTS):
-                r = rng.uniform(*radius_range)
-                d = r + safety_margin
-                along = rng.uniform(*ALONG_RANGE) * distance
-                o = start_center + along * axis + rng.uniform(-LATERAL_SPREAD, LATERAL_SPREAD) * normal
-                if (
-                    np.linalg.norm(o - start_center) > d + start_radius
-                    and np.linalg.norm(o - goal) > 2.0 * d
-                    and all(
-                        np.linalg.norm(o - c) > d + dc + obstacle_gap for c, dc in zip(centres, safe)
-                    )
-                ):
-                    centres.append(o)
-                    radii.append(r)
-                    safe.append(d)
-                    break
-            else:
+            draws = stream.take(budget).reshape(PLACEMENT_ATTEMPTS, 3)
+            r = radius_range[0] + (radius_range[1] - radius_range[0]) * draws[:, 0]
+            d = r + safety_margin
+            along = (ALONG_RANGE[0] + (ALONG_RANGE[1] - ALONG_RANGE[0]) * draws[:, 1]) * distance
+            lateral = -LATERAL_SPREAD + (LATERAL_SPREAD - -LATERAL_SPREAD) * draws[:, 2]
+            ox, oy = sx + along * ax - lateral * ay, sy + along * ay + lateral * ax
+            ok = (_distance(ox - sx, oy - sy) > d + start_radius) & (_distance(ox - gx, oy - gy) > 2.0 * d)
+            for px, py, _, pd in placed:
+                ok &= _distance(ox - px, oy - py) > d + pd + obstacle_gap
+            if not ok.any():
                 break
-        if len(centres) == num_obstacles:
-            return Layout(goal, np.array(centres), np.array(radii), np.array(safe))
+            k = int(np.argmax(ok))
+            placed.append((float(ox[k]), float(oy[k]), float(r[k]), float(d[k])))
+            stream.give_back(3 * (PLACEMENT_ATTEMPTS - k - 1))  # the candidates after the accepted one
+        if len(placed) == num_obstacles:
+            table = np.array(placed)
+            return Layout(np.array([gx, gy]), table[:, :2].copy(), table[:, 2].copy(), table[:, 3].copy())
     raise LayoutError(
         f"MultiObstacleReachingEnv: no layout of {num_obstacles} obstacles (radius_range={list(radius_range)}, "
         f"safety_margin={safety_margin:g}, obstacle_gap={obstacle_gap:g}, goal_distance_range="
         f"{list(goal_distance_range)}, start_radius={start_radius:g}) in {LAYOUT_ATTEMPTS} attempts; "
         "use fewer or smaller obstacles, a smaller gap or a longer goal distance"
     )
+
+
+class _Draws:
+    """A generator's ``random()`` values in order, read in blocks; values read ahead can be given back."""
+
+    def __init__(self, rng: np.random.Generator, chunk: int) -> None:
+        self._rng, self._chunk = rng, chunk
+        self._buffer = np.empty(0)
+        self._next = 0
+
+    def take(self, count: int) -> np.ndarray:
+        if self._next + count > len(self._buffer):
+            fresh = self._rng.random(max(count, self._chunk))
+            self._buffer = np.concatenate([self._buffer[self._next :], fresh])
+            self._next = 0
+        out = self._buffer[self._next : self._next + count]
+        self._next += count
+        return out
+
+    def give_back(self, count: int) -> None:
+        self._next -= count
+
+
+def _distance(dx: Any, dy: Any) -> Any:
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def layout_generator(split: str, layout_seed: int) -> np.random.Generator:

@@ -109,6 +109,10 @@ class TaskRecord:
         ``fts-gym train --safety-filter``.
     safety_filter_vector : callable, optional
         The same for the native vector env.
+    baseline_episodes : int
+        Episodes of ``fts-gym baseline`` when ``--episodes`` is not given (the committed expert
+        study): 100, and 1000 for MultiObstacleReaching, whose expert's stall and collision
+        rates are measured over 1000 held-out layouts.
     protocol_kwargs : mapping
         Env kwargs the benchmark scores with, beneath any the caller gives
         (:func:`fts_gym.evaluation.environments.make_env`): MultiObstacleReaching's held-out
@@ -132,6 +136,7 @@ class TaskRecord:
     constrained: bool = False
     safety_filter: Callable[..., Any] | None = None
     safety_filter_vector: Callable[..., Any] | None = None
+    baseline_episodes: int = 100
     protocol_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     color: str = "tab:gray"
     description: str = ""

@@ -175,11 +175,16 @@ def rate_summary(flags: ArrayLike, confidence: float = 0.95) -> dict[str, Any]:
 
 
 def episode_rates(episodes: Sequence[EpisodeResult], confidence: float = 0.95) -> dict[str, dict[str, Any]]:
-    """Success, violation (episodes with ``cost > 0``) and collision rates with Wilson intervals."""
+    """Success, violation (episodes with ``cost > 0``), collision and stall rates with Wilson intervals.
+
+    A stalled episode ends neither settled nor by a collision: the policy stopped short of the
+    goal (a saddle or local minimum of a barrier law) or never settled inside the tolerance.
+    """
     return {
         "success": rate_summary([ep.success for ep in episodes], confidence),
         "violation": rate_summary([ep.cost > 0 for ep in episodes], confidence),
         "collision": rate_summary([ep.collision for ep in episodes], confidence),
+        "stall": rate_summary([not ep.success and not ep.collision for ep in episodes], confidence),
     }
 
 
@@ -321,7 +326,7 @@ def summarize(
     -------
     dict
         ``{"n_episodes", "confidence", "n_boot", "intervals", "success_rate",
-        "success_rate_ci": [lo, hi], "rates": {"success" | "violation" |
+        "success_rate_ci": [lo, hi], "rates": {"success" | "violation" | "stall" |
         "collision": {"k", "n", "rate", "ci"}}, "metrics": {name: {"n",
         "n_nan", "median", "median_ci", "mean", "mean_ci", "min", "max"}},
         "metadata"}``. ``success_rate_ci`` and the ``mean_ci`` of

@@ -74,6 +74,7 @@ TASK = TaskRecord(
     constrained=True,
     safety_filter=SafetyFilter,
     safety_filter_vector=SafetyFilterVector,
+    baseline_episodes=1000,
     protocol_kwargs={"layouts": "test"},
     color="tab:purple",
     description="single integrator through a random field of discs, held-out test layouts (Theorem BF FTS)",
