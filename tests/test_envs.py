@@ -32,6 +32,8 @@ SPEC = {
     "fts_gym/ScalarTracking-v0": (1, 1, 3, 10.0, 1.0, 200),
     "fts_gym/MultiObstacleReaching-v0": (2, 2, 20, 5.0, 10.0, 400),
 }
+#: Collision penalties documented in the env docstrings (the others' is FiniteTimeEnv's 10).
+COLLISION_PENALTIES = {"fts_gym/MultiObstacleReaching-v0": 100.0}
 # Reward weights documented in FiniteTimeEnv's docstring.
 EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0
 
@@ -298,7 +300,7 @@ def test_reward_follows_the_documented_formula(env_id: str, make_env) -> None:
         expected = -dt * (
             e / error_scale + e / (e + tol) + EFFORT_WEIGHT * float(a @ a) + VIOLATION_WEIGHT * info["cost"]
         )
-        expected -= COLLISION_PENALTY * float(terminated)
+        expected -= COLLISION_PENALTIES.get(env_id, COLLISION_PENALTY) * float(terminated)
         assert reward == pytest.approx(expected, rel=1e-12, abs=1e-15)
         if terminated:
             break

@@ -111,7 +111,7 @@ def test_cost_inside_any_safety_disc_and_termination_inside_any_obstacle() -> No
     assert np.min(env.clearances(info["state"])) < 0.0
     env.reset(seed=0, options={"initial_state": o + (r + 0.1) * direction})
     _, reward, terminated, _, info = env.step((-direction).astype(np.float32))
-    assert terminated and info["cost"] == 1.0 and reward < -10.0
+    assert terminated and info["cost"] == 1.0 and reward < -100.0
     with pytest.raises(ValueError, match="inside obstacle 2"):
         env.reset(seed=0, options={"initial_state": o})
 

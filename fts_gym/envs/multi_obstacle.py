@@ -198,7 +198,10 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
     ## Rewards
     See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x - tau||``, ``error_scale = 10``,
     ``cost = 1`` on a step that ends inside any safety disc (:math:`\|x - o_i\| < d_i`; weight
-    1 per second) and a penalty of 10 on collision.
+    1 per second) and a penalty of 100 on collision. The penalty is ten times ObstacleReaching's
+    because the episode is longer and the goal farther: an episode that never reaches the goal
+    loses up to about 70, so with a penalty of 10 ending it early on a disc would pay (a PPO
+    learner found that: 0% success at 7e5 steps, half its episodes ended by collision).
 
     ## Starting State
     Uniform in the ball of radius ``start_radius`` (1 m) about the origin, which lies outside
@@ -246,6 +249,7 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
     state_dim = 2
     action_dim = 2
     error_scale = 10.0
+    collision_penalty = 100.0
     state_doc = "the position x"
 
     def __init__(
