@@ -20,9 +20,10 @@ ppo:
 
 sac:
   # ObstacleReaching's SAC entry (potential-based shaping on the error, a fixed entropy coefficient,
-  # gamma 0.98: see that file for why), with 16 envs and wider networks for the 20-D observation.
+  # gamma 0.98: see that file for why), with 16 envs and wider networks for the 20-D observation,
+  # and half its budget.
     n_envs: 16
-    n_timesteps: !!float 3.2e5
+    n_timesteps: !!float 1.6e5
     policy: 'MlpPolicy'
     normalize: "dict(norm_obs=True, norm_reward=False)"
     env_wrapper:
