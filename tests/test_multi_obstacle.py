@@ -93,7 +93,10 @@ def test_the_observation_lists_the_obstacles_nearest_first() -> None:
         clearance = np.linalg.norm(fields[:, :2], axis=1) - (fields[:, 2] + env.safety_margin)
         assert np.all(np.diff(clearance) >= 0.0)
         # the same obstacles as the layout, in another order
-        order = [int(np.flatnonzero(np.all(np.isclose(x - env.obstacles, f[:2], rtol=0, atol=1e-12), axis=1))[0]) for f in fields]
+        order = [
+            int(np.flatnonzero(np.all(np.isclose(x - env.obstacles, f[:2], rtol=0, atol=1e-12), axis=1))[0])
+            for f in fields
+        ]
         assert sorted(order) == list(range(env.num_obstacles))
         np.testing.assert_array_equal(fields[:, 2], env.obstacle_radii[order])
         obs, _, _, _, info = env.step(np.array([0.3, 0.8], dtype=np.float32))
@@ -106,7 +109,9 @@ def test_cost_inside_any_safety_disc_and_termination_inside_any_obstacle() -> No
     direction = (env.start_center - o) / np.linalg.norm(env.start_center - o)
     env.reset(seed=0, options={"initial_state": o + (d + 0.1) * direction})
     # one step toward the centre: ends inside the safety disc but outside the obstacle
-    _, reward, terminated, _, info = env.step((-direction * (0.5 * (d - r) + 0.1) / (env.dt * 5.0)).astype(np.float32))
+    _, reward, terminated, _, info = env.step(
+        (-direction * (0.5 * (d - r) + 0.1) / (env.dt * 5.0)).astype(np.float32)
+    )
     assert info["cost"] == 1.0 and not terminated
     assert np.min(env.clearances(info["state"])) < 0.0
     env.reset(seed=0, options={"initial_state": o + (r + 0.1) * direction})
@@ -184,7 +189,9 @@ def test_the_filter_with_one_disc_is_the_single_obstacle_filter_bit_for_bit() ->
     u0 = rng.uniform(-5.0, 5.0, size=(50, 2))
     o = np.array([1.0, 1.5])
     one = safe_input(u0, x, o, 2.0, 0.05, np.array([5.0, 5.0]))
-    many = safe_input_many(u0, x, np.broadcast_to(o, (50, 1, 2)), np.full((50, 1), 2.0), 0.05, np.array([5.0, 5.0]))
+    many = safe_input_many(
+        u0, x, np.broadcast_to(o, (50, 1, 2)), np.full((50, 1), 2.0), 0.05, np.array([5.0, 5.0])
+    )
     np.testing.assert_array_equal(one.u, many.u)
     np.testing.assert_array_equal(one.active, many.active)
 
@@ -199,7 +206,9 @@ def test_the_filter_keeps_random_actions_safe_in_the_vector_env() -> None:
     for _ in range(200):
         # a bias toward the goal drives into the discs on the way
         toward = -np.asarray(env.unwrapped.state - env.unwrapped.goal)
-        actions = np.clip(toward / np.abs(toward).max(axis=1, keepdims=True) + rng.normal(0, 0.3, (64, 2)), -1, 1)
+        actions = np.clip(
+            toward / np.abs(toward).max(axis=1, keepdims=True) + rng.normal(0, 0.3, (64, 2)), -1, 1
+        )
         _, _, terminated, _, info = env.step(actions.astype(np.float32))
         assert np.all(info["cost"] == 0.0) and not terminated.any()
         active += int(info["filter_active"].sum())
@@ -218,3 +227,77 @@ def test_the_bracket_on_the_protocol_starts() -> None:
         assert bracket.lower <= bracket.upper <= 1.1 * bracket.lower
         assert bracket.diagnostics["replay_cost"] == 0.0
         assert np.all(np.abs(bracket.actions) <= 1.0)
+
+
+def test_evaluation_envs_score_on_the_held_out_layouts_unless_told_otherwise() -> None:
+    from fts_gym.evaluation.environments import make_env, make_vector_env, protocol_env_kwargs
+
+    assert protocol_env_kwargs(ENV_ID) == {"layouts": "test"}
+    assert protocol_env_kwargs(ENV_ID, {"layouts": "train", "num_obstacles": 3}) == {
+        "layouts": "train",
+        "num_obstacles": 3,
+    }
+    assert protocol_env_kwargs("fts_gym/ObstacleReaching-v0") == {}
+    assert make_env(ENV_ID).unwrapped.layouts == "test"
+    assert make_env(ENV_ID, {"layouts": "train"}).unwrapped.layouts == "train"
+    assert make_vector_env(ENV_ID, 2).unwrapped_model.layouts == "test"
+    assert gym.make(ENV_ID).unwrapped.layouts == "train"  # what a learner trains on
+
+
+def test_baseline_runs_the_filtered_expert_and_reports_stalls(tmp_path) -> None:
+    from fts_gym.benchmark.references import reference_policies, run_baselines
+
+    assert reference_policies(ENV_ID)[-1] == "expert_filtered"
+    assert "expert_filtered" not in reference_policies("fts_gym/NIntegrator-v0")
+    summaries = run_baselines(ENV_ID, tmp_path, n_episodes=6, n_boot=50)
+    assert set(summaries) >= {"expert", "exponential", "oracle", "expert_filtered"}
+    for summary in summaries.values():
+        rates = summary["rates"]
+        assert rates["stall"]["k"] == rates["stall"]["n"] - rates["success"]["k"] - rates["collision"]["k"]
+    assert summaries["expert_filtered"]["rates"]["violation"]["k"] == 0
+    assert summaries["expert_filtered"]["metadata"]["controller"].startswith("SafetyFilter(")
+    assert (tmp_path / "expert_filtered" / "episodes.csv").is_file()
+    # no policy beats the physical limit's lower bound
+    for summary in summaries.values():
+        assert summary["below_limit"] == 0
+
+
+def test_stall_rate_counts_episodes_that_neither_settle_nor_collide() -> None:
+    from fts_gym.evaluation.statistics import episode_rates
+
+    class Episode:
+        def __init__(self, success: bool, collision: bool) -> None:
+            self.success, self.collision, self.cost = success, collision, 0.0
+
+    rates = episode_rates(
+        [Episode(True, False), Episode(False, True), Episode(False, False), Episode(False, False)]
+    )
+    assert (rates["success"]["k"], rates["collision"]["k"], rates["stall"]["k"]) == (1, 1, 2)
+
+
+def test_the_held_out_table_pairs_each_policy_with_its_training_layout_run() -> None:
+    from types import SimpleNamespace
+
+    from fts_gym.training.compare_jobs import PolicyRun
+    from fts_gym.training.compare_pretrained import generalization_rows, training_split_kwargs
+
+    assert training_split_kwargs(ENV_ID) == {"layouts": "train"}
+    assert training_split_kwargs("fts_gym/ObstacleReaching-v0") == {}
+
+    def episodes(times: list[float | None]) -> list[SimpleNamespace]:
+        return [SimpleNamespace(success=t is not None, time_to_goal=t) for t in times]
+
+    test = PolicyRun(ENV_ID, "ppo_seed0", "ppo", episodes([4.0, 5.0, None, 6.0]), train_seed=0)
+    train = PolicyRun(
+        ENV_ID,
+        "ppo_seed0",
+        "ppo",
+        episodes([4.0, 4.5, 5.0, 5.5]),
+        train_seed=0,
+        env_kwargs={"layouts": "train"},
+    )
+    lonely = PolicyRun(ENV_ID, "ppo_seed1", "ppo", episodes([4.0]), train_seed=1)
+    (row,) = generalization_rows([test, train, lonely])
+    assert row["policy"] == "ppo_seed0" and row["train_seed"] == 0
+    assert (row["test_success"], row["test_median_time_to_goal"]) == (0.75, 5.0)
+    assert (row["train_success"], row["train_median_time_to_goal"]) == (1.0, 4.75)

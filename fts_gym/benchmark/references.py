@@ -191,7 +191,14 @@ def run_baselines(
                 name = f"{type(shielded).__name__}({expert!r})"
             else:
                 episodes = evaluate(
-                    expert, env_id, n_episodes, seed, env_kwargs, horizon=horizon, progress=progress, batched=True
+                    expert,
+                    env_id,
+                    n_episodes,
+                    seed,
+                    env_kwargs,
+                    horizon=horizon,
+                    progress=progress,
+                    batched=True,
                 )
                 name = repr(expert)
         metadata = {

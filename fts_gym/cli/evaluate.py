@@ -188,7 +188,9 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     dirs = _baseline_dirs(env_ids, args.out)
     check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
     bar = progress_bar(
-        sum(per_env[e] * len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
+        sum(
+            per_env[e] * len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids
+        )
     )
     summaries = {}
     try:

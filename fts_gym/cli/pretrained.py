@@ -27,9 +27,8 @@ from fts_gym.cli._common import (
 )
 from fts_gym.evaluation.comparison import kind_label
 from fts_gym.training.algorithms import parse_learner
-from fts_gym.training.compare import run_comparison
 from fts_gym.training.compare_outputs import LEARNED_SUCCESS
-from fts_gym.training.compare_pretrained import PRETRAINED_OUT, finish_pretrained, plan_pretrained
+from fts_gym.training.compare_pretrained import PRETRAINED_OUT, plan_pretrained, run_pretrained
 from fts_gym.training.export import export_models
 from fts_gym.training.train import stderr_log
 
@@ -179,14 +178,16 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
     )
     with user_errors():
         plan = plan_pretrained(envs, episodes, jobs, out, command=command)
-    import functools
-
-    result = run_comparison(
-        plan, log=stderr_log, keep=functools.partial(finish_pretrained, eval_seed=plan.eval_seed)
-    )
+    result = run_pretrained(plan, log=stderr_log)
     dropped = result["did_not_learn"]
     for line in summary_lines(result["summaries"], plan.learners, dropped, LEARNED_SUCCESS):
         print(line)
+    for row in result["generalization"]:
+        print(
+            f"  {row['env_id'].split('/', 1)[1]} {row['policy']}: held-out layouts {100 * row['test_success']:.0f}% / "
+            f"{row['test_median_time_to_goal']:.3g} s, training layouts {100 * row['train_success']:.0f}% / "
+            f"{row['train_median_time_to_goal']:.3g} s"
+        )
     print(f"wrote {out}/comparison.md ({result['wall_time'] / 60:.1f} min)")
     print(status_line(dropped, learned_count(result["summaries"]), LEARNED_SUCCESS))
     return EXIT_DID_NOT_LEARN if dropped else 0

@@ -414,7 +414,9 @@ class MultiBarrierExpert(Expert):
         action_scale: Any = 1.0,
     ) -> None:
         name = type(self).__name__
-        self.safety_margin = float(check_positive(name, "safety_margin", safety_margin)) if safety_margin else 0.0
+        self.safety_margin = (
+            float(check_positive(name, "safety_margin", safety_margin)) if safety_margin else 0.0
+        )
         self.num_obstacles = dimension(name, "num_obstacles", num_obstacles, 1)
         self.k1 = check_positive(name, "k1", k1)
         self.alpha = check_alpha(name, alpha)
@@ -431,7 +433,9 @@ class MultiBarrierExpert(Expert):
 
     def _parts(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         fields = obs[:, 2:].reshape(len(obs), self.num_obstacles, 3)
-        return multi_barrier_parts(obs[:, :2], fields[..., :2], fields[..., 2] + self.safety_margin, self.epsilon)
+        return multi_barrier_parts(
+            obs[:, :2], fields[..., :2], fields[..., 2] + self.safety_margin, self.epsilon
+        )
 
     def barrier(self, observation: Any) -> float | np.ndarray:
         """:math:`B(x)` at ``observation``."""

@@ -204,7 +204,12 @@ class ExponentialMultiBarrierExpert(MultiBarrierExpert):
     finite_time = False
 
     def __init__(
-        self, safety_margin: float, num_obstacles: int, k1: float = 1.0, epsilon: float = 1e4, action_scale: Any = 1.0
+        self,
+        safety_margin: float,
+        num_obstacles: int,
+        k1: float = 1.0,
+        epsilon: float = 1e4,
+        action_scale: Any = 1.0,
     ) -> None:
         super().__init__(safety_margin, num_obstacles, k1, 0.5, epsilon, action_scale)
         self.alpha = 1.0

@@ -366,7 +366,12 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
     def _episode_task(self) -> Any:
         return (
             self._layout_seed,
-            Layout(self.goal.copy(), self.obstacles.copy(), self.obstacle_radii.copy(), self.safe_distances.copy()),
+            Layout(
+                self.goal.copy(),
+                self.obstacles.copy(),
+                self.obstacle_radii.copy(),
+                self.safe_distances.copy(),
+            ),
         )
 
     def _restore_episode_task(self, task: Any) -> None:

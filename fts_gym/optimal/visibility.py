@@ -75,7 +75,9 @@ def shortest_safe_path(
     """
     angles = 2.0 * math.pi * np.arange(POLYGON_SIDES) / POLYGON_SIDES
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=1) / math.cos(math.pi / POLYGON_SIDES)
-    corners = (centres[:, None, :] + (safe * (1.0 + POLYGON_INFLATION))[:, None, None] * ring[None]).reshape(-1, 2)
+    corners = (centres[:, None, :] + (safe * (1.0 + POLYGON_INFLATION))[:, None, None] * ring[None]).reshape(
+        -1, 2
+    )
     outside = np.all(
         np.linalg.norm(corners[:, None, :] - centres[None], axis=-1) >= safe * (1.0 + EDGE_CLEARANCE), axis=1
     )
@@ -85,7 +87,8 @@ def shortest_safe_path(
     i, j = i[clear], j[clear]
     weight = np.max(np.abs(nodes[j] - nodes[i]) / U, axis=1)
     graph = csr_array((weight, (i, j)), shape=(len(nodes), len(nodes)))
-    lengths, previous = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    distances, predecessors = dijkstra(graph, directed=False, indices=[0], return_predecessors=True)
+    lengths, previous = distances[0], predecessors[0]
     if not math.isfinite(lengths[1]):
         raise ValueError("minimum_time: no safe path from the start to the goal in the visibility graph")
     order = [1]
@@ -144,5 +147,10 @@ def visibility_bracket(env: Any, x0: np.ndarray, horizon_steps: int) -> MinimumT
         actions=actions,
         dt=dt,
         method="multi-obstacle: box/hull lower, visibility-graph upper",
-        diagnostics={**counts, "path_time": path_time, "path_corners": len(path), "replay_cost": float(run.costs.sum())},
+        diagnostics={
+            **counts,
+            "path_time": path_time,
+            "path_corners": len(path),
+            "replay_cost": float(run.costs.sum()),
+        },
     )

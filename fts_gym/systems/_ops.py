@@ -214,7 +214,8 @@ class ArrayOps:
         """Per element, ``fields`` reordered by increasing ``keys`` (a stable sort: the permutation :meth:`ScalarOps.ordered` takes)."""
         order = np.argsort(np.stack(np.broadcast_arrays(*keys)), axis=0, kind="stable")
         columns = [
-            np.take_along_axis(np.stack(np.broadcast_arrays(*column)), order, axis=0) for column in zip(*fields)
+            np.take_along_axis(np.stack(np.broadcast_arrays(*column)), order, axis=0)
+            for column in zip(*fields)
         ]
         return [[column[j] for column in columns] for j in range(len(keys))]
 

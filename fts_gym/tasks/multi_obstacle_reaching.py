@@ -18,7 +18,13 @@ import numpy as np
 
 from fts_gym.controllers.barrier import MultiBarrierExpert
 from fts_gym.controllers.exponential import ExponentialMultiBarrierExpert
-from fts_gym.controllers.gain_space import BARRIER_K1_SPAN, GainRange, alpha_range, positive_range, without_alpha
+from fts_gym.controllers.gain_space import (
+    BARRIER_K1_SPAN,
+    GainRange,
+    alpha_range,
+    positive_range,
+    without_alpha,
+)
 from fts_gym.core.data import data_path
 from fts_gym.envs.multi_obstacle import MultiObstacleReachingEnv, MultiObstacleReachingVectorEnv
 from fts_gym.envs.registry import ExpertLaw, TaskRecord

@@ -51,6 +51,8 @@ class PolicyRun:
     eval_curve: list[dict[str, Any]] = field(default_factory=list)
     #: Steps of the checkpoint evaluated (:func:`~fts_gym.training.checkpoint_eval.select_checkpoint`; ``None``: not a learner).
     evaluated_timesteps: int | None = None
+    #: Env kwargs over the protocol's (a held-out-layout task scored on its training layouts); empty: the protocol's envs.
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 def spec_learner(spec: dict[str, Any]) -> Learner:

@@ -34,6 +34,8 @@ RESULT_FILES = (
     "time_to_limit.png",
     "time_vs_safety.png",
     "learning_curves.png",
+    "generalization.csv",
+    "generalization.md",
 )
 #: Minimum success rate (on the comparison's episodes) of a learned baseline.
 LEARNED_SUCCESS = 0.9

@@ -17,14 +17,17 @@ listed under ``did_not_learn`` in ``comparison.json`` and in a note of
 
 from __future__ import annotations
 
+import inspect
+import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fts_gym.core.io import check_writable_dir
+from fts_gym.core.io import atomic_write_text, check_writable_dir
+from fts_gym.envs.registry import get_task
 from fts_gym.evaluation import evaluate
 from fts_gym.evaluation.comparison import REFERENCE_KINDS
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
@@ -50,7 +53,17 @@ def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
     policy = PretrainedPolicy.load(spec["path"])
     if policy.env_id != spec["env_id"]:
         raise ValueError(f"policy {spec['path']!r} is for {policy.env_id!r}, not {spec['env_id']!r}")
-    if policy.safety_filter:
+    env_kwargs = dict(spec.get("env_kwargs") or {})
+    if env_kwargs:  # a training-split run: the same episodes on the layouts the policy was trained on
+        episodes = evaluate(
+            policy,
+            policy.env_id,
+            spec["episodes"],
+            seed=spec["eval_seed"],
+            env_kwargs=env_kwargs,
+            batched=True,
+        )
+    elif policy.safety_filter:
         env = evaluation_env(policy.env_id, True)
         try:
             episodes = evaluate(policy, env, spec["episodes"], seed=spec["eval_seed"])
@@ -63,7 +76,78 @@ def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
     )
     run.run_dir, run.evaluated_timesteps = str(spec["path"]), policy.num_timesteps
     run.eval_curve = list(policy.spec.get("checkpoint", {}).get("eval_curve", []))
+    run.env_kwargs = env_kwargs
     return run
+
+
+def training_split_kwargs(env_id: str) -> dict[str, Any]:
+    """The env's own defaults of the kwargs its task's protocol overrides: the layouts learners train on.
+
+    ``{}`` for a task scored on its defaults; ``{"layouts": "train"}`` for MultiObstacleReaching.
+    """
+    task = get_task(env_id)
+    parameters = inspect.signature(task.env_class).parameters
+    return {name: parameters[name].default for name in task.protocol_kwargs}
+
+
+def generalization_rows(runs: Sequence[PolicyRun]) -> list[dict[str, Any]]:
+    """Per learned policy of a held-out-layout task: success and median time to goal on the held-out and the training layouts.
+
+    ``runs`` holds both evaluations of each policy (the protocol's, and one with
+    :func:`training_split_kwargs`), paired by env, policy and training seed.
+    """
+    by_key: dict[tuple[str, str], dict[str, PolicyRun]] = {}
+    for run in runs:
+        split = "train" if run.env_kwargs else "test"
+        by_key.setdefault((run.env_id, run.policy), {})[split] = run
+    rows = []
+    for (env_id, policy), pair in by_key.items():
+        if set(pair) != {"train", "test"}:
+            continue
+        row: dict[str, Any] = {
+            "env_id": env_id,
+            "policy": policy,
+            "kind": pair["test"].kind,
+            "train_seed": pair["test"].train_seed,
+        }
+        for split, run in (("test", pair["test"]), ("train", pair["train"])):
+            times = [ep.time_to_goal for ep in run.episodes if ep.success]
+            row[f"{split}_success"] = float(np.mean([ep.success for ep in run.episodes]))
+            row[f"{split}_median_time_to_goal"] = float(np.median(times)) if times else math.nan
+        rows.append(row)
+    return rows
+
+
+def write_generalization(out: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -> None:
+    """``generalization.csv`` and ``generalization.md``: :func:`generalization_rows` as a table."""
+    columns = [
+        "env_id",
+        "policy",
+        "kind",
+        "train_seed",
+        "test_success",
+        "test_median_time_to_goal",
+        "train_success",
+        "train_median_time_to_goal",
+    ]
+    lines = [",".join(columns)] + [",".join(str(row[c]) for c in columns) for row in rows]
+    atomic_write_text(Path(out) / "generalization.csv", "\n".join(lines) + "\n")
+    md = [
+        "# Held-out and training layouts",
+        "",
+        'Each learned policy of a task scored on held-out layouts (MultiObstacleReaching: `layouts="test"`), '
+        'evaluated again on the same episode seeds with the layouts it was trained on (`layouts="train"`). '
+        "A policy that memorized its training scenes does better on the right-hand columns.",
+        "",
+        "| env | policy | held-out success | held-out median time to goal (s) | training success | training median time to goal (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        md.append(
+            f"| {row['env_id'].split('/', 1)[1]} | {row['policy']} | {100 * row['test_success']:.0f}% | "
+            f"{row['test_median_time_to_goal']:.3g} | {100 * row['train_success']:.0f}% | {row['train_median_time_to_goal']:.3g} |"
+        )
+    atomic_write_text(Path(out) / "generalization.md", "\n".join(md) + "\n")
 
 
 def pretrained_specs(
@@ -90,6 +174,9 @@ def pretrained_specs(
                     total=0,
                 )
             )
+            split = training_split_kwargs(env_id)
+            if split and not policy.safety_filter:
+                specs.append(dict(specs[-1], env_kwargs=split))
     return specs
 
 
@@ -244,9 +331,27 @@ def compare_pretrained(
         That of :func:`~fts_gym.training.compare.write_results`, plus ``"did_not_learn"``
         (:func:`split_learned`) and ``"learners"`` (the learner kinds).
     """
-    import functools
-
     plan = plan_pretrained(envs, episodes, jobs, out, root, eval_seed, command)
-    result = run_comparison(plan, log, keep=functools.partial(finish_pretrained, eval_seed=eval_seed))
+    return run_pretrained(plan, log)
+
+
+def run_pretrained(plan: Any, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run a :func:`plan_pretrained` plan and write its files: the comparison, and the held-out/training table.
+
+    Returns :func:`~fts_gym.training.compare.run_comparison`'s result with ``"learners"`` and
+    ``"generalization"`` (:func:`generalization_rows`; empty without a held-out-layout task).
+    """
+    paired: list[PolicyRun] = []
+
+    def keep(runs: list[PolicyRun]) -> tuple[list[PolicyRun], list[dict[str, Any]]]:
+        # The training-split runs go to their own table; the comparison holds the protocol's runs.
+        held_out = [r for r in runs if r.kind not in REFERENCE_KINDS and training_split_kwargs(r.env_id)]
+        paired.extend(held_out)
+        return finish_pretrained([r for r in runs if not r.env_kwargs], plan.eval_seed)
+
+    result = run_comparison(plan, log, keep=keep)
     result["learners"] = plan.learners
+    result["generalization"] = rows = generalization_rows(paired)
+    if rows:
+        write_generalization(plan.out, rows)
     return result

@@ -201,7 +201,7 @@ def safe_input(
     u0: Any,
     x: Any,
     obstacle: Any,
-    safe_distance: float,
+    safe_distance: float | np.ndarray,
     dt: float,
     bound: Any,
     margin: float = DEFAULT_MARGIN,
@@ -214,8 +214,8 @@ def safe_input(
         Proposed physical input, already in the box (the env's ``clip(a, -1, 1) * action_scale``).
     x, obstacle : array_like, shape (..., n)
         State and obstacle centre (per row, or one obstacle for all).
-    safe_distance : float
-        ``d_c``.
+    safe_distance : float or ndarray, shape (...)
+        ``d_c`` (per row, or one for all).
     dt : float
         Control period.
     bound : array_like, broadcastable to (..., n)
@@ -298,7 +298,9 @@ def project_halfplanes_box(
         )
     candidates = np.concatenate([u0[:, None, :], onto_lines, vertices], axis=1)  # (R, C, 2)
     value = a[:, None, :, 0] * candidates[..., 0, None] + a[:, None, :, 1] * candidates[..., 1, None]
-    slack = tolerance * (np.abs(c)[:, None, :] + np.sqrt(norm2)[:, None, :] * np.abs(candidates).max(axis=-1)[..., None])
+    slack = tolerance * (
+        np.abs(c)[:, None, :] + np.sqrt(norm2)[:, None, :] * np.abs(candidates).max(axis=-1)[..., None]
+    )
     ok = np.all(value >= c[:, None, :] - slack, axis=-1) & np.all(np.isfinite(candidates), axis=-1)
     distance = np.where(ok, np.sum((candidates - u0[:, None, :]) ** 2, axis=-1), np.inf)
     best = np.argmin(distance, axis=1)
@@ -358,7 +360,9 @@ def safe_input_many(
     u = np.array(u0)
     infeasible = np.zeros(rows, dtype=bool)
     if active.any():
-        projected, feasible = project_halfplanes_box(u0[active], g[active], b[active], np.asarray(bound, dtype=np.float64))
+        projected, feasible = project_halfplanes_box(
+            u0[active], g[active], b[active], np.asarray(bound, dtype=np.float64)
+        )
         u[active] = projected
         if not feasible.all():
             stuck = np.flatnonzero(active)[~feasible]
@@ -519,7 +523,13 @@ class SafetyFilterVector(VectorActionWrapper):
             )
         centres, safe = _discs(self._venv, n)
         result = safe_input_many(
-            np.clip(a, -1.0, 1.0) * self._scale, self._venv.state, centres, safe, self._dt, self._scale, self.margin
+            np.clip(a, -1.0, 1.0) * self._scale,
+            self._venv.state,
+            centres,
+            safe,
+            self._dt,
+            self._scale,
+            self.margin,
         )
         self.last_result = result
         if not result.active.any():
