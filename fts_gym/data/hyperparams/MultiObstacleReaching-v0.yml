@@ -4,10 +4,19 @@
 
 ppo:
   # Offsets of up to ~25 m and a new layout every episode: observation normalization matters here.
+  # Potential-based shaping on the error (0.5 per metre; SAC's below has 0.2): without it the first 2e5 steps taught
+  # PPO to move away from the goal and the discs (30 deterministic held-out episodes at 2e5
+  # steps: 0% success, final error 18-58 m from starts about 20 m away, no collision): far from
+  # the goal a step toward it changed the reward by ~1%, and the collision penalty made every
+  # route past a disc look worse than fleeing.
     n_envs: 16
     n_timesteps: !!float 1e6
     policy: 'MlpPolicy'
     normalize: "dict(norm_obs=True, norm_reward=True)"
+    env_wrapper:
+      - fts_gym.wrappers.PotentialShaping:
+          gamma: 0.99
+          error_weight: 0.5
     n_steps: 256
     batch_size: 512
     n_epochs: 10
