@@ -7,13 +7,17 @@ import json
 import math
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
 import fts_gym
+from fts_gym.controllers.lqr import LQRExpert
+from fts_gym.envs.registry import get_task
 from fts_gym.evaluation.limits import read_limits
+from fts_gym.tasks.experts import make_expert
 
 RESULTS = Path(__file__).resolve().parent.parent / "baselines" / "results"
-BRACKETED = [e for e in fts_gym.ENV_IDS if "ScalarTracking" not in e]
+BRACKETED = [e for e in fts_gym.ENV_IDS if get_task(e).minimum_time is not None]
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -32,18 +36,27 @@ def _policy_files(env_id: str) -> dict[str, Path]:
 def test_every_env_has_the_expert_tuned_and_exponential_rows(env_id: str) -> None:
     files = _policy_files(env_id)
     expected = {"expert", "expert_tuned", "exponential"} | ({"oracle"} if env_id in BRACKETED else set())
+    if get_task(env_id).constrained:
+        expected.add("expert_filtered")
     assert set(files) == expected
     starts = {p: [r["initial_state"] for r in _rows(f)] for p, f in files.items()}
-    assert len({tuple(s) for s in starts.values()}) == 1 and len(starts["expert"]) == 100  # paired episodes
+    assert len({tuple(s) for s in starts.values()}) == 1  # paired episodes
+    assert len(starts["expert"]) == get_task(env_id).baseline_episodes
     exponential = json.loads((files["exponential"].parent / "summary.json").read_text())
-    law = "LQRExpert" if env_id.split("/")[1] in ("LinearSystem-v0", "NIntegrator-v0") else "Exponential"
+    law = (
+        "LQRExpert"
+        if isinstance(make_expert(gym.make(env_id), law="exponential"), LQRExpert)
+        else "Exponential"
+    )
     assert exponential["metadata"]["controller"].startswith(law)
 
 
 @pytest.mark.parametrize("env_id", BRACKETED)
 def test_no_policy_is_faster_than_the_certified_lower_bound(env_id: str) -> None:
     limits = {r.episode: r for r in read_limits(RESULTS / env_id.split("/")[1] / "limits.csv")}
-    assert len(limits) == 100 and all(0.0 <= r.lower <= r.upper for r in limits.values())
+    assert len(limits) == get_task(env_id).baseline_episodes and all(
+        0.0 <= r.lower <= r.upper for r in limits.values()
+    )
     for policy, path in _policy_files(env_id).items():
         for row in _rows(path):
             limit = limits[int(row["episode"])]
