@@ -74,7 +74,7 @@ def _row(value: Any, j: int) -> Any:
 def _episode_samples(
     venv: Any, data: Mapping[str, np.ndarray], j: int, steps: int, terminated: bool, bound: float
 ) -> EpisodeSamples:
-    """Sub-env ``j``'s first ``steps`` steps as one episode's samples (contiguous copies)."""
+    """Sub-env ``j``'s first ``steps`` steps as one episode's samples (contiguous copies); ``venv`` unwrapped."""
 
     def take(name: str, n: int) -> np.ndarray:
         return np.ascontiguousarray(data[name][:n, j])
@@ -137,7 +137,9 @@ def run_batch(
         Acts on the whole batch of observations at once.
     venv : FiniteTimeVectorEnv
         A native vector env (:func:`~fts_gym.evaluation.environments.make_vector_env`) with ``num_envs >= n_episodes``
-        and ``autoreset_mode=NEXT_STEP``; sub-envs past ``n_episodes`` run but are not measured.
+        and ``autoreset_mode=NEXT_STEP``, or a vector wrapper of one (the safety filter,
+        :class:`~fts_gym.wrappers.SafetyFilterVector`: the task parameters are read from
+        ``venv.unwrapped``); sub-envs past ``n_episodes`` run but are not measured.
     seed : int
         Episode ``i`` (sub-env ``i - first_episode``) is reset with ``seed + i``.
     first_episode, n_episodes : int
@@ -154,8 +156,9 @@ def run_batch(
     n = n_envs if n_episodes is None else int(n_episodes)
     if not 1 <= n <= n_envs:
         raise ValueError(f"n_episodes must be in [1, num_envs={n_envs}], got {n_episodes!r}")
-    if venv.autoreset_mode is not AutoresetMode.NEXT_STEP:
-        raise ValueError(f"run_batch needs autoreset_mode NEXT_STEP, got {venv.autoreset_mode!r}")
+    base = venv.unwrapped
+    if base.autoreset_mode is not AutoresetMode.NEXT_STEP:
+        raise ValueError(f"run_batch needs autoreset_mode NEXT_STEP, got {base.autoreset_mode!r}")
     options = None
     if initial_states is not None:
         starts = [np.asarray(s, dtype=np.float64) for s in initial_states]
@@ -190,9 +193,9 @@ def run_batch(
     data = record.stacked()
     results = []
     for j in range(n):
-        samples = _episode_samples(venv, data, j, int(steps[j]), bool(crashed[j]), bounds[j])
+        samples = _episode_samples(base, data, j, int(steps[j]), bool(crashed[j]), bounds[j])
         trajectory = (
-            _trajectory(venv, samples, np.ascontiguousarray(data["obs"][: steps[j] + 1, j]), j)
+            _trajectory(base, samples, np.ascontiguousarray(data["obs"][: steps[j] + 1, j]), j)
             if keep_trajectories
             else None
         )

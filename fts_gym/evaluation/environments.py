@@ -19,6 +19,9 @@ from fts_gym.tasks.experts import make_expert
 EVAL_SEED = 1_000_000
 #: Evaluation episodes per policy in the committed comparison.
 EVAL_EPISODES = 100
+#: Version of the scoring protocol (:mod:`fts_gym.evaluation.protocol`), written on every card and
+#: in the key of the shipped brackets (:mod:`fts_gym.evaluation.shipped_brackets`).
+PROTOCOL = 1
 
 
 def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None, horizon: float | None = None) -> Any:

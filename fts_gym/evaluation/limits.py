@@ -36,7 +36,8 @@ import numpy as np
 from fts_gym.core.io import atomic_write_text
 from fts_gym.envs.registry import get_task
 from fts_gym.evaluation.environments import make_env
-from fts_gym.evaluation.rollouts import run_episode
+from fts_gym.evaluation.rollouts import evaluate, run_episode
+from fts_gym.evaluation.shipped_brackets import matching, shipped_brackets
 from fts_gym.evaluation.statistics import bootstrap_ci
 from fts_gym.optimal import OraclePolicy, minimum_time
 
@@ -44,6 +45,7 @@ __all__ = [
     "LIMITS_COLUMNS",
     "LIMITS_FILE",
     "EpisodeLimit",
+    "EpisodeOracles",
     "bracket_episodes",
     "bracket_stats",
     "limit_summary",
@@ -111,6 +113,39 @@ class EpisodeLimit:
         }
 
 
+class EpisodeOracles:
+    """The oracles of a batch of episodes: row ``j`` replays episode ``j``'s own minimum-time sequence.
+
+    The batched form of :class:`~fts_gym.optimal.OraclePolicy` for ``evaluate(..., batched=True)``:
+    the step index of each row is the ``state`` passed back (reset by ``episode_start``), and past
+    its end a sequence repeats its last action, as :class:`~fts_gym.optimal.OraclePolicy` does.
+    The actions are float64 rows of the sequences, so the native vector env (bitwise the single
+    env under the same actions) gives the episodes of :class:`~fts_gym.optimal.OraclePolicy`
+    on the single env bit for bit.
+
+    Parameters
+    ----------
+    results : sequence of MinimumTime
+        One bracket per episode of the batch, in episode order.
+    """
+
+    def __init__(self, results: Sequence[Any]) -> None:
+        self.actions = [np.asarray(r.actions, dtype=np.float64) for r in results]
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(actions, next step indices)`` for a batch of observations (one row per episode)."""
+        n = np.shape(observation)[0]
+        if n != len(self.actions):
+            raise ValueError(f"EpisodeOracles: {len(self.actions)} sequences, a batch of {n} observations")
+        ks = np.zeros(n, dtype=np.int64) if state is None else np.asarray(state, dtype=np.int64).reshape(n)
+        if episode_start is not None:
+            ks = np.where(np.asarray(episode_start, dtype=bool).reshape(n), 0, ks)
+        rows = np.array([a[min(int(k), len(a) - 1)] for a, k in zip(self.actions, ks)], dtype=np.float64)
+        return rows, ks + 1
+
+
 def has_minimum_time(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> bool:
     """Whether :func:`fts_gym.optimal.minimum_time` brackets ``env_id`` (its task record has a ``minimum_time``)."""
     return get_task(env_id).minimum_time is not None
@@ -145,29 +180,36 @@ def bracket_episodes(
     starts: Starts,
     env_kwargs: Mapping[str, Any] | None = None,
     horizon: float | None = None,
+    shipped: bool = True,
 ) -> list[tuple[EpisodeLimit, Any]]:
     """Bracket the minimum time of each episode's start: ``[(EpisodeLimit, MinimumTime or None), ...]``.
 
-    The env (``make_env(env_id, env_kwargs, horizon)``: the episode length is the
-    bracket's horizon) is reset with the episode's seed first (so a randomized layout
-    is that episode's), then :func:`fts_gym.optimal.minimum_time` runs from its
-    ``initial_state``, each search hinted with the previous answer. For an env
-    without a bracket the rows hold ``nan`` and the second entries are ``None``.
+    The env is ``make_env(env_id, env_kwargs, horizon)`` (the episode length is the bracket's
+    horizon). A start the task's shipped file holds for this env (same key, same seed, same
+    initial state; :func:`~fts_gym.evaluation.shipped_brackets.shipped_brackets`) is read from
+    it; any other is computed: the env is reset with the episode's seed first (so a randomized
+    layout is that episode's), then :func:`fts_gym.optimal.minimum_time` runs from its
+    ``initial_state``, each search hinted with the previous answer. ``shipped=False``
+    computes every start. For an env without a bracket the rows hold ``nan`` and the second
+    entries are ``None``.
     """
 
     env = make_env(env_id, env_kwargs, horizon)
     out: list[tuple[EpisodeLimit, Any]] = []
     hint: int | None = None
     try:
+        known = shipped_brackets(env)[0] if shipped else None
         for episode in sorted(starts):
             seed, x0 = starts[episode]
-            env.reset(seed=int(seed))
-            try:
-                result = minimum_time(env, np.array(x0, dtype=np.float64), hint=hint)
-            except TypeError as exc:  # no bracket for this env (ScalarTracking)
-                row = EpisodeLimit(env_id, episode, seed, x0, math.nan, math.nan, f"unsupported: {exc}")
-                out.append((row, None))
-                continue
+            result = matching(known, seed, x0)
+            if result is None:
+                env.reset(seed=int(seed))
+                try:
+                    result = minimum_time(env, np.array(x0, dtype=np.float64), hint=hint)
+                except TypeError as exc:  # no bracket for this env (ScalarTracking)
+                    row = EpisodeLimit(env_id, episode, seed, x0, math.nan, math.nan, f"unsupported: {exc}")
+                    out.append((row, None))
+                    continue
             hint = result.upper_steps if math.isfinite(result.upper) else None
             row = EpisodeLimit(env_id, episode, seed, x0, result.lower, result.upper, result.method)
             out.append((row, result))
@@ -189,6 +231,8 @@ def oracle_episodes(
     does) on ``make_env(env_id, env_kwargs, horizon)``, its start bracketed by :func:`bracket_episodes`, and the
     :class:`~fts_gym.optimal.OraclePolicy` of that bracket run by
     :func:`~fts_gym.evaluation.run_episode` with the same seed (so the same start and layout).
+    The replay of a computed sequence settles at its ``upper`` bound exactly; a shipped one that
+    does not (the plant changed under an unchanged key) is computed again and replayed.
 
     Returns
     -------
@@ -211,7 +255,19 @@ def oracle_episodes(
             env.reset(seed=seed + i)
             starts[i] = (seed + i, tuple(float(v) for v in env.unwrapped.state))
         brackets = bracket_episodes(env_id, starts, env_kwargs, horizon)
-        episodes = [run_episode(OraclePolicy(result), env, row.seed, row.episode) for row, result in brackets]
+        if get_task(env_id).vector_env_class is not None:  # all episodes in lock step, each its own sequence
+            oracles = EpisodeOracles([result for _, result in brackets])
+            episodes = evaluate(oracles, env_id, n_episodes, seed, env_kwargs, horizon=horizon, batched=True)
+        else:
+            episodes = [
+                run_episode(OraclePolicy(result), env, row.seed, row.episode) for row, result in brackets
+            ]
+        known = shipped_brackets(env)[0]
+        for i, ((row, _), ep) in enumerate(zip(brackets, episodes)):
+            if ep.time_to_goal != row.upper and matching(known, row.seed, row.initial_state) is not None:
+                start = {row.episode: starts[row.episode]}
+                brackets[i] = bracket_episodes(env_id, start, env_kwargs, horizon, shipped=False)[0]
+                episodes[i] = run_episode(OraclePolicy(brackets[i][1]), env, row.seed, row.episode)
     finally:
         env.close()
     return episodes, [row for row, _ in brackets]

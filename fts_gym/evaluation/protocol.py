@@ -20,6 +20,10 @@ Protocol 1 (:data:`PROTOCOL`) is the procedure of the committed comparison table
   episode's certified minimum-time lower bound (:mod:`fts_gym.evaluation.limits`), 0 for an
   episode that fails; averaged over the episodes (:func:`normalized_score`). 100 is the
   physical limit; a task without a bracket has no score.
+* **Shipped brackets.** The brackets and oracle input sequences of the protocol's starts ship
+  with the package (:mod:`fts_gym.evaluation.shipped_brackets`): :func:`protocol_brackets`
+  computes them, :func:`ship_brackets` writes a task's file, :func:`shipped_brackets_status`
+  says whether it is current (``python tools/ship_brackets.py`` does all three for every task).
 
 Any change to the initial states, the episode length or a metric's definition is a new
 protocol: :data:`PROTOCOL` goes up, and cards of different protocols are never ranked
@@ -28,15 +32,18 @@ together.
 
 from __future__ import annotations
 
-import hashlib
 import math
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED, make_env
-from fts_gym.evaluation.limits import EpisodeLimit, episode_limit
+from fts_gym.envs.registry import get_task
+from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED, PROTOCOL, make_env
+from fts_gym.evaluation.limits import EpisodeLimit, bracket_episodes, episode_limit
+from fts_gym.evaluation.shipped_brackets import read_shipped, shipped_brackets, starts_digest, write_shipped
 from fts_gym.evaluation.statistics import bootstrap_ci
 
 __all__ = [
@@ -51,10 +58,11 @@ __all__ = [
     "initial_states",
     "normalized_score",
     "paired_difference",
+    "protocol_brackets",
+    "ship_brackets",
+    "shipped_brackets_status",
 ]
 
-#: Version of the scoring protocol written on every card.
-PROTOCOL = 1
 #: Reset seed of episode 0 (episode ``i``: ``PROTOCOL_SEED + i``), the committed tables' seed.
 PROTOCOL_SEED = EVAL_SEED
 #: Episodes per env of a full evaluation.
@@ -97,8 +105,95 @@ def initial_state_hash(
     env_id: str, episodes: int = PROTOCOL_EPISODES, env_kwargs: Mapping[str, Any] | None = None
 ) -> str:
     """SHA-256 (hex) of the float64 bytes (C order, little-endian) of :func:`initial_states`."""
-    states = np.ascontiguousarray(initial_states(env_id, episodes, env_kwargs), dtype="<f8")
-    return hashlib.sha256(states.tobytes()).hexdigest()
+    return starts_digest(initial_states(env_id, episodes, env_kwargs))
+
+
+def protocol_brackets(
+    env_id: str, episodes: Sequence[int] | None = None, shipped: bool = False
+) -> list[tuple[int, int, tuple[float, ...], Any]]:
+    """The minimum-time brackets of the protocol's starts: ``[(episode, seed, initial_state, MinimumTime), ...]``.
+
+    Parameters
+    ----------
+    env_id : str
+        A task with a bracket.
+    episodes : sequence of int, optional
+        Episode indices (default all :data:`PROTOCOL_EPISODES`).
+    shipped : bool
+        Read the starts the shipped file holds instead of computing them
+        (:func:`~fts_gym.evaluation.limits.bracket_episodes`); by default every one is computed.
+
+    Raises
+    ------
+    ValueError
+        ``env_id`` has no bracket, or an episode index is outside the protocol.
+    """
+    if get_task(env_id).minimum_time is None:
+        raise ValueError(f"{env_id} has no minimum-time bracket")
+    chosen = list(range(PROTOCOL_EPISODES) if episodes is None else episodes)
+    bad = [i for i in chosen if not (isinstance(i, int) and 0 <= i < PROTOCOL_EPISODES)]
+    if bad:
+        raise ValueError(f"episodes must be in [0, {PROTOCOL_EPISODES}), got {bad}")
+    states = initial_states(env_id, max(chosen, default=0) + 1)
+    starts = {i: (PROTOCOL_SEED + i, tuple(float(v) for v in states[i])) for i in chosen}
+    rows = bracket_episodes(env_id, starts, shipped=shipped)
+    return [(row.episode, row.seed, row.initial_state, result) for row, result in rows]
+
+
+def ship_brackets(
+    env_id: str,
+    entries: Sequence[tuple[int, int, Sequence[float], Any]],
+    root: str | os.PathLike[str] | None = None,
+) -> tuple[Path, Path]:
+    """Write the shipped file of ``env_id`` from the protocol's brackets (:func:`protocol_brackets` entries, all episodes).
+
+    Raises
+    ------
+    ValueError
+        ``entries`` are not the protocol's episodes and starts, in order.
+    """
+    states = initial_states(env_id)
+    ordered = sorted(entries, key=lambda entry: entry[0])
+    if [(e[0], e[1], tuple(e[2])) for e in ordered] != [
+        (i, PROTOCOL_SEED + i, tuple(float(v) for v in states[i])) for i in range(PROTOCOL_EPISODES)
+    ]:
+        raise ValueError(
+            f"ship_brackets: entries of {env_id} must be the protocol's {PROTOCOL_EPISODES} starts"
+        )
+    env = make_env(env_id)
+    try:
+        return write_shipped(env, ordered, starts_digest(states), root)
+    finally:
+        env.close()
+
+
+def shipped_brackets_status(env_id: str, root: str | os.PathLike[str] | None = None) -> str:
+    """``"current"`` when the task's shipped brackets are for the protocol's starts as the code now computes them.
+
+    Current means: the file's key equals :func:`~fts_gym.evaluation.shipped_brackets.bracket_key`
+    of ``gym.make(env_id)`` (the protocol version, the env's parameters and episode length, the
+    digest of the bracket's code), and it holds the protocol's :data:`PROTOCOL_EPISODES`
+    episodes, whose initial states are those of :func:`initial_states` (their digest is
+    :func:`initial_state_hash`). Otherwise the reason, e.g. ``"no shipped file"`` or
+    ``"stale: code_sha256 differs"``. Whether the brackets themselves are what the code
+    computes is checked by recomputing them (``python tools/ship_brackets.py --check``).
+    """
+    env = make_env(env_id)
+    try:
+        known, reason = shipped_brackets(env, root)
+    finally:
+        env.close()
+    if known is None:
+        return reason
+    shipped = read_shipped(env_id, root)
+    assert shipped is not None  # shipped_brackets read it
+    ordered = sorted(shipped.episodes, key=lambda b: b.episode)
+    digest = initial_state_hash(env_id)
+    if [(b.episode, b.seed) for b in ordered] != list(enumerate(episode_seeds())):
+        return "stale: not the protocol's episodes"
+    if shipped.starts_sha256 != digest or starts_digest([b.initial_state for b in ordered]) != digest:
+        return "stale: the protocol's starts differ"
+    return "current"
 
 
 def episode_scores(episodes: Sequence[Any], limits: Mapping[int, EpisodeLimit] | None) -> list[float]:

@@ -59,6 +59,7 @@ from fts_gym.training.compare_jobs import (
 )
 from fts_gym.training.compare_outputs import RESULT_FILES, table_order, write_results
 from fts_gym.training.hyperparams import interpret, load_hyperparams_file, raw_hyperparams
+from fts_gym.training.jobs import JobRunner
 from fts_gym.training.rundir import models_dir_for, round_to_rollouts
 from fts_gym.training.train import QUICK_TIMESTEPS, prepare
 
@@ -316,38 +317,43 @@ def _job_label(run: PolicyRun, label: str) -> str:
     return label
 
 
-def run_jobs(plan: ComparePlan, log: Callable[[str], None] | None = None) -> list[PolicyRun]:
+def run_jobs(
+    plan: ComparePlan, log: Callable[[str], None] | None = None, runner: JobRunner | None = None
+) -> list[PolicyRun]:
     """Run every learner and expert job of ``plan``; runs come back in table order.
 
+    ``runner``: an open runner to use (default: one made for ``plan`` and shut down after).
     A ``KeyboardInterrupt`` (or a failing job) stops the runner at once
     (:meth:`~fts_gym.training.jobs.JobRunner.shutdown` with ``wait=False``);
     finished checkpoints stay on disk and the next call resumes from them.
     """
+    if runner is None:
+        with make_runner(plan.jobs, plan.backend, plan.address) as own:
+            return run_jobs(plan, log, own)
     say = log or (lambda message: None)
     started = time.perf_counter()
     runs: list[PolicyRun] = []
-    with make_runner(plan.jobs, plan.backend, plan.address) as runner:
-        futures: dict[Any, str] = {}
-        if plan.references_first:  # the reference jobs are the long ones (compare --pretrained)
-            for spec in plan.references:
-                futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
-        for spec in plan.specs:
-            label = f"{spec['env_id']} {spec_learner(spec).name} seed {spec['seed']}"
-            futures[runner.submit(plan.learner_job, spec)] = label
-        if not plan.references_first:  # the expert and the reference policies, unfiltered
-            for spec in plan.references:
-                futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
-        for env_id in plan.filter_envs:
-            spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=True)
-            futures[runner.submit(expert_job, spec)] = f"{env_id} {EXPERT_FILTER}"
-        for i, future in enumerate(runner.as_completed(futures), 1):
-            run = future.result()
-            runs.append(run)
-            rate = float(np.mean([ep.success for ep in run.episodes]))
-            say(
-                f"[{i}/{len(futures)}] {_job_label(run, futures[future])}: success {100 * rate:.0f}% "
-                f"({time.perf_counter() - started:.0f} s)"
-            )
+    futures: dict[Any, str] = {}
+    if plan.references_first:  # the reference jobs are the long ones (compare --pretrained)
+        for spec in plan.references:
+            futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
+    for spec in plan.specs:
+        label = f"{spec['env_id']} {spec_learner(spec).name} seed {spec['seed']}"
+        futures[runner.submit(plan.learner_job, spec)] = label
+    if not plan.references_first:  # the expert and the reference policies, unfiltered
+        for spec in plan.references:
+            futures[runner.submit(expert_job, spec)] = f"{spec['env_id']} {spec['policy']}"
+    for env_id in plan.filter_envs:
+        spec = dict(env_id=env_id, episodes=plan.episodes, eval_seed=plan.eval_seed, safety_filter=True)
+        futures[runner.submit(expert_job, spec)] = f"{env_id} {EXPERT_FILTER}"
+    for i, future in enumerate(runner.as_completed(futures), 1):
+        run = future.result()
+        runs.append(run)
+        rate = float(np.mean([ep.success for ep in run.episodes]))
+        say(
+            f"[{i}/{len(futures)}] {_job_label(run, futures[future])}: success {100 * rate:.0f}% "
+            f"({time.perf_counter() - started:.0f} s)"
+        )
     order = {env_id: i for i, env_id in enumerate(plan.envs)}
     kinds = {kind: i for i, kind in enumerate(["expert", "reference", EXPERT_FILTER, *plan.learners])}
     runs.sort(
@@ -372,23 +378,25 @@ def run_comparison(
     ``comparison.json``, a note in ``comparison.md`` and in the returned dict).
     """
     started = time.perf_counter()
-    runs = run_jobs(plan, log)
-    dropped: list[dict[str, Any]] = []
-    if keep is not None:
-        runs, dropped = keep(runs)
-    result = write_results(
-        runs,
-        plan.out,
-        wall_time=time.perf_counter() - started,
-        seeds=plan.seeds,
-        episodes=plan.episodes,
-        eval_seed=plan.eval_seed,
-        command=plan.command,
-        log=log,
-        dropped=dropped if keep is not None else None,
-        skipped=plan.skipped,
-        checkpoint=plan.checkpoint,
-    )
+    with make_runner(plan.jobs, plan.backend, plan.address) as runner:
+        runs = run_jobs(plan, log, runner)
+        dropped: list[dict[str, Any]] = []
+        if keep is not None:
+            runs, dropped = keep(runs)
+        result = write_results(
+            runs,
+            plan.out,
+            wall_time=time.perf_counter() - started,
+            seeds=plan.seeds,
+            episodes=plan.episodes,
+            eval_seed=plan.eval_seed,
+            command=plan.command,
+            log=log,
+            dropped=dropped if keep is not None else None,
+            skipped=plan.skipped,
+            checkpoint=plan.checkpoint,
+            runner=runner,  # the summaries' bootstraps run on the same workers
+        )
     result["did_not_learn"] = dropped
     return result
 

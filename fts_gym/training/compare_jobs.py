@@ -16,6 +16,7 @@ from typing import Any
 from fts_gym.benchmark.references import REFERENCE_POLICIES, reference_expert, reference_policies
 from fts_gym.evaluation import evaluate, evaluate_expert
 from fts_gym.evaluation.comparison import EXPERT_FILTER
+from fts_gym.evaluation.environments import make_vector_env
 from fts_gym.evaluation.limits import oracle_episodes
 from fts_gym.tasks.experts import make_expert
 from fts_gym.training.algorithms import Learner
@@ -23,7 +24,7 @@ from fts_gym.training.checkpoint_eval import checkpoint_success_curve, evaluatio
 from fts_gym.training.predictor import checkpoint_predictor
 from fts_gym.training.rundir import final_model, newest_checkpoint, run_dir_for
 from fts_gym.training.train import train
-from fts_gym.wrappers import SafetyFilter
+from fts_gym.wrappers import SafetyFilterVector
 
 __all__ = ["REFERENCE_POLICIES", "PolicyRun", "expert_job", "reference_policies", "train_and_evaluate_job"]
 
@@ -137,26 +138,44 @@ def expert_job(spec: dict[str, Any]) -> PolicyRun:
         run = PolicyRun(env_id, policy, "reference", episodes)
         run.limits = limits
         return run
+    # The experts act on each row of a batch as on that observation alone, so the batched
+    # episodes are those of the single env bit for bit (tests/test_evaluation_batched.py).
     if policy == "exponential":
         env = evaluation_env(env_id, False)
         try:
             expert = reference_expert(env, env_id, policy)
-            episodes = evaluate(expert, env, spec["episodes"], seed=spec["eval_seed"])
         finally:
             env.close()
+        episodes = evaluate(expert, env_id, spec["episodes"], seed=spec["eval_seed"], batched=True)
     else:
         gains = {"gains": "tuned"} if policy == "expert_tuned" else None
-        episodes = evaluate_expert(env_id, spec["episodes"], seed=spec["eval_seed"], gains=gains)
+        episodes = evaluate_expert(
+            env_id, spec["episodes"], seed=spec["eval_seed"], gains=gains, batched=True
+        )
     return PolicyRun(env_id, policy, "expert" if policy == "expert" else "reference", episodes)
 
 
+def filtered_vector_env(env_id: str, num_envs: int) -> Any:
+    """The native vector env of ``env_id`` behind :class:`~fts_gym.wrappers.SafetyFilterVector`.
+
+    A sub-env filters bitwise as the single env behind :class:`~fts_gym.wrappers.SafetyFilter`
+    does, so a policy that acts on each row as on that observation alone gives the same
+    episodes on it as on the single env.
+    """
+    return SafetyFilterVector(make_vector_env(env_id, num_envs))
+
+
 def _filtered_expert(spec: dict[str, Any]) -> PolicyRun:
-    """The paper-gain expert of ``spec["env_id"]`` behind the safety filter (kind ``"expert+filter"``)."""
+    """The paper-gain expert of ``spec["env_id"]`` behind the safety filter (kind ``"expert+filter"``), batched."""
 
     env = evaluation_env(spec["env_id"], False)
     try:
         expert = make_expert(env)  # built on the env itself; the filter only changes what reaches it
-        episodes = evaluate(expert, SafetyFilter(env), spec["episodes"], seed=spec["eval_seed"])
     finally:
         env.close()
+    venv = filtered_vector_env(spec["env_id"], spec["episodes"])
+    try:
+        episodes = evaluate(expert, venv, spec["episodes"], seed=spec["eval_seed"], batched=True)
+    finally:
+        venv.close()
     return PolicyRun(spec["env_id"], EXPERT_FILTER, EXPERT_FILTER, episodes)

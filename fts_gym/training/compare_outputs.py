@@ -64,6 +64,7 @@ def write_results(
     dropped: Sequence[dict[str, Any]] | None = None,
     skipped: Sequence[tuple[str, str]] = (),
     checkpoint: str | None = None,
+    runner: Any = None,
 ) -> dict[str, Any]:
     """Write comparison.csv / .json / .md, limits.csv and the plots; return the summaries.
 
@@ -81,6 +82,11 @@ def write_results(
     (:func:`fts_gym.evaluation.limits.resolve_limits`: the oracle runs' brackets, else
     the verified cache, else computed); the ratio to the limit is computed from it for
     the tables, so ``comparison.csv`` keeps its columns.
+
+    With a ``runner`` (a :class:`~fts_gym.training.jobs.JobRunner`; the comparison's own) the
+    summaries of each env (their bootstrap intervals, most of this function's time) are
+    computed as one job per env while this process draws the plots; each env's summaries
+    depend on its own runs only and every interval is seeded, so they are the same either way.
     """
 
     say = log or (lambda message: None)
@@ -89,10 +95,33 @@ def write_results(
     remove_stale_tmp(out)
     runs = table_order(runs)
     limits = resolve_limits(runs, out, fresh=[row for r in runs for row in r.limits], log=say)
-    summaries = comparison_summaries(runs, eval_seed, limits=limits)
+    pending = (
+        {}
+        if runner is None
+        else {
+            env_id: runner.submit(
+                comparison_summaries,
+                [r for r in runs if r.env_id == env_id],
+                eval_seed,
+                limits={env_id: env_limits},
+            )
+            for env_id, env_limits in limits.items()
+        }
+    )
+    csv_file = write_comparison_csv(out / "comparison.csv", runs)
+    plots: list[Path] = []
+    try:
+        plots += write_plots(runs, out, limits)
+        plots.append(tradeoff_figure(runs, out / "time_vs_safety.png"))
+    except ImportError as exc:  # matplotlib is an optional extra
+        say(f"plots skipped: {exc} (install fts_gym[plot])")
+    if pending:
+        summaries = {env_id: future.result()[env_id] for env_id, future in pending.items()}
+    else:
+        summaries = comparison_summaries(runs, eval_seed, limits=limits)
     files = [
         out / LIMITS_FILE,
-        write_comparison_csv(out / "comparison.csv", runs),
+        csv_file,
         atomic_write_json(
             out / "comparison.json",
             json_ready(
@@ -132,13 +161,8 @@ def write_results(
             + _skipped_note(skipped)
             + _dropped_note(dropped),
         ),
+        *plots,
     ]
-    try:
-        files += write_plots(runs, out, limits)
-
-        files.append(tradeoff_figure(runs, out / "time_vs_safety.png"))
-    except ImportError as exc:  # matplotlib is an optional extra
-        say(f"plots skipped: {exc} (install fts_gym[plot])")
     for f in files:
         say(f"wrote {f}")
     return {"summaries": summaries, "wall_time": wall_time, "files": [str(f) for f in files]}

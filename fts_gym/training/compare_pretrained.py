@@ -28,11 +28,11 @@ from fts_gym.core.io import check_writable_dir
 from fts_gym.evaluation import evaluate
 from fts_gym.evaluation.comparison import REFERENCE_KINDS
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
+from fts_gym.evaluation.policies import CallablePolicy
 from fts_gym.policies import PretrainedPolicy, shipped_policies
 from fts_gym.training.algorithms import parse_learner
-from fts_gym.training.checkpoint_eval import evaluation_env
 from fts_gym.training.compare import ComparePlan, check_counts, checked_envs, run_comparison
-from fts_gym.training.compare_jobs import PolicyRun, reference_policies
+from fts_gym.training.compare_jobs import PolicyRun, filtered_vector_env, reference_policies
 from fts_gym.training.compare_outputs import LEARNED_SUCCESS, RESULT_FILES
 
 #: Output folder of the pretrained comparison.
@@ -43,19 +43,25 @@ def pretrained_job(spec: dict[str, Any]) -> PolicyRun:
     """Evaluate one shipped policy (``spec["path"]``, its JSON file) on the paired episodes.
 
     Unfiltered policies run batched on the native vector env (one NumPy forward pass
-    per step for all episodes); a policy trained behind the safety filter runs
-    episode by episode behind :class:`~fts_gym.wrappers.SafetyFilter`, as in ``fts-gym compare``.
+    per step for all episodes); a policy trained behind the safety filter runs in lock step
+    behind :class:`~fts_gym.wrappers.SafetyFilterVector` with one forward pass per episode
+    and step, which gives the episodes of the single env behind
+    :class:`~fts_gym.wrappers.SafetyFilter` (as in ``fts-gym compare``) bit for bit.
     """
 
     policy = PretrainedPolicy.load(spec["path"])
     if policy.env_id != spec["env_id"]:
         raise ValueError(f"policy {spec['path']!r} is for {policy.env_id!r}, not {spec['env_id']!r}")
     if policy.safety_filter:
-        env = evaluation_env(policy.env_id, True)
+        # In lock step behind the vector filter, but one forward pass per row (CallablePolicy):
+        # a batched matrix product may round differently in the last bits than the single
+        # row's, and the filtered policies' committed episodes are those of the single env.
+        venv = filtered_vector_env(policy.env_id, spec["episodes"])
         try:
-            episodes = evaluate(policy, env, spec["episodes"], seed=spec["eval_seed"])
+            row_by_row = CallablePolicy(policy, name=policy.name)
+            episodes = evaluate(row_by_row, venv, spec["episodes"], seed=spec["eval_seed"], batched=True)
         finally:
-            env.close()
+            venv.close()
     else:
         episodes = evaluate(policy, policy.env_id, spec["episodes"], seed=spec["eval_seed"], batched=True)
     run = PolicyRun(
