@@ -1,7 +1,9 @@
 """The documentation site as a reader sees it: built with ``-W``, served on localhost, opened in Chromium.
 
 The site is built with ``python -m sphinx -W --keep-going -b html docs OUT`` into a temporary
-folder (or ``$FTS_GYM_DOCS_OUT``, e.g. ``docs/_build/html`` for CI artifacts), served by
+folder (or ``$FTS_GYM_DOCS_OUT``, e.g. ``docs/_build/html`` to keep it), or, with
+``$FTS_GYM_DOCS_SITE``, taken as already built by that command (CI builds it once, as a step of
+its own that fails on any warning, and keeps it with the screenshots in ``docs/_build/html``), served by
 ``http.server`` in a thread and opened in headless Chromium (Debian's ``chromium`` driven by
 playwright). The index and every task page must show all their images (``naturalWidth > 0``),
 link only to local pages that exist, and hold no Sphinx error or warning marker; every task page
@@ -210,7 +212,11 @@ def test_checks_catch_a_broken_page(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The site built with ``-W --keep-going``; fails on any warning."""
+    """The site built with ``-W --keep-going``; fails on any warning (or ``$FTS_GYM_DOCS_SITE``, built so)."""
+    built = os.environ.get("FTS_GYM_DOCS_SITE")
+    if built:
+        assert (Path(built) / "index.html").is_file(), f"FTS_GYM_DOCS_SITE={built!r} holds no built site"
+        return Path(built)
     out = Path(os.environ.get("FTS_GYM_DOCS_OUT") or tmp_path_factory.mktemp("docs") / "html")
     env = dict(os.environ, SDL_VIDEODRIVER="dummy")
     result = subprocess.run(
@@ -244,10 +250,12 @@ def test_site_pages_render_in_chromium(site: Path) -> None:
             problems += page_problems(page, url, base, site)
             if path.parent.name == "tasks":
                 sources = page.eval_on_selector_all("img", "imgs => imgs.map(i => i.getAttribute('src'))")
-                if not any(s.endswith(".gif") for s in sources):
-                    problems.append(f"{url}: no GIF of the expert")
-                if not any(s.endswith(".png") for s in sources):
-                    problems.append(f"{url}: no figure")
+                names = {s.rsplit("/", 1)[-1] for s in sources}
+                for media in (f"{path.stem}.gif", f"{path.stem}-expert.png"):
+                    if media not in names:
+                        problems.append(
+                            f"{url}: no {media} (run `python docs/generate_task_media.py --missing`)"
+                        )
             if path == pages[0] or path == pages[1]:
                 shot = shots / f"{path.stem}.png"
                 page.screenshot(path=str(shot), full_page=True)

@@ -305,9 +305,20 @@ def training_rows(data: Mapping[str, Any]) -> list[list[str]]:
 
 # ----------------------------------------------------------------------------- pages
 def task_figures(short: str, page_dir: Path) -> list[str]:
-    """Image lines of the task's committed figures (paper simulations, settling times, robustness)."""
+    """Image lines of the task's figures: its expert episode (``docs/generate_task_media.py``), then the committed ones.
+
+    The committed figures are those of the paper's simulations, the settling times and the
+    robustness sweep, where the task has them.
+    """
     name = short.rsplit("-v", 1)[0]
-    figures = [(BASELINES / "figures" / f, caption) for f, caption in PAPER_FIGURES.get(name, ())]
+    figures = [
+        (
+            DOCS / "_static" / "figures" / f"{short}-expert.png",
+            "One episode of the paper's expert: first and last frames rendered by the env, and the error "
+            "norm with the goal tolerance and the time to goal (`python docs/generate_task_media.py`)",
+        )
+    ]
+    figures += [(BASELINES / "figures" / f, caption) for f, caption in PAPER_FIGURES.get(name, ())]
     figures.append(
         (
             BASELINES / "figures" / f"settling_vs_bound_{short}.png",
@@ -376,7 +387,7 @@ def task_page(record: Any, data: Mapping[str, Any] | None, page_dir: Path) -> st
             f":alt: The paper's expert on {short}",
             "",
             'The paper\'s expert, rendered by the env (`render_mode="rgb_array"`, '
-            "`python docs/generate_gifs.py`).",
+            "`python docs/generate_task_media.py`).",
             "```",
             "",
         ]
