@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shlex
 import subprocess
 import sys
 
@@ -28,6 +29,7 @@ from fts_gym.benchmark.tuning import (
     select_validated_trial,
     tune_expert,
 )
+from fts_gym.cli import build_parser
 from fts_gym.controllers import GainError, lqr_gain
 from fts_gym.tasks.tuned_gains import (
     read_tuned_gains,
@@ -38,6 +40,19 @@ from fts_gym.training.compare import DEFAULT_EPISODES, DEFAULT_SEEDS, EVAL_SEED
 optuna = pytest.importorskip("optuna")
 
 LINEAR = "fts_gym/LinearSystem-v0"
+
+
+def _rerun_form(command: str) -> str:
+    """``command`` parsed by today's ``fts-gym`` parser and written back by :func:`command_line`.
+
+    A recorded command a user can rerun as it is equals its own rerun form; an old positional
+    ``tune-expert ENV`` form does not parse (argparse exits).
+    """
+    words = shlex.split(command)
+    assert words[:2] == ["fts-gym", "tune-expert"], command
+    ns = build_parser().parse_args(words[1:])
+    args = TuneExpertArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(TuneExpertArgs)})
+    return command_line(ns.env, args)
 
 
 def _made_by_this_or_an_earlier_version(version: str) -> bool:
@@ -253,9 +268,9 @@ def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) ->
     make_expert(env_id, **gains)  # inside the theorem's ranges (the expert validates)
     for r in search_space(env_id):
         assert r.low <= params_from_gains(gains, search_space(env_id))[r.name] <= r.high
-    assert record["command"].startswith(
-        (f"fts-gym tune-expert {env_id} ", f"fts-gym tune-expert --env {env_id} ")
-    )
+    assert record["command"].startswith(f"fts-gym tune-expert --env {env_id} ")
+    assert _rerun_form(record["command"]) == record["command"]
+    assert "--output fts_gym/data/tuned_gains.json" in record["command"]  # the file the gains live in
     assert record["n_trials"] >= 100 and _made_by_this_or_an_earlier_version(record["fts_gym_version"])
 
 

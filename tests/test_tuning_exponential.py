@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shlex
 
 import numpy as np
 import pytest
@@ -11,12 +13,15 @@ import fts_gym
 from fts_gym import make_expert
 from fts_gym.benchmark.tuning import (
     TUNING_SEED,
+    TuneExpertArgs,
+    command_line,
     compare_gains,
     gains_from_params,
     params_from_gains,
     search_space,
     tune_expert,
 )
+from fts_gym.cli import build_parser
 from fts_gym.evaluation.environments import EVAL_SEED
 from fts_gym.tasks.tuned_gains import load_tuned_gains, read_tuned_gains, write_tuned_record
 
@@ -29,6 +34,19 @@ ALPHA_ONE = ("fts_gym/UnicycleTracking-v0", "fts_gym/ObstacleReaching-v0", SCALA
 LQR_ENVS = ("fts_gym/LinearSystem-v0", "fts_gym/NIntegrator-v0")
 #: Every env has a tuned exponential baseline.
 TUNED_EXPONENTIAL = (*ALPHA_ONE, *LQR_ENVS)
+
+
+def _rerun_form(command: str) -> str:
+    """``command`` parsed by today's ``fts-gym`` parser and written back by :func:`command_line`.
+
+    A recorded command a user can rerun as it is equals its own rerun form; an old positional
+    ``tune-expert ENV`` form does not parse (argparse exits).
+    """
+    words = shlex.split(command)
+    assert words[:2] == ["fts-gym", "tune-expert"], command
+    ns = build_parser().parse_args(words[1:])
+    args = TuneExpertArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(TuneExpertArgs)})
+    return command_line(ns.env, args)
 
 
 def _made_by_this_or_an_earlier_version(version: str) -> bool:
@@ -113,12 +131,9 @@ def test_committed_exponential_gains_are_tuned_searched_and_not_slower(env_id: s
     for name, value in params_from_gains(gains, space).items():
         box = next(r for r in space if r.name == name)
         assert box.low <= value <= box.high
-    assert (
-        record["command"].startswith(
-            (f"fts-gym tune-expert {env_id} ", f"fts-gym tune-expert --env {env_id} ")
-        )
-        and "--law exponential" in record["command"]
-    )
+    assert record["command"].startswith(f"fts-gym tune-expert --env {env_id} ")
+    assert "--law exponential" in record["command"] and _rerun_form(record["command"]) == record["command"]
+    assert "--output fts_gym/data/tuned_gains.json" in record["command"]  # the file the gains live in
     assert record["n_trials"] >= 100 and _made_by_this_or_an_earlier_version(record["fts_gym_version"])
     assert record["validation"]["violations"] == 0
     full = record["comparison"]  # 100 comparison episodes, the default gains against the tuned ones
