@@ -22,6 +22,7 @@ import argparse
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -57,9 +58,10 @@ def expert_episode(
             step += 1
             if step % stride == 0 or done:
                 frames.append(env.render())
-        samples["dt"] = [float(env.unwrapped.dt)]
-        samples["tolerance"] = [float(env.unwrapped.goal_tolerance)]
-        return [f for f in frames if f is not None], samples
+        base: Any = env.unwrapped
+        samples["dt"] = [float(base.dt)]
+        samples["tolerance"] = [float(base.goal_tolerance)]
+        return [np.asarray(f) for f in frames if f is not None], samples
     finally:
         env.close()
 
