@@ -37,6 +37,7 @@ The data is read as data: JSON within :data:`MAX_JSON_BYTES`, the npz within
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import inspect
 import io
@@ -221,9 +222,14 @@ def bracket_code_files(record: TaskRecord) -> tuple[str, ...]:
     """
     if record.minimum_time is None:
         raise ValueError(f"{record.id} has no minimum-time bracket")
-    roots = {record.minimum_time.__module__, record.env_class.__module__}
+    return _code_files(tuple(sorted({record.minimum_time.__module__, record.env_class.__module__})))
+
+
+@functools.cache
+def _code_files(roots: tuple[str, ...]) -> tuple[str, ...]:
+    """:func:`bracket_code_files` of the root modules (once per process: the code it has imported)."""
     seen: dict[str, Path] = {}
-    todo = sorted(roots)
+    todo = list(roots)
     while todo:
         name = todo.pop()
         if name in seen:
@@ -238,7 +244,8 @@ def bracket_code_files(record: TaskRecord) -> tuple[str, ...]:
     return tuple(sorted(p.relative_to(_package_root()).as_posix() for p in seen.values()))
 
 
-def _code_sha256(files: Sequence[str]) -> str:
+@functools.cache
+def _code_sha256(files: tuple[str, ...]) -> str:
     digest = hashlib.sha256()
     for rel in files:
         text = (_package_root() / rel).read_bytes().replace(b"\r\n", b"\n")
