@@ -231,3 +231,15 @@ def test_the_shipped_folder_holds_only_task_files() -> None:
     names = {p.name for p in brackets_dir().iterdir()}
     expected = {p.name for env_id in BRACKETED for p in shipped_files(env_id)}
     assert names == expected
+
+
+def test_the_code_of_a_bracket_given_as_a_partial_is_that_of_its_function() -> None:
+    import functools
+
+    from fts_gym.evaluation.shipped_brackets import bracket_code_files
+
+    record = get_task(LINEAR)
+    wrapped = record.replace(minimum_time=functools.partial(record.minimum_time))
+    files = bracket_code_files(record)
+    assert "fts_gym/optimal/linear.py" in files and "fts_gym/envs/linear.py" in files
+    assert bracket_code_files(wrapped) == files

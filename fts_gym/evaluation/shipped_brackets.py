@@ -222,7 +222,11 @@ def bracket_code_files(record: TaskRecord) -> tuple[str, ...]:
     """
     if record.minimum_time is None:
         raise ValueError(f"{record.id} has no minimum-time bracket")
-    return _code_files(tuple(sorted({record.minimum_time.__module__, record.env_class.__module__})))
+    bracket: Any = record.minimum_time
+    while isinstance(bracket, functools.partial):  # the module of the function a partial wraps
+        bracket = bracket.func
+    roots = {getattr(bracket, "__module__", None) or "", record.env_class.__module__} - {""}
+    return _code_files(tuple(sorted(roots)))
 
 
 @functools.cache
