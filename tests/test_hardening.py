@@ -8,6 +8,7 @@ one line from the CLI, raised before any work is done.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import gymnasium as gym
@@ -692,3 +693,127 @@ def test_a_folder_named_like_a_dataset_id_does_not_shadow_the_dataset(tmp_path, 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "no-minari-root"))
     dataset = open_dataset("fts_gym/LinearSystem/expert-v0")
     assert dataset.total_episodes > 0  # the committed dataset, not the empty folder
+
+
+# ---------------------------------------------------------------------- Ray: an unreachable cluster
+def _closed_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("scheme", ["", "ray://"])
+def test_compare_on_an_unreachable_ray_address_is_one_line_naming_it(scheme: str, tmp_path, capsys) -> None:
+    """--backend ray --address 127.0.0.1:1 hung for ever inside ray.init."""
+    pytest.importorskip("ray")
+    from fts_gym.cli import main
+
+    address = f"{scheme}127.0.0.1:{_closed_port()}"
+    out = tmp_path / "out"
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        address,
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot reach a Ray cluster at address {address!r}" in err
+    assert not out.exists()
+
+
+def test_ray_address_auto_without_a_cluster_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    """--address auto without a cluster printed Ray's traceback and exited 1."""
+    pytest.importorskip("ray")
+    import ray._private.services as services
+
+    from fts_gym.cli import main
+
+    def no_cluster(address: str, temp_dir: str | None = None) -> str:
+        raise ConnectionError(
+            "Could not find any running Ray instance."
+        )  # Ray's answer on a node without one
+
+    # Other Ray instances may run on the machine (other tests, other users): Ray's lookup is made to find none.
+    monkeypatch.setattr(services, "canonicalize_bootstrap_address_or_die", no_cluster)
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        "auto",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no Ray cluster runs on this node for address 'auto'" in err
+
+
+def test_ray_address_auto_resolves_through_ray_address_and_is_probed(tmp_path, capsys, monkeypatch) -> None:
+    pytest.importorskip("ray")
+    from fts_gym.cli import main
+
+    port = _closed_port()
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")  # what 'auto' resolves to first
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        "auto",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 2
+    # Ray's lookup names this node by its address, not by 127.0.0.1
+    assert re.search(rf"cannot reach a Ray cluster at address 'auto' \(\S+:{port}\)", capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("address", ["foo", "host:0", "host:99999", ":6379", "ray://"])
+def test_a_malformed_ray_address_is_refused_by_name(address: str) -> None:
+    from fts_gym.training.ray_runner import check_ray_address
+
+    with pytest.raises(ValueError, match=f"got {address!r}"):
+        check_ray_address(address)
+
+
+def test_the_ray_probe_times_out_and_passes_a_listening_port(monkeypatch) -> None:
+    import socket
+
+    from fts_gym.training import ray_runner
+
+    with socket.socket() as server:  # a port that accepts: the probe passes (ray.init then talks to it)
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        ray_runner.check_ray_address(f"127.0.0.1:{server.getsockname()[1]}", timeout=5.0)
+
+    def black_hole(address: tuple[str, int], timeout: float) -> None:
+        raise TimeoutError  # what connect() gives on an address that drops packets, after ``timeout``
+
+    monkeypatch.setattr(ray_runner.socket, "create_connection", black_hole)
+    with pytest.raises(ray_runner.RayClusterUnreachable, match=r"'10\.0\.0\.1:6379' .* within 2.5 s"):
+        ray_runner.check_ray_address("10.0.0.1:6379", timeout=2.5)
+
+
+def test_a_ray_runner_on_an_unreachable_address_raises_at_once() -> None:
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():  # pragma: no cover - a Ray instance of this process is used whatever the address
+        pytest.skip("Ray is initialized in this process")
+    from fts_gym.training.ray_runner import RayClusterUnreachable, RayRunner
+
+    with pytest.raises(RayClusterUnreachable, match="cannot reach a Ray cluster"):
+        RayRunner(address=f"127.0.0.1:{_closed_port()}")
+    assert not ray.is_initialized()

@@ -35,7 +35,7 @@ from fts_gym.cli.pretrained import (
 )
 from fts_gym.systems.perturbations import Perturbation
 from fts_gym.training.algorithms import ALGOS
-from fts_gym.training.backends import BACKENDS, check_backend
+from fts_gym.training.backends import BACKENDS, check_backend, check_cluster
 from fts_gym.training.compare import plan_comparison, run_comparison
 from fts_gym.training.compare_outputs import LEARNED_SUCCESS
 from fts_gym.training.session import start_or_resume
@@ -320,6 +320,7 @@ def runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
     options = dict(backend=args.backend, address=args.address)
     with user_errors():
         check_backend(jobs, **options)
+        check_cluster(**options)  # an unreachable --address: one line within RAY_CONNECT_TIMEOUT, not a hang
     return options
 
 

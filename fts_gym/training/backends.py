@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fts_gym.training.jobs import JobRunner, LocalProcessRunner, SerialRunner
-from fts_gym.training.ray_runner import RayRunner
+from fts_gym.training.ray_runner import RAY_CONNECT_TIMEOUT, RayRunner, check_ray_address
 
 #: Values of ``backend`` (``--backend``) accepted by :func:`make_runner`.
 BACKENDS = ("local", "ray")
@@ -57,3 +57,27 @@ def check_backend(jobs: int, backend: str = "local", address: str | None = None)
         raise ValueError(
             f"address is for backend 'ray' only, got address={address!r} with backend {backend!r}"
         )
+
+
+def check_cluster(
+    backend: str = "local", address: str | None = None, timeout: float = RAY_CONNECT_TIMEOUT
+) -> None:
+    """Check that the Ray backend can start: ray is installed and the cluster at ``address`` answers.
+
+    Called before any work (the CLI's checking step), so that an unreachable cluster is one
+    line within ``timeout`` seconds instead of a hang inside the run. Does nothing for the local backend.
+
+    Raises
+    ------
+    ValueError
+        Ray is not installed, ``address`` is malformed, or nothing accepts a connection there
+        within ``timeout`` seconds (:class:`~fts_gym.training.ray_runner.RayClusterUnreachable`).
+    """
+    if backend != "ray":
+        return
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise ValueError("backend 'ray' needs ray: pip install 'fts_gym[distributed]' (or 'ray[default]')")
+    if address is not None:
+        check_ray_address(address, timeout)

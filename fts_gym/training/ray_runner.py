@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -27,6 +28,79 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any
 
 from fts_gym.training.jobs import THREAD_POOL_VARIABLES, JobRunner
+
+#: Seconds to wait for the cluster at ``--address`` to accept a connection before giving up: Ray's own
+#: connect retries for minutes and, on an address nothing answers, for ever.
+RAY_CONNECT_TIMEOUT = 10.0
+
+
+class RayClusterUnreachable(ConnectionError, ValueError):
+    """The Ray cluster an address names cannot be reached (a ``ValueError`` too: the address is bad input)."""
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    """``(host, port)`` of ``host:port``, ``[ipv6]:port`` or ``ray://host:port``, else ``ValueError``."""
+    text = address.removeprefix("ray://").rstrip("/")
+    host, sep, port = text.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(
+            f"address must be 'auto', HOST:PORT or ray://HOST:PORT (a port from 1 to 65535), got {address!r}"
+        )
+    return host, int(port)
+
+
+def resolve_ray_address(address: str) -> tuple[str, int]:
+    """``(host, port)`` of the cluster ``address`` names (``"auto"``: the one ``ray start`` runs on this node).
+
+    Raises
+    ------
+    RayClusterUnreachable
+        ``"auto"`` and no Ray cluster runs on this node.
+    ValueError
+        ``address`` is not ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``.
+    """
+    if address == "auto":
+        try:  # Ray's own lookup (RAY_ADDRESS, then the address file ``ray start`` writes)
+            from ray._private.services import canonicalize_bootstrap_address_or_die
+        except ImportError as exc:  # pragma: no cover - a Ray release that moved it
+            raise RayClusterUnreachable(f"cannot look up --address 'auto' with this Ray: {exc}") from None
+        try:
+            address = canonicalize_bootstrap_address_or_die("auto")
+        except (ConnectionError, ValueError):
+            raise RayClusterUnreachable(
+                "no Ray cluster runs on this node for address 'auto' "
+                "(start one with 'ray start --head', or give HOST:PORT)"
+            ) from None
+    return _host_port(address)
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """Raise unless the cluster at ``address`` accepts a TCP connection within ``timeout`` seconds.
+
+    A cheap probe of the cluster's port (opened and closed at once) before ``ray.init``,
+    which would otherwise retry for minutes (for ever on an address nothing answers).
+
+    Raises
+    ------
+    RayClusterUnreachable
+        Nothing accepts a connection at ``address`` within ``timeout`` (the message names it).
+    ValueError
+        ``address`` is malformed.
+    """
+    host, port = resolve_ray_address(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except TimeoutError:
+        raise RayClusterUnreachable(
+            f"no Ray cluster answered at address {address!r} ({host}:{port}) within {timeout:g} s"
+        ) from None
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise RayClusterUnreachable(
+            f"cannot reach a Ray cluster at address {address!r} ({host}:{port}): {reason}"
+        ) from None
 
 
 def _run_job(
@@ -62,8 +136,10 @@ class RayRunner(JobRunner):
     ------
     ImportError
         Ray is not installed.
+    RayClusterUnreachable
+        Nothing answers at ``address`` within :data:`RAY_CONNECT_TIMEOUT` seconds.
     ValueError
-        ``num_cpus`` or ``max_retries`` is out of range.
+        ``num_cpus``, ``max_retries`` or ``address`` is out of range.
     """
 
     def __init__(
@@ -94,7 +170,13 @@ class RayRunner(JobRunner):
             if address is None:
                 ray.init(address="local", include_dashboard=False, log_to_driver=True)
             else:
-                ray.init(address=address, log_to_driver=True)
+                check_ray_address(address)
+                try:
+                    ray.init(address=address, log_to_driver=True)
+                except ConnectionError as exc:
+                    raise RayClusterUnreachable(
+                        f"cannot connect to the Ray cluster at address {address!r}: {exc}"
+                    ) from None
         self._task = ray.remote(_run_job).options(
             num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False
         )
