@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -817,3 +818,113 @@ def test_a_ray_runner_on_an_unreachable_address_raises_at_once() -> None:
     with pytest.raises(RayClusterUnreachable, match="cannot reach a Ray cluster"):
         RayRunner(address=f"127.0.0.1:{_closed_port()}")
     assert not ray.is_initialized()
+
+
+# ---------------------------------------------------------------------- one run per output folder
+_HOLDER = (
+    "import sys\n"
+    "from fts_gym.core.locks import folder_lock\n"
+    "with folder_lock(sys.argv[1]):\n"
+    "    print('locked', flush=True)\n"
+    "    sys.stdin.read()  # holds the lock until its stdin closes (or it is killed)\n"
+)
+
+
+def _hold_lock(folder) -> Any:
+    """A child process holding the lock of ``folder``, returned once it holds it (its 'locked' line)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(__import__("os").environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    child = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(folder)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    assert child.stdout.readline() == "locked\n"
+    return child
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", "--pretrained", "--env", "ScalarTracking-v0", "--episodes", "2"],
+        ["compare", "--env", "ScalarTracking-v0", "--algos", "ppo", "--seeds", "0", "--timesteps", "64"],
+        ["robustness", "--env", "ScalarTracking-v0", "--default-sweep", "--episodes", "2", "--no-figures"],
+        ["baseline", "--env", "ScalarTracking-v0", "--episodes", "2"],
+    ],
+)
+def test_a_second_run_on_a_locked_out_folder_is_refused_naming_the_first(command, tmp_path, capsys) -> None:
+    """Two compare runs on one --out could crash one of them; the second is now refused before any work."""
+    from fts_gym.cli import main
+    from fts_gym.core.locks import LOCK_NAME
+
+    out = tmp_path / "out"
+    holder = _hold_lock(out)
+    try:
+        argv = [*command, "--out", str(out)]
+        if command[0] == "compare" and "--pretrained" not in command:
+            argv += ["--models", str(tmp_path / "models")]
+        assert main(argv) == 2
+        assert [p.name for p in out.iterdir()] == [LOCK_NAME]  # nothing of the second run
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"--out {str(out)!r} is in use by another fts-gym run (pid {holder.pid})" in err
+    assert not (tmp_path / "models").exists()
+
+
+def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path) -> None:
+    import os
+    import signal
+
+    from fts_gym.core.locks import LOCK_NAME, folder_lock
+
+    out = tmp_path / "out"
+    holder = _hold_lock(out)
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(timeout=30)
+    assert (out / LOCK_NAME).read_text() == f"{holder.pid}\n"  # left behind, with the dead holder's pid
+    with folder_lock(out):
+        assert (out / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+    assert list(out.iterdir()) == []  # the lock file is removed at the end; the folder was there before
+
+
+def test_a_locked_folder_refuses_this_process_too_and_a_released_one_is_reused(tmp_path) -> None:
+    from fts_gym.core.locks import FolderInUseError, folder_lock
+
+    out = tmp_path / "a" / "b"
+    with folder_lock(out, "--results"):
+        with pytest.raises(
+            FolderInUseError, match=r"--results '.*b' is in use by another fts-gym run \(pid \d+\)"
+        ):
+            with folder_lock(out, "--results"):
+                pass
+        (out / "kept").write_text("x")
+    assert sorted(p.name for p in out.iterdir()) == ["kept"]
+    with folder_lock(out):  # released: the next run takes it
+        pass
+    with pytest.raises(ValueError, match="cannot be used as a folder: it is not a directory"):
+        with folder_lock(out / "kept"):
+            pass
+
+
+def test_train_refuses_a_run_directory_another_training_holds(tmp_path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    from fts_gym.cli import main
+
+    run_dir = tmp_path / "models" / "LinearSystem-v0" / "seed_0"
+    holder = _hold_lock(run_dir)
+    try:
+        argv = ["train", "--env", "LinearSystem-v0", "--timesteps", "64", "--out", str(tmp_path / "models")]
+        assert main([*argv, "--no-progress"]) == 2
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"(pid {holder.pid})" in err and "run directory" in err

@@ -23,6 +23,7 @@ keeps its traceback. Ctrl-C prints one line and exits 130.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -125,7 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        # The output folder locks a command takes (lock_out_dir) are released when it ends.
+        with contextlib.ExitStack() as args.held_locks:
+            return int(args.func(args) or 0)
     except UsageError as exc:
         print(f"fts-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -3,7 +3,8 @@
 :class:`UsageError` (a user error: one line on stderr, exit code 2),
 :func:`user_errors` (turns a library ``ValueError``/``TypeError`` of a checking
 step into one), :func:`check_out_dir`, the argparse types
-(:func:`non_negative_int`, :func:`positive_int`), the parsers of integer,
+(:func:`non_negative_int`, :func:`positive_int`), the output folder lock
+(:func:`lock_out_dir`), the parsers of integer,
 ``--horizon`` and JSON options, env-id resolution, the progress bar and ``--checkpoint``. Like
 the rest of :mod:`fts_gym.cli`, this does parsing and dispatch only; the work
 lives in the library.
@@ -17,6 +18,7 @@ import sys
 from typing import Any
 
 from fts_gym.core.io import check_writable_dir
+from fts_gym.core.locks import folder_lock
 from fts_gym.envs.registry import UnknownTaskError, get_task, task_ids
 from fts_gym.training.checkpoint_eval import CHECKPOINT_SELECTIONS
 
@@ -64,6 +66,19 @@ def check_out_dir(path: str, option: str = "--out") -> None:
 
     with user_errors():
         check_writable_dir(path, option)
+
+
+def lock_out_dir(args: argparse.Namespace, path: str, option: str = "--out") -> None:
+    """Hold the lock of the output folder ``path`` until the command ends (:func:`fts_gym.core.locks.folder_lock`).
+
+    Called once a command's options are checked, before its work: a second run on the same
+    folder is refused with one line naming the first one's pid (:class:`UsageError`).
+    :func:`fts_gym.cli.main` releases the lock when the command returns or raises.
+    """
+    try:
+        args.held_locks.enter_context(folder_lock(path, option))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def non_negative_int(text: str) -> int:

@@ -18,6 +18,7 @@ from fts_gym.cli._common import (
     check_out_dir,
     env_ids_of,
     int_option,
+    lock_out_dir,
     parse_json_object,
     resolve_env_ids,
     user_errors,
@@ -266,6 +267,9 @@ def run_teachers_command(args: argparse.Namespace) -> int:
             for seed in plan.seeds:
                 scratch_run_dir(plan, env_id, seed)
             open_dataset(Path(plan.datasets) / dataset_id_for(env_id))  # each env's dataset is there
+    lock_out_dir(args, args.out)
+    if Path(args.results).resolve() != Path(args.out).resolve():
+        lock_out_dir(args, args.results, "--results")
     started = time.perf_counter()
     records = run_study(plan, stderr_log, lambda done: write_study(plan, done, time.perf_counter() - started))
     paths = write_study(plan, records, time.perf_counter() - started)

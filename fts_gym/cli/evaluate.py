@@ -22,6 +22,7 @@ from fts_gym.cli._common import (
     env_kwargs_of,
     horizon_option,
     int_option,
+    lock_out_dir,
     parse_json_object,
     positive_int,
     progress_bar,
@@ -181,6 +182,8 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     horizon = horizon_option(args.horizon)
     dirs = _baseline_dirs(env_ids, args.out)
     check_baseline_setup(env_ids, dirs, env_kwargs, gains, horizon)
+    for out in dirs:
+        lock_out_dir(args, str(out))
     closed_loop = sum(len([p for p in reference_policies(e, env_kwargs) if p != "oracle"]) for e in env_ids)
     bar = progress_bar(closed_loop * episodes)
     summaries = {}
@@ -247,7 +250,7 @@ def run_figures_command(args: argparse.Namespace) -> int:
 
     if importlib.util.find_spec("matplotlib") is None:
         raise UsageError('matplotlib is not installed, run `pip install "fts_gym[plot]"`')
-
+    lock_out_dir(args, args.out)
     paths = plots.make_figures(args.out, which=args.only, n_episodes=episodes, seed=seed)
     for path in paths:
         print(f"wrote {path}")

@@ -23,6 +23,7 @@ from fts_gym.cli._common import (
     env_ids_of,
     env_kwargs_of,
     int_option,
+    lock_out_dir,
     parse_json_object,
     user_errors,
 )
@@ -168,6 +169,8 @@ def run_train_command(args: argparse.Namespace) -> int:
             init=args.init,
             init_options=init_options,
         )
+        # Two trainings of one run would mix their checkpoints.
+        lock_out_dir(args, str(plan.run_dir), "run directory")
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)
     stats = (
@@ -381,7 +384,7 @@ def run_compare_command(args: argparse.Namespace) -> int:
         return run_compare_pretrained(args)
     options = _compare_options(args)
     plan = _plan_compare(args, options)
-
+    lock_out_dir(args, args.out)  # a second compare on the same --out is refused, not crashed into
     result = run_comparison(plan, log=stderr_log)
     _print_compare_summary(result, plan.learners, args.out)
     return 0

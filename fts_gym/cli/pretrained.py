@@ -23,6 +23,7 @@ from fts_gym.cli._common import (
     compare_seeds,
     env_ids_of,
     int_option,
+    lock_out_dir,
     user_errors,
 )
 from fts_gym.evaluation.comparison import kind_label
@@ -179,6 +180,7 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
     )
     with user_errors():
         plan = plan_pretrained(envs, episodes, jobs, out, command=command)
+    lock_out_dir(args, out)
     import functools
 
     result = run_comparison(
@@ -241,6 +243,9 @@ def run_export_command(args: argparse.Namespace) -> int:
     with user_errors():
         for a in algos:
             parse_learner(a)
+    if args.out is not None:  # the default is the package's own policies folder
+        lock_out_dir(args, args.out)
+    with user_errors():
         written = export_models(
             args.models,
             args.out,

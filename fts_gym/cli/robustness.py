@@ -20,6 +20,7 @@ from fts_gym.cli._common import (
     check_out_dir,
     env_ids_of,
     int_option,
+    lock_out_dir,
     user_errors,
 )
 from fts_gym.core.validation import quote
@@ -116,6 +117,7 @@ def run_robustness_command(args: argparse.Namespace) -> int:
                 "the figures need matplotlib (pip install 'fts_gym[plot]'), or pass --no-figures"
             ) from None
 
+    lock_out_dir(args, args.out)
     command = (
         "fts-gym robustness " + " ".join(shlex.quote(a) for a in sys.argv[1:][1:]) if sys.argv[1:] else ""
     )

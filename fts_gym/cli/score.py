@@ -28,6 +28,7 @@ from fts_gym.cli._common import (
     check_out_dir,
     env_ids_of,
     env_kwargs_of,
+    lock_out_dir,
     positive_int,
     user_errors,
 )
@@ -121,9 +122,10 @@ def run_evaluate_command(args: argparse.Namespace) -> int:
     timeout = _timeout(args.step_timeout)
     check_out_dir(args.out)
     log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+    if args.references and (kwargs or args.algo or args.vecnormalize):
+        raise UsageError("--references takes the default env kwargs and no --algo or --vecnormalize")
+    lock_out_dir(args, args.out)
     if args.references:
-        if kwargs or args.algo or args.vecnormalize:
-            raise UsageError("--references takes the default env kwargs and no --algo or --vecnormalize")
         reference_cards(env_ids, args.episodes, args.jobs, args.out, log=log)
         return 0
     try:
@@ -207,7 +209,7 @@ def run_leaderboard_command(args: argparse.Namespace) -> int:
     text = leaderboard_markdown(boards)
     print(text, end="")
     if args.out is not None:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
+        lock_out_dir(args, args.out)
         atomic_write_text(Path(args.out) / "leaderboard.md", text)
         atomic_write_text(Path(args.out) / "leaderboard.html", leaderboard_html(boards))
     return 0
