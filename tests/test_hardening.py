@@ -928,3 +928,19 @@ def test_train_refuses_a_run_directory_another_training_holds(tmp_path, capsys) 
         holder.wait(timeout=30)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"(pid {holder.pid})" in err and "run directory" in err
+
+
+# ---------------------------------------------------------------------- gym.make(render_mode=<not a string>)
+@pytest.mark.parametrize("mode", [5, 1.5, True, b"human", ["human"], {"mode": "human"}])
+def test_gym_make_with_a_non_string_render_mode_is_the_envs_named_error(env_id: str, mode: object) -> None:
+    """gym.make(id, render_mode=5) was an AttributeError inside gymnasium.make."""
+    with pytest.raises(
+        ValueError, match=r"Env: render_mode must be one of \['human', 'rgb_array'\] or None, got "
+    ):
+        gym.make(env_id, render_mode=mode)
+
+
+def test_gym_make_still_collects_frames_for_rgb_array_list() -> None:
+    env = gym.make("fts_gym/LinearSystem-v0", render_mode="rgb_array_list")  # gymnasium's RenderCollection
+    assert env.render_mode == "rgb_array_list" and env.unwrapped.render_mode == "rgb_array"
+    env.close()

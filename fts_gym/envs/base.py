@@ -37,6 +37,20 @@ __all__ = ["INFO_KEYS", "FiniteTimeEnv", "TaskParameter", "TaskParameterView"]
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
 
 
+class _RenderModes(list):  # type: ignore[type-arg]
+    """The render modes of ``metadata``, in which a non-string counts as listed.
+
+    ``gymnasium.make`` looks a ``render_mode`` up in the class's modes before building the
+    env and calls ``str`` methods on one it does not find (``render_mode=5`` was an
+    ``AttributeError`` inside Gymnasium): a non-string is passed on to the env, whose own
+    check names it. Strings are looked up as in a list, so ``"rgb_array_list"`` still gets
+    Gymnasium's ``RenderCollection``.
+    """
+
+    def __contains__(self, item: object) -> bool:
+        return not isinstance(item, str) or super().__contains__(item)
+
+
 class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Base class of the fts_gym environments (see each subclass for its spec).
 
@@ -65,7 +79,7 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
     :mod:`fts_gym.envs._perturbed` (``_perturbed`` is its runtime, ``None`` when off).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata: dict[str, Any] = {"render_modes": _RenderModes(["human", "rgb_array"]), "render_fps": 20}
 
     _dt: float  # the task parameters' values, read directly on the hot path (set by TaskParameter)
     _action_scale: np.ndarray
@@ -97,10 +111,9 @@ class FiniteTimeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.dt = bounded_positive(name, "dt", dt)
         self.action_scale = action_scale_vector(name, action_scale, self.action_dim)
         self.goal_tolerance = bounded_positive(name, "goal_tolerance", goal_tolerance)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"{name}: render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
+        modes = list(self.metadata["render_modes"])
+        if render_mode is not None and (not isinstance(render_mode, str) or render_mode not in modes):
+            raise ValueError(f"{name}: render_mode must be one of {modes} or None, got {quote(render_mode)}")
         self.render_mode = render_mode
         self._render_human = render_mode == "human"
         self._scale = tuple(float(s) for s in self.action_scale)
