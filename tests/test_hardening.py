@@ -944,3 +944,55 @@ def test_gym_make_still_collects_frames_for_rgb_array_list() -> None:
     env = gym.make("fts_gym/LinearSystem-v0", render_mode="rgb_array_list")  # gymnasium's RenderCollection
     assert env.render_mode == "rgb_array_list" and env.unwrapped.render_mode == "rgb_array"
     env.close()
+
+
+# ---------------------------------------------------------------------- normalize without observation statistics
+def test_reward_only_normalization_trains_resumes_compares_and_exports(tmp_path, capsys) -> None:
+    """``normalize: dict(norm_obs=False, norm_reward=True)`` crashed at the first checkpoint (no ``obs_rms``)."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    from conftest import write_hyperparams_folder
+
+    from fts_gym.cli import main
+    from fts_gym.policies.pretrained import PretrainedPolicy
+    from fts_gym.training.vecnorm import VecNormalizeStats
+
+    entry = {
+        "n_envs": 2,
+        "n_timesteps": 256,
+        "policy": "MlpPolicy",
+        "normalize": "dict(norm_obs=False, norm_reward=True)",
+        "n_steps": 32,
+        "batch_size": 64,
+        "n_epochs": 1,
+        "policy_kwargs": "dict(net_arch=[8, 8])",
+    }
+    hp = write_hyperparams_folder(tmp_path / "hp", {"fts_gym/LinearSystem-v0": {"ppo": entry}})
+    common = ["--env", "LinearSystem-v0", "--hyperparams", str(hp)]
+    train = ["train", *common, "--out", str(tmp_path / "models"), "--no-progress", "--checkpoint-every", "64"]
+    assert main([*train, "--timesteps", "128"]) == 0
+    assert main([*train, "--timesteps", "256", "--resume"]) == 0  # resumes from the saved statistics
+    run = tmp_path / "models" / "LinearSystem-v0" / "seed_0"
+    stats = VecNormalizeStats.load(run / "vecnormalize.npz")
+    assert (stats.norm_obs, stats.norm_reward) == (False, True) and stats.ret_count > 0
+    assert len(list((run / "checkpoints").iterdir())) >= 2
+
+    compare = ["compare", *common, "--algos", "ppo", "--seeds", "0", "--episodes", "2"]
+    assert main([*compare, "--models", str(tmp_path / "cmodels"), "--out", str(tmp_path / "results")]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    start = printed.index("fts_gym/LinearSystem-v0") + 1  # the summary: the reference rows, then the learner's
+    assert [line.split()[0] for line in printed[start : start + 5]] == [
+        "expert",
+        "expert_tuned",
+        "exponential",
+        "oracle",
+        "PPO",
+    ]
+    export = ["export", *common, "--algos", "ppo", "--seeds", "0", "--models", str(tmp_path / "cmodels")]
+    assert main([*export, "--out", str(tmp_path / "policies")]) == 0
+    spec = tmp_path / "policies" / "LinearSystem-v0" / "ppo_seed0.json"
+    assert json.loads(spec.read_text())["observation"]["normalize"] is None  # raw observations
+    policy = PretrainedPolicy.load(spec)
+    action = policy.predict(np.array([0.3, -0.2]), deterministic=True)[0]
+    assert action.shape == (2,) and np.all(np.isfinite(action))
