@@ -981,7 +981,8 @@ def test_reward_only_normalization_trains_resumes_compares_and_exports(tmp_path,
     compare = ["compare", *common, "--algos", "ppo", "--seeds", "0", "--episodes", "2"]
     assert main([*compare, "--models", str(tmp_path / "cmodels"), "--out", str(tmp_path / "results")]) == 0
     printed = capsys.readouterr().out.splitlines()
-    start = printed.index("fts_gym/LinearSystem-v0") + 1  # the summary: the reference rows, then the learner's
+    # The summary: the reference rows, then the learner's.
+    start = printed.index("fts_gym/LinearSystem-v0") + 1
     assert [line.split()[0] for line in printed[start : start + 5]] == [
         "expert",
         "expert_tuned",
