@@ -115,7 +115,6 @@ def test_no_bursts_over_60_s(gains: str) -> None:
         assert np.median(final) <= 2.0 * np.median(before_final) and final.max() <= 2.0 * before_final.max()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("gains", ["paper", "tuned"])
 def test_no_bursts_over_60_s_from_all_baseline_starts(gains: str) -> None:
     bursts, final = _bursts_and_final_errors(gains, 100)

@@ -305,10 +305,10 @@ def test_warm_start_defaults_are_those_of_train_init():
     "env_id",
     [
         LINEAR,
-        pytest.param("fts_gym/ObstacleReaching-v0", marks=pytest.mark.slow),
-        pytest.param("fts_gym/UnicycleTracking-v0", marks=pytest.mark.slow),
-        pytest.param("fts_gym/NIntegrator-v0", marks=pytest.mark.slow),
-        pytest.param("fts_gym/ScalarTracking-v0", marks=pytest.mark.slow),
+        "fts_gym/ObstacleReaching-v0",
+        "fts_gym/UnicycleTracking-v0",
+        "fts_gym/NIntegrator-v0",
+        "fts_gym/ScalarTracking-v0",
     ],
 )
 def test_bc_on_the_committed_dataset_reaches_90_percent(env_id):

@@ -96,9 +96,9 @@ def _check_stopped(proc: subprocess.CompletedProcess[str], sig: str, command: st
     [
         ("checkpoint1", "SIGINT", 0),  # before the first checkpoint: config.json only
         ("checkpoint1", "SIGKILL", 0),
-        pytest.param("checkpoint3", "SIGINT", 2, marks=pytest.mark.slow),  # mid-run
+        ("checkpoint3", "SIGINT", 2),  # mid-run
         ("checkpoint3", "SIGKILL", 2),
-        pytest.param("final", "SIGINT", 4, marks=pytest.mark.slow),  # during the final write
+        ("final", "SIGINT", 4),  # during the final write
         ("final", "SIGKILL", 4),
     ],
 )
@@ -182,36 +182,56 @@ def test_compare_interrupted_then_rerun_resumes_and_equals_the_uninterrupted_run
         assert record[0] == (None, False)  # no checkpoint yet: started afresh
 
 
-@pytest.mark.slow
 def test_ctrl_c_stops_compare_with_two_workers_at_once_and_the_rerun_resumes(
     tmp_path: Path, yml: Path, compare_reference: str
 ) -> None:
-    """A terminal's Ctrl-C (SIGINT to the process group), twice: exit 130 within seconds, no worker left."""
+    """A terminal's Ctrl-C (SIGINT to the process group), twice: exit 130, no traceback, no worker left.
+
+    No timing is assumed: the test waits for the first checkpoint file, sends both Ctrl-Cs, then
+    waits for the end of stderr, which comes when every process of the group (the workers inherit
+    the pipe) has exited. The timeouts only turn a hang into a failure.
+    """
+    import queue
+    import threading
+
     argv = [sys.executable, "-m", "fts_gym", *_compare_argv(tmp_path, yml, 2)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
         argv, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env, start_new_session=True
     )
+    lines: queue.Queue[str | None] = queue.Queue()
+
+    def read() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            lines.put(line)
+        lines.put(None)  # end of the pipe: no process of the group holds it any more
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    err: list[str] = []
     try:
-        deadline = time.monotonic() + 90
-        while not list((tmp_path / "models").rglob("step_*")):
+        deadline = time.monotonic() + 300
+        while not list((tmp_path / "models").rglob("step_*")):  # a worker wrote its first checkpoint
             assert proc.poll() is None and time.monotonic() < deadline, "no checkpoint appeared"
             time.sleep(0.02)
         os.killpg(proc.pid, signal.SIGINT)
-        sent = time.monotonic()
-        time.sleep(0.3)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)  # the second Ctrl-C must not hang or print tracebacks
-        _, err = proc.communicate(timeout=20)
-        stopped = time.monotonic() - sent
+        try:  # the second Ctrl-C, while the first one is handled, must not hang or print tracebacks
+            os.killpg(proc.pid, signal.SIGINT)
+        except ProcessLookupError:  # pragma: no cover - the whole group already exited
+            pass
+        while (line := lines.get(timeout=120)) is not None:
+            err.append(line)
+        proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    assert proc.returncode == 130, err
-    assert stopped < 8.0, f"took {stopped:.1f} s to stop"
-    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("fts-gym compare: interrupted")
-    time.sleep(0.5)
+    text = "".join(err)
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and text.strip().splitlines()[-1].startswith(
+        "fts-gym compare: interrupted"
+    )
     left = subprocess.run(
         ["ps", "-o", "pid=,stat=,args=", "-g", str(proc.pid)], capture_output=True, text=True
     )

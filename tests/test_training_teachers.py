@@ -50,7 +50,6 @@ def test_tenth_check() -> None:
     )  # scratch's budget bounds it below
 
 
-@pytest.mark.slow
 def test_teachers_command_end_to_end(tmp_path: Path) -> None:
     """Tiny scratch runs, then the study over them: every learner gets a row and the tables agree."""
     from fts_gym.training.train import train
