@@ -36,6 +36,29 @@ settings.register_profile(
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fts_gym"))
 
 
+# Modules whose module-scoped fixtures train, compare or start Ray: under pytest-xdist (``-n 2`` with
+# ``--dist loadgroup``, pyproject.toml) each runs on one worker, so its fixture is built once and
+# two local Ray instances never compete for the 2 CPUs. The other tests spread one by one.
+ONE_WORKER_MODULES = {
+    "test_compare",
+    "test_compare_references",
+    "test_evaluate",
+    "test_policies",
+    "test_task_pipeline",
+    "test_training_bc",
+    "test_training_interrupt",
+    "test_training_ray",
+    "test_training_warm_cli",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        module = item.module.__name__.rpartition(".")[2] if isinstance(item, pytest.Function) else ""
+        if module in ONE_WORKER_MODULES:
+            item.add_marker(pytest.mark.xdist_group(module))
+
+
 @pytest.fixture(params=fts_gym.ENV_IDS)
 def env_id(request: pytest.FixtureRequest) -> str:
     """Each registered env id in turn."""
