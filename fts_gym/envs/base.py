@@ -37,7 +37,7 @@ __all__ = ["INFO_KEYS", "FiniteTimeEnv", "TaskParameter", "TaskParameterView"]
 INFO_KEYS = ("t", "state", "error_norm", "is_success", "cost", "action_physical", "saturated")
 
 
-class _RenderModes(list):  # type: ignore[type-arg]
+class _RenderModes(list[str]):
     """The render modes of ``metadata``, in which a non-string counts as listed.
 
     ``gymnasium.make`` looks a ``render_mode`` up in the class's modes before building the
