@@ -24,16 +24,27 @@ try:  # the shared 2-core machine: never let torch spawn a thread per core
 except ImportError:  # pragma: no cover - torch is part of the test extra
     pass
 
-# Deterministic, bounded property tests: no deadline (shared CPU), derandomized
-# so a CI failure reproduces locally with the same examples.
+# Property tests, two profiles (HYPOTHESIS_PROFILE selects one; "fts_gym" is the former name of "ci").
+# "ci", the default: bounded (a few seconds per test), no deadline (shared CPU), derandomized so that a
+# CI failure reproduces locally with the same examples.
 settings.register_profile(
-    "fts_gym",
+    "ci",
     max_examples=60,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow],
 )
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fts_gym"))
+settings.register_profile("fts_gym", settings.get_profile("ci"))
+# "long", a local run that explores: random examples (a failure is kept in .hypothesis/ and replayed
+# first by the next run), 50 times as many (CONTRIBUTING.md, "Running the checks").
+settings.register_profile(
+    "long",
+    max_examples=3000,
+    deadline=None,
+    derandomize=False,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 # Modules whose module-scoped fixtures train, compare or start Ray: under pytest-xdist (``-n 2`` with

@@ -997,3 +997,22 @@ def test_reward_only_normalization_trains_resumes_compares_and_exports(tmp_path,
     policy = PretrainedPolicy.load(spec)
     action = policy.predict(np.array([0.3, -0.2]), deterministic=True)[0]
     assert action.shape == (2,) and np.all(np.isfinite(action))
+
+
+# ---------------------------------------------------------------------- found by the fuzz (tests/test_envs_fuzz.py)
+def test_a_ragged_reset_mask_is_the_vector_envs_named_error(env_id: str) -> None:
+    """A ragged nested list as reset_mask gave numpy's 'inhomogeneous shape' ValueError, naming nothing."""
+    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(
+        ValueError, match=r"reset_mask must be a bool array of shape \(2,\), got \[\[0.0\], \[0.0, 0.0\]\]"
+    ):
+        envs.reset(seed=0, options={"reset_mask": [[0.0], [0.0, 0.0]]})
+    envs.close()
+
+
+@pytest.mark.parametrize("name", ["dt", "goal_tolerance"])
+def test_a_positive_parameter_below_1e_30_is_refused(env_id: str, name: str) -> None:
+    """dt = 2.2e-311 (a subnormal) made 1 / dt infinite: an OverflowError computing the frame rate."""
+    with pytest.raises(ValueError, match=rf"{name} must be at least 1e-30, got 2.225073858507e-311"):
+        gym.make(env_id, **{name: 2.225073858507e-311})
+    gym.make(env_id, **{name: 1e-30}).close()  # the floor itself is accepted

@@ -173,7 +173,12 @@ def test_bad_env_specific_kwargs(env_id: str, kwargs: dict, parts: list[str]) ->
     _raises_with(env_id, kwargs, parts)
 
 
-@pytest.mark.parametrize("reference, parts", REFERENCE_CASES, ids=lambda v: repr(v)[:40])
+def _case_id(value: object) -> str:
+    """A test id that is the same in every process (pytest-xdist compares them): a function by its name."""
+    return getattr(value, "__name__", None) or repr(value)[:40]
+
+
+@pytest.mark.parametrize("reference, parts", REFERENCE_CASES, ids=_case_id)
 def test_bad_reference(reference, parts: list[str]) -> None:
     _raises_with(UNI, {"reference": reference}, parts, name_env=False)
 

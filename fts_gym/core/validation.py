@@ -222,10 +222,17 @@ def bounded_array(
 
 
 def bounded_positive(owner: str, name: str, value: Any, limit: float = MAGNITUDE_LIMIT) -> float:
-    """:func:`positive_float` that is at most ``limit`` (default :data:`MAGNITUDE_LIMIT`)."""
+    """:func:`positive_float` in ``[1 / limit, limit]`` (default :data:`MAGNITUDE_LIMIT`).
+
+    The floor keeps the number's reciprocal (``1 / dt`` of a frame rate, a rate over a
+    tolerance) as far inside float64 as the number itself: ``dt = 2e-311`` made ``1 / dt``
+    infinite.
+    """
     v = positive_float(owner, name, value)
     if v > limit:
         raise ValueError(f"{owner}: {name} must be at most {limit:g}, got {quote(value)}")
+    if v < 1.0 / limit:
+        raise ValueError(f"{owner}: {name} must be at least {1.0 / limit:g}, got {quote(value)}")
     return v
 
 

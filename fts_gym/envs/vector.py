@@ -295,9 +295,13 @@ class FiniteTimeVectorEnv(VectorEnv):
             )
         if mask is None:
             return np.ones(n, dtype=bool), initial
-        mask = np.asarray(mask)
-        if mask.shape != (n,) or mask.dtype != np.bool_:
-            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {quote(mask)}")
+        given = mask
+        try:
+            mask = np.asarray(mask)
+        except ValueError:  # a ragged nested list: no array at all
+            mask = None
+        if mask is None or mask.shape != (n,) or mask.dtype != np.bool_:
+            raise ValueError(f"{name}: reset_mask must be a bool array of shape ({n},), got {quote(given)}")
         if not mask.any():
             raise ValueError(f"{name}: reset_mask must have at least one True entry, got {quote(mask)}")
         if not self._started and not mask.all():
