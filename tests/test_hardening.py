@@ -8,7 +8,9 @@ one line from the CLI, raised before any work is done.
 from __future__ import annotations
 
 import math
+import re
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -692,3 +694,325 @@ def test_a_folder_named_like_a_dataset_id_does_not_shadow_the_dataset(tmp_path, 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "no-minari-root"))
     dataset = open_dataset("fts_gym/LinearSystem/expert-v0")
     assert dataset.total_episodes > 0  # the committed dataset, not the empty folder
+
+
+# ---------------------------------------------------------------------- Ray: an unreachable cluster
+def _closed_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("scheme", ["", "ray://"])
+def test_compare_on_an_unreachable_ray_address_is_one_line_naming_it(scheme: str, tmp_path, capsys) -> None:
+    """--backend ray --address 127.0.0.1:1 hung for ever inside ray.init."""
+    pytest.importorskip("ray")
+    from fts_gym.cli import main
+
+    address = f"{scheme}127.0.0.1:{_closed_port()}"
+    out = tmp_path / "out"
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        address,
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot reach a Ray cluster at address {address!r}" in err
+    assert not out.exists()
+
+
+def test_ray_address_auto_without_a_cluster_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    """--address auto without a cluster printed Ray's traceback and exited 1."""
+    pytest.importorskip("ray")
+    import ray._private.services as services
+
+    from fts_gym.cli import main
+
+    def no_cluster(address: str, temp_dir: str | None = None) -> str:
+        raise ConnectionError(
+            "Could not find any running Ray instance."
+        )  # Ray's answer on a node without one
+
+    # Other Ray instances may run on the machine (other tests, other users): Ray's lookup is made to find none.
+    monkeypatch.setattr(services, "canonicalize_bootstrap_address_or_die", no_cluster)
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        "auto",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no Ray cluster runs on this node for address 'auto'" in err
+
+
+def test_ray_address_auto_resolves_through_ray_address_and_is_probed(tmp_path, capsys, monkeypatch) -> None:
+    pytest.importorskip("ray")
+    from fts_gym.cli import main
+
+    port = _closed_port()
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")  # what 'auto' resolves to first
+    argv = [
+        "compare",
+        "--env",
+        "ScalarTracking-v0",
+        "--backend",
+        "ray",
+        "--address",
+        "auto",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 2
+    # Ray's lookup names this node by its address, not by 127.0.0.1
+    assert re.search(rf"cannot reach a Ray cluster at address 'auto' \(\S+:{port}\)", capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("address", ["foo", "host:0", "host:99999", ":6379", "ray://"])
+def test_a_malformed_ray_address_is_refused_by_name(address: str) -> None:
+    from fts_gym.training.ray_runner import check_ray_address
+
+    with pytest.raises(ValueError, match=f"got {address!r}"):
+        check_ray_address(address)
+
+
+def test_the_ray_probe_times_out_and_passes_a_listening_port(monkeypatch) -> None:
+    import socket
+
+    from fts_gym.training import ray_runner
+
+    with socket.socket() as server:  # a port that accepts: the probe passes (ray.init then talks to it)
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        ray_runner.check_ray_address(f"127.0.0.1:{server.getsockname()[1]}", timeout=5.0)
+
+    def black_hole(address: tuple[str, int], timeout: float) -> None:
+        raise TimeoutError  # what connect() gives on an address that drops packets, after ``timeout``
+
+    monkeypatch.setattr(ray_runner.socket, "create_connection", black_hole)
+    with pytest.raises(ray_runner.RayClusterUnreachable, match=r"'10\.0\.0\.1:6379' .* within 2.5 s"):
+        ray_runner.check_ray_address("10.0.0.1:6379", timeout=2.5)
+
+
+def test_a_ray_runner_on_an_unreachable_address_raises_at_once() -> None:
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():  # pragma: no cover - a Ray instance of this process is used whatever the address
+        pytest.skip("Ray is initialized in this process")
+    from fts_gym.training.ray_runner import RayClusterUnreachable, RayRunner
+
+    with pytest.raises(RayClusterUnreachable, match="cannot reach a Ray cluster"):
+        RayRunner(address=f"127.0.0.1:{_closed_port()}")
+    assert not ray.is_initialized()
+
+
+# ---------------------------------------------------------------------- one run per output folder
+_HOLDER = (
+    "import sys\n"
+    "from fts_gym.core.locks import folder_lock\n"
+    "with folder_lock(sys.argv[1]):\n"
+    "    print('locked', flush=True)\n"
+    "    sys.stdin.read()  # holds the lock until its stdin closes (or it is killed)\n"
+)
+
+
+def _hold_lock(folder) -> Any:
+    """A child process holding the lock of ``folder``, returned once it holds it (its 'locked' line)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(__import__("os").environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    child = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(folder)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    assert child.stdout.readline() == "locked\n"
+    return child
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", "--pretrained", "--env", "ScalarTracking-v0", "--episodes", "2"],
+        ["compare", "--env", "ScalarTracking-v0", "--algos", "ppo", "--seeds", "0", "--timesteps", "64"],
+        ["robustness", "--env", "ScalarTracking-v0", "--default-sweep", "--episodes", "2", "--no-figures"],
+        ["baseline", "--env", "ScalarTracking-v0", "--episodes", "2"],
+    ],
+)
+def test_a_second_run_on_a_locked_out_folder_is_refused_naming_the_first(command, tmp_path, capsys) -> None:
+    """Two compare runs on one --out could crash one of them; the second is now refused before any work."""
+    from fts_gym.cli import main
+    from fts_gym.core.locks import LOCK_NAME
+
+    out = tmp_path / "out"
+    holder = _hold_lock(out)
+    try:
+        argv = [*command, "--out", str(out)]
+        if command[0] == "compare" and "--pretrained" not in command:
+            argv += ["--models", str(tmp_path / "models")]
+        assert main(argv) == 2
+        assert [p.name for p in out.iterdir()] == [LOCK_NAME]  # nothing of the second run
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"--out {str(out)!r} is in use by another fts-gym run (pid {holder.pid})" in err
+    assert not (tmp_path / "models").exists()
+
+
+def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path) -> None:
+    import os
+    import signal
+
+    from fts_gym.core.locks import LOCK_NAME, folder_lock
+
+    out = tmp_path / "out"
+    holder = _hold_lock(out)
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(timeout=30)
+    assert (out / LOCK_NAME).read_text() == f"{holder.pid}\n"  # left behind, with the dead holder's pid
+    with folder_lock(out):
+        assert (out / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+    assert list(out.iterdir()) == []  # the lock file is removed at the end; the folder was there before
+
+
+def test_a_locked_folder_refuses_this_process_too_and_a_released_one_is_reused(tmp_path) -> None:
+    from fts_gym.core.locks import FolderInUseError, folder_lock
+
+    out = tmp_path / "a" / "b"
+    with folder_lock(out, "--results"):
+        with pytest.raises(
+            FolderInUseError, match=r"--results '.*b' is in use by another fts-gym run \(pid \d+\)"
+        ):
+            with folder_lock(out, "--results"):
+                pass
+        (out / "kept").write_text("x")
+    assert sorted(p.name for p in out.iterdir()) == ["kept"]
+    with folder_lock(out):  # released: the next run takes it
+        pass
+    with pytest.raises(ValueError, match="cannot be used as a folder: it is not a directory"):
+        with folder_lock(out / "kept"):
+            pass
+
+
+def test_train_refuses_a_run_directory_another_training_holds(tmp_path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    from fts_gym.cli import main
+
+    run_dir = tmp_path / "models" / "LinearSystem-v0" / "seed_0"
+    holder = _hold_lock(run_dir)
+    try:
+        argv = ["train", "--env", "LinearSystem-v0", "--timesteps", "64", "--out", str(tmp_path / "models")]
+        assert main([*argv, "--no-progress"]) == 2
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"(pid {holder.pid})" in err and "run directory" in err
+
+
+# ---------------------------------------------------------------------- gym.make(render_mode=<not a string>)
+@pytest.mark.parametrize("mode", [5, 1.5, True, b"human", ["human"], {"mode": "human"}])
+def test_gym_make_with_a_non_string_render_mode_is_the_envs_named_error(env_id: str, mode: object) -> None:
+    """gym.make(id, render_mode=5) was an AttributeError inside gymnasium.make."""
+    with pytest.raises(
+        ValueError, match=r"Env: render_mode must be one of \['human', 'rgb_array'\] or None, got "
+    ):
+        gym.make(env_id, render_mode=mode)
+
+
+def test_gym_make_still_collects_frames_for_rgb_array_list() -> None:
+    env = gym.make("fts_gym/LinearSystem-v0", render_mode="rgb_array_list")  # gymnasium's RenderCollection
+    assert env.render_mode == "rgb_array_list" and env.unwrapped.render_mode == "rgb_array"
+    env.close()
+
+
+# ---------------------------------------------------------------------- normalize without observation statistics
+def test_reward_only_normalization_trains_resumes_compares_and_exports(tmp_path, capsys) -> None:
+    """``normalize: dict(norm_obs=False, norm_reward=True)`` crashed at the first checkpoint (no ``obs_rms``)."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    from conftest import write_hyperparams_folder
+
+    from fts_gym.cli import main
+    from fts_gym.policies.pretrained import PretrainedPolicy
+    from fts_gym.training.vecnorm import VecNormalizeStats
+
+    entry = {
+        "n_envs": 2,
+        "n_timesteps": 256,
+        "policy": "MlpPolicy",
+        "normalize": "dict(norm_obs=False, norm_reward=True)",
+        "n_steps": 32,
+        "batch_size": 64,
+        "n_epochs": 1,
+        "policy_kwargs": "dict(net_arch=[8, 8])",
+    }
+    hp = write_hyperparams_folder(tmp_path / "hp", {"fts_gym/LinearSystem-v0": {"ppo": entry}})
+    common = ["--env", "LinearSystem-v0", "--hyperparams", str(hp)]
+    train = ["train", *common, "--out", str(tmp_path / "models"), "--no-progress", "--checkpoint-every", "64"]
+    assert main([*train, "--timesteps", "128"]) == 0
+    assert main([*train, "--timesteps", "256", "--resume"]) == 0  # resumes from the saved statistics
+    run = tmp_path / "models" / "LinearSystem-v0" / "seed_0"
+    stats = VecNormalizeStats.load(run / "vecnormalize.npz")
+    assert (stats.norm_obs, stats.norm_reward) == (False, True) and stats.ret_count > 0
+    assert len(list((run / "checkpoints").iterdir())) >= 2
+
+    compare = ["compare", *common, "--algos", "ppo", "--seeds", "0", "--episodes", "2"]
+    assert main([*compare, "--models", str(tmp_path / "cmodels"), "--out", str(tmp_path / "results")]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    # The summary: the reference rows, then the learner's.
+    start = printed.index("fts_gym/LinearSystem-v0") + 1
+    assert [line.split()[0] for line in printed[start : start + 5]] == [
+        "expert",
+        "expert_tuned",
+        "exponential",
+        "oracle",
+        "PPO",
+    ]
+    export = ["export", *common, "--algos", "ppo", "--seeds", "0", "--models", str(tmp_path / "cmodels")]
+    assert main([*export, "--out", str(tmp_path / "policies")]) == 0
+    spec = tmp_path / "policies" / "LinearSystem-v0" / "ppo_seed0.json"
+    assert json.loads(spec.read_text())["observation"]["normalize"] is None  # raw observations
+    policy = PretrainedPolicy.load(spec)
+    action = policy.predict(np.array([0.3, -0.2]), deterministic=True)[0]
+    assert action.shape == (2,) and np.all(np.isfinite(action))
+
+
+# ---------------------------------------------------------------------- found by the fuzz (tests/test_envs_fuzz.py)
+def test_a_ragged_reset_mask_is_the_vector_envs_named_error(env_id: str) -> None:
+    """A ragged nested list as reset_mask gave numpy's 'inhomogeneous shape' ValueError, naming nothing."""
+    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(
+        ValueError, match=r"reset_mask must be a bool array of shape \(2,\), got \[\[0.0\], \[0.0, 0.0\]\]"
+    ):
+        envs.reset(seed=0, options={"reset_mask": [[0.0], [0.0, 0.0]]})
+    envs.close()
+
+
+@pytest.mark.parametrize("name", ["dt", "goal_tolerance"])
+def test_a_positive_parameter_below_1e_30_is_refused(env_id: str, name: str) -> None:
+    """dt = 2.2e-311 (a subnormal) made 1 / dt infinite: an OverflowError computing the frame rate."""
+    with pytest.raises(ValueError, match=rf"{name} must be at least 1e-30, got 2.225073858507e-311"):
+        gym.make(env_id, **{name: 2.225073858507e-311})
+    gym.make(env_id, **{name: 1e-30}).close()  # the floor itself is accepted

@@ -23,6 +23,7 @@ from fts_gym.cli._common import (
     env_ids_of,
     env_kwargs_of,
     int_option,
+    lock_out_dir,
     parse_json_object,
     user_errors,
 )
@@ -35,7 +36,7 @@ from fts_gym.cli.pretrained import (
 )
 from fts_gym.systems.perturbations import Perturbation
 from fts_gym.training.algorithms import ALGOS
-from fts_gym.training.backends import BACKENDS, check_backend
+from fts_gym.training.backends import BACKENDS, check_backend, check_cluster
 from fts_gym.training.compare import plan_comparison, run_comparison
 from fts_gym.training.compare_outputs import LEARNED_SUCCESS
 from fts_gym.training.session import start_or_resume
@@ -176,6 +177,8 @@ def run_train_command(args: argparse.Namespace) -> int:
             init_options=init_options,
             keep_replay_buffer=args.keep_replay_buffer,
         )
+        # Two trainings of one run would mix their checkpoints.
+        lock_out_dir(args, str(plan.run_dir), "run directory")
         session = None if plan.already_done else start_or_resume(plan, stderr_log)
     result = train_planned(plan, stderr_log, session)
     stats = (
@@ -329,6 +332,7 @@ def runner_options(args: argparse.Namespace, jobs: int) -> dict[str, Any]:
     options = dict(backend=args.backend, address=args.address)
     with user_errors():
         check_backend(jobs, **options)
+        check_cluster(**options)  # an unreachable --address: one line within RAY_CONNECT_TIMEOUT, not a hang
     return options
 
 
@@ -389,7 +393,7 @@ def run_compare_command(args: argparse.Namespace) -> int:
         return run_compare_pretrained(args)
     options = _compare_options(args)
     plan = _plan_compare(args, options)
-
+    lock_out_dir(args, args.out)  # a second compare on the same --out is refused, not crashed into
     result = run_comparison(plan, log=stderr_log)
     _print_compare_summary(result, plan.learners, args.out)
     return 0
