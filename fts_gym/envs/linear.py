@@ -269,6 +269,159 @@ def random_controllable_pair(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]
     return A, B
 
 
+def shell_starts(streams: RandomBatch, dim: int, inner: float, outer: float) -> np.ndarray:
+    """Starts on a shell around the origin: ``r d``, ``d`` uniform on the unit sphere, ``r ~ U(inner, outer)``.
+
+    Per row, ``Generator.standard_normal(dim)`` (normalized: the direction) then
+    ``Generator.random()`` (the radius), each from that row's own stream, so a vector env
+    draws exactly the starts of single envs seeded alike. ``dim = 1``: a random sign.
+
+    Parameters
+    ----------
+    streams : RandomBatch
+    dim : int
+    inner, outer : float
+        Radii, ``0 <= inner <= outer``.
+
+    Returns
+    -------
+    ndarray, shape (len(streams), dim)
+    """
+    out = np.empty((len(streams), dim))
+    for g, row in zip(streams.generators(), out):
+        direction = g.standard_normal(dim)
+        length = float(np.linalg.norm(direction))
+        radius = inner + (outer - inner) * g.random()
+        row[:] = radius * direction / length if length > 0.0 else radius * np.eye(dim)[0]
+    return out
+
+
+def start_shell(owner: str, value: Any) -> tuple[float, float]:
+    """``(inner, outer)`` radii of a shell of starts, ``0 <= inner <= outer``, else ``ValueError`` naming the value."""
+    radii = bounded_array(owner, "start_radius", value, (2,))
+    if not 0.0 <= radii[0] <= radii[1] or radii[1] == 0.0:
+        raise ValueError(
+            f"{owner}: start_radius must be (inner, outer) with 0 <= inner <= outer and outer > 0, "
+            f"got {radii.tolist()}"
+        )
+    return float(radii[0]), float(radii[1])
+
+
+class _NIntegratorLevelEnv(NIntegratorEnv):
+    """A registered level of :class:`NIntegratorEnv`: its chain length and actuator bound fixed by the class."""
+
+    level_n: int
+    level_action_scale: float
+
+    def __init__(
+        self,
+        a: Sequence[float] | None = None,
+        target: Sequence[float] | None = None,
+        dt: float = 0.05,
+        action_scale: float | Sequence[float] | None = None,
+        goal_tolerance: float = 0.05,
+        start_spread: float = 1.0,
+        render_mode: str | None = None,
+        perturbation: Any = None,
+    ) -> None:
+        super().__init__(
+            n=self.level_n,
+            a=a,
+            target=target,
+            dt=dt,
+            action_scale=self.level_action_scale if action_scale is None else action_scale,
+            goal_tolerance=goal_tolerance,
+            start_spread=start_spread,
+            render_mode=render_mode,
+            perturbation=perturbation,
+        )
+
+
+_LEVEL_DOC = r"""
+
+    ## Description
+    :class:`NIntegratorEnv` (paper eq. ``lin-sys`` / ``n-int``) with ``n = {n}``: a chain of
+    {n} integrators, :math:`\dot x_i = x_{{i+1}}`, :math:`\dot x_{n} = \sum_i a_i x_i + u`,
+    toward :math:`x^d = [5, 0, \dots, 0]`, stepped exactly (matrix exponential).
+    {why}
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``; ``u = clip(a, -1, 1) * action_scale`` (default {scale}).
+
+    ## Observation Space
+    ``Box(-inf, inf, ({n},), float64)``: the error ``x - x_d`` (state units).
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x - x_d||`` and
+    ``error_scale = 5``; no safety constraint.
+
+    ## Starting State
+    ``U([-start_spread, start_spread]^{n})`` with ``start_spread = 1``; or
+    ``reset(options={{"initial_state": x}})``.
+
+    ## Episode End
+    Never terminates; truncated after ``max_episode_steps`` (300 steps = 15 s).
+
+    ## Arguments
+    ``gym.make("fts_gym/{name}-v0", a=None, target=None, dt=0.05, action_scale={scale},
+    goal_tolerance=0.05, start_spread=1.0, render_mode=None, perturbation=None)``: those of
+    :class:`NIntegratorEnv` with ``n`` fixed by the level.
+
+    ## Perturbations
+    As :class:`NIntegratorEnv`.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+
+class NIntegrator2Env(_NIntegratorLevelEnv):
+    __doc__ = (
+        "Steer a double integrator to ``x_d = [5, 0]`` under a tight input bound (level n = 2)."
+        + _LEVEL_DOC.format(
+            n=2,
+            name="NIntegrator2",
+            scale=2.5,
+            why="The bound ``|u| <= 2.5`` (NIntegrator-v0: 20) makes the minimum time at least 45 control\n"
+            "    steps on every protocol start (45-69, exact LP bracket); with 20 it would be 18-23.",
+        )
+    )
+
+    level_n = 2
+    level_action_scale = 2.5
+
+
+class NIntegrator3Env(_NIntegratorLevelEnv):
+    __doc__ = (
+        "Steer a triple integrator to ``x_d = [5, 0, 0]`` under a tight input bound (level n = 3)."
+        + _LEVEL_DOC.format(
+            n=3,
+            name="NIntegrator3",
+            scale=10.0,
+            why="The bound ``|u| <= 10`` (NIntegrator-v0: 20) makes the minimum time at least 43 control\n"
+            "    steps on every protocol start (43-59, exact LP bracket); with 20 it would be 35-44.",
+        )
+    )
+
+    level_n = 3
+    level_action_scale = 10.0
+
+
+class NIntegrator6Env(_NIntegratorLevelEnv):
+    __doc__ = (
+        "Steer a chain of six integrators to ``x_d = [5, 0, ..., 0]`` (level n = 6)."
+        + _LEVEL_DOC.format(
+            n=6,
+            name="NIntegrator6",
+            scale=20.0,
+            why="NIntegrator-v0's bound ``|u| <= 20``: the minimum time is already past 100 control steps.",
+        )
+    )
+
+    level_n = 6
+    level_action_scale = 20.0
+
+
 class NIntegratorVectorEnv(FiniteTimeVectorEnv):
     """Native vector env of :class:`NIntegratorEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
 
@@ -279,3 +432,107 @@ class LinearSystemVectorEnv(FiniteTimeVectorEnv):
     """Native vector env of :class:`LinearSystemEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
 
     env_class = LinearSystemEnv
+
+
+class NIntegrator2VectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`NIntegrator2Env` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = NIntegrator2Env
+
+
+class NIntegrator3VectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`NIntegrator3Env` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = NIntegrator3Env
+
+
+class NIntegrator6VectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`NIntegrator6Env` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = NIntegrator6Env
+
+
+class LinearSystemSaturatedEnv(LinearSystemEnv):
+    r"""Stabilize LinearSystem-v0's saddle at the origin with a tenth of its input, from a shell of starts.
+
+    ## Description
+    The plant of :class:`LinearSystemEnv` (Theorem ``FTS Lin Sys``; by default the saddle
+    ``A = [[0, 1], [2, -1]]``, ``B = [[1, 0], [0.5, 1]]``, eigenvalues 1 and -2) with three
+    changes that make the minimum time at least 51 control steps from every start (exact LP
+    bracket on a 16-direction grid at radius 1; 54-231 on the 100 protocol starts): the input
+    bound is 1 instead of 10, the control period is 0.01 s instead of 0.05 s, and the starts
+    lie on a shell ``1 <= ||x_0|| <= 1.25`` instead of the box ``[-2, 2]^2``. No start set of
+    the 0.05 s task reaches 40 steps: in the stable direction the drift alone settles from
+    radius ``r`` in ``ln(r / 0.05) / 2`` s (40 steps need ``r >= 2.7``), while the unstable
+    mode ``z = 2 x_1 + x_2`` (``z' = z + [2.5, 1] u``) is recoverable only for
+    ``|z| < 3.5 U``, so any start set the bound can recover holds starts that settle in fewer
+    steps. The shell's outer radius keeps every start recoverable (``|z| <= 2.65 < 3.5``).
+
+    ## Action Space
+    ``Box(-1, 1, (n,), float32)``; ``u = clip(a, -1, 1) * action_scale`` (default 1).
+
+    ## Observation Space
+    ``Box(-inf, inf, (n,), float64)``: the state ``x`` (the target is the origin).
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = ||x||``, ``error_scale = 1``.
+
+    ## Starting State
+    ``r d`` with ``d`` uniform on the unit sphere and ``r ~ U(start_radius)``, ``start_radius =
+    (1.0, 1.25)`` (:func:`shell_starts`); or ``reset(options={"initial_state": x})``.
+
+    ## Episode End
+    Never terminates; truncated after ``max_episode_steps`` (500 steps = 5 s, as LinearSystem-v0).
+
+    ## Arguments
+    ``gym.make("fts_gym/LinearSystemSaturated-v0", A=None, B=None, random_system_seed=None, n=None,
+    dt=0.01, action_scale=1.0, goal_tolerance=0.05, start_radius=(1.0, 1.25), render_mode=None,
+    perturbation=None)``; the others as :class:`LinearSystemEnv` (with another plant, the shell
+    may hold starts the bound cannot recover).
+
+    ## Perturbations
+    As :class:`LinearSystemEnv`.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    start_radius = TaskParameter()
+
+    def __init__(
+        self,
+        A: Any = None,
+        B: Any = None,
+        random_system_seed: int | None = None,
+        n: int | None = None,
+        dt: float = 0.01,
+        action_scale: float | Sequence[float] = 1.0,
+        goal_tolerance: float = 0.05,
+        start_radius: Sequence[float] = (1.0, 1.25),
+        render_mode: str | None = None,
+        perturbation: Any = None,
+    ) -> None:
+        inner, outer = start_shell(type(self).__name__, start_radius)
+        self.start_radius = (inner, outer)
+        super().__init__(
+            A=A,
+            B=B,
+            random_system_seed=random_system_seed,
+            n=n,
+            dt=dt,
+            action_scale=action_scale,
+            goal_tolerance=goal_tolerance,
+            start_spread=outer,
+            render_mode=render_mode,
+            perturbation=perturbation,
+        )
+
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
+        inner, outer = self._start_radius
+        return shell_starts(streams, self.state_dim, inner, outer)
+
+
+class LinearSystemSaturatedVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`LinearSystemSaturatedEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = LinearSystemSaturatedEnv

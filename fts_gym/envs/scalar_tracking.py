@@ -12,6 +12,7 @@ from fts_gym.envs._perturbed import ScalarPlant
 from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
+from fts_gym.envs.linear import shell_starts, start_shell
 from fts_gym.envs.vector import FiniteTimeVectorEnv
 from fts_gym.systems import SCALAR, norm
 from fts_gym.systems.scalar import ScalarZOH, sinusoid_reference
@@ -189,3 +190,93 @@ class ScalarTrackingVectorEnv(FiniteTimeVectorEnv):
     """Native vector env of :class:`ScalarTrackingEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
 
     env_class = ScalarTrackingEnv
+
+
+class ScalarTrackingSaturatedEnv(ScalarTrackingEnv):
+    r"""Track ScalarTracking-v0's sinusoid with a quarter of its input, from starts away from the reference.
+
+    ## Description
+    The plant and reference of :class:`ScalarTrackingEnv` (Lemma ``Sclr FT``; ``x' = x + u``,
+    ``x_d = sin t`` by default) with three changes that make the minimum time at least 45 control
+    steps from every start (exact interval bracket, :mod:`fts_gym.optimal.scalar`): the input
+    bound is 2.5 instead of 10 (the reference alone needs ``|cos t - sin t| <= 1.41``), the
+    control period 0.01 s instead of 0.05 s, and the start error ``|x_0 - x_d(0)|`` lies in
+    ``[1.2, 2]`` (a random sign) instead of ``[0, 2]``. No start set of the 0.05 s task reaches
+    40 steps: the unstable plant is recoverable only while ``|x| < 2.5``-ish, and from an error
+    ``r`` the full input needs about ``ln(U / (U - r))`` s, 2 s (40 steps) only for
+    ``r >= 0.86 U``, the edge of what the input can recover.
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``; ``u = clip(a, -1, 1) * action_scale`` (default 2.5).
+
+    ## Observation Space
+    ``Box(-inf, inf, (3,), float64)``: tracking error ``x - x_d(t)``, reference ``x_d(t)``,
+    reference rate ``x_d_dot(t)``, as :class:`ScalarTrackingEnv`.
+
+    ## Physical state
+    ``(x,)``, in ``info["state"]``.
+
+    ## Rewards
+    See :class:`~fts_gym.envs.base.FiniteTimeEnv`, with ``e = |x - x_d(t)|`` and
+    ``error_scale = 1``. No safety constraint.
+
+    ## Starting State
+    ``x_d(0) + s r`` with ``s = +-1`` and ``r ~ U(start_radius)``, ``start_radius = (1.2, 2.0)``
+    (:func:`~fts_gym.envs.linear.shell_starts`); or ``reset(options={"initial_state": [x]})``.
+
+    ## Episode End
+    Never terminates; truncated after ``max_episode_steps`` (500 steps = 5 s).
+
+    ## Arguments
+    ``gym.make("fts_gym/ScalarTrackingSaturated-v0", a=1.0, b=1.0, amplitude=1.0, frequency=1.0,
+    offset=0.0, dt=0.01, action_scale=2.5, goal_tolerance=0.05, start_radius=(1.2, 2.0),
+    render_mode=None, perturbation=None)``; the others as :class:`ScalarTrackingEnv`.
+
+    ## Perturbations
+    As :class:`ScalarTrackingEnv`.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    start_radius = TaskParameter()
+
+    def __init__(
+        self,
+        a: float = 1.0,
+        b: float = 1.0,
+        amplitude: float = 1.0,
+        frequency: float = 1.0,
+        offset: float = 0.0,
+        dt: float = 0.01,
+        action_scale: float | Sequence[float] = 2.5,
+        goal_tolerance: float = 0.05,
+        start_radius: Sequence[float] = (1.2, 2.0),
+        render_mode: str | None = None,
+        perturbation: Any = None,
+    ) -> None:
+        inner, outer = start_shell(type(self).__name__, start_radius)
+        self.start_radius = (inner, outer)
+        super().__init__(
+            a=a,
+            b=b,
+            amplitude=amplitude,
+            frequency=frequency,
+            offset=offset,
+            dt=dt,
+            action_scale=action_scale,
+            goal_tolerance=goal_tolerance,
+            start_spread=outer,
+            render_mode=render_mode,
+            perturbation=perturbation,
+        )
+
+    def _sample_initial_states(self, streams: RandomBatch) -> np.ndarray:
+        inner, outer = self._start_radius
+        return self.reference(0.0)[0] + shell_starts(streams, 1, inner, outer)
+
+
+class ScalarTrackingSaturatedVectorEnv(FiniteTimeVectorEnv):
+    """Native vector env of :class:`ScalarTrackingSaturatedEnv` (same kwargs), bitwise identical to a ``SyncVectorEnv`` of it."""
+
+    env_class = ScalarTrackingSaturatedEnv

@@ -17,6 +17,9 @@ BUILTIN_TASKS = (
     n_integrator.TASK,
     linear_system.TASK,
     scalar_tracking.TASK,
+    *n_integrator.LEVELS,
+    linear_system.SATURATED_TASK,
+    scalar_tracking.SATURATED_TASK,
 )
 
 for _task in BUILTIN_TASKS:

@@ -16,7 +16,12 @@ from fts_gym.controllers.gain_space import GainRange, alpha_range, feedback_matr
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, ultimate_bound
 from fts_gym.core.data import data_path
-from fts_gym.envs.linear import LinearSystemEnv, LinearSystemVectorEnv
+from fts_gym.envs.linear import (
+    LinearSystemEnv,
+    LinearSystemSaturatedEnv,
+    LinearSystemSaturatedVectorEnv,
+    LinearSystemVectorEnv,
+)
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
 from fts_gym.optimal.linear import linear_bracket
 
@@ -68,4 +73,20 @@ TASK = TaskRecord(
     disturbance_neighbourhood=disturbance_neighbourhood,
     color="tab:purple",
     description="multi-input linear system (Theorem FTS Lin Sys)",
+)
+
+#: LinearSystem-v0's plant with a tenth of its input bound, a 0.01 s period and a shell of starts.
+SATURATED_TASK = TASK.replace(
+    id="fts_gym/LinearSystemSaturated-v0",
+    env_class=LinearSystemSaturatedEnv,
+    vector_env_class=LinearSystemSaturatedVectorEnv,
+    max_episode_steps=500,
+    hyperparams=data_path("hyperparams", "LinearSystemSaturated-v0.yml"),
+    robustness_sweep={
+        "matched_constant": (0.0, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5),
+        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
+        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
+    },
+    description="LinearSystem's saddle with |u| <= 1, dt = 0.01 s, starts at radius 1-1.25",
 )

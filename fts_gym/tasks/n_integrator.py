@@ -22,7 +22,16 @@ from fts_gym.controllers.canonical import CanonicalFormExpert
 from fts_gym.controllers.gain_space import GainRange, alpha_range, lqr_weight_ranges, positive_range
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.core.data import data_path
-from fts_gym.envs.linear import NIntegratorEnv, NIntegratorVectorEnv
+from fts_gym.envs.linear import (
+    NIntegrator2Env,
+    NIntegrator2VectorEnv,
+    NIntegrator3Env,
+    NIntegrator3VectorEnv,
+    NIntegrator6Env,
+    NIntegrator6VectorEnv,
+    NIntegratorEnv,
+    NIntegratorVectorEnv,
+)
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
 from fts_gym.optimal.linear import linear_bracket
 from fts_gym.systems import canonical_form
@@ -73,4 +82,40 @@ TASK = TaskRecord(
     },
     color="tab:green",
     description="chain of n integrators in canonical form (Theorem LT FTS)",
+)
+
+
+def _level(env_class: type, vector_env_class: type, name: str, scale: float, description: str) -> TaskRecord:
+    """NIntegrator-v0's record for a level: its own env classes, hyperparameters and input-scaled sweep."""
+    sweep = dict(TASK.robustness_sweep or {})
+    sweep["matched_constant"] = tuple(v * scale / 20.0 for v in sweep["matched_constant"])
+    return TASK.replace(
+        id=f"fts_gym/{name}-v0",
+        env_class=env_class,
+        vector_env_class=vector_env_class,
+        hyperparams=data_path("hyperparams", f"{name}-v0.yml"),
+        robustness_sweep=sweep,
+        description=description,
+    )
+
+
+#: The difficulty levels beside NIntegrator-v0 (n = 4): chain lengths 2, 3 and 6.
+LEVELS = (
+    _level(
+        NIntegrator2Env,
+        NIntegrator2VectorEnv,
+        "NIntegrator2",
+        2.5,
+        "double integrator, |u| <= 2.5 (level n = 2)",
+    ),
+    _level(
+        NIntegrator3Env,
+        NIntegrator3VectorEnv,
+        "NIntegrator3",
+        10.0,
+        "triple integrator, |u| <= 10 (level n = 3)",
+    ),
+    _level(
+        NIntegrator6Env, NIntegrator6VectorEnv, "NIntegrator6", 20.0, "chain of 6 integrators (level n = 6)"
+    ),
 )

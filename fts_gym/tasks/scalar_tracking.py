@@ -15,7 +15,13 @@ from fts_gym.controllers.gain_space import GainRange, alpha_range, positive_rang
 from fts_gym.controllers.scalar import ScalarTrackingExpert
 from fts_gym.core.data import data_path
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
-from fts_gym.envs.scalar_tracking import ScalarTrackingEnv, ScalarTrackingVectorEnv
+from fts_gym.envs.scalar_tracking import (
+    ScalarTrackingEnv,
+    ScalarTrackingSaturatedEnv,
+    ScalarTrackingSaturatedVectorEnv,
+    ScalarTrackingVectorEnv,
+)
+from fts_gym.optimal.scalar import scalar_bracket
 
 PAPER_GAINS = {"k": 2.0, "alpha": 0.5}
 
@@ -66,4 +72,23 @@ TASK = TaskRecord(
     disturbance_neighbourhood=disturbance_neighbourhood,
     color="tab:brown",
     description="scalar plant tracking a sinusoid (Lemma Sclr FT)",
+)
+
+#: ScalarTracking-v0's plant and reference with a quarter of its input bound, a 0.01 s period and starts
+#: 1.2-2 away from the reference; the exact interval bracket of :mod:`fts_gym.optimal.scalar`.
+SATURATED_TASK = TASK.replace(
+    id="fts_gym/ScalarTrackingSaturated-v0",
+    env_class=ScalarTrackingSaturatedEnv,
+    vector_env_class=ScalarTrackingSaturatedVectorEnv,
+    max_episode_steps=500,
+    minimum_time=scalar_bracket,
+    hyperparams=data_path("hyperparams", "ScalarTrackingSaturated-v0.yml"),
+    robustness_sweep={
+        "matched_constant": (0.0, 0.05, 0.1, 0.25, 0.5, 1.0),
+        "matched_random": (0.0, 0.25, 0.5, 1.0, 2.5),
+        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
+        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
+    },
+    description="ScalarTracking's sinusoid with |u| <= 2.5, dt = 0.01 s, start errors 1.2-2",
 )
