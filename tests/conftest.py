@@ -36,6 +36,20 @@ settings.register_profile(
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fts_gym"))
 
 
+def family(env_id: str) -> str:
+    """The id of the most basic registered task whose env class ``env_id``'s derives from (itself if none).
+
+    A level or variant (``NIntegrator6-v0``, ``ScalarTrackingSaturated-v0``) subclasses a task's env and
+    keeps its physics, observation layout and arguments; the tests that branch on a task's layout
+    branch on its family.
+    """
+    from fts_gym.envs.registry import get_task, tasks
+
+    cls = get_task(env_id).env_class
+    by_class = {record.env_class: record.id for record in tasks()}
+    return [by_class[c] for c in cls.__mro__ if c in by_class][-1]
+
+
 @pytest.fixture(params=fts_gym.ENV_IDS)
 def env_id(request: pytest.FixtureRequest) -> str:
     """Each registered env id in turn."""

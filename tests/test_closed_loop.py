@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import family
 
 import fts_gym
 from fts_gym.evaluation import time_to_goal
@@ -138,9 +139,24 @@ def test_linear_system_reaches_tolerance_at_closed_form_time(
 
 # ---------------------------------------------------------------------- defaults from every default start
 N_STARTS = 200
+#: Tasks where the paper's claim fails under the input bound, measured on the 200 starts below.
+CLAIM_FAILS = {
+    "fts_gym/NIntegrator6-v0": "n = 6 with |u| <= 20: the sampled loop of the paper's gains "
+    "leaves 125 of these 200 starts unsettled (it diverges: final errors up to 5e4 on the protocol's starts)",
+    "fts_gym/ScalarTrackingSaturated-v0": "|u| <= 2.5 saturates the law from every start, so the time to goal "
+    "exceeds the unsaturated continuous-time bound (by up to 0.98 s)",
+}
 
 
-@pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        pytest.param(e, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=CLAIM_FAILS[e]))
+        if e in CLAIM_FAILS
+        else e
+        for e in fts_gym.ENV_IDS
+    ],
+)
 def test_default_gains_settle_from_every_default_start(env_id: str) -> None:
     """200 seeded default resets: every episode reaches the tolerance and stays, and where the paper gives a bound
     that time to goal is within it. (A weak check: the bound is for reaching 0 exactly in continuous time;
@@ -149,7 +165,7 @@ def test_default_gains_settle_from_every_default_start(env_id: str) -> None:
     settle = r["settle"]
     assert not np.any(np.isnan(settle)), f"{np.isnan(settle).sum()} episodes did not settle"
     assert not r["terminated"].any() and r["cost"].sum() == 0.0
-    if env_id == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) == "fts_gym/ObstacleReaching-v0":
         model = gym.make(env_id).unwrapped
         clearance = np.linalg.norm(r["states"] - model.obstacle, axis=2).min()
         assert clearance >= model.safe_distance, clearance

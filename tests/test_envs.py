@@ -15,6 +15,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import family
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from scipy.integrate import solve_ivp
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -30,7 +31,14 @@ SPEC = {
     "fts_gym/NIntegrator-v0": (4, 1, 4, 20.0, 5.0, 300),
     "fts_gym/LinearSystem-v0": (2, 2, 2, 10.0, 1.0, 100),
     "fts_gym/ScalarTracking-v0": (1, 1, 3, 10.0, 1.0, 200),
+    "fts_gym/NIntegrator2-v0": (2, 1, 2, 2.5, 5.0, 300),
+    "fts_gym/NIntegrator3-v0": (3, 1, 3, 10.0, 5.0, 300),
+    "fts_gym/NIntegrator6-v0": (6, 1, 6, 20.0, 5.0, 300),
+    "fts_gym/LinearSystemSaturated-v0": (2, 2, 2, 1.0, 1.0, 500),
+    "fts_gym/ScalarTrackingSaturated-v0": (1, 1, 3, 2.5, 1.0, 500),
 }
+#: The control period of the tasks sampled faster than the default 0.05 s.
+FAST_DT = {"fts_gym/LinearSystemSaturated-v0": 0.01, "fts_gym/ScalarTrackingSaturated-v0": 0.01}
 # Reward weights documented in FiniteTimeEnv's docstring.
 EFFORT_WEIGHT, VIOLATION_WEIGHT, COLLISION_PENALTY = 0.01, 1.0, 10.0
 
@@ -90,7 +98,7 @@ def test_spaces_and_default_attributes(env_id: str, make_env) -> None:
     assert isinstance(env.observation_space, gym.spaces.Box)
     assert env.observation_space.dtype == np.float64 and env.observation_space.shape == (obs_dim,)
     u = env.unwrapped
-    assert u.dt == 0.05 and u.goal_tolerance == 0.05
+    assert u.dt == FAST_DT.get(env_id, 0.05) and u.goal_tolerance == 0.05
     np.testing.assert_array_equal(u.action_scale, np.full(action_dim, scale))
     obs, info = env.reset(seed=1)
     assert obs.dtype == np.float64 and obs.shape == (obs_dim,)
@@ -223,25 +231,25 @@ def test_scalar_action_scale_is_broadcast(env_id: str, make_env) -> None:
 # ---------------------------------------------------------------------- info and reward
 def _expected_error_norm(env_id: str, env: gym.Env, obs: np.ndarray) -> float:
     """error_norm recomputed from the observation, by each env's documented meaning."""
-    if env_id == "fts_gym/UnicycleTracking-v0":
+    if family(env_id) == "fts_gym/UnicycleTracking-v0":
         return float(np.linalg.norm(obs[:2]))  # ||r - r_g(t)||
-    if env_id == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) == "fts_gym/ObstacleReaching-v0":
         return float(np.linalg.norm(obs[: env.unwrapped.state_dim]))  # ||x - tau||
-    if env_id == "fts_gym/ScalarTracking-v0":
+    if family(env_id) == "fts_gym/ScalarTracking-v0":
         return abs(float(obs[0]))  # |x - x_d(t)|
     return float(np.linalg.norm(obs))  # full state error ||x - x_d||
 
 
 def _expected_obs(env_id: str, env: gym.Env, state: np.ndarray, t: float) -> np.ndarray:
     u = env.unwrapped
-    if env_id == "fts_gym/UnicycleTracking-v0":
+    if family(env_id) == "fts_gym/UnicycleTracking-v0":
         r, v, a = u.reference(t)
         return np.array([state[0] - r[0], state[1] - r[1], math.cos(state[2]), math.sin(state[2]), *v, *a])
-    if env_id == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) == "fts_gym/ObstacleReaching-v0":
         return np.concatenate([state - u.goal, state - u.obstacle])
-    if env_id == "fts_gym/NIntegrator-v0":
+    if family(env_id) == "fts_gym/NIntegrator-v0":
         return state - u.target
-    if env_id == "fts_gym/ScalarTracking-v0":
+    if family(env_id) == "fts_gym/ScalarTracking-v0":
         x_d = u.offset + u.amplitude * math.sin(u.frequency * t)
         return np.array([state[0] - x_d, x_d, u.amplitude * u.frequency * math.cos(u.frequency * t)])
     return state.copy()
@@ -306,18 +314,18 @@ def test_reward_follows_the_documented_formula(env_id: str, make_env) -> None:
 def test_no_termination_on_success(env_id: str, make_env) -> None:
     env = make_env(env_id)
     u = env.unwrapped
-    if env_id == "fts_gym/UnicycleTracking-v0":
+    if family(env_id) == "fts_gym/UnicycleTracking-v0":
         # Drive along the straight reference exactly: error stays 0.
         env = make_env(env_id, reference="line")
         u = env.unwrapped
         r, v, _ = u.reference(0.0)
         start = np.array([r[0], r[1], math.atan2(v[1], v[0])])
         action = np.array([np.linalg.norm(v) / u.action_scale[0], 0.0], dtype=np.float64)
-    elif env_id == "fts_gym/ObstacleReaching-v0":
+    elif family(env_id) == "fts_gym/ObstacleReaching-v0":
         start, action = u.goal.copy(), np.zeros(2)
-    elif env_id == "fts_gym/NIntegrator-v0":
+    elif family(env_id) == "fts_gym/NIntegrator-v0":
         start, action = u.target.copy(), np.zeros(1)  # x_d = [5, 0, 0, 0] is an equilibrium of a chain
-    elif env_id == "fts_gym/ScalarTracking-v0":
+    elif family(env_id) == "fts_gym/ScalarTracking-v0":
         env = make_env(env_id, frequency=0.0, offset=0.0)  # a constant reference at the equilibrium x = 0
         start, action = np.zeros(1), np.zeros(1)
     else:
@@ -581,13 +589,13 @@ def _linear_rhs(A: np.ndarray, B: np.ndarray, u: np.ndarray):
 
 def _continuous_rhs(env_id: str, env: gym.Env, u: np.ndarray):
     e = env.unwrapped
-    if env_id == "fts_gym/UnicycleTracking-v0":
+    if family(env_id) == "fts_gym/UnicycleTracking-v0":
         return _unicycle_rhs(u)
-    if env_id == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) == "fts_gym/ObstacleReaching-v0":
         return _integrator_rhs(u)
-    if env_id == "fts_gym/NIntegrator-v0":
+    if family(env_id) == "fts_gym/NIntegrator-v0":
         return _chain_rhs(np.asarray(e.a), u)
-    if env_id == "fts_gym/ScalarTracking-v0":
+    if family(env_id) == "fts_gym/ScalarTracking-v0":
         return lambda t, s: e.a * s + e.b * u
     return _linear_rhs(np.asarray(e.A), np.asarray(e.B), u)
 

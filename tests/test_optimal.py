@@ -7,6 +7,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import family
 
 import fts_gym
 from fts_gym.evaluation import run_episode
@@ -164,7 +165,7 @@ def test_upper_sequence_replayed_in_env_reaches_and_holds_at_upper(env_id: str, 
     assert result.time_to_goal == r.upper  # reaches at upper and stays to the episode's end
     assert r.lower <= result.time_to_goal
     assert result.cost == 0.0 and not result.collision
-    if env_id != "fts_gym/UnicycleTracking-v0":
+    if family(env_id) != "fts_gym/UnicycleTracking-v0":
         assert r.exact or r.relative_gap <= 0.02
 
 

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import family
 
 import fts_gym
 from fts_gym import make_expert
@@ -266,7 +267,7 @@ def test_tuned_experts_are_at_least_as_fast_and_as_safe_on_comparison_seeds(env_
     assert tuned["median"] <= paper["median"]
     assert tuned["cost"] <= paper["cost"] and tuned["collisions"] <= paper["collisions"]
     assert tuned["unsettled"] <= paper["unsettled"] and tuned["success"] >= paper["success"]
-    if env_id == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) == "fts_gym/ObstacleReaching-v0":
         assert tuned["cost"] == 0
     full = read_tuned_gains()[env_id]["comparison"]
     assert full["seeds"] == {"first": EVAL_SEED, "n_episodes": DEFAULT_EPISODES}

@@ -15,13 +15,18 @@ import pytest
 
 import fts_gym
 
-UNI, OBS, NINT, LIN, SCAL = fts_gym.ENV_IDS
+UNI, OBS, NINT, LIN, SCAL = fts_gym.ENV_IDS[:5]  # the first five tasks (the later ones are their variants)
 CLASS = {
     UNI: "UnicycleTrackingEnv",
     OBS: "ObstacleReachingEnv",
     NINT: "NIntegratorEnv",
     LIN: "LinearSystemEnv",
     SCAL: "ScalarTrackingEnv",
+    "fts_gym/NIntegrator2-v0": "NIntegrator2Env",
+    "fts_gym/NIntegrator3-v0": "NIntegrator3Env",
+    "fts_gym/NIntegrator6-v0": "NIntegrator6Env",
+    "fts_gym/LinearSystemSaturated-v0": "LinearSystemSaturatedEnv",
+    "fts_gym/ScalarTrackingSaturated-v0": "ScalarTrackingSaturatedEnv",
 }
 
 

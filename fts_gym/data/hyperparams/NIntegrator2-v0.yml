@@ -19,7 +19,7 @@ ppo:
   # train/README.md. The hypothesis that the value loss starves the policy through the global
   # gradient clip was not the cause on ScalarTracking (max_grad_norm 1e10 changed nothing there).
     n_envs: 16
-    n_timesteps: !!float 2e6
+    n_timesteps: !!float 5e5
     policy: 'MlpPolicy'
     normalize: false
     env_wrapper:

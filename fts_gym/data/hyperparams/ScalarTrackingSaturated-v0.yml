@@ -3,10 +3,13 @@
 
 ppo:
   # (measured results: below, after training)
-    n_envs: 16
-    n_timesteps: !!float 6e5
+    n_envs: 8
+    n_timesteps: !!float 3e5
     policy: 'MlpPolicy'
     normalize: false
+    env_wrapper:
+      - gymnasium.wrappers.ClipReward:
+          min_reward: -0.06
     n_steps: 256
     batch_size: 256
     n_epochs: 10
