@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import fts_gym
+from conftest import family
 from fts_gym.benchmark.cards import REQUIRED_KEYS, RUN_KEYS, episodes_of_card, read_card, shipped_cards
 from fts_gym.benchmark.references import reference_policies
 from fts_gym.cli import main
@@ -51,12 +52,12 @@ def _result(card: dict[str, Any]) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def td3_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """A TD3 model trained for 200 steps on every env, saved as SB3 zips."""
+    """A TD3 model trained for 200 steps on every task family's env (:func:`conftest.family`), saved as SB3 zips."""
     from stable_baselines3 import TD3
 
     folder = tmp_path_factory.mktemp("td3")
     zips = {}
-    for env_id in fts_gym.ENV_IDS:
+    for env_id in dict.fromkeys(family(e) for e in fts_gym.ENV_IDS):
         model = TD3(
             "MlpPolicy",
             gym.make(env_id),
@@ -101,8 +102,13 @@ def test_protocol_starts_are_those_of_the_committed_tables() -> None:
 def test_td3_zip_callable_and_expert_write_cards(
     env_id: str, td3_zips: dict[str, Path], tmp_path: Path
 ) -> None:
-    assert algo_of_zip(zip_data(td3_zips[env_id]), "zip") == "td3"
-    for spec in (str(td3_zips[env_id]), _damping(env_id), "expert"):
+    # A level or variant (NIntegrator6, LinearSystemSaturated) runs its family's code with other parameters:
+    # its card is written for its expert, which exercises what is its own (record, references, bracket,
+    # score); loading a zip and a callable is the same code for every task of a family, run on the family.
+    specs = (str(td3_zips[env_id]), _damping(env_id), "expert") if family(env_id) == env_id else ("expert",)
+    if family(env_id) == env_id:
+        assert algo_of_zip(zip_data(td3_zips[env_id]), "zip") == "td3"
+    for spec in specs:
         out = tmp_path / spec.replace("/", "_").replace(":", "_")
         assert (
             main(["evaluate", "--env", env_id, "--policy", spec, "--episodes", EPISODES, "--out", str(out)])
