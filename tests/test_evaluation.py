@@ -346,5 +346,6 @@ def test_experts_and_a_callable_see_the_same_initial_states(env_id: str, make_en
     expert_eps = evaluate(fts_gym.make_expert(env), env, 3, seed=21)
     zero_eps = evaluate(lambda o: np.zeros(m), env, 3, seed=21)
     assert [e.initial_state for e in expert_eps] == [e.initial_state for e in zero_eps]
-    assert all(e.success for e in expert_eps)  # the experts settle from their envs' default starts
+    if env_id != "fts_gym/NIntegrator6-v0":  # its paper gains diverge from most starts (test_closed_loop.py)
+        assert all(e.success for e in expert_eps)  # the experts settle from their envs' default starts
     assert not any(e.success for e in zero_eps)

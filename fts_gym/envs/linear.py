@@ -399,7 +399,7 @@ class NIntegrator3Env(_NIntegratorLevelEnv):
             name="NIntegrator3",
             scale=10.0,
             why="The bound ``|u| <= 10`` (NIntegrator-v0: 20) makes the minimum time at least 43 control\n"
-            "    steps on every protocol start (43-59, exact LP bracket); with 20 it would be 35-44.",
+            "    steps on every protocol start (43-59, exact LP bracket); with 20 it would be 35-46.",
         )
     )
 

@@ -9,6 +9,22 @@ diverges from saturation) and ``alpha`` near ``(n-1)/n`` excites the singular de
 that the sampled loop leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end
 outside the tolerance, limit cycle up to 0.6). For long chains the default ``alpha`` is at
 least ``1 - 1/(2n)``, to stay inside Theorem ``LT FTS``'s ``((n-1)/n, 1)``.
+
+Levels (:data:`LEVELS`), each with this record's experts, LQR baseline and exact LP bracket:
+``NIntegrator2-v0`` (``n = 2``, ``|u| <= 2.5``), ``NIntegrator3-v0`` (``n = 3``, ``|u| <= 10``) and
+``NIntegrator6-v0`` (``n = 6``, ``|u| <= 20``). The bounds of the short chains are tightened so that
+the minimum time is at least 40 control steps on each of the protocol's 100 starts: exact LP
+bracket (``fts_gym.optimal.minimum_times`` on ``fts_gym.evaluation.protocol.initial_states``),
+lower bounds n = 2: 45-69 steps (18-23 at ``|u| <= 20``), n = 3: 43-59 (35-46 at 20), n = 4: 54-73,
+n = 6: 85-138 (99 of 100 exact).
+
+Where the sampled-data loop of the paper's gains stops settling as ``n`` grows (100 protocol
+starts, 300 steps, ``|u| <= 20``, ``dt = 0.05``): success 100% for n = 2, 3, 4, 81% for n = 5,
+34% for n = 6 (final error median 3e4: the loop diverges), 6% for n = 7, 0% for n = 8. The cause
+is the input bound, not the sampling: with ``action_scale = 1e6`` n = 6 settles on 97 of the 100
+starts at ``dt = 0.05`` and on all 100 at ``dt = 0.01`` (15 s episodes), while ``dt = 0.01`` with
+``|u| <= 20`` still settles on 35. The LQR baseline (``Q = I``) settles on 100% up to n = 5, 84%
+at n = 6 (slow, not divergent: final errors 0.026-0.08 at 15 s), 22% at n = 7.
 """
 
 from __future__ import annotations
