@@ -2,7 +2,9 @@
 # The budget of a learner is its n_timesteps; `fts-gym train` and `fts-gym compare` use these entries.
 
 ppo:
-  # (measured results: below, after training)
+  # LinearSystem-v0's entry with 16 envs, gamma 0.995 (the 0.01 s period: 200 steps is 2 s, the longest minimum
+  # times are 1.64 s) and 6e5 steps: not trained yet. ScalarTrackingSaturated's two attempts (see there) did not
+  # learn at this period, so expect to tune it.
     n_envs: 16
     n_timesteps: !!float 6e5
     policy: 'MlpPolicy'
