@@ -11,9 +11,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import family
 
 import fts_gym
-from conftest import family
 from fts_gym.benchmark.cards import REQUIRED_KEYS, RUN_KEYS, episodes_of_card, read_card, shipped_cards
 from fts_gym.benchmark.references import reference_policies
 from fts_gym.cli import main
@@ -31,6 +31,11 @@ PROTOCOL_1_STARTS = {
     "fts_gym/NIntegrator-v0": "6940cfaafa0bdc5d205bb5a00b32bbdfeb725eb6cd17f901159202acbe84418a",
     "fts_gym/LinearSystem-v0": "671bdc961490384f744c7899db325bcc29415d55575a89fba3d1d06641705221",
     "fts_gym/ScalarTracking-v0": "2bdb43c0da945a1336805a0cf30eb5d9dc52c66d78716d52ca8735b369109392",
+    "fts_gym/NIntegrator2-v0": "45cfbb3c4d49fba4621702790a9fee754a82db9d1d168e501cd7b95d0ae8b9c0",
+    "fts_gym/NIntegrator3-v0": "1637b27e4fedb01aae611c3ab35e31779fff7644d16499a63521c11c707fdeab",
+    "fts_gym/NIntegrator6-v0": "8cf0bc93dbdccaaf28d6fe1369b13956b916d198f5fdd90cae606560f8157861",
+    "fts_gym/LinearSystemSaturated-v0": "3159a7447a801b7cfb71023ec8cc5b0ebb215366118b71af50ee0c20ba783f76",
+    "fts_gym/ScalarTrackingSaturated-v0": "e1f854cc56201041a2dff9d613779c9f0570246c885927c35f107f92b95dca83",
 }
 COMMITTED_LIMITS = Path(__file__).resolve().parent.parent / "train" / "results" / "limits.csv"
 EPISODES = "10"

@@ -498,6 +498,7 @@ class LinearSystemSaturatedEnv(LinearSystemEnv):
     """
 
     start_radius = TaskParameter()
+    _start_radius: tuple[float, float]  # the value behind start_radius (set through TaskParameter)
 
     def __init__(
         self,

@@ -240,6 +240,7 @@ class ScalarTrackingSaturatedEnv(ScalarTrackingEnv):
     """
 
     start_radius = TaskParameter()
+    _start_radius: tuple[float, float]  # the value behind start_radius (set through TaskParameter)
 
     def __init__(
         self,
