@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import write_tiny_hyperparams
+from conftest import family, write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
@@ -22,9 +22,28 @@ SEEDS = (0, 1)
 EPISODES = 3
 
 
+def _smoke_ids() -> tuple[str, ...]:
+    """Each task family once, and each task whose bracket is not its family's (a new code path).
+
+    A level or variant with its family's bracket and experts (NIntegrator6-v0, LinearSystemSaturated-v0)
+    runs exactly its family's compare code with other parameters, and costs a training job per seed here.
+    """
+    seen: set[tuple[str, object]] = set()
+    ids = []
+    for env_id in fts_gym.ENV_IDS:
+        key = (family(env_id), fts_gym.envs.registry.get_task(env_id).minimum_time)
+        if key not in seen:
+            seen.add(key)
+            ids.append(env_id)
+    return tuple(ids)
+
+
+SMOKE_IDS = _smoke_ids()
+
+
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    """``fts-gym compare`` on every env: 2 seeds x 256 steps, 3 paired episodes, 2 worker processes."""
+    """``fts-gym compare`` on :data:`SMOKE_IDS`: 2 seeds x 256 steps, 3 paired episodes, 2 worker processes."""
     root = tmp_path_factory.mktemp("compare")
     yml = write_tiny_hyperparams(root / "tiny", n_steps=64)
     argv = [
@@ -33,6 +52,8 @@ def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
         "ppo",
         "--seeds",
         ",".join(map(str, SEEDS)),
+        "--env",
+        *SMOKE_IDS,
         "--episodes",
         str(EPISODES),
         "--timesteps",
@@ -59,9 +80,9 @@ def test_csv_has_one_row_per_env_policy_episode_on_paired_initial_states(smoke: 
     root, _ = smoke
     rows = _rows(root)
     assert list(rows[0]) == [*ID_COLUMNS, *CSV_COLUMNS]
-    n_policies = {e: len(reference_policies(e)) + len(SEEDS) for e in fts_gym.ENV_IDS}
+    n_policies = {e: len(reference_policies(e)) + len(SEEDS) for e in SMOKE_IDS}
     assert len(rows) == sum(n_policies.values()) * EPISODES
-    for env_id in fts_gym.ENV_IDS:
+    for env_id in SMOKE_IDS:
         policies = [*reference_policies(env_id), *[f"ppo_seed{s}" for s in SEEDS]]
         env_rows = [r for r in rows if r["env_id"] == env_id]
         assert sorted({r["policy"] for r in env_rows}) == sorted(policies)
@@ -80,7 +101,7 @@ def test_csv_has_one_row_per_env_policy_episode_on_paired_initial_states(smoke: 
 def test_markdown_has_a_side_by_side_table_per_env(smoke: tuple[Path, dict]) -> None:
     root, _ = smoke
     md = (root / "results" / "comparison.md").read_text()
-    for env_id in fts_gym.ENV_IDS:
+    for env_id in SMOKE_IDS:
         section = md.split(f"## {env_id}")[1].split("\n## ")[0]
         assert "| metric | Expert | PPO (2 seeds) |" in section
         for label in (
@@ -95,7 +116,7 @@ def test_markdown_has_a_side_by_side_table_per_env(smoke: tuple[Path, dict]) -> 
             assert label in section, (env_id, label)
         assert "PPO / expert" in section
     summary = json.loads((root / "results" / "comparison.json").read_text())
-    assert set(summary["summaries"]) == set(fts_gym.ENV_IDS)
+    assert set(summary["summaries"]) == set(SMOKE_IDS)
     for per_policy in summary["summaries"].values():
         assert {"expert", "ppo", "ppo_seed0", "ppo_seed1"} <= set(per_policy)
         assert per_policy["ppo"]["n_episodes"] == EPISODES * len(SEEDS)
@@ -110,7 +131,7 @@ def test_plots_are_png(smoke: tuple[Path, dict]) -> None:
 def test_second_run_reuses_the_trained_models(smoke: tuple[Path, dict]) -> None:
     root, info = smoke
     models = sorted((root / "models").rglob("model.zip"))
-    assert len(models) >= len(fts_gym.ENV_IDS) * len(SEEDS)
+    assert len(models) >= len(SMOKE_IDS) * len(SEEDS)
     stamps = {p: p.stat().st_mtime_ns for p in models}
     first = _rows(root)
     argv = [a if a != "2" else "1" for a in info["argv"]]  # --jobs 1: the serial runner
