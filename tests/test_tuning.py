@@ -245,9 +245,18 @@ def test_arguments_have_help_and_make_the_command() -> None:
 
 
 # ---------------------------------------------------------------------- the committed gains
+#: Tasks without tuned gains, and why (tune-expert found none; the benchmark shows no tuned row there).
+UNTUNED = {
+    "fts_gym/NIntegrator6-v0": "fts-gym tune-expert --env NIntegrator6-v0 --n-trials 30: none of the 20 fastest "
+    "trials that settle on the 40 tuning episodes settles in all 200 validation episodes",
+}
+
+
 def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) -> None:
     records = read_tuned_gains()
-    assert set(records) == set(fts_gym.ENV_IDS)
+    assert set(records) == set(fts_gym.ENV_IDS) - set(UNTUNED)
+    if env_id in UNTUNED:
+        pytest.skip(UNTUNED[env_id])
     record = records[env_id]
     gains = load_tuned_gains(env_id)
     assert gains == load_tuned_gains(fts_gym.envs.registry.get_task(env_id).env_class.__name__)
@@ -262,6 +271,8 @@ def test_committed_tuned_gains_are_valid_admissible_and_searched(env_id: str) ->
 
 def test_tuned_experts_are_at_least_as_fast_and_as_safe_on_comparison_seeds(env_id: str) -> None:
     """The first 50 comparison episodes (EVAL_SEED + i), recomputed; the 100-episode numbers are in the record."""
+    if env_id in UNTUNED:
+        pytest.skip(UNTUNED[env_id])
     score = compare_gains(env_id, load_tuned_gains(env_id), 50, EVAL_SEED)
     paper, tuned = score["paper"], score["tuned"]
     assert tuned["median"] <= paper["median"]
