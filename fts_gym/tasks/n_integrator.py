@@ -24,7 +24,10 @@ starts, 300 steps, ``|u| <= 20``, ``dt = 0.05``): success 100% for n = 2, 3, 4, 
 is the input bound, not the sampling: with ``action_scale = 1e6`` n = 6 settles on 97 of the 100
 starts at ``dt = 0.05`` and on all 100 at ``dt = 0.01`` (15 s episodes), while ``dt = 0.01`` with
 ``|u| <= 20`` still settles on 35. The LQR baseline (``Q = I``) settles on 100% up to n = 5, 84%
-at n = 6 (slow, not divergent: final errors 0.026-0.08 at 15 s), 22% at n = 7.
+at n = 6 (slow, not divergent: final errors 0.026-0.08 at 15 s), 22% at n = 7. Tuning does not
+rescue n = 6: ``fts-gym tune-expert --env NIntegrator6-v0 --n-trials 30`` found trials that settle on
+the 40 tuning episodes, but none of the 20 fastest settles on all 200 validation episodes, so the
+level has no tuned gains (and no tuned row).
 """
 
 from __future__ import annotations
