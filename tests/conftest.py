@@ -50,6 +50,25 @@ def family(env_id: str) -> str:
     return [by_class[c] for c in cls.__mro__ if c in by_class][-1]
 
 
+def smoke_ids() -> tuple[str, ...]:
+    """Each task family once, and each task whose bracket is not its family's (a code path of its own).
+
+    For the tests that run a whole comparison (a training job per env and seed): a level or variant
+    with its family's bracket and experts (NIntegrator6-v0, LinearSystemSaturated-v0) runs exactly its
+    family's code with other parameters there, and its own parts are covered per id elsewhere.
+    """
+    from fts_gym.envs.registry import get_task
+
+    seen: set[tuple[str, object]] = set()
+    ids = []
+    for env_id in fts_gym.ENV_IDS:
+        key = (family(env_id), get_task(env_id).minimum_time)
+        if key not in seen:
+            seen.add(key)
+            ids.append(env_id)
+    return tuple(ids)
+
+
 @pytest.fixture(params=fts_gym.ENV_IDS)
 def env_id(request: pytest.FixtureRequest) -> str:
     """Each registered env id in turn."""

@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import family, write_tiny_hyperparams
+from conftest import smoke_ids, write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
-import fts_gym
 from fts_gym import cli
 from fts_gym.benchmark.reporting import ID_COLUMNS, paired_time_ratio
 from fts_gym.evaluation import CSV_COLUMNS, EpisodeResult
@@ -22,23 +21,7 @@ SEEDS = (0, 1)
 EPISODES = 3
 
 
-def _smoke_ids() -> tuple[str, ...]:
-    """Each task family once, and each task whose bracket is not its family's (a new code path).
-
-    A level or variant with its family's bracket and experts (NIntegrator6-v0, LinearSystemSaturated-v0)
-    runs exactly its family's compare code with other parameters, and costs a training job per seed here.
-    """
-    seen: set[tuple[str, object]] = set()
-    ids = []
-    for env_id in fts_gym.ENV_IDS:
-        key = (family(env_id), fts_gym.envs.registry.get_task(env_id).minimum_time)
-        if key not in seen:
-            seen.add(key)
-            ids.append(env_id)
-    return tuple(ids)
-
-
-SMOKE_IDS = _smoke_ids()
+SMOKE_IDS = smoke_ids()
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """The reference rows of ``fts-gym compare`` (tuned expert, LQR, oracle) and the ratio to the physical limit.
 
-One tiny-budget comparison (1 PPO seed x 256 steps, 3 paired episodes, every env): every
+One tiny-budget comparison (1 PPO seed x 256 steps, 3 paired episodes, ``conftest.smoke_ids``): every
 episode's bracket has ``lower <= upper``, no policy that keeps the constraints settles
 before the lower bound, and the oracle settles exactly at the upper bound.
 """
@@ -13,17 +13,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import write_tiny_hyperparams
+from conftest import smoke_ids, write_tiny_hyperparams
 
 pytest.importorskip("stable_baselines3")
 
-import fts_gym
 from fts_gym.evaluation.comparison import learner_kinds
 from fts_gym.evaluation.limits import LIMITS_COLUMNS, LIMITS_FILE, below_limit, read_limits
 from fts_gym.tasks.tuned_gains import read_tuned_gains
 from fts_gym.training.compare import plan_comparison, reference_policies, run_jobs, write_results
 
 EPISODES = 3
+SMOKE_IDS = smoke_ids()
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +31,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     root = tmp_path_factory.mktemp("references")
     write_tiny_hyperparams(root / "tiny", n_steps=64)
     plan = plan_comparison(
+        envs=SMOKE_IDS,
         seeds=[0],
         episodes=EPISODES,
         timesteps=256,
@@ -53,10 +54,11 @@ def test_every_env_has_its_reference_rows(tiny: dict[str, Any]) -> None:
         "fts_gym/ObstacleReaching-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/UnicycleTracking-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/ScalarTracking-v0": ["expert", "expert_tuned", "exponential"],
+        "fts_gym/ScalarTrackingSaturated-v0": ["expert", "expert_tuned", "exponential", "oracle"],
     }
     expected = {e: [p for p in ps if p != "expert_tuned" or e in tuned] for e, ps in expected.items()}
     assert len(tuned) >= 4
-    assert {e: reference_policies(e) for e in fts_gym.ENV_IDS} == expected
+    assert {e: reference_policies(e) for e in SMOKE_IDS} == expected
     with open(tiny["plan"].out / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     for env_id, policies in expected.items():
@@ -73,7 +75,7 @@ def test_brackets_bound_every_policy_and_the_oracle_achieves_the_upper_bound(tin
     with open(out / LIMITS_FILE, newline="") as fh:
         assert tuple(next(csv.reader(fh))) == LIMITS_COLUMNS
     stored = read_limits(out / LIMITS_FILE)
-    assert len(stored) == len(fts_gym.ENV_IDS) * EPISODES
+    assert len(stored) == len(SMOKE_IDS) * EPISODES
     limits: dict[str, dict[int, Any]] = {}
     for row in stored:
         limits.setdefault(row.env_id, {})[row.episode] = row
@@ -88,7 +90,7 @@ def test_brackets_bound_every_policy_and_the_oracle_achieves_the_upper_bound(tin
             assert limit.initial_state == tuple(ep.initial_state) and limit.seed == ep.seed
             if run.policy == "oracle":
                 assert ep.time_to_goal == limit.upper and ep.cost == 0 and not ep.collision
-    assert sum("from the oracle run" in m for m in tiny["messages"]) == 4  # no bracket computed twice
+    assert sum("from the oracle run" in m for m in tiny["messages"]) == 5  # no bracket computed twice
 
 
 def test_markdown_shows_the_references_and_the_ratio_to_the_limit(tiny: dict[str, Any]) -> None:
@@ -117,5 +119,5 @@ def test_a_rerun_without_the_oracle_reuses_the_verified_cache(tiny: dict[str, An
     runs = [r for r in tiny["runs"] if r.policy != "oracle"]
     messages: list[str] = []
     write_results(runs, plan.out, 1.0, [0], EPISODES, plan.eval_seed, log=messages.append)
-    assert sum("reused from" in m for m in messages) == len(fts_gym.ENV_IDS)
+    assert sum("reused from" in m for m in messages) == len(SMOKE_IDS)
     assert (plan.out / LIMITS_FILE).read_text() == before
