@@ -107,7 +107,7 @@ def test_markdown_shows_the_references_and_the_ratio_to_the_limit(tiny: dict[str
         assert label in linear
     oracle = next(line for line in linear.splitlines() if line.startswith("| Oracle"))
     assert "| 1 [1, 1] (3 episodes) |" in oracle  # exact brackets: the oracle is at the limit
-    scalar = md.split("## fts_gym/ScalarTracking-v0")[1]
+    scalar = md.split("## fts_gym/ScalarTracking-v0")[1].split("\n## ")[0]
     assert "Physical limit: none" in scalar and "| Oracle" not in scalar
     assert "| Exponential (alpha = 1 / LQR) |" in scalar  # every env has its exponential row
     assert (out / "time_to_limit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
