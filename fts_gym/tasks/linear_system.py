@@ -2,6 +2,11 @@ r"""The LinearSystem task: a multi-input linear system (Theorem ``FTS Lin Sys``)
 
 Expert gains ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``: time to goal <= 1.15 s for all of
 1000 starts, never saturated. Exact settling time 0.59-1.58 s, 0.335-0.556 of the bound.
+
+``LinearSystemSaturated-v0`` (:data:`SATURATED_TASK`): the same plant with ``|u| <= 1``, ``dt = 0.01 s``
+and starts on the shell ``1 <= ||x_0|| <= 1.25``. On the protocol's 100 starts (reset seeds
+1000000 + i): exact LP bracket 51-164 steps (median 74), 100 of 100 exact; the paper's expert settles on
+100% (median time to goal 1.01 s), the LQR baseline (``Q = I``) on 100% (1.84 s).
 """
 
 from __future__ import annotations

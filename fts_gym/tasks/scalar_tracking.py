@@ -1,6 +1,13 @@
 r"""The ScalarTracking task: a scalar plant tracking a sinusoid (Lemma ``Sclr FT``).
 
 Expert gains ``k = 2, alpha = 0.5``. The plant has no minimum-time bracket.
+
+``ScalarTrackingSaturated-v0`` (:data:`SATURATED_TASK`): the same plant and reference with ``|u| <= 2.5``,
+``dt = 0.01 s`` and start errors 1.2-2, with the exact interval bracket of :mod:`fts_gym.optimal.scalar`.
+On the protocol's 100 starts (reset seeds 1000000 + i): minimum time 45-191 steps (median 102), 100 of
+100 exact; the paper's expert settles on 100% (median time to goal 1.31 s; the saturated law exceeds
+the unsaturated bound, ``tests/test_closed_loop.py``), the tuned expert (``fts-gym tune-expert --env
+ScalarTrackingSaturated-v0 --n-trials 40``) on 100% (1.02 s), the exponential baseline on 100% (2.03 s).
 """
 
 from __future__ import annotations
