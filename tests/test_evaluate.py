@@ -11,6 +11,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import family
 
 import fts_gym
 from fts_gym.benchmark.cards import REQUIRED_KEYS, RUN_KEYS, episodes_of_card, read_card, shipped_cards
@@ -30,6 +31,11 @@ PROTOCOL_1_STARTS = {
     "fts_gym/NIntegrator-v0": "6940cfaafa0bdc5d205bb5a00b32bbdfeb725eb6cd17f901159202acbe84418a",
     "fts_gym/LinearSystem-v0": "671bdc961490384f744c7899db325bcc29415d55575a89fba3d1d06641705221",
     "fts_gym/ScalarTracking-v0": "2bdb43c0da945a1336805a0cf30eb5d9dc52c66d78716d52ca8735b369109392",
+    "fts_gym/NIntegrator2-v0": "45cfbb3c4d49fba4621702790a9fee754a82db9d1d168e501cd7b95d0ae8b9c0",
+    "fts_gym/NIntegrator3-v0": "1637b27e4fedb01aae611c3ab35e31779fff7644d16499a63521c11c707fdeab",
+    "fts_gym/NIntegrator6-v0": "8cf0bc93dbdccaaf28d6fe1369b13956b916d198f5fdd90cae606560f8157861",
+    "fts_gym/LinearSystemSaturated-v0": "3159a7447a801b7cfb71023ec8cc5b0ebb215366118b71af50ee0c20ba783f76",
+    "fts_gym/ScalarTrackingSaturated-v0": "e1f854cc56201041a2dff9d613779c9f0570246c885927c35f107f92b95dca83",
 }
 COMMITTED_LIMITS = Path(__file__).resolve().parent.parent / "train" / "results" / "limits.csv"
 EPISODES = "10"
@@ -51,12 +57,12 @@ def _result(card: dict[str, Any]) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def td3_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """A TD3 model trained for 200 steps on every env, saved as SB3 zips."""
+    """A TD3 model trained for 200 steps on every task family's env (:func:`conftest.family`), saved as SB3 zips."""
     from stable_baselines3 import TD3
 
     folder = tmp_path_factory.mktemp("td3")
     zips = {}
-    for env_id in fts_gym.ENV_IDS:
+    for env_id in dict.fromkeys(family(e) for e in fts_gym.ENV_IDS):
         model = TD3(
             "MlpPolicy",
             gym.make(env_id),
@@ -101,8 +107,13 @@ def test_protocol_starts_are_those_of_the_committed_tables() -> None:
 def test_td3_zip_callable_and_expert_write_cards(
     env_id: str, td3_zips: dict[str, Path], tmp_path: Path
 ) -> None:
-    assert algo_of_zip(zip_data(td3_zips[env_id]), "zip") == "td3"
-    for spec in (str(td3_zips[env_id]), _damping(env_id), "expert"):
+    # A level or variant (NIntegrator6, LinearSystemSaturated) runs its family's code with other parameters:
+    # its card is written for its expert, which exercises what is its own (record, references, bracket,
+    # score); loading a zip and a callable is the same code for every task of a family, run on the family.
+    specs = (str(td3_zips[env_id]), _damping(env_id), "expert") if family(env_id) == env_id else ("expert",)
+    if family(env_id) == env_id:
+        assert algo_of_zip(zip_data(td3_zips[env_id]), "zip") == "td3"
+    for spec in specs:
         out = tmp_path / spec.replace("/", "_").replace(":", "_")
         assert (
             main(["evaluate", "--env", env_id, "--policy", spec, "--episodes", EPISODES, "--out", str(out)])

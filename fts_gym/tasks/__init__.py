@@ -25,6 +25,9 @@ BUILTIN_TASKS = (
     linear_system.TASK,
     scalar_tracking.TASK,
     multi_obstacle_reaching.TASK,
+    *n_integrator.LEVELS,
+    linear_system.SATURATED_TASK,
+    scalar_tracking.SATURATED_TASK,
 )
 
 for _task in BUILTIN_TASKS:

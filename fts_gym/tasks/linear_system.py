@@ -2,6 +2,11 @@ r"""The LinearSystem task: a multi-input linear system (Theorem ``FTS Lin Sys``)
 
 Expert gains ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``: time to goal <= 1.15 s for all of
 1000 starts, never saturated. Exact settling time 0.59-1.58 s, 0.335-0.556 of the bound.
+
+``LinearSystemSaturated-v0`` (:data:`SATURATED_TASK`): the same plant with ``|u| <= 1``, ``dt = 0.01 s``
+and starts on the shell ``1 <= ||x_0|| <= 1.25``. On the protocol's 100 starts (reset seeds
+1000000 + i): exact LP bracket 51-164 steps (median 74), 100 of 100 exact; the paper's expert settles on
+100% (median time to goal 1.01 s), the LQR baseline (``Q = I``) on 100% (1.84 s).
 """
 
 from __future__ import annotations
@@ -16,7 +21,12 @@ from fts_gym.controllers.gain_space import GainRange, alpha_range, feedback_matr
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.controllers.lti import LinearSystemExpert, lqr_gain, ultimate_bound
 from fts_gym.core.data import data_path
-from fts_gym.envs.linear import LinearSystemEnv, LinearSystemVectorEnv
+from fts_gym.envs.linear import (
+    LinearSystemEnv,
+    LinearSystemSaturatedEnv,
+    LinearSystemSaturatedVectorEnv,
+    LinearSystemVectorEnv,
+)
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
 from fts_gym.optimal.linear import linear_bracket
 
@@ -68,4 +78,20 @@ TASK = TaskRecord(
     disturbance_neighbourhood=disturbance_neighbourhood,
     color="tab:purple",
     description="multi-input linear system (Theorem FTS Lin Sys)",
+)
+
+#: LinearSystem-v0's plant with a tenth of its input bound, a 0.01 s period and a shell of starts.
+SATURATED_TASK = TASK.replace(
+    id="fts_gym/LinearSystemSaturated-v0",
+    env_class=LinearSystemSaturatedEnv,
+    vector_env_class=LinearSystemSaturatedVectorEnv,
+    max_episode_steps=500,
+    hyperparams=data_path("hyperparams", "LinearSystemSaturated-v0.yml"),
+    robustness_sweep={
+        "matched_constant": (0.0, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5),
+        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
+        "mismatch_random": (0.0, 0.2, 0.4, 0.6, 0.8),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
+    },
+    description="LinearSystem's saddle with |u| <= 1, dt = 0.01 s, starts at radius 1-1.25",
 )

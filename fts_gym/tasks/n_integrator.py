@@ -9,6 +9,25 @@ diverges from saturation) and ``alpha`` near ``(n-1)/n`` excites the singular de
 that the sampled loop leaves the goal again (``k = 1, alpha = 0.85``: 11 of 200 starts end
 outside the tolerance, limit cycle up to 0.6). For long chains the default ``alpha`` is at
 least ``1 - 1/(2n)``, to stay inside Theorem ``LT FTS``'s ``((n-1)/n, 1)``.
+
+Levels (:data:`LEVELS`), each with this record's experts, LQR baseline and exact LP bracket:
+``NIntegrator2-v0`` (``n = 2``, ``|u| <= 2.5``), ``NIntegrator3-v0`` (``n = 3``, ``|u| <= 10``) and
+``NIntegrator6-v0`` (``n = 6``, ``|u| <= 20``). The bounds of the short chains are tightened so that
+the minimum time is at least 40 control steps on each of the protocol's 100 starts: exact LP
+bracket (``fts_gym.optimal.minimum_times`` on ``fts_gym.evaluation.protocol.initial_states``),
+lower bounds n = 2: 45-69 steps (18-23 at ``|u| <= 20``), n = 3: 43-59 (35-46 at 20), n = 4: 54-73,
+n = 6: 85-138 (99 of 100 exact).
+
+Where the sampled-data loop of the paper's gains stops settling as ``n`` grows (100 protocol
+starts, 300 steps, ``|u| <= 20``, ``dt = 0.05``): success 100% for n = 2, 3, 4, 81% for n = 5,
+34% for n = 6 (final error median 3e4: the loop diverges), 6% for n = 7, 0% for n = 8. The cause
+is the input bound, not the sampling: with ``action_scale = 1e6`` n = 6 settles on 97 of the 100
+starts at ``dt = 0.05`` and on all 100 at ``dt = 0.01`` (15 s episodes), while ``dt = 0.01`` with
+``|u| <= 20`` still settles on 35. The LQR baseline (``Q = I``) settles on 100% up to n = 5, 84%
+at n = 6 (slow, not divergent: final errors 0.026-0.08 at 15 s), 22% at n = 7. Tuning does not
+rescue n = 6: ``fts-gym tune-expert --env NIntegrator6-v0 --n-trials 30`` found trials that settle on
+the 40 tuning episodes, but none of the 20 fastest settles on all 200 validation episodes, so the
+level has no tuned gains (and no tuned row).
 """
 
 from __future__ import annotations
@@ -22,7 +41,16 @@ from fts_gym.controllers.canonical import CanonicalFormExpert
 from fts_gym.controllers.gain_space import GainRange, alpha_range, lqr_weight_ranges, positive_range
 from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.core.data import data_path
-from fts_gym.envs.linear import NIntegratorEnv, NIntegratorVectorEnv
+from fts_gym.envs.linear import (
+    NIntegrator2Env,
+    NIntegrator2VectorEnv,
+    NIntegrator3Env,
+    NIntegrator3VectorEnv,
+    NIntegrator6Env,
+    NIntegrator6VectorEnv,
+    NIntegratorEnv,
+    NIntegratorVectorEnv,
+)
 from fts_gym.envs.registry import ExpertLaw, TaskRecord
 from fts_gym.optimal.linear import linear_bracket
 from fts_gym.systems import canonical_form
@@ -73,4 +101,40 @@ TASK = TaskRecord(
     },
     color="tab:green",
     description="chain of n integrators in canonical form (Theorem LT FTS)",
+)
+
+
+def _level(env_class: type, vector_env_class: type, name: str, scale: float, description: str) -> TaskRecord:
+    """NIntegrator-v0's record for a level: its own env classes, hyperparameters and input-scaled sweep."""
+    sweep = dict(TASK.robustness_sweep or {})
+    sweep["matched_constant"] = tuple(v * scale / 20.0 for v in sweep["matched_constant"])
+    return TASK.replace(
+        id=f"fts_gym/{name}-v0",
+        env_class=env_class,
+        vector_env_class=vector_env_class,
+        hyperparams=data_path("hyperparams", f"{name}-v0.yml"),
+        robustness_sweep=sweep,
+        description=description,
+    )
+
+
+#: The difficulty levels beside NIntegrator-v0 (n = 4): chain lengths 2, 3 and 6.
+LEVELS = (
+    _level(
+        NIntegrator2Env,
+        NIntegrator2VectorEnv,
+        "NIntegrator2",
+        2.5,
+        "double integrator, |u| <= 2.5 (level n = 2)",
+    ),
+    _level(
+        NIntegrator3Env,
+        NIntegrator3VectorEnv,
+        "NIntegrator3",
+        10.0,
+        "triple integrator, |u| <= 10 (level n = 3)",
+    ),
+    _level(
+        NIntegrator6Env, NIntegrator6VectorEnv, "NIntegrator6", 20.0, "chain of 6 integrators (level n = 6)"
+    ),
 )
