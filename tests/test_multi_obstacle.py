@@ -215,12 +215,22 @@ def test_the_filter_keeps_random_actions_safe_in_the_vector_env() -> None:
     assert active > 0  # the filter did act
 
 
+def test_the_minimum_time_is_at_least_40_steps_on_every_protocol_start() -> None:
+    """The shipped brackets of the 100 protocol starts (tests/test_shipped_brackets.py keeps them current)."""
+    from fts_gym.evaluation.shipped_brackets import read_shipped
+
+    shipped = read_shipped(ENV_ID)
+    assert shipped is not None and len(shipped.episodes) == 100
+    assert min(b.result.lower_steps for b in shipped.episodes) >= 40
+    assert max(b.result.upper / b.result.lower for b in shipped.episodes) <= 1.1
+
+
 def test_the_bracket_on_the_protocol_starts() -> None:
     """Lower bound at least 40 steps, the upper bound a safe replay, at most 10% above the lower."""
     from fts_gym.evaluation.protocol import episode_seeds
 
     env = gym.make(ENV_ID, layouts="test")
-    for seed in episode_seeds()[:25]:
+    for seed in episode_seeds()[:10]:
         _, info = env.reset(seed=seed)
         bracket = minimum_time(env, info["state"])
         assert bracket.lower_steps >= 40
