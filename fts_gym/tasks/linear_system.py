@@ -6,7 +6,8 @@ Expert gains ``K1`` = LQR (``Q = I, R = I``), ``alpha = 0.5``: time to goal <= 1
 ``LinearSystemSaturated-v0`` (:data:`SATURATED_TASK`): the same plant with ``|u| <= 1``, ``dt = 0.01 s``
 and starts on the shell ``1 <= ||x_0|| <= 1.25``. On the protocol's 100 starts (reset seeds
 1000000 + i): exact LP bracket 51-164 steps (median 74), 100 of 100 exact; the paper's expert settles on
-100% (median time to goal 1.01 s), the LQR baseline (``Q = I``) on 100% (1.84 s).
+100% (median time to goal 1.01 s), the tuned expert (``fts-gym tune-expert --env LinearSystemSaturated-v0
+--n-trials 40``) on 100% (0.745 s), the LQR baseline (``Q = I``) on 100% (1.84 s).
 """
 
 from __future__ import annotations

@@ -3,11 +3,13 @@
 
 ppo:
   # NIntegrator-v0's entry (raw observations and rewards, the training-reward clip at -0.25, log_std_init -1.5;
-  # the reasons are in that file) with a quarter of its budget, 5e5 steps. Measured on the comparison's 100
-  # episodes (reset seeds 1000000 + i, deterministic actions): seed 0 100% at 507904 steps (median time to goal
-  # 7.05 s, final error 0.0041; the exact LP bracket's lower bounds are 2.25-3.45 s, the paper's expert 4.30 s,
-  # the tuned expert 3.23 s). Command: fts-gym train --env NIntegrator2-v0 --seed 0; the other seeds: the
-  # CHANGELOG.
+  # the reasons are in that file) with a quarter of its budget, 5e5 steps (`fts-gym train --env NIntegrator2-v0
+  # --seed S`, exported with `fts-gym export --env NIntegrator2-v0 --algos ppo`). `fts-gym compare --pretrained
+  # --env NIntegrator2-v0 --jobs 2` (100 paired episodes, reset seeds 1000000 + i, final models): seeds 0, 1, 2,
+  # 4 100% success, median time to goal 7.05, 6.10, 5.20, 9.45 s (ratio to the exact lower bound 2.48, 2.14,
+  # 1.82, 3.32; the oracle 2.85 s, the tuned expert 3.23 s, the paper's 4.30 s, the LQR 5.45 s). Seed 3 did not
+  # learn: 0% at all nine validation checkpoints (57344 to 507904 steps) and on the 100 episodes (final error
+  # 10.2), the divergent phase NIntegrator-v0's notes describe, which lasts 0.25e6 to over 0.8e6 steps there.
     n_envs: 16
     n_timesteps: !!float 5e5
     policy: 'MlpPolicy'
