@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -177,8 +178,12 @@ def run_compare_pretrained(args: argparse.Namespace) -> int:
         and not (flag == "envs" and value == "all")
         and not (flag == "jobs" and value == "1")
     )
+    every_task = args.env == ["all"] or args.env == "all"
     with user_errors():
-        plan = plan_pretrained(envs, episodes, jobs, out, command=command)
+        plan = plan_pretrained(None if every_task else envs, episodes, jobs, out, command=command)
+    if plan.without_policies:
+        names = ", ".join(e.split("/", 1)[1] for e in plan.without_policies)
+        print(f"no committed policies yet (left out): {names}", file=sys.stderr)
     lock_out_dir(args, out)
     result = run_pretrained(plan, log=stderr_log)
     dropped = result["did_not_learn"]

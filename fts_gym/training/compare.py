@@ -122,6 +122,8 @@ class ComparePlan:
     references_first: bool = False
     #: Which checkpoint of each learner run is evaluated (``select_checkpoint``; ``"exported"``: ``--pretrained``).
     checkpoint: str = "validation"
+    #: ``--pretrained`` over every task: the tasks left out because no policy of theirs is committed.
+    without_policies: list[str] = field(default_factory=list)
 
 
 def check_counts(seeds: list[int], episodes: Any, timesteps: Any, jobs: Any) -> None:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from fts_gym.core.io import atomic_write_text, check_writable_dir
-from fts_gym.envs.registry import get_task
+from fts_gym.envs.registry import get_task, task_ids
 from fts_gym.evaluation import evaluate
 from fts_gym.evaluation.comparison import REFERENCE_KINDS
 from fts_gym.evaluation.environments import EVAL_EPISODES, EVAL_SEED
@@ -197,12 +197,19 @@ def plan_pretrained(
 ) -> Any:
     """A :class:`~fts_gym.training.compare.ComparePlan` whose learner jobs are :func:`pretrained_job`.
 
+    ``envs=None`` is every task with committed policies (``plan.without_policies`` names the
+    others); a task named in ``envs`` must have some.
+
     Raises
     ------
     ValueError
-        A bad argument, an unwritable ``out``, or an env without committed policies.
+        A bad argument, an unwritable ``out``, or a named env without committed policies.
     """
 
+    without_policies: list[str] = []
+    if envs is None:  # every task that has committed policies; the others are named in the plan
+        without_policies = [e for e in task_ids() if not shipped_policies(e, root)]
+        envs = [e for e in task_ids() if e not in without_policies]
     envs = checked_envs(envs)
     episodes = EVAL_EPISODES if episodes is None else episodes
     check_counts([0], episodes, None, jobs)
@@ -225,6 +232,7 @@ def plan_pretrained(
     plan.learners, plan.checkpoint = learners, "exported"  # each policy file records its own selection
     plan.filter_envs = sorted({s["env_id"] for s in specs if s["safety_filter"]}, key=envs.index)
     plan.learner_job = pretrained_job
+    plan.without_policies = list(without_policies)
     plan.references_first = True
     # The oracles (a minimum-time program per episode) are the longest jobs: split each into one
     # chunk of episodes per worker and start them first (merge_oracle_chunks joins them again).
