@@ -14,20 +14,11 @@ import numpy as np
 import pytest
 
 import fts_gym
+from fts_gym.envs.registry import get_task
 
 UNI, OBS, NINT, LIN, SCAL = fts_gym.ENV_IDS[:5]  # the first five tasks (the later ones are their variants)
-CLASS = {
-    UNI: "UnicycleTrackingEnv",
-    OBS: "ObstacleReachingEnv",
-    NINT: "NIntegratorEnv",
-    LIN: "LinearSystemEnv",
-    SCAL: "ScalarTrackingEnv",
-    "fts_gym/NIntegrator2-v0": "NIntegrator2Env",
-    "fts_gym/NIntegrator3-v0": "NIntegrator3Env",
-    "fts_gym/NIntegrator6-v0": "NIntegrator6Env",
-    "fts_gym/LinearSystemSaturated-v0": "LinearSystemSaturatedEnv",
-    "fts_gym/ScalarTrackingSaturated-v0": "ScalarTrackingSaturatedEnv",
-}
+#: Each env's errors start with its class name.
+CLASS = {env_id: get_task(env_id).env_class.__name__ for env_id in fts_gym.ENV_IDS}
 
 
 def _bad_reference_arity(t):

@@ -297,12 +297,13 @@ def project_halfplanes_box(
             [(ci * aj[..., 1] - cj * ai[..., 1]) / det, (ai[..., 0] * cj - aj[..., 0] * ci) / det], axis=-1
         )
     candidates = np.concatenate([u0[:, None, :], onto_lines, vertices], axis=1)  # (R, C, 2)
-    value = a[:, None, :, 0] * candidates[..., 0, None] + a[:, None, :, 1] * candidates[..., 1, None]
-    slack = tolerance * (
-        np.abs(c)[:, None, :] + np.sqrt(norm2)[:, None, :] * np.abs(candidates).max(axis=-1)[..., None]
-    )
-    ok = np.all(value >= c[:, None, :] - slack, axis=-1) & np.all(np.isfinite(candidates), axis=-1)
-    distance = np.where(ok, np.sum((candidates - u0[:, None, :]) ** 2, axis=-1), np.inf)
+    with np.errstate(invalid="ignore", over="ignore"):  # parallel lines give infinite vertices: not feasible
+        value = a[:, None, :, 0] * candidates[..., 0, None] + a[:, None, :, 1] * candidates[..., 1, None]
+        slack = tolerance * (
+            np.abs(c)[:, None, :] + np.sqrt(norm2)[:, None, :] * np.abs(candidates).max(axis=-1)[..., None]
+        )
+        ok = np.all(value >= c[:, None, :] - slack, axis=-1) & np.all(np.isfinite(candidates), axis=-1)
+        distance = np.where(ok, np.sum((candidates - u0[:, None, :]) ** 2, axis=-1), np.inf)
     best = np.argmin(distance, axis=1)
     feasible = ok[np.arange(R), best]
     u = np.where(feasible[:, None], candidates[np.arange(R), best], u0)
