@@ -9,6 +9,11 @@ ppo:
   # steps: 0% success, final error 18-58 m from starts about 20 m away, no collision): far from
   # the goal a step toward it changed the reward by ~1%, and the collision penalty made every
   # route past a disc look worse than fleeing.
+  # With the shaping, 5 seeds (fts-gym train --env MultiObstacleReaching-v0 --seed S): not learned yet.
+  # Seeds 0 and 1 ran the full 1e6 steps, seeds 2-4 stopped at 8.2e5-9.2e5. At 1e6 steps seed 1, on 20
+  # deterministic held-out episodes (fts-gym evaluate --policy model.zip --algo ppo --episodes 20), had
+  # 0% success, final error 0.37-13.8 m (median 1.6 m) and 3 collisions, against 5-32 m at 1e5 steps.
+  # The runs are resumable with a larger --timesteps.
     n_envs: 16
     n_timesteps: !!float 1e6
     policy: 'MlpPolicy'
