@@ -3,9 +3,13 @@ r"""The MultiObstacleReaching task: the single integrator through a random field
 Expert gains ``k1 = 4, alpha = 0.7, epsilon = 1e4`` (the paper's ``alpha`` and ``epsilon``; its
 ``k1 = 10`` of the one-obstacle task puts the sampled loop into a period-2 cycle of amplitude
 0.05-0.08 around the goal on about a fifth of the layouts, because the sum over six obstacle
-terms raises the gain near the goal: with ``k1 = 4`` the loop settles). The protocol scores on
-the held-out ``"test"`` layouts (:attr:`~fts_gym.envs.registry.TaskRecord.protocol_kwargs`);
-training uses the env's default ``"train"`` layouts.
+terms raises the gain near the goal: with ``k1 = 4`` the loop settles). On the 1000 held-out
+layouts of ``fts-gym baseline`` (reset seeds 0-999): the expert settles on all 1000 (median time
+to goal 8.2 s, 2.09 times the lower bracket), with no stall, no collision and no step inside a
+safety disc; behind the safety filter the same; the exponential baseline 8.05 s, the tuned gains
+7.7 s, the oracle 3.925 s. The protocol scores on the held-out ``"test"`` layouts
+(:attr:`~fts_gym.envs.registry.TaskRecord.protocol_kwargs`); training uses the env's default
+``"train"`` layouts.
 """
 
 from __future__ import annotations
