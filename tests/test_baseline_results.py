@@ -15,6 +15,7 @@ from fts_gym.controllers.lqr import LQRExpert
 from fts_gym.envs.registry import get_task
 from fts_gym.evaluation.limits import read_limits
 from fts_gym.tasks.experts import make_expert
+from fts_gym.tasks.tuned_gains import read_tuned_gains
 
 RESULTS = Path(__file__).resolve().parent.parent / "baselines" / "results"
 BRACKETED = [e for e in fts_gym.ENV_IDS if get_task(e).minimum_time is not None]
@@ -35,7 +36,9 @@ def _policy_files(env_id: str) -> dict[str, Path]:
 @pytest.mark.parametrize("env_id", fts_gym.ENV_IDS)
 def test_every_env_has_the_expert_tuned_and_exponential_rows(env_id: str) -> None:
     files = _policy_files(env_id)
-    expected = {"expert", "expert_tuned", "exponential"} | ({"oracle"} if env_id in BRACKETED else set())
+    expected = {"expert", "exponential"} | ({"oracle"} if env_id in BRACKETED else set())
+    if env_id in read_tuned_gains():  # every task but NIntegrator6 (no gains found: test_tuning.UNTUNED)
+        expected.add("expert_tuned")
     if get_task(env_id).constrained:
         expected.add("expert_filtered")
     assert set(files) == expected

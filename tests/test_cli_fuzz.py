@@ -30,7 +30,7 @@ pytest.importorskip("stable_baselines3")
 #: Module -> the names of the work its commands start once their arguments are checked.
 WORK = {
     "fts_gym.cli.learn": ("run_comparison", "train_planned", "start_or_resume"),
-    "fts_gym.cli.pretrained": ("run_comparison", "export_models"),
+    "fts_gym.cli.pretrained": ("run_pretrained", "export_models"),
     "fts_gym.cli.evaluate": ("run_baselines",),
     "fts_gym.benchmark.plots": ("make_figures",),
     "fts_gym.cli.robustness": ("run_robustness",),

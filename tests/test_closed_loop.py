@@ -170,6 +170,8 @@ def test_default_gains_settle_from_every_default_start(env_id: str) -> None:
         clearance = np.linalg.norm(r["states"] - model.obstacle, axis=2).min()
         assert clearance >= model.safe_distance, clearance
         assert np.all(np.isnan(r["bound"]))  # Lemma BF grad's constant has no closed form
+    elif family(env_id) == "fts_gym/MultiObstacleReaching-v0":
+        assert np.all(np.isnan(r["bound"]))  # no bound either: several obstacles, and the proof's constant
     else:
         assert np.all(np.isfinite(r["bound"]))
         assert np.all(settle <= r["bound"]), (settle - r["bound"]).max()

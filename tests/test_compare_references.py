@@ -55,10 +55,11 @@ def test_every_env_has_its_reference_rows(tiny: dict[str, Any]) -> None:
         "fts_gym/UnicycleTracking-v0": ["expert", "expert_tuned", "exponential", "oracle"],
         "fts_gym/ScalarTracking-v0": ["expert", "expert_tuned", "exponential"],
         "fts_gym/ScalarTrackingSaturated-v0": ["expert", "expert_tuned", "exponential", "oracle"],
+        "fts_gym/MultiObstacleReaching-v0": ["expert", "expert_tuned", "exponential", "oracle"],
     }
     expected = {e: [p for p in ps if p != "expert_tuned" or e in tuned] for e, ps in expected.items()}
     assert len(tuned) >= 4
-    assert {e: reference_policies(e) for e in SMOKE_IDS} == expected
+    assert {e: reference_policies(e, filtered=False) for e in SMOKE_IDS} == expected
     with open(tiny["plan"].out / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     for env_id, policies in expected.items():
@@ -90,7 +91,10 @@ def test_brackets_bound_every_policy_and_the_oracle_achieves_the_upper_bound(tin
             assert limit.initial_state == tuple(ep.initial_state) and limit.seed == ep.seed
             if run.policy == "oracle":
                 assert ep.time_to_goal == limit.upper and ep.cost == 0 and not ep.collision
-    assert sum("from the oracle run" in m for m in tiny["messages"]) == 5  # no bracket computed twice
+    bracketed = [e for e in SMOKE_IDS if e != "fts_gym/ScalarTracking-v0"]
+    assert sum("from the oracle run" in m for m in tiny["messages"]) == len(
+        bracketed
+    )  # no bracket computed twice
 
 
 def test_markdown_shows_the_references_and_the_ratio_to_the_limit(tiny: dict[str, Any]) -> None:

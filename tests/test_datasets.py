@@ -218,7 +218,10 @@ def test_committed_datasets_are_found_by_id_and_replay(tmp_path, monkeypatch):
     from fts_gym.datasets.files import COMMITTED_ROOT
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
-    for env_id in fts_gym.ENV_IDS:
+    # The five paper tasks have committed datasets; a task added later has one once collected.
+    committed = [e for e in fts_gym.ENV_IDS if (COMMITTED_ROOT / dataset_id_for(e)).is_dir()]
+    assert set(fts_gym.ENV_IDS[:5]) <= set(committed)
+    for env_id in committed:
         dataset = open_dataset(dataset_id_for(env_id))
         meta = dataset.storage.metadata
         assert meta["env_id"] == env_id and meta["compact"] is True and meta["noise_std"] >= 0.0

@@ -236,7 +236,7 @@ def _expected_error_norm(env_id: str, env: gym.Env, obs: np.ndarray) -> float:
     """error_norm recomputed from the observation, by each env's documented meaning."""
     if family(env_id) == "fts_gym/UnicycleTracking-v0":
         return float(np.linalg.norm(obs[:2]))  # ||r - r_g(t)||
-    if family(env_id) == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) in ("fts_gym/ObstacleReaching-v0", "fts_gym/MultiObstacleReaching-v0"):
         return float(np.linalg.norm(obs[: env.unwrapped.state_dim]))  # ||x - tau||
     if family(env_id) == "fts_gym/ScalarTracking-v0":
         return abs(float(obs[0]))  # |x - x_d(t)|
@@ -250,6 +250,11 @@ def _expected_obs(env_id: str, env: gym.Env, state: np.ndarray, t: float) -> np.
         return np.array([state[0] - r[0], state[1] - r[1], math.cos(state[2]), math.sin(state[2]), *v, *a])
     if family(env_id) == "fts_gym/ObstacleReaching-v0":
         return np.concatenate([state - u.goal, state - u.obstacle])
+    if family(env_id) == "fts_gym/MultiObstacleReaching-v0":  # obstacles nearest (to the safety disc) first
+        offsets = state - u.obstacles
+        order = np.argsort(np.linalg.norm(offsets, axis=1) - u.safe_distances, kind="stable")
+        fields = np.column_stack([offsets, u.obstacle_radii])[order]
+        return np.concatenate([state - u.goal, fields.reshape(-1)])
     if family(env_id) == "fts_gym/NIntegrator-v0":
         return state - u.target
     if family(env_id) == "fts_gym/ScalarTracking-v0":
@@ -324,7 +329,8 @@ def test_no_termination_on_success(env_id: str, make_env) -> None:
         r, v, _ = u.reference(0.0)
         start = np.array([r[0], r[1], math.atan2(v[1], v[0])])
         action = np.array([np.linalg.norm(v) / u.action_scale[0], 0.0], dtype=np.float64)
-    elif family(env_id) == "fts_gym/ObstacleReaching-v0":
+    elif family(env_id) in ("fts_gym/ObstacleReaching-v0", "fts_gym/MultiObstacleReaching-v0"):
+        env.reset(seed=0)  # a randomized layout is a function of the seed: the goal of seed 0's
         start, action = u.goal.copy(), np.zeros(2)
     elif family(env_id) == "fts_gym/NIntegrator-v0":
         start, action = u.target.copy(), np.zeros(1)  # x_d = [5, 0, 0, 0] is an equilibrium of a chain
@@ -594,7 +600,7 @@ def _continuous_rhs(env_id: str, env: gym.Env, u: np.ndarray):
     e = env.unwrapped
     if family(env_id) == "fts_gym/UnicycleTracking-v0":
         return _unicycle_rhs(u)
-    if family(env_id) == "fts_gym/ObstacleReaching-v0":
+    if family(env_id) in ("fts_gym/ObstacleReaching-v0", "fts_gym/MultiObstacleReaching-v0"):
         return _integrator_rhs(u)
     if family(env_id) == "fts_gym/NIntegrator-v0":
         return _chain_rhs(np.asarray(e.a), u)

@@ -285,7 +285,9 @@ def test_leaderboard_ranks_a_new_card_against_the_shipped_ones(
 def test_shipped_reference_cards_are_current(env_id: str) -> None:
     """Every reference has a full card, and its records are what the references do today."""
     paths = {p.stem: p for p in shipped_cards(env_id)}
-    assert set(paths) == set(reference_policies(env_id))
+    assert set(paths) == set(
+        reference_policies(env_id, filtered=False)
+    )  # a card has no wrapper: no filtered row
     for policy, path in paths.items():
         card = read_card(path)
         assert card["protocol"] == PROTOCOL and card["episodes"] == 100 and card["env_kwargs"] == {}

@@ -103,7 +103,8 @@ def test_rates_of_a_summary_are_wilson() -> None:
     assert s["success_rate_ci"] == [ref.low, ref.high] == s["rates"]["success"]["ci"]
     assert s["metrics"]["success"]["mean_ci"] == [ref.low, ref.high]
     assert s["success_rate"] == k / len(eps) and s["rates"]["success"]["k"] == k
-    assert set(s["rates"]) == {"success", "violation", "collision"}
+    assert set(s["rates"]) == {"success", "violation", "collision", "stall"}
+    assert s["rates"]["stall"]["k"] == sum(not ep.success and not ep.collision for ep in eps)
 
 
 def test_violation_rate_counts_episodes_with_cost() -> None:

@@ -69,8 +69,13 @@ __all__ = [
 REFERENCE_POLICIES = ("expert", "expert_tuned", "exponential", "oracle", "expert_filtered")
 
 
-def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> list[str]:
+def reference_policies(
+    env_id: str, env_kwargs: Mapping[str, Any] | None = None, filtered: bool = True
+) -> list[str]:
     """The expert and the reference policies (:data:`REFERENCE_POLICIES`) of ``env_id``.
+
+    ``filtered=False`` leaves out ``expert_filtered``: ``fts-gym compare`` runs the expert behind
+    the filter as its own kind (``expert+filter``).
 
     ``expert_tuned`` where ``fts_gym/data/tuned_gains.json`` has a record; ``exponential``
     where the task record has that law (every built-in task); ``oracle`` where
@@ -85,7 +90,7 @@ def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None)
     if has_minimum_time(env_id, env_kwargs):
         policies.append("oracle")
     task = get_task(env_id)
-    if task.constrained and task.safety_filter is not None:
+    if filtered and task.constrained and task.safety_filter is not None:
         policies.append("expert_filtered")
     return policies
 

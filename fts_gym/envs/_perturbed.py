@@ -135,6 +135,14 @@ class IntegratorPlant(PerturbedPlant):
         return [x + dt * (g * (ui + di)) for x, g, ui, di in zip(state, c, u, d)]
 
 
+class DiscFieldPlant(IntegratorPlant):
+    """MultiObstacleReaching: :class:`IntegratorPlant`'s plant; the position's noise shows in the goal offset and every obstacle offset."""
+
+    def __init__(self, env: Any, unmatched: bool) -> None:
+        super().__init__(env, unmatched)
+        self.noise_of_obs = (0, 1) + (0, 1, None) * env.num_obstacles
+
+
 class UnicyclePlant(PerturbedPlant):
     """UnicycleTracking: speed and turn-rate gains; sensors measure ``x, y`` and the heading."""
 

@@ -22,6 +22,8 @@ from fts_gym.core.validation import (
     quote,
     real_values,
 )
+from fts_gym.envs._perturbed import DiscFieldPlant
+from fts_gym.envs._perturbed import install as install_perturbation
 from fts_gym.envs._streams import RandomBatch
 from fts_gym.envs.base import FiniteTimeEnv, TaskParameter
 from fts_gym.envs.vector import FiniteTimeVectorEnv
@@ -215,7 +217,14 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
     ## Arguments
     ``gym.make("fts_gym/MultiObstacleReaching-v0", num_obstacles=6, layouts="train",
     radius_range=(0.5, 1.5), safety_margin=1.0, obstacle_gap=1.0, goal_distance_range=(18, 24),
-    start_radius=1.0, dt=0.05, action_scale=5.0, goal_tolerance=0.05, render_mode=None)``
+    start_radius=1.0, dt=0.05, action_scale=5.0, goal_tolerance=0.05, render_mode=None,
+    perturbation=None)``
+
+    ## Perturbations
+    ``perturbation`` (off by default), as ObstacleReaching's: a matched or unmatched disturbance
+    held over the period, an input-gain mismatch per component, sensor noise on the position (the
+    same noise in the goal offset and every obstacle offset; the obstacles are sorted by the true
+    position), input delay.
 
     ## Version History
     * v0: initial version.
@@ -265,6 +274,7 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
         action_scale: float | Sequence[float] = 5.0,
         goal_tolerance: float = 0.05,
         render_mode: str | None = None,
+        perturbation: Any = None,
     ) -> None:
         name = type(self).__name__
         self.num_obstacles = dimension(name, "num_obstacles", num_obstacles, 1, MAX_OBSTACLES)
@@ -285,6 +295,7 @@ class MultiObstacleReachingEnv(FiniteTimeEnv):
             self._draw(seed)
         self._set_layout(self._draw(0))
         super().__init__(dt, action_scale, goal_tolerance, render_mode)
+        install_perturbation(self, perturbation, DiscFieldPlant)
 
     def _draw(self, layout_seed: int) -> Layout:
         return draw_layout(

@@ -460,12 +460,21 @@ def matching(
 
 
 def identical(a: MinimumTime, b: MinimumTime) -> bool:
-    """Whether two brackets are the same bit for bit: bounds, ``dt``, method, diagnostics and every input."""
+    """Whether two brackets are the same bit for bit: bounds, ``dt``, method, diagnostics and every input.
+
+    The diagnostics' LP count is left out: a bisection started from another start's hint (the
+    chunks of ``tools/ship_brackets.py``) solves a different number of LPs to the same bracket.
+    """
+
+    def facts(m: MinimumTime) -> str:
+        return json.dumps(
+            _plain({k: v for k, v in m.diagnostics.items() if k != "lp_solves"}), sort_keys=True
+        )
+
     return (
         repr((float(a.lower), float(a.upper), float(a.dt), a.method))
         == repr((float(b.lower), float(b.upper), float(b.dt), b.method))
-        and json.dumps(_plain(dict(a.diagnostics)), sort_keys=True)
-        == json.dumps(_plain(dict(b.diagnostics)), sort_keys=True)
+        and facts(a) == facts(b)
         and np.asarray(a.actions).shape == np.asarray(b.actions).shape
         and np.asarray(a.actions).dtype == np.asarray(b.actions).dtype
         and np.ascontiguousarray(a.actions).tobytes() == np.ascontiguousarray(b.actions).tobytes()

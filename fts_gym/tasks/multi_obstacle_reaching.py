@@ -81,6 +81,11 @@ TASK = TaskRecord(
     },
     minimum_time=minimum_time,
     hyperparams=data_path("hyperparams", "MultiObstacleReaching-v0.yml"),
+    robustness_sweep={
+        "matched_constant": (0.0, 0.25, 0.5, 1.0, 2.5, 5.0),
+        "noise": (0.0, 0.01, 0.03, 0.1, 0.3),
+        "delay": (0.0, 1.0, 2.0, 3.0, 5.0),
+    },
     constrained=True,
     safety_filter=SafetyFilter,
     safety_filter_vector=SafetyFilterVector,

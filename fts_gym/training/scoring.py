@@ -304,7 +304,7 @@ def reference_cards(
     with make_runner(jobs) as runner:
         for env_id in [get_task(e).id for e in env_ids]:
             t0 = time.perf_counter()
-            policies = reference_policies(env_id)
+            policies = reference_policies(env_id, filtered=False)
             futures = {p: _run(runner, p, env_id, episodes, jobs, options) for p in policies}
             runs = {p: _collect(f) for p, f in futures.items()}
             limits = {r.episode: r for r in runs["oracle"][1]} if "oracle" in runs else None
