@@ -187,8 +187,9 @@ def run_baselines(
                 expert = reference_expert(env, env_id, policy)
             finally:
                 env.close()
-            if policy == "expert_filtered":
-                shielded = get_task(env_id).safety_filter(make_env(env_id, env_kwargs, horizon))
+            shield = get_task(env_id).safety_filter
+            if policy == "expert_filtered" and shield is not None:  # reference_policies lists it only then
+                shielded = shield(make_env(env_id, env_kwargs, horizon))
                 try:
                     episodes = evaluate(expert, shielded, n_episodes, seed, progress=progress)
                 finally:
