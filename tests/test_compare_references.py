@@ -59,7 +59,7 @@ def test_every_env_has_its_reference_rows(tiny: dict[str, Any]) -> None:
     }
     expected = {e: [p for p in ps if p != "expert_tuned" or e in tuned] for e, ps in expected.items()}
     assert len(tuned) >= 4
-    assert {e: reference_policies(e, filtered=False) for e in SMOKE_IDS} == expected
+    assert {e: reference_policies(e) for e in SMOKE_IDS} == expected
     with open(tiny["plan"].out / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     for env_id, policies in expected.items():

@@ -228,7 +228,7 @@ def plan_comparison(
     references = [
         dict(env_id=env_id, policy=policy, episodes=episodes, eval_seed=eval_seed)
         for env_id in envs
-        for policy in reference_policies(env_id, filtered=False)
+        for policy in reference_policies(env_id)
     ]
     plan = ComparePlan(
         envs, seeds, episodes, eval_seed, jobs, Path(out), specs, command, references=references

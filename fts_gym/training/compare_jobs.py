@@ -10,10 +10,12 @@ that makes the specs and the result files: :mod:`fts_gym.training.compare`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from fts_gym.benchmark.references import REFERENCE_POLICIES, reference_expert, reference_policies
+from fts_gym.benchmark import references
+from fts_gym.benchmark.references import REFERENCE_POLICIES, reference_expert
 from fts_gym.evaluation import evaluate, evaluate_expert
 from fts_gym.evaluation.comparison import EXPERT_FILTER
 from fts_gym.evaluation.environments import make_vector_env
@@ -27,6 +29,12 @@ from fts_gym.training.train import train
 from fts_gym.wrappers import SafetyFilterVector
 
 __all__ = ["REFERENCE_POLICIES", "PolicyRun", "expert_job", "reference_policies", "train_and_evaluate_job"]
+
+
+def reference_policies(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> list[str]:
+    """The references ``fts-gym compare`` evaluates: :func:`fts_gym.benchmark.references.reference_policies`
+    but the expert behind the filter, which compare runs as its own kind (``expert+filter``)."""
+    return references.reference_policies(env_id, env_kwargs, filtered=False)
 
 
 @dataclass

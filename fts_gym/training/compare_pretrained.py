@@ -223,7 +223,7 @@ def plan_pretrained(
     references = [
         dict(env_id=env_id, policy=policy, episodes=episodes, eval_seed=eval_seed)
         for env_id in envs
-        for policy in reference_policies(env_id, filtered=False)
+        for policy in reference_policies(env_id)
     ]
     seeds = sorted({s["seed"] for s in specs})
     plan = ComparePlan(
